@@ -1,0 +1,1 @@
+"""riskpilot.autopilot — the onboard program: clock, messages, ports, config, estimation, loop, recorder."""

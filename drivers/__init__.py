@@ -1,0 +1,1 @@
+"""riskpilot.drivers — wire protocols and transports (MAVLink, CAN) implementing autopilot's ports."""

@@ -1,0 +1,1 @@
+"""riskpilot.logs_tools — post-mission analysis of MCAP logs."""

@@ -1,0 +1,219 @@
+"""The nine trim setpoints (paper eq 4): steady state, per-trim LQR and the affine LTI error model. Pure.
+
+Error coordinates (analytic-risk.md 2.1), in the *reference* body frame:
+    e = [u_e, v_e, r_e, x_e, y_e, psi_e],  nu_e = nu - nu_r,  p_e = R(psi_r)' (p - p_r),  psi_e = psi - psi_r.
+Control law (2.1): tau = tau_ss - K (e - e_off), with K = [K_nu | K_p | K_psi]; K_p = K_psi = 0 on the
+velocity-only trims d..i.  Error dynamics inside a trim are autonomous (2.2) and are linearised at
+e_off into  e_dot = A e + c + G w,  G = [I3; 0].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+
+from planner.errors import ModelError
+from planner.lqr import LqrDesign, design_lqr
+from planner.vessel import TRIM_LETTERS, VesselConfig, VesselModel
+
+FloatArray = NDArray[np.float64]
+
+S2 = np.array([[0.0, -1.0], [1.0, 0.0]])  # d/dt R(psi_r)' = -r_r S R(psi_r)'
+G_NOISE = np.vstack([np.eye(3), np.zeros((3, 3))])
+
+# letter -> (sign of u_r in units of U, sign of r_r in units of R)   (paper eq 4)
+GRID: dict[str, tuple[int, int]] = {
+    "a": (1, 1), "b": (1, 0), "c": (1, -1),
+    "d": (0, 1), "e": (0, 0), "f": (0, -1),
+    "g": (-1, 1), "h": (-1, 0), "i": (-1, -1),
+}
+
+
+@dataclass(frozen=True)
+class Discrete:
+    """Exact discretisation over h: ebar+ = Phi ebar + g,  Sigma+ = Phi Sigma Phi' + Q (2.6)."""
+
+    h: float
+    Phi: FloatArray
+    g: FloatArray
+    Q: FloatArray
+
+    def then(self, other: Discrete) -> Discrete:
+        """This piece followed by `other`."""
+        P2 = other.Phi
+        Q = P2 @ self.Q @ P2.T + other.Q
+        return Discrete(self.h + other.h, P2 @ self.Phi, P2 @ self.g + other.g, 0.5 * (Q + Q.T))
+
+
+def van_loan(A: FloatArray, c: FloatArray, GWG: FloatArray, h: float) -> Discrete:
+    """One exact piece: mean by the augmented exponential, covariance by Van Loan (2.6)."""
+    n = A.shape[0]
+    aug = np.zeros((n + 1, n + 1))
+    aug[:n, :n] = A
+    aug[:n, n] = c
+    E = sla.expm(aug * h)
+    vl = np.zeros((2 * n, 2 * n))
+    vl[:n, :n] = -A
+    vl[:n, n:] = GWG
+    vl[n:, n:] = A.T
+    F = sla.expm(vl * h)
+    Phi = F[n:, n:].T
+    Q = Phi @ F[:n, n:]
+    return Discrete(h, E[:n, :n], E[:n, n], 0.5 * (Q + Q.T))
+
+
+@dataclass
+class TrimDesign:
+    """One setpoint: reference velocity, steady state, LQR, linear error model and its discretisations."""
+
+    letter: str
+    nu_r: FloatArray          # reference body velocity [u_r, v_r, r_r]
+    nu_ss: FloatArray         # steady state the vessel settles to [u_r, v_ss, r_r]
+    tau_ss: FloatArray        # feed-forward thrust [F_x, F_y] (N)
+    position_feedback: bool
+    K: FloatArray             # 2x6 gain on (e - e_off)
+    e_off: FloatArray         # steady error offset [nu_ss - nu_r, 0, 0, 0]
+    A: FloatArray             # 6x6 closed-loop error Jacobian at e_off
+    c: FloatArray             # affine term f(e_off) - A e_off
+    GWG: FloatArray           # G W G'
+    lqr: LqrDesign
+    h_max: float              # longest single Van Loan piece (2.6 numerics)
+    _cache: dict[int, Discrete] = field(default_factory=dict, repr=False)
+
+    @property
+    def u_r(self) -> float:
+        return float(self.nu_r[0])
+
+    @property
+    def v_r(self) -> float:
+        return float(self.nu_r[1])
+
+    @property
+    def r_r(self) -> float:
+        return float(self.nu_r[2])
+
+    def discrete(self, h: float) -> Discrete:
+        """(Phi, g, Q) over h seconds, composed from pieces of at most h_max; cached by microsecond."""
+        key = int(round(h * 1e6))
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit
+        n_pieces = max(1, int(np.ceil(h / self.h_max - 1e-9)))
+        piece = van_loan(self.A, self.c, self.GWG, h / n_pieces)
+        out = piece
+        for _ in range(n_pieces - 1):
+            out = out.then(piece)
+        if len(self._cache) < 4096:
+            self._cache[key] = out
+        return out
+
+    def tau(self, e: FloatArray) -> FloatArray:
+        """Control law tau = tau_ss - K (e - e_off), vectorised over leading axes of e (..., 6)."""
+        return self.tau_ss - (e - self.e_off) @ self.K.T
+
+
+def error_rhs(model: VesselModel, trim: TrimDesign, e: FloatArray) -> FloatArray:
+    """Nonlinear closed-loop error dynamics f(e) inside a trim (2.2), vectorised: e is (..., 6)."""
+    nu = trim.nu_r + e[..., 0:3]
+    tau = trim.tau(e)
+    nu_dot = model.accel(nu, tau)
+    pe = e[..., 3:5]
+    c, s = np.cos(e[..., 5]), np.sin(e[..., 5])
+    u, v = nu[..., 0], nu[..., 1]
+    xe_dot = trim.r_r * pe[..., 1] + c * u - s * v - trim.u_r
+    ye_dot = -trim.r_r * pe[..., 0] + s * u + c * v - trim.v_r
+    return np.concatenate([nu_dot, xe_dot[..., None], ye_dot[..., None], e[..., 2:3]], axis=-1)
+
+
+def error_jacobian(model: VesselModel, nu_r: FloatArray, r_r: float, e_lin: FloatArray, K: FloatArray) -> FloatArray:
+    """A = df/de at e_lin for the control law with gain K (2.3)."""
+    nu_bar = nu_r + e_lin[0:3]
+    psi = float(e_lin[5])
+    c, s = np.cos(psi), np.sin(psi)
+    R = np.array([[c, -s], [s, c]])
+    A = np.zeros((6, 6))
+    bK = model.b @ K
+    A[0:3, 0:3] = model.jac_nu(nu_bar) - bK[:, 0:3]
+    A[0:3, 3:6] = -bK[:, 3:6]
+    A[3:5, 0:2] = R
+    A[3:5, 3:5] = -r_r * S2
+    A[3:5, 5] = S2 @ R @ nu_bar[0:2]
+    A[5, 2] = 1.0
+    return A
+
+
+def steady_sway(model: VesselModel, u: float, r: float) -> tuple[float, FloatArray]:
+    """Solve a(nu) nu + b tau = 0 for nu = [u, v, r]: the sideslip v_ss and feed-forward tau_ss (2.4).
+
+    With the thruster at x = -l_t the lateral force F_y sets both sway and yaw, so
+    f_r(nu) + l_t f_v(nu) = 0 fixes v; then F_x = f_u, F_y = f_v.
+    """
+    l_t = model.p.thruster_arm_m
+
+    def resid(v: float) -> float:
+        f = model.forces(np.array([u, v, r]))
+        return float(f[2] + l_t * f[1])
+
+    if abs(resid(0.0)) < 1e-14:
+        v_ss = 0.0
+    else:
+        lo, hi = -1.0, 1.0
+        scale = max(1.0, abs(u) + abs(r))
+        while resid(lo * scale) * resid(hi * scale) > 0:
+            scale *= 2.0
+            if scale > 1e3:
+                raise ModelError(f"no steady sideslip for u = {u:g} m/s, r = {r:g} rad/s")
+        v_ss = float(brentq(resid, lo * scale, hi * scale, xtol=1e-15, rtol=1e-14))
+    f = model.forces(np.array([u, v_ss, r]))
+    return v_ss, np.array([f[0], f[1]])
+
+
+def design_trim(cfg: VesselConfig, model: VesselModel, letter: str) -> TrimDesign:
+    """Steady state, LQR and linear error model of setpoint `letter`."""
+    su, sr = GRID[letter]
+    u_r = su * cfg.trims.speed_mps
+    r_r = sr * np.deg2rad(cfg.trims.yaw_rate_deg_s)
+    v_ss, tau_ss = steady_sway(model, u_r, r_r)
+    v_r = v_ss if cfg.trims.reference_sway == "steady" else 0.0
+    nu_r = np.array([u_r, v_r, r_r])
+    nu_ss = np.array([u_r, v_ss, r_r])
+    e_off = np.concatenate([nu_ss - nu_r, np.zeros(3)])
+    position_feedback = u_r > 0.0
+    q = cfg.lqr
+    R = np.diag([q.r_fx, q.r_fy])
+    A_open = error_jacobian(model, nu_r, r_r, e_off, np.zeros((2, 6)))
+    if position_feedback:
+        B = np.vstack([model.b, np.zeros((3, 2))])
+        Q = np.diag([q.q_u, q.q_v, q.q_r, q.q_x, q.q_y, q.q_psi])
+        lqr = design_lqr(A_open, B, Q, R, name=letter)
+        K = lqr.K
+    else:
+        Q = np.diag([q.q_u, q.q_v, q.q_r])
+        lqr = design_lqr(A_open[0:3, 0:3], model.b, Q, R, name=letter)
+        K = np.hstack([lqr.K, np.zeros((2, 3))])
+    A = error_jacobian(model, nu_r, r_r, e_off, K)
+    W = cfg.noise.W()
+    trim = TrimDesign(
+        letter=letter, nu_r=nu_r, nu_ss=nu_ss, tau_ss=tau_ss, position_feedback=position_feedback, K=K,
+        e_off=e_off, A=A, c=np.zeros(6), GWG=G_NOISE @ W @ G_NOISE.T, lqr=lqr, h_max=1.0,
+    )
+    trim.c = error_rhs(model, trim, e_off) - A @ e_off
+    fastest = float(np.abs(np.linalg.eigvals(A).real).max())
+    trim.h_max = min(5.0, 10.0 / fastest) if fastest > 0 else 5.0
+    return trim
+
+
+class TrimLibrary:
+    """The trim library T of paper Algorithm 1: all nine setpoint designs for one vessel config."""
+
+    def __init__(self, cfg: VesselConfig) -> None:
+        self.cfg = cfg
+        self.model = VesselModel(cfg.model)
+        self.trims: dict[str, TrimDesign] = {ch: design_trim(cfg, self.model, ch) for ch in TRIM_LETTERS}
+
+    def __getitem__(self, letter: str) -> TrimDesign:
+        return self.trims[letter]

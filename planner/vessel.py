@@ -1,0 +1,303 @@
+"""Vessel parameters (frozen dataclasses built from the config schema) and the planar 3-DOF model. Pure.
+
+Model (paper eqs 1-2; analytic-risk.md 1.1-1.2), body frame x forward, y starboard, psi clockwise:
+
+    nu_dot  = a(nu) nu + b tau + w_nu,      a(nu) nu = -M^-1 (C(nu) nu + D_l nu + |nu| o D_q nu)
+    eta_dot = J(psi) nu
+
+with nu = [u, v, r], eta = [X, Y, psi] (x north, y east), tau = [F_x, F_y] the body-frame force
+of the azimuthing thruster acting at x = -l_t, so b = M^-1 [[1, 0], [0, 1], [0, -l_t]].
+Process noise w_nu: continuous white noise with spectral density W (Ito form, m^2/s^3 on u, v and
+rad^2/s^3 on r): over a step h it adds N(0, W h) to nu.  This is the one convention in riskpilot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.errors import ConfigError
+from planner.schema import Field, parse_table
+
+FloatArray = NDArray[np.float64]
+
+# ----------------------------------------------------------------------------------------------
+# Config schema: every field with unit, range and one line of doc.  docs/vessel-config.md is
+# generated from these tables (tests/test_config_docs.py keeps it in step).
+# ----------------------------------------------------------------------------------------------
+
+HULL_FIELDS = (
+    Field("name", "-", "vessel name, for logs and reports", kind=str),
+    Field("length_m", "m", "length overall", lo=0.1, hi=100.0),
+    Field("beam_m", "m", "beam (width); the default waypoint buffer", lo=0.05, hi=30.0),
+    Field("footprint_radius_m", "m", "radius of the disc footprint used for collisions (C-space inflation)",
+          lo=0.0, hi=30.0),
+)
+MODEL_FIELDS = (
+    Field("m_u_kg", "kg", "surge mass m11 (rigid body + added mass)", lo=0.01, hi=1e7),
+    Field("m_v_kg", "kg", "sway mass m22 (rigid body + added mass)", lo=0.01, hi=1e7),
+    Field("m_r_kgm2", "kg m^2", "yaw inertia m33 (rigid body + added inertia)", lo=1e-4, hi=1e9),
+    Field("x_u", "N s/m", "linear surge damping D_l[0,0]", lo=0.0, hi=1e7),
+    Field("y_v", "N s/m", "linear sway damping D_l[1,1]", lo=0.0, hi=1e7),
+    Field("y_r", "N s/rad", "linear sway force per yaw rate D_l[1,2]", lo=-1e7, hi=1e7),
+    Field("n_v", "N s", "linear yaw moment per sway speed D_l[2,1]", lo=-1e7, hi=1e7),
+    Field("n_r", "N m s/rad", "linear yaw damping D_l[2,2]", lo=0.0, hi=1e7),
+    Field("x_uu", "N s^2/m^2", "quadratic surge damping D_q[0]", lo=0.0, hi=1e7),
+    Field("y_vv", "N s^2/m^2", "quadratic sway damping D_q[1]", lo=0.0, hi=1e7),
+    Field("n_rr", "N m s^2/rad^2", "quadratic yaw damping D_q[2]", lo=0.0, hi=1e7),
+    Field("thruster_arm_m", "m", "distance of the thruster aft of the centre of gravity (l_t)", lo=0.0, hi=100.0),
+)
+THRUSTER_FIELDS = (
+    Field("max_thrust_n", "N", "largest thrust magnitude the thruster can produce", lo=0.01, hi=1e6),
+    Field("thrust_time_constant_s", "s", "first-order lag of the thrust magnitude", lo=0.0, hi=10.0),
+    Field("azimuth_rate_deg_s", "deg/s", "azimuth slew-rate limit", lo=1.0, hi=3600.0),
+    Field("azimuth_limit_deg", "deg", "azimuth range is +/- this angle from straight aft-pushing (180: unlimited)",
+          lo=1.0, hi=180.0),
+    Field("reverse_thrust", "-", "true if the propeller may run in reverse (negative thrust)", kind=bool),
+)
+NOISE_FIELDS = (
+    Field("w_u", "m^2/s^3", "spectral density of the surge acceleration noise", lo=0.0, hi=10.0),
+    Field("w_v", "m^2/s^3", "spectral density of the sway acceleration noise", lo=0.0, hi=10.0),
+    Field("w_r", "rad^2/s^3", "spectral density of the yaw acceleration noise", lo=0.0, hi=10.0),
+)
+TRIM_FIELDS = (
+    Field("speed_mps", "m/s", "nominal forward speed U of the setpoint grid (paper eq 4)", lo=0.01, hi=20.0),
+    Field("yaw_rate_deg_s", "deg/s", "nominal yaw rate R of the setpoint grid (paper eq 4)", lo=0.1, hi=90.0),
+    Field("reference_sway", "-", "sway of the reference in turns: 'steady' (v_r = v_ss) or 'zero' (paper, v_r = 0)",
+          kind=str, choices=("steady", "zero")),
+)
+LQR_FIELDS = (
+    Field("q_u", "1/(m/s)^2", "LQR weight on surge-speed error", lo=0.0, hi=1e9),
+    Field("q_v", "1/(m/s)^2", "LQR weight on sway-speed error", lo=0.0, hi=1e9),
+    Field("q_r", "1/(rad/s)^2", "LQR weight on yaw-rate error", lo=0.0, hi=1e9),
+    Field("q_x", "1/m^2", "LQR weight on along-track error (position-feedback trims a, b, c)", lo=0.0, hi=1e9),
+    Field("q_y", "1/m^2", "LQR weight on cross-track error (position-feedback trims a, b, c)", lo=0.0, hi=1e9),
+    Field("q_psi", "1/rad^2", "LQR weight on heading error (position-feedback trims a, b, c)", lo=0.0, hi=1e9),
+    Field("r_fx", "1/N^2", "LQR weight on surge thrust", lo=1e-9, hi=1e9),
+    Field("r_fy", "1/N^2", "LQR weight on lateral thrust", lo=1e-9, hi=1e9),
+)
+PLANNER_FIELDS = (
+    Field("trim_duration_s", "s", "duration of every fixed trim maneuver (paper: 5 s)", lo=0.5, hi=120.0),
+    Field("dt_obs_s", "s", "obstacle sample interval of the risk evaluation (calibrate with 'riskpilot calibrate')",
+          lo=0.05, hi=30.0),
+    Field("waypoint_buffer_m", "m", "waypoints sit this far off convex obstacle corners, beyond the footprint",
+          lo=0.0, hi=100.0),
+    Field("trims", "-", "letters of the fixed trims the search may use", kind=str),
+    Field("turn_trims", "-", "letters of the trims that may align the vessel before a waypoint leg", kind=str),
+    Field("max_expansions", "-", "search budget in node expansions", kind=int, lo=1, hi=10_000_000),
+    Field("deadline_s", "s", "search budget in seconds (0: none)", lo=0.0, hi=3600.0),
+    Field("max_heading_sd_rad", "rad", "a plan whose predicted heading sd exceeds this is rejected", lo=0.01, hi=3.2),
+    Field("risk_weight", "-", "1: cost g = T/(1-P) (paper eq 5); 0: duration only ('--no-risk')", lo=0.0, hi=1.0),
+)
+
+SECTIONS: dict[str, tuple[Field, ...]] = {
+    "hull": HULL_FIELDS,
+    "model": MODEL_FIELDS,
+    "thruster": THRUSTER_FIELDS,
+    "noise": NOISE_FIELDS,
+    "trims": TRIM_FIELDS,
+    "lqr": LQR_FIELDS,
+    "planner": PLANNER_FIELDS,
+}
+
+
+@dataclass(frozen=True)
+class Hull:
+    name: str
+    length_m: float
+    beam_m: float
+    footprint_radius_m: float
+
+
+@dataclass(frozen=True)
+class ModelParams:
+    m_u_kg: float
+    m_v_kg: float
+    m_r_kgm2: float
+    x_u: float
+    y_v: float
+    y_r: float
+    n_v: float
+    n_r: float
+    x_uu: float
+    y_vv: float
+    n_rr: float
+    thruster_arm_m: float
+
+
+@dataclass(frozen=True)
+class ThrusterParams:
+    max_thrust_n: float
+    thrust_time_constant_s: float
+    azimuth_rate_deg_s: float
+    azimuth_limit_deg: float
+    reverse_thrust: bool
+
+
+@dataclass(frozen=True)
+class NoiseParams:
+    w_u: float
+    w_v: float
+    w_r: float
+
+    def W(self) -> FloatArray:
+        """Spectral density matrix of the velocity noise (m^2/s^3, rad^2/s^3)."""
+        return np.diag([self.w_u, self.w_v, self.w_r])
+
+
+@dataclass(frozen=True)
+class TrimParams:
+    speed_mps: float
+    yaw_rate_deg_s: float
+    reference_sway: str
+
+
+@dataclass(frozen=True)
+class LqrParams:
+    q_u: float
+    q_v: float
+    q_r: float
+    q_x: float
+    q_y: float
+    q_psi: float
+    r_fx: float
+    r_fy: float
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    trim_duration_s: float
+    dt_obs_s: float
+    waypoint_buffer_m: float
+    trims: str
+    turn_trims: str
+    max_expansions: int
+    deadline_s: float
+    max_heading_sd_rad: float
+    risk_weight: float
+
+
+@dataclass(frozen=True)
+class VesselConfig:
+    """Everything the planner needs to know about the vessel."""
+
+    hull: Hull
+    model: ModelParams
+    thruster: ThrusterParams
+    noise: NoiseParams
+    trims: TrimParams
+    lqr: LqrParams
+    planner: PlannerParams
+
+    def with_planner(self, **overrides: Any) -> VesselConfig:
+        """A copy with some planner fields replaced (scenario `[planner]` overrides, `--no-risk`)."""
+        values = {f.name: getattr(self.planner, f.name) for f in fields(PlannerParams)}
+        values.update(overrides)
+        return VesselConfig(self.hull, self.model, self.thruster, self.noise, self.trims, self.lqr,
+                            PlannerParams(**values))
+
+
+_CLASSES: dict[str, type] = {
+    "hull": Hull, "model": ModelParams, "thruster": ThrusterParams, "noise": NoiseParams,
+    "trims": TrimParams, "lqr": LqrParams, "planner": PlannerParams,
+}
+
+TRIM_LETTERS = "abcdefghi"
+
+
+def _check_letters(source: str, key: str, text: str) -> None:
+    if not text or any(ch not in TRIM_LETTERS for ch in text) or len(set(text)) != len(text):
+        raise ConfigError(f"{source}: '{key}' must be distinct letters from 'abcdefghi', got {text!r}")
+
+
+def vessel_from_dict(data: Any, source: str, extra_sections: tuple[str, ...] = ()) -> VesselConfig:
+    """Build a VesselConfig from a parsed TOML document, rejecting unknown/missing/out-of-range keys.
+
+    `extra_sections` names top-level tables that belong to other layers (e.g. the onboard loop's)
+    and are validated there.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: a vessel config must be a TOML document of tables")
+    for key in data:
+        if key not in SECTIONS and key not in extra_sections:
+            raise ConfigError(
+                f"{source}: unknown section '[{key}]' (expected: {', '.join([*SECTIONS, *extra_sections])})"
+            )
+    parts: dict[str, Any] = {}
+    for name, spec in SECTIONS.items():
+        if name not in data:
+            raise ConfigError(f"{source}: section '[{name}]' is missing")
+        parts[name] = _CLASSES[name](**parse_table(data[name], spec, source, name))
+    planner = parts["planner"]
+    _check_letters(source, "planner.trims", planner.trims)
+    _check_letters(source, "planner.turn_trims", planner.turn_trims)
+    bad_turns = [ch for ch in planner.turn_trims if ch in "beh"]
+    if bad_turns:
+        raise ConfigError(f"{source}: 'planner.turn_trims' may only hold turning trims (a c d f g i), got {bad_turns[0]!r}")
+    if parts["hull"].footprint_radius_m > 0.5 * parts["hull"].length_m + 1e-9:
+        raise ConfigError(f"{source}: 'hull.footprint_radius_m' must not exceed half of 'hull.length_m'")
+    return VesselConfig(**parts)
+
+
+def planner_overrides(data: Any, source: str) -> dict[str, Any]:
+    """Validate a partial `[planner]` table (scenario overrides) and return its values."""
+    out = parse_table(data, PLANNER_FIELDS, source, "planner", partial=True)
+    for key in ("trims", "turn_trims"):
+        if key in out:
+            _check_letters(source, f"planner.{key}", out[key])
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# The 3-DOF model
+# ----------------------------------------------------------------------------------------------
+
+
+class VesselModel:
+    """Planar 3-DOF dynamics a(nu) nu + b tau (vectorised over leading axes) and its Jacobian."""
+
+    def __init__(self, p: ModelParams) -> None:
+        self.p = p
+        self.m = np.array([p.m_u_kg, p.m_v_kg, p.m_r_kgm2])
+        self.Minv = np.diag(1.0 / self.m)
+        self.D_l = np.array([[p.x_u, 0.0, 0.0], [0.0, p.y_v, p.y_r], [0.0, p.n_v, p.n_r]])
+        self.D_q = np.array([p.x_uu, p.y_vv, p.n_rr])
+        self.B_t = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, -p.thruster_arm_m]])
+        self.b: FloatArray = self.Minv @ self.B_t
+
+    def forces(self, nu: FloatArray) -> FloatArray:
+        """C(nu) nu + D_l nu + |nu| o D_q nu (N, N, N m), vectorised: nu is (..., 3)."""
+        u, v, r = nu[..., 0], nu[..., 1], nu[..., 2]
+        m11, m22 = self.m[0], self.m[1]
+        cor = np.stack([-m22 * v * r, m11 * u * r, (m22 - m11) * u * v], axis=-1)
+        return cor + nu @ self.D_l.T + np.abs(nu) * nu * self.D_q
+
+    def accel(self, nu: FloatArray, tau: FloatArray) -> FloatArray:
+        """nu_dot without noise: a(nu) nu + b tau (m/s^2, rad/s^2); nu (..., 3), tau (..., 2)."""
+        return (tau @ self.B_t.T - self.forces(nu)) / self.m
+
+    def jac_nu(self, nu: FloatArray) -> FloatArray:
+        """A_nu = d(a(nu) nu)/d nu at one nu (3x3)."""
+        u, v, r = (float(x) for x in nu)
+        m11, m22 = self.m[0], self.m[1]
+        dcor = np.array([
+            [0.0, -m22 * r, -m22 * v],
+            [m11 * r, 0.0, m11 * u],
+            [(m22 - m11) * v, (m22 - m11) * u, 0.0],
+        ])
+        dq = np.diag(2.0 * self.D_q * np.abs(np.asarray(nu, dtype=float)))
+        return -(dcor + self.D_l + dq) / self.m[:, None]
+
+
+def rot2(psi: float) -> FloatArray:
+    """R(psi): body -> global rotation of the plane (x north, y east, psi clockwise)."""
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([[c, -s], [s, c]])
+
+
+def wrap_angle(a: Any) -> Any:
+    """Wrap an angle (or array) to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi

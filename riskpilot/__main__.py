@@ -1,0 +1,5 @@
+import sys
+
+from riskpilot.cli import main
+
+sys.exit(main())

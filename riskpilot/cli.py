@@ -1,0 +1,39 @@
+"""The `riskpilot` console script: gathers each package's subcommands; user errors become one line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from planner.errors import RiskpilotError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from riskpilot import __version__, commands
+
+    parser = argparse.ArgumentParser(
+        prog="riskpilot",
+        description="Risk-aware autopilot for a small underactuated surface vessel (Greytak & Hover, CDC 2009).",
+    )
+    parser.add_argument("--version", action="version", version=f"riskpilot {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    commands.register_all(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        rc = args.func(args)
+    except RiskpilotError as exc:
+        print(f"riskpilot: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("riskpilot: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    return int(rc or 0)
