@@ -1,0 +1,258 @@
+"""Message types the onboard loop exchanges with its ports: frozen dataclasses, `t_ns` first, units in names.
+
+Frames: local planar frame x north, y east (metres), heading clockwise from north (rad); body
+velocities u forward, v starboard (m/s), r clockwise yaw rate (rad/s).  Every `t_ns` is from the
+injected clock of the process that built the message (for received data: the time of receipt,
+so `clock.now_ns() - msg.t_ns` is its age).
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+# --------------------------------------------------------------------------------------------
+# Thruster
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ThrusterCommand:
+    """What was actually sent to the thruster after limits (or, on the device side, what it obeys).
+
+    `limited` is True when the request was clamped (thrust, azimuth or a non-finite value);
+    `sent` is False when the transport failed to put it on the wire (counted in the stats).
+    """
+
+    t_ns: int
+    thrust_n: float
+    azimuth_rad: float
+    enable: bool
+    limited: bool = False
+    sent: bool = True
+
+
+class ThrusterFault(enum.IntEnum):
+    """Fault codes of the thruster controller (THRUSTER_STATUS Fault VAL_ table, drivers/thruster.dbc)."""
+
+    OK = 0
+    OVERTEMP = 1
+    OVERCURRENT = 2
+    STALL = 3
+    CMD_TIMEOUT = 4
+    CMD_INVALID = 5
+    AZIMUTH_FAULT = 6
+    UNDERVOLTAGE = 7
+
+
+@dataclass(frozen=True)
+class ThrusterStatus:
+    """Feedback from the thruster; `t_ns` is when it was received (use it for the age)."""
+
+    t_ns: int
+    thrust_n: float
+    rpm: float
+    azimuth_rad: float
+    temperature_c: float
+    fault: ThrusterFault = ThrusterFault.OK
+    enabled: bool = False
+
+
+@dataclass(frozen=True)
+class ThrusterLimits:
+    """Limits a thruster link clamps to (from the vessel's [thruster] section)."""
+
+    max_thrust_n: float
+    azimuth_limit_rad: float
+    reverse_thrust: bool
+
+
+# --------------------------------------------------------------------------------------------
+# Navigation
+# --------------------------------------------------------------------------------------------
+
+NAV_STATE_AXES = ("x_m", "y_m", "heading_rad", "u_mps", "v_mps", "r_radps")
+
+
+@dataclass(frozen=True)
+class NavState:
+    """Estimated vessel state from a navigation source.
+
+    `covariance` is row-major over NAV_STATE_AXES (6x6, SI units squared), or None when the
+    source gave none. `source_time_us` is the sender's own time stamp (not ours), for logs.
+    """
+
+    t_ns: int
+    x_m: float
+    y_m: float
+    heading_rad: float
+    u_mps: float
+    v_mps: float
+    r_radps: float
+    covariance: tuple[tuple[float, ...], ...] | None = None
+    source_time_us: int = 0
+    reset_counter: int = 0
+    quality_pct: int = -1
+
+
+@dataclass(frozen=True)
+class GnssFix:
+    """A raw position fix converted to the local frame (and the geodetic value it came from)."""
+
+    t_ns: int
+    x_m: float
+    y_m: float
+    lat_deg: float
+    lon_deg: float
+    horizontal_sd_m: float = float("nan")
+
+
+@dataclass(frozen=True)
+class HeadingMeasurement:
+    """A raw heading (compass / dual-antenna GNSS / attitude) reading."""
+
+    t_ns: int
+    heading_rad: float
+    sd_rad: float = float("nan")
+
+
+@dataclass(frozen=True)
+class YawRateMeasurement:
+    """A raw yaw-rate (gyro) reading, clockwise positive."""
+
+    t_ns: int
+    r_radps: float
+    sd_radps: float = float("nan")
+
+
+SensorReading = GnssFix | HeadingMeasurement | YawRateMeasurement
+
+
+# --------------------------------------------------------------------------------------------
+# Ground station
+# --------------------------------------------------------------------------------------------
+
+
+class VehicleMode(enum.IntEnum):
+    """Modes as MAVLink custom_mode numbers (ArduPilot Rover numbering, so GCSs show the names)."""
+
+    MANUAL = 0
+    HOLD = 4
+    AUTO = 10
+    RTL = 11
+    GUIDED = 15
+
+
+@dataclass(frozen=True)
+class ArmCommand:
+    """Arm (True) or disarm (False) request; `force` is MAVLink's 21196 magic (skip pre-arm checks)."""
+
+    t_ns: int
+    arm: bool
+    force: bool = False
+
+
+@dataclass(frozen=True)
+class SetModeCommand:
+    t_ns: int
+    mode: VehicleMode
+
+
+@dataclass(frozen=True)
+class GoalCommand:
+    """A direct goal position in the local frame (heading NaN: any)."""
+
+    t_ns: int
+    x_m: float
+    y_m: float
+    heading_rad: float = float("nan")
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One waypoint of a mission, already converted to the local frame (part of MissionCommand)."""
+
+    seq: int
+    x_m: float
+    y_m: float
+    acceptance_radius_m: float = 0.0
+    hold_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class MissionCommand:
+    """A complete mission uploaded by the ground station (replaces any previous one; empty = clear)."""
+
+    t_ns: int
+    items: tuple[MissionItem, ...]
+
+
+GcsCommand = ArmCommand | SetModeCommand | GoalCommand | MissionCommand
+
+
+class Severity(enum.IntEnum):
+    """Status-text severity (MAV_SEVERITY numbering)."""
+
+    EMERGENCY = 0
+    ALERT = 1
+    CRITICAL = 2
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+    DEBUG = 7
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """What the loop reports to the ground station each telemetry cycle.
+
+    `status_text` is sent (once per distinct value) with `status_severity`; `plan` is the plan
+    code string such as "c(cw)c(aw)", sent when it changes. `mission_seq` is the active mission
+    item (-1: none); `reached_seq` the last item reached (-1: none).
+    """
+
+    t_ns: int
+    x_m: float
+    y_m: float
+    heading_rad: float
+    u_mps: float = 0.0
+    v_mps: float = 0.0
+    r_radps: float = 0.0
+    mode: VehicleMode = VehicleMode.HOLD
+    armed: bool = False
+    p_hit: float = float("nan")
+    plan_duration_s: float = float("nan")
+    plan: str = ""
+    status_text: str = ""
+    status_severity: Severity = Severity.INFO
+    mission_seq: int = -1
+    reached_seq: int = -1
+    thrust_n: float = 0.0
+    azimuth_rad: float = 0.0
+    battery_v: float = float("nan")
+
+
+# --------------------------------------------------------------------------------------------
+# Link health
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LinkStats:
+    """Counters of one link since it was opened; `rejected` counts by reason, e.g. "checksum".
+
+    `last_rx_ns` is when the last valid message arrived (None: never); feed it to the failsafes.
+    """
+
+    t_ns: int
+    tx: int = 0
+    rx: int = 0
+    rejected: Mapping[str, int] = field(default_factory=dict)
+    bus_errors: int = 0
+    last_rx_ns: int | None = None
+
+    @property
+    def rejected_total(self) -> int:
+        return sum(self.rejected.values())
