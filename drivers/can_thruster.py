@@ -1,0 +1,315 @@
+"""The azimuthing thruster over CAN: DBC codec (cantools), the autopilot's ThrusterLink and the device side.
+
+Frames are defined in drivers/thruster.dbc: THRUSTER_CMD (0x100) from the autopilot every control
+cycle, with a 4-bit rolling counter and an 8-bit checksum; THRUSTER_STATUS (0x101) from the
+thruster. Receiving runs on a python-can Notifier thread (named "can.notifier ...", started in the
+constructor, stopped by close()); every bad frame, bus error and listener exception is counted and
+the thread keeps going.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import threading
+from importlib import resources
+from typing import Any
+
+import can
+import cantools
+
+from autopilot.clock import Clock
+from autopilot.messages import LinkStats, ThrusterCommand, ThrusterFault, ThrusterLimits, ThrusterStatus
+from drivers.config import CanConfig
+from drivers.errors import BusOpenError, LinkClosedError
+from drivers.limits import clamp_setpoint
+from drivers.stats import LinkCounters
+
+CMD_NAME = "THRUSTER_CMD"
+STATUS_NAME = "THRUSTER_STATUS"
+ERROR_BACKOFF_S = 0.01  # after a receive error, so a dead adapter does not spin a core
+
+
+class FrameError(Exception):
+    """A frame that failed validation; `reason` is the counter key ("checksum", "length", ...)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+@functools.cache
+def load_database() -> Any:
+    """The thruster DBC shipped in drivers/ (parsed once)."""
+    text = resources.files("drivers").joinpath("thruster.dbc").read_text(encoding="utf-8")
+    return cantools.database.load_string(text, database_format="dbc")
+
+
+def checksum(frame_id: int, data7: bytes) -> int:
+    """0xFF - ((sum(bytes 0..6) + id_lo + id_hi) mod 256): the THRUSTER_CMD checksum."""
+    return 0xFF - ((sum(data7[:7]) + (frame_id & 0xFF) + ((frame_id >> 8) & 0xFF)) & 0xFF)
+
+
+class ThrusterCodec:
+    """Encode/decode of the two thruster frames, counter and checksum included."""
+
+    def __init__(self) -> None:
+        db = load_database()
+        self.cmd = db.get_message_by_name(CMD_NAME)
+        self.status = db.get_message_by_name(STATUS_NAME)
+        self.cmd_id: int = self.cmd.frame_id
+        self.status_id: int = self.status.frame_id
+        sig = self.cmd.get_signal_by_name("ThrustN")
+        self.thrust_step_n: float = sig.scale
+        self.wire_max_thrust_n: float = float(sig.maximum)
+        self.azimuth_step_rad: float = self.cmd.get_signal_by_name("AzimuthRad").scale
+
+    def quantize(self, thrust_n: float, azimuth_rad: float) -> tuple[float, float]:
+        """The values as the wire carries them (what the receiver will decode)."""
+        t = round(thrust_n / self.thrust_step_n) * self.thrust_step_n
+        a = round(azimuth_rad / self.azimuth_step_rad) * self.azimuth_step_rad
+        return round(t, 6), round(a, 6)
+
+    def encode_command(self, thrust_n: float, azimuth_rad: float, enable: bool, counter: int) -> bytes:
+        body = bytearray(self.cmd.encode({"ThrustN": thrust_n, "AzimuthRad": azimuth_rad, "Enable": int(enable),
+                                          "Counter": counter & 0xF, "Checksum": 0}))
+        body[7] = checksum(self.cmd_id, bytes(body))
+        return bytes(body)
+
+    def decode_command(self, data: bytes | bytearray) -> tuple[float, float, bool, int]:
+        """(thrust_n, azimuth_rad, enable, counter); raises FrameError on length, checksum or range."""
+        if len(data) != 8:
+            raise FrameError("length")
+        if data[7] != checksum(self.cmd_id, bytes(data)):
+            raise FrameError("checksum")
+        v = self.cmd.decode(bytes(data), decode_choices=False)
+        if not (-math.pi - 1e-3 <= v["AzimuthRad"] <= math.pi + 1e-3):
+            raise FrameError("range")
+        return float(v["ThrustN"]), float(v["AzimuthRad"]), bool(v["Enable"]), int(v["Counter"])
+
+    def encode_status(self, thrust_n: float, rpm: float, azimuth_rad: float, temperature_c: float,
+                      fault: ThrusterFault, enabled: bool) -> bytes:
+        def clip(x: float, name: str) -> float:
+            s = self.status.get_signal_by_name(name)
+            return min(max(x, float(s.minimum)), float(s.maximum))
+
+        return bytes(self.status.encode({
+            "ThrustN": clip(thrust_n, "ThrustN"), "Rpm": int(round(clip(rpm, "Rpm"))),
+            "AzimuthRad": clip(azimuth_rad, "AzimuthRad"), "TemperatureC": int(round(clip(temperature_c,
+                                                                                           "TemperatureC"))),
+            "Fault": int(fault), "Enabled": int(enabled)}))
+
+    def decode_status(self, data: bytes | bytearray, t_ns: int) -> ThrusterStatus:
+        if len(data) != 8:
+            raise FrameError("length")
+        try:
+            v = self.status.decode(bytes(data), decode_choices=False)
+            fault = ThrusterFault(int(v["Fault"]))
+        except ValueError:
+            raise FrameError("fault_code") from None
+        return ThrusterStatus(t_ns=t_ns, thrust_n=float(v["ThrustN"]), rpm=float(v["Rpm"]),
+                              azimuth_rad=float(v["AzimuthRad"]), temperature_c=float(v["TemperatureC"]),
+                              fault=fault, enabled=bool(v["Enabled"]))
+
+
+def open_bus(cfg: CanConfig, **extra: Any) -> can.BusABC:
+    """The python-can bus named in the config; any failure is one BusOpenError naming it."""
+    kwargs: dict[str, Any] = dict(extra)
+    if cfg.bitrate and cfg.interface not in ("virtual", "remote"):
+        kwargs["bitrate"] = cfg.bitrate
+    try:
+        return can.Bus(interface=cfg.interface, channel=cfg.channel, **kwargs)
+    except (OSError, can.CanError, ImportError, ValueError, NotImplementedError, TypeError) as exc:
+        raise BusOpenError(
+            f"cannot open CAN bus interface={cfg.interface!r} channel={cfg.channel!r}: "
+            f"{type(exc).__name__}: {exc}") from exc
+
+
+class _Listener(can.Listener):
+    """Routes frames to a handler; turns every exception into a counted event (the thread survives)."""
+
+    def __init__(self, handle: Any, counters: LinkCounters, stop: threading.Event) -> None:
+        self._handle = handle
+        self._counters = counters
+        self._stop = stop
+        self.last_exception: BaseException | None = None
+
+    def on_message_received(self, msg: can.Message) -> None:
+        try:
+            if msg.is_error_frame:
+                self._counters.on_bus_error()
+                return
+            self._handle(msg)
+        except Exception as exc:  # a bug in a handler must not stop reception
+            self.last_exception = exc
+            self._counters.reject("listener_error")
+
+    def on_error(self, exc: Exception) -> None:
+        """Called by the Notifier for an exception in bus.recv (or a listener): count, back off, go on."""
+        self.last_exception = exc
+        self._counters.on_bus_error()
+        self._stop.wait(ERROR_BACKOFF_S)
+
+
+class _CanEndpoint:
+    """Bus + Notifier + counters shared by both sides."""
+
+    def __init__(self, bus: can.BusABC, clock: Clock, own_bus: bool) -> None:
+        self.bus = bus
+        self.clock = clock
+        self.codec = ThrusterCodec()
+        self.counters = LinkCounters()
+        self._own_bus = own_bus
+        self._stop = threading.Event()
+        self._send_lock = threading.Lock()
+        self.listener = _Listener(self._on_frame, self.counters, self._stop)
+        self._notifier = can.Notifier(bus, [self.listener], timeout=0.05)
+        self.closed = False
+
+    def _on_frame(self, msg: can.Message) -> None:
+        raise NotImplementedError
+
+    def _send(self, frame_id: int, data: bytes) -> bool:
+        msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+        with self._send_lock:
+            try:
+                self.bus.send(msg, timeout=0.01)
+            except (can.CanError, OSError, ValueError, NotImplementedError):
+                self.counters.on_bus_error()
+                return False
+        self.counters.on_tx()
+        return True
+
+    def stats(self) -> LinkStats:
+        return self.counters.snapshot(self.clock.now_ns())
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        self._stop.set()
+        self._notifier.stop(timeout=1.0)
+        if self._own_bus:
+            self.bus.shutdown()
+
+
+class CanThrusterLink(_CanEndpoint):
+    """The autopilot's ThrusterLink over CAN: sends THRUSTER_CMD, keeps the latest THRUSTER_STATUS."""
+
+    def __init__(self, bus: can.BusABC, clock: Clock, limits: ThrusterLimits, own_bus: bool = True) -> None:
+        self.limits = limits
+        self._counter = 0
+        self._status: ThrusterStatus | None = None
+        super().__init__(bus, clock, own_bus)
+
+    @classmethod
+    def open(cls, cfg: CanConfig, clock: Clock, limits: ThrusterLimits) -> CanThrusterLink:
+        return cls(open_bus(cfg), clock, limits, own_bus=True)
+
+    def command(self, thrust_n: float, azimuth_rad: float, enable: bool) -> ThrusterCommand:
+        if self.closed:
+            raise LinkClosedError("CAN thruster link used after close()")
+        t, a, en, limited = clamp_setpoint(self.limits, thrust_n, azimuth_rad, enable,
+                                           wire_max_thrust_n=self.codec.wire_max_thrust_n)
+        t, a = self.codec.quantize(t, a)
+        data = self.codec.encode_command(t, a, en, self._counter)
+        sent = self._send(self.codec.cmd_id, data)
+        if sent:
+            self._counter = (self._counter + 1) & 0xF
+        return ThrusterCommand(t_ns=self.clock.now_ns(), thrust_n=t, azimuth_rad=a, enable=en,
+                               limited=limited, sent=sent)
+
+    def status(self) -> ThrusterStatus | None:
+        return self._status
+
+    def _on_frame(self, msg: can.Message) -> None:
+        if msg.is_remote_frame or msg.is_extended_id or msg.arbitration_id != self.codec.status_id:
+            self.counters.reject("foreign")
+            return
+        t_ns = self.clock.now_ns()
+        try:
+            st = self.codec.decode_status(msg.data, t_ns)
+        except FrameError as exc:
+            self.counters.reject(exc.reason)
+            return
+        except Exception:  # cantools decode errors on garbage
+            self.counters.reject("decode")
+            return
+        self._status = st
+        self.counters.on_rx(t_ns)
+
+
+class CanThrusterDevice(_CanEndpoint):
+    """The thruster's side (for the simulator): obeys valid THRUSTER_CMD frames, stops on a timeout.
+
+    A frame whose counter repeats the previous one is rejected ("counter_stale"); a jump is
+    accepted and counted ("counter_gap", i.e. lost frames). `setpoint()` gives zero thrust,
+    disabled, once no valid command arrived for `command_timeout_ns`.
+    """
+
+    def __init__(self, bus: can.BusABC, clock: Clock, command_timeout_ns: int, own_bus: bool = True) -> None:
+        self.command_timeout_ns = int(command_timeout_ns)
+        self._last: ThrusterCommand | None = None
+        self._last_counter: int | None = None
+        self._timed_out = False
+        self.timeouts = 0
+        self.counter_gaps = 0
+        super().__init__(bus, clock, own_bus)
+
+    @classmethod
+    def open(cls, cfg: CanConfig, clock: Clock) -> CanThrusterDevice:
+        return cls(open_bus(cfg), clock, cfg.command_timeout_ns, own_bus=True)
+
+    def _on_frame(self, msg: can.Message) -> None:
+        if msg.is_remote_frame or msg.is_extended_id or msg.arbitration_id != self.codec.cmd_id:
+            self.counters.reject("foreign")
+            return
+        try:
+            thrust_n, azimuth_rad, enable, counter = self.codec.decode_command(msg.data)
+        except FrameError as exc:
+            self.counters.reject(exc.reason)
+            return
+        except Exception:
+            self.counters.reject("decode")
+            return
+        if self._last_counter is not None:
+            step = (counter - self._last_counter) & 0xF
+            if step == 0:
+                self.counters.reject("counter_stale")
+                return
+            if step != 1:
+                self.counter_gaps += 1
+        self._last_counter = counter
+        t_ns = self.clock.now_ns()
+        self._last = ThrusterCommand(t_ns=t_ns, thrust_n=thrust_n if enable else 0.0, azimuth_rad=azimuth_rad,
+                                     enable=enable)
+        self.counters.on_rx(t_ns)
+
+    def setpoint(self) -> ThrusterCommand:
+        """The command in force now: the last valid one, or zero thrust once it is older than the timeout."""
+        now = self.clock.now_ns()
+        last = self._last
+        if last is None or now - last.t_ns > self.command_timeout_ns:
+            if last is not None and not self._timed_out:
+                self.timeouts += 1
+            self._timed_out = last is not None
+            az = last.azimuth_rad if last is not None else 0.0
+            return ThrusterCommand(t_ns=now, thrust_n=0.0, azimuth_rad=az, enable=False)
+        self._timed_out = False
+        return last
+
+    @property
+    def timed_out(self) -> bool:
+        last = self._last
+        return last is None or self.clock.now_ns() - last.t_ns > self.command_timeout_ns
+
+    def send_status(self, thrust_n: float, rpm: float, azimuth_rad: float, temperature_c: float,
+                    fault: ThrusterFault | None = None, enabled: bool | None = None) -> bool:
+        """Send one THRUSTER_STATUS; fault defaults to CMD_TIMEOUT while timed out, else OK."""
+        sp = self.setpoint()
+        if fault is None:
+            fault = ThrusterFault.CMD_TIMEOUT if self.timed_out and self._last is not None else ThrusterFault.OK
+        if enabled is None:
+            enabled = sp.enable
+        return self._send(self.codec.status_id,
+                          self.codec.encode_status(thrust_n, rpm, azimuth_rad, temperature_c, fault, enabled))
