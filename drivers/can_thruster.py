@@ -71,8 +71,9 @@ class ThrusterCodec:
         return round(t, 6), round(a, 6)
 
     def encode_command(self, thrust_n: float, azimuth_rad: float, enable: bool, counter: int) -> bytes:
-        body = bytearray(self.cmd.encode({"ThrustN": thrust_n, "AzimuthRad": azimuth_rad, "Enable": int(enable),
-                                          "Counter": counter & 0xF, "Checksum": 0}))
+        values = {"ThrustN": thrust_n, "AzimuthRad": azimuth_rad, "Enable": int(enable),
+                  "Counter": counter & 0xF, "Checksum": 0}
+        body = bytearray(self.cmd.encode(values))
         body[7] = checksum(self.cmd_id, bytes(body))
         return bytes(body)
 
@@ -308,7 +309,8 @@ class CanThrusterDevice(_CanEndpoint):
         """Send one THRUSTER_STATUS; fault defaults to CMD_TIMEOUT while timed out, else OK."""
         sp = self.setpoint()
         if fault is None:
-            fault = ThrusterFault.CMD_TIMEOUT if self.timed_out and self._last is not None else ThrusterFault.OK
+            stopped = self.timed_out and self._last is not None
+            fault = ThrusterFault.CMD_TIMEOUT if stopped else ThrusterFault.OK
         if enabled is None:
             enabled = sp.enable
         return self._send(self.codec.status_id,

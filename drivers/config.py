@@ -28,7 +28,7 @@ MAVLINK_FIELDS = (
     Field("system_id", "-", "our MAVLink system id", kind=int, lo=1, hi=255, default=1),
     Field("component_id", "-", "our MAVLink component id (1: autopilot)", kind=int, lo=1, hi=255, default=1),
     Field("heartbeat_hz", "Hz", "rate of HEARTBEAT and SYS_STATUS", lo=0.2, hi=10.0, default=1.0),
-    Field("signing_key_file", "-", "file holding the 32-byte signing key (raw, or 64 hex digits); '': unsigned",
+    Field("signing_key_file", "-", "file with the 32-byte signing key (raw or 64 hex digits); '': unsigned",
           kind=str, default=""),
     Field("signing_link_id", "-", "link id in our signatures", kind=int, lo=0, hi=255, default=0),
     Field("origin_lat_deg", "deg", "latitude of the local frame's origin (GLOBAL_POSITION_INT, missions)",
@@ -36,7 +36,7 @@ MAVLINK_FIELDS = (
     Field("origin_lon_deg", "deg", "longitude of the local frame's origin", lo=-180.0, hi=180.0, default=0.0),
     Field("origin_alt_m", "m", "altitude (AMSL) of the local frame's origin", lo=-1000.0, hi=10000.0,
           default=0.0),
-    Field("thruster_url", "-", "transport to a MAVLink thruster controller (when drivers.thruster = 'mavlink')",
+    Field("thruster_url", "-", "transport to a MAVLink thruster controller (drivers.thruster = 'mavlink')",
           kind=str, default="udpout:127.0.0.1:14560"),
     Field("thruster_system_id", "-", "system id of the MAVLink thruster controller", kind=int, lo=1, hi=255,
           default=1),
@@ -53,7 +53,9 @@ CAN_FIELDS = (
           lo=0.02, hi=10.0, default=0.3),
 )
 
-SECTIONS: dict[str, tuple[Field, ...]] = {"drivers": DRIVERS_FIELDS, "mavlink": MAVLINK_FIELDS, "can": CAN_FIELDS}
+SECTIONS: dict[str, tuple[Field, ...]] = {
+    "drivers": DRIVERS_FIELDS, "mavlink": MAVLINK_FIELDS, "can": CAN_FIELDS,
+}
 
 _URL = re.compile(r"^(udpin|udpout):([^:]+):(\d{1,5})$|^serial:(/[^:]+):(\d+)$")
 
@@ -105,7 +107,8 @@ def check_url(url: str, where: str) -> None:
     """Raise ConfigError unless `url` is udpin:HOST:PORT, udpout:HOST:PORT or serial:/DEVICE:BAUD."""
     m = _URL.match(url)
     if not m:
-        raise ConfigError(f"{where} = {url!r} is not udpin:HOST:PORT, udpout:HOST:PORT or serial:/DEVICE:BAUD")
+        raise ConfigError(f"{where} = {url!r} is not udpin:HOST:PORT, udpout:HOST:PORT or "
+                          "serial:/DEVICE:BAUD")
     port = m.group(3)
     if port is not None and not (1 <= int(port) <= 65535):
         raise ConfigError(f"{where} = {url!r}: port must be 1..65535")

@@ -44,7 +44,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     stop = threading.Event()
     if args.duration_s <= 0:
-        threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), name="stdin-eof", daemon=True).start()
+        def wait_eof() -> None:
+            sys.stdin.read()
+            stop.set()
+
+        threading.Thread(target=wait_eof, name="stdin-eof", daemon=True).start()
     print("ready", flush=True)
     period_ns = int(1e9 / args.rate_hz)
     t_next = clock.now_ns()
