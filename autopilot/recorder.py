@@ -1,0 +1,549 @@
+"""MCAP recorder for the control loop: non-blocking write(), one named writer thread, fsync, rotation.
+
+Threads: exactly one, ``riskpilot-recorder``, created by ``start()`` and joined by ``close()``.
+It owns the ``mcap.writer.Writer`` and the file; the control thread only puts
+``(topic, log_time_ns, message)`` on a bounded queue (``put_nowait``: a full queue is a counted
+drop, never a wait).  Encoding (JSON, see ``autopilot.schemas``), compression (zstd chunks),
+``Writer.flush()`` + ``os.fsync`` about once per ``flush_period_ns`` of the injected clock, file
+rotation and error handling all happen on the writer thread, so a ``kill -9`` loses at most about
+one flush period and a full disk (ENOSPC, EIO, ...) stops logging with ``state == FAILED`` and a
+reason in ``health()``; nothing is ever raised into the control thread except programming
+errors (an unregistered topic).
+
+Log time always comes from the injected clock (or the caller's ``log_time_ns``).
+
+Files: a directory gives ``<prefix>_0000.mcap``, ``<prefix>_0001.mcap`` ... (continuing after the
+highest index already there, so a restarted service never overwrites the file of the crashed
+run); a ``.mcap`` path gives exactly that file, or ``<stem>_0000.mcap`` ... when rotation is on.
+Each rotated file gets every registered schema and channel and all metadata again, so each file
+stands alone.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import errno
+import json
+import logging
+import os
+import queue
+import re
+import threading
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from mcap.writer import CompressionType, Writer
+
+from autopilot import foxglove
+from autopilot.clock import Clock
+from autopilot.schemas import Encoder, encode_data, schema_bytes, schema_name
+from planner.errors import RiskpilotError
+
+log = logging.getLogger(__name__)
+
+THREAD_NAME = "riskpilot-recorder"
+STATUS_TOPIC = "/riskpilot/recorder"
+LIBRARY = "riskpilot-recorder"
+
+
+class RecorderError(RiskpilotError):
+    """The recorder cannot be set up as asked (a log file exists and overwrite was not requested)."""
+
+
+class RecorderState(enum.StrEnum):
+    IDLE = "idle"
+    RECORDING = "recording"
+    FAILED = "failed"
+    CLOSED = "closed"
+
+
+@dataclass(frozen=True)
+class RecorderStatus:
+    """Recorder health, logged by the writer thread at each flush so drops are visible in the file itself."""
+
+    t_ns: int
+    written_count: int = field(metadata={"unit": "1", "doc": "messages handed to the MCAP writer so far"})
+    dropped_full_count: int = field(metadata={"unit": "1", "doc": "write() calls refused: queue full"})
+    dropped_failed_count: int = field(metadata={"unit": "1", "doc": "write() calls refused: logging stopped"})
+    encode_error_count: int = field(metadata={"unit": "1", "doc": "messages that could not be encoded"})
+    queue_depth_count: int = field(metadata={"unit": "1", "doc": "messages waiting in the queue"})
+    file_index_count: int = field(metadata={"unit": "1", "doc": "index of the current file in the rotation"})
+    bytes_written_bytes: int = field(metadata={"doc": "bytes written to all files so far"})
+
+
+@dataclass(frozen=True)
+class RecorderHealth:
+    """A snapshot the loop can read at any time (cheap; no locks)."""
+
+    state: RecorderState
+    written: int
+    dropped_full: int
+    dropped_failed: int
+    encode_errors: int
+    write_errors: int
+    queued: int
+    flushes: int
+    bytes_written: int
+    files: tuple[str, ...]
+    error: str
+
+    @property
+    def dropped(self) -> int:
+        return self.dropped_full + self.dropped_failed
+
+
+@dataclass(frozen=True)
+class _Topic:
+    name: str
+    schema_name: str
+    schema: bytes
+    encode: Callable[[Any], bytes]
+    metadata: Mapping[str, str]
+
+
+class _CountingFile:
+    """The data file as the mcap Writer sees it: counts bytes written, keeps fileno for fsync."""
+
+    def __init__(self, raw: IO[bytes]) -> None:
+        self._raw = raw
+        self.count = 0
+
+    def write(self, data: bytes) -> int:
+        n = self._raw.write(data)
+        self.count += len(data)
+        return n if n is not None else len(data)
+
+    def tell(self) -> int:
+        return self.count
+
+    def flush(self) -> None:
+        self._raw.flush()
+
+    def sync(self) -> None:
+        self._raw.flush()
+        try:
+            fd = self._raw.fileno()
+        except (AttributeError, OSError, ValueError):
+            return
+        os.fsync(fd)
+
+    def close(self) -> None:
+        self._raw.close()
+
+
+def _metadata_strings(data: Mapping[str, Any]) -> dict[str, str]:
+    return {str(k): v if isinstance(v, str) else json.dumps(v, sort_keys=True) for k, v in data.items()}
+
+
+def _describe(exc: BaseException, path: str) -> str:
+    if isinstance(exc, OSError) and exc.errno is not None:
+        name = errno.errorcode.get(exc.errno, str(exc.errno))
+        return f"{name}: {exc.strerror} while writing {path}"
+    return f"{type(exc).__name__}: {exc} while writing {path}"
+
+
+class Recorder:
+    """Records registered topics to MCAP without ever blocking or raising into the caller's thread.
+
+    Use: ``rec = Recorder(dir, clock)``; ``rec.register("/cycle", ControlCycle)``;
+    ``rec.add_metadata(...)``; ``rec.start()``; each cycle ``rec.write("/cycle", msg)``;
+    read ``rec.health()`` for the loop's health checks; ``rec.close()`` at shutdown.
+    """
+
+    def __init__(
+        self,
+        path_or_dir: str | os.PathLike[str],
+        clock: Clock,
+        *,
+        chunk_size: int = 256 * 1024,
+        compression: CompressionType = CompressionType.ZSTD,
+        flush_period_ns: int = 1_000_000_000,
+        queue_size: int = 1024,
+        rotate_bytes: int | None = None,
+        rotate_ns: int | None = None,
+        prefix: str = "riskpilot",
+        overwrite: bool = False,
+        status_topic: str | None = STATUS_TOPIC,
+        opener: Callable[[str], IO[bytes]] | None = None,
+        library: str = LIBRARY,
+    ) -> None:
+        self._target = Path(path_or_dir)
+        self._clock = clock
+        self._chunk_size = int(chunk_size)
+        self._compression = compression
+        self._flush_period_ns = int(flush_period_ns)
+        self._rotate_bytes = rotate_bytes
+        self._rotate_ns = rotate_ns
+        self._prefix = prefix
+        self._overwrite = overwrite
+        self._opener = opener
+        self._library = library
+        self._q: queue.Queue[tuple[Any, ...]] = queue.Queue(maxsize=queue_size)
+        self._topics: dict[str, _Topic] = {}
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._state = RecorderState.IDLE
+        self._error = ""
+        # control-side counters (written only by producers)
+        self._dropped_full = 0
+        self._dropped_failed = 0
+        # writer-side state (touched only by the writer thread once started)
+        self._written = 0
+        self._discarded = 0  # queued before logging stopped, thrown away after
+        self._encode_errors = 0
+        self._write_errors = 0
+        self._flushes = 0
+        self._bytes_closed_files = 0
+        self._files: list[str] = []
+        self._metadata: list[tuple[str, dict[str, str]]] = []
+        self._writer: Writer | None = None
+        self._file: _CountingFile | None = None
+        self._channels: dict[str, int] = {}
+        self._sequence: dict[str, int] = {}
+        self._file_start_ns: int | None = None
+        self._next_index = 0
+        self._unflushed = 0
+        self._last_flush_ns = 0
+        self._status_topic = status_topic
+        if status_topic is not None:
+            self.register(status_topic, RecorderStatus)
+
+    # --- setup (control thread, before or after start) ------------------------------------------
+
+    def register(self, topic: str, message_type: type, metadata: Mapping[str, str] | None = None) -> None:
+        """Declare a topic carrying one frozen message dataclass; its JSON schema is generated here."""
+        enc = Encoder(message_type)
+        self._add_topic(
+            _Topic(topic, schema_name(message_type), schema_bytes(message_type), enc, metadata or {})
+        )
+
+    def register_foxglove(self, topic: str, schema: str) -> None:
+        """Declare a topic carrying dicts of a Foxglove well-known schema (see autopilot.foxglove)."""
+        self._add_topic(_Topic(topic, schema, foxglove.schema_bytes(schema), encode_data, {}))
+
+    def _add_topic(self, t: _Topic) -> None:
+        old = self._topics.get(t.name)
+        if old is not None and old.schema != t.schema:
+            raise ValueError(f"topic {t.name!r} is already registered with schema {old.schema_name}")
+        self._topics = {**self._topics, t.name: t}  # copy-on-write: the writer thread may be iterating
+
+    def add_metadata(self, name: str, data: Mapping[str, Any]) -> None:
+        """Add an MCAP metadata record (non-str values JSON-encoded); repeated in every rotated file."""
+        self._enqueue(("meta", name, _metadata_strings(data)))
+
+    def add_config(
+        self, config: Mapping[str, Any], software_version: str, name: str = "riskpilot.config"
+    ) -> str:
+        """Record the resolved config, its sha256 and the software version as metadata; returns the hash."""
+        import hashlib
+
+        text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=str)
+        digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+        self.add_metadata(
+            name, {"config_json": text, "config_sha256": digest, "software_version": software_version}
+        )
+        return digest
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, log_time_ns: int | None = None) -> None:
+        """Attach a file (e.g. the scenario or config text) to the log."""
+        t = self._clock.now_ns() if log_time_ns is None else int(log_time_ns)
+        self._enqueue(("att", name, media_type, bytes(data), t))
+
+    def start(self) -> None:
+        """Start the writer thread ``riskpilot-recorder``; the first file is opened on that thread."""
+        if self._thread is not None:
+            raise RuntimeError("Recorder.start() called twice")
+        self._next_index = self._first_index()
+        if (
+            not self._rotating()
+            and self._target.suffix == ".mcap"
+            and self._target.exists()
+            and not self._overwrite
+        ):
+            raise RecorderError(
+                f"log file {self._target} already exists (pass overwrite=True or choose another path)"
+            )
+        self._state = RecorderState.RECORDING
+        self._last_flush_ns = self._clock.now_ns()
+        self._thread = threading.Thread(target=self._run, name=THREAD_NAME, daemon=True)
+        self._thread.start()
+
+    def close(self, timeout_s: float = 10.0) -> RecorderHealth:
+        """Drain the queue, finish the file (indexes, summary), fsync and join the writer thread."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+            if self._thread.is_alive():
+                self._fail(f"writer thread did not finish within {timeout_s:g} s")
+        if self._state is not RecorderState.FAILED:
+            self._state = RecorderState.CLOSED
+        return self.health()
+
+    def __enter__(self) -> Recorder:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- the control thread's hot path ------------------------------------------------------------
+
+    def write(self, topic: str, msg: Any, log_time_ns: int | None = None) -> bool:
+        """Queue one message; never blocks. Returns False (and counts a drop) when it cannot be recorded."""
+        t = self._topics.get(topic)
+        if t is None:
+            raise KeyError(f"topic {topic!r} is not registered with the recorder")
+        if self._state is not RecorderState.RECORDING:
+            self._dropped_failed += 1
+            return False
+        if log_time_ns is None:
+            log_time_ns = self._clock.now_ns()
+        try:
+            self._q.put_nowait(("msg", t, log_time_ns, msg))
+        except queue.Full:
+            self._dropped_full += 1
+            return False
+        return True
+
+    @property
+    def state(self) -> RecorderState:
+        return self._state
+
+    def health(self) -> RecorderHealth:
+        f = self._file
+        return RecorderHealth(
+            state=self._state,
+            written=self._written,
+            dropped_full=self._dropped_full,
+            dropped_failed=self._dropped_failed + self._discarded,
+            encode_errors=self._encode_errors,
+            write_errors=self._write_errors,
+            queued=self._q.qsize(),
+            flushes=self._flushes,
+            bytes_written=self._bytes_closed_files + (f.count if f is not None else 0),
+            files=tuple(self._files),
+            error=self._error,
+        )
+
+    def _enqueue(self, item: tuple[Any, ...]) -> None:
+        if self._state in (RecorderState.FAILED, RecorderState.CLOSED):
+            self._dropped_failed += 1
+            return
+        try:
+            self._q.put_nowait(item)
+        except queue.Full:
+            self._dropped_full += 1
+
+    # --- file naming --------------------------------------------------------------------------------
+
+    def _rotating(self) -> bool:
+        return self._rotate_bytes is not None or self._rotate_ns is not None
+
+    def _stem_dir(self) -> tuple[Path, str]:
+        if self._target.suffix == ".mcap":
+            return self._target.parent, self._target.stem
+        return self._target, self._prefix
+
+    def _first_index(self) -> int:
+        directory, stem = self._stem_dir()
+        pattern = re.compile(re.escape(stem) + r"_(\d{4,})\.mcap$")
+        try:
+            names = os.listdir(directory)
+        except OSError:
+            return 0
+        found = [int(m.group(1)) for n in names if (m := pattern.match(n))]
+        return max(found) + 1 if found else 0
+
+    def _path_for(self, index: int) -> str:
+        if not self._rotating() and self._target.suffix == ".mcap":
+            return str(self._target)
+        directory, stem = self._stem_dir()
+        return str(directory / f"{stem}_{index:04d}.mcap")
+
+    # --- the writer thread --------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        try:
+            self._open_next()
+            wait_s = min(self._flush_period_ns / 1e9, 0.05)
+            while True:
+                try:
+                    item = self._q.get(timeout=wait_s)
+                except queue.Empty:
+                    item = None
+                if item is not None:
+                    self._handle(item)
+                    for _ in range(256):  # drain what is there, bounded so flushes stay on time
+                        try:
+                            self._handle(self._q.get_nowait())
+                        except queue.Empty:
+                            break
+                if (
+                    self._state is RecorderState.RECORDING
+                    and self._unflushed
+                    and self._clock.now_ns() - self._last_flush_ns >= self._flush_period_ns
+                ):
+                    self._flush()
+                if self._stop.is_set() and self._q.empty():
+                    break
+            if self._state is RecorderState.RECORDING:
+                self._finish_file()
+        except BaseException as exc:  # the writer must never die silently
+            self._write_errors += 1
+            self._fail(_describe(exc, self._files[-1] if self._files else str(self._target)))
+            self._abandon_file()
+
+    def _handle(self, item: tuple[Any, ...]) -> None:
+        if self._state is not RecorderState.RECORDING:
+            self._discarded += 1
+            return
+        path = self._files[-1] if self._files else str(self._target)
+        try:
+            kind = item[0]
+            if kind == "msg":
+                self._write_message(item[1], item[2], item[3])
+            elif kind == "meta":
+                self._metadata.append((item[1], item[2]))
+                assert self._writer is not None
+                self._writer.add_metadata(item[1], item[2])
+            elif kind == "att":
+                assert self._writer is not None
+                self._writer.add_attachment(item[4], item[4], item[1], item[2], item[3])
+        except OSError as exc:
+            self._write_errors += 1
+            self._fail(_describe(exc, path))
+            self._abandon_file()
+
+    def _write_message(self, topic: _Topic, log_time_ns: int, msg: Any) -> None:
+        try:
+            data = topic.encode(msg)
+        except (TypeError, ValueError, AttributeError) as exc:
+            self._encode_errors += 1
+            self._error = f"cannot encode a message on {topic.name}: {exc}"
+            return
+        if (
+            self._rotate_ns is not None
+            and self._file_start_ns is not None
+            and log_time_ns - self._file_start_ns >= self._rotate_ns
+        ):
+            self._rotate()
+        assert self._writer is not None
+        cid = self._channels.get(topic.name)
+        if cid is None:
+            cid = self._register(self._writer, topic)
+        seq = self._sequence.get(topic.name, 0)
+        self._sequence[topic.name] = seq + 1
+        pub = getattr(msg, "t_ns", log_time_ns)
+        if not isinstance(pub, int) or pub < 0:
+            pub = log_time_ns
+        self._writer.add_message(cid, log_time_ns, data, pub, seq)
+        self._written += 1
+        self._unflushed += 1
+        if self._file_start_ns is None:
+            self._file_start_ns = log_time_ns
+        if (
+            self._rotate_bytes is not None
+            and self._file is not None
+            and self._file.count >= self._rotate_bytes
+        ):
+            self._rotate()
+
+    def _register(self, w: Writer, t: _Topic) -> int:
+        sid = w.register_schema(t.schema_name, "jsonschema", t.schema)
+        cid = w.register_channel(t.name, "json", sid, dict(t.metadata))
+        self._channels[t.name] = cid
+        return cid
+
+    def _open_next(self) -> None:
+        path = self._path_for(self._next_index)
+        self._next_index += 1
+        if self._opener is not None:
+            raw = self._opener(path)
+        else:
+            mode = "wb" if (self._overwrite and not self._rotating()) else "xb"
+            raw = open(path, mode)  # noqa: SIM115 - owned by the writer until _finish_file/_abandon_file
+        self._files.append(path)
+        self._file = _CountingFile(raw)
+        w = Writer(self._file, chunk_size=self._chunk_size, compression=self._compression)  # type: ignore[arg-type]
+        w.start(profile="", library=self._library)
+        self._writer = w
+        self._channels = {}
+        self._file_start_ns = None
+        for t in list(self._topics.values()):
+            self._register(w, t)
+        for name, data in self._metadata:
+            w.add_metadata(name, data)
+
+    def _rotate(self) -> None:
+        self._finish_file()
+        self._open_next()
+
+    def _flush(self) -> None:
+        path = self._files[-1]
+        try:
+            if self._status_topic is not None:
+                self._write_message(self._topics[self._status_topic], self._clock.now_ns(), self._status())
+            assert self._writer is not None and self._file is not None
+            self._writer.flush()
+            self._file.sync()
+            self._flushes += 1
+            self._unflushed = 0
+            self._last_flush_ns = self._clock.now_ns()
+            h = self.health()
+            if h.dropped_full:
+                log.warning("recorder: %d messages dropped so far (queue full)", h.dropped_full)
+        except OSError as exc:
+            self._write_errors += 1
+            self._fail(_describe(exc, path))
+            self._abandon_file()
+
+    def _status(self) -> RecorderStatus:
+        h = self.health()
+        return RecorderStatus(
+            t_ns=max(self._clock.now_ns(), 0),
+            written_count=h.written,
+            dropped_full_count=h.dropped_full,
+            dropped_failed_count=h.dropped_failed,
+            encode_error_count=h.encode_errors,
+            queue_depth_count=h.queued,
+            file_index_count=len(self._files) - 1,
+            bytes_written_bytes=h.bytes_written,
+        )
+
+    def _finish_file(self) -> None:
+        w, f = self._writer, self._file
+        if w is None or f is None:
+            return
+        path = self._files[-1]
+        try:
+            w.finish()
+            f.sync()
+            f.close()
+            self._flushes += 1
+            self._unflushed = 0
+        except OSError as exc:
+            self._write_errors += 1
+            self._fail(_describe(exc, path))
+            self._abandon_file()
+            return
+        self._bytes_closed_files += f.count
+        self._writer, self._file = None, None
+
+    def _abandon_file(self) -> None:
+        """After an I/O error: drop the writer, close the file without a summary (recover salvages it)."""
+        f = self._file
+        self._writer = None
+        if f is not None:
+            self._bytes_closed_files += f.count
+            self._file = None
+            with contextlib.suppress(OSError):
+                f.close()
+
+    def _fail(self, reason: str) -> None:
+        if self._state is not RecorderState.FAILED:
+            log.error("recorder: logging stopped: %s", reason)
+        self._error = reason
+        self._state = RecorderState.FAILED
