@@ -1,0 +1,408 @@
+"""MAVLink 2 plumbing: transports (UDP, serial), the signing fix, key files, and one endpoint with its rx thread.
+
+The codec is pymavlink's generated `common` dialect for MAVLink 2 (imported explicitly, so the
+v1 dialect can never be picked by accident); `open_endpoint` also sets MAVLINK20=1 for any
+pymavlink `mavutil` user in the process. Each endpoint runs one receive thread named
+"mavlink-rx:<name>" (started by start(), stopped by close()); sends are serialised by a lock.
+"""
+
+from __future__ import annotations
+
+import collections
+import hashlib
+import hmac
+import os
+import select
+import socket
+import stat
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.clock import Clock, WallClock
+from autopilot.messages import LinkStats
+from drivers.config import check_url
+from drivers.errors import LinkClosedError, LinkOpenError, SigningKeyError
+from drivers.stats import LinkCounters
+
+MAVLink_message = mavlink2.MAVLink_message
+SIGNING_EPOCH_S = 1420070400  # 2015-01-01 UTC: MAVLink signing timestamps count 10 us from here
+MAX_UDP_PEERS = 8
+Handler = Callable[[Any, int], None]
+Ticker = Callable[[int], None]
+
+# --------------------------------------------------------------------------------------------
+# Signing
+# --------------------------------------------------------------------------------------------
+
+
+class SafeMAVLink(mavlink2.MAVLink):
+    """pymavlink's codec with check_signature fixed: the HMAC is verified before the stream
+    timestamp is stored, so a forged packet cannot advance the timestamp and lock out the
+    genuine peer (pymavlink 2.4.50 stores it first). Rejections are counted by reason."""
+
+    def __init__(self, file: Any, srcSystem: int = 0, srcComponent: int = 0) -> None:
+        super().__init__(file, srcSystem, srcComponent)
+        self.robust_parsing = True
+        self.sig_rejects: collections.Counter[str] = collections.Counter()
+        self._sig_reason: str | None = None
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        key = self.signing.secret_key
+        assert key is not None
+        link_id = msgbuf[-13]
+        tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+        timestamp = tlow + (thigh << 32)
+        digest = hashlib.sha256(bytes(key) + bytes(msgbuf[:-6])).digest()[:6]
+        if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
+            self._sig_reason = "bad_signature"
+            return False
+        stream_key = (link_id, srcSystem, srcComponent)
+        last = self.signing.stream_timestamps.get(stream_key)
+        if last is not None and timestamp <= last:
+            self._sig_reason = "replay"
+            return False
+        if last is None and timestamp + 6000 * 1000 < self.signing.timestamp:
+            self._sig_reason = "stale_stream"  # a new stream more than a minute behind us
+            return False
+        self.signing.stream_timestamps[stream_key] = timestamp
+        self.signing.timestamp = max(self.signing.timestamp, timestamp)
+        return True
+
+    def decode(self, msgbuf: bytearray) -> Any:
+        self._sig_reason = None
+        try:
+            return super().decode(msgbuf)
+        except mavlink2.MAVError as exc:
+            if self.signing.secret_key is not None and str(exc.message).startswith("Invalid signature"):
+                self.sig_rejects[self._sig_reason or "unsigned"] += 1
+            raise
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """The 32-byte key in `path` (raw bytes, or 64 hex digits); refuse a group/world-accessible file."""
+    p = Path(path)
+    try:
+        st = p.stat()
+        data = p.read_bytes()
+    except OSError as exc:
+        raise SigningKeyError(f"signing key file {p}: cannot read it ({exc.strerror})") from None
+    if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
+        raise SigningKeyError(
+            f"signing key file {p} is accessible by group or others (mode {stat.S_IMODE(st.st_mode):04o}); "
+            f"run: chmod 600 {p}")
+    if len(data) == 32:
+        return data
+    text = data.strip()
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (ValueError, UnicodeDecodeError):
+            pass
+    raise SigningKeyError(f"signing key file {p} must hold 32 raw bytes or 64 hex digits, got {len(data)} bytes")
+
+
+def passphrase_key(passphrase: str) -> bytes:
+    """The key MAVProxy's `signing key <passphrase>` uses: sha256(passphrase)."""
+    return hashlib.sha256(passphrase.encode("utf-8")).digest()
+
+
+@dataclass(frozen=True)
+class Signing:
+    key: bytes
+    link_id: int = 0
+
+
+# --------------------------------------------------------------------------------------------
+# Transports
+# --------------------------------------------------------------------------------------------
+
+
+class Transport(Protocol):
+    datagrams: bool  # True: each read() returns whole packets (UDP); False: a byte stream
+
+    def read(self, timeout_s: float) -> bytes: ...
+
+    def write(self, buf: bytes) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class UdpTransport:
+    """udpin: bind HOST:PORT and reply to every peer heard from; udpout: send to HOST:PORT."""
+
+    datagrams = True
+
+    def __init__(self, mode: str, host: str, port: int) -> None:
+        self.mode = mode
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if mode == "udpin":
+                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                self.sock.bind((host, port))
+                self.peers: list[tuple[str, int]] = []
+            else:
+                self.sock.bind(("127.0.0.1" if host.startswith("127.") else "", 0))
+                self.peers = [(socket.gethostbyname(host), port)]
+        except OSError as exc:
+            self.sock.close()
+            raise LinkOpenError(f"cannot open {mode}:{host}:{port}: {exc.strerror or exc}") from None
+        self.sock.setblocking(False)
+
+    @property
+    def local_port(self) -> int:
+        return int(self.sock.getsockname()[1])
+
+    def read(self, timeout_s: float) -> bytes:
+        r, _, _ = select.select([self.sock], [], [], timeout_s)
+        if not r:
+            return b""
+        try:
+            data, addr = self.sock.recvfrom(65535)
+        except (BlockingIOError, ConnectionRefusedError):
+            return b""
+        if self.mode == "udpin" and addr not in self.peers:
+            self.peers.append(addr)
+            del self.peers[:-MAX_UDP_PEERS]
+        return data
+
+    def write(self, buf: bytes) -> None:
+        for addr in self.peers:
+            try:
+                self.sock.sendto(buf, addr)
+            except ConnectionRefusedError:
+                pass  # the peer is not up yet (ICMP port unreachable): UDP is fire and forget
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class FdTransport:
+    """A byte stream on a file descriptor (a serial port's, or a pty master in tests)."""
+
+    datagrams = False
+
+    def __init__(self, fd: int, owner: Any = None) -> None:
+        self.fd = fd
+        self._owner = owner  # keeps a pyserial object alive
+
+    def read(self, timeout_s: float) -> bytes:
+        r, _, _ = select.select([self.fd], [], [], timeout_s)
+        if not r:
+            return b""
+        try:
+            return os.read(self.fd, 4096)
+        except (BlockingIOError, InterruptedError):
+            return b""
+
+    def write(self, buf: bytes) -> None:
+        view = memoryview(buf)
+        while view:
+            n = os.write(self.fd, view)
+            view = view[n:]
+
+    def close(self) -> None:
+        if self._owner is not None:
+            self._owner.close()
+        else:
+            os.close(self.fd)
+
+
+def open_serial(device: str, baud: int) -> FdTransport:
+    import serial  # pyserial
+
+    try:
+        ser = serial.Serial(device, baud, timeout=0, write_timeout=1.0)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise LinkOpenError(f"cannot open serial:{device}:{baud}: {exc}") from None
+    return FdTransport(ser.fileno(), owner=ser)
+
+
+def open_transport(url: str) -> Transport:
+    """udpin:HOST:PORT, udpout:HOST:PORT or serial:/DEVICE:BAUD (LinkOpenError if it cannot be opened)."""
+    check_url(url, "MAVLink url")
+    kind, rest = url.split(":", 1)
+    target, _, num = rest.rpartition(":")
+    if kind == "serial":
+        return open_serial(target, int(num))
+    return UdpTransport(kind, target, int(num))
+
+
+# --------------------------------------------------------------------------------------------
+# Endpoint
+# --------------------------------------------------------------------------------------------
+
+_BAD_DATA_REASONS = (("Bad prefix", "bad_prefix"), ("invalid MAVLink CRC", "crc"),
+                     ("invalid MAVLink message length", "length"), ("invalid incompat_flags", "incompat_flags"),
+                     ("Invalid signature", ""))
+
+
+def bad_data_reason(text: str) -> str:
+    for prefix, key in _BAD_DATA_REASONS:
+        if text.startswith(prefix):
+            return key
+    return "bad_data"
+
+
+class _Writer:
+    def __init__(self, transport: Transport) -> None:
+        self.transport = transport
+
+    def write(self, buf: bytes) -> None:
+        self.transport.write(buf)
+
+
+class MavEndpoint:
+    """One MAVLink transport with our identity: parse + dispatch on an rx thread, locked sends, counters."""
+
+    def __init__(self, transport: Transport, clock: Clock, system_id: int, component_id: int, name: str = "mav",
+                 signing: Signing | None = None, wall_clock: Clock | None = None, tick_s: float = 0.02) -> None:
+        self.transport = transport
+        self.clock = clock
+        self.name = name
+        self.system_id = system_id
+        self.component_id = component_id
+        self.mav = SafeMAVLink(_Writer(transport), system_id, component_id)
+        self.counters = LinkCounters()
+        self._send_lock = threading.Lock()
+        self._handlers: list[Handler] = []
+        self._tickers: list[Ticker] = []
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._tick_s = tick_s
+        self.last_exception: BaseException | None = None
+        self.closed = False
+        if signing is not None:
+            if len(signing.key) != 32:
+                raise SigningKeyError("a MAVLink signing key must be 32 bytes")
+            wall_ns = (wall_clock or WallClock()).now_ns()
+            s = self.mav.signing
+            s.secret_key = bytes(signing.key)
+            s.sign_outgoing = True
+            s.allow_unsigned_callback = None  # never accept unsigned packets once a key is set
+            s.link_id = signing.link_id
+            s.timestamp = max(0, (wall_ns // 1000 - SIGNING_EPOCH_S * 1_000_000) // 10)
+
+    @property
+    def signed(self) -> bool:
+        return self.mav.signing.secret_key is not None
+
+    def add_handler(self, fn: Handler) -> None:
+        self._handlers.append(fn)
+
+    def add_ticker(self, fn: Ticker) -> None:
+        self._tickers.append(fn)
+
+    def start(self) -> MavEndpoint:
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name=f"mavlink-rx:{self.name}", daemon=True)
+            self._thread.start()
+        return self
+
+    def send(self, msg: Any) -> bool:
+        """Pack (sequence number, signature) and write under the send lock; False if the write failed."""
+        if self.closed:
+            raise LinkClosedError(f"MAVLink link {self.name!r} used after close()")
+        with self._send_lock:
+            try:
+                buf = msg.pack(self.mav)
+                self.transport.write(buf)
+            except OSError:
+                self.counters.on_bus_error()
+                return False
+        self.counters.on_tx()
+        return True
+
+    def feed(self, data: bytes, t_ns: int) -> None:
+        """Parse bytes and dispatch every message (the rx thread calls this; tests and benches may too)."""
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except Exception as exc:  # the generated parser raising is a bug to count, not to die of
+            self.last_exception = exc
+            self.counters.reject("parse_error")
+            self._reset_parser()
+            return
+        if self.transport.datagrams and self.mav.buf_len() > 0:
+            self.counters.reject("truncated")  # MAVLink packets never span UDP datagrams
+            self._reset_parser()
+        for m in msgs:
+            self._dispatch(m, t_ns)
+
+    def _reset_parser(self) -> None:
+        self.mav.buf = bytearray()
+        self.mav.buf_index = 0
+        self.mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+
+    def _dispatch(self, m: Any, t_ns: int) -> None:
+        mid = m.get_msgId()
+        if mid == mavlink2.MAVLINK_MSG_ID_BAD_DATA:
+            reason = bad_data_reason(str(getattr(m, "reason", "")))
+            if reason:
+                self.counters.reject(reason)
+            return
+        if isinstance(m, mavlink2.MAVLink_unknown):
+            self.counters.reject("unknown_msgid")
+            return
+        if m.get_srcSystem() == self.system_id and m.get_srcComponent() == self.component_id:
+            self.counters.reject("own_echo")
+            return
+        self.counters.on_rx(t_ns)
+        for h in self._handlers:
+            try:
+                h(m, t_ns)
+            except Exception as exc:
+                self.last_exception = exc
+                self.counters.reject("handler_error")
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self.transport.read(self._tick_s)
+            except (OSError, ValueError) as exc:
+                if self._stop.is_set():
+                    break
+                self.last_exception = exc
+                self.counters.on_bus_error()
+                self._stop.wait(self._tick_s)
+                data = b""
+            t_ns = self.clock.now_ns()
+            if data:
+                self.feed(data, t_ns)
+            for tick in self._tickers:
+                try:
+                    tick(t_ns)
+                except LinkClosedError:
+                    return
+                except Exception as exc:
+                    self.last_exception = exc
+                    self.counters.reject("ticker_error")
+
+    def stats(self) -> LinkStats:
+        st = self.counters.snapshot(self.clock.now_ns())
+        rejected = dict(st.rejected)
+        for k, v in self.mav.sig_rejects.items():
+            rejected[k] = rejected.get(k, 0) + v
+        return LinkStats(t_ns=st.t_ns, tx=st.tx, rx=st.rx, rejected=rejected, bus_errors=st.bus_errors,
+                         last_rx_ns=st.last_rx_ns)
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=1.0)
+        self.transport.close()
+
+
+def open_endpoint(url: str, clock: Clock, system_id: int, component_id: int, name: str = "mav",
+                  signing_key_file: str = "", signing_link_id: int = 0, start: bool = True) -> MavEndpoint:
+    """The factory: MAVLINK20=1 (for any mavutil user), transport from `url`, optional signing from a key file."""
+    os.environ["MAVLINK20"] = "1"
+    signing = Signing(load_signing_key(signing_key_file), signing_link_id) if signing_key_file else None
+    ep = MavEndpoint(open_transport(url), clock, system_id, component_id, name=name, signing=signing)
+    return ep.start() if start else ep
