@@ -1,4 +1,4 @@
-"""MAVLink 2 plumbing: transports (UDP, serial), the signing fix, key files, and one endpoint with its rx thread.
+"""MAVLink 2 plumbing: UDP/serial transports, the signing fix, key files, one endpoint with its rx thread.
 
 The codec is pymavlink's generated `common` dialect for MAVLink 2 (imported explicitly, so the
 v1 dialect can never be picked by accident); `open_endpoint` also sets MAVLINK20=1 for any
@@ -9,6 +9,7 @@ pymavlink `mavutil` user in the process. Each endpoint runs one receive thread n
 from __future__ import annotations
 
 import collections
+import contextlib
 import hashlib
 import hmac
 import os
@@ -103,7 +104,8 @@ def load_signing_key(path: str | Path) -> bytes:
             return bytes.fromhex(text.decode("ascii"))
         except (ValueError, UnicodeDecodeError):
             pass
-    raise SigningKeyError(f"signing key file {p} must hold 32 raw bytes or 64 hex digits, got {len(data)} bytes")
+    raise SigningKeyError(
+        f"signing key file {p} must hold 32 raw bytes or 64 hex digits, got {len(data)} bytes")
 
 
 def passphrase_key(passphrase: str) -> bytes:
@@ -172,10 +174,9 @@ class UdpTransport:
 
     def write(self, buf: bytes) -> None:
         for addr in self.peers:
-            try:
+            # ConnectionRefused: the peer is not up yet (ICMP port unreachable); UDP is fire and forget
+            with contextlib.suppress(ConnectionRefusedError):
                 self.sock.sendto(buf, addr)
-            except ConnectionRefusedError:
-                pass  # the peer is not up yet (ICMP port unreachable): UDP is fire and forget
 
     def close(self) -> None:
         self.sock.close()
@@ -236,9 +237,10 @@ def open_transport(url: str) -> Transport:
 # Endpoint
 # --------------------------------------------------------------------------------------------
 
-_BAD_DATA_REASONS = (("Bad prefix", "bad_prefix"), ("invalid MAVLink CRC", "crc"),
-                     ("invalid MAVLink message length", "length"), ("invalid incompat_flags", "incompat_flags"),
-                     ("Invalid signature", ""))
+_BAD_DATA_REASONS = (
+    ("Bad prefix", "bad_prefix"), ("invalid MAVLink CRC", "crc"), ("invalid MAVLink message length", "length"),
+    ("invalid incompat_flags", "incompat_flags"), ("Invalid signature", ""),
+)
 
 
 def bad_data_reason(text: str) -> str:
@@ -259,8 +261,9 @@ class _Writer:
 class MavEndpoint:
     """One MAVLink transport with our identity: parse + dispatch on an rx thread, locked sends, counters."""
 
-    def __init__(self, transport: Transport, clock: Clock, system_id: int, component_id: int, name: str = "mav",
-                 signing: Signing | None = None, wall_clock: Clock | None = None, tick_s: float = 0.02) -> None:
+    def __init__(self, transport: Transport, clock: Clock, system_id: int, component_id: int,
+                 name: str = "mav", signing: Signing | None = None, wall_clock: Clock | None = None,
+                 tick_s: float = 0.02) -> None:
         self.transport = transport
         self.clock = clock
         self.name = name
@@ -401,7 +404,7 @@ class MavEndpoint:
 
 def open_endpoint(url: str, clock: Clock, system_id: int, component_id: int, name: str = "mav",
                   signing_key_file: str = "", signing_link_id: int = 0, start: bool = True) -> MavEndpoint:
-    """The factory: MAVLINK20=1 (for any mavutil user), transport from `url`, optional signing from a key file."""
+    """The factory: MAVLINK20=1 (for mavutil users), transport from `url`, signing from a key file."""
     os.environ["MAVLINK20"] = "1"
     signing = Signing(load_signing_key(signing_key_file), signing_link_id) if signing_key_file else None
     ep = MavEndpoint(open_transport(url), clock, system_id, component_id, name=name, signing=signing)
