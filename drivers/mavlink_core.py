@@ -238,7 +238,8 @@ def open_transport(url: str) -> Transport:
 # --------------------------------------------------------------------------------------------
 
 _BAD_DATA_REASONS = (
-    ("Bad prefix", "bad_prefix"), ("invalid MAVLink CRC", "crc"), ("invalid MAVLink message length", "length"),
+    ("Bad prefix", "bad_prefix"), ("invalid MAVLink CRC", "crc"),
+    ("invalid MAVLink message length", "length"),
     ("invalid incompat_flags", "incompat_flags"), ("Invalid signature", ""),
 )
 
