@@ -1,0 +1,186 @@
+"""Salvage of truncated MCAP files (power loss, kill -9): every complete record into a valid, indexed file.
+
+python mcap has no recovery mode (ECOSYSTEM.md §3.3).  The method: read the broken file as a
+stream, record by record, with chunks emitted whole; decompress each chunk on its own so a
+damaged chunk is skipped and counted rather than ending the salvage; stop at the first record
+that cannot be framed (the cut).  Schemas, channels, messages (with their log/publish times and
+sequence numbers), metadata and attachments are written to a new file with a fresh summary and
+indexes.  A chunk cut in the middle is lost whole: it is compressed as one unit.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO
+
+from mcap.exceptions import McapError
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import CompressionType, Writer
+
+from planner.errors import RiskpilotError
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class RecoverError(RiskpilotError):
+    """The input cannot be recovered: missing, a directory, empty, or not an MCAP file."""
+
+
+@dataclass(frozen=True)
+class RecoverReport:
+    """What was salvaged from `source` into `target`, and what was lost."""
+
+    source: str
+    target: str
+    messages: int
+    chunks: int  # complete chunks read
+    bad_chunks: int  # chunks framed correctly but not decodable (skipped)
+    schemas: int
+    channels: int
+    metadata: int
+    attachments: int
+    input_bytes: int
+    salvaged_bytes: int  # bytes of the input up to the end of the last complete record
+    lost_bytes: int  # input bytes after that point (the partial chunk, a torn record ...)
+    orphan_messages: int  # messages whose channel was never seen (dropped)
+    complete: bool  # the input already had a footer: nothing was cut
+    stopped_because: str  # why reading stopped ("" when the footer was reached)
+
+    def summary(self) -> str:
+        state = "input was complete" if self.complete else f"stopped at byte {self.salvaged_bytes}"
+        return (
+            f"recovered {self.messages} messages in {self.chunks} chunks, {self.channels} channels, "
+            f"{self.schemas} schemas, {self.metadata} metadata, {self.attachments} attachments "
+            f"into {self.target}; {state}, {self.lost_bytes} bytes lost"
+            + (f", {self.bad_chunks} damaged chunks skipped" if self.bad_chunks else "")
+        )
+
+
+def _check_input(path: Path) -> int:
+    if not path.exists():
+        raise RecoverError(f"{path}: no such file")
+    if path.is_dir():
+        raise RecoverError(f"{path}: is a directory, expected an MCAP file")
+    size = path.stat().st_size
+    if size == 0:
+        raise RecoverError(f"{path}: is empty (0 bytes), not an MCAP file")
+    try:
+        with path.open("rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+    except OSError as exc:
+        raise RecoverError(f"{path}: cannot be read ({exc.strerror})") from None
+    if head != MCAP_MAGIC[: len(head)] or len(head) < len(MCAP_MAGIC):
+        raise RecoverError(f"{path}: is not an MCAP file (it does not start with the MCAP magic bytes)")
+    return size
+
+
+class _Copier:
+    """Feeds salvaged records into a new Writer, mapping source schema/channel ids to the new ones."""
+
+    def __init__(self, out: IO[bytes], compression: CompressionType) -> None:
+        self.w = Writer(out, compression=compression)
+        self.started = False
+        self.schemas: dict[int, int] = {}
+        self.channels: dict[int, int] = {}
+        self.messages = self.metadata = self.attachments = self.orphans = 0
+
+    def start(self, profile: str = "", library: str = "riskpilot-recover") -> None:
+        if not self.started:
+            self.w.start(profile=profile, library=library)
+            self.started = True
+
+    def record(self, rec: object) -> None:
+        if isinstance(rec, Header):
+            self.start(rec.profile, rec.library)
+            return
+        self.start()
+        if isinstance(rec, Schema):
+            if rec.id not in self.schemas:
+                self.schemas[rec.id] = self.w.register_schema(rec.name, rec.encoding, rec.data)
+        elif isinstance(rec, Channel):
+            if rec.id not in self.channels:
+                sid = self.schemas.get(rec.schema_id, 0)
+                self.channels[rec.id] = self.w.register_channel(
+                    rec.topic, rec.message_encoding, sid, dict(rec.metadata)
+                )
+        elif isinstance(rec, Message):
+            cid = self.channels.get(rec.channel_id)
+            if cid is None:
+                self.orphans += 1
+                return
+            self.w.add_message(cid, rec.log_time, rec.data, rec.publish_time, rec.sequence)
+            self.messages += 1
+        elif isinstance(rec, Metadata):
+            self.w.add_metadata(rec.name, dict(rec.metadata))
+            self.metadata += 1
+        elif isinstance(rec, Attachment):
+            self.w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
+            self.attachments += 1
+
+
+def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[str]) -> RecoverReport:
+    """Copy every complete record of `broken_path` into a valid indexed MCAP at `fixed_path`."""
+    src, dst = Path(broken_path), Path(fixed_path)
+    size = _check_input(src)
+    if dst.exists() and dst.resolve() == src.resolve():
+        raise RecoverError(f"{dst}: the recovered file must not overwrite the broken one")
+    chunks = bad_chunks = 0
+    salvaged = len(MCAP_MAGIC)
+    complete = False
+    stopped = ""
+    compression = CompressionType.ZSTD
+    try:
+        fin = src.open("rb")
+        fout = dst.open("wb")
+    except OSError as exc:
+        raise RecoverError(f"{exc.filename}: cannot be opened ({exc.strerror})") from None
+    with fin, fout:
+        copier = _Copier(fout, compression)
+        reader = StreamReader(fin, emit_chunks=True, record_size_limit=size)
+        records = reader.records
+        while True:
+            try:
+                rec = next(records)
+            except StopIteration:
+                break
+            except (McapError, ValueError, EOFError, OSError, MemoryError) as exc:
+                stopped = f"{type(exc).__name__} {exc}".strip()
+                break
+            if isinstance(rec, Chunk):
+                try:
+                    inner = breakup_chunk(rec, validate_crc=True)
+                except Exception:  # noqa: BLE001 - any decoding failure means this one chunk is damaged
+                    bad_chunks += 1
+                else:
+                    chunks += 1
+                    for r in inner:
+                        copier.record(r)
+            elif isinstance(rec, Footer):
+                complete = True
+            elif not isinstance(rec, DataEnd):
+                copier.record(rec)
+            salvaged = fin.tell()
+        copier.start()
+        copier.w.finish()
+    if complete:
+        salvaged = size
+    return RecoverReport(
+        source=str(src),
+        target=str(dst),
+        messages=copier.messages,
+        chunks=chunks,
+        bad_chunks=bad_chunks,
+        schemas=len(copier.schemas),
+        channels=len(copier.channels),
+        metadata=copier.metadata,
+        attachments=copier.attachments,
+        input_bytes=size,
+        salvaged_bytes=salvaged,
+        lost_bytes=size - salvaged,
+        orphan_messages=copier.orphans,
+        complete=complete,
+        stopped_because=stopped,
+    )
