@@ -148,6 +148,10 @@ def _describe(exc: BaseException, path: str) -> str:
 class Recorder:
     """Records registered topics to MCAP without ever blocking or raising into the caller's thread.
 
+    ``lossless=True`` is for lockstep simulation only, where the loop outruns the disk and there is
+    no deadline to miss: write() then waits (up to 5 s) for queue space instead of dropping.
+    Never set it on the vessel.
+
     Use: ``rec = Recorder(dir, clock)``; ``rec.register("/cycle", ControlCycle)``;
     ``rec.add_metadata(...)``; ``rec.start()``; each cycle ``rec.write("/cycle", msg)``;
     read ``rec.health()`` for the loop's health checks; ``rec.close()`` at shutdown.
@@ -169,6 +173,7 @@ class Recorder:
         status_topic: str | None = STATUS_TOPIC,
         opener: Callable[[str], IO[bytes]] | None = None,
         library: str = LIBRARY,
+        lossless: bool = False,
     ) -> None:
         self._target = Path(path_or_dir)
         self._clock = clock
@@ -181,6 +186,7 @@ class Recorder:
         self._overwrite = overwrite
         self._opener = opener
         self._library = library
+        self._lossless = lossless
         self._q: queue.Queue[tuple[Any, ...]] = queue.Queue(maxsize=queue_size)
         self._topics: dict[str, _Topic] = {}
         self._stop = threading.Event()
@@ -302,7 +308,10 @@ class Recorder:
         if log_time_ns is None:
             log_time_ns = self._clock.now_ns()
         try:
-            self._q.put_nowait(("msg", t, log_time_ns, msg))
+            if self._lossless:
+                self._q.put(("msg", t, log_time_ns, msg), timeout=5.0)
+            else:
+                self._q.put_nowait(("msg", t, log_time_ns, msg))
         except queue.Full:
             self._dropped_full += 1
             return False
