@@ -24,6 +24,7 @@ from drivers.config import CanConfig
 from drivers.errors import BusOpenError, LinkClosedError
 from drivers.limits import clamp_setpoint
 from drivers.stats import LinkCounters
+from drivers.watchdog import CommandWatchdog
 
 CMD_NAME = "THRUSTER_CMD"
 STATUS_NAME = "THRUSTER_STATUS"
@@ -71,8 +72,13 @@ class ThrusterCodec:
         return round(t, 6), round(a, 6)
 
     def encode_command(self, thrust_n: float, azimuth_rad: float, enable: bool, counter: int) -> bytes:
-        values = {"ThrustN": thrust_n, "AzimuthRad": azimuth_rad, "Enable": int(enable),
-                  "Counter": counter & 0xF, "Checksum": 0}
+        values = {
+            "ThrustN": thrust_n,
+            "AzimuthRad": azimuth_rad,
+            "Enable": int(enable),
+            "Counter": counter & 0xF,
+            "Checksum": 0,
+        }
         body = bytearray(self.cmd.encode(values))
         body[7] = checksum(self.cmd_id, bytes(body))
         return bytes(body)
@@ -88,17 +94,31 @@ class ThrusterCodec:
             raise FrameError("range")
         return float(v["ThrustN"]), float(v["AzimuthRad"]), bool(v["Enable"]), int(v["Counter"])
 
-    def encode_status(self, thrust_n: float, rpm: float, azimuth_rad: float, temperature_c: float,
-                      fault: ThrusterFault, enabled: bool) -> bytes:
+    def encode_status(
+        self,
+        thrust_n: float,
+        rpm: float,
+        azimuth_rad: float,
+        temperature_c: float,
+        fault: ThrusterFault,
+        enabled: bool,
+    ) -> bytes:
         def clip(x: float, name: str) -> float:
             s = self.status.get_signal_by_name(name)
             return min(max(x, float(s.minimum)), float(s.maximum))
 
-        return bytes(self.status.encode({
-            "ThrustN": clip(thrust_n, "ThrustN"), "Rpm": int(round(clip(rpm, "Rpm"))),
-            "AzimuthRad": clip(azimuth_rad, "AzimuthRad"), "TemperatureC": int(round(clip(temperature_c,
-                                                                                           "TemperatureC"))),
-            "Fault": int(fault), "Enabled": int(enabled)}))
+        return bytes(
+            self.status.encode(
+                {
+                    "ThrustN": clip(thrust_n, "ThrustN"),
+                    "Rpm": int(round(clip(rpm, "Rpm"))),
+                    "AzimuthRad": clip(azimuth_rad, "AzimuthRad"),
+                    "TemperatureC": int(round(clip(temperature_c, "TemperatureC"))),
+                    "Fault": int(fault),
+                    "Enabled": int(enabled),
+                }
+            )
+        )
 
     def decode_status(self, data: bytes | bytearray, t_ns: int) -> ThrusterStatus:
         if len(data) != 8:
@@ -108,9 +128,15 @@ class ThrusterCodec:
             fault = ThrusterFault(int(v["Fault"]))
         except ValueError:
             raise FrameError("fault_code") from None
-        return ThrusterStatus(t_ns=t_ns, thrust_n=float(v["ThrustN"]), rpm=float(v["Rpm"]),
-                              azimuth_rad=float(v["AzimuthRad"]), temperature_c=float(v["TemperatureC"]),
-                              fault=fault, enabled=bool(v["Enabled"]))
+        return ThrusterStatus(
+            t_ns=t_ns,
+            thrust_n=float(v["ThrustN"]),
+            rpm=float(v["Rpm"]),
+            azimuth_rad=float(v["AzimuthRad"]),
+            temperature_c=float(v["TemperatureC"]),
+            fault=fault,
+            enabled=bool(v["Enabled"]),
+        )
 
 
 def open_bus(cfg: CanConfig, **extra: Any) -> can.BusABC:
@@ -123,7 +149,8 @@ def open_bus(cfg: CanConfig, **extra: Any) -> can.BusABC:
     except (OSError, can.CanError, ImportError, ValueError, NotImplementedError, TypeError) as exc:
         raise BusOpenError(
             f"cannot open CAN bus interface={cfg.interface!r} channel={cfg.channel!r}: "
-            f"{type(exc).__name__}: {exc}") from exc
+            f"{type(exc).__name__}: {exc}"
+        ) from exc
 
 
 class _Listener(can.Listener):
@@ -210,15 +237,17 @@ class CanThrusterLink(_CanEndpoint):
     def command(self, thrust_n: float, azimuth_rad: float, enable: bool) -> ThrusterCommand:
         if self.closed:
             raise LinkClosedError("CAN thruster link used after close()")
-        t, a, en, limited = clamp_setpoint(self.limits, thrust_n, azimuth_rad, enable,
-                                           wire_max_thrust_n=self.codec.wire_max_thrust_n)
+        t, a, en, limited = clamp_setpoint(
+            self.limits, thrust_n, azimuth_rad, enable, wire_max_thrust_n=self.codec.wire_max_thrust_n
+        )
         t, a = self.codec.quantize(t, a)
         data = self.codec.encode_command(t, a, en, self._counter)
         sent = self._send(self.codec.cmd_id, data)
         if sent:
             self._counter = (self._counter + 1) & 0xF
-        return ThrusterCommand(t_ns=self.clock.now_ns(), thrust_n=t, azimuth_rad=a, enable=en,
-                               limited=limited, sent=sent)
+        return ThrusterCommand(
+            t_ns=self.clock.now_ns(), thrust_n=t, azimuth_rad=a, enable=en, limited=limited, sent=sent
+        )
 
     def status(self) -> ThrusterStatus | None:
         return self._status
@@ -249,13 +278,14 @@ class CanThrusterDevice(_CanEndpoint):
     """
 
     def __init__(self, bus: can.BusABC, clock: Clock, command_timeout_ns: int, own_bus: bool = True) -> None:
-        self.command_timeout_ns = int(command_timeout_ns)
-        self._last: ThrusterCommand | None = None
+        self.watchdog = CommandWatchdog(command_timeout_ns)
         self._last_counter: int | None = None
-        self._timed_out = False
-        self.timeouts = 0
         self.counter_gaps = 0
         super().__init__(bus, clock, own_bus)
+
+    @property
+    def timeouts(self) -> int:
+        return self.watchdog.timeouts
 
     @classmethod
     def open(cls, cfg: CanConfig, clock: Clock) -> CanThrusterDevice:
@@ -282,36 +312,37 @@ class CanThrusterDevice(_CanEndpoint):
                 self.counter_gaps += 1
         self._last_counter = counter
         t_ns = self.clock.now_ns()
-        self._last = ThrusterCommand(t_ns=t_ns, thrust_n=thrust_n if enable else 0.0, azimuth_rad=azimuth_rad,
-                                     enable=enable)
+        self.watchdog.accept(
+            ThrusterCommand(
+                t_ns=t_ns, thrust_n=thrust_n if enable else 0.0, azimuth_rad=azimuth_rad, enable=enable
+            )
+        )
         self.counters.on_rx(t_ns)
 
     def setpoint(self) -> ThrusterCommand:
         """The command in force now: the last valid one, or zero thrust once it is older than the timeout."""
-        now = self.clock.now_ns()
-        last = self._last
-        if last is None or now - last.t_ns > self.command_timeout_ns:
-            if last is not None and not self._timed_out:
-                self.timeouts += 1
-            self._timed_out = last is not None
-            az = last.azimuth_rad if last is not None else 0.0
-            return ThrusterCommand(t_ns=now, thrust_n=0.0, azimuth_rad=az, enable=False)
-        self._timed_out = False
-        return last
+        return self.watchdog.setpoint(self.clock.now_ns())
 
     @property
     def timed_out(self) -> bool:
-        last = self._last
-        return last is None or self.clock.now_ns() - last.t_ns > self.command_timeout_ns
+        return self.watchdog.timed_out(self.clock.now_ns())
 
-    def send_status(self, thrust_n: float, rpm: float, azimuth_rad: float, temperature_c: float,
-                    fault: ThrusterFault | None = None, enabled: bool | None = None) -> bool:
+    def send_status(
+        self,
+        thrust_n: float,
+        rpm: float,
+        azimuth_rad: float,
+        temperature_c: float,
+        fault: ThrusterFault | None = None,
+        enabled: bool | None = None,
+    ) -> bool:
         """Send one THRUSTER_STATUS; fault defaults to CMD_TIMEOUT while timed out, else OK."""
-        sp = self.setpoint()
+        now = self.clock.now_ns()
         if fault is None:
-            stopped = self.timed_out and self._last is not None
-            fault = ThrusterFault.CMD_TIMEOUT if stopped else ThrusterFault.OK
+            fault = self.watchdog.fault(now)
         if enabled is None:
-            enabled = sp.enable
-        return self._send(self.codec.status_id,
-                          self.codec.encode_status(thrust_n, rpm, azimuth_rad, temperature_c, fault, enabled))
+            enabled = self.watchdog.setpoint(now).enable
+        return self._send(
+            self.codec.status_id,
+            self.codec.encode_status(thrust_n, rpm, azimuth_rad, temperature_c, fault, enabled),
+        )

@@ -14,47 +14,125 @@ from planner.schema import Field, parse_table
 CAN_INTERFACES = ("socketcan", "virtual", "remote", "serial", "slcan", "pcan", "kvaser", "vector", "gs_usb")
 
 DRIVERS_FIELDS = (
-    Field("thruster", "-", "which link drives the thruster", kind=str, choices=("can", "mavlink", "none"),
-          default="can"),
+    Field(
+        "thruster",
+        "-",
+        "which link drives the thruster",
+        kind=str,
+        choices=("can", "mavlink", "none"),
+        default="can",
+    ),
     Field("gcs", "-", "ground-station link", kind=str, choices=("mavlink", "none"), default="mavlink"),
-    Field("state_source", "-", "navigation input: ODOMETRY over MAVLink, or the simulator's state", kind=str,
-          choices=("mavlink", "sim", "none"), default="mavlink"),
+    Field(
+        "state_source",
+        "-",
+        "navigation input: ODOMETRY over MAVLink, or the simulator's state",
+        kind=str,
+        choices=("mavlink", "sim", "none"),
+        default="mavlink",
+    ),
 )
 MAVLINK_FIELDS = (
-    Field("gcs_url", "-", "GCS transport: udpout:HOST:PORT, udpin:HOST:PORT or serial:DEVICE:BAUD", kind=str,
-          default="udpout:127.0.0.1:14550"),
-    Field("nav_url", "-", "separate transport for ODOMETRY from a navigation computer ('': the GCS link)",
-          kind=str, default=""),
+    Field(
+        "gcs_url",
+        "-",
+        "GCS transport: udpout:HOST:PORT, udpin:HOST:PORT or serial:DEVICE:BAUD",
+        kind=str,
+        default="udpout:127.0.0.1:14550",
+    ),
+    Field(
+        "nav_url",
+        "-",
+        "separate transport for ODOMETRY from a navigation computer ('': the GCS link)",
+        kind=str,
+        default="",
+    ),
     Field("system_id", "-", "our MAVLink system id", kind=int, lo=1, hi=255, default=1),
     Field("component_id", "-", "our MAVLink component id (1: autopilot)", kind=int, lo=1, hi=255, default=1),
     Field("heartbeat_hz", "Hz", "rate of HEARTBEAT and SYS_STATUS", lo=0.2, hi=10.0, default=1.0),
-    Field("signing_key_file", "-", "file with the 32-byte signing key (raw or 64 hex digits); '': unsigned",
-          kind=str, default=""),
+    Field(
+        "signing_key_file",
+        "-",
+        "file with the 32-byte signing key (raw or 64 hex digits); '': unsigned",
+        kind=str,
+        default="",
+    ),
     Field("signing_link_id", "-", "link id in our signatures", kind=int, lo=0, hi=255, default=0),
-    Field("origin_lat_deg", "deg", "latitude of the local frame's origin (GLOBAL_POSITION_INT, missions)",
-          lo=-90.0, hi=90.0, default=0.0),
+    Field(
+        "origin_lat_deg",
+        "deg",
+        "latitude of the local frame's origin (GLOBAL_POSITION_INT, missions)",
+        lo=-90.0,
+        hi=90.0,
+        default=0.0,
+    ),
     Field("origin_lon_deg", "deg", "longitude of the local frame's origin", lo=-180.0, hi=180.0, default=0.0),
-    Field("origin_alt_m", "m", "altitude (AMSL) of the local frame's origin", lo=-1000.0, hi=10000.0,
-          default=0.0),
-    Field("thruster_url", "-", "transport to a MAVLink thruster controller (drivers.thruster = 'mavlink')",
-          kind=str, default="udpout:127.0.0.1:14560"),
-    Field("thruster_system_id", "-", "system id of the MAVLink thruster controller", kind=int, lo=1, hi=255,
-          default=1),
-    Field("thruster_component_id", "-", "component id of the MAVLink thruster controller", kind=int, lo=1,
-          hi=255, default=25),
+    Field(
+        "origin_alt_m",
+        "m",
+        "altitude (AMSL) of the local frame's origin",
+        lo=-1000.0,
+        hi=10000.0,
+        default=0.0,
+    ),
+    Field(
+        "thruster_url",
+        "-",
+        "transport to a MAVLink thruster controller (drivers.thruster = 'mavlink')",
+        kind=str,
+        default="udpout:127.0.0.1:14560",
+    ),
+    Field(
+        "thruster_system_id",
+        "-",
+        "system id of the MAVLink thruster controller",
+        kind=int,
+        lo=1,
+        hi=255,
+        default=1,
+    ),
+    Field(
+        "thruster_component_id",
+        "-",
+        "component id of the MAVLink thruster controller",
+        kind=int,
+        lo=1,
+        hi=255,
+        default=25,
+    ),
 )
 CAN_FIELDS = (
     Field("interface", "-", "python-can interface", kind=str, choices=CAN_INTERFACES, default="socketcan"),
-    Field("channel", "-", "python-can channel: 'can0', a virtual name, or ws://127.0.0.1:PORT/ for 'remote'",
-          kind=str, default="can0"),
-    Field("bitrate", "bit/s", "bus bit rate (0: leave the adapter's setting)", kind=int, lo=0, hi=8_000_000,
-          default=500_000),
-    Field("command_timeout_s", "s", "the thruster drops to zero thrust when commands stop this long",
-          lo=0.02, hi=10.0, default=0.3),
+    Field(
+        "channel",
+        "-",
+        "python-can channel: 'can0', a virtual name, or ws://127.0.0.1:PORT/ for 'remote'",
+        kind=str,
+        default="can0",
+    ),
+    Field(
+        "bitrate",
+        "bit/s",
+        "bus bit rate (0: leave the adapter's setting)",
+        kind=int,
+        lo=0,
+        hi=8_000_000,
+        default=500_000,
+    ),
+    Field(
+        "command_timeout_s",
+        "s",
+        "the thruster drops to zero thrust when commands stop this long",
+        lo=0.02,
+        hi=10.0,
+        default=0.3,
+    ),
 )
 
 SECTIONS: dict[str, tuple[Field, ...]] = {
-    "drivers": DRIVERS_FIELDS, "mavlink": MAVLINK_FIELDS, "can": CAN_FIELDS,
+    "drivers": DRIVERS_FIELDS,
+    "mavlink": MAVLINK_FIELDS,
+    "can": CAN_FIELDS,
 }
 
 _URL = re.compile(r"^(udpin|udpout):([^:]+):(\d{1,5})$|^serial:(/[^:]+):(\d+)$")
@@ -107,8 +185,9 @@ def check_url(url: str, where: str) -> None:
     """Raise ConfigError unless `url` is udpin:HOST:PORT, udpout:HOST:PORT or serial:/DEVICE:BAUD."""
     m = _URL.match(url)
     if not m:
-        raise ConfigError(f"{where} = {url!r} is not udpin:HOST:PORT, udpout:HOST:PORT or "
-                          "serial:/DEVICE:BAUD")
+        raise ConfigError(
+            f"{where} = {url!r} is not udpin:HOST:PORT, udpout:HOST:PORT or serial:/DEVICE:BAUD"
+        )
     port = m.group(3)
     if port is not None and not (1 <= int(port) <= 65535):
         raise ConfigError(f"{where} = {url!r}: port must be 1..65535")

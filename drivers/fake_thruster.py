@@ -44,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     stop = threading.Event()
     if args.duration_s <= 0:
+
         def wait_eof() -> None:
             sys.stdin.read()
             stop.set()

@@ -9,8 +9,11 @@ from planner.vessel import ThrusterParams
 
 
 def limits_from_vessel(p: ThrusterParams) -> ThrusterLimits:
-    return ThrusterLimits(max_thrust_n=p.max_thrust_n, azimuth_limit_rad=math.radians(p.azimuth_limit_deg),
-                          reverse_thrust=p.reverse_thrust)
+    return ThrusterLimits(
+        max_thrust_n=p.max_thrust_n,
+        azimuth_limit_rad=math.radians(p.azimuth_limit_deg),
+        reverse_thrust=p.reverse_thrust,
+    )
 
 
 def wrap_pi(a: float) -> float:
@@ -18,9 +21,14 @@ def wrap_pi(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def clamp_setpoint(limits: ThrusterLimits, thrust_n: float, azimuth_rad: float, enable: bool,
-                   wire_max_thrust_n: float = math.inf, wire_max_azimuth_rad: float = math.pi,
-                   ) -> tuple[float, float, bool, bool]:
+def clamp_setpoint(
+    limits: ThrusterLimits,
+    thrust_n: float,
+    azimuth_rad: float,
+    enable: bool,
+    wire_max_thrust_n: float = math.inf,
+    wire_max_azimuth_rad: float = math.pi,
+) -> tuple[float, float, bool, bool]:
     """(thrust_n, azimuth_rad, enable, limited) within the limits.
 
     Thrust is clipped to [-max, max] (or [0, max] without reverse) and to the wire range;

@@ -41,7 +41,7 @@ Ticker = Callable[[int], None]
 # --------------------------------------------------------------------------------------------
 
 
-class SafeMAVLink(mavlink2.MAVLink):
+class SafeMAVLink(mavlink2.MAVLink):  # type: ignore[misc]
     """pymavlink's codec with check_signature fixed: the HMAC is verified before the stream
     timestamp is stored, so a forged packet cannot advance the timestamp and lock out the
     genuine peer (pymavlink 2.4.50 stores it first). Rejections are counted by reason."""
@@ -95,7 +95,8 @@ def load_signing_key(path: str | Path) -> bytes:
     if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
         raise SigningKeyError(
             f"signing key file {p} is accessible by group or others (mode {stat.S_IMODE(st.st_mode):04o}); "
-            f"run: chmod 600 {p}")
+            f"run: chmod 600 {p}"
+        )
     if len(data) == 32:
         return data
     text = data.strip()
@@ -105,7 +106,8 @@ def load_signing_key(path: str | Path) -> bytes:
         except (ValueError, UnicodeDecodeError):
             pass
     raise SigningKeyError(
-        f"signing key file {p} must hold 32 raw bytes or 64 hex digits, got {len(data)} bytes")
+        f"signing key file {p} must hold 32 raw bytes or 64 hex digits, got {len(data)} bytes"
+    )
 
 
 def passphrase_key(passphrase: str) -> bytes:
@@ -238,9 +240,11 @@ def open_transport(url: str) -> Transport:
 # --------------------------------------------------------------------------------------------
 
 _BAD_DATA_REASONS = (
-    ("Bad prefix", "bad_prefix"), ("invalid MAVLink CRC", "crc"),
+    ("Bad prefix", "bad_prefix"),
+    ("invalid MAVLink CRC", "crc"),
     ("invalid MAVLink message length", "length"),
-    ("invalid incompat_flags", "incompat_flags"), ("Invalid signature", ""),
+    ("invalid incompat_flags", "incompat_flags"),
+    ("Invalid signature", ""),
 )
 
 
@@ -262,9 +266,17 @@ class _Writer:
 class MavEndpoint:
     """One MAVLink transport with our identity: parse + dispatch on an rx thread, locked sends, counters."""
 
-    def __init__(self, transport: Transport, clock: Clock, system_id: int, component_id: int,
-                 name: str = "mav", signing: Signing | None = None, wall_clock: Clock | None = None,
-                 tick_s: float = 0.02) -> None:
+    def __init__(
+        self,
+        transport: Transport,
+        clock: Clock,
+        system_id: int,
+        component_id: int,
+        name: str = "mav",
+        signing: Signing | None = None,
+        wall_clock: Clock | None = None,
+        tick_s: float = 0.02,
+    ) -> None:
         self.transport = transport
         self.clock = clock
         self.name = name
@@ -390,8 +402,14 @@ class MavEndpoint:
         rejected = dict(st.rejected)
         for k, v in self.mav.sig_rejects.items():
             rejected[k] = rejected.get(k, 0) + v
-        return LinkStats(t_ns=st.t_ns, tx=st.tx, rx=st.rx, rejected=rejected, bus_errors=st.bus_errors,
-                         last_rx_ns=st.last_rx_ns)
+        return LinkStats(
+            t_ns=st.t_ns,
+            tx=st.tx,
+            rx=st.rx,
+            rejected=rejected,
+            bus_errors=st.bus_errors,
+            last_rx_ns=st.last_rx_ns,
+        )
 
     def close(self) -> None:
         if self.closed:
@@ -403,8 +421,16 @@ class MavEndpoint:
         self.transport.close()
 
 
-def open_endpoint(url: str, clock: Clock, system_id: int, component_id: int, name: str = "mav",
-                  signing_key_file: str = "", signing_link_id: int = 0, start: bool = True) -> MavEndpoint:
+def open_endpoint(
+    url: str,
+    clock: Clock,
+    system_id: int,
+    component_id: int,
+    name: str = "mav",
+    signing_key_file: str = "",
+    signing_link_id: int = 0,
+    start: bool = True,
+) -> MavEndpoint:
     """The factory: MAVLINK20=1 (for mavutil users), transport from `url`, signing from a key file."""
     os.environ["MAVLINK20"] = "1"
     signing = Signing(load_signing_key(signing_key_file), signing_link_id) if signing_key_file else None

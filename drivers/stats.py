@@ -38,5 +38,11 @@ class LinkCounters:
 
     def snapshot(self, t_ns: int) -> LinkStats:
         with self._lock:
-            return LinkStats(t_ns=t_ns, tx=self.tx, rx=self.rx, rejected=dict(self.rejected),
-                             bus_errors=self.bus_errors, last_rx_ns=self.last_rx_ns)
+            return LinkStats(
+                t_ns=t_ns,
+                tx=self.tx,
+                rx=self.rx,
+                rejected=dict(self.rejected),
+                bus_errors=self.bus_errors,
+                last_rx_ns=self.last_rx_ns,
+            )

@@ -1,0 +1,262 @@
+"""The vehicle side of the MAVLink mission protocol: upload, download, clear, with retries.
+
+Runs on the endpoint's rx thread. Only MAV_CMD_NAV_WAYPOINT items in a global frame (lat/lon,
+any altitude reference) or LOCAL_NED are accepted; anything else is refused with the matching
+MAV_MISSION_* result, so the GCS shows why.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.messages import MissionCommand, MissionItem
+from drivers.mavlink_core import MavEndpoint
+from drivers.mavlink_nav import GeoOrigin
+
+MAX_ITEMS = 500
+REQUEST_RETRY_NS = 1_000_000_000
+MAX_RETRIES = 5
+GLOBAL_FRAMES = (
+    mavlink2.MAV_FRAME_GLOBAL,
+    mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    mavlink2.MAV_FRAME_GLOBAL_INT,
+    mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+)
+LOCAL_FRAMES = (mavlink2.MAV_FRAME_LOCAL_NED,)
+MISSION = mavlink2.MAV_MISSION_TYPE_MISSION
+
+
+@dataclass(frozen=True)
+class RawItem:
+    """A mission item as MISSION_ITEM_INT carries it (x, y: degE7, or metres x 1e4 in local frames)."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+
+
+@dataclass
+class _Upload:
+    partner: tuple[int, int]
+    count: int
+    items: list[RawItem] = field(default_factory=list)
+    last_request_ns: int = 0
+    retries: int = 0
+
+
+def raw_from_msg(m: Any) -> RawItem:
+    """RawItem from MISSION_ITEM_INT, or from the float MISSION_ITEM (converted to the int encoding)."""
+    if m.get_type() == "MISSION_ITEM_INT":
+        x, y = int(m.x), int(m.y)
+    else:
+        scale = 1e7 if m.frame in GLOBAL_FRAMES else 1e4
+        if not (math.isfinite(m.x) and math.isfinite(m.y)) or max(abs(m.x), abs(m.y)) * scale >= 2**31:
+            x = y = 2**31 - 1  # out of range: refused by check_item
+        else:
+            x, y = round(m.x * scale), round(m.y * scale)
+    return RawItem(
+        int(m.seq),
+        int(m.frame),
+        int(m.command),
+        int(m.current),
+        int(m.autocontinue),
+        float(m.param1),
+        float(m.param2),
+        float(m.param3),
+        float(m.param4),
+        x,
+        y,
+        float(m.z),
+    )
+
+
+def check_item(it: RawItem) -> int:
+    """MAV_MISSION_ACCEPTED or the reason to refuse the item."""
+    if it.command != mavlink2.MAV_CMD_NAV_WAYPOINT:
+        return int(mavlink2.MAV_MISSION_UNSUPPORTED)
+    if it.frame in GLOBAL_FRAMES:
+        if not -90e7 <= it.x <= 90e7:
+            return int(mavlink2.MAV_MISSION_INVALID_PARAM5_X)
+        if not -180e7 <= it.y <= 180e7:
+            return int(mavlink2.MAV_MISSION_INVALID_PARAM6_Y)
+    elif it.frame not in LOCAL_FRAMES:
+        return int(mavlink2.MAV_MISSION_UNSUPPORTED_FRAME)
+    if not all(math.isfinite(p) for p in (it.param1, it.param2)) or it.param1 < 0 or it.param2 < 0:
+        return int(mavlink2.MAV_MISSION_INVALID_PARAM1)
+    return int(mavlink2.MAV_MISSION_ACCEPTED)
+
+
+def to_local_items(items: list[RawItem], origin: GeoOrigin) -> tuple[MissionItem, ...]:
+    out = []
+    for it in items:
+        if it.frame in GLOBAL_FRAMES:
+            x, y = origin.to_local(it.x * 1e-7, it.y * 1e-7)
+        else:
+            x, y = it.x * 1e-4, it.y * 1e-4
+        out.append(MissionItem(seq=it.seq, x_m=x, y_m=y, acceptance_radius_m=it.param2, hold_s=it.param1))
+    return tuple(out)
+
+
+class MissionServer:
+    """Holds the current mission; `on_mission` gets each completed upload (or a clear)."""
+
+    def __init__(
+        self, ep: MavEndpoint, origin: GeoOrigin, on_mission: Callable[[MissionCommand], None]
+    ) -> None:
+        self.ep = ep
+        self.origin = origin
+        self.on_mission = on_mission
+        self.items: list[RawItem] = []
+        self._up: _Upload | None = None
+        self.uploads = 0
+        self.failed_uploads = 0
+
+    def _ack(self, partner: tuple[int, int], result: int, mission_type: int = MISSION) -> None:
+        self.ep.send(self.ep.mav.mission_ack_encode(partner[0], partner[1], result, mission_type))
+
+    def _request(self, t_ns: int) -> None:
+        up = self._up
+        assert up is not None
+        up.last_request_ns = t_ns
+        self.ep.send(
+            self.ep.mav.mission_request_int_encode(up.partner[0], up.partner[1], len(up.items), MISSION)
+        )
+
+    def _fail(self, result: int) -> None:
+        up = self._up
+        assert up is not None
+        self._up = None
+        self.failed_uploads += 1
+        self._ack(up.partner, result)
+
+    def handle(self, m: Any, t_ns: int) -> bool:
+        """Process one mission-protocol message; False if `m` is not one."""
+        kind = m.get_type()
+        partner = (m.get_srcSystem(), m.get_srcComponent())
+        if kind == "MISSION_COUNT":
+            if m.mission_type != MISSION:
+                self._ack(partner, mavlink2.MAV_MISSION_UNSUPPORTED, m.mission_type)
+            elif m.count > MAX_ITEMS:
+                self._ack(partner, mavlink2.MAV_MISSION_NO_SPACE)
+            elif m.count == 0:
+                self._up = None
+                self._commit([], t_ns, partner)
+            else:
+                self._up = _Upload(partner, int(m.count))
+                self._request(t_ns)
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            up = self._up
+            if up is None or up.partner != partner or m.mission_type != MISSION:
+                self.ep.counters.reject("mission_unexpected")
+                return True
+            if m.seq != len(up.items):
+                self.ep.counters.reject("mission_seq")
+                self._request(t_ns)
+                return True
+            item = raw_from_msg(m)
+            result = check_item(item)
+            if result != mavlink2.MAV_MISSION_ACCEPTED:
+                self._fail(result)
+                return True
+            up.items.append(item)
+            up.retries = 0
+            if len(up.items) == up.count:
+                self._up = None
+                self._commit(up.items, t_ns, partner)
+            else:
+                self._request(t_ns)
+        elif kind == "MISSION_REQUEST_LIST":
+            n = len(self.items) if m.mission_type == MISSION else 0
+            self.ep.send(self.ep.mav.mission_count_encode(partner[0], partner[1], n, m.mission_type))
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            self._send_item(m, partner)
+        elif kind == "MISSION_CLEAR_ALL":
+            self._up = None
+            if m.mission_type == MISSION:
+                self._commit([], t_ns, partner)
+            else:
+                self._ack(partner, mavlink2.MAV_MISSION_ACCEPTED, m.mission_type)
+        elif kind == "MISSION_ACK":
+            pass  # the end of a download
+        else:
+            return False
+        return True
+
+    def _send_item(self, m: Any, partner: tuple[int, int]) -> None:
+        if m.mission_type != MISSION or not 0 <= m.seq < len(self.items):
+            self._ack(partner, mavlink2.MAV_MISSION_INVALID_SEQUENCE, m.mission_type)
+            return
+        it = self.items[m.seq]
+        mav = self.ep.mav
+        if m.get_type() == "MISSION_REQUEST_INT":
+            msg = mav.mission_item_int_encode(
+                partner[0],
+                partner[1],
+                it.seq,
+                it.frame,
+                it.command,
+                it.current,
+                it.autocontinue,
+                it.param1,
+                it.param2,
+                it.param3,
+                it.param4,
+                it.x,
+                it.y,
+                it.z,
+                MISSION,
+            )
+        else:
+            scale = 1e-7 if it.frame in GLOBAL_FRAMES else 1e-4
+            msg = mav.mission_item_encode(
+                partner[0],
+                partner[1],
+                it.seq,
+                it.frame,
+                it.command,
+                it.current,
+                it.autocontinue,
+                it.param1,
+                it.param2,
+                it.param3,
+                it.param4,
+                it.x * scale,
+                it.y * scale,
+                it.z,
+                MISSION,
+            )
+        self.ep.send(msg)
+
+    def _commit(self, items: list[RawItem], t_ns: int, partner: tuple[int, int]) -> None:
+        self.items = list(items)
+        self.uploads += 1
+        self._ack(partner, mavlink2.MAV_MISSION_ACCEPTED)
+        self.on_mission(MissionCommand(t_ns=t_ns, items=to_local_items(self.items, self.origin)))
+
+    def tick(self, t_ns: int) -> None:
+        """Re-request a missing item after 1 s; give up (OPERATION_CANCELLED) after 5 tries."""
+        up = self._up
+        if up is None or t_ns - up.last_request_ns < REQUEST_RETRY_NS:
+            return
+        up.retries += 1
+        if up.retries > MAX_RETRIES:
+            self.ep.counters.reject("mission_timeout")
+            self._fail(mavlink2.MAV_MISSION_OPERATION_CANCELLED)
+        else:
+            self._request(t_ns)

@@ -1,0 +1,415 @@
+"""The vessel as a MAVLink system: GroundStationLink (commands, missions, telemetry), StateSource (ODOMETRY).
+
+Heartbeat: MAV_TYPE_SURFACE_BOAT + MAV_AUTOPILOT_GENERIC, custom_mode = VehicleMode (ArduPilot
+Rover numbers), SAFETY_ARMED in base_mode; with SYS_STATUS at the same rate, sent from the
+endpoint's rx thread so a GCS sees the link even before the loop runs. Commands are acknowledged
+on receipt (ACCEPTED = valid and queued for the loop); the loop's decision shows in the next
+heartbeat and in STATUSTEXT.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import threading
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.clock import Clock
+from autopilot.messages import (
+    ArmCommand,
+    GcsCommand,
+    GoalCommand,
+    LinkStats,
+    NavState,
+    SensorReading,
+    SetModeCommand,
+    Severity,
+    Telemetry,
+    VehicleMode,
+)
+from drivers.limits import wrap_pi
+from drivers.mavlink_core import MavEndpoint
+from drivers.mavlink_mission import MissionServer
+from drivers.mavlink_nav import (
+    GeoOrigin,
+    NavReject,
+    attitude_to_sensors,
+    gps_input_to_fix,
+    odometry_to_nav,
+)
+from drivers.stats import LinkCounters
+
+FORCE_ARM_MAGIC = 21196
+STATUSTEXT_LEN = 50
+POSITION_IGNORE_XY = 0b11  # type_mask bits: x, y ignored
+YAW_IGNORE = 1 << 10
+CAPABILITIES = (
+    mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+)
+IGNORED = frozenset(
+    {
+        "HEARTBEAT",
+        "REQUEST_DATA_STREAM",
+        "FILE_TRANSFER_PROTOCOL",
+        "SYSTEM_TIME",
+        "TIMESYNC",
+        "ODOMETRY",
+        "GPS_INPUT",
+        "ATTITUDE",
+        "SET_ACTUATOR_CONTROL_TARGET",
+        "ACTUATOR_OUTPUT_STATUS",
+        "STATUSTEXT",
+        "COMMAND_ACK",
+        "PARAM_VALUE",
+    }
+)
+
+
+@dataclass(frozen=True)
+class VehicleOptions:
+    origin: GeoOrigin = GeoOrigin(0.0, 0.0)
+    heartbeat_period_ns: int = 1_000_000_000
+    params: Mapping[str, float] = field(default_factory=dict)  # read-only, answered to PARAM_REQUEST_*
+
+
+def _for_us(m: Any, ep: MavEndpoint) -> bool:
+    ts = getattr(m, "target_system", 0)
+    tc = getattr(m, "target_component", 0)
+    return ts in (0, ep.system_id) and tc in (0, ep.component_id)
+
+
+def text_chunks(text: str) -> list[bytes]:
+    """STATUSTEXT payloads: 50 bytes each (MAVLink 2 reassembles by id and chunk_seq)."""
+    raw = text.encode("utf-8", errors="replace") or b" "
+    return [raw[i : i + STATUSTEXT_LEN] for i in range(0, len(raw), STATUSTEXT_LEN)]
+
+
+class MavlinkVehicleLink:
+    """GroundStationLink over one MAVLink endpoint (UDP or serial); see the module doc."""
+
+    def __init__(
+        self, ep: MavEndpoint, clock: Clock, options: VehicleOptions | None = None, own_endpoint: bool = True
+    ) -> None:
+        self.ep = ep
+        self.clock = clock
+        self.options = options or VehicleOptions()
+        self._own = own_endpoint
+        self._t0_ns = clock.now_ns()
+        self._commands: collections.deque[GcsCommand] = collections.deque(maxlen=1000)
+        self._lock = threading.Lock()
+        self.mode = VehicleMode.HOLD
+        self.armed = False
+        self._last: Telemetry | None = None
+        self._next_heartbeat_ns = 0
+        self._text_id = 0
+        self.gcs_last_heartbeat_ns: int | None = None
+        self.mission = MissionServer(ep, self.options.origin, self._commands.append)
+        self._params = list(self.options.params.items())
+        ep.add_handler(self._on_message)
+        ep.add_ticker(self._tick)
+
+    # ---- the port -----------------------------------------------------------------------
+
+    def poll(self) -> list[GcsCommand]:
+        out = []
+        while self._commands:
+            out.append(self._commands.popleft())
+        return out
+
+    def send_telemetry(self, tel: Telemetry) -> None:
+        ep, mav = self.ep, self.ep.mav
+        with self._lock:
+            last, self._last = self._last, tel
+            self.mode, self.armed = tel.mode, tel.armed
+        boot_ms = self._boot_ms(tel.t_ns)
+        psi = wrap_pi(tel.heading_rad)
+        c, s = math.cos(psi), math.sin(psi)
+        vn, ve = c * tel.u_mps - s * tel.v_mps, s * tel.u_mps + c * tel.v_mps
+        ep.send(mav.attitude_encode(boot_ms, 0.0, 0.0, psi, 0.0, 0.0, tel.r_radps))
+        ep.send(mav.local_position_ned_encode(boot_ms, tel.x_m, tel.y_m, 0.0, vn, ve, 0.0))
+        lat, lon = self.options.origin.to_e7(tel.x_m, tel.y_m)
+        alt_mm = round(self.options.origin.alt_m * 1000)
+        hdg = round(math.degrees(psi) * 100) % 36000
+        ep.send(mav.global_position_int_encode(boot_ms, lat, lon, alt_mm, 0, _cm(vn), _cm(ve), 0, hdg))
+        for name, value in (
+            ("P_HIT", tel.p_hit),
+            ("PLAN_T", tel.plan_duration_s),
+            ("THRUST_N", tel.thrust_n),
+        ):
+            if math.isfinite(value):
+                ep.send(mav.named_value_float_encode(boot_ms, name.encode(), float(value)))
+        if tel.status_text and (last is None or last.status_text != tel.status_text):
+            self.send_status_text(tel.status_text, tel.status_severity)
+        if tel.plan and (last is None or last.plan != tel.plan):
+            self.send_status_text(f"PLAN {tel.plan}", Severity.INFO)
+        if tel.mission_seq >= 0 and (last is None or last.mission_seq != tel.mission_seq):
+            ep.send(mav.mission_current_encode(tel.mission_seq, len(self.mission.items)))
+        if tel.reached_seq >= 0 and (last is None or last.reached_seq != tel.reached_seq):
+            ep.send(mav.mission_item_reached_encode(tel.reached_seq))
+
+    def send_status_text(self, text: str, severity: Severity = Severity.INFO) -> None:
+        chunks = text_chunks(text)
+        if len(chunks) == 1:
+            self.ep.send(self.ep.mav.statustext_encode(int(severity), chunks[0]))
+            return
+        self._text_id = self._text_id % 65535 + 1
+        for i, chunk in enumerate(chunks):
+            self.ep.send(self.ep.mav.statustext_encode(int(severity), chunk, self._text_id, i))
+
+    def stats(self) -> LinkStats:
+        return self.ep.stats()
+
+    def close(self) -> None:
+        if self._own:
+            self.ep.close()
+
+    # ---- rx thread ------------------------------------------------------------------------
+
+    def _boot_ms(self, t_ns: int) -> int:
+        return ((t_ns - self._t0_ns) // 1_000_000) & 0xFFFFFFFF
+
+    def _tick(self, t_ns: int) -> None:
+        self.mission.tick(t_ns)
+        if t_ns < self._next_heartbeat_ns:
+            return
+        self._next_heartbeat_ns = t_ns + self.options.heartbeat_period_ns
+        self.send_heartbeat()
+        st = self.ep.stats()
+        total = st.rx + st.rejected_total
+        drop = min(10000, round(10000 * st.rejected_total / total)) if total else 0
+        last = self._last
+        volt = round(last.battery_v * 1000) if last is not None and math.isfinite(last.battery_v) else 65535
+        self.ep.send(
+            self.ep.mav.sys_status_encode(
+                0, 0, 0, 0, min(volt, 65535), -1, -1, drop, min(st.rejected_total, 65535), 0, 0, 0, 0
+            )
+        )
+        if last is not None and last.mission_seq >= 0:
+            self.ep.send(self.ep.mav.mission_current_encode(last.mission_seq, len(self.mission.items)))
+
+    def send_heartbeat(self) -> None:
+        base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.armed:
+            base |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+        if self.mode in (VehicleMode.AUTO, VehicleMode.RTL):
+            base |= mavlink2.MAV_MODE_FLAG_AUTO_ENABLED
+        if self.mode == VehicleMode.GUIDED:
+            base |= mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
+        state = mavlink2.MAV_STATE_ACTIVE if self.armed else mavlink2.MAV_STATE_STANDBY
+        self.ep.send(
+            self.ep.mav.heartbeat_encode(
+                mavlink2.MAV_TYPE_SURFACE_BOAT, mavlink2.MAV_AUTOPILOT_GENERIC, base, int(self.mode), state
+            )
+        )
+
+    def _on_message(self, m: Any, t_ns: int) -> None:
+        kind = m.get_type()
+        if kind == "HEARTBEAT":
+            if m.type == mavlink2.MAV_TYPE_GCS:
+                self.gcs_last_heartbeat_ns = t_ns
+            return
+        if kind in IGNORED:
+            return
+        if not _for_us(m, self.ep):
+            self.ep.counters.reject("not_for_us")
+            return
+        if kind == "COMMAND_LONG":
+            self._command_long(m, t_ns)
+        elif kind == "COMMAND_INT":
+            self._command_int(m, t_ns)
+        elif kind == "SET_MODE":
+            if (
+                m.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                and m.custom_mode in VehicleMode._value2member_map_
+            ):
+                self._commands.append(SetModeCommand(t_ns, VehicleMode(m.custom_mode)))
+            else:
+                self.ep.counters.reject("bad_mode")
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self._position_target(m, t_ns)
+        elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            self._param(m)
+        elif not self.mission.handle(m, t_ns):
+            self.ep.counters.reject("unsupported_message")
+
+    def _ack(self, m: Any, result: int) -> None:
+        self.ep.send(
+            self.ep.mav.command_ack_encode(m.command, result, 255, 0, m.get_srcSystem(), m.get_srcComponent())
+        )
+
+    def _command_long(self, m: Any, t_ns: int) -> None:
+        cmd, p1, p2 = m.command, m.param1, m.param2
+        accepted, denied = mavlink2.MAV_RESULT_ACCEPTED, mavlink2.MAV_RESULT_DENIED
+        if cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p1 not in (0.0, 1.0):
+                self._ack(m, denied)
+                return
+            self._commands.append(ArmCommand(t_ns, arm=p1 == 1.0, force=p2 == FORCE_ARM_MAGIC))
+            self._ack(m, accepted)
+        elif cmd == mavlink2.MAV_CMD_DO_SET_MODE:
+            mode = int(p2) if math.isfinite(p2) else -1
+            if (
+                not (int(p1) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+                or mode not in VehicleMode._value2member_map_
+            ):
+                self._ack(m, denied)
+                return
+            self._commands.append(SetModeCommand(t_ns, VehicleMode(mode)))
+            self._ack(m, accepted)
+        elif cmd in (mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mavlink2.MAV_CMD_REQUEST_MESSAGE) and (
+            cmd == mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+            or int(p1) == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+        ):
+            self._ack(m, accepted)
+            self.ep.send(
+                self.ep.mav.autopilot_version_encode(
+                    CAPABILITIES, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0
+                )
+            )
+        else:
+            self._ack(m, mavlink2.MAV_RESULT_UNSUPPORTED)
+
+    def _command_int(self, m: Any, t_ns: int) -> None:
+        if m.command == mavlink2.MAV_CMD_DO_REPOSITION and m.frame in (
+            mavlink2.MAV_FRAME_GLOBAL,
+            mavlink2.MAV_FRAME_GLOBAL_INT,
+            mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        ):
+            if not (-90e7 <= m.x <= 90e7 and -180e7 <= m.y <= 180e7):
+                self._ack(m, mavlink2.MAV_RESULT_DENIED)
+                return
+            x, y = self.options.origin.to_local(m.x * 1e-7, m.y * 1e-7)
+            yaw = math.radians(m.param4) if math.isfinite(m.param4) else math.nan
+            self._commands.append(GoalCommand(t_ns, x, y, yaw))
+            self._ack(m, mavlink2.MAV_RESULT_ACCEPTED)
+        else:
+            self._ack(m, mavlink2.MAV_RESULT_UNSUPPORTED)
+
+    def _position_target(self, m: Any, t_ns: int) -> None:
+        if m.coordinate_frame != mavlink2.MAV_FRAME_LOCAL_NED or m.type_mask & POSITION_IGNORE_XY:
+            self.ep.counters.reject("position_target_unsupported")
+            return
+        if not (math.isfinite(m.x) and math.isfinite(m.y)):
+            self.ep.counters.reject("non_finite")
+            return
+        yaw = m.yaw if not (m.type_mask & YAW_IGNORE) and math.isfinite(m.yaw) else math.nan
+        self._commands.append(GoalCommand(t_ns, float(m.x), float(m.y), float(yaw)))
+        self.ep.send(
+            self.ep.mav.position_target_local_ned_encode(
+                self._boot_ms(t_ns),
+                m.coordinate_frame,
+                m.type_mask,
+                m.x,
+                m.y,
+                m.z,
+                m.vx,
+                m.vy,
+                m.vz,
+                m.afx,
+                m.afy,
+                m.afz,
+                m.yaw,
+                m.yaw_rate,
+            )
+        )
+
+    def _param(self, m: Any) -> None:
+        kind = m.get_type()
+        n = len(self._params)
+        if kind == "PARAM_REQUEST_LIST":
+            for i in range(n):
+                self._param_value(i)
+            return
+        name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode("ascii", "replace")
+        name = name.rstrip("\x00")
+        idx = next((i for i, (k, _) in enumerate(self._params) if k == name), -1)
+        if kind == "PARAM_REQUEST_READ" and m.param_index >= 0:
+            idx = m.param_index if m.param_index < n else -1
+        if kind == "PARAM_SET":
+            self.ep.counters.reject("param_read_only")
+        if idx >= 0:
+            self._param_value(idx)  # for PARAM_SET: the unchanged value tells the GCS it was refused
+
+    def _param_value(self, i: int) -> None:
+        name, value = self._params[i]
+        self.ep.send(
+            self.ep.mav.param_value_encode(
+                name.encode()[:16], float(value), mavlink2.MAV_PARAM_TYPE_REAL32, len(self._params), i
+            )
+        )
+
+
+def _cm(v_mps: float) -> int:
+    return max(-32768, min(32767, round(v_mps * 100)))
+
+
+class MavlinkStateSource:
+    """StateSource from ODOMETRY (fused state), GPS_INPUT and ATTITUDE (raw sensors) on an endpoint."""
+
+    def __init__(
+        self,
+        ep: MavEndpoint,
+        clock: Clock,
+        origin: GeoOrigin,
+        own_endpoint: bool = False,
+        max_sensors: int = 1000,
+    ) -> None:
+        self.ep = ep
+        self.clock = clock
+        self.origin = origin
+        self._own = own_endpoint
+        self.counters = LinkCounters()
+        self._latest: NavState | None = None
+        self._sensors: collections.deque[SensorReading] = collections.deque(maxlen=max_sensors)
+        ep.add_handler(self._on_message)
+
+    def latest(self) -> NavState | None:
+        return self._latest
+
+    def sensors(self) -> list[SensorReading]:
+        out = []
+        while self._sensors:
+            out.append(self._sensors.popleft())
+        return out
+
+    def _on_message(self, m: Any, t_ns: int) -> None:
+        kind = m.get_type()
+        try:
+            if kind == "ODOMETRY":
+                self._latest = odometry_to_nav(m, t_ns)
+            elif kind == "GPS_INPUT":
+                self._sensors.append(gps_input_to_fix(m, self.origin, t_ns))
+            elif kind == "ATTITUDE":
+                self._sensors.extend(attitude_to_sensors(m, t_ns))
+            else:
+                return
+        except NavReject as exc:
+            self.counters.reject(exc.reason)
+            return
+        self.counters.on_rx(t_ns)
+
+    def stats(self) -> LinkStats:
+        st = self.counters.snapshot(self.clock.now_ns())
+        link = self.ep.stats()
+        return LinkStats(
+            t_ns=st.t_ns,
+            tx=0,
+            rx=st.rx,
+            rejected=st.rejected,
+            bus_errors=link.bus_errors,
+            last_rx_ns=st.last_rx_ns,
+        )
+
+    def close(self) -> None:
+        if self._own:
+            self.ep.close()
