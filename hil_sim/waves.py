@@ -1,0 +1,519 @@
+"""Waves and current: regular and irregular seas, their forces on the hull, mean drift, current. Pure.
+
+Frames and conventions (ARCHITECTURE.md): global x north, y east; headings clockwise from north;
+body frame x forward, y starboard; yaw moment N positive clockwise (bow to starboard).
+
+* **Wave direction is "coming from"** (the meteorological/oceanographic convention for waves):
+  ``direction_from_deg = 0`` is a sea from the north, travelling south.  Internally every
+  component carries its propagation ("going to") direction ``theta_i = from + pi``.
+* **Current direction is "going to"** (the oceanographic "set"): ``direction_to_deg = 90`` is
+  a current flowing east.
+* Time enters as integer nanoseconds ``t_ns`` (the sim clock); ``t_s = t_ns * 1e-9``.
+
+Elevation (linear, deep water, long-crested per component; DNV-RP-C205 (2010) sec. 3.2/3.5):
+
+    zeta(t, x, y) = sum_i a_i cos(theta_i(t, x, y)),
+    theta_i = omega_i t - k_i (x cos th_i + y sin th_i) + phi_i,   omega_i^2 = g k_i.
+
+First-order (Froude-Krylov) force on a box hull (length L, beam B, draft T) -- the integral of
+the undisturbed incident-wave pressure p = rho g a e^{kz} cos(theta) over the hull surface,
+written by Gauss as -int grad p dV (Faltinsen, *Sea Loads on Ships and Offshore Structures*,
+1990, ch. 3; Fossen, *Handbook of Marine Craft Hydrodynamics*, 2011, sec. 10.2).  With the
+body-frame wave numbers kx = k cos(beta), ky = k sin(beta), beta = th_i - psi (beta = 0:
+following sea, pi: head sea), D = (1 - e^{-kT}) / k (depth integral, -> T for long waves),
+sx = sinc(kx L / 2), sy = sinc(ky B / 2) (sinc s = sin s / s) and Cm the inertia coefficient
+(1: pure Froude-Krylov; 1 + Ca approximates diffraction in the Morison sense):
+
+    X = -Cm rho g a D L B kx sx sy sin(theta)                                     (W1)
+    Y = -Cm rho g a D L B ky sx sy sin(theta)                                     (W2)
+    N =  Cm rho g a D [ky B sy J(kx, L) - kx L sx J(ky, B)] cos(theta)            (W3)
+    J(k, L) = int_{-L/2}^{L/2} s sin(k s) ds = 2 sin(kL/2)/k^2 - L cos(kL/2)/k
+
+theta is evaluated at the vessel's own position, so the encounter frequency (Doppler shift of
+a moving hull) follows from the trajectory; no u, v argument is needed.  Long-wave limit:
+X = rho V (fluid acceleration), N = rho g a T kx ky L B (L^2 - B^2)/12 cos(theta).
+
+Second-order mean drift (Faltinsen 1990 sec. 5.4: a body that reflects a wave of amplitude
+a_R feels (rho g / 2) a_R^2 per unit length, along the propagation direction):
+
+    F_drift,i = (rho g / 2) a_i^2 C_d (1 - e^{-2 k_i T}) L_p(beta_i) [cos beta_i, sin beta_i],
+    L_p(beta) = L |sin beta| + B |cos beta|                                       (W4)
+
+(1 - e^{-2kT}) is the share of the incident energy flux above the keel, i.e. the most a
+wall-sided hull of draft T can reflect; C_d in [0, 1] is a hull-shape factor [R].  The drift
+yaw moment is zero for the symmetric box; slowly varying (difference-frequency) drift is
+omitted.  For a regular wave (a = H/2) the drift is quadratic in H; first-order forces are linear.
+
+Evaluation cost: per-component force coefficients are tabulated on a heading grid at
+construction and interpolated linearly in psi, so a step is a phase update, one cos and one sin
+of the N components, and three dot products (see bench numbers in docs/simulator.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from planner.errors import ConfigError
+from planner.vessel import VesselConfig
+
+FloatArray = NDArray[np.float64]
+
+G_MPS2 = 9.80665
+TWO_PI = 2.0 * math.pi
+WAVE_STREAM = 0x57415645  # "WAVE": entropy tag of the wave streams (sensors use their own tag)
+
+
+# ----------------------------------------------------------------------------------------------
+# Wave components and how to make them
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class WaveComponents:
+    """A sum of linear wave components: amplitude (m), circular frequency (rad/s), wave number (rad/m),
+    propagation direction ("going to", rad clockwise from north) and phase (rad), all 1-D, same length."""
+
+    amplitude_m: FloatArray
+    omega_rad_s: FloatArray
+    k_rad_m: FloatArray
+    to_rad: FloatArray
+    phase_rad: FloatArray
+
+    def __post_init__(self) -> None:
+        arrays = [np.ascontiguousarray(np.atleast_1d(np.asarray(getattr(self, n), dtype=np.float64)))
+                  for n in ("amplitude_m", "omega_rad_s", "k_rad_m", "to_rad", "phase_rad")]
+        if any(a.ndim != 1 or a.shape != arrays[0].shape for a in arrays):
+            raise ValueError("WaveComponents arrays must be 1-D and of equal length")
+        for name, a in zip(("amplitude_m", "omega_rad_s", "k_rad_m", "to_rad", "phase_rad"), arrays):
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def n(self) -> int:
+        return int(self.amplitude_m.size)
+
+    @property
+    def m0_m2(self) -> float:
+        """Zeroth spectral moment (elevation variance) of the sum: sum a_i^2 / 2 (m^2)."""
+        return float(0.5 * np.sum(self.amplitude_m**2))
+
+    def concat(self, other: WaveComponents) -> WaveComponents:
+        """Superpose two component sets (e.g. a regular swell on an irregular sea)."""
+        return WaveComponents(*(np.concatenate((getattr(self, n), getattr(other, n)))
+                                for n in ("amplitude_m", "omega_rad_s", "k_rad_m", "to_rad", "phase_rad")))
+
+    def scaled(self, factor: float) -> WaveComponents:
+        """The same sea with every amplitude multiplied by `factor` (for force-scaling checks)."""
+        return WaveComponents(self.amplitude_m * factor, self.omega_rad_s, self.k_rad_m, self.to_rad,
+                              self.phase_rad)
+
+
+def deep_water_wavelength_m(freq_hz: float) -> float:
+    """Deep-water dispersion omega^2 = g k: lambda = g / (2 pi f^2) (m); 2.4 Hz gives 0.271 m."""
+    return G_MPS2 / (TWO_PI * freq_hz**2)
+
+
+def regular_wave(height_m: float, freq_hz: float | None = None, period_s: float | None = None,
+                 wavelength_m: float | None = None, direction_from_deg: float = 0.0,
+                 phase_rad: float = 0.0) -> WaveComponents:
+    """One regular wave of height H = 2a (crest to trough), frequency `freq_hz` or period `period_s`
+    (exactly one), wavelength from deep-water dispersion unless given, coming from `direction_from_deg`.
+
+    The paper's tank waves: regular_wave(0.02, freq_hz=2.4, wavelength_m=0.27).
+    """
+    if (freq_hz is None) == (period_s is None):
+        raise ConfigError("a regular wave needs exactly one of the frequency (Hz) or the period (s)")
+    f = float(freq_hz) if freq_hz is not None else 1.0 / float(period_s)  # type: ignore[arg-type]
+    if not (math.isfinite(f) and f > 0.0):
+        raise ConfigError(f"the regular wave frequency must be positive, got {f!r} Hz")
+    if not (math.isfinite(height_m) and height_m >= 0.0):
+        raise ConfigError(f"the regular wave height must be >= 0 m, got {height_m!r}")
+    lam = deep_water_wavelength_m(f) if wavelength_m is None or wavelength_m == 0.0 else float(wavelength_m)
+    if not (math.isfinite(lam) and lam > 0.0):
+        raise ConfigError(f"the regular wave length must be positive, got {lam!r} m")
+    to = math.radians(direction_from_deg) + math.pi
+    return WaveComponents(np.array([0.5 * height_m]), np.array([TWO_PI * f]), np.array([TWO_PI / lam]),
+                          np.array([to]), np.array([phase_rad]))
+
+
+def jonswap_spectrum(omega_rad_s: ArrayLike, hs_m: float, tp_s: float, gamma: float = 3.3) -> FloatArray:
+    """JONSWAP spectral density S(omega) (m^2 s/rad), DNV-RP-C205 (2010) eq. 3.5.5.2-3:
+
+    S_PM = 5/16 Hs^2 wp^4 w^-5 exp(-5/4 (w/wp)^-4),  S_J = A_g S_PM g^exp(-(w-wp)^2 / (2 s^2 wp^2)),
+    wp = 2 pi / Tp, s = 0.07 (w <= wp) or 0.09, A_g = 1 - 0.287 ln(gamma).  gamma = 1: Pierson-Moskowitz.
+    """
+    w = np.asarray(omega_rad_s, dtype=np.float64)
+    wp = TWO_PI / tp_s
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        s_pm = 5.0 / 16.0 * hs_m**2 * wp**4 * w**-5.0 * np.exp(-1.25 * (w / wp) ** -4.0)
+        sigma = np.where(w <= wp, 0.07, 0.09)
+        peak = gamma ** np.exp(-((w - wp) ** 2) / (2.0 * sigma**2 * wp**2))
+    out = (1.0 - 0.287 * math.log(gamma)) * s_pm * peak
+    return np.where(w > 0.0, out, 0.0)
+
+
+def pierson_moskowitz_spectrum(omega_rad_s: ArrayLike, hs_m: float, tp_s: float) -> FloatArray:
+    """Pierson-Moskowitz (two-parameter, Hs and Tp) spectrum: JONSWAP with gamma = 1."""
+    return jonswap_spectrum(omega_rad_s, hs_m, tp_s, 1.0)
+
+
+def sample_cos2s(n: int, s: float, rng: np.random.Generator) -> FloatArray:
+    """n directions (rad, relative to the mean) drawn from D(t) ~ cos^{2s}(t/2), |t| < pi (inverse CDF)."""
+    grid = np.linspace(-math.pi, math.pi, 4001)
+    pdf = np.cos(grid / 2.0) ** (2.0 * s)
+    cdf = np.concatenate(([0.0], np.cumsum(0.5 * (pdf[1:] + pdf[:-1]) * np.diff(grid))))
+    return np.interp(rng.random(n) * cdf[-1], cdf, grid)
+
+
+def irregular_sea(hs_m: float, tp_s: float, gamma: float = 3.3, direction_from_deg: float = 0.0,
+                  spreading_s: float = 0.0, n_components: int = 200, seed: int = 1,
+                  band: tuple[float, float] = (0.5, 5.0)) -> WaveComponents:
+    """Random-phase realisation of a JONSWAP sea (gamma = 1: Pierson-Moskowitz).
+
+    Discretisation (equal energy, random frequency in each band): the spectrum, truncated to
+    [band[0], band[1]] x omega_p, is split into `n_components` bands of equal energy m0/N; each
+    component's frequency is drawn from the spectrum's own shape inside its band (stratified
+    sampling), its amplitude is a = sqrt(2 m0 / N) and its phase uniform in [0, 2 pi).  The
+    frequencies are incommensurate, so the record never repeats, and sum a^2/2 = m0 = (Hs/4)^2
+    exactly (the truncated spectrum is rescaled).  With spreading_s > 0 each component gets its
+    own direction from the cos-2s law D ~ cos^{2s}((theta - theta0)/2) (single direction per
+    frequency, so no phase locking).  Frequencies, directions and phases come from three
+    independent child streams of SeedSequence([seed, WAVE_STREAM]), so changing the spreading
+    does not change the phases and the sea is independent of sensor noise drawn from the same seed.
+    """
+    if not (math.isfinite(hs_m) and hs_m >= 0.0):
+        raise ConfigError(f"the significant wave height must be >= 0 m, got {hs_m!r}")
+    if not (math.isfinite(tp_s) and tp_s > 0.0):
+        raise ConfigError(f"the peak period must be positive, got {tp_s!r} s")
+    if not (1.0 <= gamma <= 20.0):
+        raise ConfigError(f"the JONSWAP peak enhancement gamma must be in [1, 20], got {gamma!r}")
+    if n_components < 1:
+        raise ConfigError(f"an irregular sea needs at least one component, got {n_components}")
+    if spreading_s < 0.0:
+        raise ConfigError(f"the spreading exponent s must be >= 0, got {spreading_s!r}")
+    root = np.random.SeedSequence([int(seed), WAVE_STREAM])
+    rng_f, rng_d, rng_p = (np.random.default_rng(c) for c in root.spawn(3))
+    wp = TWO_PI / tp_s
+    w = np.linspace(band[0] * wp, band[1] * wp, 20001)
+    S = jonswap_spectrum(w, 1.0, tp_s, gamma)
+    E = np.concatenate(([0.0], np.cumsum(0.5 * (S[1:] + S[:-1]) * np.diff(w))))
+    E /= E[-1]
+    levels = (np.arange(n_components) + rng_f.random(n_components)) / n_components
+    omega = np.interp(levels, E, w)
+    m0 = (hs_m / 4.0) ** 2
+    amp = np.full(n_components, math.sqrt(2.0 * m0 / n_components))
+    to = math.radians(direction_from_deg) + math.pi
+    dirs = to + (sample_cos2s(n_components, spreading_s, rng_d) if spreading_s > 0.0 else 0.0)
+    phase = rng_p.random(n_components) * TWO_PI
+    return WaveComponents(amp, omega, omega**2 / G_MPS2, np.broadcast_to(dirs, omega.shape).copy(), phase)
+
+
+def elevation_m(comp: WaveComponents, t_s: ArrayLike, x_m: float = 0.0, y_m: float = 0.0) -> FloatArray:
+    """zeta(t) at a fixed point for an array of times (m); chunked so memory stays small."""
+    t = np.asarray(t_s, dtype=np.float64)
+    kx = comp.k_rad_m * np.cos(comp.to_rad)
+    ky = comp.k_rad_m * np.sin(comp.to_rad)
+    ph0 = comp.phase_rad - (kx * x_m + ky * y_m)
+    out = np.empty(t.size)
+    flat = t.ravel()
+    for i in range(0, flat.size, 4096):
+        tt = flat[i:i + 4096]
+        out[i:i + tt.size] = np.cos(np.outer(tt, comp.omega_rad_s) + ph0) @ comp.amplitude_m
+    return out.reshape(t.shape)
+
+
+# ----------------------------------------------------------------------------------------------
+# Hull, force model, current
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BoxHull:
+    """The box the wave forces are integrated over: length L, beam B, draft T (m)."""
+
+    length_m: float
+    beam_m: float
+    draft_m: float
+
+    @classmethod
+    def from_vessel(cls, cfg: VesselConfig, draft_m: float) -> BoxHull:
+        return cls(cfg.hull.length_m, cfg.hull.beam_m, draft_m)
+
+
+@dataclass(frozen=True)
+class ForceParams:
+    """Coefficients of the wave-force model (W1)-(W4)."""
+
+    rho_kg_m3: float = 1000.0        # towing-tank fresh water; 1025 for sea water
+    inertia_coeff: float = 1.0       # Cm: 1 = pure Froude-Krylov
+    drift_coeff: float = 0.5         # C_d in (W4), 0..1
+    heading_table_size: int = 1440   # psi grid for the tabulated coefficients (0.25 deg)
+
+
+@dataclass(frozen=True)
+class Current:
+    """Uniform, steady current: speed (m/s) flowing towards `direction_to_deg` (clockwise from north)."""
+
+    speed_mps: float = 0.0
+    direction_to_deg: float = 0.0
+
+    def ne_mps(self) -> tuple[float, float]:
+        """Current velocity in the global frame (north, east), m/s."""
+        a = math.radians(self.direction_to_deg)
+        return self.speed_mps * math.cos(a), self.speed_mps * math.sin(a)
+
+    def body_mps(self, psi_rad: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Current in the body frame (u_c, v_c) for heading(s) psi: R(psi)^T [Vn, Ve] (m/s)."""
+        vn, ve = self.ne_mps()
+        psi = np.asarray(psi_rad, dtype=np.float64)
+        c, s = np.cos(psi), np.sin(psi)
+        return vn * c + ve * s, -vn * s + ve * c
+
+
+def _sinc(x: FloatArray) -> FloatArray:
+    return np.sinc(x / math.pi)  # numpy's sinc is sin(pi x)/(pi x)
+
+
+def _j_moment(k: FloatArray, length: float) -> FloatArray:
+    """J(k, L) = int_{-L/2}^{L/2} s sin(k s) ds; series k L^3/12 - k^3 L^5/480 for small |k L|."""
+    h = 0.5 * length
+    small = np.abs(k * length) < 0.02
+    ks = np.where(small, 1.0, k)
+    closed = 2.0 * np.sin(ks * h) / ks**2 - length * np.cos(ks * h) / ks
+    series = k * length**3 / 12.0 - k**3 * length**5 / 480.0
+    return np.where(small, series, closed)
+
+
+def force_coefficients(comp: WaveComponents, hull: BoxHull, params: ForceParams,
+                       psi_rad: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Exact (W1)-(W4) coefficients for headings psi (shape (P,)): X_i = SX sin(theta_i),
+    Y_i = SY sin(theta_i), N_i = CN cos(theta_i), each (P, N) in N or N m; and the mean drift (P, 3)."""
+    psi = np.atleast_1d(np.asarray(psi_rad, dtype=np.float64))[:, None]
+    k, a = comp.k_rad_m[None, :], comp.amplitude_m[None, :]
+    L, B, T = hull.length_m, hull.beam_m, hull.draft_m
+    beta = comp.to_rad[None, :] - psi
+    cb, sb = np.cos(beta), np.sin(beta)
+    kx, ky = k * cb, k * sb
+    with np.errstate(divide="ignore", invalid="ignore"):
+        D = np.where(k * T < 1e-8, T, -np.expm1(-k * T) / np.where(k > 0, k, 1.0))
+    sx, sy = _sinc(kx * L / 2.0), _sinc(ky * B / 2.0)
+    rg = params.inertia_coeff * params.rho_kg_m3 * G_MPS2 * a * D
+    SX = -rg * L * B * kx * sx * sy
+    SY = -rg * L * B * ky * sx * sy
+    CN = rg * (ky * B * sy * _j_moment(kx, L) - kx * L * sx * _j_moment(ky, B))
+    fd = (0.5 * params.rho_kg_m3 * G_MPS2 * params.drift_coeff * a**2 * -np.expm1(-2.0 * k * T)
+          * (L * np.abs(sb) + B * np.abs(cb)))
+    drift = np.stack([np.sum(fd * cb, axis=1), np.sum(fd * sb, axis=1), np.zeros(psi.shape[0])], axis=1)
+    return SX, SY, CN, drift
+
+
+# ----------------------------------------------------------------------------------------------
+# Disturbances the plant calls
+# ----------------------------------------------------------------------------------------------
+
+
+class Disturbance(Protocol):
+    """What the plant needs each step.  Forces are body-frame (N, N, N m) on the hull at the given
+    poses (scalars or arrays of equal shape: one entry per vessel); the current is applied by the
+    plant as a relative velocity nu_r = nu - [u_c, v_c, 0] in the damping terms."""
+
+    def forces(self, t_ns: int, x_m: ArrayLike, y_m: ArrayLike,
+               psi_rad: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]: ...
+
+    def elevation(self, t_ns: int, x_m: ArrayLike, y_m: ArrayLike) -> FloatArray: ...
+
+    def current_ne_mps(self, t_ns: int) -> tuple[float, float]: ...
+
+    def extra_forces(self, t_ns: int, pos_m: ArrayLike, psi_rad: ArrayLike) -> FloatArray: ...
+
+
+@dataclass(frozen=True)
+class CalmWater:
+    """No waves; optionally a current."""
+
+    current: Current = field(default_factory=Current)
+
+    def forces(self, t_ns: int, x_m: ArrayLike, y_m: ArrayLike,
+               psi_rad: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        z = np.zeros(np.shape(psi_rad))
+        return z, z.copy(), z.copy()
+
+    def elevation(self, t_ns: int, x_m: ArrayLike, y_m: ArrayLike) -> FloatArray:
+        return np.zeros(np.broadcast_shapes(np.shape(x_m), np.shape(y_m)))
+
+    def current_ne_mps(self, t_ns: int) -> tuple[float, float]:
+        return self.current.ne_mps()
+
+    def extra_forces(self, t_ns: int, pos_m: ArrayLike, psi_rad: ArrayLike) -> FloatArray:
+        return np.zeros((np.shape(psi_rad) or (1,)) + (3,))
+
+
+class WaveDisturbance:
+    """Waves (first-order forces W1-W3 + mean drift W4) and a current, for one or many vessels.
+
+    Per-component coefficients are tabulated on `heading_table_size` headings and interpolated
+    linearly in psi (relative error ~ (k L dpsi)^2 / 8 for the shortest waves; `exact_forces`
+    evaluates the formulas directly and is the oracle in the tests).
+    """
+
+    def __init__(self, comp: WaveComponents, hull: BoxHull, params: ForceParams | None = None,
+                 current: Current | None = None) -> None:
+        self.comp, self.hull = comp, hull
+        self.params = params if params is not None else ForceParams()
+        self.current = current if current is not None else Current()
+        n_psi = int(self.params.heading_table_size)
+        if n_psi < 8:
+            raise ConfigError(f"the heading table needs at least 8 entries, got {n_psi}")
+        self._dpsi = TWO_PI / n_psi
+        self._n_psi = n_psi
+        n = comp.n
+        # Row j of the table, dotted with the basis b = [sin theta (N), cos theta (N), 1], gives
+        # (X, Y, N) at heading j * dpsi; the last row repeats the first so j + 1 needs no modulo.
+        grid = np.arange(n_psi + 1) * self._dpsi
+        SX, SY, CN, drift = force_coefficients(comp, hull, self.params, grid)
+        tab = np.zeros((n_psi + 1, 3, 2 * n + 1))
+        tab[:, 0, :n], tab[:, 1, :n], tab[:, 2, n:2 * n] = SX, SY, CN
+        tab[:, :, 2 * n] = drift
+        self._tab = tab
+        # theta = [omega, phi, k_n, k_e] . [t, 1, -x, -y]
+        self._kp = np.ascontiguousarray(np.stack(
+            [comp.omega_rad_s, comp.phase_rad, comp.k_rad_m * np.cos(comp.to_rad),
+             comp.k_rad_m * np.sin(comp.to_rad)], axis=1))
+        self._b = np.ones(2 * n + 1)
+        self._n = n
+        self._a = comp.amplitude_m
+
+    def _phase(self, t_ns: int, x: FloatArray, y: FloatArray) -> FloatArray:
+        t_s = t_ns * 1e-9
+        kp = self._kp
+        return kp[:, 0] * t_s + kp[:, 1] - (np.multiply.outer(x, kp[:, 2]) + np.multiply.outer(y, kp[:, 3]))
+
+    def elevation(self, t_ns: int, x_m: ArrayLike, y_m: ArrayLike) -> FloatArray:
+        """Wave elevation zeta (m) at the given positions."""
+        x, y = np.broadcast_arrays(np.asarray(x_m, dtype=np.float64), np.asarray(y_m, dtype=np.float64))
+        return np.cos(self._phase(t_ns, x, y)) @ self._a
+
+    def forces(self, t_ns: int, x_m: ArrayLike, y_m: ArrayLike,
+               psi_rad: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Body-frame surge force X (N), sway force Y (N), yaw moment N (N m): (W1)-(W4) at the poses.
+
+        Scalars in give floats out (the fast one-vessel path); arrays in give arrays of their shape.
+        """
+        if isinstance(psi_rad, float | int) and isinstance(x_m, float | int) and isinstance(y_m, float | int):
+            return self.forces_one(t_ns, float(x_m), float(y_m), float(psi_rad))  # type: ignore[return-value]
+        x, y, psi = np.broadcast_arrays(np.asarray(x_m, dtype=np.float64), np.asarray(y_m, dtype=np.float64),
+                                        np.asarray(psi_rad, dtype=np.float64))
+        th = self._phase(t_ns, x, y)
+        b = np.concatenate((np.sin(th), np.cos(th), np.ones(th.shape[:-1] + (1,))), axis=-1)
+        f = (psi % TWO_PI) / self._dpsi
+        j = np.minimum(f.astype(np.intp), self._n_psi - 1)
+        w = f - j
+        F0 = np.einsum("...dn,...n->...d", self._tab[j], b)
+        F1 = np.einsum("...dn,...n->...d", self._tab[j + 1], b)
+        F = F0 + w[..., None] * (F1 - F0)
+        return F[..., 0], F[..., 1], F[..., 2]
+
+    def extra_forces(self, t_ns: int, pos_m: ArrayLike, psi_rad: ArrayLike) -> FloatArray:
+        """(X, Y, N) as an (n, 3) array for positions pos_m (n, 2) [north, east] and headings (n,):
+        the plant's generalised disturbance force `extra`."""
+        pos = np.asarray(pos_m, dtype=np.float64).reshape(-1, 2)
+        psi = np.asarray(psi_rad, dtype=np.float64).reshape(-1)
+        th = self._phase(t_ns, pos[:, 0], pos[:, 1])
+        b = np.concatenate((np.sin(th), np.cos(th), np.ones((th.shape[0], 1))), axis=1)
+        f = (psi % TWO_PI) / self._dpsi
+        j = np.minimum(f.astype(np.intp), self._n_psi - 1)
+        w = (f - j)[:, None]
+        F0 = np.einsum("mdn,mn->md", self._tab[j], b)
+        F1 = np.einsum("mdn,mn->md", self._tab[j + 1], b)
+        return F0 + w * (F1 - F0)
+
+    def forces_one(self, t_ns: int, x_m: float, y_m: float, psi_rad: float) -> tuple[float, float, float]:
+        """`forces` for one vessel given as Python floats (about 5-8 us; see docs/simulator.md)."""
+        n, b = self._n, self._b
+        th = self._kp @ (t_ns * 1e-9, 1.0, -x_m, -y_m)
+        np.sin(th, out=b[:n])
+        np.cos(th, out=b[n:2 * n])
+        f = (psi_rad % TWO_PI) / self._dpsi
+        j = min(int(f), self._n_psi - 1)
+        w = f - j
+        (x0, y0, n0), (x1, y1, n1) = (self._tab[j:j + 2] @ b).tolist()
+        return x0 + w * (x1 - x0), y0 + w * (y1 - y0), n0 + w * (n1 - n0)
+
+    def exact_forces(self, t_ns: int, x_m: float, y_m: float, psi_rad: float) -> tuple[float, float, float]:
+        """(W1)-(W4) evaluated directly, without the heading table (slow; the tests' oracle)."""
+        SX, SY, CN, drift = force_coefficients(self.comp, self.hull, self.params, [psi_rad])
+        th = self._kp @ (t_ns * 1e-9, 1.0, -x_m, -y_m)
+        s, c = np.sin(th), np.cos(th)
+        return (float(SX[0] @ s + drift[0, 0]), float(SY[0] @ s + drift[0, 1]),
+                float(CN[0] @ c + drift[0, 2]))
+
+    def mean_drift(self, psi_rad: float) -> tuple[float, float, float]:
+        """The mean (second-order) part of `forces` at heading psi: (X, Y, N) in N, N, N m."""
+        d = force_coefficients(self.comp, self.hull, self.params, [psi_rad])[3][0]
+        return float(d[0]), float(d[1]), float(d[2])
+
+    def current_ne_mps(self, t_ns: int) -> tuple[float, float]:
+        """The current (north, east) in m/s; steady, so t_ns is unused."""
+        return self.current.ne_mps()
+
+
+# ----------------------------------------------------------------------------------------------
+# Measuring a generated record (the Hs / Tp checks)
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SeaEstimate:
+    """Sea-state statistics of an elevation record.
+
+    hs_m: 4 sqrt(m0), m0 the variance of the record.  te_s: energy period m_-1 / m0 of the
+    Welch spectrum.  tp_s: peak period, te_s / (T_-1,0 / Tp of the stated spectral family) when
+    `gamma` was given (robust: an integral, < 1 % scatter for a 300 s record), else tp_peak_s.
+    tp_peak_s: 1 / f of the Welch spectrum's highest bin, refined by a parabola through the log
+    of it and its neighbours (within 0.1 % for a regular wave; noisy for a broad sea).
+    """
+
+    hs_m: float
+    tp_s: float
+    tp_peak_s: float
+    te_s: float
+    n_samples: int
+
+
+def energy_period_ratio(gamma: float, band: tuple[float, float] = (0.5, 5.0)) -> float:
+    """T_-1,0 / Tp of the JONSWAP family (gamma = 1: PM) on the generation band; 0.859 PM, 0.904 at 3.3."""
+    x = np.linspace(band[0], band[1], 100001)  # omega / omega_p
+    S = jonswap_spectrum(x, 1.0, TWO_PI, gamma)  # Tp = 2 pi: omega_p = 1
+    return float(np.trapezoid(S / x, x) / np.trapezoid(S, x))
+
+
+def estimate_sea(zeta_m: ArrayLike, dt_s: float, gamma: float | None = None) -> SeaEstimate:
+    """Hs, Tp, Te of an elevation record sampled every dt_s (see SeaEstimate for the estimators)."""
+    from scipy.signal import welch  # local: only the checks and the CLI need scipy.signal
+
+    z = np.asarray(zeta_m, dtype=np.float64)
+    if z.size < 64:
+        raise ConfigError(f"a record of {z.size} samples is too short to estimate the sea state (need 64)")
+    z = z - z.mean()
+    hs = 4.0 * float(np.std(z))
+    nper = min(z.size, 2 ** int(math.floor(math.log2(max(z.size / 8, 64)))))
+    f, P = welch(z, fs=1.0 / dt_s, nperseg=nper)
+    df = f[1] - f[0]
+    m0 = float(np.sum(P) * df)
+    te = float(np.sum(P[1:] / f[1:]) * df / m0) if m0 > 0 else math.nan
+    i = int(np.argmax(P))
+    if 0 < i < P.size - 1 and np.all(P[i - 1:i + 2] > 0):
+        lp = np.log(P[i - 1:i + 2])  # Gaussian (log-parabola) interpolation suits the Hann window
+        den = lp[0] - 2.0 * lp[1] + lp[2]
+        shift = 0.5 * (lp[0] - lp[2]) / den if den != 0 else 0.0
+    else:
+        shift = 0.0
+    fp = f[i] + shift * df
+    tp_peak = 1.0 / fp if fp > 0 else math.nan
+    tp = te / energy_period_ratio(gamma) if gamma is not None else tp_peak
+    return SeaEstimate(hs, tp, tp_peak, te, int(z.size))
