@@ -38,7 +38,7 @@ def design_lqr(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, name:
     res = A.T @ S + S @ A - S @ B @ K + Q
     scale = max(1.0, float(np.abs(Q).max()), float(np.abs(S).max()))
     residual = float(np.abs(res).max()) / scale
-    eigs = np.linalg.eigvals(A - B @ K)
+    eigs = np.asarray(np.linalg.eigvals(A - B @ K), dtype=np.complex128)
     if not np.all(eigs.real < 0.0) or residual > 1e-6:
         raise ModelError(
             f"LQR design for trim {name!r} is not stabilising (max Re eig {eigs.real.max():.3g}, "

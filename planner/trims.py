@@ -83,6 +83,7 @@ class TrimDesign:
     lqr: LqrDesign
     h_max: float              # longest single Van Loan piece (2.6 numerics)
     _cache: dict[int, Discrete] = field(default_factory=dict, repr=False)
+    _pieces: dict[tuple[int, ...], Discrete] = field(default_factory=dict, repr=False)
 
     @property
     def u_r(self) -> float:
@@ -111,6 +112,31 @@ class TrimDesign:
             self._cache[key] = out
         return out
 
+    def piece(self, model: VesselModel, ebar: FloatArray, Sigma: FloatArray, h: float) -> Discrete:
+        """(Phi, g, Q) over h of the error model relinearised at the current mean (analytic-risk.md 2.7),
+        with the quadratic drag statistically linearised over the current velocity spread.
+
+        The affine model depends only on (nu_e, psi_e, sd of nu) — f is linear in p_e — so pieces
+        are cached on a grid of those (1 mm/s, 2 mrad/s, 2 mrad, 1 mm/s) and h (1 us).
+        """
+        sd = np.sqrt(np.maximum(np.diag(Sigma)[0:3], 0.0))
+        key = (
+            int(round(ebar[0] * 1e3)), int(round(ebar[1] * 1e3)), int(round(ebar[2] * 500.0)),
+            int(round(ebar[5] * 500.0)), int(round(sd[0] * 1e3)), int(round(sd[1] * 1e3)),
+            int(round(sd[2] * 500.0)), int(round(h * 1e6)),
+        )
+        hit = self._pieces.get(key)
+        if hit is not None:
+            return hit
+        e_lin = np.zeros(6)
+        e_lin[0], e_lin[1], e_lin[2], e_lin[5] = key[0] / 1e3, key[1] / 1e3, key[2] / 500.0, key[3] / 500.0
+        sd_lin = np.array([key[4] / 1e3, key[5] / 1e3, key[6] / 500.0])
+        A, c = stat_linearize(model, self, e_lin, sd_lin)
+        out = van_loan(A, c, self.GWG, h)
+        if len(self._pieces) < 200_000:
+            self._pieces[key] = out
+        return out
+
     def tau(self, e: FloatArray) -> FloatArray:
         """Control law tau = tau_ss - K (e - e_off), vectorised over leading axes of e (..., 6)."""
         return self.tau_ss - (e - self.e_off) @ self.K.T
@@ -129,21 +155,37 @@ def error_rhs(model: VesselModel, trim: TrimDesign, e: FloatArray) -> FloatArray
     return np.concatenate([nu_dot, xe_dot[..., None], ye_dot[..., None], e[..., 2:3]], axis=-1)
 
 
-def error_jacobian(model: VesselModel, nu_r: FloatArray, r_r: float, e_lin: FloatArray, K: FloatArray) -> FloatArray:
-    """A = df/de at e_lin for the control law with gain K (2.3)."""
+def error_jacobian(model: VesselModel, nu_r: FloatArray, r_r: float, e_lin: FloatArray, K: FloatArray,
+                   jac_nu: FloatArray | None = None) -> FloatArray:
+    """A = df/de at e_lin for the control law with gain K (2.3); `jac_nu` overrides A_nu."""
     nu_bar = nu_r + e_lin[0:3]
     psi = float(e_lin[5])
     c, s = np.cos(psi), np.sin(psi)
     R = np.array([[c, -s], [s, c]])
     A = np.zeros((6, 6))
     bK = model.b @ K
-    A[0:3, 0:3] = model.jac_nu(nu_bar) - bK[:, 0:3]
+    A[0:3, 0:3] = (model.jac_nu(nu_bar) if jac_nu is None else jac_nu) - bK[:, 0:3]
     A[0:3, 3:6] = -bK[:, 3:6]
     A[3:5, 0:2] = R
     A[3:5, 3:5] = -r_r * S2
     A[3:5, 5] = S2 @ R @ nu_bar[0:2]
     A[5, 2] = 1.0
     return A
+
+
+def stat_linearize(model: VesselModel, trim: TrimDesign, e_lin: FloatArray,
+                   sd_nu: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Affine error model e_dot = A e + c around e_lin, with E[drag] over nu ~ N(nu_r + nu_e, sd_nu^2).
+
+    A is the Jacobian (2.3) with the drag slope 2|nu| replaced by E[2|nu|]; c = f_E(e_lin) - A e_lin
+    where f_E uses E[|nu| nu].  With sd_nu = 0 this is plain relinearisation at e_lin.
+    """
+    nu_mean = trim.nu_r + e_lin[0:3]
+    A = error_jacobian(model, trim.nu_r, trim.r_r, e_lin, trim.K, jac_nu=model.jac_nu_expected(nu_mean, sd_nu))
+    f = error_rhs(model, trim, e_lin)
+    tau = trim.tau(e_lin)
+    f[0:3] = (model.B_t @ tau - model.forces_expected(nu_mean, sd_nu)) / model.m
+    return A, f - A @ e_lin
 
 
 def steady_sway(model: VesselModel, u: float, r: float) -> tuple[float, FloatArray]:

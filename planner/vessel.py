@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.special import erf as scipy_erf
 
 from planner.errors import ConfigError
 from planner.schema import Field, parse_table
@@ -91,6 +92,10 @@ PLANNER_FIELDS = (
     Field("deadline_s", "s", "search budget in seconds (0: none)", lo=0.0, hi=3600.0),
     Field("max_heading_sd_rad", "rad", "a plan whose predicted heading sd exceeds this is rejected", lo=0.01, hi=3.2),
     Field("risk_weight", "-", "1: cost g = T/(1-P) (paper eq 5); 0: duration only ('--no-risk')", lo=0.0, hi=1.0),
+    Field("linearization", "-", "error model: 'mean' (relinearised at the predicted mean, statistically "
+          "linearised drag) or 'fixed' (one affine model per trim at its steady state)", kind=str,
+          choices=("mean", "fixed")),
+    Field("relinearize_dt_s", "s", "longest propagation step between relinearisations ('mean')", lo=0.01, hi=5.0),
 )
 
 SECTIONS: dict[str, tuple[Field, ...]] = {
@@ -178,6 +183,8 @@ class PlannerParams:
     deadline_s: float
     max_heading_sd_rad: float
     risk_weight: float
+    linearization: str
+    relinearize_dt_s: float
 
 
 @dataclass(frozen=True)
@@ -273,23 +280,69 @@ class VesselModel:
         u, v, r = nu[..., 0], nu[..., 1], nu[..., 2]
         m11, m22 = self.m[0], self.m[1]
         cor = np.stack([-m22 * v * r, m11 * u * r, (m22 - m11) * u * v], axis=-1)
-        return cor + nu @ self.D_l.T + np.abs(nu) * nu * self.D_q
+        return np.asarray(cor + nu @ self.D_l.T + np.abs(nu) * nu * self.D_q, dtype=float)
 
-    def accel(self, nu: FloatArray, tau: FloatArray) -> FloatArray:
-        """nu_dot without noise: a(nu) nu + b tau (m/s^2, rad/s^2); nu (..., 3), tau (..., 2)."""
-        return (tau @ self.B_t.T - self.forces(nu)) / self.m
+    def forces_expected(self, nu_mean: FloatArray, nu_sd: FloatArray) -> FloatArray:
+        """E[C(nu) nu + D(nu) nu] for nu ~ N(nu_mean, diag(nu_sd^2)) (Coriolis at the mean, exact drag)."""
+        u, v, r = (float(x) for x in nu_mean)
+        m11, m22 = self.m[0], self.m[1]
+        cor = np.array([-m22 * v * r, m11 * u * r, (m22 - m11) * u * v])
+        return np.asarray(cor + self.D_l @ nu_mean + self.D_q * expected_abs_square(nu_mean, nu_sd), dtype=float)
 
-    def jac_nu(self, nu: FloatArray) -> FloatArray:
-        """A_nu = d(a(nu) nu)/d nu at one nu (3x3)."""
-        u, v, r = (float(x) for x in nu)
+    def jac_nu_expected(self, nu_mean: FloatArray, nu_sd: FloatArray) -> FloatArray:
+        """Statistically linearised A_nu: the quadratic drag slope 2|nu| replaced by E[2|nu|]."""
+        u, v, r = (float(x) for x in nu_mean)
         m11, m22 = self.m[0], self.m[1]
         dcor = np.array([
             [0.0, -m22 * r, -m22 * v],
             [m11 * r, 0.0, m11 * u],
             [(m22 - m11) * v, (m22 - m11) * u, 0.0],
         ])
-        dq = np.diag(2.0 * self.D_q * np.abs(np.asarray(nu, dtype=float)))
-        return -(dcor + self.D_l + dq) / self.m[:, None]
+        dq = np.diag(self.D_q * expected_abs_slope(nu_mean, nu_sd))
+        return np.asarray(-(dcor + self.D_l + dq) / self.m[:, None], dtype=float)
+
+    def accel(self, nu: FloatArray, tau: FloatArray) -> FloatArray:
+        """nu_dot without noise: a(nu) nu + b tau (m/s^2, rad/s^2); nu (..., 3), tau (..., 2)."""
+        return np.asarray((tau @ self.B_t.T - self.forces(nu)) / self.m, dtype=float)
+
+    def jac_nu(self, nu: FloatArray) -> FloatArray:
+        """A_nu = d(a(nu) nu)/d nu at one nu (3x3)."""
+        return self.jac_nu_expected(np.asarray(nu, dtype=float), np.zeros(3))
+
+
+def expected_abs_square(mu: FloatArray, sd: FloatArray) -> FloatArray:
+    """E[X |X|] for X ~ N(mu, sd^2), elementwise: (mu^2 + s^2)(1 - 2 Phi(-mu/s)) + 2 mu s phi(mu/s)."""
+    mu = np.asarray(mu, dtype=float)
+    sd = np.asarray(sd, dtype=float)
+    out = np.abs(mu) * mu
+    pos = sd > 1e-12
+    if np.any(pos):
+        m, s = mu[pos], sd[pos]
+        z = m / s
+        phi = np.exp(-0.5 * z * z) / np.sqrt(2.0 * np.pi)
+        erf_term = _erf(z / np.sqrt(2.0))  # 1 - 2 Phi(-z)
+        out = out.copy()
+        out[pos] = (m * m + s * s) * erf_term + 2.0 * m * s * phi
+    return out
+
+
+def expected_abs_slope(mu: FloatArray, sd: FloatArray) -> FloatArray:
+    """E[2 |X|] = d/dmu E[X |X|] for X ~ N(mu, sd^2): 2 (mu (1 - 2 Phi(-mu/s)) + 2 s phi(mu/s))."""
+    mu = np.asarray(mu, dtype=float)
+    sd = np.asarray(sd, dtype=float)
+    out = 2.0 * np.abs(mu)
+    pos = sd > 1e-12
+    if np.any(pos):
+        m, s = mu[pos], sd[pos]
+        z = m / s
+        phi = np.exp(-0.5 * z * z) / np.sqrt(2.0 * np.pi)
+        out = out.copy()
+        out[pos] = 2.0 * (m * _erf(z / np.sqrt(2.0)) + 2.0 * s * phi)
+    return out
+
+
+def _erf(x: FloatArray) -> FloatArray:
+    return np.asarray(scipy_erf(x), dtype=float)
 
 
 def rot2(psi: float) -> FloatArray:
@@ -298,6 +351,6 @@ def rot2(psi: float) -> FloatArray:
     return np.array([[c, -s], [s, c]])
 
 
-def wrap_angle(a: Any) -> Any:
+def wrap_angle(a: Any) -> Any:  # noqa: ANN401 - scalars and arrays alike
     """Wrap an angle (or array) to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi

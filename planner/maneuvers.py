@@ -1,0 +1,132 @@
+"""Maneuvers of the maneuver automaton (paper III): fixed trims, aligning turns, waypoint legs. Pure.
+
+Reference kinematics inside a trim with constant body velocity (u, v, r), from pose (p, psi):
+    theta = r tau,  p(tau) = p + R(psi) (1/r) [[sin th, cos th - 1], [1 - cos th, sin th]] [u, v]
+(T [u, v] when r = 0), psi(tau) = psi + theta  (analytic-risk.md 6.3).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+
+from planner.trims import TrimDesign
+from planner.world import Pose
+
+FloatArray = NDArray[np.float64]
+
+TIME, HEADING, CROSSING = "time", "heading", "crossing"
+
+# Which error coordinate each termination rule zeroes (analytic-risk.md 3): x_e = 3, psi_e = 5.
+PROJECTED_INDEX = {TIME: None, HEADING: 5, CROSSING: 3}
+
+LEG_TRIM = "b"  # waypoint legs are driven at (U, 0)
+
+
+def advance(pose: Pose, nu: FloatArray, tau: float) -> Pose:
+    """Reference pose after `tau` seconds of constant body velocity `nu` = [u, v, r]."""
+    x, y, psi = _advance_arrays(pose, nu, np.array([tau]))
+    return Pose(float(x[0]), float(y[0]), float(psi[0]))
+
+
+def _advance_arrays(pose: Pose, nu: FloatArray, tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    u, v, r = float(nu[0]), float(nu[1]), float(nu[2])
+    if abs(r) < 1e-12:
+        bx, by = u * tau, v * tau
+    else:
+        th = r * tau
+        s, c = np.sin(th), np.cos(th)
+        bx = (s * u + (c - 1.0) * v) / r
+        by = ((1.0 - c) * u + s * v) / r
+    cp, sp = math.cos(pose.psi_rad), math.sin(pose.psi_rad)
+    return pose.x_m + cp * bx - sp * by, pose.y_m + sp * bx + cp * by, pose.psi_rad + r * tau
+
+
+@dataclass(frozen=True)
+class Maneuver:
+    """One maneuver of a plan: a trim flown for `duration_s` from `start`, ending by `termination`.
+
+    kind: 'trim' (fixed duration from the library), 'turn' (aligning turn of computed duration
+    before a waypoint leg), 'leg' (straight at U to a waypoint's crossing line).
+    """
+
+    kind: str
+    letter: str
+    duration_s: float
+    start: Pose
+    end: Pose
+    termination: str
+    nu_r: tuple[float, float, float]
+    waypoint: int | None = None
+
+    def reference(self, tau: FloatArray) -> FloatArray:
+        """Reference poses [x, y, psi] at local times tau (k,) -> (k, 3)."""
+        x, y, psi = _advance_arrays(self.start, np.asarray(self.nu_r), np.asarray(tau, dtype=float))
+        return np.stack([x, y, psi], axis=-1)
+
+
+def make_trim(trim: TrimDesign, start: Pose, duration_s: float, kind: str = "trim") -> Maneuver:
+    """A trim maneuver; turns in place (u_r = 0, r_r != 0) end on heading (paper III-C)."""
+    end = advance(start, trim.nu_r, duration_s)
+    turning_in_place = trim.u_r == 0.0 and trim.r_r != 0.0
+    term = HEADING if turning_in_place else TIME
+    return Maneuver(kind, trim.letter, duration_s, start, end, term,
+                    (float(trim.nu_r[0]), float(trim.nu_r[1]), float(trim.nu_r[2])))
+
+
+def align_duration(trim: TrimDesign, start: Pose, target: FloatArray, tol: float = 1e-9) -> float | None:
+    """Shortest tau >= 0 after which the heading of the turn `trim` points at `target` (paper III-B).
+
+    Returns None if the target is never straight ahead (e.g. inside the turning circle).
+    """
+    r = trim.r_r
+    if r == 0.0:
+        return None
+    period = 2.0 * math.pi / abs(r)
+    nu = trim.nu_r
+
+    def mis(tau: float) -> float:
+        x, y, psi = _advance_arrays(start, nu, np.array([tau]))
+        dx, dy = target[0] - x[0], target[1] - y[0]
+        bearing = math.atan2(dy, dx)
+        along = math.cos(psi[0]) * dx + math.sin(psi[0]) * dy
+        err = (bearing - psi[0] + math.pi) % (2.0 * math.pi) - math.pi
+        return err if along > 0 else math.nan
+
+    m0 = mis(0.0)
+    if not math.isnan(m0) and abs(m0) < 1e-9:
+        return 0.0
+    n = 72
+    taus = np.linspace(0.0, period, n + 1)
+    vals = [mis(float(t)) for t in taus]
+    for k in range(n):
+        a, b = vals[k], vals[k + 1]
+        if math.isnan(a) or math.isnan(b):
+            continue
+        if a == 0.0:
+            return float(taus[k])
+        if a * b < 0 and abs(a - b) < math.pi:  # a real root, not a wrap-around jump
+            return float(brentq(mis, float(taus[k]), float(taus[k + 1]), xtol=tol))
+    return None
+
+
+def make_waypoint_maneuver(turn: TrimDesign, leg: TrimDesign, start: Pose, target: FloatArray,
+                           index: int) -> tuple[Maneuver, Maneuver] | None:
+    """Aligning turn with `turn` then a straight leg at U ending on the waypoint's crossing line."""
+    tau = align_duration(turn, start, target)
+    if tau is None:
+        return None
+    m_turn = make_trim(turn, start, tau, kind="turn")
+    p = m_turn.end
+    dist = float(np.hypot(target[0] - p.x_m, target[1] - p.y_m))
+    if dist < 1e-6:
+        return None
+    leg_time = dist / leg.u_r
+    end = Pose(float(target[0]), float(target[1]), p.psi_rad)
+    m_leg = Maneuver("leg", "w", leg_time, p, end, CROSSING,
+                     (float(leg.nu_r[0]), float(leg.nu_r[1]), float(leg.nu_r[2])), waypoint=index)
+    return m_turn, m_leg

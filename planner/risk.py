@@ -1,0 +1,256 @@
+"""Analytic collision probability along a plan (paper IV-B, eqs 5-10 as restored in analytic-risk.md 4). Pure.
+
+Per sample time t_k and obstacle j (4.1): the nearest point q of the C-space obstacle to the
+predicted mean position p_hat, the unit direction n towards it, the separation d from the
+*reference* position and the error component y = h'e along n.  Then (4.2, 4.4, 4.5)
+
+    P_kj     = 1 - Phi(alpha),  alpha = (d - ybar) / sqrt(Sigma_y)
+    ybar+    = ybar - sigma lambda,      Sigma_y+ = Sigma_y (1 - alpha lambda - lambda^2),  lambda = phi/Phi
+    ebar+    = ebar + k (ybar+ - ybar),  Sigma+ = Sigma + k k' (Sigma_y+ - Sigma_y),  k = Sigma h / Sigma_y
+
+and the plan survives with prod (1 - P_kj) (eq 7); g = T / (1 - P_hit) (eq 5).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import log_ndtr, ndtr
+
+from planner.maneuvers import HEADING, TIME, Maneuver
+from planner.trims import TrimLibrary, error_jacobian, error_rhs
+from planner.world import World
+
+FloatArray = NDArray[np.float64]
+
+ALPHA_SKIP = 8.0        # P < 1e-15 beyond this many sigmas: skip the obstacle
+SIGMA_EPS = 1e-14       # m^2: below this the position is deterministic (P is a step function)
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+def truncate_gaussian(ybar: float, Sy: float, d: float) -> tuple[float, float, float]:
+    """Survivors of y <= d for y ~ N(ybar, Sy): (P(y > d), mean+, variance+), stable in the tails."""
+    if Sy <= SIGMA_EPS:
+        return (1.0, ybar, Sy) if ybar >= d else (0.0, ybar, Sy)
+    sy = math.sqrt(Sy)
+    alpha = (d - ybar) / sy
+    P = float(ndtr(-alpha))
+    lam = math.exp(-0.5 * alpha * alpha - _LOG_SQRT_2PI - float(log_ndtr(alpha)))
+    var_ratio = max(1.0 - alpha * lam - lam * lam, 0.0)
+    return P, ybar - sy * lam, Sy * var_ratio
+
+
+@dataclass(frozen=True)
+class StatState:
+    """Predicted error statistics at a point of the plan (reference-frame error, analytic-risk.md 2.1).
+
+    `nu_ref` is the reference velocity just before this point (the velocity error jumps by
+    nu_ref - nu_r(next) when the next maneuver starts, 2.7); `surv` = prod (1 - P_kj) so far.
+    """
+
+    t_s: float
+    ebar: FloatArray
+    Sigma: FloatArray
+    nu_ref: FloatArray
+    surv: float
+
+    @property
+    def p_hit(self) -> float:
+        return 1.0 - self.surv
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One predicted point: time, reference pose, mean error and covariance (for envelopes and bands)."""
+
+    t_s: float
+    ref: FloatArray          # [x, y, psi]
+    ebar: FloatArray
+    Sigma: FloatArray
+
+
+def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: FloatArray,
+                           Sigma: FloatArray) -> tuple[FloatArray, FloatArray, float]:
+    """Test every obstacle (and the bounds) at one sample; return updated (ebar, Sigma) and survival.
+
+    Obstacles are conditioned on one after another, nearest first (analytic-risk.md 4.6, 6.13).
+    """
+    psi = float(ref[2])
+    c, s = math.cos(psi), math.sin(psi)
+    p_ref = ref[0:2]
+    pe = ebar[3:5]
+    p_hat = p_ref + np.array([c * pe[0] - s * pe[1], s * pe[0] + c * pe[1]])
+    radius = world.footprint_radius_m
+    tests: list[tuple[float, FloatArray, float]] = []  # (margin, n, d)
+    Sp = Sigma[3:5, 3:5]
+    for edges, offset, inverted in (
+        (world.edges, None, False),
+        (world.moving_edges, world.moving_offset(t_abs) if world.moving_edges.n_poly else None, False),
+        (world.bound_edges, None, True),
+    ):
+        if edges.n_poly == 0:
+            continue
+        q, dist, inside = edges.nearest(p_hat, offset)
+        blocked = ~inside if inverted else inside
+        if bool(np.any(blocked)) or bool(np.any(dist <= radius)):
+            return ebar, Sigma, 0.0  # the mean is inside a C-space obstacle: P = 1 (6.11)
+        n = (q - p_hat) / dist[:, None]
+        margin = dist - radius
+        n_ref = np.stack([c * n[:, 0] + s * n[:, 1], -s * n[:, 0] + c * n[:, 1]], axis=1)
+        Sy = np.einsum("ij,jk,ik->i", n_ref, Sp, n_ref)
+        near = margin < ALPHA_SKIP * np.sqrt(np.maximum(Sy, 0.0))
+        for j in np.flatnonzero(near):
+            d = float(n[j] @ (q[j] - p_ref)) - radius
+            tests.append((float(margin[j]), n_ref[j], d))
+    surv = 1.0
+    if not tests:
+        return ebar, Sigma, surv
+    tests.sort(key=lambda t: t[0])
+    for _, n_ref_j, d in tests:
+        hv = np.zeros(6)
+        hv[3:5] = n_ref_j
+        Sh = Sigma @ hv
+        Sy_j = float(hv @ Sh)
+        ybar = float(hv @ ebar)
+        P, y_new, S_new = truncate_gaussian(ybar, Sy_j, d)
+        surv *= 1.0 - P
+        if surv <= 0.0:
+            return ebar, Sigma, 0.0
+        if Sy_j > SIGMA_EPS:
+            k = Sh / Sy_j
+            ebar = ebar + k * (y_new - ybar)
+            Sigma = Sigma + np.outer(k, k) * (S_new - Sy_j)
+            Sigma = 0.5 * (Sigma + Sigma.T)
+    return ebar, Sigma, surv
+
+
+def propagate_maneuver(
+    trims: TrimLibrary, world: World, state: StatState, m: Maneuver, dt_obs: float,
+    t0_abs: float = 0.0, samples: list[Sample] | None = None, with_risk: bool = True,
+) -> StatState:
+    """Carry the statistics through maneuver m: velocity jump, propagation with obstacle samples
+    every dt_obs (grid restarted at the maneuver start, plus its end, 6.14), then the termination
+    projection (3).  `t0_abs` is the plan's start on the moving-obstacle clock.
+    """
+    trim = trims[m.letter if m.kind != "leg" else "b"]
+    ebar = state.ebar.copy()
+    ebar[0:3] += state.nu_ref - trim.nu_r          # velocity jump at the switch (2.7)
+    Sigma = state.Sigma
+    surv = state.surv
+    T = m.duration_s
+    n_full = int(math.floor(T / dt_obs + 1e-9))
+    steps = [dt_obs] * n_full
+    rest = T - n_full * dt_obs
+    if rest > 1e-9:
+        steps.append(rest)
+    tau = 0.0
+    if samples is not None:
+        samples.append(Sample(state.t_s, m.reference(np.array([0.0]))[0], ebar.copy(), Sigma.copy()))
+    refs = m.reference(np.cumsum(steps)) if steps else np.zeros((0, 3))
+    relin = trims.cfg.planner.linearization == "mean"
+    h_lin = trims.cfg.planner.relinearize_dt_s
+    model = trims.model
+    for k, h in enumerate(steps):
+        if relin:
+            n_sub = max(1, int(math.ceil(h / h_lin - 1e-9)))
+            for _ in range(n_sub):
+                dsc = trim.piece(model, ebar, Sigma, h / n_sub)
+                ebar = dsc.Phi @ ebar + dsc.g
+                Sigma = dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q
+        else:
+            dsc = trim.discrete(h)
+            ebar = dsc.Phi @ ebar + dsc.g
+            Sigma = dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q
+        tau += h
+        if with_risk and surv > 0.0:
+            ebar, Sigma, s = condition_on_obstacles(world, t0_abs + state.t_s + tau, refs[k], ebar, Sigma)
+            surv *= s
+        if samples is not None:
+            samples.append(Sample(state.t_s + tau, refs[k], ebar.copy(), Sigma.copy()))
+    if m.termination != TIME:
+        ebar, Sigma = terminate(trims, m, ebar, Sigma)
+    return StatState(state.t_s + T, ebar, 0.5 * (Sigma + Sigma.T), trim.nu_r.copy(), surv)
+
+
+def terminate(trims: TrimLibrary, m: Maneuver, ebar: FloatArray, Sigma: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Map the error statistics at the nominal end onto the termination event (analytic-risk.md 3).
+
+    The event (crossing line: x_e = 0; heading reached: psi_e = 0) happens delta = -e_s / a_s after
+    the nominal end, where F(e) is the rate of the error relative to the *fixed* end pose
+    (velocity rows of the closed loop; R(psi_e) [u, v]; r) and a = F(ebar).  To second order,
+    with F(e) ~ a + J (e - ebar) and z = e - ebar ~ N(0, Sigma):
+
+        e' = e + F(e) delta = ebar - a ebar_s / a_s + L z - J z z_s / a_s,
+        L  = I - (a s' + ebar_s J) / a_s,
+        E[e']   = ebar - (a ebar_s + J Sigma_s) / a_s,
+        Cov[e'] = L Sigma L' + J (Sigma_ss Sigma + Sigma_s Sigma_s') J' / a_s^2      (Isserlis)
+
+    and e'_s = 0 exactly.  The first-order part is the marginal projection of section 3 (for a
+    straight leg L = I - s s'); the second-order terms matter for turns in place, whose slow
+    heading rate makes delta long enough for the sway drift and velocity errors to act.  Velocity
+    errors relax faster than delta matters and are (nearly) stationary, so they keep their marginal.
+    """
+    idx = 5 if m.termination == HEADING else 3
+    trim = trims[m.letter if m.kind != "leg" else "b"]
+    model = trims.model
+    F = error_rhs(model, trim, ebar)
+    # relative to the fixed end pose: drop the reference's own motion and the frame rotation
+    F[3] += trim.u_r - trim.r_r * ebar[4]
+    F[4] += trim.v_r + trim.r_r * ebar[3]
+    F[5] += trim.r_r
+    J = error_jacobian(model, trim.nu_r, 0.0, ebar, trim.K)  # r_r = 0: fixed end frame
+    a_s = float(F[idx])
+    nominal = m.nu_r[2] if idx == 5 else m.nu_r[0]
+    if abs(a_s) < 0.2 * abs(nominal) or a_s * nominal <= 0:
+        a_s = float(nominal)  # the mean rate is unreliable: fall back to the nominal rate
+    sel = np.zeros(6)
+    sel[idx] = 1.0
+    Ss = Sigma[:, idx]
+    mean = ebar - (F * ebar[idx] + J @ Ss) / a_s
+    # velocity errors relax on the time scale of delta and are (nearly) stationary: their mean takes
+    # the selection effect J Sigma_s above, their spread keeps its marginal; the pose errors, which
+    # integrate the rates, take the whole transform
+    F[0:3] = 0.0
+    J[0:3, :] = 0.0
+    L = np.eye(6) - (np.outer(F, sel) + ebar[idx] * J) / a_s
+    JS = J @ Ss
+    cov = L @ Sigma @ L.T + (Sigma[idx, idx] * (J @ Sigma @ J.T) + np.outer(JS, JS)) / (a_s * a_s)
+    mean[idx] = 0.0
+    cov[idx, :] = 0.0
+    cov[:, idx] = 0.0
+    return mean, 0.5 * (cov + cov.T)
+
+
+def initial_state(nu0: FloatArray | None = None, ebar_pose0: FloatArray | None = None,
+                  Sigma0: FloatArray | None = None) -> StatState:
+    """Statistics at the plan start: measured velocity nu0 (the first switch makes ebar_nu = nu0 - nu_r),
+    measured pose error in the first reference frame, and its covariance (zero = perfect knowledge)."""
+    ebar = np.zeros(6)
+    if ebar_pose0 is not None:
+        ebar[3:6] = ebar_pose0
+    return StatState(0.0, ebar, np.zeros((6, 6)) if Sigma0 is None else np.asarray(Sigma0, dtype=float),
+                     np.zeros(3) if nu0 is None else np.asarray(nu0, dtype=float), 1.0)
+
+
+@dataclass(frozen=True)
+class PlanRisk:
+    duration_s: float
+    p_hit: float
+    cost_s: float
+    samples: tuple[Sample, ...]
+    final: StatState
+
+
+def evaluate_plan(trims: TrimLibrary, world: World, maneuvers: list[Maneuver], dt_obs: float,
+                  start: StatState | None = None, with_samples: bool = True) -> PlanRisk:
+    """Whole-plan analytic evaluation: T, P_hit and g = T / (1 - P_hit)."""
+    state = start if start is not None else initial_state()
+    samples: list[Sample] | None = [] if with_samples else None
+    for m in maneuvers:
+        state = propagate_maneuver(trims, world, state, m, dt_obs, samples=samples)
+    T = state.t_s - (start.t_s if start is not None else 0.0)
+    cost = math.inf if state.surv <= 0.0 else T / state.surv
+    return PlanRisk(T, 1.0 - state.surv, cost, tuple(samples or ()), state)

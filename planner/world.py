@@ -1,0 +1,102 @@
+"""The planning problem's world: start, goal, static and moving polygon obstacles, operating bounds. Pure."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.geometry import EdgeSet, polygon_area
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Planar pose: x north (m), y east (m), heading clockwise from north (rad)."""
+
+    x_m: float
+    y_m: float
+    psi_rad: float
+
+    def xy(self) -> FloatArray:
+        return np.array([self.x_m, self.y_m])
+
+
+@dataclass(frozen=True)
+class Goal:
+    x_m: float
+    y_m: float
+    radius_m: float
+
+    def xy(self) -> FloatArray:
+        return np.array([self.x_m, self.y_m])
+
+
+@dataclass(frozen=True)
+class MovingObstacle:
+    """A polygon (vertices at t = 0 of the plan) moving at a constant velocity (m/s, north/east)."""
+
+    vertices_m: FloatArray
+    velocity_mps: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class World:
+    """Obstacles are polygons in the work space; the C-space inflates them by `footprint_radius_m`."""
+
+    name: str
+    start: Pose
+    goal: Goal
+    obstacles: tuple[FloatArray, ...]
+    bounds: FloatArray | None = None
+    moving: tuple[MovingObstacle, ...] = ()
+    footprint_radius_m: float = 0.0
+    edges: EdgeSet = field(init=False, repr=False, compare=False)
+    moving_edges: EdgeSet = field(init=False, repr=False, compare=False)
+    moving_vel: FloatArray = field(init=False, repr=False, compare=False)
+    bound_edges: EdgeSet = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        obs = tuple(_ccw(np.asarray(v, dtype=float)) for v in self.obstacles)
+        object.__setattr__(self, "obstacles", obs)
+        object.__setattr__(self, "edges", EdgeSet.from_polygons(list(obs)))
+        mov = [_ccw(np.asarray(m.vertices_m, dtype=float)) for m in self.moving]
+        object.__setattr__(self, "moving_edges", EdgeSet.from_polygons(mov))
+        object.__setattr__(self, "moving_vel", np.array([m.velocity_mps for m in self.moving], dtype=float).reshape(-1, 2))
+        b = [] if self.bounds is None else [_ccw(np.asarray(self.bounds, dtype=float))]
+        object.__setattr__(self, "bound_edges", EdgeSet.from_polygons(b))
+
+    def moving_offset(self, t_s: float) -> FloatArray:
+        return self.moving_vel * t_s
+
+    def with_start(self, start: Pose) -> World:
+        return World(self.name, start, self.goal, self.obstacles, self.bounds, self.moving, self.footprint_radius_m)
+
+    def clearance(self, pts: FloatArray, t_s: float | FloatArray = 0.0) -> FloatArray:
+        """Signed clearance of the footprint centred at each point (m, 2): > 0 free, <= 0 collision.
+
+        Static obstacles, moving obstacles at time t_s, and the bounds (leaving them is a collision).
+        """
+        r = self.footprint_radius_m
+        out = np.full(len(pts), np.inf)
+        if self.edges.n_poly:
+            d, inside = self.edges.min_distance_points(pts)
+            out = np.minimum(out, np.where(inside, -d, d) - r)
+        if self.moving_edges.n_poly and np.ndim(t_s) == 0:
+            d, inside = self.moving_edges.min_distance_points(pts, self.moving_offset(float(t_s)))
+            out = np.minimum(out, np.where(inside, -d, d) - r)
+        elif self.moving_edges.n_poly:
+            ts = np.broadcast_to(np.asarray(t_s, dtype=float), (len(pts),))
+            for k in range(len(pts)):
+                d, inside = self.moving_edges.min_distance_points(pts[k:k + 1], self.moving_offset(float(ts[k])))
+                out[k] = min(out[k], float(np.where(inside, -d, d)[0]) - r)
+        if self.bound_edges.n_poly:
+            d, inside = self.bound_edges.min_distance_points(pts)
+            out = np.minimum(out, np.where(inside, d, -d) - r)
+        return out
+
+
+def _ccw(v: FloatArray) -> FloatArray:
+    return v if polygon_area(v) >= 0 else v[::-1].copy()
