@@ -290,9 +290,7 @@ def test_metadata_config_hash_and_attachments_are_written(tmp_path: Path):
     assert meta["riskpilot.mission"] == {"scenario": "two-islands", "seed": "7"}
     with open(h.files[0], "rb") as f:
         atts = list(make_reader(f).iter_attachments())
-    assert [(a.name, a.media_type, a.data) for a in atts] == [
-        ("vessel.toml", "application/toml", b"[vessel]\n")
-    ]
+    assert [(a.name, a.media_type, a.data) for a in atts] == [("vessel.toml", "application/toml", b"[vessel]\n")]
 
 
 def test_foxglove_topics_use_the_well_known_schema_names(tmp_path: Path):
