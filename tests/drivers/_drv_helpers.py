@@ -1,0 +1,196 @@
+"""Rigs for the driver tests: each port implementation wired to its peer on loopback or in-process."""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import can
+
+from autopilot.clock import MonotonicClock
+from autopilot.messages import ThrusterLimits
+from drivers.can_thruster import CanThrusterDevice, CanThrusterLink
+from drivers.fake_thruster import echo_once
+from drivers.mavlink_core import FdTransport, MavEndpoint, Signing, UdpTransport, open_serial
+from drivers.mavlink_gcs import MavlinkPeer
+from drivers.mavlink_nav import GeoOrigin
+from drivers.mavlink_thruster import MavlinkThrusterDevice, MavlinkThrusterLink
+from drivers.mavlink_vehicle import MavlinkStateSource, MavlinkVehicleLink, VehicleOptions
+
+LIMITS = ThrusterLimits(max_thrust_n=8.0, azimuth_limit_rad=math.radians(150.0), reverse_thrust=True)
+TIMEOUT_NS = 300_000_000
+KEY = bytes(range(32))
+ORIGIN = GeoOrigin(42.3601, -71.0942, 5.0)
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_until(pred: Callable[[], Any], timeout_s: float = 2.0, step_s: float = 0.005) -> Any:
+    """Poll `pred` until truthy (returns its value) or the timeout (returns the last value)."""
+    end = time.monotonic() + timeout_s
+    while True:
+        v = pred()
+        if v or time.monotonic() > end:
+            return v
+        time.sleep(step_s)
+
+
+class EchoThread:
+    """An ideal in-process thruster: reports its setpoint as status every 10 ms until stopped."""
+
+    def __init__(self, dev: Any) -> None:
+        self.dev = dev
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="test-echo-thruster", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.01):
+            echo_once(self.dev)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(1.0)
+
+
+@dataclass
+class ThrusterRig:
+    link: Any
+    clock: MonotonicClock
+    silence: Callable[[], None]
+    teardown: list[Callable[[], None]] = field(default_factory=list)
+
+    def close(self) -> None:
+        for fn in reversed(self.teardown):
+            fn()
+
+
+def can_virtual_rig() -> ThrusterRig:
+    clock = MonotonicClock()
+    ch = f"t-{uuid.uuid4().hex[:8]}"
+    link = CanThrusterLink(can.Bus(interface="virtual", channel=ch), clock, LIMITS)
+    dev = CanThrusterDevice(can.Bus(interface="virtual", channel=ch), clock, TIMEOUT_NS)
+    echo = EchoThread(dev)
+    return ThrusterRig(link, clock, echo.stop, [dev.close, echo.stop, link.close])
+
+
+def start_fake_thruster(url: str) -> subprocess.Popen[str]:
+    p = subprocess.Popen([sys.executable, "-m", "drivers.fake_thruster", "--interface", "remote",
+                          "--channel", url, "--timeout-s", str(TIMEOUT_NS / 1e9)],
+                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=REPO)
+    assert p.stdout is not None
+    line = p.stdout.readline().strip()
+    assert line == "ready", f"fake thruster did not start: {line!r}"
+    return p
+
+
+def stop_process(p: subprocess.Popen[str]) -> str:
+    if p.poll() is None:
+        assert p.stdin is not None
+        p.stdin.close()
+        try:
+            p.wait(5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+    assert p.stdout is not None
+    return p.stdout.read()
+
+
+def can_remote_rig(url: str) -> ThrusterRig:
+    clock = MonotonicClock()
+    child = start_fake_thruster(url)
+    link = CanThrusterLink(can.Bus(interface="remote", channel=url), clock, LIMITS)
+    return ThrusterRig(link, clock, lambda: stop_process(child), [lambda: stop_process(child), link.close])
+
+
+def mavlink_thruster_rig(signed: bool) -> ThrusterRig:
+    clock = MonotonicClock()
+    sig = Signing(KEY) if signed else None
+    dev_ep = MavEndpoint(UdpTransport("udpin", "127.0.0.1", 0), clock, 1, 25, "dev", signing=sig)
+    dev = MavlinkThrusterDevice(dev_ep, clock, LIMITS.max_thrust_n, TIMEOUT_NS)
+    link_ep = MavEndpoint(UdpTransport("udpout", "127.0.0.1", dev_ep.transport.local_port), clock, 1, 1, "ap",
+                          signing=sig)
+    link = MavlinkThrusterLink(link_ep, clock, LIMITS, 1, 25)
+    dev_ep.start()
+    link_ep.start()
+    echo = EchoThread(dev)
+    return ThrusterRig(link, clock, echo.stop, [dev.close, echo.stop, link.close])
+
+
+@dataclass
+class VehicleRig:
+    """A vehicle link (GroundStationLink) + state source on one side, a scripted GCS/nav peer on the other."""
+
+    vehicle: MavlinkVehicleLink
+    source: MavlinkStateSource
+    peer: MavlinkPeer
+    nav_peer: MavlinkPeer
+    clock: MonotonicClock
+    teardown: list[Callable[[], None]] = field(default_factory=list)
+
+    def close(self) -> None:
+        for fn in reversed(self.teardown):
+            fn()
+
+
+def _vehicle(ep: MavEndpoint, clock: MonotonicClock) -> MavlinkVehicleLink:
+    opts = VehicleOptions(origin=ORIGIN, heartbeat_period_ns=100_000_000,
+                          params={"MAX_THRUST_N": 8.0, "CRUISE_SPD": 0.15, "SYSID_THISMAV": 1.0})
+    return MavlinkVehicleLink(ep, clock, opts)
+
+
+def vehicle_rig(kind: str) -> VehicleRig:
+    """kind: 'udp', 'udp-signed', 'serial' (pty), 'udp-navlink' (ODOMETRY on its own udpin link)."""
+    clock = MonotonicClock()
+    sig = Signing(KEY) if kind == "udp-signed" else None
+    teardown: list[Callable[[], None]] = []
+    if kind == "serial":
+        master, slave = os.openpty()
+        veh_tr: Any = open_serial(os.ttyname(slave), 115200)
+        os.close(slave)
+        peer_tr: Any = FdTransport(master)
+    else:
+        peer_tr = UdpTransport("udpin", "127.0.0.1", 0)
+        veh_tr = UdpTransport("udpout", "127.0.0.1", peer_tr.local_port)
+    peer_ep = MavEndpoint(peer_tr, clock, 255, 190, "gcs", signing=sig)
+    veh_ep = MavEndpoint(veh_tr, clock, 1, 1, "veh", signing=sig)
+    vehicle = _vehicle(veh_ep, clock)
+    peer = MavlinkPeer(peer_ep, clock)
+    teardown += [peer_ep.close, vehicle.close]
+    if kind == "udp-navlink":
+        nav_ep = MavEndpoint(UdpTransport("udpin", "127.0.0.1", 0), clock, 1, 1, "nav")
+        nav_peer_ep = MavEndpoint(UdpTransport("udpout", "127.0.0.1", nav_ep.transport.local_port), clock, 1, 197,
+                                  "navpeer")
+        source = MavlinkStateSource(nav_ep, clock, ORIGIN, own_endpoint=True)
+        nav_peer = MavlinkPeer(nav_peer_ep, clock)
+        nav_ep.start()
+        nav_peer_ep.start()
+        teardown += [nav_peer_ep.close, source.close]
+    else:
+        source = MavlinkStateSource(veh_ep, clock, ORIGIN)
+        nav_peer = peer
+    veh_ep.start()
+    peer_ep.start()
+    assert peer.wait_vehicle(3.0) is not None, "no vehicle heartbeat"
+    return VehicleRig(vehicle, source, peer, nav_peer, clock, teardown)

@@ -1,0 +1,77 @@
+"""Fixtures of the driver tests: the python-can-remote server process and the port rigs."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+
+import pytest
+from _drv_helpers import (
+    ThrusterRig,
+    VehicleRig,
+    can_remote_rig,
+    can_virtual_rig,
+    free_tcp_port,
+    mavlink_thruster_rig,
+    vehicle_rig,
+)
+
+
+@pytest.fixture(scope="session")
+def can_remote_url() -> Iterator[str]:
+    """A python-can-remote server (its own process) hosting virtual channel 'hil' on 127.0.0.1 only."""
+    port = free_tcp_port()
+    proc = subprocess.Popen([sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "hil",
+                             "-H", "127.0.0.1", "-p", str(port)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    end = time.monotonic() + 10.0
+    while True:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                break
+        except OSError:
+            if proc.poll() is not None or time.monotonic() > end:
+                proc.kill()
+                pytest.fail("python -m can_remote did not start")
+            time.sleep(0.05)
+    yield f"ws://127.0.0.1:{port}/"
+    proc.terminate()
+    try:
+        proc.wait(5)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
+THRUSTER_KINDS = ["can-virtual", "can-remote-2proc", "mavlink-udp", "mavlink-udp-signed"]
+VEHICLE_KINDS = ["udp", "udp-signed", "serial"]
+SOURCE_KINDS = ["udp", "udp-signed", "serial", "udp-navlink"]
+
+
+@pytest.fixture(params=THRUSTER_KINDS)
+def thruster_rig(request: pytest.FixtureRequest) -> Iterator[ThrusterRig]:
+    kind = request.param
+    if kind == "can-virtual":
+        rig = can_virtual_rig()
+    elif kind == "can-remote-2proc":
+        rig = can_remote_rig(request.getfixturevalue("can_remote_url"))
+    else:
+        rig = mavlink_thruster_rig(signed=kind.endswith("signed"))
+    yield rig
+    rig.close()
+
+
+@pytest.fixture(params=VEHICLE_KINDS)
+def vehicle(request: pytest.FixtureRequest) -> Iterator[VehicleRig]:
+    rig = vehicle_rig(request.param)
+    yield rig
+    rig.close()
+
+
+@pytest.fixture(params=SOURCE_KINDS)
+def nav_rig(request: pytest.FixtureRequest) -> Iterator[VehicleRig]:
+    rig = vehicle_rig(request.param)
+    yield rig
+    rig.close()
