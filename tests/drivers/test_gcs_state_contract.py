@@ -1,0 +1,192 @@
+"""GroundStationLink and StateSource contracts, run against every implementation (UDP, signed UDP, serial pty,
+ODOMETRY on a separate navigation link)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from _drv_helpers import ORIGIN, VehicleRig, wait_until
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.messages import (
+    ArmCommand,
+    GnssFix,
+    GoalCommand,
+    HeadingMeasurement,
+    MissionCommand,
+    SetModeCommand,
+    Telemetry,
+    VehicleMode,
+    YawRateMeasurement,
+)
+from autopilot.ports import GroundStationLink, StateSource
+
+ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
+
+
+def _poll_until(rig: VehicleRig, n: int = 1, timeout_s: float = 2.0) -> list:
+    got: list = []
+    wait_until(lambda: got.extend(rig.vehicle.poll()) or len(got) >= n, timeout_s)
+    return got
+
+
+# ---- GroundStationLink -------------------------------------------------------------------------
+
+
+def test_vehicle_implements_the_port(vehicle: VehicleRig) -> None:
+    assert isinstance(vehicle.vehicle, GroundStationLink)
+    assert vehicle.vehicle.poll() == []
+
+
+def test_heartbeat_is_a_surface_boat_carrying_mode_and_armed(vehicle: VehicleRig) -> None:
+    hb = vehicle.peer.wait("HEARTBEAT", 2.0)
+    assert (hb.type, hb.autopilot) == (mavlink2.MAV_TYPE_SURFACE_BOAT, mavlink2.MAV_AUTOPILOT_GENERIC)
+    assert hb.custom_mode == VehicleMode.HOLD and not hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+    vehicle.vehicle.send_telemetry(Telemetry(vehicle.clock.now_ns(), 0.0, 0.0, 0.0, mode=VehicleMode.AUTO,
+                                             armed=True))
+    hb = vehicle.peer.wait("HEARTBEAT", 2.0, pred=lambda m: m.custom_mode == VehicleMode.AUTO)
+    assert hb is not None and hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+    assert hb.system_status == mavlink2.MAV_STATE_ACTIVE
+    assert vehicle.peer.wait("SYS_STATUS", 2.0) is not None
+
+
+def test_arm_disarm_are_acknowledged_and_queued(vehicle: VehicleRig) -> None:
+    assert vehicle.peer.arm(True) == ACCEPTED
+    assert vehicle.peer.arm(False) == ACCEPTED
+    assert vehicle.peer.arm(True, force=True) == ACCEPTED
+    cmds = _poll_until(vehicle, 3)
+    assert [(c.arm, c.force) for c in cmds] == [(True, False), (False, False), (True, True)]
+    assert all(isinstance(c, ArmCommand) and c.t_ns <= vehicle.clock.now_ns() for c in cmds)
+
+
+def test_mode_change_is_acknowledged_and_bad_modes_denied(vehicle: VehicleRig) -> None:
+    assert vehicle.peer.set_mode(VehicleMode.GUIDED) == ACCEPTED
+    assert vehicle.peer.set_mode(77) == mavlink2.MAV_RESULT_DENIED
+    cmds = _poll_until(vehicle, 1)
+    assert cmds == [SetModeCommand(cmds[0].t_ns, VehicleMode.GUIDED)]
+
+
+def test_unknown_command_is_unsupported(vehicle: VehicleRig) -> None:
+    assert vehicle.peer.command_long(31010, [1, 2, 3]) == mavlink2.MAV_RESULT_UNSUPPORTED
+    assert vehicle.peer.command_long(mavlink2.MAV_CMD_NAV_TAKEOFF) == mavlink2.MAV_RESULT_UNSUPPORTED
+    assert vehicle.vehicle.poll() == []
+
+
+def test_mission_upload_then_download_round_trips(vehicle: VehicleRig) -> None:
+    wps = [(ORIGIN.lat_deg + 1e-4, ORIGIN.lon_deg), (ORIGIN.lat_deg + 1e-4, ORIGIN.lon_deg + 2e-4),
+           (ORIGIN.lat_deg, ORIGIN.lon_deg + 2e-4)]
+    assert vehicle.peer.upload_mission(wps) == mavlink2.MAV_MISSION_ACCEPTED
+    (mission,) = _poll_until(vehicle, 1)
+    assert isinstance(mission, MissionCommand) and [i.seq for i in mission.items] == [0, 1, 2]
+    assert mission.items[0].x_m == pytest.approx(11.132, abs=0.01) and mission.items[0].y_m == pytest.approx(0)
+    assert mission.items[1].y_m == pytest.approx(2e-4 * math.pi / 180 * 6378137 * math.cos(math.radians(42.3601)),
+                                                 abs=0.01)
+    assert mission.items[0].acceptance_radius_m == 1.0
+    items = vehicle.peer.download_mission()
+    assert [(i.x, i.y) for i in items] == [(round(a * 1e7), round(b * 1e7)) for a, b in wps]
+
+
+def test_position_target_is_a_goal_and_is_echoed(vehicle: VehicleRig) -> None:
+    echo = vehicle.peer.goto_local(12.5, -3.25, yaw_rad=0.5)
+    assert echo is not None and (echo.x, echo.y) == (12.5, -3.25)
+    (goal,) = _poll_until(vehicle, 1)
+    assert isinstance(goal, GoalCommand) and (goal.x_m, goal.y_m) == (12.5, -3.25)
+    assert goal.heading_rad == pytest.approx(0.5)
+
+
+def test_param_list_is_answered(vehicle: VehicleRig) -> None:
+    params = vehicle.peer.params()
+    assert params["MAX_THRUST_N"] == 8.0 and params["CRUISE_SPD"] == pytest.approx(0.15)
+    assert len(params) == 3
+
+
+def test_telemetry_reaches_the_gcs_in_standard_messages(vehicle: VehicleRig) -> None:
+    since = vehicle.peer.mark()
+    tel = Telemetry(vehicle.clock.now_ns(), x_m=10.0, y_m=-5.0, heading_rad=math.radians(90.0), u_mps=0.2,
+                    mode=VehicleMode.AUTO, armed=True, p_hit=0.0125, plan_duration_s=42.5, plan="c(cw)c(aw)",
+                    status_text="replanned", mission_seq=1, reached_seq=0)
+    vehicle.vehicle.send_telemetry(tel)
+    peer = vehicle.peer
+    gpi = peer.wait("GLOBAL_POSITION_INT", 2.0, since)
+    lat, lon = ORIGIN.to_latlon(10.0, -5.0)
+    assert (gpi.lat, gpi.lon) == (round(lat * 1e7), round(lon * 1e7))
+    assert gpi.hdg == 9000 and gpi.vy == 20  # 0.2 m/s east when heading east
+    lpn = peer.wait("LOCAL_POSITION_NED", 2.0, since)
+    assert (lpn.x, lpn.y) == (10.0, -5.0) and lpn.vy == pytest.approx(0.2)
+    att = peer.wait("ATTITUDE", 2.0, since)
+    assert att.yaw == pytest.approx(math.pi / 2)
+    nvf = {m.name: m.value for m in wait_until(lambda: len(peer.received("NAMED_VALUE_FLOAT", since)) >= 2
+                                               and peer.received("NAMED_VALUE_FLOAT", since))}
+    assert nvf["P_HIT"] == pytest.approx(0.0125) and nvf["PLAN_T"] == pytest.approx(42.5)
+    texts = wait_until(lambda: len(peer.received("STATUSTEXT", since)) >= 2 and peer.received("STATUSTEXT", since))
+    assert {t.text for t in texts} == {"replanned", "PLAN c(cw)c(aw)"}
+    assert peer.wait("MISSION_CURRENT", 2.0, since).seq == 1
+    assert peer.wait("MISSION_ITEM_REACHED", 2.0, since).seq == 0
+    peer.heartbeat()
+    st = wait_until(lambda: (s := vehicle.vehicle.stats()).rx > 0 and s, 2.0)
+    assert st and st.tx > 5 and st.rejected_total == 0
+    assert vehicle.vehicle.gcs_last_heartbeat_ns == st.last_rx_ns
+
+
+# ---- StateSource --------------------------------------------------------------------------------
+
+COV = [[(0.01 * (k + 1) if k == j else 0.0) for j in range(6)] for k in range(6)]
+
+
+def test_state_source_implements_the_port(nav_rig: VehicleRig) -> None:
+    assert isinstance(nav_rig.source, StateSource)
+    assert nav_rig.source.latest() is None and nav_rig.source.sensors() == []
+
+
+def test_odometry_becomes_a_timestamped_nav_state_with_covariance(nav_rig: VehicleRig) -> None:
+    t0 = nav_rig.clock.now_ns()
+    nav_rig.nav_peer.send_odometry(3.0, -4.0, math.radians(-30.0), 0.25, -0.05, 0.02, covariance=COV,
+                                   time_usec=123456, reset_counter=2)
+    s = wait_until(nav_rig.source.latest, 2.0)
+    assert s is not None
+    assert (s.x_m, s.y_m) == (3.0, -4.0)
+    assert s.heading_rad == pytest.approx(math.radians(-30.0), abs=1e-6)
+    assert (s.u_mps, s.v_mps, s.r_radps) == pytest.approx((0.25, -0.05, 0.02), abs=1e-6)
+    assert s.covariance is not None
+    assert [s.covariance[k][k] for k in range(6)] == pytest.approx([0.01 * (k + 1) for k in range(6)], rel=1e-6)
+    assert s.source_time_us == 123456 and s.reset_counter == 2
+    assert t0 <= s.t_ns <= nav_rig.clock.now_ns()
+    st = nav_rig.source.stats()
+    assert st.rx == 1 and st.last_rx_ns == s.t_ns and st.rejected_total == 0
+
+
+def test_unknown_covariance_is_none(nav_rig: VehicleRig) -> None:
+    nav_rig.nav_peer.send_odometry(1.0, 1.0, 0.0)
+    s = wait_until(nav_rig.source.latest, 2.0)
+    assert s is not None and s.covariance is None
+
+
+def test_unusable_odometry_is_rejected_counted_and_keeps_the_last_state(nav_rig: VehicleRig) -> None:
+    nav_rig.nav_peer.send_odometry(1.0, 2.0, 0.1)
+    good = wait_until(nav_rig.source.latest, 2.0)
+    mav, ep = nav_rig.nav_peer.ep.mav, nav_rig.nav_peer.ep
+    nan21 = [math.nan] + [0.0] * 20
+    ep.send(mav.odometry_encode(0, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD, math.nan, 0, 0,
+                                [1, 0, 0, 0], 0, 0, 0, 0, 0, 0, nan21, nan21))
+    ep.send(mav.odometry_encode(0, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD, 0, 0, 0,
+                                [0.1, 0, 0, 0], 0, 0, 0, 0, 0, 0, nan21, nan21))
+    ep.send(mav.odometry_encode(0, mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_FRAME_BODY_FRD, 0, 0, 0,
+                                [1, 0, 0, 0], 0, 0, 0, 0, 0, 0, nan21, nan21))
+    st = wait_until(lambda: (s := nav_rig.source.stats()).rejected_total >= 3 and s, 2.0)
+    assert st.rejected == {"non_finite": 1, "bad_quaternion": 1, "odometry_frame": 1}
+    assert nav_rig.source.latest() == good
+
+
+def test_raw_sensors_are_drained_in_order(nav_rig: VehicleRig) -> None:
+    mav, ep = nav_rig.nav_peer.ep.mav, nav_rig.nav_peer.ep
+    lat, lon = ORIGIN.to_e7(20.0, 10.0)
+    ep.send(mav.gps_input_encode(0, 0, 0, 0, 0, 3, lat, lon, 0, 1, 1, 0, 0, 0, 0, 0.5, 1, 10))
+    ep.send(mav.attitude_encode(0, 0, 0, 1.25, 0, 0, -0.1))
+    got: list = []
+    wait_until(lambda: got.extend(nav_rig.source.sensors()) or len(got) >= 3, 2.0)
+    assert [type(g) for g in got] == [GnssFix, HeadingMeasurement, YawRateMeasurement]
+    assert (got[0].x_m, got[0].y_m) == pytest.approx((20.0, 10.0), abs=0.02)
+    assert got[0].horizontal_sd_m == 0.5
+    assert got[1].heading_rad == pytest.approx(1.25) and got[2].r_radps == pytest.approx(-0.1)
+    assert nav_rig.source.sensors() == []
