@@ -171,7 +171,10 @@ def envelope_entity(
     t_ns: int, samples: Iterable[Sequence[float]], n_sigma: float = 1.0, entity_id: str = "envelope"
 ) -> dict[str, Any]:
     """Error envelopes: one n_sigma ellipse per (x_m, y_m, cov_xx_m2, cov_xy_m2, cov_yy_m2) sample."""
-    loops = [line(ellipse_points(*s[:5], n_sigma=n_sigma), LINE_LOOP, ENVELOPE_COLOR, 0.015) for s in samples]
+    loops = [
+        line(ellipse_points(s[0], s[1], s[2], s[3], s[4], n_sigma=n_sigma), LINE_LOOP, ENVELOPE_COLOR, 0.015)
+        for s in samples
+    ]
     return entity(t_ns, entity_id, loops)
 
 

@@ -1,9 +1,10 @@
 """MCAP recorder for the control loop: non-blocking write(), one named writer thread, fsync, rotation.
 
 Threads: exactly one, ``riskpilot-recorder``, created by ``start()`` and joined by ``close()``.
-It owns the ``mcap.writer.Writer`` and the file; the control thread only puts
-``(topic, log_time_ns, message)`` on a bounded queue (``put_nowait``: a full queue is a counted
-drop, never a wait).  Encoding (JSON, see ``autopilot.schemas``), compression (zstd chunks),
+It owns the ``mcap.writer.Writer`` and the file and polls the queue every ``poll_period_ns``; the
+control thread only appends ``(topic, log_time_ns, message)`` to a bounded deque (no lock, no
+wake-up; a full queue is a counted drop, never a wait).  Encoding (JSON, see
+``autopilot.schemas``), compression (zstd chunks),
 ``Writer.flush()`` + ``os.fsync`` about once per ``flush_period_ns`` of the injected clock, file
 rotation and error handling all happen on the writer thread, so a ``kill -9`` loses at most about
 one flush period and a full disk (ENOSPC, EIO, ...) stops logging with ``state == FAILED`` and a
@@ -21,13 +22,13 @@ stands alone.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import enum
 import errno
 import json
 import logging
 import os
-import queue
 import re
 import threading
 from collections.abc import Callable, Mapping
@@ -174,6 +175,7 @@ class Recorder:
         opener: Callable[[str], IO[bytes]] | None = None,
         library: str = LIBRARY,
         lossless: bool = False,
+        poll_period_ns: int = 20_000_000,
     ) -> None:
         self._target = Path(path_or_dir)
         self._clock = clock
@@ -187,9 +189,16 @@ class Recorder:
         self._opener = opener
         self._library = library
         self._lossless = lossless
-        self._q: queue.Queue[tuple[Any, ...]] = queue.Queue(maxsize=queue_size)
+        # A deque, not queue.Queue: append/popleft need no lock and wake nobody, so write() costs
+        # about a microsecond and the writer (which polls every poll_period_ns) never contends for
+        # the GIL right after each write.  The bound is checked before the append.
+        self._q: collections.deque[tuple[Any, ...]] = collections.deque()
+        self._queue_size = int(queue_size)
+        self._poll_s = poll_period_ns / 1e9
         self._topics: dict[str, _Topic] = {}
         self._stop = threading.Event()
+        self._nap = threading.Event()  # never set: a GIL-releasing 1 ms pause for lossless mode
+        self._wake = threading.Event()
         self._thread: threading.Thread | None = None
         self._state = RecorderState.IDLE
         self._error = ""
@@ -222,9 +231,7 @@ class Recorder:
     def register(self, topic: str, message_type: type, metadata: Mapping[str, str] | None = None) -> None:
         """Declare a topic carrying one frozen message dataclass; its JSON schema is generated here."""
         enc = Encoder(message_type)
-        self._add_topic(
-            _Topic(topic, schema_name(message_type), schema_bytes(message_type), enc, metadata or {})
-        )
+        self._add_topic(_Topic(topic, schema_name(message_type), schema_bytes(message_type), enc, metadata or {}))
 
     def register_foxglove(self, topic: str, schema: str) -> None:
         """Declare a topic carrying dicts of a Foxglove well-known schema (see autopilot.foxglove)."""
@@ -240,17 +247,13 @@ class Recorder:
         """Add an MCAP metadata record (non-str values JSON-encoded); repeated in every rotated file."""
         self._enqueue(("meta", name, _metadata_strings(data)))
 
-    def add_config(
-        self, config: Mapping[str, Any], software_version: str, name: str = "riskpilot.config"
-    ) -> str:
+    def add_config(self, config: Mapping[str, Any], software_version: str, name: str = "riskpilot.config") -> str:
         """Record the resolved config, its sha256 and the software version as metadata; returns the hash."""
         import hashlib
 
         text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=str)
         digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
-        self.add_metadata(
-            name, {"config_json": text, "config_sha256": digest, "software_version": software_version}
-        )
+        self.add_metadata(name, {"config_json": text, "config_sha256": digest, "software_version": software_version})
         return digest
 
     def add_attachment(self, name: str, media_type: str, data: bytes, log_time_ns: int | None = None) -> None:
@@ -263,15 +266,8 @@ class Recorder:
         if self._thread is not None:
             raise RuntimeError("Recorder.start() called twice")
         self._next_index = self._first_index()
-        if (
-            not self._rotating()
-            and self._target.suffix == ".mcap"
-            and self._target.exists()
-            and not self._overwrite
-        ):
-            raise RecorderError(
-                f"log file {self._target} already exists (pass overwrite=True or choose another path)"
-            )
+        if not self._rotating() and self._target.suffix == ".mcap" and self._target.exists() and not self._overwrite:
+            raise RecorderError(f"log file {self._target} already exists (pass overwrite=True or choose another path)")
         self._state = RecorderState.RECORDING
         self._last_flush_ns = self._clock.now_ns()
         self._thread = threading.Thread(target=self._run, name=THREAD_NAME, daemon=True)
@@ -280,6 +276,7 @@ class Recorder:
     def close(self, timeout_s: float = 10.0) -> RecorderHealth:
         """Drain the queue, finish the file (indexes, summary), fsync and join the writer thread."""
         self._stop.set()
+        self._wake.set()
         if self._thread is not None:
             self._thread.join(timeout_s)
             if self._thread.is_alive():
@@ -307,15 +304,21 @@ class Recorder:
             return False
         if log_time_ns is None:
             log_time_ns = self._clock.now_ns()
-        try:
-            if self._lossless:
-                self._q.put(("msg", t, log_time_ns, msg), timeout=5.0)
-            else:
-                self._q.put_nowait(("msg", t, log_time_ns, msg))
-        except queue.Full:
+        q = self._q
+        if len(q) >= self._queue_size and not (self._lossless and self._wait_for_room()):
             self._dropped_full += 1
             return False
+        q.append(("msg", t, log_time_ns, msg))
         return True
+
+    def _wait_for_room(self) -> bool:
+        """lossless mode only (lockstep sims): wait up to 5 s for the writer to make room."""
+        self._wake.set()
+        for _ in range(5000):
+            if len(self._q) < self._queue_size or self._state is not RecorderState.RECORDING:
+                break
+            self._nap.wait(0.001)
+        return len(self._q) < self._queue_size
 
     @property
     def state(self) -> RecorderState:
@@ -330,7 +333,7 @@ class Recorder:
             dropped_failed=self._dropped_failed + self._discarded,
             encode_errors=self._encode_errors,
             write_errors=self._write_errors,
-            queued=self._q.qsize(),
+            queued=len(self._q),
             flushes=self._flushes,
             bytes_written=self._bytes_closed_files + (f.count if f is not None else 0),
             files=tuple(self._files),
@@ -341,10 +344,10 @@ class Recorder:
         if self._state in (RecorderState.FAILED, RecorderState.CLOSED):
             self._dropped_failed += 1
             return
-        try:
-            self._q.put_nowait(item)
-        except queue.Full:
+        if len(self._q) >= self._queue_size:
             self._dropped_full += 1
+        else:
+            self._q.append(item)
 
     # --- file naming --------------------------------------------------------------------------------
 
@@ -377,27 +380,26 @@ class Recorder:
     def _run(self) -> None:
         try:
             self._open_next()
-            wait_s = min(self._flush_period_ns / 1e9, 0.05)
+            q = self._q
             while True:
-                try:
-                    item = self._q.get(timeout=wait_s)
-                except queue.Empty:
-                    item = None
-                if item is not None:
+                stopping = self._stop.is_set()
+                for _ in range(256):  # drain what is there, bounded so flushes stay on time
+                    try:
+                        item = q.popleft()
+                    except IndexError:
+                        break
                     self._handle(item)
-                    for _ in range(256):  # drain what is there, bounded so flushes stay on time
-                        try:
-                            self._handle(self._q.get_nowait())
-                        except queue.Empty:
-                            break
                 if (
                     self._state is RecorderState.RECORDING
                     and self._unflushed
                     and self._clock.now_ns() - self._last_flush_ns >= self._flush_period_ns
                 ):
                     self._flush()
-                if self._stop.is_set() and self._q.empty():
+                if stopping and not q:
                     break
+                if not q:
+                    self._wake.wait(self._poll_s)  # close() (and lossless writers) wake it at once
+                    self._wake.clear()
             if self._state is RecorderState.RECORDING:
                 self._finish_file()
         except BaseException as exc:  # the writer must never die silently
@@ -453,11 +455,7 @@ class Recorder:
         self._unflushed += 1
         if self._file_start_ns is None:
             self._file_start_ns = log_time_ns
-        if (
-            self._rotate_bytes is not None
-            and self._file is not None
-            and self._file.count >= self._rotate_bytes
-        ):
+        if self._rotate_bytes is not None and self._file is not None and self._file.count >= self._rotate_bytes:
             self._rotate()
 
     def _register(self, w: Writer, t: _Topic) -> int:
@@ -496,7 +494,7 @@ class Recorder:
             if self._status_topic is not None:
                 self._write_message(self._topics[self._status_topic], self._clock.now_ns(), self._status())
             assert self._writer is not None and self._file is not None
-            self._writer.flush()
+            self._writer.flush()  # type: ignore[no-untyped-call]
             self._file.sync()
             self._flushes += 1
             self._unflushed = 0
@@ -528,7 +526,7 @@ class Recorder:
             return
         path = self._files[-1]
         try:
-            w.finish()
+            w.finish()  # type: ignore[no-untyped-call]
             f.sync()
             f.close()
             self._flushes += 1

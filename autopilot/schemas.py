@@ -222,7 +222,7 @@ def _field_converter(tp: Any) -> Callable[[Any], Any] | None:
 def _to_data_fn(cls: type) -> Callable[[Any], dict[str, Any]]:
     """Build obj -> dict with precomputed field names; nested/enums converted, plain fields copied."""
     hints = typing.get_type_hints(cls)
-    names = tuple(f.name for f in dataclasses.fields(cls))  # type: ignore[arg-type]
+    names = tuple(f.name for f in dataclasses.fields(cls))
     convs = tuple((i, c) for i, n in enumerate(names) if (c := _field_converter(hints[n])) is not None)
     if len(names) == 1:
         one = operator.attrgetter(names[0])

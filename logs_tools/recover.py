@@ -164,7 +164,7 @@ def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[s
                 copier.record(rec)
             salvaged = fin.tell()
         copier.start()
-        copier.w.finish()
+        copier.w.finish()  # type: ignore[no-untyped-call]
     if complete:
         salvaged = size
     return RecoverReport(

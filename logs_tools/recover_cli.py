@@ -12,7 +12,7 @@ from logs_tools.recover import recover
 
 def add_recover_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:  # type: ignore[type-arg]
     """Register `recover BROKEN FIXED [--json]` on a subparsers object; sets `func` to run_recover."""
-    p = subparsers.add_parser(
+    p: argparse.ArgumentParser = subparsers.add_parser(
         "recover",
         help="salvage a truncated MCAP file (power loss, kill -9) into a valid indexed file",
         description=(
