@@ -1,0 +1,258 @@
+"""CAN thruster specifics: the DBC, counter and checksum, the command timeout, and every failure being counted."""
+
+from __future__ import annotations
+
+import math
+import uuid
+
+import can
+import pytest
+from _drv_helpers import LIMITS, TIMEOUT_NS, wait_until
+
+from autopilot.clock import SimClock
+from autopilot.messages import ThrusterFault, ThrusterLimits
+from drivers.can_thruster import (
+    CanThrusterDevice,
+    CanThrusterLink,
+    FrameError,
+    ThrusterCodec,
+    checksum,
+    load_database,
+    open_bus,
+)
+from drivers.config import CanConfig
+from drivers.errors import BusOpenError
+from planner.errors import RiskpilotError
+
+
+def _pair(clock=None, limits: ThrusterLimits = LIMITS):
+    clock = clock or SimClock(1_000_000_000)
+    ch = f"c-{uuid.uuid4().hex[:8]}"
+    link = CanThrusterLink(can.Bus(interface="virtual", channel=ch), clock, limits)
+    dev = CanThrusterDevice(can.Bus(interface="virtual", channel=ch), clock, TIMEOUT_NS)
+    raw = can.Bus(interface="virtual", channel=ch)  # a third node: injects frames
+    return clock, link, dev, raw
+
+
+def _frame(fid: int, data: bytes, **kw) -> can.Message:
+    return can.Message(arbitration_id=fid, data=data, is_extended_id=False, **kw)
+
+
+def test_dbc_defines_the_two_frames_and_the_fault_table() -> None:
+    db = load_database()
+    cmd, st = db.get_message_by_name("THRUSTER_CMD"), db.get_message_by_name("THRUSTER_STATUS")
+    assert (cmd.frame_id, st.frame_id, cmd.length, st.length) == (0x100, 0x101, 8, 8)
+    assert [s.name for s in cmd.signals] == ["ThrustN", "AzimuthRad", "Enable", "Counter", "Checksum"]
+    assert cmd.get_signal_by_name("Counter").length == 4 and cmd.get_signal_by_name("Checksum").length == 8
+    choices = {int(k): str(v) for k, v in st.get_signal_by_name("Fault").choices.items()}
+    assert choices == {f.value: f.name for f in ThrusterFault}
+
+
+def test_command_round_trips_and_any_flipped_bit_fails_the_checksum() -> None:
+    codec = ThrusterCodec()
+    data = codec.encode_command(-2.34, 1.5708, True, 13)
+    assert codec.decode_command(data) == (pytest.approx(-2.34), pytest.approx(1.5708), True, 13)
+    assert data[7] == checksum(0x100, data)
+    for bit in range(56):  # every payload bit (the checksum byte itself excluded)
+        bad = bytearray(data)
+        bad[bit // 8] ^= 1 << (bit % 8)
+        with pytest.raises(FrameError) as e:
+            codec.decode_command(bytes(bad))
+        assert e.value.reason == "checksum"
+    with pytest.raises(FrameError, match="length"):
+        codec.decode_command(data[:7])
+
+
+def test_status_codec_clips_to_the_wire_range() -> None:
+    codec = ThrusterCodec()
+    st = codec.decode_status(codec.encode_status(1e6, -1e9, 0.5, 500.0, ThrusterFault.STALL, True), 7)
+    assert (st.thrust_n, st.rpm, st.temperature_c, st.fault, st.t_ns) == (327.67, -32768, 215, ThrusterFault.STALL, 7)
+
+
+def test_reverse_is_refused_without_reverse_thrust() -> None:
+    _, link, dev, raw = _pair(limits=ThrusterLimits(8.0, math.pi, reverse_thrust=False))
+    try:
+        c = link.command(-3.0, 0.0, True)
+        assert c.thrust_n == 0.0 and c.limited
+    finally:
+        link.close()
+        dev.close()
+        raw.shutdown()
+
+
+def test_device_stops_exactly_after_the_timeout_on_a_sim_clock() -> None:
+    clock, link, dev, raw = _pair()
+    try:
+        link.command(4.0, 0.3, True)
+        assert wait_until(lambda: dev.stats().rx == 1)
+        assert dev.setpoint().thrust_n == pytest.approx(4.0)
+        clock.advance_ns(TIMEOUT_NS)
+        assert dev.setpoint().thrust_n == pytest.approx(4.0) and not dev.timed_out  # at the limit: still on
+        clock.advance_ns(1)
+        sp = dev.setpoint()
+        assert (sp.thrust_n, sp.enable, sp.azimuth_rad) == (0.0, False, pytest.approx(0.3))
+        assert dev.timeouts == 1
+        dev.send_status(0.0, 0.0, 0.3, 30.0)
+        st = wait_until(link.status)
+        assert st.fault == ThrusterFault.CMD_TIMEOUT and not st.enabled
+        link.command(1.0, 0.0, True)  # commands resume: obeyed again
+        assert wait_until(lambda: dev.setpoint().thrust_n == pytest.approx(1.0))
+        assert dev.timeouts == 1
+    finally:
+        link.close()
+        dev.close()
+        raw.shutdown()
+
+
+def test_repeated_counter_is_stale_and_a_gap_is_counted() -> None:
+    _, link, dev, raw = _pair()
+    codec = ThrusterCodec()
+    try:
+        raw.send(_frame(0x100, codec.encode_command(1.0, 0.0, True, 5)))
+        raw.send(_frame(0x100, codec.encode_command(2.0, 0.0, True, 5)))  # same counter: stale
+        raw.send(_frame(0x100, codec.encode_command(3.0, 0.0, True, 9)))  # 3 frames lost
+        st = wait_until(lambda: (s := dev.stats()).rx + s.rejected_total >= 3 and s)
+        assert st.rx == 2 and st.rejected == {"counter_stale": 1}
+        assert dev.counter_gaps == 1 and dev.setpoint().thrust_n == pytest.approx(3.0)
+    finally:
+        link.close()
+        dev.close()
+        raw.shutdown()
+
+
+def test_malformed_and_foreign_frames_are_counted_by_reason() -> None:
+    _, link, dev, raw = _pair()
+    codec = ThrusterCodec()
+    good = codec.encode_command(1.0, 0.0, True, 1)
+    try:
+        raw.send(_frame(0x100, good[:7] + bytes([good[7] ^ 0xFF])))
+        raw.send(_frame(0x100, good[:6]))
+        raw.send(_frame(0x1FF, good))
+        raw.send(can.Message(arbitration_id=0x100, data=good, is_extended_id=True))
+        raw.send(_frame(0x100, b"", is_remote_frame=True))
+        raw.send(can.Message(is_error_frame=True))
+        raw.send(_frame(0x100, good))
+        st = wait_until(lambda: (s := dev.stats()).rx >= 1 and s)
+        assert st.rejected == {"checksum": 1, "length": 1, "foreign": 3}
+        assert st.bus_errors == 1 and st.rx == 1
+        raw.send(_frame(0x101, b"\x00" * 7))
+        raw.send(_frame(0x101, b"\x00" * 7 + b"\x0f"))  # fault code 15: not in the table
+        lst = wait_until(lambda: (s := link.stats()).rejected_total >= 8 and s)
+        assert lst.rejected == {"length": 1, "fault_code": 1, "foreign": 6} and link.status() is None
+        assert lst.bus_errors == 1
+    finally:
+        link.close()
+        dev.close()
+        raw.shutdown()
+
+
+def test_a_listener_exception_is_counted_and_reception_goes_on(monkeypatch: pytest.MonkeyPatch) -> None:
+    _, link, dev, raw = _pair()
+    calls = {"n": 0}
+    real = link.codec.decode_status
+
+    def flaky(data, t_ns):
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise RuntimeError("bug in a handler")
+        return real(data, t_ns)
+
+    monkeypatch.setattr(link.codec, "decode_status", flaky)
+    try:
+        dev.send_status(1.0, 10.0, 0.0, 20.0)
+        dev.send_status(2.0, 20.0, 0.0, 20.0)
+        st = wait_until(link.status)
+        assert st is not None and st.thrust_n == 2.0
+        assert link.stats().rejected == {"decode": 1}
+    finally:
+        link.close()
+        dev.close()
+        raw.shutdown()
+
+
+class FlakyBus(can.BusABC):
+    """A virtual bus whose recv raises on the first `fail` calls (a bad adapter)."""
+
+    def __init__(self, channel: str, fail: int) -> None:
+        self._inner = can.Bus(interface="virtual", channel=channel)
+        self.fail = fail
+        super().__init__(channel=channel)
+
+    def _recv_internal(self, timeout):
+        if self.fail > 0:
+            self.fail -= 1
+            raise can.CanOperationError("adapter hiccup")
+        return self._inner.recv(timeout), False
+
+    def send(self, msg, timeout=None):
+        self._inner.send(msg, timeout)
+
+    def shutdown(self) -> None:
+        self._inner.shutdown()
+        super().shutdown()
+
+
+def test_bus_receive_errors_are_counted_and_do_not_kill_the_receive_thread() -> None:
+    ch = f"f-{uuid.uuid4().hex[:8]}"
+    clock = SimClock()
+    link = CanThrusterLink(FlakyBus(ch, fail=5), clock, LIMITS)
+    dev = CanThrusterDevice(can.Bus(interface="virtual", channel=ch), clock, TIMEOUT_NS)
+    try:
+        assert wait_until(lambda: link.stats().bus_errors == 5)
+        dev.send_status(1.5, 10.0, 0.0, 20.0)
+        st = wait_until(link.status)
+        assert st is not None and st.thrust_n == 1.5
+        assert isinstance(link.listener.last_exception, can.CanOperationError)
+    finally:
+        link.close()
+        dev.close()
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
+def test_python_can_notifier_dies_without_on_error() -> None:
+    """Pins the python-can 4.6 behaviour our _Listener.on_error exists for (ECOSYSTEM 2.1)."""
+
+    class Raising(can.Listener):
+        def __init__(self) -> None:
+            self.n = 0
+
+        def on_message_received(self, msg: can.Message) -> None:
+            self.n += 1
+            raise RuntimeError("boom")
+
+    ch = f"n-{uuid.uuid4().hex[:8]}"
+    rx, tx = can.Bus(interface="virtual", channel=ch), can.Bus(interface="virtual", channel=ch)
+    lis = Raising()
+    notifier = can.Notifier(rx, [lis], timeout=0.02)
+    try:
+        tx.send(_frame(1, b"a"))
+        assert wait_until(lambda: notifier.exception is not None)
+        tx.send(_frame(1, b"b"))
+        wait_until(lambda: lis.n > 1, 0.3)
+        assert lis.n == 1  # the second frame was never delivered
+    finally:
+        notifier.stop()
+        rx.shutdown()
+        tx.shutdown()
+
+
+def test_send_on_a_dead_bus_is_counted_not_raised() -> None:
+    _, link, dev, raw = _pair()
+    try:
+        link.bus.shutdown()
+        c = link.command(1.0, 0.0, True)
+        assert not c.sent and c.thrust_n == 1.0
+        assert link.stats().bus_errors == 1 and link.stats().tx == 0
+    finally:
+        link.close()
+        dev.close()
+        raw.shutdown()
+
+
+def test_a_bus_that_cannot_be_opened_is_one_clear_error() -> None:
+    with pytest.raises(BusOpenError) as e:
+        open_bus(CanConfig("socketcan", "can0", 500_000, 0.3))
+    assert isinstance(e.value, RiskpilotError)
+    assert "socketcan" in str(e.value) and "can0" in str(e.value)
+    with pytest.raises(BusOpenError):
+        CanThrusterLink.open(CanConfig("remote", "ws://127.0.0.1:1/", 0, 0.3), SimClock(), LIMITS)
