@@ -1,0 +1,241 @@
+"""MAVLink vehicle specifics, deterministic (in-memory transport, sim clock), and a scripted mavutil GCS."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from _drv_helpers import ORIGIN, free_udp_port, wait_until
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.clock import MonotonicClock, SimClock
+from autopilot.messages import GoalCommand, MissionCommand, SetModeCommand, Telemetry, VehicleMode
+from drivers.mavlink_core import MavEndpoint, SafeMAVLink, UdpTransport
+from drivers.mavlink_nav import GeoOrigin, odometry_to_nav, quaternion_from_yaw
+from drivers.mavlink_vehicle import MavlinkVehicleLink, VehicleOptions
+
+NAN21 = [math.nan] + [0.0] * 20
+
+
+class MemTransport:
+    datagrams = True
+
+    def __init__(self) -> None:
+        self.out: list[bytes] = []
+
+    def read(self, timeout_s: float) -> bytes:
+        return b""
+
+    def write(self, buf: bytes) -> None:
+        self.out.append(bytes(buf))
+
+    def close(self) -> None:
+        pass
+
+
+class Harness:
+    def __init__(self) -> None:
+        self.clock = SimClock(5_000_000_000)
+        self.tr = MemTransport()
+        self.ep = MavEndpoint(self.tr, self.clock, 1, 1, "veh")
+        self.veh = MavlinkVehicleLink(self.ep, self.clock, VehicleOptions(ORIGIN, params={"A": 1.0, "B": 2.0}))
+        self.gcs = SafeMAVLink(None, 255, 190)
+        self.dec = SafeMAVLink(None, 255, 190)
+
+    def send(self, msg) -> None:
+        self.ep.feed(msg.pack(self.gcs), self.clock.now_ns())
+
+    def out(self, kind: str | None = None) -> list:
+        msgs = []
+        for pkt in self.tr.out:
+            msgs += self.dec.parse_buffer(pkt) or []
+        self.tr.out.clear()
+        return [m for m in msgs if kind is None or m.get_type() == kind]
+
+    def item(self, seq: int, frame: int = mavlink2.MAV_FRAME_GLOBAL_INT, command: int = 16, x: int = 423601000,
+             y: int = -710942000, count_type: int = 0):
+        return self.gcs.mission_item_int_encode(1, 1, seq, frame, command, 0, 1, 0, 2.0, 0, 0, x, y, 0, count_type)
+
+
+@pytest.fixture
+def h() -> Harness:
+    return Harness()
+
+
+def test_lat_lon_use_round_not_int() -> None:
+    o = GeoOrigin(10.7008, 0.0)
+    assert o.to_e7(0.0, 0.0) == (107008000, 0)
+    x, y = 123.4, -56.7
+    assert o.to_local(*o.to_latlon(x, y)) == pytest.approx((x, y), abs=1e-6)
+
+
+def test_commands_for_another_system_are_ignored_and_counted(h: Harness) -> None:
+    h.send(h.gcs.command_long_encode(7, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+    assert h.out("COMMAND_ACK") == [] and h.veh.poll() == []
+    assert h.ep.stats().rejected == {"not_for_us": 1}
+    h.send(h.gcs.command_long_encode(1, 0, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+    (ack,) = h.out("COMMAND_ACK")  # target_component 0 (broadcast) is for us
+    assert (ack.result, ack.progress, ack.target_system, ack.target_component) == (0, 255, 255, 190)
+
+
+def test_arm_with_a_bad_param_is_denied(h: Harness) -> None:
+    h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.5, 0, 0, 0, 0, 0, 0))
+    assert h.out("COMMAND_ACK")[0].result == mavlink2.MAV_RESULT_DENIED and h.veh.poll() == []
+
+
+def test_set_mode_message_and_reposition_command(h: Harness) -> None:
+    h.send(h.gcs.set_mode_encode(1, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, VehicleMode.MANUAL))
+    lat, lon = ORIGIN.to_e7(30.0, 40.0)
+    h.send(h.gcs.command_int_encode(1, 1, mavlink2.MAV_FRAME_GLOBAL_INT, mavlink2.MAV_CMD_DO_REPOSITION, 0, 0,
+                                    -1, 0, 0, 90.0, lat, lon, 0))
+    mode, goal = h.veh.poll()
+    assert mode == SetModeCommand(mode.t_ns, VehicleMode.MANUAL)
+    assert isinstance(goal, GoalCommand) and (goal.x_m, goal.y_m) == pytest.approx((30.0, 40.0), abs=0.02)
+    assert goal.heading_rad == pytest.approx(math.pi / 2)
+    assert h.out("COMMAND_ACK")[0].result == mavlink2.MAV_RESULT_ACCEPTED
+
+
+def test_autopilot_capabilities_are_reported(h: Harness) -> None:
+    h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 0, 1, 0, 0, 0, 0, 0, 0))
+    (ver,) = h.out("AUTOPILOT_VERSION")
+    assert ver.capabilities & mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert ver.capabilities & mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+
+
+def test_param_set_is_refused_with_the_unchanged_value(h: Harness) -> None:
+    h.send(h.gcs.param_set_encode(1, 1, b"B", 9.0, mavlink2.MAV_PARAM_TYPE_REAL32))
+    (pv,) = h.out("PARAM_VALUE")
+    assert (pv.param_id, pv.param_value, pv.param_index, pv.param_count) == ("B", 2.0, 1, 2)
+    h.send(h.gcs.param_request_read_encode(1, 1, b"", 0))
+    assert h.out("PARAM_VALUE")[0].param_id == "A"
+    assert h.ep.stats().rejected == {"param_read_only": 1}
+
+
+def test_mission_refuses_what_the_boat_cannot_fly(h: Harness) -> None:
+    h.send(h.gcs.mission_count_encode(1, 1, 2, mavlink2.MAV_MISSION_TYPE_FENCE))
+    assert h.out("MISSION_ACK")[0].type == mavlink2.MAV_MISSION_UNSUPPORTED
+    for bad, result in ((dict(command=mavlink2.MAV_CMD_NAV_LOITER_UNLIM), mavlink2.MAV_MISSION_UNSUPPORTED),
+                        (dict(frame=mavlink2.MAV_FRAME_BODY_FRD), mavlink2.MAV_MISSION_UNSUPPORTED_FRAME),
+                        (dict(x=95 * 10**7), mavlink2.MAV_MISSION_INVALID_PARAM5_X)):
+        h.send(h.gcs.mission_count_encode(1, 1, 2, 0))
+        assert h.out("MISSION_REQUEST_INT")[0].seq == 0
+        h.send(h.item(0, **bad))
+        assert h.out("MISSION_ACK")[0].type == result
+    assert h.veh.poll() == [] and h.veh.mission.failed_uploads == 3
+
+
+def test_mission_out_of_order_item_is_re_requested_and_lost_items_retried(h: Harness) -> None:
+    h.send(h.gcs.mission_count_encode(1, 1, 2, 0))
+    h.out()
+    h.send(h.item(1))  # seq 0 expected
+    assert h.out("MISSION_REQUEST_INT")[0].seq == 0
+    h.send(h.item(0))
+    assert h.out("MISSION_REQUEST_INT")[0].seq == 1
+    h.clock.advance_ns(999_000_000)
+    h.veh._tick(h.clock.now_ns())
+    assert h.out("MISSION_REQUEST_INT") == []
+    h.clock.advance_ns(2_000_000)
+    h.veh._tick(h.clock.now_ns())
+    assert h.out("MISSION_REQUEST_INT")[0].seq == 1  # retried after 1 s
+    for _ in range(5):
+        h.clock.advance_ns(1_000_000_000)
+        h.veh._tick(h.clock.now_ns())
+    (ack,) = h.out("MISSION_ACK")
+    assert ack.type == mavlink2.MAV_MISSION_OPERATION_CANCELLED
+    assert h.ep.stats().rejected == {"mission_seq": 1, "mission_timeout": 1} and h.veh.poll() == []
+
+
+def test_mission_in_local_frame_and_float_items_and_clear(h: Harness) -> None:
+    h.send(h.gcs.mission_count_encode(1, 1, 2, 0))
+    h.send(h.item(0, frame=mavlink2.MAV_FRAME_LOCAL_NED, x=52500, y=-12500))
+    h.send(h.gcs.mission_item_encode(1, 1, 1, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT, 16, 0, 1, 3.0, 1.5, 0, 0,
+                                     ORIGIN.lat_deg, ORIGIN.lon_deg, 0))
+    (m,) = h.veh.poll()
+    assert (m.items[0].x_m, m.items[0].y_m) == pytest.approx((5.25, -1.25), abs=1e-6)
+    # float32 lat/lon (MISSION_ITEM) resolve about 0.4 m at 42 deg: why MISSION_ITEM_INT exists
+    assert (m.items[1].x_m, m.items[1].y_m) == pytest.approx((0.0, 0.0), abs=0.5)
+    assert (m.items[1].hold_s, m.items[1].acceptance_radius_m) == (3.0, 1.5)
+    h.out()
+    h.send(h.gcs.mission_request_encode(1, 1, 1, 0))  # float download of an int-stored item
+    assert h.out("MISSION_ITEM")[0].x == pytest.approx(ORIGIN.lat_deg)
+    h.send(h.gcs.mission_request_int_encode(1, 1, 5, 0))
+    assert h.out("MISSION_ACK")[0].type == mavlink2.MAV_MISSION_INVALID_SEQUENCE
+    h.send(h.gcs.mission_clear_all_encode(1, 1, 0))
+    assert h.veh.poll() == [MissionCommand(h.clock.now_ns(), ())]
+    h.send(h.gcs.mission_request_list_encode(1, 1, 0))
+    assert h.out("MISSION_COUNT")[0].count == 0
+
+
+def test_long_status_text_is_chunked(h: Harness) -> None:
+    text = "x" * 120
+    h.veh.send_status_text(text)
+    chunks = h.out("STATUSTEXT")
+    assert [c.chunk_seq for c in chunks] == [0, 1, 2] and len({c.id for c in chunks}) == 1 and chunks[0].id > 0
+    assert "".join(c.text for c in chunks) == text
+
+
+def test_heartbeat_and_sys_status_on_the_configured_period(h: Harness) -> None:
+    h.veh.send_telemetry(Telemetry(h.clock.now_ns(), 0, 0, 0, mode=VehicleMode.GUIDED, armed=False,
+                                   battery_v=12.6))
+    h.out()
+    beats = 0
+    for _ in range(50):  # 5 s in 0.1 s steps at 1 Hz
+        h.clock.advance_ns(100_000_000)
+        h.veh._tick(h.clock.now_ns())
+        beats += len(h.out("HEARTBEAT"))
+    assert beats == 5
+    h.veh._next_heartbeat_ns = 0
+    h.veh._tick(h.clock.now_ns())
+    out = h.out()
+    hb = next(m for m in out if m.get_type() == "HEARTBEAT")
+    ss = next(m for m in out if m.get_type() == "SYS_STATUS")
+    assert hb.custom_mode == VehicleMode.GUIDED and hb.base_mode & mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
+    assert ss.voltage_battery == 12600
+
+
+def test_odometry_with_world_frame_velocity_is_rotated_into_the_body(h: Harness) -> None:
+    psi = math.radians(90.0)
+    m = h.gcs.odometry_encode(1, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_NED, 0, 0, 0,
+                              quaternion_from_yaw(psi), 0.0, 0.5, 0, 0, 0, 0, NAN21, NAN21)
+    s = odometry_to_nav(m, 1)
+    assert (s.u_mps, s.v_mps) == pytest.approx((0.5, 0.0), abs=1e-6)  # moving east while heading east
+
+
+def test_scripted_mavutil_gcs_detects_arms_and_uploads(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A plain pymavlink (mavutil) GCS, as operators script it, against the vehicle link over UDP."""
+    from pymavlink import mavutil
+
+    monkeypatch.setenv("MAVLINK20", "1")
+    port = free_udp_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190,
+                                     dialect="common")
+    clock = MonotonicClock()
+    ep = MavEndpoint(UdpTransport("udpout", "127.0.0.1", port), clock, 1, 1, "veh")
+    veh = MavlinkVehicleLink(ep, clock, VehicleOptions(ORIGIN, heartbeat_period_ns=200_000_000))
+    ep.start()
+    try:
+        hb = gcs.wait_heartbeat(timeout=3)
+        assert hb is not None and gcs.target_system == 1 and hb.type == mavlink2.MAV_TYPE_SURFACE_BOAT
+        gcs.mav.command_long_send(1, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=3)
+        assert ack is not None and ack.result == mavlink2.MAV_RESULT_ACCEPTED
+        got: list = []
+        wait_until(lambda: got.extend(veh.poll()) or got)
+        assert got[0].arm is True
+        veh.send_telemetry(Telemetry(clock.now_ns(), 0, 0, 0, mode=VehicleMode.HOLD, armed=True))
+        hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=3,
+                            condition="HEARTBEAT.base_mode & 128")
+        assert hb is not None and gcs.motors_armed()
+        gcs.mav.mission_count_send(1, 1, 1, 0)
+        req = gcs.recv_match(type="MISSION_REQUEST_INT", blocking=True, timeout=3)
+        assert req is not None and req.seq == 0
+        gcs.mav.mission_item_int_send(1, 1, 0, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 16, 1, 1, 0, 1, 0, 0,
+                                      423611000, -710942000, 0, 0)
+        mack = gcs.recv_match(type="MISSION_ACK", blocking=True, timeout=3)
+        assert mack is not None and mack.type == mavlink2.MAV_MISSION_ACCEPTED
+        got.clear()
+        wait_until(lambda: got.extend(veh.poll()) or got)
+        assert got[0].items[0].x_m == pytest.approx(111.32, abs=0.05)
+    finally:
+        veh.close()
+        gcs.close()
