@@ -228,10 +228,20 @@ class Recorder:
 
     # --- setup (control thread, before or after start) ------------------------------------------
 
-    def register(self, topic: str, message_type: type, metadata: Mapping[str, str] | None = None) -> None:
-        """Declare a topic carrying one frozen message dataclass; its JSON schema is generated here."""
-        enc = Encoder(message_type)
-        self._add_topic(_Topic(topic, schema_name(message_type), schema_bytes(message_type), enc, metadata or {}))
+    def register(
+        self,
+        topic: str,
+        message_type: type,
+        metadata: Mapping[str, str] | None = None,
+        strict_units: bool = True,
+    ) -> None:
+        """Declare a topic carrying one frozen message dataclass; its JSON schema is generated here.
+
+        strict_units=False accepts numeric fields without a unit (marked "unspecified" in the schema).
+        """
+        enc = Encoder(message_type, strict=strict_units)
+        schema = schema_bytes(message_type, strict=strict_units)
+        self._add_topic(_Topic(topic, schema_name(message_type), schema, enc, metadata or {}))
 
     def register_foxglove(self, topic: str, schema: str) -> None:
         """Declare a topic carrying dicts of a Foxglove well-known schema (see autopilot.foxglove)."""

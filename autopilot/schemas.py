@@ -25,7 +25,7 @@ import math
 import operator
 import types
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 SCHEMA_PREFIX = "riskpilot."
@@ -57,7 +57,19 @@ SUFFIX_UNITS: dict[str, str] = {
     "_pct": "%",
     "_count": "1",
     "_bytes": "B",
+    "_c": "degC",
+    "_rpm": "rev/min",
+    "_seq": "1",
+    "_counter": "1",
+    "_errors": "1",
+    "_index": "1",
 }
+
+# Whole names and prefixes with a conventional unit (counters, probabilities).
+NAME_UNITS: dict[str, str] = {"seq": "1", "cycle": "1", "count": "1", "rpm": "rev/min"}
+PREFIX_UNITS: dict[str, str] = {"p_": "1", "n_": "1"}
+
+UNSPECIFIED = "unspecified"
 
 
 class SchemaError(TypeError):
@@ -65,14 +77,21 @@ class SchemaError(TypeError):
 
 
 def unit_of(f: dataclasses.Field[Any]) -> str | None:
-    """The unit of a field: metadata ``unit`` first, else the longest matching name suffix, else None."""
+    """The unit of a field: metadata ``unit``, else its name (NAME_UNITS, longest SUFFIX_UNITS, PREFIX_UNITS)."""
     if "unit" in f.metadata:
         return str(f.metadata["unit"])
+    if f.name in NAME_UNITS:
+        return NAME_UNITS[f.name]
     best = ""
     for suffix in SUFFIX_UNITS:
         if f.name.endswith(suffix) and len(suffix) > len(best):
             best = suffix
-    return SUFFIX_UNITS[best] if best else None
+    if best:
+        return SUFFIX_UNITS[best]
+    for prefix, unit in PREFIX_UNITS.items():
+        if f.name.startswith(prefix):
+            return unit
+    return None
 
 
 def schema_name(cls: type) -> str:
@@ -104,10 +123,17 @@ def _is_numeric(tp: Any) -> bool:
         return True
     if typing.get_origin(tp) is tuple:
         return any(_is_numeric(a) for a in typing.get_args(tp) if a is not Ellipsis)
+    if _is_mapping(tp):
+        return _is_numeric(typing.get_args(tp)[1])
     return False
 
 
-def _type_schema(tp: Any, where: str) -> dict[str, Any]:
+def _is_mapping(tp: Any) -> bool:
+    origin = typing.get_origin(tp)
+    return origin is not None and isinstance(origin, type) and issubclass(origin, Mapping)
+
+
+def _type_schema(tp: Any, where: str, strict: bool) -> dict[str, Any]:
     """JSON schema of one type (without description)."""
     inner, optional = _split_optional(tp)
     if inner is bool:
@@ -123,16 +149,21 @@ def _type_schema(tp: Any, where: str) -> dict[str, Any]:
         kind = "string" if all(isinstance(v, str) for v in values) else "integer"
         out = {"type": kind, "enum": values}
     elif isinstance(inner, type) and dataclasses.is_dataclass(inner):
-        out = json_schema(inner, _top=False)
+        out = json_schema(inner, strict=strict, _top=False)
     elif typing.get_origin(inner) is tuple:
         args = typing.get_args(inner)
         if len(args) == 2 and args[1] is Ellipsis:
-            out = {"type": "array", "items": _type_schema(args[0], where)}
+            out = {"type": "array", "items": _type_schema(args[0], where, strict)}
         elif args and Ellipsis not in args and len(set(args)) == 1:
             n = len(args)
-            out = {"type": "array", "items": _type_schema(args[0], where), "minItems": n, "maxItems": n}
+            out = {"type": "array", "items": _type_schema(args[0], where, strict), "minItems": n, "maxItems": n}
         else:
             raise SchemaError(f"{where}: tuples must be tuple[X, ...] or tuple[X, X, ...], got {inner!r}")
+    elif _is_mapping(inner):
+        key, value = typing.get_args(inner)
+        if key is not str:
+            raise SchemaError(f"{where}: mappings must have str keys, got {inner!r}")
+        out = {"type": "object", "additionalProperties": _type_schema(value, where, strict)}
     else:
         raise SchemaError(f"{where}: unsupported field type {inner!r}")
     if optional:
@@ -140,8 +171,12 @@ def _type_schema(tp: Any, where: str) -> dict[str, Any]:
     return out
 
 
-def json_schema(cls: type, _top: bool = True) -> dict[str, Any]:
-    """The JSON schema (draft 2020-12) of a frozen message dataclass, with units and docs per property."""
+def json_schema(cls: type, strict: bool = True, _top: bool = True) -> dict[str, Any]:
+    """The JSON schema (draft 2020-12) of a frozen message dataclass, with units and docs per property.
+
+    strict (the default): a numeric field without a unit raises SchemaError.  strict=False marks
+    it ``"x-unit": "unspecified"`` instead, visibly, for message types not yet annotated.
+    """
     if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
         raise SchemaError(f"{cls!r} is not a dataclass")
     params = getattr(cls, "__dataclass_params__", None)
@@ -152,9 +187,11 @@ def json_schema(cls: type, _top: bool = True) -> dict[str, Any]:
     for f in dataclasses.fields(cls):
         where = f"{cls.__name__}.{f.name}"
         tp = hints[f.name]
-        prop = _type_schema(tp, where)
+        prop = _type_schema(tp, where, strict)
         unit = unit_of(f)
-        if unit is None and _is_numeric(tp):
+        if unit is None and _is_numeric(tp) and not strict:
+            unit = UNSPECIFIED
+        elif unit is None and _is_numeric(tp):
             raise SchemaError(
                 f"{where} is numeric but has no unit: name it with a unit suffix "
                 f"(e.g. {f.name}_m) or give field(metadata={{'unit': ...}}); use '1' for dimensionless"
@@ -181,9 +218,9 @@ def json_schema(cls: type, _top: bool = True) -> dict[str, Any]:
     return out
 
 
-def schema_bytes(cls: type) -> bytes:
+def schema_bytes(cls: type, strict: bool = True) -> bytes:
     """The schema as the bytes registered in MCAP: indented JSON in field order, stable across runs."""
-    return json.dumps(json_schema(cls), indent=2, ensure_ascii=False).encode("utf-8") + b"\n"
+    return json.dumps(json_schema(cls, strict=strict), indent=2, ensure_ascii=False).encode("utf-8") + b"\n"
 
 
 # --- encoding --------------------------------------------------------------------------------------
@@ -197,6 +234,16 @@ def _field_converter(tp: Any) -> Callable[[Any], Any] | None:
         conv = operator.attrgetter("value")
     elif isinstance(inner, type) and dataclasses.is_dataclass(inner):
         conv = _to_data_fn(inner)
+    elif _is_mapping(inner):
+        sub_value = _field_converter(typing.get_args(inner)[1])
+        if sub_value is None:
+            conv = dict
+        else:
+            value_fn = sub_value
+
+            def conv(v: Any, _f: Callable[[Any], Any] = value_fn) -> Any:
+                return {k: _f(x) for k, x in v.items()}
+
     elif typing.get_origin(inner) is tuple:
         args = typing.get_args(inner)
         sub = _field_converter(args[0]) if args else None
@@ -292,8 +339,8 @@ def _default_deep(v: Any) -> Any:
 class Encoder:
     """message dataclass -> compact JSON bytes, with field lists precomputed once per type."""
 
-    def __init__(self, cls: type) -> None:
-        json_schema(cls)  # validates the type (units, supported fields) up front
+    def __init__(self, cls: type, strict: bool = True) -> None:
+        json_schema(cls, strict=strict)  # validates the type (units, supported fields) up front
         self.cls = cls
         self._to_data = _to_data_fn(cls)
 

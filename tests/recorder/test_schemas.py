@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import pytest
@@ -126,3 +127,57 @@ def test_numpy_values_are_encoded_via_tolist():
 def test_wide_bench_record_has_forty_fields_and_encodes():
     obj = json.loads(Encoder(WideCycle)(wide_cycle(2, 5)))
     assert len(obj) == 40 and obj["f36_m"] == pytest.approx(36.002)
+
+
+def test_mappings_are_objects_and_conventional_names_have_units():
+    @dataclass(frozen=True)
+    class Stats:
+        t_ns: int
+        rejected: Mapping[str, int] = field(metadata={"unit": "1"})
+        seq: int = 0
+        p_hit: float = 0.0
+        temperature_c: float = 0.0
+        rpm: float = 0.0
+        bus_errors: int = 0
+
+    p = json_schema(Stats)["properties"]
+    assert p["rejected"]["type"] == "object" and p["rejected"]["additionalProperties"] == {"type": "integer"}
+    assert [p[k]["x-unit"] for k in ("seq", "p_hit", "temperature_c", "rpm", "bus_errors")] == [
+        "1",
+        "1",
+        "degC",
+        "rev/min",
+        "1",
+    ]
+    from types import MappingProxyType
+
+    obj = json.loads(Encoder(Stats)(Stats(1, MappingProxyType({"sig": 2}))))
+    assert obj["rejected"] == {"sig": 2}
+
+
+def test_non_strict_mode_marks_missing_units_visibly_instead_of_failing():
+    @dataclass(frozen=True)
+    class Legacy:
+        t_ns: int
+        gain: float
+
+    p = json_schema(Legacy, strict=False)["properties"]
+    assert p["gain"]["x-unit"] == "unspecified" and p["gain"]["description"] == "[unspecified]"
+
+
+def test_every_autopilot_message_type_builds_a_schema():
+    import dataclasses
+    import inspect
+
+    import autopilot.messages as messages
+
+    types = [
+        c
+        for _, c in inspect.getmembers(messages, inspect.isclass)
+        if dataclasses.is_dataclass(c) and c.__module__ == messages.__name__
+    ]
+    assert types
+    for cls in types:
+        s = json_schema(cls, strict=False)
+        assert s["title"] == f"riskpilot.{cls.__name__}" and s["properties"]
+        Encoder(cls, strict=False)
