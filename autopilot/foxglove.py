@@ -65,9 +65,7 @@ def _color(c: Color) -> dict[str, float]:
     return {"r": c[0], "g": c[1], "b": c[2], "a": c[3]}
 
 
-def vessel_pose(
-    t_ns: int, x_m: float, y_m: float, heading_rad: float, frame_id: str = NED_FRAME
-) -> dict[str, Any]:
+def vessel_pose(t_ns: int, x_m: float, y_m: float, heading_rad: float, frame_id: str = NED_FRAME) -> dict[str, Any]:
     """foxglove.PoseInFrame of the vessel at (x_m north, y_m east) with heading ψ."""
     return {"timestamp": timestamp(t_ns), "frame_id": frame_id, "pose": _pose(x_m, y_m, heading_rad)}
 
@@ -114,9 +112,7 @@ def line(
     }
 
 
-def entity(
-    t_ns: int, entity_id: str, lines: list[dict[str, Any]], frame_id: str = NED_FRAME
-) -> dict[str, Any]:
+def entity(t_ns: int, entity_id: str, lines: list[dict[str, Any]], frame_id: str = NED_FRAME) -> dict[str, Any]:
     """A foxglove.SceneEntity made of line primitives; it replaces any earlier entity with the same id."""
     return {
         "timestamp": timestamp(t_ns),
@@ -135,9 +131,19 @@ def entity(
     }
 
 
+def obstacle_edges(polygons_m: Iterable[Sequence[Sequence[float]]]) -> list[tuple[float, float]]:
+    """The closed polygons' edges as LINE_LIST point pairs: (v0, v1), (v1, v2), ..., (vn, v0) per polygon."""
+    pts: list[tuple[float, float]] = []
+    for poly in polygons_m:
+        vs = [(float(v[0]), float(v[1])) for v in poly]
+        for a, b in zip(vs, vs[1:] + vs[:1]):
+            pts += [a, b]
+    return pts
+
+
 def obstacles_entity(t_ns: int, polygons_m: Iterable[Sequence[Sequence[float]]]) -> dict[str, Any]:
-    """Obstacles (polygons of (x_m, y_m) vertices) as closed line loops, entity id 'obstacles'."""
-    return entity(t_ns, "obstacles", [line(p, LINE_LOOP, OBSTACLE_COLOR, 0.04) for p in polygons_m])
+    """Obstacles (polygons of (x_m, y_m) vertices) as one LINE_LIST of their edges, entity id 'obstacles'."""
+    return entity(t_ns, "obstacles", [line(obstacle_edges(polygons_m), LINE_LIST, OBSTACLE_COLOR, 0.04)])
 
 
 def plan_entity(t_ns: int, reference_m: Iterable[Sequence[float]], entity_id: str = "plan") -> dict[str, Any]:
@@ -178,8 +184,6 @@ def envelope_entity(
     return entity(t_ns, entity_id, loops)
 
 
-def scene_update(
-    entities: list[dict[str, Any]], deletions: list[dict[str, Any]] | None = None
-) -> dict[str, Any]:
+def scene_update(entities: list[dict[str, Any]], deletions: list[dict[str, Any]] | None = None) -> dict[str, Any]:
     """A foxglove.SceneUpdate adding or replacing `entities`."""
     return {"deletions": deletions or [], "entities": entities}

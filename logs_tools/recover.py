@@ -38,6 +38,7 @@ class RecoverReport:
     messages: int
     chunks: int  # complete chunks read
     bad_chunks: int  # chunks framed correctly but not decodable (skipped)
+    bad_chunk_bytes: int  # compressed bytes of those skipped chunks
     schemas: int
     channels: int
     metadata: int
@@ -55,7 +56,7 @@ class RecoverReport:
             f"recovered {self.messages} messages in {self.chunks} chunks, {self.channels} channels, "
             f"{self.schemas} schemas, {self.metadata} metadata, {self.attachments} attachments "
             f"into {self.target}; {state}, {self.lost_bytes} bytes lost"
-            + (f", {self.bad_chunks} damaged chunks skipped" if self.bad_chunks else "")
+            + (f", {self.bad_chunks} damaged chunks ({self.bad_chunk_bytes} B) skipped" if self.bad_chunks else "")
         )
 
 
@@ -103,9 +104,7 @@ class _Copier:
         elif isinstance(rec, Channel):
             if rec.id not in self.channels:
                 sid = self.schemas.get(rec.schema_id, 0)
-                self.channels[rec.id] = self.w.register_channel(
-                    rec.topic, rec.message_encoding, sid, dict(rec.metadata)
-                )
+                self.channels[rec.id] = self.w.register_channel(rec.topic, rec.message_encoding, sid, dict(rec.metadata))
         elif isinstance(rec, Message):
             cid = self.channels.get(rec.channel_id)
             if cid is None:
@@ -127,7 +126,7 @@ def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[s
     size = _check_input(src)
     if dst.exists() and dst.resolve() == src.resolve():
         raise RecoverError(f"{dst}: the recovered file must not overwrite the broken one")
-    chunks = bad_chunks = 0
+    chunks = bad_chunks = bad_chunk_bytes = 0
     salvaged = len(MCAP_MAGIC)
     complete = False
     stopped = ""
@@ -154,6 +153,7 @@ def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[s
                     inner = breakup_chunk(rec, validate_crc=True)
                 except Exception:  # noqa: BLE001 - any decoding failure means this one chunk is damaged
                     bad_chunks += 1
+                    bad_chunk_bytes += len(rec.data)
                 else:
                     chunks += 1
                     for r in inner:
@@ -173,6 +173,7 @@ def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[s
         messages=copier.messages,
         chunks=chunks,
         bad_chunks=bad_chunks,
+        bad_chunk_bytes=bad_chunk_bytes,
         schemas=len(copier.schemas),
         channels=len(copier.channels),
         metadata=copier.metadata,

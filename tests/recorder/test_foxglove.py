@@ -57,7 +57,16 @@ def test_helper_messages_conform_to_their_schemas():
     _conforms(scene, scene_schema)
     assert fx.timestamp(t) == {"sec": 12, "nsec": 345_678_901}
     lines = scene["entities"][0]["lines"]
-    assert lines[0]["type"] == fx.LINE_LOOP and len(lines[0]["points"]) == 3
+    assert lines[0]["type"] == fx.LINE_LIST and len(lines[0]["points"]) == 6  # 3 edges, 2 points each
+
+
+def test_obstacle_edges_close_every_polygon():
+    square = [(0, 0), (1, 0), (1, 1), (0, 1)]
+    tri = [(5, 5), (6, 5), (5, 6)]
+    pts = fx.obstacle_edges([square, tri])
+    assert len(pts) == 2 * (4 + 3)
+    assert pts[6:8] == [(0.0, 1.0), (0.0, 0.0)]  # the closing edge of the square
+    assert pts[-2:] == [(5.0, 6.0), (5.0, 5.0)]
 
 
 def _rotate(q, v):

@@ -98,6 +98,8 @@ def test_a_damaged_chunk_in_the_middle_is_skipped_and_later_chunks_survive(recor
     bad.write_bytes(bytes(data))
     report = recover(bad, tmp_path / "fixed.mcap")
     assert report.bad_chunks == 1 and report.chunks == len(chunks) - 1
+    assert 0 < report.bad_chunk_bytes < c.chunk_length and report.complete
+    assert "1 damaged chunks" in report.summary()
     cycles = [m.data["cycle"] for m in read_mcap(tmp_path / "fixed.mcap")]
     assert 0 < 2000 - len(cycles) < 400 and cycles[-1] == 1999
 
