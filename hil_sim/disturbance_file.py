@@ -121,7 +121,8 @@ def record_disturbance(dist: Disturbance, n_samples: int, dt_ns: int, t0_ns: int
         cn, ce = dist.current_ne_mps(t)
         out[:, k] = (float(dist.elevation(t, x_m, y_m)), fx, fy, mz, cn, ce)
     pose = {"x_m": float(x_m), "y_m": float(y_m), "psi_deg": float(np.degrees(psi_rad))}
-    return DisturbanceRecord(t0_ns, dt_ns, *out, reference_pose=pose, source=dict(source or {}))
+    return DisturbanceRecord(t0_ns, dt_ns, out[0], out[1], out[2], out[3], out[4], out[5],
+                             reference_pose=pose, source=dict(source or {}))
 
 
 def write_disturbance(path: str | Path, rec: DisturbanceRecord) -> Path:
@@ -185,7 +186,8 @@ def read_disturbance(path: str | Path) -> DisturbanceRecord:
             raise DisturbanceFileError(f"{p}: channel '{name}' must be float64 with {n} samples")
         if not np.all(np.isfinite(a)):
             raise DisturbanceFileError(f"{p}: channel '{name}' holds non-finite values")
-    return DisturbanceRecord(t0, dt, *(data[name] for name in CHANNELS),
+    zeta, fx, fy, mz, cn, ce = (data[name] for name in CHANNELS)
+    return DisturbanceRecord(t0, dt, zeta, fx, fy, mz, cn, ce,
                              reference_pose=head.get("reference_pose", {}), source=head.get("source", {}))
 
 
@@ -228,7 +230,7 @@ class ReplayDisturbance:
                psi_rad: ArrayLike) -> tuple[Any, Any, Any]:
         """Recorded (X, Y, N) at t_ns, whatever the pose; floats for a scalar pose, else filled arrays."""
         row = self._rows[self.index(t_ns)]
-        if isinstance(psi_rad, float | int) and isinstance(x_m, float | int):
+        if isinstance(psi_rad, float | int) and isinstance(x_m, float | int) and isinstance(y_m, float | int):
             return row[1], row[2], row[3]
         shape = np.broadcast_shapes(np.shape(x_m), np.shape(y_m), np.shape(psi_rad))
         return np.full(shape, row[1]), np.full(shape, row[2]), np.full(shape, row[3])

@@ -167,7 +167,8 @@ def sample_cos2s(n: int, s: float, rng: np.random.Generator) -> FloatArray:
     grid = np.linspace(-math.pi, math.pi, 4001)
     pdf = np.cos(grid / 2.0) ** (2.0 * s)
     cdf = np.concatenate(([0.0], np.cumsum(0.5 * (pdf[1:] + pdf[:-1]) * np.diff(grid))))
-    return np.interp(rng.random(n) * cdf[-1], cdf, grid)
+    out: FloatArray = np.interp(rng.random(n) * cdf[-1], cdf, grid)
+    return out
 
 
 def irregular_sea(hs_m: float, tp_s: float, gamma: float = 3.3, direction_from_deg: float = 0.0,
@@ -340,11 +341,14 @@ class CalmWater:
 
     def forces(self, t_ns: int, x_m: ArrayLike, y_m: ArrayLike,
                psi_rad: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        z = np.zeros(np.shape(psi_rad))
-        return z, z.copy(), z.copy()
+        shape = np.broadcast_shapes(np.shape(x_m), np.shape(y_m), np.shape(psi_rad))
+        if not shape:
+            return 0.0, 0.0, 0.0  # type: ignore[return-value]
+        return np.zeros(shape), np.zeros(shape), np.zeros(shape)
 
     def elevation(self, t_ns: int, x_m: ArrayLike, y_m: ArrayLike) -> FloatArray:
-        return np.zeros(np.broadcast_shapes(np.shape(x_m), np.shape(y_m)))
+        shape = np.broadcast_shapes(np.shape(x_m), np.shape(y_m))
+        return np.zeros(shape) if shape else 0.0  # type: ignore[return-value]
 
     def current_ne_mps(self, t_ns: int) -> tuple[float, float]:
         return self.current.ne_mps()
@@ -391,7 +395,8 @@ class WaveDisturbance:
     def _phase(self, t_ns: int, x: FloatArray, y: FloatArray) -> FloatArray:
         t_s = t_ns * 1e-9
         kp = self._kp
-        return kp[:, 0] * t_s + kp[:, 1] - (np.multiply.outer(x, kp[:, 2]) + np.multiply.outer(y, kp[:, 3]))
+        th: FloatArray = kp[:, 0] * t_s + kp[:, 1] - (np.multiply.outer(x, kp[:, 2]) + np.multiply.outer(y, kp[:, 3]))
+        return th
 
     def elevation(self, t_ns: int, x_m: ArrayLike, y_m: ArrayLike) -> FloatArray:
         """Wave elevation zeta (m) at the given positions."""
@@ -405,7 +410,7 @@ class WaveDisturbance:
         Scalars in give floats out (the fast one-vessel path); arrays in give arrays of their shape.
         """
         if isinstance(psi_rad, float | int) and isinstance(x_m, float | int) and isinstance(y_m, float | int):
-            return self.forces_one(t_ns, float(x_m), float(y_m), float(psi_rad))  # type: ignore[return-value]
+            return self.forces_one(t_ns, float(x_m), float(y_m), float(psi_rad))
         x, y, psi = np.broadcast_arrays(np.asarray(x_m, dtype=np.float64), np.asarray(y_m, dtype=np.float64),
                                         np.asarray(psi_rad, dtype=np.float64))
         th = self._phase(t_ns, x, y)
@@ -423,6 +428,9 @@ class WaveDisturbance:
         the plant's generalised disturbance force `extra`."""
         pos = np.asarray(pos_m, dtype=np.float64).reshape(-1, 2)
         psi = np.asarray(psi_rad, dtype=np.float64).reshape(-1)
+        if psi.size <= 4:   # a few vessels (lockstep): the one-vessel path is cheaper than the gathers
+            p, h = pos.tolist(), psi.tolist()
+            return np.array([self.forces_one(t_ns, p[i][0], p[i][1], h[i]) for i in range(len(h))])
         th = self._phase(t_ns, pos[:, 0], pos[:, 1])
         b = np.concatenate((np.sin(th), np.cos(th), np.ones((th.shape[0], 1))), axis=1)
         f = (psi % TWO_PI) / self._dpsi
@@ -430,7 +438,8 @@ class WaveDisturbance:
         w = (f - j)[:, None]
         F0 = np.einsum("mdn,mn->md", self._tab[j], b)
         F1 = np.einsum("mdn,mn->md", self._tab[j + 1], b)
-        return F0 + w * (F1 - F0)
+        out: FloatArray = F0 + w * (F1 - F0)
+        return out
 
     def forces_one(self, t_ns: int, x_m: float, y_m: float, psi_rad: float) -> tuple[float, float, float]:
         """`forces` for one vessel given as Python floats (about 5-8 us; see docs/simulator.md)."""

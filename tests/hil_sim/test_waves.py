@@ -231,6 +231,10 @@ def test_vectorised_forces_equal_one_vessel_at_a_time() -> None:
         one = dist.forces(5_000_000_000, float(x[i]), float(y[i]), float(psi[i]))
         np.testing.assert_allclose((X[i], Y[i], N[i]), one, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(extra[i], one, rtol=1e-10, atol=1e-12)
+    for n in (1, 3):   # the few-vessel path of extra_forces
+        few = dist.extra_forces(5_000_000_000, np.stack([x[:n], y[:n]], axis=1), psi[:n])
+        assert few.shape == (n, 3)
+        np.testing.assert_allclose(few, extra[:n], rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(dist.elevation(5_000_000_000, x, y),
                                [dist.elevation(5_000_000_000, float(a), float(b)) for a, b in zip(x, y)])
 
