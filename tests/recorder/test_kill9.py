@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from conftest import read_mcap
+from recorder_helpers import read_mcap
 
 from logs_tools.recover import recover
 

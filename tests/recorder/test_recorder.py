@@ -9,8 +9,8 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import read_mcap, read_metadata
 from mcap.reader import make_reader
+from recorder_helpers import read_mcap, read_metadata
 from recorder_samples import SampleCycle, sample_cycle
 
 from autopilot import foxglove as fx

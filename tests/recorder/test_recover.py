@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import read_mcap, read_metadata
 from mcap.reader import make_reader
+from recorder_helpers import read_mcap, read_metadata
 from recorder_samples import SampleCycle, sample_cycle
 
 from autopilot.clock import SimClock
