@@ -136,7 +136,7 @@ class _CountingFile:
 
 
 def _metadata_strings(data: Mapping[str, Any]) -> dict[str, str]:
-    return {str(k): v if isinstance(v, str) else json.dumps(v, sort_keys=True) for k, v in data.items()}
+    return {str(k): v if isinstance(v, str) else json.dumps(v, sort_keys=True, default=str) for k, v in data.items()}
 
 
 def _describe(exc: BaseException, path: str) -> str:
@@ -480,6 +480,7 @@ class Recorder:
         if self._opener is not None:
             raw = self._opener(path)
         else:
+            os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
             mode = "wb" if (self._overwrite and not self._rotating()) else "xb"
             raw = open(path, mode)  # noqa: SIM115 - owned by the writer until _finish_file/_abandon_file
         self._files.append(path)

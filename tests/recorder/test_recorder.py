@@ -186,13 +186,24 @@ def test_full_disk_stops_logging_with_a_report_and_write_keeps_returning(tmp_pat
     assert h.state is RecorderState.FAILED
 
 
+def test_missing_log_directories_are_created(tmp_path: Path):
+    rec = Recorder(tmp_path / "a" / "b", SimClock())
+    rec.register("/cycle", SampleCycle)
+    rec.start()
+    rec.write("/cycle", sample_cycle(0, 0))
+    h = rec.close()
+    assert h.files == (str(tmp_path / "a" / "b" / "riskpilot_0000.mcap"),) and h.written >= 1
+
+
 def test_unwritable_log_directory_fails_on_the_writer_thread_not_the_caller(tmp_path: Path):
-    rec = Recorder(tmp_path / "missing" / "dir", SimClock())
+    (tmp_path / "plain-file").write_text("not a directory")
+    rec = Recorder(tmp_path / "plain-file" / "logs", SimClock())  # ENOTDIR, even for root
     rec.register("/cycle", SampleCycle)
     rec.start()
     assert _wait_for(lambda: rec.state is RecorderState.FAILED)
     assert rec.write("/cycle", sample_cycle(0, 0)) is False
-    assert "ENOENT" in rec.close().error
+    h = rec.close()
+    assert h.error.startswith("ENOTDIR") and h.write_errors == 1 and h.dropped_failed == 1
 
 
 def test_rotation_by_size_keeps_every_message_and_each_file_stands_alone(tmp_path: Path):
