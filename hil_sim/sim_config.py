@@ -60,7 +60,7 @@ WAVE_FIELDS = (
           default=3.3),
     Field("spreading_s", "-", "jonswap/pm: cos-2s spreading exponent; 0 = long-crested", lo=0.0, hi=200.0,
           default=0.0),
-    Field("n_components", "-", "jonswap/pm: number of random-phase components", kind=int, lo=1, hi=5000,
+    Field("n_components", "-", "jonswap/pm: number of random-phase components", kind=int, lo=1, hi=2000,
           default=200),
     Field("file", "-", "replay: disturbance .npz file (relative to the config file's folder)", kind=str,
           default=""),

@@ -65,6 +65,7 @@ FloatArray = NDArray[np.float64]
 
 G_MPS2 = 9.80665
 TWO_PI = 2.0 * math.pi
+MAX_TABLE_MB = 256.0      # memory cap of one WaveDisturbance's heading table
 WAVE_STREAM = 0x57415645  # "WAVE": entropy tag of the wave streams (sensors use their own tag)
 
 
@@ -373,6 +374,10 @@ class WaveDisturbance:
         n_psi = int(self.params.heading_table_size)
         if n_psi < 8:
             raise ConfigError(f"the heading table needs at least 8 entries, got {n_psi}")
+        table_mb = (n_psi + 1) * 3 * (2 * comp.n + 1) * 8 / 1e6
+        if table_mb > MAX_TABLE_MB:
+            raise ConfigError(f"{comp.n} wave components on {n_psi} headings need a {table_mb:.0f} MB force table "
+                              f"(limit {MAX_TABLE_MB:.0f} MB): use fewer components or a smaller heading table")
         self._dpsi = TWO_PI / n_psi
         self._n_psi = n_psi
         n = comp.n

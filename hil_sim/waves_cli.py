@@ -31,7 +31,7 @@ class WavesArgumentError(RiskpilotError):
 
 def add_waves_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register the `waves` subcommand on an argparse subparsers object; its handler is `run_waves`."""
-    p = subparsers.add_parser(
+    p: argparse.ArgumentParser = subparsers.add_parser(
         "waves", help="generate a wave disturbance series (elevation, forces) as a replayable .npz file",
         description="Generate a regular wave or an irregular JONSWAP / Pierson-Moskowitz sea, compute the "
                     "forces on the hull held at a reference pose, and write a disturbance file "
@@ -98,8 +98,8 @@ def components_from_args(args: argparse.Namespace) -> tuple[WaveComponents, dict
     gamma = 1.0 if args.kind == "pm" else args.gamma
     if not (1.0 <= gamma <= 20.0):
         raise WavesArgumentError(f"--gamma must be in [1, 20], got {gamma!r}")
-    if not (1 <= args.components <= 5000):
-        raise WavesArgumentError(f"--components must be in [1, 5000], got {args.components}")
+    if not (1 <= args.components <= 2000):
+        raise WavesArgumentError(f"--components must be in [1, 2000], got {args.components}")
     _positive("--spreading-s", args.spreading_s, allow_zero=True)
     comp = irregular_sea(hs, tp, gamma, args.direction_from_deg, args.spreading_s, args.components, args.seed)
     return comp, {"kind": args.kind, "hs_m": hs, "tp_s": tp, "gamma": gamma, "spreading_s": args.spreading_s,

@@ -239,6 +239,23 @@ def test_vectorised_forces_equal_one_vessel_at_a_time() -> None:
                                [dist.elevation(5_000_000_000, float(a), float(b)) for a, b in zip(x, y)])
 
 
+def test_a_moving_hull_feels_the_encounter_frequency() -> None:
+    # head sea (from north, hull heading north at U): omega_e = omega + k U
+    comp = regular_wave(0.02, freq_hz=2.4, direction_from_deg=0.0)
+    dist = WaveDisturbance(comp, HULL, NO_DRIFT)
+    U, dt = 0.15, 0.002
+    t_ns = np.arange(20000) * 2_000_000
+    X = np.array([dist.forces(int(t), U * t * 1e-9, 0.0, 0.0)[0] for t in t_ns])
+    f_e = (comp.omega_rad_s[0] + comp.k_rad_m[0] * U) / (2 * math.pi)
+    assert 1.0 / estimate_sea(X, dt).tp_peak_s == pytest.approx(f_e, rel=0.003)
+    assert f_e > 2.4 * 1.2
+
+
+def test_too_many_components_for_the_force_table_is_a_config_error() -> None:
+    with pytest.raises(ConfigError, match="force table"):
+        WaveDisturbance(irregular_sea(0.03, 0.6, n_components=6000), HULL)
+
+
 def test_current_is_going_to_and_rotates_into_the_body_frame() -> None:
     cur = Current(0.1, 90.0)                     # flowing east
     assert cur.ne_mps() == pytest.approx((0.0, 0.1), abs=1e-15)
