@@ -466,6 +466,13 @@ class WaveDisturbance:
         return (float(SX[0] @ s + drift[0, 0]), float(SY[0] @ s + drift[0, 1]),
                 float(CN[0] @ c + drift[0, 2]))
 
+    def force_amplitudes(self, psi_rad: float) -> FloatArray:
+        """|X|, |Y|, |N| amplitudes (N, N, N m) of each component at heading psi, shape (3, N): the input of a
+        linear (RAO) prediction of the wave-induced motion; X, Y are in phase with sin theta, N with cos."""
+        SX, SY, CN, _ = force_coefficients(self.comp, self.hull, self.params, [psi_rad])
+        out: FloatArray = np.abs(np.stack([SX[0], SY[0], CN[0]]))
+        return out
+
     def mean_drift(self, psi_rad: float) -> tuple[float, float, float]:
         """The mean (second-order) part of `forces` at heading psi: (X, Y, N) in N, N, N m."""
         d = force_coefficients(self.comp, self.hull, self.params, [psi_rad])[3][0]

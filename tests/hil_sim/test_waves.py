@@ -251,6 +251,13 @@ def test_a_moving_hull_feels_the_encounter_frequency() -> None:
     assert f_e > 2.4 * 1.2
 
 
+def test_force_amplitudes_are_the_peaks_of_the_regular_wave_force_record() -> None:
+    comp = regular_wave(0.02, freq_hz=2.4, wavelength_m=0.27, direction_from_deg=200.0)
+    dist = WaveDisturbance(comp, HULL, NO_DRIFT)
+    F = np.array([dist.forces(k * 1_000_000, 0.0, 0.0, 0.3) for k in range(2000)])   # 4.8 periods at 1 kHz
+    np.testing.assert_allclose(np.abs(F).max(axis=0), dist.force_amplitudes(0.3)[:, 0], rtol=2e-3)
+
+
 def test_too_many_components_for_the_force_table_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match="force table"):
         WaveDisturbance(irregular_sea(0.03, 0.6, n_components=6000), HULL)
