@@ -23,23 +23,22 @@ stands alone.
 from __future__ import annotations
 
 import collections
-import contextlib
 import enum
 import errno
 import json
 import logging
 import os
-import re
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType
 
 from autopilot import foxglove
 from autopilot.clock import Clock
+from autopilot.mcap_files import LogTopic, McapFileSeries
 from autopilot.schemas import Encoder, encode_data, schema_bytes, schema_name
 from planner.errors import RiskpilotError
 
@@ -96,45 +95,6 @@ class RecorderHealth:
         return self.dropped_full + self.dropped_failed
 
 
-@dataclass(frozen=True)
-class _Topic:
-    name: str
-    schema_name: str
-    schema: bytes
-    encode: Callable[[Any], bytes]
-    metadata: Mapping[str, str]
-
-
-class _CountingFile:
-    """The data file as the mcap Writer sees it: counts bytes written, keeps fileno for fsync."""
-
-    def __init__(self, raw: IO[bytes]) -> None:
-        self._raw = raw
-        self.count = 0
-
-    def write(self, data: bytes) -> int:
-        n = self._raw.write(data)
-        self.count += len(data)
-        return n if n is not None else len(data)
-
-    def tell(self) -> int:
-        return self.count
-
-    def flush(self) -> None:
-        self._raw.flush()
-
-    def sync(self) -> None:
-        self._raw.flush()
-        try:
-            fd = self._raw.fileno()
-        except (AttributeError, OSError, ValueError):
-            return
-        os.fsync(fd)
-
-    def close(self) -> None:
-        self._raw.close()
-
-
 def _metadata_strings(data: Mapping[str, Any]) -> dict[str, str]:
     return {str(k): v if isinstance(v, str) else json.dumps(v, sort_keys=True, default=str) for k, v in data.items()}
 
@@ -179,23 +139,28 @@ class Recorder:
     ) -> None:
         self._target = Path(path_or_dir)
         self._clock = clock
-        self._chunk_size = int(chunk_size)
-        self._compression = compression
         self._flush_period_ns = int(flush_period_ns)
         self._rotate_bytes = rotate_bytes
         self._rotate_ns = rotate_ns
-        self._prefix = prefix
         self._overwrite = overwrite
-        self._opener = opener
-        self._library = library
         self._lossless = lossless
+        self._files = McapFileSeries(
+            self._target,
+            prefix=prefix,
+            rotating=rotate_bytes is not None or rotate_ns is not None,
+            overwrite=overwrite,
+            chunk_size=int(chunk_size),
+            compression=compression,
+            library=library,
+            opener=opener,
+        )
         # A deque, not queue.Queue: append/popleft need no lock and wake nobody, so write() costs
         # about a microsecond and the writer (which polls every poll_period_ns) never contends for
         # the GIL right after each write.  The bound is checked before the append.
         self._q: collections.deque[tuple[Any, ...]] = collections.deque()
         self._queue_size = int(queue_size)
         self._poll_s = poll_period_ns / 1e9
-        self._topics: dict[str, _Topic] = {}
+        self._topics: dict[str, LogTopic] = {}
         self._stop = threading.Event()
         self._nap = threading.Event()  # never set: a GIL-releasing 1 ms pause for lossless mode
         self._wake = threading.Event()
@@ -211,15 +176,7 @@ class Recorder:
         self._encode_errors = 0
         self._write_errors = 0
         self._flushes = 0
-        self._bytes_closed_files = 0
-        self._files: list[str] = []
         self._metadata: list[tuple[str, dict[str, str]]] = []
-        self._writer: Writer | None = None
-        self._file: _CountingFile | None = None
-        self._channels: dict[str, int] = {}
-        self._sequence: dict[str, int] = {}
-        self._file_start_ns: int | None = None
-        self._next_index = 0
         self._unflushed = 0
         self._last_flush_ns = 0
         self._status_topic = status_topic
@@ -241,13 +198,13 @@ class Recorder:
         """
         enc = Encoder(message_type, strict=strict_units)
         schema = schema_bytes(message_type, strict=strict_units)
-        self._add_topic(_Topic(topic, schema_name(message_type), schema, enc, metadata or {}))
+        self._add_topic(LogTopic(topic, schema_name(message_type), schema, enc, metadata or {}))
 
     def register_foxglove(self, topic: str, schema: str) -> None:
         """Declare a topic carrying dicts of a Foxglove well-known schema (see autopilot.foxglove)."""
-        self._add_topic(_Topic(topic, schema, foxglove.schema_bytes(schema), encode_data, {}))
+        self._add_topic(LogTopic(topic, schema, foxglove.schema_bytes(schema), encode_data, {}))
 
-    def _add_topic(self, t: _Topic) -> None:
+    def _add_topic(self, t: LogTopic) -> None:
         old = self._topics.get(t.name)
         if old is not None and old.schema != t.schema:
             raise ValueError(f"topic {t.name!r} is already registered with schema {old.schema_name}")
@@ -275,8 +232,8 @@ class Recorder:
         """Start the writer thread ``riskpilot-recorder``; the first file is opened on that thread."""
         if self._thread is not None:
             raise RuntimeError("Recorder.start() called twice")
-        self._next_index = self._first_index()
-        if not self._rotating() and self._target.suffix == ".mcap" and self._target.exists() and not self._overwrite:
+        self._files.scan_first_index()
+        if self._files.single_file and self._target.exists() and not self._overwrite:
             raise RecorderError(f"log file {self._target} already exists (pass overwrite=True or choose another path)")
         self._state = RecorderState.RECORDING
         self._last_flush_ns = self._clock.now_ns()
@@ -335,7 +292,6 @@ class Recorder:
         return self._state
 
     def health(self) -> RecorderHealth:
-        f = self._file
         return RecorderHealth(
             state=self._state,
             written=self._written,
@@ -345,8 +301,8 @@ class Recorder:
             write_errors=self._write_errors,
             queued=len(self._q),
             flushes=self._flushes,
-            bytes_written=self._bytes_closed_files + (f.count if f is not None else 0),
-            files=tuple(self._files),
+            bytes_written=self._files.bytes_written,
+            files=tuple(self._files.paths),
             error=self._error,
         )
 
@@ -359,37 +315,11 @@ class Recorder:
         else:
             self._q.append(item)
 
-    # --- file naming --------------------------------------------------------------------------------
-
-    def _rotating(self) -> bool:
-        return self._rotate_bytes is not None or self._rotate_ns is not None
-
-    def _stem_dir(self) -> tuple[Path, str]:
-        if self._target.suffix == ".mcap":
-            return self._target.parent, self._target.stem
-        return self._target, self._prefix
-
-    def _first_index(self) -> int:
-        directory, stem = self._stem_dir()
-        pattern = re.compile(re.escape(stem) + r"_(\d{4,})\.mcap$")
-        try:
-            names = os.listdir(directory)
-        except OSError:
-            return 0
-        found = [int(m.group(1)) for n in names if (m := pattern.match(n))]
-        return max(found) + 1 if found else 0
-
-    def _path_for(self, index: int) -> str:
-        if not self._rotating() and self._target.suffix == ".mcap":
-            return str(self._target)
-        directory, stem = self._stem_dir()
-        return str(directory / f"{stem}_{index:04d}.mcap")
-
     # --- the writer thread --------------------------------------------------------------------------
 
     def _run(self) -> None:
         try:
-            self._open_next()
+            self._files.open_next(self._topics.values(), self._metadata)
             q = self._q
             while True:
                 stopping = self._stop.is_set()
@@ -404,119 +334,82 @@ class Recorder:
                     and self._unflushed
                     and self._clock.now_ns() - self._last_flush_ns >= self._flush_period_ns
                 ):
-                    self._flush()
+                    self._guarded(self._flush)
                 if stopping and not q:
                     break
                 if not q:
                     self._wake.wait(self._poll_s)  # close() (and lossless writers) wake it at once
                     self._wake.clear()
             if self._state is RecorderState.RECORDING:
-                self._finish_file()
+                self._guarded(self._finish)
         except BaseException as exc:  # the writer must never die silently
-            self._write_errors += 1
-            self._fail(_describe(exc, self._files[-1] if self._files else str(self._target)))
-            self._abandon_file()
+            self._io_error(exc)
+
+    def _guarded(self, step: Callable[[], None]) -> None:
+        try:
+            step()
+        except OSError as exc:
+            self._io_error(exc)
+
+    def _io_error(self, exc: BaseException) -> None:
+        self._write_errors += 1
+        self._fail(_describe(exc, self._files.current))
+        self._files.abandon()
 
     def _handle(self, item: tuple[Any, ...]) -> None:
         if self._state is not RecorderState.RECORDING:
             self._discarded += 1
             return
-        path = self._files[-1] if self._files else str(self._target)
-        try:
-            kind = item[0]
-            if kind == "msg":
-                self._write_message(item[1], item[2], item[3])
-            elif kind == "meta":
-                self._metadata.append((item[1], item[2]))
-                assert self._writer is not None
-                self._writer.add_metadata(item[1], item[2])
-            elif kind == "att":
-                assert self._writer is not None
-                self._writer.add_attachment(item[4], item[4], item[1], item[2], item[3])
-        except OSError as exc:
-            self._write_errors += 1
-            self._fail(_describe(exc, path))
-            self._abandon_file()
+        kind = item[0]
+        if kind == "msg":
+            self._guarded(lambda: self._write_message(item[1], item[2], item[3]))
+        elif kind == "meta":
+            self._metadata.append((item[1], item[2]))
+            self._guarded(lambda: self._files.add_metadata(item[1], item[2]))
+        elif kind == "att":
+            self._guarded(lambda: self._files.add_attachment(item[1], item[2], item[3], item[4]))
 
-    def _write_message(self, topic: _Topic, log_time_ns: int, msg: Any) -> None:
+    def _write_message(self, topic: LogTopic, log_time_ns: int, msg: Any) -> None:
         try:
             data = topic.encode(msg)
         except (TypeError, ValueError, AttributeError) as exc:
             self._encode_errors += 1
             self._error = f"cannot encode a message on {topic.name}: {exc}"
             return
+        files = self._files
         if (
             self._rotate_ns is not None
-            and self._file_start_ns is not None
-            and log_time_ns - self._file_start_ns >= self._rotate_ns
+            and files.file_start_ns is not None
+            and log_time_ns - files.file_start_ns >= self._rotate_ns
         ):
             self._rotate()
-        assert self._writer is not None
-        cid = self._channels.get(topic.name)
-        if cid is None:
-            cid = self._register(self._writer, topic)
-        seq = self._sequence.get(topic.name, 0)
-        self._sequence[topic.name] = seq + 1
         pub = getattr(msg, "t_ns", log_time_ns)
         if not isinstance(pub, int) or pub < 0:
             pub = log_time_ns
-        self._writer.add_message(cid, log_time_ns, data, pub, seq)
+        files.add_message(topic, log_time_ns, pub, data)
         self._written += 1
         self._unflushed += 1
-        if self._file_start_ns is None:
-            self._file_start_ns = log_time_ns
-        if self._rotate_bytes is not None and self._file is not None and self._file.count >= self._rotate_bytes:
+        if self._rotate_bytes is not None and files.current_bytes >= self._rotate_bytes:
             self._rotate()
 
-    def _register(self, w: Writer, t: _Topic) -> int:
-        sid = w.register_schema(t.schema_name, "jsonschema", t.schema)
-        cid = w.register_channel(t.name, "json", sid, dict(t.metadata))
-        self._channels[t.name] = cid
-        return cid
-
-    def _open_next(self) -> None:
-        path = self._path_for(self._next_index)
-        self._next_index += 1
-        if self._opener is not None:
-            raw = self._opener(path)
-        else:
-            os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
-            mode = "wb" if (self._overwrite and not self._rotating()) else "xb"
-            raw = open(path, mode)  # noqa: SIM115 - owned by the writer until _finish_file/_abandon_file
-        self._files.append(path)
-        self._file = _CountingFile(raw)
-        w = Writer(self._file, chunk_size=self._chunk_size, compression=self._compression)  # type: ignore[arg-type]
-        w.start(profile="", library=self._library)
-        self._writer = w
-        self._channels = {}
-        self._file_start_ns = None
-        for t in list(self._topics.values()):
-            self._register(w, t)
-        for name, data in self._metadata:
-            w.add_metadata(name, data)
-
     def _rotate(self) -> None:
-        self._finish_file()
-        self._open_next()
+        self._finish()
+        self._files.open_next(self._topics.values(), self._metadata)
+
+    def _finish(self) -> None:
+        self._files.finish()
+        self._flushes += 1
+        self._unflushed = 0
 
     def _flush(self) -> None:
-        path = self._files[-1]
-        try:
-            if self._status_topic is not None:
-                self._write_message(self._topics[self._status_topic], self._clock.now_ns(), self._status())
-            assert self._writer is not None and self._file is not None
-            self._writer.flush()  # type: ignore[no-untyped-call]
-            self._file.sync()
-            self._flushes += 1
-            self._unflushed = 0
-            self._last_flush_ns = self._clock.now_ns()
-            h = self.health()
-            if h.dropped_full:
-                log.warning("recorder: %d messages dropped so far (queue full)", h.dropped_full)
-        except OSError as exc:
-            self._write_errors += 1
-            self._fail(_describe(exc, path))
-            self._abandon_file()
+        if self._status_topic is not None:
+            self._write_message(self._topics[self._status_topic], self._clock.now_ns(), self._status())
+        self._files.flush_and_sync()
+        self._flushes += 1
+        self._unflushed = 0
+        self._last_flush_ns = self._clock.now_ns()
+        if self._dropped_full:
+            log.warning("recorder: %d messages dropped so far (queue full)", self._dropped_full)
 
     def _status(self) -> RecorderStatus:
         h = self.health()
@@ -527,38 +420,9 @@ class Recorder:
             dropped_failed_count=h.dropped_failed,
             encode_error_count=h.encode_errors,
             queue_depth_count=h.queued,
-            file_index_count=len(self._files) - 1,
+            file_index_count=len(h.files) - 1,
             bytes_written_bytes=h.bytes_written,
         )
-
-    def _finish_file(self) -> None:
-        w, f = self._writer, self._file
-        if w is None or f is None:
-            return
-        path = self._files[-1]
-        try:
-            w.finish()  # type: ignore[no-untyped-call]
-            f.sync()
-            f.close()
-            self._flushes += 1
-            self._unflushed = 0
-        except OSError as exc:
-            self._write_errors += 1
-            self._fail(_describe(exc, path))
-            self._abandon_file()
-            return
-        self._bytes_closed_files += f.count
-        self._writer, self._file = None, None
-
-    def _abandon_file(self) -> None:
-        """After an I/O error: drop the writer, close the file without a summary (recover salvages it)."""
-        f = self._file
-        self._writer = None
-        if f is not None:
-            self._bytes_closed_files += f.count
-            self._file = None
-            with contextlib.suppress(OSError):
-                f.close()
 
     def _fail(self, reason: str) -> None:
         if self._state is not RecorderState.FAILED:
