@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 from recorder_helpers import read_mcap, read_metadata
-from recorder_samples import SampleCycle, sample_cycle
+from recorder_samples import GOLDEN, SampleCycle, sample_cycle
 
 from autopilot import foxglove as fx
 from autopilot.clock import MonotonicClock, SimClock
@@ -62,6 +62,11 @@ def test_sim_loop_is_read_back_complete_in_order_with_the_clocks_log_times(tmp_p
     assert msgs[5].data["pose"]["x_m"] == pytest.approx(0.05)
     status = [m for m in read_mcap(health.files[0]) if m.topic == STATUS_TOPIC]
     assert status and status[-1].data["dropped_full_count"] == 0
+    with open(health.files[0], "rb") as f:
+        summary = make_reader(f).get_summary()
+    by_name = {s.name: s for s in summary.schemas.values()}
+    assert by_name["riskpilot.SampleCycle"].data == (GOLDEN / "SampleCycle.schema.json").read_bytes()
+    assert summary.statistics.message_count == 750 + len(status)
 
 
 def test_log_time_can_be_given_explicitly(tmp_path: Path):
@@ -324,3 +329,18 @@ def test_foxglove_topics_use_the_well_known_schema_names(tmp_path: Path):
     }
     pose = next(m for m in msgs if m.topic == "/vessel/pose").data
     assert pose["timestamp"] == {"sec": 2, "nsec": 0} and pose["pose"]["position"]["x"] == 1.0
+
+
+def test_recorder_files_open_in_npm_mcap_core(tmp_path: Path, mcap_js):
+    clock = SimClock(start_ns=10**9)
+    rec = Recorder(tmp_path, clock, status_topic=None)
+    rec.register("/cycle", SampleCycle)
+    rec.register_foxglove("/vessel/pose", fx.POSE_IN_FRAME)
+    rec.start()
+    for i in range(300):
+        clock.advance_ns(PERIOD_NS)
+        rec.write("/cycle", sample_cycle(i, clock.now_ns()))
+        rec.write("/vessel/pose", fx.vessel_pose(clock.now_ns(), 0.01 * i, 0.0, 0.0))
+    out = mcap_js(rec.close().files[0])
+    assert out["mode"] == "indexed" and out["json_errors"] == 0
+    assert out["topics"] == {"/cycle": 300, "/vessel/pose": 300} and out["statistics_message_count"] == 600
