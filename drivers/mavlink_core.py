@@ -16,6 +16,7 @@ import os
 import select
 import socket
 import stat
+import struct
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -144,6 +145,8 @@ class UdpTransport:
     def __init__(self, mode: str, host: str, port: int) -> None:
         self.mode = mode
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        with contextlib.suppress(OSError):  # room for bursts (a mission download, a param list)
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         try:
             if mode == "udpin":
                 self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -326,6 +329,10 @@ class MavEndpoint:
         with self._send_lock:
             try:
                 buf = msg.pack(self.mav)
+            except (struct.error, ValueError, OverflowError):
+                self.counters.reject("encode_error")  # a value the field cannot hold
+                return False
+            try:
                 self.transport.write(buf)
             except OSError:
                 self.counters.on_bus_error()

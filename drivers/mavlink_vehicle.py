@@ -131,15 +131,14 @@ class MavlinkVehicleLink:
             last, self._last = self._last, tel
             self.mode, self.armed = tel.mode, tel.armed
         boot_ms = self._boot_ms(tel.t_ns)
-        psi = wrap_pi(tel.heading_rad)
-        c, s = math.cos(psi), math.sin(psi)
-        vn, ve = c * tel.u_mps - s * tel.v_mps, s * tel.u_mps + c * tel.v_mps
-        ep.send(mav.attitude_encode(boot_ms, 0.0, 0.0, psi, 0.0, 0.0, tel.r_radps))
-        ep.send(mav.local_position_ned_encode(boot_ms, tel.x_m, tel.y_m, 0.0, vn, ve, 0.0))
-        lat, lon = self.options.origin.to_e7(tel.x_m, tel.y_m)
-        alt_mm = round(self.options.origin.alt_m * 1000)
-        hdg = round(math.degrees(psi) * 100) % 36000
-        ep.send(mav.global_position_int_encode(boot_ms, lat, lon, alt_mm, 0, _cm(vn), _cm(ve), 0, hdg))
+        pose = (tel.x_m, tel.y_m, tel.heading_rad, tel.u_mps, tel.v_mps, tel.r_radps)
+        if all(math.isfinite(v) for v in pose):
+            try:
+                self._send_pose(tel, boot_ms)
+            except (ValueError, OverflowError):
+                ep.counters.reject("telemetry_range")  # e.g. a position no lat/lon can hold
+        else:
+            ep.counters.reject("telemetry_non_finite")  # the loop's bug must not stop the link
         for name, value in (
             ("P_HIT", tel.p_hit),
             ("PLAN_T", tel.plan_duration_s),
@@ -155,6 +154,18 @@ class MavlinkVehicleLink:
             ep.send(mav.mission_current_encode(tel.mission_seq, len(self.mission.items)))
         if tel.reached_seq >= 0 and (last is None or last.reached_seq != tel.reached_seq):
             ep.send(mav.mission_item_reached_encode(tel.reached_seq))
+
+    def _send_pose(self, tel: Telemetry, boot_ms: int) -> None:
+        ep, mav = self.ep, self.ep.mav
+        psi = wrap_pi(tel.heading_rad)
+        c, s = math.cos(psi), math.sin(psi)
+        vn, ve = c * tel.u_mps - s * tel.v_mps, s * tel.u_mps + c * tel.v_mps
+        ep.send(mav.attitude_encode(boot_ms, 0.0, 0.0, psi, 0.0, 0.0, tel.r_radps))
+        ep.send(mav.local_position_ned_encode(boot_ms, tel.x_m, tel.y_m, 0.0, vn, ve, 0.0))
+        lat, lon = self.options.origin.to_e7(tel.x_m, tel.y_m)
+        alt_mm = round(self.options.origin.alt_m * 1000)
+        hdg = round(math.degrees(psi) * 100) % 36000
+        ep.send(mav.global_position_int_encode(boot_ms, lat, lon, alt_mm, 0, _cm(vn), _cm(ve), 0, hdg))
 
     def send_status_text(self, text: str, severity: Severity = Severity.INFO) -> None:
         chunks = text_chunks(text)
@@ -187,7 +198,8 @@ class MavlinkVehicleLink:
         total = st.rx + st.rejected_total
         drop = min(10000, round(10000 * st.rejected_total / total)) if total else 0
         last = self._last
-        volt = round(last.battery_v * 1000) if last is not None and math.isfinite(last.battery_v) else 65535
+        mv = last.battery_v * 1000 if last is not None else math.nan
+        volt = round(mv) if math.isfinite(mv) and 0 <= mv < 65535 else 65535
         self.ep.send(
             self.ep.mav.sys_status_encode(
                 0, 0, 0, 0, min(volt, 65535), -1, -1, drop, min(st.rejected_total, 65535), 0, 0, 0, 0
@@ -256,9 +268,9 @@ class MavlinkVehicleLink:
             self._commands.append(ArmCommand(t_ns, arm=p1 == 1.0, force=p2 == FORCE_ARM_MAGIC))
             self._ack(m, accepted)
         elif cmd == mavlink2.MAV_CMD_DO_SET_MODE:
-            mode = int(p2) if math.isfinite(p2) else -1
+            mode = _as_int(p2)
             if (
-                not (int(p1) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+                not (_as_int(p1, 0) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
                 or mode not in VehicleMode._value2member_map_
             ):
                 self._ack(m, denied)
@@ -267,7 +279,7 @@ class MavlinkVehicleLink:
             self._ack(m, accepted)
         elif cmd in (mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mavlink2.MAV_CMD_REQUEST_MESSAGE) and (
             cmd == mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
-            or int(p1) == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+            or _as_int(p1) == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
         ):
             self._ack(m, accepted)
             self.ep.send(
@@ -349,8 +361,14 @@ class MavlinkVehicleLink:
         )
 
 
+def _as_int(x: float, default: int = -1) -> int:
+    """A float command parameter as an int (NaN/inf: `default`; found by the fuzz tests)."""
+    return int(x) if math.isfinite(x) and abs(x) < 2**31 else default
+
+
 def _cm(v_mps: float) -> int:
-    return max(-32768, min(32767, round(v_mps * 100)))
+    """m/s as the int16 cm/s of GLOBAL_POSITION_INT (saturated)."""
+    return max(-32768, min(32767, round(v_mps * 100))) if math.isfinite(v_mps * 100) else 0
 
 
 class MavlinkStateSource:

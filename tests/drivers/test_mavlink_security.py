@@ -7,6 +7,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -184,6 +185,8 @@ def test_sends_from_two_threads_are_serialised() -> None:
     def burst() -> None:
         for i in range(n):
             tx.send(tx.mav.named_value_float_encode(i, b"X", float(i)))
+            if i % 25 == 0:
+                time.sleep(0.002)  # pace a little: the receiver's UDP buffer must not overflow
 
     try:
         threads = [threading.Thread(target=burst) for _ in range(2)]
@@ -191,7 +194,7 @@ def test_sends_from_two_threads_are_serialised() -> None:
             t.start()
         for t in threads:
             t.join()
-        st = wait_until(lambda: (x := rx.stats()).rx + x.rejected_total >= 2 * n and x, 5.0)
+        st = wait_until(lambda: (x := rx.stats()).rx + x.rejected_total >= 2 * n and x, 5.0) or rx.stats()
         assert st.rejected_total == 0 and st.rx == 2 * n
         assert tx.stats().tx == 2 * n
     finally:
