@@ -8,6 +8,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from recorder_samples import GOLDEN, SampleCycle, SampleMode, WideCycle, sample_cycle, wide_cycle
 
 from autopilot.schemas import Encoder, SchemaError, encode_data, json_schema, schema_bytes, unit_of
@@ -181,3 +183,37 @@ def test_every_autopilot_message_type_builds_a_schema():
         s = json_schema(cls, strict=False)
         assert s["title"] == f"riskpilot.{cls.__name__}" and s["properties"]
         Encoder(cls, strict=False)
+
+
+@given(
+    x=st.floats(allow_nan=True, allow_infinity=True),
+    cov=st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=6),
+    name=st.text(max_size=20),
+    sigma=st.one_of(st.none(), st.floats()),
+)
+def test_encoding_is_always_valid_json_and_round_trips(x, cov, name, sigma):
+    msg = SampleCycle(
+        t_ns=1,
+        cycle=2,
+        mode=SampleMode.TRACK,
+        pose=sample_cycle(1, 1).pose,
+        speed_mps=x,
+        thrust_n=0.0,
+        azimuth_rad=0.0,
+        covariance_m2=tuple(cov),
+        sigma_m=sigma,
+        maneuver=name,
+        armed=True,
+    )
+
+    def reject(token):
+        raise AssertionError(f"non-standard JSON constant {token} in the output")
+
+    obj = json.loads(Encoder(SampleCycle)(msg), parse_constant=reject)  # strict JSON, as JS parses it
+
+    def fin(v):
+        return v if v is None or math.isfinite(v) else None
+
+    assert obj["speed_mps"] == fin(x) and obj["maneuver"] == name
+    assert obj["covariance_m2"] == [fin(v) for v in cov]
+    assert obj["sigma_m"] == fin(sigma)
