@@ -11,6 +11,7 @@ import pytest
 from _drv_helpers import KEY, LIMITS, ORIGIN, TIMEOUT_NS
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.clock import SimClock
 from drivers.can_thruster import CanThrusterDevice, CanThrusterLink, FrameError, ThrusterCodec
