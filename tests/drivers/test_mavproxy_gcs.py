@@ -1,0 +1,132 @@
+"""A real ground station: MAVProxy, headless on loopback, detects the vessel, uploads a mission and arms it.
+
+MAVProxy is not in the `dev` extra: its declared dependencies pull opencv-python and vtk (about
+650 MB). If `mavproxy.py` is missing, this test installs the slim way itself
+(`pip install --no-deps MAVProxy`, pymavlink and pyserial are already project dependencies) and
+skips with the reason when that is impossible (no network).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from _drv_helpers import ORIGIN, free_udp_port
+
+from autopilot.clock import MonotonicClock
+from autopilot.messages import ArmCommand, MissionCommand, Telemetry, VehicleMode
+from drivers.mavlink_core import MavEndpoint, UdpTransport
+from drivers.mavlink_vehicle import MavlinkVehicleLink, VehicleOptions
+
+WPS = f"""QGC WPL 110
+0\t1\t0\t16\t0\t0\t0\t0\t{ORIGIN.lat_deg}\t{ORIGIN.lon_deg}\t0\t1
+1\t0\t3\t16\t0\t1\t0\t0\t{ORIGIN.lat_deg + 1e-4}\t{ORIGIN.lon_deg}\t0\t1
+2\t0\t3\t16\t0\t1\t0\t0\t{ORIGIN.lat_deg + 1e-4}\t{ORIGIN.lon_deg + 2e-4}\t0\t1
+"""
+
+
+def _mavproxy() -> str:
+    exe = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
+    if Path(exe).exists():
+        return exe
+    try:
+        subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--quiet", "MAVProxy"],
+                       check=True, timeout=180, capture_output=True)
+    except (subprocess.SubprocessError, OSError) as exc:
+        pytest.skip(f"MAVProxy is not installed and 'pip install --no-deps MAVProxy' failed ({exc})")
+    if not Path(exe).exists():
+        pytest.skip("MAVProxy installed but mavproxy.py is not next to the interpreter")
+    return exe
+
+
+class Lines:
+    """Collects a process's output lines on a thread; wait() for a regex."""
+
+    def __init__(self, stream) -> None:
+        self.lines: list[str] = []
+        self._cond = threading.Condition()
+        threading.Thread(target=self._pump, args=(stream,), name="mavproxy-stdout", daemon=True).start()
+
+    def _pump(self, stream) -> None:
+        for line in stream:
+            with self._cond:
+                self.lines.append(line.rstrip())
+                self._cond.notify_all()
+
+    def wait(self, pattern: str, timeout_s: float = 10.0) -> str | None:
+        rx = re.compile(pattern)
+        end = time.monotonic() + timeout_s
+        with self._cond:
+            while True:
+                hit = next((ln for ln in self.lines if rx.search(ln)), None)
+                if hit is not None or time.monotonic() > end:
+                    return hit
+                self._cond.wait(0.05)
+
+
+def test_mavproxy_detects_the_vessel_uploads_a_mission_and_arms(tmp_path: Path) -> None:
+    exe = _mavproxy()
+    (tmp_path / "wps.txt").write_text(WPS)
+    port = free_udp_port()
+    clock = MonotonicClock()
+    ep = MavEndpoint(UdpTransport("udpout", "127.0.0.1", port), clock, 1, 1, "veh")
+    veh = MavlinkVehicleLink(ep, clock, VehicleOptions(ORIGIN, heartbeat_period_ns=300_000_000,
+                                                       params={"CRUISE_SPD": 1.5}))
+    got: list = []
+    stop = threading.Event()
+
+    def loop() -> None:  # a stand-in onboard loop: obeys arm commands, reports at 5 Hz
+        armed = False
+        while not stop.wait(0.2):
+            for cmd in veh.poll():
+                got.append(cmd)
+                if isinstance(cmd, ArmCommand):
+                    armed = cmd.arm
+            veh.send_telemetry(Telemetry(clock.now_ns(), 0.0, 0.0, 0.0, mode=VehicleMode.HOLD, armed=armed))
+
+    ep.start()
+    threading.Thread(target=loop, name="test-loop", daemon=True).start()
+    proc = subprocess.Popen([exe, f"--master=udpin:127.0.0.1:{port}", "--no-state", "--dialect=common",
+                             "--source-system=255", "--default-modules=wp,param,arm,cmdlong,misc,mode"],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            cwd=tmp_path)
+    out = Lines(proc.stdout)
+    assert proc.stdin is not None
+
+    def say(cmd: str) -> None:
+        proc.stdin.write(cmd + "\n")
+        proc.stdin.flush()
+
+    try:
+        assert out.wait(r"Detected vehicle 1:1", 15.0), "\n".join(out.lines)
+        assert out.wait(r"Mode HOLD", 5.0)
+        say("wp load wps.txt")
+        assert out.wait(r"Sent all 3 waypoints", 10.0), "\n".join(out.lines)
+        assert out.wait(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 5.0)
+        say("arm throttle")
+        assert out.wait(r"COMPONENT_ARM_DISARM: ACCEPTED", 5.0), "\n".join(out.lines)
+        assert out.wait(r"^ARMED", 5.0)  # MAVProxy saw SAFETY_ARMED in our heartbeat
+        assert out.wait(r"Received 1 parameters", 10.0), "\n".join(out.lines)  # after its MAVFTP try times out
+        say("param show CRUISE_SPD")
+        assert out.wait(r"CRUISE_SPD\s+1\.5", 5.0), "\n".join(out.lines)
+    finally:
+        proc.stdin.close()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        stop.set()
+        veh.close()
+    missions = [c for c in got if isinstance(c, MissionCommand)]
+    assert len(missions) == 1 and len(missions[0].items) == 3
+    xs = [(round(i.x_m, 2), round(i.y_m, 2)) for i in missions[0].items]
+    assert xs == [(0.0, 0.0), (11.13, 0.0), (11.13, 16.45)]
+    assert [c.arm for c in got if isinstance(c, ArmCommand)] == [True]
+    assert veh.stats().rejected.get("unsupported_message", 0) == 0
