@@ -1,0 +1,37 @@
+"""Helpers of the core tests (worlds, finite differences); a uniquely named module, importable from tests/core."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from planner.world import Goal, Pose, World
+
+
+def open_world(radius: float = 0.15) -> World:
+    """No obstacles, no bounds."""
+    return World("open", Pose(0.0, 0.0, 0.0), Goal(100.0, 0.0, 1.0), (), None, (), radius)
+
+
+def wall_world(y_wall: float, radius: float = 0.0, thickness: float = 50.0, half_length: float = 1000.0) -> World:
+    """A wall y >= y_wall (a huge rectangle that acts as a half-plane near the origin)."""
+    poly = np.array([[-half_length, y_wall], [half_length, y_wall],
+                     [half_length, y_wall + thickness], [-half_length, y_wall + thickness]])
+    return World("wall", Pose(0.0, 0.0, 0.0), Goal(100.0, 0.0, 1.0), (poly,), None, (), radius)
+
+
+def central_diff(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """Jacobian of f at x by central differences, columns per component of x."""
+    x = np.asarray(x, dtype=float)
+    cols = []
+    for k in range(len(x)):
+        dx = np.zeros_like(x)
+        dx[k] = h
+        cols.append((np.asarray(f(x + dx)) - np.asarray(f(x - dx))) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+def psd_floor(S: np.ndarray) -> float:
+    """The tolerance for 'positive semidefinite': -1e-12 times the scale of S."""
+    return -1e-12 * max(1.0, float(np.abs(S).max()))
