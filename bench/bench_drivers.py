@@ -1,9 +1,10 @@
 """Driver codec throughput: CAN thruster frames (cantools) and MAVLink messages, signed and unsigned.
 
-Run: python bench/bench_drivers.py [--seconds 0.5]
+Run: python bench/bench_drivers.py [--seconds 0.3]
 Prints one line per case: messages (or frames) per second encoded (built + packed, signed when
-stated) and decoded, single thread, best of 3 runs for encoding. Decode of MAVLink goes through our endpoint's parser (SafeMAVLink.parse_buffer,
-one datagram at a time) including the signature check, so the figure is what the rx thread pays.
+stated; best of 3 runs) and decoded. MAVLink decoding goes through our endpoint's parser
+(SafeMAVLink.parse_buffer, one datagram at a time, signature checked), so the figure is what the
+rx thread pays per message.
 """
 
 from __future__ import annotations
