@@ -23,86 +23,97 @@ def polygon_area(v: FloatArray) -> float:
 
 @dataclass(frozen=True)
 class EdgeSet:
-    """All edges of several polygons, flattened for vectorised queries.
+    """All edges of several polygons in a padded (n_poly, max_edges) layout for vectorised queries.
 
-    `start[k]`, `vec[k]` is edge k of polygon `owner[k]`; `first[j]` is the index of polygon j's
-    first edge (for np.minimum.reduceat).
+    Padding edges have zero length at a polygon's first vertex: they never cross a ray and are
+    never nearer than the real edges.
     """
 
-    start: FloatArray
-    vec: FloatArray
-    len2: FloatArray
-    owner: NDArray[np.int64]
-    first: NDArray[np.int64]
+    start: FloatArray     # (n_poly, E, 2)
+    vec: FloatArray       # (n_poly, E, 2)
+    len2: FloatArray      # (n_poly, E)
+    inv_len2: FloatArray  # (n_poly, E)
     n_poly: int
+    lo: FloatArray        # (n_poly, 2) bounding boxes
+    hi: FloatArray
 
     @staticmethod
     def from_polygons(polys: list[FloatArray]) -> EdgeSet:
-        starts, vecs, owners, first = [], [], [], []
-        k = 0
+        n = len(polys)
+        E = max((len(v) for v in polys), default=1)
+        start = np.zeros((n, E, 2))
+        vec = np.zeros((n, E, 2))
+        lo = np.zeros((n, 2))
+        hi = np.zeros((n, 2))
         for j, v in enumerate(polys):
             v = np.asarray(v, dtype=float)
-            first.append(k)
-            starts.append(v)
-            vecs.append(np.roll(v, -1, axis=0) - v)
-            owners.append(np.full(len(v), j))
-            k += len(v)
-        if not polys:
-            z = np.zeros((0, 2))
-            return EdgeSet(z, z, np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), 0)
-        start = np.vstack(starts)
-        vec = np.vstack(vecs)
-        return EdgeSet(start, vec, np.maximum(np.einsum("ij,ij->i", vec, vec), 1e-300),
-                       np.concatenate(owners).astype(np.int64), np.array(first, dtype=np.int64), len(polys))
+            k = len(v)
+            start[j, :k] = v
+            vec[j, :k] = np.roll(v, -1, axis=0) - v
+            start[j, k:] = v[0]
+            lo[j] = v.min(axis=0)
+            hi[j] = v.max(axis=0)
+        len2 = np.maximum(np.einsum("nek,nek->ne", vec, vec), 1e-300)
+        return EdgeSet(start, vec, len2, 1.0 / len2, n, lo, hi)
 
-    def nearest(self, p: FloatArray, offset: FloatArray | None = None) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-        """For one point p (2,): per polygon the nearest boundary point q (n_poly, 2), distance, inside flag.
+    def candidates(self, p: FloatArray, reach: float, offset: FloatArray | None = None) -> NDArray[np.int64]:
+        """Polygons whose bounding box lies within `reach` of p (broad phase)."""
+        lo = self.lo if offset is None else self.lo + offset
+        hi = self.hi if offset is None else self.hi + offset
+        gap = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+        return np.flatnonzero(np.einsum("ij,ij->i", gap, gap) <= reach * reach)
 
-        `offset` (n_poly, 2) translates each polygon (moving obstacles).
+    def nearest(self, p: FloatArray, offset: FloatArray | None = None,
+                rows: NDArray[np.int64] | None = None) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """For one point p (2,): per polygon the nearest boundary point q (n, 2), distance, inside flag.
+
+        `offset` (n_poly, 2) translates each polygon (moving obstacles); `rows` restricts the query.
         """
-        start = self.start if offset is None else self.start + offset[self.owner]
-        rel = p - start
-        t = np.clip(np.einsum("ij,ij->i", rel, self.vec) / self.len2, 0.0, 1.0)
-        foot = start + t[:, None] * self.vec
-        d2 = np.einsum("ij,ij->i", p - foot, p - foot)
-        # per polygon argmin via reduceat on (d2, index)
-        dmin = np.minimum.reduceat(d2, self.first)
-        best = np.empty(self.n_poly, dtype=np.int64)
-        is_min = d2 == dmin[self.owner]
-        idx = np.flatnonzero(is_min)
-        # first edge achieving the minimum for each owner
-        own = self.owner[idx]
-        _, pos = np.unique(own, return_index=True)
-        best[own[pos]] = idx[pos]
-        q = foot[best]
-        # containment: crossing number per polygon
-        y0 = start[:, 1]
-        y1 = y0 + self.vec[:, 1]
-        crosses = (y0 > p[1]) != (y1 > p[1])
+        sx, sy = self.start[..., 0], self.start[..., 1]
+        vx, vy, inv = self.vec[..., 0], self.vec[..., 1], self.inv_len2
+        if rows is not None:
+            sx, sy, vx, vy, inv = sx[rows], sy[rows], vx[rows], vy[rows], inv[rows]
+        if offset is not None:
+            off = offset if rows is None else offset[rows]
+            sx = sx + off[:, 0:1]
+            sy = sy + off[:, 1:2]
+        px, py = float(p[0]), float(p[1])
+        rx = px - sx
+        ry = py - sy
+        t = np.clip((rx * vx + ry * vy) * inv, 0.0, 1.0)
+        dx = rx - t * vx
+        dy = ry - t * vy
+        d2 = dx * dx + dy * dy
+        best = np.argmin(d2, axis=1)
+        idx = np.arange(len(sx))
+        tb = t[idx, best]
+        q = np.stack([sx[idx, best] + tb * vx[idx, best], sy[idx, best] + tb * vy[idx, best]], axis=1)
+        above0 = sy > py
+        crosses = above0 != (sy + vy > py)
         with np.errstate(divide="ignore", invalid="ignore"):
-            xint = start[:, 0] + (p[1] - y0) * self.vec[:, 0] / np.where(self.vec[:, 1] == 0, 1e-300, self.vec[:, 1])
-        hit = crosses & (p[0] < xint)
-        inside = (np.add.reduceat(hit.astype(np.int64), self.first) % 2) == 1
-        return q, np.sqrt(dmin), inside
+            xint = sx + (py - sy) * vx / np.where(vy == 0, 1e-300, vy)
+        inside = (np.count_nonzero(crosses & (px < xint), axis=1) % 2) == 1
+        return q, np.sqrt(d2[idx, best]), inside
 
     def min_distance_points(self, pts: FloatArray, offset: FloatArray | None = None) -> tuple[FloatArray, NDArray[np.bool_]]:
         """For many points (m, 2): distance to the nearest boundary of any polygon and 'inside any'."""
         if self.n_poly == 0:
             return np.full(len(pts), np.inf), np.zeros(len(pts), dtype=bool)
-        start = self.start if offset is None else self.start + offset[self.owner]
+        start = (self.start if offset is None else self.start + offset[:, None, :]).reshape(-1, 2)
+        vec = self.vec.reshape(-1, 2)
+        len2 = self.len2.reshape(-1)
         rel = pts[:, None, :] - start[None, :, :]
-        t = np.clip(np.einsum("mij,ij->mi", rel, self.vec) / self.len2, 0.0, 1.0)
-        diff = rel - t[..., None] * self.vec[None]
-        d2 = np.einsum("mij,mij->mi", diff, diff)
+        t = np.clip(np.einsum("mik,ik->mi", rel, vec) / len2, 0.0, 1.0)
+        diff = rel - t[..., None] * vec[None]
+        d2 = np.einsum("mik,mik->mi", diff, diff)
         y0 = start[:, 1]
-        y1 = y0 + self.vec[:, 1]
+        vy = vec[:, 1]
         py = pts[:, 1:2]
-        crosses = (y0[None] > py) != (y1[None] > py)
+        crosses = (y0[None] > py) != ((y0 + vy)[None] > py)
         with np.errstate(divide="ignore", invalid="ignore"):
-            xint = start[None, :, 0] + (py - y0[None]) * self.vec[None, :, 0] / np.where(
-                self.vec[:, 1] == 0, 1e-300, self.vec[:, 1])[None]
-        hit = crosses & (pts[:, 0:1] < xint)
-        inside_poly = (np.add.reduceat(hit.astype(np.int64), self.first, axis=1) % 2) == 1
+            xint = start[None, :, 0] + (py - y0[None]) * vec[None, :, 0] / np.where(vy == 0, 1e-300, vy)[None]
+        hit = (crosses & (pts[:, 0:1] < xint)).reshape(len(pts), self.n_poly, -1)
+        inside_poly = (np.count_nonzero(hit, axis=2) % 2) == 1
         return np.sqrt(d2.min(axis=1)), inside_poly.any(axis=1)
 
 
@@ -136,3 +147,19 @@ def segment_distance(a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray)
         return float(np.hypot(*(s0 + t * v - p)))
 
     return min(pt_seg(a, c, d), pt_seg(b, c, d), pt_seg(c, a, b), pt_seg(d, a, b))
+
+
+def convex_halfplanes(v: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+    """Inward unit normals N (k, 2) and offsets c (k,) with N p - c >= 0 inside, for a convex CCW polygon.
+
+    None if the polygon is not convex.  For an interior point the distance to the boundary is
+    min(N p - c), attained at the foot on that edge.
+    """
+    e = np.roll(v, -1, axis=0) - v
+    cross = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
+    if np.any(cross < -1e-12):
+        return None
+    L = np.hypot(e[:, 0], e[:, 1])
+    N = np.stack([-e[:, 1], e[:, 0]], axis=1) / L[:, None]  # left normal: inward for CCW
+    c = np.einsum("ij,ij->i", N, v)
+    return N, c

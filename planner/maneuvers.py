@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq
 
 from planner.trims import TrimDesign
 from planner.world import Pose
@@ -78,40 +77,42 @@ def make_trim(trim: TrimDesign, start: Pose, duration_s: float, kind: str = "tri
                     (float(trim.nu_r[0]), float(trim.nu_r[1]), float(trim.nu_r[2])))
 
 
-def align_duration(trim: TrimDesign, start: Pose, target: FloatArray, tol: float = 1e-9) -> float | None:
+def align_duration(trim: TrimDesign, start: Pose, target: FloatArray) -> float | None:
     """Shortest tau >= 0 after which the heading of the turn `trim` points at `target` (paper III-B).
 
-    Returns None if the target is never straight ahead (e.g. inside the turning circle).
+    Closed form: in a trim the vessel runs on a circle about C = p0 + R(psi0) [-v/r, u/r] with
+    p - C = R(psi) [v/r, -u/r] = rho e(psi + gamma).  With D = W - C = |D| e(delta), the heading
+    psi points at W iff |D| sin(delta - psi) = rho sin(gamma) and |D| cos(delta - psi) > rho cos(gamma).
+    Returns None if no heading does (the target is inside the turning circle).
     """
-    r = trim.r_r
+    u, v, r = float(trim.nu_r[0]), float(trim.nu_r[1]), float(trim.nu_r[2])
     if r == 0.0:
         return None
+    c0, s0 = math.cos(start.psi_rad), math.sin(start.psi_rad)
+    bx, by = -v / r, u / r                                   # centre in the start body frame
+    cx, cy = start.x_m + c0 * bx - s0 * by, start.y_m + s0 * bx + c0 * by
+    rho = math.hypot(u, v) / abs(r)
+    gamma = math.atan2(-u / r, v / r)
+    dx, dy = float(target[0]) - cx, float(target[1]) - cy
+    dist = math.hypot(dx, dy)
+    if dist < 1e-12:
+        return None
+    ratio = rho * math.sin(gamma) / dist
+    if abs(ratio) > 1.0:
+        return None
+    delta = math.atan2(dy, dx)
+    a = math.asin(ratio)
     period = 2.0 * math.pi / abs(r)
-    nu = trim.nu_r
-
-    def mis(tau: float) -> float:
-        x, y, psi = _advance_arrays(start, nu, np.array([tau]))
-        dx, dy = target[0] - x[0], target[1] - y[0]
-        bearing = math.atan2(dy, dx)
-        along = math.cos(psi[0]) * dx + math.sin(psi[0]) * dy
-        err = (bearing - psi[0] + math.pi) % (2.0 * math.pi) - math.pi
-        return err if along > 0 else math.nan
-
-    m0 = mis(0.0)
-    if not math.isnan(m0) and abs(m0) < 1e-9:
-        return 0.0
-    n = 72
-    taus = np.linspace(0.0, period, n + 1)
-    vals = [mis(float(t)) for t in taus]
-    for k in range(n):
-        a, b = vals[k], vals[k + 1]
-        if math.isnan(a) or math.isnan(b):
-            continue
-        if a == 0.0:
-            return float(taus[k])
-        if a * b < 0 and abs(a - b) < math.pi:  # a real root, not a wrap-around jump
-            return float(brentq(mis, float(taus[k]), float(taus[k + 1]), xtol=tol))
-    return None
+    best: float | None = None
+    for psi in (delta - a, delta - math.pi + a):
+        if dist * math.cos(delta - psi) <= rho * math.cos(gamma) + 1e-9:
+            continue  # the target would be behind the vessel
+        tau = ((psi - start.psi_rad) / r) % period
+        if tau > period - 1e-9:
+            tau = 0.0
+        if best is None or tau < best:
+            best = tau
+    return best
 
 
 def make_waypoint_maneuver(turn: TrimDesign, leg: TrimDesign, start: Pose, target: FloatArray,

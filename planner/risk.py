@@ -80,49 +80,70 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
     """
     psi = float(ref[2])
     c, s = math.cos(psi), math.sin(psi)
-    p_ref = ref[0:2]
-    pe = ebar[3:5]
-    p_hat = p_ref + np.array([c * pe[0] - s * pe[1], s * pe[0] + c * pe[1]])
+    px, py = float(ref[0]), float(ref[1])
+    ex, ey = float(ebar[3]), float(ebar[4])
+    hx, hy = px + c * ex - s * ey, py + s * ex + c * ey
+    p_hat = np.array([hx, hy])
     radius = world.footprint_radius_m
-    tests: list[tuple[float, FloatArray, float]] = []  # (margin, n, d)
-    Sp = Sigma[3:5, 3:5]
-    for edges, offset, inverted in (
-        (world.edges, None, False),
-        (world.moving_edges, world.moving_offset(t_abs) if world.moving_edges.n_poly else None, False),
-        (world.bound_edges, None, True),
-    ):
+    Sxx, Sxy, Syy = float(Sigma[3, 3]), float(Sigma[3, 4]), float(Sigma[4, 4])
+    reach = radius + ALPHA_SKIP * math.sqrt(max(Sxx + Syy, 0.0))  # >= 8 sd in any direction
+    tests: list[tuple[float, float, float, float]] = []  # (margin, n_ref_x, n_ref_y, d)
+
+    def add(qx: float, qy: float, dist: float) -> bool:
+        """Queue the half-plane test towards boundary point q at `dist` from p_hat; False: mean inside."""
+        margin = dist - radius
+        if margin <= 0.0:
+            return False
+        nx, ny = (qx - hx) / dist, (qy - hy) / dist
+        rx, ry = c * nx + s * ny, -s * nx + c * ny       # n in the reference frame
+        Sy = rx * rx * Sxx + 2.0 * rx * ry * Sxy + ry * ry * Syy
+        if margin < ALPHA_SKIP * math.sqrt(max(Sy, 0.0)):
+            tests.append((margin, rx, ry, nx * (qx - px) + ny * (qy - py) - radius))
+        return True
+
+    for edges, offset in ((world.edges, None),
+                          (world.moving_edges, world.moving_offset(t_abs) if world.moving_edges.n_poly else None)):
         if edges.n_poly == 0:
             continue
-        q, dist, inside = edges.nearest(p_hat, offset)
-        blocked = ~inside if inverted else inside
-        if bool(np.any(blocked)) or bool(np.any(dist <= radius)):
+        rows = edges.candidates(p_hat, reach, offset)
+        if rows.size == 0:
+            continue
+        q, dist, inside = edges.nearest(p_hat, offset, rows)
+        if bool(inside.any()):
             return ebar, Sigma, 0.0  # the mean is inside a C-space obstacle: P = 1 (6.11)
-        n = (q - p_hat) / dist[:, None]
-        margin = dist - radius
-        n_ref = np.stack([c * n[:, 0] + s * n[:, 1], -s * n[:, 0] + c * n[:, 1]], axis=1)
-        Sy = np.einsum("ij,jk,ik->i", n_ref, Sp, n_ref)
-        near = margin < ALPHA_SKIP * np.sqrt(np.maximum(Sy, 0.0))
-        for j in np.flatnonzero(near):
-            d = float(n[j] @ (q[j] - p_ref)) - radius
-            tests.append((float(margin[j]), n_ref[j], d))
+        for j in range(len(rows)):
+            if not add(float(q[j, 0]), float(q[j, 1]), float(dist[j])):
+                return ebar, Sigma, 0.0
+    if world.bound_edges.n_poly:
+        hp = world.bound_halfplanes
+        if hp is not None:
+            sd = hp[0] @ p_hat - hp[1]
+            k = int(np.argmin(sd))
+            dk = float(sd[k])
+            if dk <= radius:
+                return ebar, Sigma, 0.0  # outside the operating area (or the footprint is)
+            if dk < reach:
+                add(hx - dk * float(hp[0][k, 0]), hy - dk * float(hp[0][k, 1]), dk)
+        else:
+            q, dist, inside = world.bound_edges.nearest(p_hat)
+            if not bool(inside[0]) or not add(float(q[0, 0]), float(q[0, 1]), float(dist[0])):
+                return ebar, Sigma, 0.0
     surv = 1.0
     if not tests:
         return ebar, Sigma, surv
-    tests.sort(key=lambda t: t[0])
-    for _, n_ref_j, d in tests:
-        hv = np.zeros(6)
-        hv[3:5] = n_ref_j
-        Sh = Sigma @ hv
-        Sy_j = float(hv @ Sh)
-        ybar = float(hv @ ebar)
+    tests.sort()
+    for _, rx, ry, d in tests:
+        Sh = Sigma[:, 3] * rx + Sigma[:, 4] * ry           # Sigma h, h = [0, 0, 0, n_ref, 0]
+        Sy_j = float(Sh[3] * rx + Sh[4] * ry)
+        ybar = float(ebar[3] * rx + ebar[4] * ry)
         P, y_new, S_new = truncate_gaussian(ybar, Sy_j, d)
         surv *= 1.0 - P
         if surv <= 0.0:
             return ebar, Sigma, 0.0
         if Sy_j > SIGMA_EPS:
-            k = Sh / Sy_j
-            ebar = ebar + k * (y_new - ybar)
-            Sigma = Sigma + np.outer(k, k) * (S_new - Sy_j)
+            gain = Sh / Sy_j
+            ebar = ebar + gain * (y_new - ybar)
+            Sigma = Sigma + np.outer(gain, gain * (S_new - Sy_j))
             Sigma = 0.5 * (Sigma + Sigma.T)
     return ebar, Sigma, surv
 
@@ -155,11 +176,24 @@ def propagate_maneuver(
     model = trims.model
     for k, h in enumerate(steps):
         if relin:
-            n_sub = max(1, int(math.ceil(h / h_lin - 1e-9)))
-            for _ in range(n_sub):
-                dsc = trim.piece(model, ebar, Sigma, h / n_sub)
+            # relinearise every h_lin while the linearisation point moves; once it stays in its grid
+            # cell, the rest of the interval is one piece of the same affine model (exact for it)
+            left = h
+            last_key: bytes | None = None
+            while left > 1e-9:
+                key = trim.lin_key(ebar, Sigma)
+                hs = left if key == last_key else min(h_lin, left)
+                # midpoint rule: predict the mean (and spread) half-way with the start model, then
+                # take the whole step with the model linearised there (second order in hs)
+                half = trim.piece(model, key, 0.5 * hs)
+                mid_e = half.Phi @ ebar + half.g
+                mid_S = half.Phi @ Sigma @ half.Phi.T + half.Q
+                mid_key = trim.lin_key(mid_e, mid_S)
+                dsc = trim.piece(model, mid_key, hs)
                 ebar = dsc.Phi @ ebar + dsc.g
                 Sigma = dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q
+                left -= hs
+                last_key = key if mid_key == key else None
         else:
             dsc = trim.discrete(h)
             ebar = dsc.Phi @ ebar + dsc.g

@@ -24,6 +24,7 @@ FloatArray = NDArray[np.float64]
 
 S2 = np.array([[0.0, -1.0], [1.0, 0.0]])  # d/dt R(psi_r)' = -r_r S R(psi_r)'
 G_NOISE = np.vstack([np.eye(3), np.zeros((3, 3))])
+_KEY_SCALE = np.array([1e3, 1e3, 500.0, 500.0, 500.0, 500.0, 200.0])  # 1/cell size of TrimDesign.lin_key
 
 # letter -> (sign of u_r in units of U, sign of r_r in units of R)   (paper eq 4)
 GRID: dict[str, tuple[int, int]] = {
@@ -83,7 +84,7 @@ class TrimDesign:
     lqr: LqrDesign
     h_max: float              # longest single Van Loan piece (2.6 numerics)
     _cache: dict[int, Discrete] = field(default_factory=dict, repr=False)
-    _pieces: dict[tuple[int, ...], Discrete] = field(default_factory=dict, repr=False)
+    _pieces: dict[tuple[bytes, int], Discrete] = field(default_factory=dict, repr=False)
 
     @property
     def u_r(self) -> float:
@@ -112,29 +113,33 @@ class TrimDesign:
             self._cache[key] = out
         return out
 
-    def piece(self, model: VesselModel, ebar: FloatArray, Sigma: FloatArray, h: float) -> Discrete:
-        """(Phi, g, Q) over h of the error model relinearised at the current mean (analytic-risk.md 2.7),
-        with the quadratic drag statistically linearised over the current velocity spread.
+    @staticmethod
+    def lin_key(ebar: FloatArray, Sigma: FloatArray) -> bytes:
+        """Grid cell of the linearisation point.  The affine model depends only on (nu_e, psi_e) and the
+        velocity spread, since f is linear in p_e: cells of 1 mm/s, 2 mrad/s, 2 mrad for the mean and
+        2 mm/s, 5 mrad/s for the sd."""
+        v = np.empty(7)
+        v[0:3] = ebar[0:3]
+        v[3] = ebar[5]
+        v[4:7] = np.sqrt(np.maximum(Sigma.diagonal()[0:3], 0.0))
+        return bytes(np.rint(v * _KEY_SCALE).astype(np.int64).tobytes())
 
-        The affine model depends only on (nu_e, psi_e, sd of nu) — f is linear in p_e — so pieces
-        are cached on a grid of those (1 mm/s, 2 mrad/s, 2 mrad, 1 mm/s) and h (1 us).
-        """
-        sd = np.sqrt(np.maximum(np.diag(Sigma)[0:3], 0.0))
-        key = (
-            int(round(ebar[0] * 1e3)), int(round(ebar[1] * 1e3)), int(round(ebar[2] * 500.0)),
-            int(round(ebar[5] * 500.0)), int(round(sd[0] * 1e3)), int(round(sd[1] * 1e3)),
-            int(round(sd[2] * 500.0)), int(round(h * 1e6)),
-        )
-        hit = self._pieces.get(key)
+    def piece(self, model: VesselModel, key: bytes, h: float) -> Discrete:
+        """(Phi, g, Q) over h of the error model relinearised at grid cell `key` (analytic-risk.md 2.7),
+        with the quadratic drag statistically linearised over the velocity spread; cached."""
+        full = (key, round(h * 1e6))
+        hit = self._pieces.get(full)
         if hit is not None:
             return hit
+        cell = np.frombuffer(key, dtype=np.int64) / _KEY_SCALE
         e_lin = np.zeros(6)
-        e_lin[0], e_lin[1], e_lin[2], e_lin[5] = key[0] / 1e3, key[1] / 1e3, key[2] / 500.0, key[3] / 500.0
-        sd_lin = np.array([key[4] / 1e3, key[5] / 1e3, key[6] / 500.0])
+        e_lin[0:3] = cell[0:3]
+        e_lin[5] = cell[3]
+        sd_lin = cell[4:7]
         A, c = stat_linearize(model, self, e_lin, sd_lin)
         out = van_loan(A, c, self.GWG, h)
         if len(self._pieces) < 200_000:
-            self._pieces[key] = out
+            self._pieces[full] = out
         return out
 
     def tau(self, e: FloatArray) -> FloatArray:

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.geometry import EdgeSet, polygon_area
+from planner.geometry import EdgeSet, convex_halfplanes, polygon_area
 
 FloatArray = NDArray[np.float64]
 
@@ -57,6 +57,7 @@ class World:
     moving_edges: EdgeSet = field(init=False, repr=False, compare=False)
     moving_vel: FloatArray = field(init=False, repr=False, compare=False)
     bound_edges: EdgeSet = field(init=False, repr=False, compare=False)
+    bound_halfplanes: tuple[FloatArray, FloatArray] | None = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         obs = tuple(_ccw(np.asarray(v, dtype=float)) for v in self.obstacles)
@@ -67,6 +68,7 @@ class World:
         object.__setattr__(self, "moving_vel", np.array([m.velocity_mps for m in self.moving], dtype=float).reshape(-1, 2))
         b = [] if self.bounds is None else [_ccw(np.asarray(self.bounds, dtype=float))]
         object.__setattr__(self, "bound_edges", EdgeSet.from_polygons(b))
+        object.__setattr__(self, "bound_halfplanes", convex_halfplanes(b[0]) if b else None)
 
     def moving_offset(self, t_s: float) -> FloatArray:
         return self.moving_vel * t_s

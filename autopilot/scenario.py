@@ -1,0 +1,138 @@
+"""Scenario files (TOML, ARCHITECTURE.md 'Scenario file'): start, goal, obstacles, bounds, vessel, overrides."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from autopilot.config import load_vessel, read_toml
+from planner.errors import ConfigError
+from planner.schema import Field, parse_table
+from planner.vessel import VesselConfig, planner_overrides
+from planner.world import Goal, MovingObstacle, Pose, World
+
+START_FIELDS = (
+    Field("x_m", "m", "start position north", lo=-1e6, hi=1e6),
+    Field("y_m", "m", "start position east", lo=-1e6, hi=1e6),
+    Field("heading_deg", "deg", "start heading, clockwise from north", lo=-720.0, hi=720.0),
+    Field("u_mps", "m/s", "start surge speed", lo=-10.0, hi=10.0, default=0.0),
+    Field("v_mps", "m/s", "start sway speed", lo=-10.0, hi=10.0, default=0.0),
+    Field("r_deg_s", "deg/s", "start yaw rate", lo=-360.0, hi=360.0, default=0.0),
+)
+GOAL_FIELDS = (
+    Field("x_m", "m", "goal position north", lo=-1e6, hi=1e6),
+    Field("y_m", "m", "goal position east", lo=-1e6, hi=1e6),
+    Field("radius_m", "m", "goal region radius", lo=1e-3, hi=1e6),
+)
+TOP_KEYS = ("name", "vessel", "start", "goal", "obstacles", "bounds", "planner", "moving_obstacles", "description")
+
+BUILTIN_SCENARIOS = ("two-islands", "harbour")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    source: str
+    world: World
+    vessel: VesselConfig
+    start_nu: tuple[float, float, float]
+
+
+def _polygon(value: Any, source: str, where: str) -> np.ndarray:
+    if not isinstance(value, list) or len(value) < 3:
+        raise ConfigError(f"{source}: '{where}' must be a list of at least 3 [x_m, y_m] vertices")
+    pts = []
+    for k, v in enumerate(value):
+        if (not isinstance(v, list) or len(v) != 2
+                or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in v)):
+            raise ConfigError(f"{source}: '{where}[{k}]' must be a pair of numbers [x_m, y_m], got {v!r}")
+        if not all(math.isfinite(float(c)) for c in v):
+            raise ConfigError(f"{source}: '{where}[{k}]' must be finite, got {v!r}")
+        pts.append([float(v[0]), float(v[1])])
+    arr = np.array(pts)
+    x, y = arr[:, 0], arr[:, 1]
+    area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    if area < 1e-9:
+        raise ConfigError(f"{source}: '{where}' has zero area (vertices are collinear or repeated)")
+    return arr
+
+
+def scenario_from_dict(data: dict[str, Any], source: str, base_dir: Path | None = None) -> Scenario:
+    for key in data:
+        if key not in TOP_KEYS:
+            raise ConfigError(f"{source}: unknown key '{key}' (expected one of: {', '.join(TOP_KEYS)})")
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str):
+        raise ConfigError(f"{source}: 'name' must be a string")
+    for sec in ("start", "goal"):
+        if sec not in data:
+            raise ConfigError(f"{source}: section '[{sec}]' is missing")
+    st = parse_table(data["start"], START_FIELDS, source, "start")
+    gl = parse_table(data["goal"], GOAL_FIELDS, source, "goal")
+    obstacles = []
+    raw_obs = data.get("obstacles", [])
+    if not isinstance(raw_obs, list):
+        raise ConfigError(f"{source}: 'obstacles' must be an array of tables ([[obstacles]])")
+    for k, ob in enumerate(raw_obs):
+        if not isinstance(ob, dict) or set(ob) - {"vertices_m", "name"} or "vertices_m" not in ob:
+            raise ConfigError(f"{source}: 'obstacles[{k}]' must be a table with 'vertices_m' (and optional 'name')")
+        obstacles.append(_polygon(ob["vertices_m"], source, f"obstacles[{k}].vertices_m"))
+    moving = []
+    raw_mov = data.get("moving_obstacles", [])
+    if not isinstance(raw_mov, list):
+        raise ConfigError(f"{source}: 'moving_obstacles' must be an array of tables ([[moving_obstacles]])")
+    for k, ob in enumerate(raw_mov):
+        where = f"moving_obstacles[{k}]"
+        if not isinstance(ob, dict) or set(ob) - {"vertices_m", "velocity_mps", "name"} or "vertices_m" not in ob:
+            raise ConfigError(f"{source}: '{where}' must be a table with 'vertices_m' and 'velocity_mps'")
+        vel = ob.get("velocity_mps")
+        if (not isinstance(vel, list) or len(vel) != 2
+                or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in vel)):
+            raise ConfigError(f"{source}: '{where}.velocity_mps' must be [north_mps, east_mps]")
+        moving.append(MovingObstacle(_polygon(ob["vertices_m"], source, f"{where}.vertices_m"),
+                                     (float(vel[0]), float(vel[1]))))
+    bounds = None
+    if "bounds" in data:
+        b = data["bounds"]
+        if not isinstance(b, dict) or set(b) != {"vertices_m"}:
+            raise ConfigError(f"{source}: '[bounds]' must be a table with only 'vertices_m'")
+        bounds = _polygon(b["vertices_m"], source, "bounds.vertices_m")
+    vessel_ref = data.get("vessel")
+    if vessel_ref is None:
+        vessel = load_vessel(None)
+    else:
+        if not isinstance(vessel_ref, str):
+            raise ConfigError(f"{source}: 'vessel' must be a path string")
+        vp = Path(vessel_ref)
+        if not vp.is_absolute() and base_dir is not None:
+            vp = base_dir / vp
+        vessel = load_vessel(vp)
+    if "planner" in data:
+        vessel = vessel.with_planner(**planner_overrides(data["planner"], source))
+    world = World(
+        name=name,
+        start=Pose(st["x_m"], st["y_m"], math.radians(st["heading_deg"])),
+        goal=Goal(gl["x_m"], gl["y_m"], gl["radius_m"]),
+        obstacles=tuple(obstacles), bounds=bounds, moving=tuple(moving),
+        footprint_radius_m=vessel.hull.footprint_radius_m,
+    )
+    return Scenario(name, source, world, vessel, (st["u_mps"], st["v_mps"], math.radians(st["r_deg_s"])))
+
+
+def load_scenario(ref: str | Path) -> Scenario:
+    """A scenario file, or a built-in scenario by name ('two-islands', 'harbour')."""
+    text = str(ref)
+    if text in BUILTIN_SCENARIOS or text.startswith("builtin:"):
+        name = text.removeprefix("builtin:")
+        if name not in BUILTIN_SCENARIOS:
+            raise ConfigError(f"no built-in scenario {name!r} (built-in: {', '.join(BUILTIN_SCENARIOS)})")
+        body = resources.files("autopilot").joinpath("data", "scenarios", f"{name}.toml").read_text(encoding="utf-8")
+        return scenario_from_dict(tomllib.loads(body), f"builtin:{name}")
+    p = Path(text)
+    return scenario_from_dict(read_toml(p), str(p), p.parent)

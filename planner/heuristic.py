@@ -1,0 +1,142 @@
+"""A* heuristic (paper IV-C, eq 11): visibility graph over obstacle corners + Dijkstra from the goal. Pure.
+
+h(x) = min over graph nodes n visible from x of (C(n) + |x - n|) / U_max, with C(n) the shortest
+graph distance from n to the goal (the goal region's radius taken off), computed once per
+(map, goal).  The graph lives on *inner* approximations of the C-space obstacles: each polygon
+offset by the footprint radius with its convex corners bevelled (chords of the rounded corners),
+which lies inside the true C-space obstacle, so any path the vessel can fly is a path around these
+polygons and h never overestimates (admissible).  U_max is the fastest reference speed over
+ground of any trim (sideslip included).  Bounds and moving obstacles are ignored (still admissible).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.world import World
+
+FloatArray = NDArray[np.float64]
+
+
+def inner_cspace_polygon(poly: FloatArray, radius: float) -> FloatArray:
+    """Polygon offset by `radius` with convex corners bevelled; contained in poly (+) disc(radius)."""
+    if radius <= 0.0:
+        return poly.copy()
+    n = len(poly)
+    out = []
+    for i in range(n):
+        p_prev, p, p_next = poly[i - 1], poly[i], poly[(i + 1) % n]
+        e1 = p - p_prev
+        e2 = p_next - p
+        n1 = np.array([e1[1], -e1[0]]) / math.hypot(*e1)  # outward normal of a CCW polygon
+        n2 = np.array([e2[1], -e2[0]]) / math.hypot(*e2)
+        cross = e1[0] * e2[1] - e1[1] * e2[0]
+        if cross > 1e-12:   # convex corner: the two offset edge ends (a chord of the rounded corner)
+            out.append(p + radius * n1)
+            out.append(p + radius * n2)
+        else:               # reflex or flat corner: the vertex itself is inside the C-space obstacle
+            out.append(p.copy())
+    return np.array(out)
+
+
+class Heuristic:
+    """Visibility graph and Dijkstra distances for one (map, goal); `__call__` gives h in seconds."""
+
+    def __init__(self, world: World, u_max: float) -> None:
+        self.u_max = u_max
+        r = world.footprint_radius_m
+        self.polys = [inner_cspace_polygon(p, r) for p in world.obstacles]
+        edges = [(p, np.roll(p, -1, axis=0)) for p in self.polys]
+        self.lo = np.array([p.min(axis=0) for p in self.polys]).reshape(-1, 2)
+        self.hi = np.array([p.max(axis=0) for p in self.polys]).reshape(-1, 2)
+        self.ea = np.vstack([a for a, _ in edges]) if edges else np.zeros((0, 2))
+        self.eb = np.vstack([b for _, b in edges]) if edges else np.zeros((0, 2))
+        goal = world.goal.xy()
+        nodes = [goal] + [v for p in self.polys for v in p]
+        self.nodes = np.array(nodes)
+        self.goal_radius = world.goal.radius_m
+        self.C = self._dijkstra()
+        order = np.argsort(self.C, kind="stable")
+        self._order = order[np.isfinite(self.C[order])]
+
+    def visible(self, a: FloatArray, b: FloatArray) -> bool:
+        """The open segment ab crosses no polygon interior (touching vertices and edges is allowed)."""
+        if len(self.ea) == 0:
+            return True
+        d = b - a
+        c1 = d[0] * (self.ea[:, 1] - a[1]) - d[1] * (self.ea[:, 0] - a[0])
+        c2 = d[0] * (self.eb[:, 1] - a[1]) - d[1] * (self.eb[:, 0] - a[0])
+        e = self.eb - self.ea
+        c3 = e[:, 0] * (a[1] - self.ea[:, 1]) - e[:, 1] * (a[0] - self.ea[:, 0])
+        c4 = e[:, 0] * (b[1] - self.ea[:, 1]) - e[:, 1] * (b[0] - self.ea[:, 0])
+        eps = 1e-12
+        proper = (((c1 > eps) & (c2 < -eps)) | ((c1 < -eps) & (c2 > eps))) & \
+                 (((c3 > eps) & (c4 < -eps)) | ((c3 < -eps) & (c4 > eps)))
+        if proper.any():
+            return False
+        # a segment between vertices of one polygon may run through its interior without a proper
+        # crossing (a diagonal), or along collinear vertices: test sample points strictly inside
+        for s in (0.5, 0.25, 0.75):
+            m = a + s * d
+            cand = np.flatnonzero(np.all((self.lo <= m) & (m <= self.hi), axis=1))
+            for j in cand:
+                if _strictly_inside(m, self.polys[j]):
+                    return False
+        return True
+
+    def _dijkstra(self) -> FloatArray:
+        n = len(self.nodes)
+        C = np.full(n, math.inf)
+        C[0] = 0.0
+        done = np.zeros(n, dtype=bool)
+        heap = [(0.0, 0)]
+        while heap:
+            c, i = heapq.heappop(heap)
+            if done[i]:
+                continue
+            done[i] = True
+            for j in range(n):
+                if done[j] or j == i:
+                    continue
+                dist = float(np.hypot(*(self.nodes[j] - self.nodes[i])))
+                if c + dist < C[j] and self.visible(self.nodes[i], self.nodes[j]):
+                    C[j] = c + dist
+                    heapq.heappush(heap, (C[j], j))
+        return C
+
+    def distance(self, x: FloatArray) -> float:
+        """Shortest distance from x to the goal region around the inner C-space polygons."""
+        best = math.inf
+        for i in self._order:
+            Ci = float(self.C[i])
+            if Ci >= best:
+                break  # nodes are sorted by C: no later node can do better
+            dist = float(np.hypot(*(self.nodes[i] - x)))
+            if Ci + dist < best and self.visible(x, self.nodes[i]):
+                best = Ci + dist
+        return max(0.0, best - self.goal_radius)
+
+    def __call__(self, x: FloatArray) -> float:
+        return self.distance(x) / self.u_max
+
+
+def _strictly_inside(p: FloatArray, poly: FloatArray) -> bool:
+    """Point strictly inside (not on the boundary of) a polygon."""
+    x, y = float(p[0]), float(p[1])
+    n = len(poly)
+    inside = False
+    for i in range(n):
+        x0, y0 = poly[i]
+        x1, y1 = poly[(i + 1) % n]
+        # on the boundary?
+        cross = (x1 - x0) * (y - y0) - (y1 - y0) * (x - x0)
+        if abs(cross) < 1e-12 and min(x0, x1) - 1e-12 <= x <= max(x0, x1) + 1e-12 \
+                and min(y0, y1) - 1e-12 <= y <= max(y0, y1) + 1e-12:
+            return False
+        if (y0 > y) != (y1 > y) and x < x0 + (y - y0) * (x1 - x0) / (y1 - y0):
+            inside = not inside
+    return inside

@@ -1,0 +1,236 @@
+"""Risk-aware A* over partial plans (paper Algorithm 1), with lazy evaluation and typed results. Pure.
+
+Children are queued first with a cheap admissible bound (duration so far over the parent's
+survival, plus straight-line time to the goal); only when a child reaches the front of the queue
+is its nominal reference checked against the obstacles (with the footprint), its error statistics
+and P(hit) propagated (planner.risk), and its visibility-graph heuristic computed; it is then
+queued again with its true f = g + h.  Since every bound is below the true f, the first
+evaluated plan popped that ends in the goal region is optimal within the maneuver framework, as
+in the paper.  Ties break on the insertion counter, so the search is deterministic.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.heuristic import Heuristic
+from planner.maneuvers import Maneuver, make_trim, make_waypoint_maneuver
+from planner.plan import Plan
+from planner.risk import PlanRisk, StatState, evaluate_plan, initial_state, propagate_maneuver
+from planner.trims import TrimLibrary
+from planner.waypoints import waypoint_library
+from planner.world import Pose, World
+
+FloatArray = NDArray[np.float64]
+
+COLLISION_STEP_M = 0.02      # spacing of the nominal-reference collision check along the path
+COLLISION_STEP_S = 0.25      # ... and in time (turns in place barely move)
+
+
+class Status(Enum):
+    EXACT = "exact"
+    TIMEOUT = "timeout"
+    INFEASIBLE = "infeasible"
+    INVALID_START = "invalid_start"
+    INVALID_GOAL = "invalid_goal"
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Search budget: node expansions, and optionally a deadline on an injected clock (ns)."""
+
+    max_expansions: int = 20000
+    deadline_ns: int | None = None
+    clock_ns: Callable[[], int] | None = None
+
+    def expired(self, expansions: int) -> bool:
+        if expansions >= self.max_expansions:
+            return True
+        return self.deadline_ns is not None and self.clock_ns is not None and self.clock_ns() >= self.deadline_ns
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    status: Status
+    plan: Plan | None
+    duration_s: float
+    p_hit: float
+    cost_s: float
+    iterations: int            # expansions (paper: "iterations of the search algorithm")
+    evaluations: int           # children whose risk was propagated
+    generated: int             # children queued
+    tree: tuple[tuple[Maneuver, ...], ...] = ()
+    risk: PlanRisk | None = None
+
+
+@dataclass(eq=False)
+class _Node:
+    parent: _Node | None
+    maneuvers: tuple[Maneuver, ...]
+    end: Pose
+    T: float
+    t_parent: float
+    stats: StatState | None = None
+    g: float = 0.0
+    depth: int = 0
+    bound: float = 0.0
+    children: list[_Node] = field(default_factory=list)
+
+    def plan_maneuvers(self) -> list[Maneuver]:
+        out: list[Maneuver] = []
+        node: _Node | None = self
+        while node is not None:
+            out[:0] = node.maneuvers
+            node = node.parent
+        return out
+
+
+class Planner:
+    """A* planner holding caches across replans: trim library (per vessel), waypoints and
+    visibility-graph heuristic per (map, goal)."""
+
+    def __init__(self, trims: TrimLibrary) -> None:
+        self.trims = trims
+        self.cfg = trims.cfg
+        self._maps: dict[tuple[object, ...], tuple[Heuristic, FloatArray]] = {}
+        self.u_max = max(float(np.hypot(t.nu_r[0], t.nu_r[1])) for t in trims.trims.values())
+
+    def map_tables(self, world: World) -> tuple[Heuristic, FloatArray]:
+        key = (tuple(o.tobytes() for o in world.obstacles),
+               None if world.bounds is None else world.bounds.tobytes(),
+               world.goal, world.footprint_radius_m, self.cfg.planner.waypoint_buffer_m)
+        hit = self._maps.get(key)
+        if hit is None:
+            hit = (Heuristic(world, self.u_max), waypoint_library(world, self.cfg.planner.waypoint_buffer_m))
+            if len(self._maps) > 16:
+                self._maps.clear()
+            self._maps[key] = hit
+        return hit
+
+    def reference_clear(self, world: World, ms: tuple[Maneuver, ...], t0: float) -> bool:
+        """Nominal reference of the maneuvers (footprint included) clear of obstacles and inside bounds."""
+        t = t0
+        for m in ms:
+            speed = math.hypot(m.nu_r[0], m.nu_r[1])
+            n = max(1, int(math.ceil(max(m.duration_s * speed / COLLISION_STEP_M, m.duration_s / COLLISION_STEP_S))))
+            taus = np.linspace(0.0, m.duration_s, n + 1)
+            pts = m.reference(taus)[:, 0:2]
+            clear = world.clearance(pts, t + taus) if world.moving_edges.n_poly else world.clearance(pts)
+            if float(clear.min()) <= 0.0:
+                return False
+            t += m.duration_s
+        return True
+
+    def plan(self, world: World, start: StatState | None = None, t0_abs: float = 0.0, no_risk: bool = False,
+             budget: Budget | None = None, record_tree: bool = False) -> PlanResult:
+        """Plan from world.start to the goal region.  `start` carries the measured velocity, mean pose
+        error and covariance at the start (default: at rest, perfect knowledge)."""
+        cfg = self.cfg.planner
+        trims = self.trims
+        weight = 0.0 if no_risk else cfg.risk_weight
+        budget = budget or Budget(cfg.max_expansions)
+        st0 = start if start is not None else initial_state()
+        goal_xy = world.goal.xy()
+        pts0 = np.array([[world.start.x_m, world.start.y_m]])
+        if float(world.clearance(pts0, t0_abs)[0]) <= 0.0:
+            return PlanResult(Status.INVALID_START, None, 0.0, 1.0, math.inf, 0, 0, 0)
+        if float(world.clearance(goal_xy[None, :], 0.0)[0]) <= 0.0 and world.goal.radius_m < 1e-9:
+            return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
+        if not _goal_reachable(world):
+            return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
+        heur, wps = self.map_tables(world)
+        root = _Node(None, (), world.start, 0.0, 0.0, stats=st0, g=0.0)
+        counter = 0
+        queue: list[tuple[float, int, _Node]] = []
+        heapq.heappush(queue, (heur(world.start.xy()), counter, root))
+        expansions = evaluations = generated = 0
+        tree: list[tuple[Maneuver, ...]] = []
+        max_sd = cfg.max_heading_sd_rad
+        dt_obs = cfg.dt_obs_s
+        T_trim = cfg.trim_duration_s
+        while queue:
+            if budget.expired(expansions):
+                return PlanResult(Status.TIMEOUT, None, 0.0, 1.0, math.inf, expansions, evaluations, generated,
+                                  tuple(tree))
+            f, _, node = heapq.heappop(queue)
+            if node.stats is None:
+                # lazy evaluation of a child: collision check, risk propagation, true heuristic
+                parent = node.parent
+                assert parent is not None and parent.stats is not None
+                if not self.reference_clear(world, node.maneuvers, t0_abs + node.t_parent):
+                    continue
+                state = parent.stats
+                for m in node.maneuvers:
+                    state = propagate_maneuver(trims, world, state, m, dt_obs, t0_abs, with_risk=weight > 0.0)
+                evaluations += 1
+                if math.sqrt(max(float(state.Sigma[5, 5]), 0.0)) > max_sd:
+                    continue  # heading spread beyond the linearisation's reach (analytic-risk.md 6.18)
+                if weight > 0.0 and state.surv <= 0.0:
+                    continue
+                node.stats = state
+                node.g = node.T / (state.surv ** weight) if weight > 0.0 else node.T
+                if record_tree:
+                    tree.append(node.maneuvers)
+                counter += 1
+                heapq.heappush(queue, (node.g + heur(node.end.xy()), counter, node))
+                continue
+            if node.parent is not None and _in_goal(node.end, world):
+                ms = node.plan_maneuvers()
+                plan = Plan(tuple(ms), len(wps) - 1)
+                risk = evaluate_plan(trims, world, ms, dt_obs, start=st0)
+                return PlanResult(Status.EXACT, plan, node.T, risk.p_hit, node.g if weight > 0 else node.T,
+                                  expansions, evaluations, generated, tuple(tree), risk)
+            expansions += 1
+            surv_w = node.stats.surv ** weight if weight > 0.0 else 1.0
+            for ext in self._extensions(node.end, wps, T_trim):
+                T = node.T + sum(m.duration_s for m in ext)
+                child = _Node(node, ext, ext[-1].end, T, node.T, depth=node.depth + 1)
+                bound = T / surv_w + float(np.hypot(*(child.end.xy() - goal_xy)) - world.goal.radius_m) / self.u_max
+                counter += 1
+                generated += 1
+                heapq.heappush(queue, (max(bound, f), counter, child))
+        return PlanResult(Status.INFEASIBLE, None, 0.0, 1.0, math.inf, expansions, evaluations, generated, tuple(tree))
+
+    def _extensions(self, pose: Pose, wps: FloatArray, T_trim: float) -> list[tuple[Maneuver, ...]]:
+        """Every fixed trim of the library and every waypoint maneuver (each allowed aligning turn)."""
+        cfg = self.cfg.planner
+        out: list[tuple[Maneuver, ...]] = [(make_trim(self.trims[ch], pose, T_trim),) for ch in cfg.trims]
+        here = np.array([pose.x_m, pose.y_m])
+        leg = self.trims["b"]
+        for i, w in enumerate(wps):
+            if float(np.hypot(*(w - here))) < 1e-6:
+                continue
+            for ch in cfg.turn_trims:
+                pair = make_waypoint_maneuver(self.trims[ch], leg, pose, w, i)
+                if pair is not None:
+                    out.append(pair)
+        return out
+
+
+def _in_goal(p: Pose, world: World) -> bool:
+    return math.hypot(p.x_m - world.goal.x_m, p.y_m - world.goal.y_m) <= world.goal.radius_m + 1e-9
+
+
+def _goal_reachable(world: World) -> bool:
+    """Some point of the goal region is free (centre, or a point on a ring inside it)."""
+    g = world.goal
+    ang = np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False)
+    pts = [np.array([[g.x_m, g.y_m]])]
+    for frac in (0.5, 1.0):
+        pts.append(np.stack([g.x_m + frac * g.radius_m * np.cos(ang), g.y_m + frac * g.radius_m * np.sin(ang)], axis=1))
+    return bool(np.any(world.clearance(np.vstack(pts)) > 0.0))
+
+
+def plan_scenario(world: World, trims: TrimLibrary, no_risk: bool = False,
+                  nu0: tuple[float, float, float] | None = None, budget: Budget | None = None,
+                  record_tree: bool = False) -> PlanResult:
+    """One-shot planning from the world's start with the start velocity nu0 (convenience)."""
+    start = initial_state(None if nu0 is None else np.asarray(nu0, dtype=float))
+    return Planner(trims).plan(world, start, no_risk=no_risk, budget=budget, record_tree=record_tree)
