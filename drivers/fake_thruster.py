@@ -1,6 +1,7 @@
 """A stand-in thruster controller for benches and cross-process tests: obeys commands, echoes status.
 
     python -m drivers.fake_thruster --interface remote --channel ws://127.0.0.1:54701/ [--rate-hz 50]
+    python -m drivers.fake_thruster --mavlink udpin:127.0.0.1:14560 [--max-thrust-n 8]
 
 It runs until stdin reaches end of file (or --duration-s passes), printing "ready" once the bus
 is open and a final line "rx=N rejected=... timeouts=K" on exit.
@@ -17,11 +18,13 @@ from autopilot.clock import MonotonicClock
 from drivers.can_thruster import CanThrusterDevice
 from drivers.config import CAN_INTERFACES, CanConfig
 from drivers.errors import DriverError
+from drivers.mavlink_link import open_mavlink_thruster_device
+from drivers.mavlink_thruster import MavlinkThrusterDevice
 
 RPM_PER_SQRT_N = 600.0  # echo model: rpm ~ sqrt(thrust)
 
 
-def echo_once(dev: CanThrusterDevice) -> None:
+def echo_once(dev: CanThrusterDevice | MavlinkThrusterDevice) -> None:
     """Report the setpoint in force as the actual state (an ideal actuator)."""
     sp = dev.setpoint()
     rpm = math.copysign(RPM_PER_SQRT_N * math.sqrt(abs(sp.thrust_n)), sp.thrust_n)
@@ -35,10 +38,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate-hz", type=float, default=50.0)
     ap.add_argument("--timeout-s", type=float, default=0.3, help="command timeout")
     ap.add_argument("--duration-s", type=float, default=0.0, help="0: until stdin closes")
+    ap.add_argument("--mavlink", default="", help="speak MAVLink on this url instead of CAN")
+    ap.add_argument("--max-thrust-n", type=float, default=8.0, help="MAVLink: thrust at controls[0] = 1")
+    ap.add_argument("--signing-key-file", default="", help="MAVLink: sign with this key")
     args = ap.parse_args(argv)
     clock = MonotonicClock()
+    dev: CanThrusterDevice | MavlinkThrusterDevice
     try:
-        dev = CanThrusterDevice.open(CanConfig(args.interface, args.channel, 0, args.timeout_s), clock)
+        if args.mavlink:
+            dev = open_mavlink_thruster_device(args.mavlink, clock, args.max_thrust_n, int(args.timeout_s * 1e9),
+                                               signing_key_file=args.signing_key_file)
+        else:
+            dev = CanThrusterDevice.open(CanConfig(args.interface, args.channel, 0, args.timeout_s), clock)
     except DriverError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

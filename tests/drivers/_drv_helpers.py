@@ -94,9 +94,10 @@ def can_virtual_rig() -> ThrusterRig:
     return ThrusterRig(link, clock, echo.stop, [dev.close, echo.stop, link.close])
 
 
-def start_fake_thruster(url: str) -> subprocess.Popen[str]:
-    p = subprocess.Popen([sys.executable, "-m", "drivers.fake_thruster", "--interface", "remote",
-                          "--channel", url, "--timeout-s", str(TIMEOUT_NS / 1e9)],
+def start_fake_thruster(url: str, mavlink: bool = False) -> subprocess.Popen[str]:
+    where = ["--mavlink", url, "--max-thrust-n", str(LIMITS.max_thrust_n)] if mavlink else [
+        "--interface", "remote", "--channel", url]
+    p = subprocess.Popen([sys.executable, "-m", "drivers.fake_thruster", *where, "--timeout-s", str(TIMEOUT_NS / 1e9)],
                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=REPO)
     assert p.stdout is not None
     line = p.stdout.readline().strip()
@@ -121,6 +122,16 @@ def can_remote_rig(url: str) -> ThrusterRig:
     clock = MonotonicClock()
     child = start_fake_thruster(url)
     link = CanThrusterLink(can.Bus(interface="remote", channel=url), clock, LIMITS)
+    return ThrusterRig(link, clock, lambda: stop_process(child), [lambda: stop_process(child), link.close])
+
+
+def mavlink_2proc_rig() -> ThrusterRig:
+    clock = MonotonicClock()
+    port = free_udp_port()
+    child = start_fake_thruster(f"udpin:127.0.0.1:{port}", mavlink=True)
+    link_ep = MavEndpoint(UdpTransport("udpout", "127.0.0.1", port), clock, 1, 1, "ap")
+    link = MavlinkThrusterLink(link_ep, clock, LIMITS, 1, 25)
+    link_ep.start()
     return ThrusterRig(link, clock, lambda: stop_process(child), [lambda: stop_process(child), link.close])
 
 

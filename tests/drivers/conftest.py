@@ -15,6 +15,7 @@ from _drv_helpers import (
     can_remote_rig,
     can_virtual_rig,
     free_tcp_port,
+    mavlink_2proc_rig,
     mavlink_thruster_rig,
     vehicle_rig,
 )
@@ -45,7 +46,7 @@ def can_remote_url() -> Iterator[str]:
         proc.kill()
 
 
-THRUSTER_KINDS = ["can-virtual", "can-remote-2proc", "mavlink-udp", "mavlink-udp-signed"]
+THRUSTER_KINDS = ["can-virtual", "can-remote-2proc", "mavlink-udp", "mavlink-udp-signed", "mavlink-udp-2proc"]
 VEHICLE_KINDS = ["udp", "udp-signed", "serial"]
 SOURCE_KINDS = ["udp", "udp-signed", "serial", "udp-navlink"]
 
@@ -57,6 +58,8 @@ def thruster_rig(request: pytest.FixtureRequest) -> Iterator[ThrusterRig]:
         rig = can_virtual_rig()
     elif kind == "can-remote-2proc":
         rig = can_remote_rig(request.getfixturevalue("can_remote_url"))
+    elif kind == "mavlink-udp-2proc":
+        rig = mavlink_2proc_rig()
     else:
         rig = mavlink_thruster_rig(signed=kind.endswith("signed"))
     yield rig

@@ -1,0 +1,45 @@
+"""open_ports: the links a config names, opened all or nothing."""
+
+from __future__ import annotations
+
+import socket
+
+import pytest
+from _drv_helpers import LIMITS, free_udp_port, wait_until
+
+from autopilot.clock import MonotonicClock
+from autopilot.ports import GroundStationLink, StateSource, ThrusterLink
+from drivers.config import drivers_config_from_dict
+from drivers.errors import BusOpenError
+from drivers.factory import open_ports
+
+
+def test_open_ports_opens_what_the_config_names_and_closes_it() -> None:
+    gcs_port = free_udp_port()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as gcs:
+        gcs.bind(("127.0.0.1", gcs_port))
+        gcs.settimeout(3.0)
+        cfg = drivers_config_from_dict({"can": {"interface": "virtual", "channel": "factory"},
+                                        "mavlink": {"gcs_url": f"udpout:127.0.0.1:{gcs_port}"}}, "t.toml")
+        ports = open_ports(cfg, LIMITS, MonotonicClock())
+        try:
+            assert isinstance(ports.thruster, ThrusterLink)
+            assert isinstance(ports.gcs, GroundStationLink) and isinstance(ports.state, StateSource)
+            data = gcs.recv(300)  # the first heartbeat
+            assert data[0] == 0xFD and data[7] == 0  # MAVLink 2, message id 0
+            assert ports.thruster.command(1.0, 0.0, True).sent
+        finally:
+            ports.close()
+            ports.close()
+        assert wait_until(lambda: ports.gcs.ep.closed)
+
+
+def test_a_failing_link_closes_the_ones_already_open() -> None:
+    nav_port = free_udp_port()
+    cfg = drivers_config_from_dict({"can": {"interface": "socketcan", "channel": "can9"},
+                                    "mavlink": {"nav_url": f"udpin:127.0.0.1:{nav_port}"},
+                                    "drivers": {"gcs": "none"}}, "t.toml")
+    with pytest.raises(BusOpenError, match="can9"):
+        open_ports(cfg, LIMITS, MonotonicClock())
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", nav_port))  # the nav link's socket was released
