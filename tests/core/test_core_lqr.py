@@ -1,0 +1,111 @@
+"""Per-trim LQR: stabilising, a tiny Riccati residual, the same gains as python-control's slycot
+solver (an independent Riccati code), position feedback only on the forward trims a, b, c."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.errors import ModelError
+from planner.lqr import design_lqr
+from planner.trims import GRID, TrimLibrary, error_jacobian
+
+LETTERS = list(GRID)
+
+
+def design_problem(lib: TrimLibrary, letter: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The (A, B, Q, R) the trim's LQR is designed on (analytic-risk.md 2.4), rebuilt from the config."""
+    trim = lib[letter]
+    q = lib.cfg.lqr
+    A = error_jacobian(lib.model, trim.nu_r, trim.r_r, trim.e_off, np.zeros((2, 6)))
+    R = np.diag([q.r_fx, q.r_fy])
+    if trim.position_feedback:
+        return A, np.vstack([lib.model.b, np.zeros((3, 2))]), np.diag([q.q_u, q.q_v, q.q_r, q.q_x, q.q_y, q.q_psi]), R
+    return A[0:3, 0:3], lib.model.b, np.diag([q.q_u, q.q_v, q.q_r]), R
+
+
+def care_residual(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray) -> float:
+    res = A.T @ S + S @ A - S @ B @ np.linalg.solve(R, B.T @ S) + Q
+    return float(np.abs(res).max()) / max(1.0, float(np.abs(Q).max()), float(np.abs(S).max()))
+
+
+@pytest.mark.parametrize("letter", LETTERS)
+def test_every_trim_is_stabilised_with_a_tiny_riccati_residual(lib: TrimLibrary, letter: str) -> None:
+    trim = lib[letter]
+    A, B, Q, R = design_problem(lib, letter)
+    d = trim.lqr
+    assert np.all(d.eigs.real < 0.0), d.eigs
+    assert d.residual < 1e-9
+    assert care_residual(A, B, Q, R, d.S) < 1e-9
+    np.testing.assert_allclose(d.S, d.S.T, atol=0)
+    assert np.linalg.eigvalsh(d.S).min() > 0.0
+    np.testing.assert_allclose(d.K, np.linalg.solve(R, B.T @ d.S), rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(A - B @ d.K)), np.sort_complex(d.eigs), atol=1e-12)
+
+
+@pytest.mark.parametrize("letter", LETTERS)
+def test_gains_match_python_control_slycot(lib: TrimLibrary, letter: str) -> None:
+    control = pytest.importorskip("control", reason="python-control is not installed")
+    pytest.importorskip("slycot", reason="slycot is not installed: control.lqr(method='slycot') unavailable")
+    A, B, Q, R = design_problem(lib, letter)
+    K, S, E = control.lqr(A, B, Q, R, method="slycot")
+    trim = lib[letter]
+    K_ours = trim.K if trim.position_feedback else trim.K[:, 0:3]
+    np.testing.assert_allclose(K_ours, np.asarray(K), rtol=1e-8, atol=1e-8 * float(np.abs(K).max()))
+    np.testing.assert_allclose(trim.lqr.S, np.asarray(S), rtol=1e-8, atol=1e-8 * float(np.abs(S).max()))
+    np.testing.assert_allclose(np.sort_complex(trim.lqr.eigs), np.sort_complex(np.asarray(E)), atol=1e-8)
+
+
+def test_position_feedback_only_on_the_forward_trims(lib: TrimLibrary) -> None:
+    for letter in LETTERS:
+        trim = lib[letter]
+        forward = GRID[letter][0] > 0
+        assert trim.position_feedback is forward, letter
+        assert trim.K.shape == (2, 6)
+        if forward:
+            assert np.abs(trim.K[:, 3:6]).max() > 0.1, letter
+            # the along-track error is fed to the surge force, the cross-track/heading errors to F_y
+            assert abs(trim.K[0, 3]) > 0.1 and abs(trim.K[1, 4]) > 0.1 and abs(trim.K[1, 5]) > 0.1
+        else:
+            np.testing.assert_array_equal(trim.K[:, 3:6], np.zeros((2, 3)), err_msg=letter)
+
+
+@pytest.mark.parametrize("letter", ["a", "b", "c"])
+def test_forward_trims_have_a_hurwitz_six_state_error_model(lib: TrimLibrary, letter: str) -> None:
+    trim = lib[letter]
+    eig = np.linalg.eigvals(trim.A)
+    assert eig.real.max() < -0.1
+    np.testing.assert_allclose(np.sort_complex(eig), np.sort_complex(trim.lqr.eigs), atol=1e-10)
+    # h_max keeps h * max|Re lambda| <= 10 (analytic-risk.md 2.6 numerics) and at most 5 s
+    assert trim.h_max <= min(5.0, 10.0 / np.abs(eig.real).max()) + 1e-12
+
+
+def test_the_straight_trim_b_decouples_surge_from_sway_and_yaw(lib: TrimLibrary) -> None:
+    K = lib["b"].K
+    # surge force uses only u_e and x_e; lateral force only v_e, r_e, y_e, psi_e
+    np.testing.assert_allclose(K[0, [1, 2, 4, 5]], 0.0, atol=1e-10)
+    np.testing.assert_allclose(K[1, [0, 3]], 0.0, atol=1e-10)
+
+
+def test_an_unstabilisable_pair_raises_model_error() -> None:
+    A = np.diag([1.0, -1.0])          # the unstable mode x1 ...
+    B = np.array([[0.0], [1.0]])      # ... is not reached by the input
+    with pytest.raises(ModelError, match="'bad'"):
+        design_lqr(A, B, np.eye(2), np.eye(1), name="bad")
+
+
+def test_a_marginal_uncontrollable_mode_raises_model_error() -> None:
+    A = np.array([[0.0, 0.0], [0.0, -1.0]])  # an integrator the input cannot move: no Re < 0 closed loop
+    B = np.array([[0.0], [1.0]])
+    with pytest.raises(ModelError):
+        design_lqr(A, B, np.eye(2), np.eye(1), name="integrator")
+
+
+def test_a_double_integrator_design_is_the_textbook_gain() -> None:
+    """x'' = u, Q = I, R = 1: K = [1, sqrt(3)], closed-loop poles of s^2 + sqrt(3) s + 1."""
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    d = design_lqr(A, B, np.eye(2), np.eye(1))
+    np.testing.assert_allclose(d.K, [[1.0, np.sqrt(3.0)]], rtol=1e-12)
+    np.testing.assert_allclose(np.sort_complex(d.eigs), np.sort_complex(np.roots([1.0, np.sqrt(3.0), 1.0])), atol=1e-12)
+    assert d.residual < 1e-14
