@@ -50,3 +50,16 @@ def test_bad_values_name_the_file_and_key(data: dict, match: str) -> None:
     with pytest.raises(ConfigError, match=match) as e:
         drivers_config_from_dict(data, "boat.toml")
     assert "boat.toml" in str(e.value)
+
+
+def test_docs_describe_every_field_with_its_default() -> None:
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "drivers.md").read_text(encoding="utf-8")
+    for name, fields in SECTIONS.items():
+        assert f"### [{name}]" in text
+        for f in fields:
+            row = next((ln for ln in text.splitlines() if ln.startswith(f"| `{f.key}` |")), None)
+            assert row is not None, f"{name}.{f.key} missing from docs/drivers.md"
+            shown = f'"{f.default}"' if isinstance(f.default, str) else str(f.default)
+            assert shown in row, f"{name}.{f.key}: docs do not show the default {shown}"
