@@ -162,3 +162,11 @@ def test_then_of_the_same_model_equals_the_longer_piece(lib: TrimLibrary) -> Non
     assert rel_err(two.Phi, one.Phi) < 1e-12
     assert rel_err(two.g, one.g) < 1e-12
     assert rel_err(two.Q, one.Q) < 1e-12
+
+
+def test_a_single_20_s_van_loan_piece_is_not_accurate_which_is_why_spans_are_composed(lib: TrimLibrary) -> None:
+    """analytic-risk.md 2.6 numerics: one exponential over 20 s loses ~1e-3 of Q (measured 9e-4 on trim a)."""
+    trim = lib["a"]
+    _, _, Q = moments_ode(trim.A, trim.c, trim.GWG, 20.0)
+    assert rel_err(van_loan(trim.A, trim.c, trim.GWG, 20.0).Q, Q) > 1e-5
+    assert rel_err(trim.discrete(20.0).Q, Q) < 1e-9
