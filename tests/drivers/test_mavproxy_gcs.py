@@ -21,7 +21,7 @@ from _drv_helpers import ORIGIN, free_udp_port
 
 from autopilot.clock import MonotonicClock
 from autopilot.messages import ArmCommand, MissionCommand, Telemetry, VehicleMode
-from drivers.mavlink_core import MavEndpoint, UdpTransport
+from drivers.mavlink_core import MavEndpoint, Signing, UdpTransport, passphrase_key
 from drivers.mavlink_vehicle import MavlinkVehicleLink, VehicleOptions
 
 WPS = f"""QGC WPL 110
@@ -130,3 +130,45 @@ def test_mavproxy_detects_the_vessel_uploads_a_mission_and_arms(tmp_path: Path) 
     assert xs == [(0.0, 0.0), (11.13, 0.0), (11.13, 16.45)]
     assert [c.arm for c in got if isinstance(c, ArmCommand)] == [True]
     assert veh.stats().rejected.get("unsupported_message", 0) == 0
+
+
+def test_mavproxy_is_locked_out_until_it_signs_with_the_shared_passphrase(tmp_path: Path) -> None:
+    exe = _mavproxy()
+    port = free_udp_port()
+    clock = MonotonicClock()
+    ep = MavEndpoint(UdpTransport("udpout", "127.0.0.1", port), clock, 1, 1, "veh",
+                     signing=Signing(passphrase_key("sekrit")))
+    veh = MavlinkVehicleLink(ep, clock, VehicleOptions(ORIGIN, heartbeat_period_ns=300_000_000))
+    ep.start()
+    proc = subprocess.Popen([exe, f"--master=udpin:127.0.0.1:{port}", "--no-state", "--dialect=common",
+                             "--source-system=255", "--default-modules=arm,cmdlong,misc,mode"],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            cwd=tmp_path)
+    out = Lines(proc.stdout)
+    assert proc.stdin is not None
+
+    def say(cmd: str) -> None:
+        proc.stdin.write(cmd + "\n")
+        proc.stdin.flush()
+
+    try:
+        assert out.wait(r"Detected vehicle 1:1", 15.0), "\n".join(out.lines)  # our signed heartbeats are readable
+        say("arm throttle")
+        assert out.wait(r"COMPONENT_ARM_DISARM", 2.0) is None  # unsigned: rejected, no ACK
+        assert veh.stats().rejected.get("unsigned", 0) >= 1 and veh.poll() == []
+        say("module load signing")
+        assert out.wait(r"Loaded module signing", 5.0)
+        say("signing key sekrit")
+        assert out.wait(r"Setup signing key", 5.0)
+        say("arm throttle")
+        assert out.wait(r"COMPONENT_ARM_DISARM: ACCEPTED", 5.0), "\n".join(out.lines)
+    finally:
+        proc.stdin.close()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        veh.close()
+    assert [c.arm for c in veh.poll() if isinstance(c, ArmCommand)] == [True]
+    assert veh.stats().rejected.get("bad_signature", 0) == 0
