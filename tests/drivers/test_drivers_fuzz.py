@@ -230,6 +230,7 @@ def test_well_formed_messages_with_wild_values_never_break_a_handler(mav_stack: 
         g.mission_request_int_encode(ts, tc, cmd, frame % 3),
         g.mission_count_encode(ts, tc, cmd, frame % 3),
     ]
+    mav_stack._reset_parser()  # a byte stream may still hold an earlier test's garbage
     before = mav_stack.stats().rx
     for m in msgs:
         mav_stack.feed(bytes(m.pack(g)), 1)
@@ -251,3 +252,15 @@ def test_telemetry_with_any_values_never_raises_into_the_loop(mav_stack: MavEndp
                                  status_text=text, mission_seq=seq, reached_seq=seq, battery_v=f[0]))
     veh._next_heartbeat_ns = 0
     veh._tick(2)
+
+
+@given(st.binary(max_size=300))
+@FUZZ
+def test_a_serial_stream_resynchronises_after_garbage(data: bytes) -> None:
+    ep = _stack(signed=False, datagrams=False)
+    g = SafeMAVLink(None, 255, 190)
+    ep.feed(data, 1)
+    before = ep.stats().rx
+    for _ in range(20):
+        ep.feed(bytes(g.heartbeat_encode(6, 8, 0, 0, 0).pack(g)), 1)
+    assert ep.stats().rx - before >= 5  # garbage can swallow at most one maximal packet's worth
