@@ -1,0 +1,303 @@
+"""Plan execution: the active plan, the maneuver sequencer with the paper's termination rules, the
+reference, the tracking error, the per-trim LQR, hold, safe-point adoption and the predicted band.
+
+Rules (paper III-C, the same as hil_sim.montecarlo.fly_plan, which a test holds us to):
+  * timed trims end at their duration; turns in place end when the heading reaches the
+    maneuver's end heading; waypoint legs end on the line through the waypoint perpendicular to
+    the leg.  A lagging vessel's reference keeps extending along its maneuver; a leading one does
+    not wait.  A maneuver that never terminates gives up after 3 T + 10 s.
+  * the next maneuver's reference is anchored at its planned start pose (= the previous planned
+    end pose) at the actual termination time.
+  * error e = [nu - nu_r, R(psi_r)' (p - p_r), wrap(psi - psi_r)]   (analytic-risk.md 2.1)
+  * control tau = tau_ss - K (e - e_off) with the trim's own LQR gain, the gain the planner
+    predicted with (waypoint legs use trim 'b'); hold is trim 'e' (stop, velocity-only gain).
+
+A new plan is adopted only at a safe point: an AdoptionPoint on the active plan (a maneuver
+boundary, or a point inside a maneuver, where the reference pose is the new plan's start pose,
+so the reference stays continuous), or at once while holding.  A pending plan whose point was
+passed without reaching it (the maneuver terminated early) is dropped.  Pure: no I/O, no clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.maneuvers import CROSSING, HEADING, LEG_TRIM, Maneuver
+from planner.plan import Plan
+from planner.risk import Sample
+from planner.trims import TrimDesign, TrimLibrary
+from planner.world import Pose
+
+FloatArray = NDArray[np.float64]
+
+HOLD_TRIM = "e"
+BAND_FLOOR = np.array([0.01, 0.01, 0.01, 0.02, 0.02, 0.02])   # m/s, m/s, rad/s, m, m, rad: sd floor for off_band
+
+
+def wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def trim_of(trims: TrimLibrary, m: Maneuver) -> TrimDesign:
+    return trims[m.letter if m.kind != "leg" else LEG_TRIM]
+
+
+@dataclass(frozen=True)
+class AdoptionPoint:
+    """Where on plan `plan_id` a new plan may take over: maneuver `index` at local time `tau_s`
+    (tau_s = duration: its termination).  `pose` is the reference pose there (the new plan's start)
+    and `nu_r` the reference velocity; `eta_s` the nominal time until the vessel gets there."""
+
+    plan_id: int
+    index: int
+    tau_s: float
+    pose: Pose
+    nu_r: tuple[float, float, float]
+    boundary: bool
+    eta_s: float
+
+
+@dataclass(frozen=True)
+class PendingPlan:
+    plan: Plan
+    plan_id: int
+    samples: tuple[Sample, ...] = ()
+    point: AdoptionPoint | None = None     # None: adopt at once (only while holding)
+
+
+@dataclass(frozen=True)
+class Band:
+    """Predicted mean and standard deviation of e at the current point of the plan."""
+
+    mean: FloatArray
+    sd: FloatArray
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """One step of the executor."""
+
+    plan_id: int                 # -1: no plan
+    index: int                   # maneuver index, -1 while holding
+    maneuver: Maneuver | None
+    local_s: float               # time in the current maneuver
+    plan_t_s: float              # time since the active plan was adopted
+    ref: FloatArray              # reference pose [x, y, psi]
+    nu_r: FloatArray
+    e: FloatArray                # heading error wrapped
+    tau: FloatArray              # LQR body force request [Fx, Fy] (before allocation limits)
+    boundaries: int              # maneuvers that terminated at this step
+    finished: bool               # the plan completed at this step
+    adopted: int                 # id of a plan adopted at this step (-1: none)
+    dropped: int                 # id of a pending plan dropped at this step (-1: none)
+
+
+_Band = tuple[FloatArray, FloatArray, FloatArray]
+
+
+def _group_samples(plan: Plan, samples: tuple[Sample, ...], dt_obs: float) -> list[_Band]:
+    """Per maneuver: local sample times, means (k, 6), variances (k, 6), as planner.risk emits them
+    (one sample at the start, one every dt_obs, one at the end)."""
+    out: list[_Band] = []
+    i = 0
+    for m in plan.maneuvers:
+        n_full = int(math.floor(m.duration_s / dt_obs + 1e-9))
+        n = 1 + n_full + (1 if m.duration_s - n_full * dt_obs > 1e-9 else 0)
+        group = samples[i:i + n]
+        i += n
+        if not group:
+            out.append((np.zeros(0), np.zeros((0, 6)), np.zeros((0, 6))))
+            continue
+        t0 = group[0].t_s
+        out.append((np.array([s.t_s - t0 for s in group]), np.array([s.ebar for s in group]),
+                    np.array([np.maximum(np.diag(s.Sigma), 0.0) for s in group])))
+    return out
+
+
+class PlanExecutor:
+    """Flies one plan at a time for one vessel; `step` once per control cycle."""
+
+    def __init__(self, trims: TrimLibrary) -> None:
+        self.trims = trims
+        self.dt_obs = trims.cfg.planner.dt_obs_s
+        self.plan: Plan | None = None
+        self.plan_id = -1
+        self.index = -1
+        self.pending: PendingPlan | None = None
+        self._t0_ns = 0
+        self._tstart_ns = 0
+        self._bands: list[_Band] = []
+        self._hold_pose = np.zeros(3)
+        self._hold_trim = trims[HOLD_TRIM]
+        self._last_local = 0.0
+
+    # --- plan management -------------------------------------------------------------------
+    @property
+    def holding(self) -> bool:
+        return self.plan is None or self.index < 0
+
+    @property
+    def maneuver(self) -> Maneuver | None:
+        return None if self.holding or self.plan is None else self.plan.maneuvers[self.index]
+
+    def hold(self, pose: FloatArray | None = None) -> None:
+        """Stop flying the plan: trim e (zero velocity) from now on; pending plans may adopt at once."""
+        if not self.holding and pose is None and self.plan is not None:
+            pose = self._ref_at(self.plan.maneuvers[self.index], self._last_local)
+        if pose is not None:
+            self._hold_pose = np.asarray(pose, dtype=float).copy()
+        self.index = -1
+
+    def offer(self, pending: PendingPlan) -> None:
+        """Queue a plan for adoption at its point (replacing any earlier pending plan)."""
+        self.pending = pending
+
+    def _adopt(self, p: PendingPlan, t_ns: int) -> None:
+        self.plan = p.plan
+        self.plan_id = p.plan_id
+        self.index = 0 if p.plan.maneuvers else -1
+        self._t0_ns = self._tstart_ns = t_ns
+        self._bands = _group_samples(p.plan, p.samples, self.dt_obs) if p.samples else []
+        self._last_local = 0.0
+        self.pending = None
+
+    def adoption_point(self, lead_s: float, boundary: bool) -> AdoptionPoint | None:
+        """The first point of the active plan at least `lead_s` ahead in nominal time: the next
+        maneuver boundary that far ahead (boundary=True), else the point `lead_s` ahead."""
+        if self.holding or self.plan is None:
+            return None
+        ms = self.plan.maneuvers
+        ahead = -self._last_local
+        for k in range(self.index, len(ms)):
+            m = ms[k]
+            end = ahead + m.duration_s
+            if not boundary and end >= lead_s and m.termination != HEADING:
+                tau = max(lead_s - ahead, 0.0)
+                return AdoptionPoint(self.plan_id, k, tau, self._pose_at(m, tau), m.nu_r, tau >= m.duration_s - 1e-9,
+                                     lead_s)
+            if end >= lead_s:
+                return AdoptionPoint(self.plan_id, k, m.duration_s, m.end, m.nu_r, True, end)
+            ahead = end
+        return None
+
+    # --- one step --------------------------------------------------------------------------
+    def step(self, t_ns: int, pos: FloatArray, psi: float, nu: FloatArray) -> Tracking:
+        """Advance the sequencer to t_ns with the vessel's pose/velocity; error and LQR force there."""
+        adopted = dropped = -1
+        boundaries = 0
+        finished = False
+        p = self.pending
+        if p is not None and self.holding and p.point is None:
+            self._adopt(p, t_ns)
+            adopted = p.plan_id
+        elif p is not None and p.point is not None and p.point.plan_id != self.plan_id:
+            dropped, self.pending = p.plan_id, None
+        if not self.holding and self.plan is not None:
+            ms = self.plan.maneuvers
+            for _ in range(len(ms) + 1):
+                m = ms[self.index]
+                local = (t_ns - self._tstart_ns) * 1e-9
+                pt = self.pending.point if self.pending is not None else None
+                if pt is not None and pt.index == self.index and not pt.boundary and local >= pt.tau_s - 1e-9:
+                    assert self.pending is not None
+                    adopted = self.pending.plan_id
+                    self._adopt(self.pending, t_ns)
+                    ms = self.plan.maneuvers
+                    continue
+                if not self._terminated(m, local, pos, psi):
+                    break
+                boundaries += 1
+                if self.pending is not None and pt is not None and pt.index == self.index:
+                    if pt.boundary:
+                        adopted = self.pending.plan_id
+                        self._adopt(self.pending, t_ns)
+                        ms = self.plan.maneuvers
+                        if self.index < 0:
+                            break
+                        continue
+                    dropped, self.pending = self.pending.plan_id, None   # ended before its point
+                self.index += 1
+                self._tstart_ns = t_ns
+                if self.index >= len(ms):
+                    self.hold(np.array([m.end.x_m, m.end.y_m, m.end.psi_rad]))
+                    finished = True
+                    break
+        return self._track(t_ns, pos, psi, nu, boundaries, finished, adopted, dropped)
+
+    @staticmethod
+    def _terminated(m: Maneuver, local: float, pos: FloatArray, psi: float) -> bool:
+        if m.termination == HEADING:
+            fin = math.copysign(1.0, m.nu_r[2]) * wrap_pi(psi - m.end.psi_rad) >= 0.0
+        elif m.termination == CROSSING:
+            c, s = math.cos(m.start.psi_rad), math.sin(m.start.psi_rad)
+            fin = (pos[0] - m.end.x_m) * c + (pos[1] - m.end.y_m) * s >= 0.0
+        else:
+            fin = local >= m.duration_s - 1e-9
+        return fin or local >= 3.0 * m.duration_s + 10.0
+
+    @staticmethod
+    def _pose_at(m: Maneuver, tau: float) -> Pose:
+        r = m.reference(np.array([tau]))[0]
+        return Pose(float(r[0]), float(r[1]), float(r[2]))
+
+    @staticmethod
+    def _ref_at(m: Maneuver, tau: float) -> FloatArray:
+        return m.reference(np.array([tau]))[0]
+
+    def _track(self, t_ns: int, pos: FloatArray, psi: float, nu: FloatArray, boundaries: int, finished: bool,
+               adopted: int, dropped: int) -> Tracking:
+        m = self.maneuver
+        e = np.empty(6)
+        if m is None:
+            trim = self._hold_trim
+            ref = self._hold_pose
+            nu_r = trim.nu_r
+            local = 0.0
+        else:
+            trim = trim_of(self.trims, m)
+            local = (t_ns - self._tstart_ns) * 1e-9
+            self._last_local = local
+            ref = self._ref_at(m, local)
+            nu_r = np.asarray(m.nu_r)
+        e[0:3] = np.asarray(nu, dtype=float) - nu_r
+        c, s = math.cos(ref[2]), math.sin(ref[2])
+        dx, dy = float(pos[0]) - ref[0], float(pos[1]) - ref[1]
+        e[3] = c * dx + s * dy
+        e[4] = -s * dx + c * dy
+        e[5] = wrap_pi(psi - ref[2])
+        tau = trim.tau_ss - trim.K @ (e - trim.e_off)
+        plan_t = (t_ns - self._t0_ns) * 1e-9 if self.plan is not None else 0.0
+        return Tracking(self.plan_id, self.index, m, local, plan_t, ref, np.asarray(nu_r, dtype=float), e, tau,
+                        boundaries, finished, adopted, dropped)
+
+    # --- predicted band --------------------------------------------------------------------
+    def band(self, local_s: float | None = None) -> Band | None:
+        """Predicted mean and sd of e at maneuver-local time `local_s` (default: now) of the current
+        maneuver, interpolated linearly (mean, variance) between the planner's samples."""
+        if self.holding or not self._bands:
+            return None
+        ts, mean, var = self._bands[self.index]
+        if ts.size == 0:
+            return None
+        tau = self._last_local if local_s is None else local_s
+        tau = min(max(tau, 0.0), float(ts[-1]))
+        k = int(np.searchsorted(ts, tau, side="right"))
+        if k <= 0:
+            return Band(mean[0].copy(), np.sqrt(var[0]))
+        if k >= ts.size:
+            return Band(mean[-1].copy(), np.sqrt(var[-1]))
+        w = (tau - ts[k - 1]) / max(ts[k] - ts[k - 1], 1e-12)
+        return Band((1 - w) * mean[k - 1] + w * mean[k], np.sqrt((1 - w) * var[k - 1] + w * var[k]))
+
+    def off_band(self, e: FloatArray, k: float, axes: tuple[int, ...] = (3, 4)) -> bool:
+        """True when an error coordinate in `axes` (default along/cross track) lies outside the
+        predicted mean +- k sd (sd floored by BAND_FLOOR, since terminations zero some variances)."""
+        b = self.band()
+        if b is None:
+            return False
+        sd = np.maximum(b.sd, BAND_FLOOR)
+        return any(abs(float(e[i]) - float(b.mean[i])) > k * float(sd[i]) for i in axes)
