@@ -90,7 +90,8 @@ class NavState:
     u_mps: float
     v_mps: float
     r_radps: float
-    covariance: tuple[tuple[float, ...], ...] | None = None
+    covariance: tuple[tuple[float, ...], ...] | None = field(
+        default=None, metadata={"unit": "SI^2", "doc": "6x6 over x_m, y_m, heading_rad, u_mps, v_mps, r_radps"})
     source_time_us: int = 0
     reset_counter: int = 0
     quality_pct: int = -1
@@ -247,10 +248,10 @@ class LinkStats:
     """
 
     t_ns: int
-    tx: int = 0
-    rx: int = 0
-    rejected: Mapping[str, int] = field(default_factory=dict)
-    bus_errors: int = 0
+    tx: int = field(default=0, metadata={"unit": "1"})
+    rx: int = field(default=0, metadata={"unit": "1"})
+    rejected: Mapping[str, int] = field(default_factory=dict, metadata={"unit": "1"})
+    bus_errors: int = field(default=0, metadata={"unit": "1"})
     last_rx_ns: int | None = None
 
     @property
