@@ -21,6 +21,7 @@ the plant, the start pose and scheduled faults.  SIGTERM / SIGINT stop it cleanl
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import re
 import signal
@@ -432,7 +433,9 @@ def cmd_hil(args: argparse.Namespace) -> int:
         runner.close()
         for s, h in old.items():
             signal.signal(s, h)
-    print("hil: stopped " + " ".join(f"{k}={v}" for k, v in summary.items()), flush=True)
+    text = " ".join(f"{k}={json.dumps(v, separators=(',', ':')) if isinstance(v, dict) else v}"
+                    for k, v in summary.items())
+    print("hil: stopped " + text, flush=True)
     return 0
 
 

@@ -1,0 +1,112 @@
+"""Rigs for the HIL tests: a python-can-remote server and `riskpilot sim hil` as separate processes on loopback."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parent.parent.parent
+HIL_EXAMPLE = REPO / "deploy" / "hil.toml"
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_until(pred: Callable[[], Any], timeout_s: float = 3.0, step_s: float = 0.01) -> Any:
+    """Poll `pred` until truthy (returns its value) or the timeout (returns the last value)."""
+    end = time.monotonic() + timeout_s
+    while True:
+        v = pred()
+        if v or time.monotonic() > end:
+            return v
+        time.sleep(step_s)
+
+
+def start_can_server(port: int) -> subprocess.Popen[bytes]:
+    """python -m can_remote hosting virtual channel 'hil' on 127.0.0.1:port; returns once it accepts."""
+    proc = subprocess.Popen([sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "hil",
+                             "-H", "127.0.0.1", "-p", str(port)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    end = time.monotonic() + 10.0
+    while True:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                return proc
+        except OSError:
+            if proc.poll() is not None or time.monotonic() > end:
+                proc.kill()
+                raise RuntimeError("python -m can_remote did not start") from None
+            time.sleep(0.05)
+
+
+def hil_config_text(can_port: int, nav_port: int, thruster: str = "can", thruster_port: int = 0,
+                    hil_extra: str = "", faults: str = "", sim_extra: str = "") -> str:
+    """deploy/hil.toml pointed at test ports; `hil_extra` / `faults` / `sim_extra` append keys to those tables."""
+    text = HIL_EXAMPLE.read_text(encoding="utf-8")
+    text = text.replace("ws://127.0.0.1:54701/", f"ws://127.0.0.1:{can_port}/")
+    text = text.replace("udpin:127.0.0.1:14551", f"udpin:127.0.0.1:{nav_port}")
+    text = text.replace('thruster = "can"', f'thruster = "{thruster}"')
+    if thruster_port:
+        text = text.replace("udpout:127.0.0.1:14560", f"udpout:127.0.0.1:{thruster_port}")
+    if hil_extra:
+        text = text.replace("[sim.hil]\n", "[sim.hil]\n" + hil_extra + "\n")
+    if sim_extra:
+        text = text.replace("[sim]\nseed = 1\n", "[sim]\nseed = 1\n" + sim_extra + "\n")
+    if faults:
+        head, _, _ = text.partition("[sim.hil.faults]")
+        text = head + "[sim.hil.faults]\n" + faults + "\n"
+    return text
+
+
+def start_hil(config: Path, *extra: str) -> subprocess.Popen[str]:
+    """`python -m riskpilot sim hil --config FILE`; returns after its 'hil: ready' line."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, "-m", "riskpilot", "sim", "hil", "--config", str(config), *extra],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=env)
+    assert p.stdout is not None
+    line = p.stdout.readline()
+    if not line.startswith("hil: ready"):
+        p.kill()
+        out, err = p.communicate(timeout=5)
+        raise RuntimeError(f"riskpilot sim hil did not start: {line!r} {out!r} {err!r}")
+    return p
+
+
+def stop(p: subprocess.Popen[Any], sig: int = 15, timeout_s: float = 5.0) -> tuple[int, str, str]:
+    """Send `sig`, wait; (returncode, stdout, stderr).  Kills it if it does not exit in time."""
+    if p.poll() is None:
+        p.send_signal(sig)
+    try:
+        out, err = p.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        out, err = p.communicate()
+        return -999, out or "", err or ""
+    return p.returncode, out or "", err or ""
+
+
+def summary(stdout: str) -> dict[str, str]:
+    """The key=value pairs of the 'hil: stopped ...' line."""
+    for line in stdout.splitlines():
+        if line.startswith("hil: stopped"):
+            out = {}
+            for tok in line.split()[2:]:
+                k, _, v = tok.partition("=")
+                out[k] = v
+            return out
+    return {}

@@ -1,0 +1,216 @@
+"""The simulator as its own process on loopback: real CAN frames (python-can-remote) and real MAVLink datagrams.
+
+A test client plays the onboard service with the drivers' autopilot side (CanThrusterLink on the
+`remote` bus, MavlinkStateSource on a udpin navigation port, MavlinkThrusterLink for the MAVLink
+thruster) against `python -m riskpilot sim hil --config FILE` in a child process.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import can
+import pytest
+from _hil_helpers import free_udp_port, hil_config_text, start_hil, stop, summary, wait_until
+
+from autopilot.clock import MonotonicClock
+from autopilot.messages import GnssFix, HeadingMeasurement, ThrusterFault, ThrusterLimits, YawRateMeasurement
+from drivers.can_thruster import CanThrusterLink
+from drivers.mavlink_core import MavEndpoint, UdpTransport
+from drivers.mavlink_nav import GeoOrigin
+from drivers.mavlink_thruster import MavlinkThrusterLink
+from drivers.mavlink_vehicle import MavlinkStateSource
+
+LIMITS = ThrusterLimits(max_thrust_n=8.0, azimuth_limit_rad=math.pi, reverse_thrust=True)
+CYCLE_S = 0.02  # the client's "control loop": 50 Hz
+
+
+class Client:
+    """The autopilot side: navigation in on a udpin port, thruster link out."""
+
+    def __init__(self, nav_port: int) -> None:
+        self.clock = MonotonicClock()
+        self.ep = MavEndpoint(UdpTransport("udpin", "127.0.0.1", nav_port), self.clock, 1, 1, "nav")
+        self.src = MavlinkStateSource(self.ep, self.clock, GeoOrigin(0.0, 0.0), own_endpoint=True)
+        self.ep.start()
+        self.link: CanThrusterLink | MavlinkThrusterLink | None = None
+
+    def drive(self, thrust_n: float, azimuth_rad: float, seconds: float) -> None:
+        assert self.link is not None
+        t_next = time.monotonic()
+        end = t_next + seconds
+        while time.monotonic() < end:
+            self.link.command(thrust_n, azimuth_rad, True)
+            t_next += CYCLE_S
+            time.sleep(max(0.0, t_next - time.monotonic()))
+
+    def close(self) -> None:
+        if self.link is not None:
+            self.link.close()
+        self.src.close()
+
+
+@pytest.fixture
+def nav_port() -> int:
+    return free_udp_port()
+
+
+@pytest.fixture
+def client(nav_port: int) -> Iterator[Client]:
+    c = Client(nav_port)
+    yield c
+    c.close()
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "hil.toml"
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def test_hil_process_over_can_and_mavlink(tmp_path: Path, can_server_port: int, nav_port: int,
+                                          client: Client) -> None:
+    """Thrust forward over CAN -> the reported position advances, status comes back; silence -> zero thrust;
+    SIGTERM -> clean exit."""
+    cfg = write(tmp_path, hil_config_text(can_server_port, nav_port))
+    hil = start_hil(cfg)
+    try:
+        client.link = CanThrusterLink(can.Bus(interface="remote", channel=f"ws://127.0.0.1:{can_server_port}/"),
+                                      client.clock, LIMITS)
+        first = wait_until(client.src.latest, 5.0)
+        assert first is not None, "no ODOMETRY from the HIL process"
+        assert abs(first.x_m) < 0.05 and abs(first.u_mps) < 0.05
+        client.drive(4.0, 0.0, 3.0)
+        st = client.link.status()
+        nav = client.src.latest()
+        assert st is not None and nav is not None
+        # 4 N for 3 s: steady speed 0.36 m/s (x_u u + x_uu u^2 = 4), about 0.8 m covered
+        assert nav.x_m - first.x_m > 0.4, nav
+        assert 0.2 < nav.u_mps < 0.45, nav
+        assert abs(st.thrust_n - 4.0) < 0.05 and st.enabled and st.fault == ThrusterFault.OK, st
+        assert st.rpm > 1000 and abs(st.azimuth_rad) < 1e-3 and 15.0 < st.temperature_c < 60.0, st
+        assert client.clock.now_ns() - st.t_ns < 0.2e9  # fresh (status at 50 Hz)
+        assert client.clock.now_ns() - nav.t_ns < 0.2e9
+        sensors = client.src.sensors()
+        assert any(isinstance(s, GnssFix) for s in sensors)
+        assert any(isinstance(s, HeadingMeasurement) for s in sensors)
+        assert any(isinstance(s, YawRateMeasurement) for s in sensors)
+        # the client stops sending: after can.command_timeout_s (0.3 s) the thruster stops on its own
+        time.sleep(1.0)
+        st = client.link.status()
+        assert st is not None
+        assert st.fault == ThrusterFault.CMD_TIMEOUT and not st.enabled, st
+        assert abs(st.thrust_n) < 0.05, st
+        later = client.src.latest()
+        assert later is not None and later.u_mps < nav.u_mps  # coasting down
+    finally:
+        rc, out, err = stop(hil, signal.SIGTERM)
+    assert rc == 0, (out, err)
+    s = summary(out)
+    assert s, out
+    assert int(s["cmd_timeouts"]) == 1 and int(s["cmd_rx"]) >= 100, s
+    assert int(s["odometry"]) > 100 and int(s["status"]) > 100, s
+    assert s["cmd_rejected"] == "{}", s
+
+
+def test_sigint_and_duration_end_it_cleanly(tmp_path: Path, can_server_port: int, nav_port: int,
+                                            client: Client) -> None:
+    cfg = write(tmp_path, hil_config_text(can_server_port, nav_port))
+    hil = start_hil(cfg)
+    assert wait_until(client.src.latest, 5.0) is not None
+    rc, out, err = stop(hil, signal.SIGINT)
+    assert rc == 0, (out, err)
+    assert "hil: stopped" in out and not err.strip(), err
+    t0 = time.monotonic()
+    hil = start_hil(cfg, "--duration", "1.0")
+    rc, out, err = stop(hil, 0, timeout_s=10.0)   # signal 0: just wait for it
+    assert rc == 0, (out, err)
+    assert 0.9 <= float(summary(out)["elapsed_s"]) < 1.5
+    assert time.monotonic() - t0 < 10.0
+
+
+def test_thruster_fault_window_is_reported_over_can(tmp_path: Path, can_server_port: int, nav_port: int,
+                                                    client: Client) -> None:
+    """A [sim.hil.faults] window: the thruster reports STALL and gives no thrust; the vessel stays put."""
+    cfg = write(tmp_path, hil_config_text(can_server_port, nav_port, faults=(
+        'thruster_fault_start_s = 0.0\nthruster_fault_end_s = 1000.0\nthruster_fault_code = "stall"')))
+    hil = start_hil(cfg)
+    try:
+        client.link = CanThrusterLink(can.Bus(interface="remote", channel=f"ws://127.0.0.1:{can_server_port}/"),
+                                      client.clock, LIMITS)
+        assert wait_until(client.src.latest, 5.0) is not None
+        client.drive(6.0, 0.0, 1.5)
+        st = client.link.status()
+        nav = client.src.latest()
+        assert st is not None and nav is not None
+        assert st.fault == ThrusterFault.STALL and st.thrust_n == 0.0 and not st.enabled, st
+        assert abs(nav.x_m) < 0.02 and abs(nav.u_mps) < 0.02, nav
+    finally:
+        rc, out, err = stop(hil)
+    assert rc == 0, (out, err)
+
+
+def test_hil_process_with_the_mavlink_thruster(tmp_path: Path, nav_port: int, client: Client) -> None:
+    """drivers.thruster = 'mavlink': SET_ACTUATOR_CONTROL_TARGET in, ACTUATOR_OUTPUT_STATUS back."""
+    thr_port = free_udp_port()
+    cfg = write(tmp_path, hil_config_text(1, nav_port, thruster="mavlink", thruster_port=thr_port))
+    hil = start_hil(cfg)
+    try:
+        ep = MavEndpoint(UdpTransport("udpout", "127.0.0.1", thr_port), client.clock, 1, 1, "ap-thr")
+        client.link = MavlinkThrusterLink(ep, client.clock, LIMITS, 1, 25)
+        ep.start()
+        first = wait_until(client.src.latest, 5.0)
+        assert first is not None
+        client.drive(4.0, 0.0, 2.0)
+        st = client.link.status()
+        nav = client.src.latest()
+        assert st is not None and nav is not None
+        assert abs(st.thrust_n - 4.0) < 0.05 and st.enabled and st.fault == ThrusterFault.OK, st
+        assert nav.x_m - first.x_m > 0.2, nav
+        time.sleep(0.8)
+        st = client.link.status()
+        assert st is not None and st.fault == ThrusterFault.CMD_TIMEOUT and abs(st.thrust_n) < 0.05, st
+    finally:
+        rc, out, err = stop(hil)
+    assert rc == 0, (out, err)
+    assert int(summary(out)["cmd_timeouts"]) == 1
+
+
+@pytest.mark.parametrize("edit, needle", [
+    (("[sim.hil]\n", "[sim.hil]\nbogus_key = 1\n"), "sim.hil.bogus_key"),
+    (("tick_hz = 100.0", "tick_hz = 5.0"), "sim.hil.tick_hz"),
+    (('sensor_dropout_sensors = "gnss"', 'sensor_dropout_sensors = "gnss,sonar"'), "sensor_dropout_sensors"),
+    (("thruster_fault_end_s = 0.0", "thruster_fault_start_s2 = 0.0"), "thruster_fault_start_s2"),
+    (("height_m = 0.02", "height_m = -1"), "sim.waves.height_m"),
+    (('nav_url = "udpin:127.0.0.1:14551"', 'nav_url = "serial:/dev/ttyUSB0:57600"'), "mavlink.nav_url"),
+])
+def test_bad_config_is_one_line_and_exit_2(tmp_path: Path, edit: tuple[str, str], needle: str) -> None:
+    import subprocess
+    import sys
+
+    from _hil_helpers import HIL_EXAMPLE, REPO
+
+    text = HIL_EXAMPLE.read_text(encoding="utf-8")
+    assert edit[0] in text
+    cfg = write(tmp_path, text.replace(edit[0], edit[1], 1))
+    p = subprocess.run([sys.executable, "-m", "riskpilot", "sim", "hil", "--config", str(cfg)],
+                       capture_output=True, text=True, cwd=REPO, timeout=30)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and str(cfg) in lines[0], p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_missing_config_file_is_exit_2(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from _hil_helpers import REPO
+
+    p = subprocess.run([sys.executable, "-m", "riskpilot", "sim", "hil", "--config", str(tmp_path / "nope.toml")],
+                       capture_output=True, text=True, cwd=REPO, timeout=30)
+    assert p.returncode == 2 and "no such file" in p.stderr and len(p.stderr.strip().splitlines()) == 1
