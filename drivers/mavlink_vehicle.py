@@ -44,6 +44,8 @@ from drivers.mavlink_nav import (
 from drivers.stats import LinkCounters
 
 FORCE_ARM_MAGIC = 21196
+SECURITY_REJECTS = frozenset({"unsigned", "bad_signature", "replay", "stale_stream"})
+REJECT_REPORT_PERIOD_NS = 10_000_000_000
 STATUSTEXT_LEN = 50
 POSITION_IGNORE_XY = 0b11  # type_mask bits: x, y ignored
 YAW_IGNORE = 1 << 10
@@ -79,6 +81,7 @@ class VehicleOptions:
     origin: GeoOrigin = GeoOrigin(0.0, 0.0)
     heartbeat_period_ns: int = 1_000_000_000
     params: Mapping[str, float] = field(default_factory=dict)  # read-only, answered to PARAM_REQUEST_*
+    stall_ns: int = 2_000_000_000  # no telemetry from the loop this long: heartbeat says MAV_STATE_CRITICAL
 
 
 def _for_us(m: Any, ep: MavEndpoint) -> bool:
@@ -112,6 +115,9 @@ class MavlinkVehicleLink:
         self._next_heartbeat_ns = 0
         self._text_id = 0
         self.gcs_last_heartbeat_ns: int | None = None
+        self._last_tel_ns: int | None = None  # our clock when the loop last reported
+        self._reported_rejects: dict[str, int] = {}
+        self._next_reject_report_ns = 0
         self.mission = MissionServer(ep, self.options.origin, self._commands.append)
         self._params = list(self.options.params.items())
         ep.add_handler(self._on_message)
@@ -130,6 +136,7 @@ class MavlinkVehicleLink:
         with self._lock:
             last, self._last = self._last, tel
             self.mode, self.armed = tel.mode, tel.armed
+            self._last_tel_ns = self.clock.now_ns()
         boot_ms = self._boot_ms(tel.t_ns)
         pose = (tel.x_m, tel.y_m, tel.heading_rad, tel.u_mps, tel.v_mps, tel.r_radps)
         if all(math.isfinite(v) for v in pose):
@@ -193,8 +200,10 @@ class MavlinkVehicleLink:
         if t_ns < self._next_heartbeat_ns:
             return
         self._next_heartbeat_ns = t_ns + self.options.heartbeat_period_ns
-        self.send_heartbeat()
+        stalled = self._last_tel_ns is not None and t_ns - self._last_tel_ns > self.options.stall_ns
+        self.send_heartbeat(critical=stalled)
         st = self.ep.stats()
+        self._report_rejects(st.rejected, t_ns)
         total = st.rx + st.rejected_total
         drop = min(10000, round(10000 * st.rejected_total / total)) if total else 0
         last = self._last
@@ -208,7 +217,21 @@ class MavlinkVehicleLink:
         if last is not None and last.mission_seq >= 0:
             self.ep.send(self.ep.mav.mission_current_encode(last.mission_seq, len(self.mission.items)))
 
-    def send_heartbeat(self) -> None:
+    def _report_rejects(self, rejected: Mapping[str, int], t_ns: int) -> None:
+        """STATUSTEXT WARNING when packets were refused since the last report (at most every 10 s)."""
+        if t_ns < self._next_reject_report_ns:
+            return
+        new = {k: v - self._reported_rejects.get(k, 0) for k, v in rejected.items()
+               if k in SECURITY_REJECTS and v > self._reported_rejects.get(k, 0)}
+        if not new:
+            return
+        self._reported_rejects = {k: v for k, v in rejected.items() if k in SECURITY_REJECTS}
+        self._next_reject_report_ns = t_ns + REJECT_REPORT_PERIOD_NS
+        text = "link rejected " + ", ".join(f"{n} {k}" for k, n in sorted(new.items()))
+        self.send_status_text(text, Severity.WARNING)
+
+    def send_heartbeat(self, critical: bool = False) -> None:
+        """HEARTBEAT now; `critical` (MAV_STATE_CRITICAL) says the loop stopped reporting."""
         base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.armed:
             base |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
@@ -217,6 +240,8 @@ class MavlinkVehicleLink:
         if self.mode == VehicleMode.GUIDED:
             base |= mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
         state = mavlink2.MAV_STATE_ACTIVE if self.armed else mavlink2.MAV_STATE_STANDBY
+        if critical:
+            state = mavlink2.MAV_STATE_CRITICAL
         self.ep.send(
             self.ep.mav.heartbeat_encode(
                 mavlink2.MAV_TYPE_SURFACE_BOAT, mavlink2.MAV_AUTOPILOT_GENERIC, base, int(self.mode), state

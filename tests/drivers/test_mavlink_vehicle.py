@@ -239,3 +239,34 @@ def test_scripted_mavutil_gcs_detects_arms_and_uploads(monkeypatch: pytest.Monke
     finally:
         veh.close()
         gcs.close()
+
+
+def test_heartbeat_turns_critical_when_the_loop_stops_reporting(h: Harness) -> None:
+    h.veh.send_telemetry(Telemetry(h.clock.now_ns(), 0, 0, 0, armed=True))
+    h.veh._tick(h.clock.now_ns())
+    assert h.out("HEARTBEAT")[0].system_status == mavlink2.MAV_STATE_ACTIVE
+    h.clock.advance_ns(2_100_000_000)
+    h.veh._tick(h.clock.now_ns())
+    assert h.out("HEARTBEAT")[0].system_status == mavlink2.MAV_STATE_CRITICAL
+    h.veh.send_telemetry(Telemetry(h.clock.now_ns(), 0, 0, 0, armed=True))
+    h.clock.advance_ns(1_000_000_000)
+    h.veh._tick(h.clock.now_ns())
+    assert h.out("HEARTBEAT")[0].system_status == mavlink2.MAV_STATE_ACTIVE
+
+
+def test_refused_packets_are_reported_to_the_operator_at_most_every_10_s(h: Harness) -> None:
+    h.ep.mav.sig_rejects.update({"unsigned": 3, "bad_signature": 1})
+    h.veh._tick(h.clock.now_ns())
+    (txt,) = h.out("STATUSTEXT")
+    assert txt.severity == mavlink2.MAV_SEVERITY_WARNING
+    assert txt.text == "link rejected 1 bad_signature, 3 unsigned"
+    h.ep.mav.sig_rejects.update({"unsigned": 2})
+    h.clock.advance_ns(5_000_000_000)
+    h.veh._tick(h.clock.now_ns())
+    assert h.out("STATUSTEXT") == []
+    h.clock.advance_ns(5_000_000_000)
+    h.veh._tick(h.clock.now_ns())
+    assert h.out("STATUSTEXT")[0].text == "link rejected 2 unsigned"
+    h.clock.advance_ns(20_000_000_000)
+    h.veh._tick(h.clock.now_ns())
+    assert h.out("STATUSTEXT") == []  # nothing new
