@@ -62,7 +62,9 @@ def validate(trims: TrimLibrary, world: World, maneuvers: list[Maneuver], runs: 
     for k, s in enumerate(pred):
         x = mc.samples[:, k, :]
         ok = ~np.isnan(x[:, 0])
-        if ok.sum() < 0.9 * runs:
+        if ok.sum() < runs:
+            # some runs terminated this maneuver before this sample (early crossing or heading):
+            # the rest are a biased subset, so the sample is not comparable with the marginal
             continue
         x = x[ok]
         mean_mc = x.mean(axis=0)

@@ -26,10 +26,18 @@ PROJECTED_INDEX = {TIME: None, HEADING: 5, CROSSING: 3}
 LEG_TRIM = "b"  # waypoint legs are driven at (U, 0)
 
 
-def advance(pose: Pose, nu: FloatArray, tau: float) -> Pose:
-    """Reference pose after `tau` seconds of constant body velocity `nu` = [u, v, r]."""
-    x, y, psi = _advance_arrays(pose, nu, np.array([tau]))
-    return Pose(float(x[0]), float(y[0]), float(psi[0]))
+def advance(pose: Pose, nu: FloatArray | tuple[float, float, float], tau: float) -> Pose:
+    """Reference pose after `tau` seconds of constant body velocity `nu` = [u, v, r] (scalar math)."""
+    u, v, r = float(nu[0]), float(nu[1]), float(nu[2])
+    if abs(r) < 1e-12:
+        bx, by = u * tau, v * tau
+    else:
+        th = r * tau
+        s, c = math.sin(th), math.cos(th)
+        bx = (s * u + (c - 1.0) * v) / r
+        by = ((1.0 - c) * u + s * v) / r
+    cp, sp = math.cos(pose.psi_rad), math.sin(pose.psi_rad)
+    return Pose(pose.x_m + cp * bx - sp * by, pose.y_m + sp * bx + cp * by, pose.psi_rad + r * tau)
 
 
 def _advance_arrays(pose: Pose, nu: FloatArray, tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -70,11 +78,10 @@ class Maneuver:
 
 def make_trim(trim: TrimDesign, start: Pose, duration_s: float, kind: str = "trim") -> Maneuver:
     """A trim maneuver; turns in place (u_r = 0, r_r != 0) end on heading (paper III-C)."""
-    end = advance(start, trim.nu_r, duration_s)
-    turning_in_place = trim.u_r == 0.0 and trim.r_r != 0.0
-    term = HEADING if turning_in_place else TIME
-    return Maneuver(kind, trim.letter, duration_s, start, end, term,
-                    (float(trim.nu_r[0]), float(trim.nu_r[1]), float(trim.nu_r[2])))
+    nu = (float(trim.nu_r[0]), float(trim.nu_r[1]), float(trim.nu_r[2]))
+    end = advance(start, nu, duration_s)
+    term = HEADING if nu[0] == 0.0 and nu[2] != 0.0 else TIME
+    return Maneuver(kind, trim.letter, duration_s, start, end, term, nu)
 
 
 def align_duration(trim: TrimDesign, start: Pose, target: FloatArray) -> float | None:

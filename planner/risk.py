@@ -87,6 +87,8 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
     radius = world.footprint_radius_m
     Sxx, Sxy, Syy = float(Sigma[3, 3]), float(Sigma[3, 4]), float(Sigma[4, 4])
     reach = radius + ALPHA_SKIP * math.sqrt(max(Sxx + Syy, 0.0))  # >= 8 sd in any direction
+    if not world.moving_edges.n_poly and world.clearance_field().lower_bound(hx, hy) > reach - radius:
+        return ebar, Sigma, 1.0  # broad phase: nothing within 8 sd of the mean (static clearance grid)
     tests: list[tuple[float, float, float, float]] = []  # (margin, n_ref_x, n_ref_y, d)
 
     def add(qx: float, qy: float, dist: float) -> bool:

@@ -118,6 +118,9 @@ class Planner:
         """Nominal reference of the maneuvers (footprint included) clear of obstacles and inside bounds."""
         t = t0
         for m in ms:
+            if not world.moving_edges.n_poly and self._far_from_everything(world, m):
+                t += m.duration_s
+                continue
             speed = math.hypot(m.nu_r[0], m.nu_r[1])
             n = max(1, int(math.ceil(max(m.duration_s * speed / COLLISION_STEP_M, m.duration_s / COLLISION_STEP_S))))
             taus = np.linspace(0.0, m.duration_s, n + 1)
@@ -126,6 +129,26 @@ class Planner:
             if float(clear.min()) <= 0.0:
                 return False
             t += m.duration_s
+        return True
+
+    @staticmethod
+    def _far_from_everything(world: World, m: Maneuver) -> bool:
+        """Broad phase: the maneuver's path (within a disc around its chord) is clear of every
+        obstacle's bounding box and well inside the bounds' half-planes, so the fine check can be skipped."""
+        r = world.footprint_radius_m
+        cx, cy = 0.5 * (m.start.x_m + m.end.x_m), 0.5 * (m.start.y_m + m.end.y_m)
+        speed = math.hypot(m.nu_r[0], m.nu_r[1])
+        reach = 0.5 * speed * m.duration_s + r + 1e-6  # the path lies within half its length of the chord's middle
+        if world.edges.n_poly:
+            lo, hi = world.edges.lo, world.edges.hi
+            gx = np.maximum(np.maximum(lo[:, 0] - cx, cx - hi[:, 0]), 0.0)
+            gy = np.maximum(np.maximum(lo[:, 1] - cy, cy - hi[:, 1]), 0.0)
+            if float(np.min(gx * gx + gy * gy)) <= reach * reach:
+                return False
+        if world.bound_edges.n_poly:
+            hp = world.bound_halfplanes
+            if hp is None or float(np.min(hp[0] @ np.array([cx, cy]) - hp[1])) <= reach:
+                return False
         return True
 
     def plan(self, world: World, start: StatState | None = None, t0_abs: float = 0.0, no_risk: bool = False,
@@ -167,13 +190,15 @@ class Planner:
                 if not self.reference_clear(world, node.maneuvers, t0_abs + node.t_parent):
                     continue
                 state = parent.stats
-                for m in node.maneuvers:
-                    state = propagate_maneuver(trims, world, state, m, dt_obs, t0_abs, with_risk=weight > 0.0)
-                evaluations += 1
-                if math.sqrt(max(float(state.Sigma[5, 5]), 0.0)) > max_sd:
-                    continue  # heading spread beyond the linearisation's reach (analytic-risk.md 6.18)
-                if weight > 0.0 and state.surv <= 0.0:
-                    continue
+                if weight > 0.0:
+                    for m in node.maneuvers:
+                        state = propagate_maneuver(trims, world, state, m, dt_obs, t0_abs)
+                    evaluations += 1
+                    if math.sqrt(max(float(state.Sigma[5, 5]), 0.0)) > max_sd:
+                        continue  # heading spread beyond the linearisation's reach (analytic-risk.md 6.18)
+                    if state.surv <= 0.0:
+                        continue
+                # duration only (--no-risk): no statistics are needed during the search
                 node.stats = state
                 node.g = node.T / (state.surv ** weight) if weight > 0.0 else node.T
                 if record_tree:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -70,6 +71,14 @@ class World:
         object.__setattr__(self, "bound_edges", EdgeSet.from_polygons(b))
         object.__setattr__(self, "bound_halfplanes", convex_halfplanes(b[0]) if b else None)
 
+    def clearance_field(self) -> ClearanceField:
+        """Grid of the static clearance (obstacles and bounds), built on first use; see ClearanceField."""
+        f = self.__dict__.get("_field")
+        if f is None:
+            f = ClearanceField.build(self)
+            object.__setattr__(self, "_field", f)
+        return f
+
     def moving_offset(self, t_s: float) -> FloatArray:
         return self.moving_vel * t_s
 
@@ -102,3 +111,47 @@ class World:
 
 def _ccw(v: FloatArray) -> FloatArray:
     return v if polygon_area(v) >= 0 else v[::-1].copy()
+
+
+@dataclass(frozen=True)
+class ClearanceField:
+    """Static clearance sampled on a grid, for broad-phase rejection.
+
+    Clearance is 1-Lipschitz, so at any point p the true clearance is at least
+    field(nearest node) - |p - node| >= field(nearest node) - half_diag.  Points off the grid get
+    -inf (no shortcut).
+    """
+
+    x0: float
+    y0: float
+    step: float
+    values: FloatArray
+
+    @staticmethod
+    def build(world: World, step: float = 0.05) -> ClearanceField:
+        pts = [o for o in world.obstacles]
+        if world.bounds is not None:
+            pts.append(world.bounds)
+        if not pts:
+            return ClearanceField(0.0, 0.0, step, np.full((1, 1), np.inf))
+        allv = np.vstack(pts)
+        pad = 2.0
+        lo = allv.min(axis=0) - (0.0 if world.bounds is not None else pad)
+        hi = allv.max(axis=0) + (0.0 if world.bounds is not None else pad)
+        nx = int(np.ceil((hi[0] - lo[0]) / step)) + 1
+        ny = int(np.ceil((hi[1] - lo[1]) / step)) + 1
+        gx = lo[0] + step * np.arange(nx)
+        gy = lo[1] + step * np.arange(ny)
+        X, Y = np.meshgrid(gx, gy, indexing="ij")
+        grid = np.stack([X.ravel(), Y.ravel()], axis=1)
+        static = World(world.name, world.start, world.goal, world.obstacles, world.bounds, (), world.footprint_radius_m)
+        vals = np.concatenate([static.clearance(grid[k:k + 4096]) for k in range(0, len(grid), 4096)])
+        return ClearanceField(float(lo[0]), float(lo[1]), step, vals.reshape(nx, ny))
+
+    def lower_bound(self, x: float, y: float) -> float:
+        """A lower bound on the static clearance at (x, y) (-inf off the grid)."""
+        i = int(round((x - self.x0) / self.step))
+        j = int(round((y - self.y0) / self.step))
+        if i < 0 or j < 0 or i >= self.values.shape[0] or j >= self.values.shape[1]:
+            return -math.inf
+        return float(self.values[i, j]) - 0.7072 * self.step

@@ -1,0 +1,95 @@
+"""`riskpilot plan SCENARIO [--no-risk] [--json] [--plot FILE.png]`: wiring of scenario, planner and output."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from typing import Any
+
+from autopilot.clock import MonotonicClock
+from autopilot.scenario import load_scenario
+from planner.errors import RiskpilotError
+from planner.maneuvers import Maneuver
+from planner.risk import initial_state
+from planner.search import Budget, Planner, PlanResult
+from planner.trims import TrimLibrary
+
+
+def maneuver_dict(m: Maneuver) -> dict[str, Any]:
+    return {
+        "kind": m.kind, "letter": m.letter, "duration_s": m.duration_s, "termination": m.termination,
+        "start": [m.start.x_m, m.start.y_m, m.start.psi_rad], "end": [m.end.x_m, m.end.y_m, m.end.psi_rad],
+        "waypoint": m.waypoint,
+    }
+
+
+def result_dict(result: PlanResult, planning_time_s: float) -> dict[str, Any]:
+    plan = result.plan
+    out: dict[str, Any] = {
+        "status": result.status.value,
+        "plan": plan.code() if plan else None,
+        "plan_paper": plan.paper_code() if plan else None,
+        "duration_s": result.duration_s if plan else None,
+        "p_hit": result.p_hit if plan else None,
+        "cost_s": result.cost_s if plan and math.isfinite(result.cost_s) else None,
+        "iterations": result.iterations,
+        "evaluations": result.evaluations,
+        "generated": result.generated,
+        "planning_time_s": planning_time_s,
+        "maneuvers": [maneuver_dict(m) for m in plan.maneuvers] if plan else [],
+        "reference": plan.reference(0.5).tolist() if plan else [],
+    }
+    return out
+
+
+def run_planner(scenario_ref: str, no_risk: bool, record_tree: bool = False,
+                deadline_s: float | None = None) -> tuple[Any, TrimLibrary, PlanResult, float]:
+    scenario = load_scenario(scenario_ref)
+    trims = TrimLibrary(scenario.vessel)
+    clock = MonotonicClock()
+    cfg = scenario.vessel.planner
+    limit = cfg.deadline_s if deadline_s is None else deadline_s
+    t0 = clock.now_ns()
+    budget = Budget(cfg.max_expansions, t0 + int(limit * 1e9) if limit > 0 else None, clock.now_ns)
+    start = initial_state(scenario.start_nu)
+    result = Planner(trims).plan(scenario.world, start, no_risk=no_risk, budget=budget, record_tree=record_tree)
+    return scenario, trims, result, (clock.now_ns() - t0) / 1e9
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    if args.plot is not None and not str(args.plot).lower().endswith(".png"):
+        raise RiskpilotError(f"--plot {args.plot}: the plot is written as PNG, give a file name ending in .png")
+    scenario, trims, result, dt = run_planner(args.scenario, args.no_risk, record_tree=args.plot is not None,
+                                              deadline_s=args.deadline)
+    out = result_dict(result, dt)
+    if args.plot is not None and result.plan is not None:
+        from logs_tools.plan_plot import plot_plan
+
+        plot_plan(args.plot, scenario.world, result, trims, title=f"{scenario.name}: {out['plan_paper']}")
+        out["plot"] = str(args.plot)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        if result.plan is None:
+            print(f"no plan: {result.status.value} after {result.iterations} iterations ({dt * 1e3:.1f} ms)")
+        else:
+            print(f"plan {out['plan_paper']}   (code {out['plan']})")
+            print(f"duration {result.duration_s:.2f} s   P(hit) {result.p_hit:.4f}   cost {out['cost_s']:.2f} s"
+                  if out["cost_s"] is not None else f"duration {result.duration_s:.2f} s   P(hit) {result.p_hit:.4f}")
+            print(f"{result.iterations} iterations, {result.evaluations} evaluations, {dt * 1e3:.1f} ms")
+            if "plot" in out:
+                print(f"plot written to {out['plot']}")
+    return 0 if result.plan is not None else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("plan", help="plan from the scenario's start to its goal (risk-aware A*)",
+                       description="Plan with the risk-aware A* (cost T / (1 - P_hit)); --no-risk plans for "
+                                   "duration alone (the paper's shortest plan).")
+    p.add_argument("scenario", help="scenario TOML file, or a built-in name (two-islands, harbour)")
+    p.add_argument("--no-risk", action="store_true", help="plan for duration alone")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="FILE.png", help="draw obstacles, waypoints, search tree, plan and envelopes")
+    p.add_argument("--deadline", type=float, default=None, metavar="S", help="planning deadline in seconds")
+    p.set_defaults(func=cmd_plan)
