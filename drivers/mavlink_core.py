@@ -9,31 +9,47 @@ pymavlink `mavutil` user in the process. Each endpoint runs one receive thread n
 from __future__ import annotations
 
 import collections
-import contextlib
 import hashlib
 import hmac
 import os
-import select
-import socket
 import stat
 import struct
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.clock import Clock, WallClock
 from autopilot.messages import LinkStats
-from drivers.config import check_url
-from drivers.errors import LinkClosedError, LinkOpenError, SigningKeyError
+from drivers.errors import LinkClosedError, SigningKeyError
+from drivers.mavlink_transport import (  # re-exported: the endpoint's transports
+    FdTransport,
+    Transport,
+    UdpTransport,
+    open_serial,
+    open_transport,
+)
 from drivers.stats import LinkCounters
+
+__all__ = [
+    "FdTransport",
+    "MavEndpoint",
+    "SafeMAVLink",
+    "Signing",
+    "Transport",
+    "UdpTransport",
+    "load_signing_key",
+    "open_endpoint",
+    "open_serial",
+    "open_transport",
+    "passphrase_key",
+]
 
 MAVLink_message = mavlink2.MAVLink_message
 SIGNING_EPOCH_S = 1420070400  # 2015-01-01 UTC: MAVLink signing timestamps count 10 us from here
-MAX_UDP_PEERS = 8
 Handler = Callable[[Any, int], None]
 Ticker = Callable[[int], None]
 
@@ -106,9 +122,7 @@ def load_signing_key(path: str | Path) -> bytes:
             return bytes.fromhex(text.decode("ascii"))
         except (ValueError, UnicodeDecodeError):
             pass
-    raise SigningKeyError(
-        f"signing key file {p} must hold 32 raw bytes or 64 hex digits, got {len(data)} bytes"
-    )
+    raise SigningKeyError(f"signing key file {p} must hold 32 raw bytes or 64 hex digits, got {len(data)} bytes")
 
 
 def passphrase_key(passphrase: str) -> bytes:
@@ -120,122 +134,6 @@ def passphrase_key(passphrase: str) -> bytes:
 class Signing:
     key: bytes
     link_id: int = 0
-
-
-# --------------------------------------------------------------------------------------------
-# Transports
-# --------------------------------------------------------------------------------------------
-
-
-class Transport(Protocol):
-    datagrams: bool  # True: each read() returns whole packets (UDP); False: a byte stream
-
-    def read(self, timeout_s: float) -> bytes: ...
-
-    def write(self, buf: bytes) -> None: ...
-
-    def close(self) -> None: ...
-
-
-class UdpTransport:
-    """udpin: bind HOST:PORT and reply to every peer heard from; udpout: send to HOST:PORT."""
-
-    datagrams = True
-
-    def __init__(self, mode: str, host: str, port: int) -> None:
-        self.mode = mode
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        with contextlib.suppress(OSError):  # room for bursts (a mission download, a param list)
-            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        try:
-            if mode == "udpin":
-                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-                self.sock.bind((host, port))
-                self.peers: list[tuple[str, int]] = []
-            else:
-                self.sock.bind(("127.0.0.1" if host.startswith("127.") else "", 0))
-                self.peers = [(socket.gethostbyname(host), port)]
-        except OSError as exc:
-            self.sock.close()
-            raise LinkOpenError(f"cannot open {mode}:{host}:{port}: {exc.strerror or exc}") from None
-        self.sock.setblocking(False)
-
-    @property
-    def local_port(self) -> int:
-        return int(self.sock.getsockname()[1])
-
-    def read(self, timeout_s: float) -> bytes:
-        r, _, _ = select.select([self.sock], [], [], timeout_s)
-        if not r:
-            return b""
-        try:
-            data, addr = self.sock.recvfrom(65535)
-        except (BlockingIOError, ConnectionRefusedError):
-            return b""
-        if self.mode == "udpin" and addr not in self.peers:
-            self.peers.append(addr)
-            del self.peers[:-MAX_UDP_PEERS]
-        return data
-
-    def write(self, buf: bytes) -> None:
-        for addr in self.peers:
-            # ConnectionRefused: the peer is not up yet (ICMP port unreachable); UDP is fire and forget
-            with contextlib.suppress(ConnectionRefusedError):
-                self.sock.sendto(buf, addr)
-
-    def close(self) -> None:
-        self.sock.close()
-
-
-class FdTransport:
-    """A byte stream on a file descriptor (a serial port's, or a pty master in tests)."""
-
-    datagrams = False
-
-    def __init__(self, fd: int, owner: Any = None) -> None:
-        self.fd = fd
-        self._owner = owner  # keeps a pyserial object alive
-
-    def read(self, timeout_s: float) -> bytes:
-        r, _, _ = select.select([self.fd], [], [], timeout_s)
-        if not r:
-            return b""
-        try:
-            return os.read(self.fd, 4096)
-        except (BlockingIOError, InterruptedError):
-            return b""
-
-    def write(self, buf: bytes) -> None:
-        view = memoryview(buf)
-        while view:
-            n = os.write(self.fd, view)
-            view = view[n:]
-
-    def close(self) -> None:
-        if self._owner is not None:
-            self._owner.close()
-        else:
-            os.close(self.fd)
-
-
-def open_serial(device: str, baud: int) -> FdTransport:
-    import serial  # pyserial
-
-    try:
-        ser = serial.Serial(device, baud, timeout=0, write_timeout=1.0)
-    except (serial.SerialException, OSError, ValueError) as exc:
-        raise LinkOpenError(f"cannot open serial:{device}:{baud}: {exc}") from None
-    return FdTransport(ser.fileno(), owner=ser)
-
-
-def open_transport(url: str) -> Transport:
-    """udpin:HOST:PORT, udpout:HOST:PORT or serial:/DEVICE:BAUD (LinkOpenError if it cannot be opened)."""
-    check_url(url, "MAVLink url")
-    kind, rest = url.split(":", 1)
-    target, _, num = rest.rpartition(":")
-    if kind == "serial":
-        return open_serial(target, int(num))
-    return UdpTransport(kind, target, int(num))
 
 
 # --------------------------------------------------------------------------------------------

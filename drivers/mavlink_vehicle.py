@@ -1,4 +1,4 @@
-"""The vessel as a MAVLink system: GroundStationLink (commands, missions, telemetry), StateSource (ODOMETRY).
+"""The vessel as a MAVLink system: the GroundStationLink (commands, missions, params, telemetry out).
 
 Heartbeat: MAV_TYPE_SURFACE_BOAT + MAV_AUTOPILOT_GENERIC, custom_mode = VehicleMode (ArduPilot
 Rover numbers), SAFETY_ARMED in base_mode; with SYS_STATUS at the same rate, sent from the
@@ -24,8 +24,6 @@ from autopilot.messages import (
     GcsCommand,
     GoalCommand,
     LinkStats,
-    NavState,
-    SensorReading,
     SetModeCommand,
     Severity,
     Telemetry,
@@ -36,12 +34,8 @@ from drivers.mavlink_core import MavEndpoint
 from drivers.mavlink_mission import MissionServer
 from drivers.mavlink_nav import (
     GeoOrigin,
-    NavReject,
-    attitude_to_sensors,
-    gps_input_to_fix,
-    odometry_to_nav,
 )
-from drivers.stats import LinkCounters
+from drivers.mavlink_state import MavlinkStateSource  # re-exported: it usually shares this endpoint
 
 FORCE_ARM_MAGIC = 21196
 SECURITY_REJECTS = frozenset({"unsigned", "bad_signature", "replay", "stale_stream"})
@@ -221,8 +215,11 @@ class MavlinkVehicleLink:
         """STATUSTEXT WARNING when packets were refused since the last report (at most every 10 s)."""
         if t_ns < self._next_reject_report_ns:
             return
-        new = {k: v - self._reported_rejects.get(k, 0) for k, v in rejected.items()
-               if k in SECURITY_REJECTS and v > self._reported_rejects.get(k, 0)}
+        new = {
+            k: v - self._reported_rejects.get(k, 0)
+            for k, v in rejected.items()
+            if k in SECURITY_REJECTS and v > self._reported_rejects.get(k, 0)
+        }
         if not new:
             return
         self._reported_rejects = {k: v for k, v in rejected.items() if k in SECURITY_REJECTS}
@@ -264,10 +261,7 @@ class MavlinkVehicleLink:
         elif kind == "COMMAND_INT":
             self._command_int(m, t_ns)
         elif kind == "SET_MODE":
-            if (
-                m.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                and m.custom_mode in VehicleMode._value2member_map_
-            ):
+            if m.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and m.custom_mode in VehicleMode._value2member_map_:
                 self._commands.append(SetModeCommand(t_ns, VehicleMode(m.custom_mode)))
             else:
                 self.ep.counters.reject("bad_mode")
@@ -279,9 +273,7 @@ class MavlinkVehicleLink:
             self.ep.counters.reject("unsupported_message")
 
     def _ack(self, m: Any, result: int) -> None:
-        self.ep.send(
-            self.ep.mav.command_ack_encode(m.command, result, 255, 0, m.get_srcSystem(), m.get_srcComponent())
-        )
+        self.ep.send(self.ep.mav.command_ack_encode(m.command, result, 255, 0, m.get_srcSystem(), m.get_srcComponent()))
 
     def _command_long(self, m: Any, t_ns: int) -> None:
         cmd, p1, p2 = m.command, m.param1, m.param2
@@ -307,11 +299,7 @@ class MavlinkVehicleLink:
             or _as_int(p1) == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
         ):
             self._ack(m, accepted)
-            self.ep.send(
-                self.ep.mav.autopilot_version_encode(
-                    CAPABILITIES, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0
-                )
-            )
+            self.ep.send(self.ep.mav.autopilot_version_encode(CAPABILITIES, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0))
         else:
             self._ack(m, mavlink2.MAV_RESULT_UNSUPPORTED)
 
@@ -396,63 +384,4 @@ def _cm(v_mps: float) -> int:
     return max(-32768, min(32767, round(v_mps * 100))) if math.isfinite(v_mps * 100) else 0
 
 
-class MavlinkStateSource:
-    """StateSource from ODOMETRY (fused state), GPS_INPUT and ATTITUDE (raw sensors) on an endpoint."""
-
-    def __init__(
-        self,
-        ep: MavEndpoint,
-        clock: Clock,
-        origin: GeoOrigin,
-        own_endpoint: bool = False,
-        max_sensors: int = 1000,
-    ) -> None:
-        self.ep = ep
-        self.clock = clock
-        self.origin = origin
-        self._own = own_endpoint
-        self.counters = LinkCounters()
-        self._latest: NavState | None = None
-        self._sensors: collections.deque[SensorReading] = collections.deque(maxlen=max_sensors)
-        ep.add_handler(self._on_message)
-
-    def latest(self) -> NavState | None:
-        return self._latest
-
-    def sensors(self) -> list[SensorReading]:
-        out = []
-        while self._sensors:
-            out.append(self._sensors.popleft())
-        return out
-
-    def _on_message(self, m: Any, t_ns: int) -> None:
-        kind = m.get_type()
-        try:
-            if kind == "ODOMETRY":
-                self._latest = odometry_to_nav(m, t_ns)
-            elif kind == "GPS_INPUT":
-                self._sensors.append(gps_input_to_fix(m, self.origin, t_ns))
-            elif kind == "ATTITUDE":
-                self._sensors.extend(attitude_to_sensors(m, t_ns))
-            else:
-                return
-        except NavReject as exc:
-            self.counters.reject(exc.reason)
-            return
-        self.counters.on_rx(t_ns)
-
-    def stats(self) -> LinkStats:
-        st = self.counters.snapshot(self.clock.now_ns())
-        link = self.ep.stats()
-        return LinkStats(
-            t_ns=st.t_ns,
-            tx=0,
-            rx=st.rx,
-            rejected=st.rejected,
-            bus_errors=link.bus_errors,
-            last_rx_ns=st.last_rx_ns,
-        )
-
-    def close(self) -> None:
-        if self._own:
-            self.ep.close()
+__all__ = ["MavlinkStateSource", "MavlinkVehicleLink", "VehicleOptions", "text_chunks"]
