@@ -1,4 +1,4 @@
-"""MAVLink 2 plumbing: UDP/serial transports, the signing fix, key files, one endpoint with its rx thread.
+"""MAVLink 2 endpoint: the HMAC-first signing fix, key files, locked sends and one rx thread per link.
 
 The codec is pymavlink's generated `common` dialect for MAVLink 2 (imported explicitly, so the
 v1 dialect can never be picked by accident); `open_endpoint` also sets MAVLINK20=1 for any
