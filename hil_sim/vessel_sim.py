@@ -157,11 +157,7 @@ class VesselSim:
         nu0: tuple[float, float, float] = (0.0, 0.0, 0.0),
         t0_ns: int = 0,
     ) -> None:
-        if not (100.0 <= step_hz <= 10_000.0):
-            raise ConfigError(f"the plant step rate must be in [100, 10000] Hz, got {step_hz!r}")
-        h_ns = round(1e9 / step_hz)
-        if h_ns * step_hz != 1e9 and abs(h_ns * step_hz - 1e9) > 1e-3:
-            raise ConfigError(f"the plant step rate must divide one second in whole nanoseconds, got {step_hz!r}")
+        h_ns = self.check_step_hz(step_hz)
         self.seed = int(sim_cfg.seed if seed is None else seed)
         self.sim_cfg = replace(sim_cfg, seed=self.seed)
         self.vessel_cfg = vessel_cfg
@@ -215,7 +211,17 @@ class VesselSim:
         self._out_seq = 0
         self.lost = 0       # navigation messages lost to the state-loss fault
         self.silenced = 0   # readings lost to the sensor-dropout fault
-        self._emit_outputs()  # samples due at t0
+        self._started = False   # the samples due at t0 are taken by the first advance (after faults are set)
+
+    @staticmethod
+    def check_step_hz(step_hz: float) -> int:
+        """The step in ns for a rate in [100, 10000] Hz that divides one second in whole nanoseconds."""
+        if not (100.0 <= step_hz <= 10_000.0):
+            raise ConfigError(f"the plant step rate must be in [100, 10000] Hz, got {step_hz!r}")
+        h_ns = round(1e9 / step_hz)
+        if abs(h_ns * step_hz - 1e9) > 1e-3:
+            raise ConfigError(f"the plant step rate must divide one second in whole nanoseconds, got {step_hz!r}")
+        return h_ns
 
     # ---- inputs ---------------------------------------------------------------------------------
 
@@ -239,6 +245,9 @@ class VesselSim:
         t_ns = int(t_ns)
         if t_ns < self.t_ns:
             raise ValueError(f"time went backwards: {t_ns} < {self.t_ns} ns")
+        if not self._started:
+            self._started = True
+            self._emit_outputs()
         h_ns = self.h_ns
         while self.t_ns + h_ns <= t_ns:
             self._step()
