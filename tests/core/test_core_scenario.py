@@ -1,0 +1,285 @@
+"""Scenario files: the built-in two-islands world, every malformed variant as one ConfigError naming
+the file and the key, and the `riskpilot montecarlo` command failing cleanly on a bad file."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from autopilot.config import load_vessel
+from autopilot.scenario import load_scenario
+from planner.errors import ConfigError
+
+GOOD = """
+name = "test-basin"
+
+[start]
+x_m = 0.0
+y_m = 0.5
+heading_deg = 90.0
+
+[goal]
+x_m = 4.0
+y_m = 0.0
+radius_m = 0.25
+
+[[obstacles]]
+name = "rock"
+vertices_m = [[1.0, -0.5], [2.0, -0.5], [2.0, 0.5], [1.0, 0.5]]
+
+[[moving_obstacles]]
+vertices_m = [[3.0, 2.0], [3.5, 2.0], [3.5, 2.5]]
+velocity_mps = [0.0, -0.05]
+
+[bounds]
+vertices_m = [[-1, -2], [6, -2], [6, 2], [-1, 2]]
+
+[planner]
+dt_obs_s = 1.5
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "scen.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def expect(tmp_path: Path, text: str, *fragments: str) -> str:
+    p = write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_scenario(p)
+    msg = str(info.value)
+    assert str(p) in msg, msg
+    for frag in fragments:
+        assert frag in msg, f"{frag!r} not in {msg!r}"
+    assert "\n" not in msg
+    return msg
+
+
+def test_the_builtin_two_islands_scenario(cfg) -> None:  # noqa: ANN001
+    sc = load_scenario("two-islands")
+    assert sc.name == "two-islands" and sc.source == "builtin:two-islands"
+    w = sc.world
+    assert len(w.obstacles) == 2 and w.bounds is not None and w.moving == ()
+    assert w.footprint_radius_m == cfg.hull.footprint_radius_m
+    assert sc.vessel == cfg and sc.start_nu == (0.0, 0.0, 0.0)
+    assert w.goal.radius_m > 0.0
+    # start and goal are free, and the islands straddle the straight line between them (paper Fig. 6)
+    start, goal = w.start.xy(), w.goal.xy()
+    assert np.all(w.clearance(np.array([start, goal])) > 0.0)
+    ys = [(float(v[:, 1].min()), float(v[:, 1].max())) for v in w.obstacles]
+    assert any(hi < start[1] for _, hi in ys) and any(lo > start[1] for lo, _ in ys)
+    # clearance in the gap = distance to the nearer island edge minus the footprint radius
+    x_mid = float(np.mean([v[:, 0].mean() for v in w.obstacles]))
+    gap_lo = max(hi for _, hi in ys if hi < 0.0)
+    gap_hi = min(lo for lo, _ in ys if lo > 0.0)
+    y_mid = 0.5 * (gap_lo + gap_hi)
+    clear = w.clearance(np.array([[x_mid, y_mid]]))[0]
+    assert clear == pytest.approx(0.5 * (gap_hi - gap_lo) - w.footprint_radius_m, abs=1e-12)
+    # leaving the bounds is a collision
+    assert w.clearance(np.array([[float(w.bounds[:, 0].max()) + 1.0, 0.0]]))[0] < 0.0
+    assert load_scenario("builtin:two-islands").world.goal == w.goal
+
+
+def test_a_complete_file_loads(tmp_path: Path, cfg) -> None:  # noqa: ANN001
+    sc = load_scenario(write(tmp_path, GOOD))
+    assert sc.name == "test-basin" and sc.source == str(tmp_path / "scen.toml")
+    assert sc.world.start.psi_rad == pytest.approx(math.pi / 2)
+    assert sc.vessel.planner.dt_obs_s == 1.5 and sc.vessel.model == cfg.model
+    assert sc.world.moving[0].velocity_mps == (0.0, -0.05)
+    # the name defaults to the file stem
+    assert load_scenario(write(tmp_path, GOOD.replace('name = "test-basin"', ""), "stem.toml")).name == "stem"
+
+
+def test_a_relative_vessel_path_is_resolved_next_to_the_scenario(tmp_path: Path) -> None:
+    from importlib import resources
+
+    (tmp_path / "boats").mkdir()
+    body = resources.files("autopilot").joinpath("data", "vessel.toml").read_text(encoding="utf-8")
+    (tmp_path / "boats" / "heavy.toml").write_text(body.replace("m_u_kg = 22.0", "m_u_kg = 30.0"), encoding="utf-8")
+    sc = load_scenario(write(tmp_path, 'vessel = "boats/heavy.toml"\n' + GOOD))
+    assert sc.vessel.model.m_u_kg == 30.0
+    assert load_vessel(tmp_path / "boats" / "heavy.toml") == sc.vessel.with_planner(dt_obs_s=2.0)
+
+
+@pytest.mark.parametrize(("old", "new", "fragments"), [
+    # missing sections / keys
+    ("[goal]\nx_m = 4.0\ny_m = 0.0\nradius_m = 0.25\n", "", ["'[goal]'", "missing"]),
+    ("[start]\nx_m = 0.0\ny_m = 0.5\nheading_deg = 90.0\n", "", ["'[start]'", "missing"]),
+    ("radius_m = 0.25", "", ["'goal.radius_m'", "missing"]),
+    # unknown keys
+    ('name = "test-basin"', 'name = "test-basin"\nwind = 3', ["unknown key 'wind'"]),
+    ("radius_m = 0.25", "radius_m = 0.25\nz_m = 1.0", ["'goal.z_m'", "unknown key"]),
+    ('name = "rock"', 'name = "rock"\nheight_m = 2', ["'obstacles[0]'", "vertices_m"]),
+    ("dt_obs_s = 1.5", "dt_obs = 1.5", ["'planner.dt_obs'", "unknown key"]),
+    ("[bounds]\n", "[bounds]\nmargin = 1\n", ["'[bounds]'", "vertices_m"]),
+    # wrong types / ranges
+    ("heading_deg = 90.0", 'heading_deg = "north"', ["'start.heading_deg'", "number"]),
+    ("heading_deg = 90.0", "heading_deg = 900.0", ["'start.heading_deg'", "out of range"]),
+    ("radius_m = 0.25", "radius_m = 0.0", ["'goal.radius_m'", "out of range"]),
+    ("dt_obs_s = 1.5", "dt_obs_s = 0.0", ["'planner.dt_obs_s'", "out of range"]),
+    ('name = "test-basin"', "name = 5", ["'name'", "string"]),
+    # bad vertices
+    ("[2.0, -0.5], [2.0, 0.5]", '[2.0, "x"], [2.0, 0.5]', ["'obstacles[0].vertices_m[1]'", "pair of numbers"]),
+    ("[2.0, -0.5], [2.0, 0.5]", "[2.0], [2.0, 0.5]", ["'obstacles[0].vertices_m[1]'"]),
+    ("[2.0, -0.5], [2.0, 0.5]", "[2.0, -0.5, 1.0], [2.0, 0.5]", ["'obstacles[0].vertices_m[1]'"]),
+    ("[2.0, -0.5], [2.0, 0.5]", "[2.0, true], [2.0, 0.5]", ["'obstacles[0].vertices_m[1]'"]),
+    ("[2.0, -0.5], [2.0, 0.5]", "[inf, -0.5], [2.0, 0.5]", ["'obstacles[0].vertices_m[1]'", "finite"]),
+    ("[[1.0, -0.5], [2.0, -0.5], [2.0, 0.5], [1.0, 0.5]]", "[[1.0, -0.5], [2.0, -0.5]]",
+     ["'obstacles[0].vertices_m'", "at least 3"]),
+    ("[[1.0, -0.5], [2.0, -0.5], [2.0, 0.5], [1.0, 0.5]]", '"square"', ["'obstacles[0].vertices_m'", "list"]),
+    # zero-area polygons
+    ("[[1.0, -0.5], [2.0, -0.5], [2.0, 0.5], [1.0, 0.5]]", "[[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]]",
+     ["'obstacles[0].vertices_m'", "zero area"]),
+    ("[[1.0, -0.5], [2.0, -0.5], [2.0, 0.5], [1.0, 0.5]]", "[[1.0, 1.0], [1.0, 1.0], [1.0, 1.0], [1.0, 1.0]]",
+     ["'obstacles[0].vertices_m'", "zero area"]),
+    ("[[-1, -2], [6, -2], [6, 2], [-1, 2]]", "[[-1, -2], [6, -2], [13, -2]]", ["'bounds.vertices_m'", "zero area"]),
+    ("[[3.0, 2.0], [3.5, 2.0], [3.5, 2.5]]", "[[3.0, 2.0], [3.5, 2.0], [4.0, 2.0]]",
+     ["'moving_obstacles[0].vertices_m'", "zero area"]),
+    # moving obstacles
+    ("velocity_mps = [0.0, -0.05]", "velocity_mps = [0.0]", ["'moving_obstacles[0].velocity_mps'"]),
+    ("velocity_mps = [0.0, -0.05]", 'velocity_mps = ["0", 1]', ["'moving_obstacles[0].velocity_mps'"]),
+    ("velocity_mps = [0.0, -0.05]", "velocity_mps = 0.5", ["'moving_obstacles[0].velocity_mps'"]),
+    ("velocity_mps = [0.0, -0.05]", "velocity_mps = [true, 0.0]", ["'moving_obstacles[0].velocity_mps'"]),
+    ("velocity_mps = [0.0, -0.05]\n", "", ["'moving_obstacles[0].velocity_mps'"]),
+    # vessel reference
+    ('name = "test-basin"', 'name = "test-basin"\nvessel = 3', ["'vessel'", "path"]),
+])
+def test_a_malformed_scenario_names_file_and_key(tmp_path: Path, old: str, new: str, fragments: list[str]) -> None:
+    assert old in GOOD, old
+    expect(tmp_path, GOOD.replace(old, new, 1), *fragments)
+
+
+def test_obstacles_must_be_an_array_of_tables(tmp_path: Path) -> None:
+    block = '[[obstacles]]\nname = "rock"\nvertices_m = [[1.0, -0.5], [2.0, -0.5], [2.0, 0.5], [1.0, 0.5]]\n'
+    assert block in GOOD
+    text = GOOD.replace(block, "")
+    expect(tmp_path, 'obstacles = 3\n' + text, "'obstacles'", "array of tables")
+
+
+def test_a_vessel_with_a_bad_key_names_the_vessel_file(tmp_path: Path) -> None:
+    from importlib import resources
+
+    body = resources.files("autopilot").joinpath("data", "vessel.toml").read_text(encoding="utf-8")
+    vp = tmp_path / "bad-boat.toml"
+    vp.write_text(body.replace("w_u = 4e-4", "w_u = -4e-4"), encoding="utf-8")
+    p = write(tmp_path, f'vessel = "{vp.name}"\n' + GOOD)
+    with pytest.raises(ConfigError) as info:
+        load_scenario(p)
+    assert str(vp) in str(info.value) and "'noise.w_u'" in str(info.value)
+
+
+def test_a_nonexistent_vessel_file_is_a_config_error_naming_it(tmp_path: Path) -> None:
+    p = write(tmp_path, 'vessel = "boats/none.toml"\n' + GOOD)
+    with pytest.raises(ConfigError) as info:
+        load_scenario(p)
+    msg = str(info.value)
+    assert str(tmp_path / "boats" / "none.toml") in msg and "no such file" in msg and "\n" not in msg
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "autopilot.scenario: a missing vessel file is reported as '<vessel path>: no such file' only; the message "
+    "names neither the scenario file nor its key 'vessel' (load_vessel's ConfigError is not re-raised with them)"))
+def test_a_nonexistent_vessel_file_names_the_scenario_and_the_key(tmp_path: Path) -> None:
+    expect(tmp_path, 'vessel = "boats/none.toml"\n' + GOOD, "'vessel'")
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG autopilot.scenario: moving_obstacles[k].velocity_mps is type-checked but not checked for finiteness "
+    "(vertices are): velocity_mps = [nan, 0.0] loads, and the obstacle's position is NaN at every t > 0"))
+@pytest.mark.parametrize("value", ["[nan, 0.0]", "[0.0, inf]"])
+def test_a_non_finite_velocity_is_rejected(tmp_path: Path, value: str) -> None:
+    expect(tmp_path, GOOD.replace("velocity_mps = [0.0, -0.05]", f"velocity_mps = {value}"),
+           "'moving_obstacles[0].velocity_mps'")
+
+
+@pytest.mark.parametrize("ref", ["harbor", "builtin:nowhere"])
+def test_an_unknown_builtin_or_missing_file(ref: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        load_scenario(ref)
+    assert "\n" not in str(info.value) and ("no such file" in str(info.value) or "no built-in" in str(info.value))
+
+
+def test_a_malformed_toml_scenario_is_one_line(tmp_path: Path) -> None:
+    expect(tmp_path, GOOD.replace("[goal]", "[goal"), "not valid TOML")
+
+
+# ----------------------------------------------------------------------------------------------
+# the command line
+# ----------------------------------------------------------------------------------------------
+
+
+def _riskpilot() -> list[str]:
+    exe = Path(sys.executable).parent / "riskpilot"
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "riskpilot"]
+
+
+BAD_CLI = {
+    "zero-area": GOOD.replace("[[1.0, -0.5], [2.0, -0.5], [2.0, 0.5], [1.0, 0.5]]", "[[0, 0], [1, 1], [2, 2]]"),
+    "missing-goal": GOOD.replace("[goal]\nx_m = 4.0\ny_m = 0.0\nradius_m = 0.25\n", ""),
+    "bad-toml": GOOD.replace("x_m = 4.0", "x_m = "),
+    "bad-vessel": 'vessel = "none.toml"\n' + GOOD,
+    "no-such-file": None,
+}
+
+
+def _scenario_file(tmp_path: Path, variant: str) -> Path:
+    text = BAD_CLI[variant]
+    return tmp_path / "scen.toml" if text is None else write(tmp_path, text)
+
+
+@pytest.mark.parametrize("variant", ["zero-area", "no-such-file"])
+def test_montecarlo_with_a_bad_scenario_exits_2_with_one_line(tmp_path: Path, variant: str) -> None:
+    """A real process (about 2 s of imports each, so only two of them in the fast tier)."""
+    p = _scenario_file(tmp_path, variant)
+    res = subprocess.run([*_riskpilot(), "montecarlo", str(p), "--plan", "b", "--runs", "5", "--seed", "1"],
+                         capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert res.returncode == 2, (res.stdout, res.stderr)
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    assert lines[0].startswith("riskpilot: error: ") and str(p) in lines[0] and "Traceback" not in res.stderr
+    assert res.stdout == ""
+
+
+@pytest.mark.parametrize("variant", list(BAD_CLI))
+def test_the_cli_entry_point_turns_every_bad_scenario_into_exit_2(tmp_path: Path, variant: str,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from riskpilot.cli import main
+
+    p = _scenario_file(tmp_path, variant)
+    rc = main(["montecarlo", str(p), "--plan", "b", "--runs", "5", "--seed", "1"])
+    out, err = capsys.readouterr()
+    assert rc == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("riskpilot: error: ") and str(tmp_path) in lines[0], err
+
+
+def test_montecarlo_runs_a_plan_on_a_good_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from riskpilot.cli import main
+
+    p = write(tmp_path, GOOD)
+    assert main(["montecarlo", str(p), "--plan", "bb", "--runs", "20", "--seed", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["plan"] == "bb" and out["runs"] == 20 and out["dt_obs_s"] == 1.5
+    assert out["duration_s"] == 10.0 and 0.0 <= out["p_hit_mc"] <= 1.0
+    assert out["ci95"][0] <= out["p_hit_mc"] <= out["ci95"][1]
+
+
+@pytest.mark.parametrize("args", [["--runs", "0", "--seed", "1"], ["--runs", "5", "--seed", "-3"],
+                                  ["--runs", "x", "--seed", "1"]])
+def test_bad_numbers_on_the_command_line_are_usage_errors(args: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    from riskpilot.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["montecarlo", "two-islands", "--plan", "b", *args])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "riskpilot montecarlo: error:" in err
