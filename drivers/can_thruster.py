@@ -218,7 +218,11 @@ class _CanEndpoint:
         self._stop.set()
         self._notifier.stop(timeout=1.0)
         if self._own_bus:
-            self.bus.shutdown()
+            try:
+                self.bus.shutdown()
+            except (OSError, can.CanError):  # e.g. the python-can-remote server is already gone
+                self.counters.on_bus_error()
+                self.bus._is_shutdown = True  # python-can would retry (and raise) in __del__
 
 
 class CanThrusterLink(_CanEndpoint):

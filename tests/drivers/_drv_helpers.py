@@ -45,6 +45,23 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
+def start_can_remote(port: int, channel: str = "hil") -> subprocess.Popen[bytes]:
+    """`python -m can_remote` on 127.0.0.1:port (a virtual bus in its own process); waits until it listens."""
+    proc = subprocess.Popen([sys.executable, "-m", "can_remote", "-i", "virtual", "-c", channel,
+                             "-H", "127.0.0.1", "-p", str(port)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    end = time.monotonic() + 10.0
+    while True:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                return proc
+        except OSError:
+            if proc.poll() is not None or time.monotonic() > end:
+                proc.kill()
+                raise RuntimeError("python -m can_remote did not start") from None
+            time.sleep(0.05)
+
+
 def wait_until(pred: Callable[[], Any], timeout_s: float = 2.0, step_s: float = 0.005) -> Any:
     """Poll `pred` until truthy (returns its value) or the timeout (returns the last value)."""
     end = time.monotonic() + timeout_s

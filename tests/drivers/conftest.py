@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import socket
 import subprocess
-import sys
-import time
 from collections.abc import Iterator
 
 import pytest
@@ -17,6 +14,7 @@ from _drv_helpers import (
     free_tcp_port,
     mavlink_2proc_rig,
     mavlink_thruster_rig,
+    start_can_remote,
     vehicle_rig,
 )
 
@@ -25,19 +23,10 @@ from _drv_helpers import (
 def can_remote_url() -> Iterator[str]:
     """A python-can-remote server (its own process) hosting virtual channel 'hil' on 127.0.0.1 only."""
     port = free_tcp_port()
-    proc = subprocess.Popen([sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "hil",
-                             "-H", "127.0.0.1", "-p", str(port)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    end = time.monotonic() + 10.0
-    while True:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
-                break
-        except OSError:
-            if proc.poll() is not None or time.monotonic() > end:
-                proc.kill()
-                pytest.fail("python -m can_remote did not start")
-            time.sleep(0.05)
+    try:
+        proc = start_can_remote(port)
+    except RuntimeError as exc:
+        pytest.fail(str(exc))
     yield f"ws://127.0.0.1:{port}/"
     proc.terminate()
     try:

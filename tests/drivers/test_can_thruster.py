@@ -7,7 +7,7 @@ import uuid
 
 import can
 import pytest
-from _drv_helpers import LIMITS, TIMEOUT_NS, wait_until
+from _drv_helpers import LIMITS, TIMEOUT_NS, free_tcp_port, start_can_remote, wait_until
 
 from autopilot.clock import SimClock
 from autopilot.messages import ThrusterFault, ThrusterLimits
@@ -256,3 +256,20 @@ def test_a_bus_that_cannot_be_opened_is_one_clear_error() -> None:
     assert "socketcan" in str(e.value) and "can0" in str(e.value)
     with pytest.raises(BusOpenError):
         CanThrusterLink.open(CanConfig("remote", "ws://127.0.0.1:1/", 0, 0.3), SimClock(), LIMITS)
+
+
+def test_losing_the_remote_bus_server_is_counted_and_close_still_works() -> None:
+    port = free_tcp_port()
+    server = start_can_remote(port, "lost")
+    link = CanThrusterLink.open(CanConfig("remote", f"ws://127.0.0.1:{port}/", 0, 0.3), SimClock(), LIMITS)
+    try:
+        assert link.command(1.0, 0.0, True).sent
+        server.kill()
+        server.wait()
+        assert wait_until(lambda: not link.command(1.0, 0.0, True).sent, 2.0)
+        assert wait_until(lambda: link.stats().bus_errors >= 2, 2.0)  # failed sends and the dead receive path
+    finally:
+        link.close()  # must not raise although the server is gone
+        if server.poll() is None:
+            server.kill()
+    assert link.closed
