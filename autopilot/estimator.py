@@ -27,8 +27,9 @@ model's noise for what the model does not know (waves, thruster lag, current).
 Updates are filterpy's Joseph-form EKF update, after an innovation gate: with y the (wrapped)
 residual and S = H P H' + R, a measurement with y' S^-1 y > chi2.ppf(gate_probability, dim z) is
 rejected and counted in `rejected[sensor]`.  After `max_consecutive_rejections` rejections in a row
-of one sensor the next one is accepted ungated (counted in `forced`): a filter that drifted must
-not lock itself out of the sensor that would correct it.
+of one sensor the next one is accepted ungated (counted in `forced`), after scaling P by
+NIS / gate so that the innovation becomes plausible: a filter that drifted must not lock itself
+out of the sensor that would correct it.
 """
 
 from __future__ import annotations
@@ -300,8 +301,9 @@ class StateEstimator:
             self._consecutive[sensor] += 1
             self.rejected[sensor] += 1
             return False
-        if gated:
+        if gated:  # lockout recovery: inflate P until the innovation is plausible, then fuse
             self.forced[sensor] += 1
+            ekf.P = ekf.P * (nis / self.gate[len(z)])
         self._consecutive[sensor] = 0
         ekf.update(z, HJacobian=lambda _x: H, Hx=lambda x: H @ x, R=R, residual=residual)
         ekf.x[2] = wrap_pi(float(ekf.x[2]))
