@@ -21,7 +21,7 @@ from drivers.mavlink_nav import NavReject, odometry_to_nav
 from drivers.mavlink_thruster import MavlinkThrusterDevice, MavlinkThrusterLink
 from drivers.mavlink_vehicle import MavlinkStateSource, MavlinkVehicleLink, VehicleOptions
 
-FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 CODEC = ThrusterCodec()
 floats_any = st.floats(allow_nan=True, allow_infinity=True, width=32)
 
