@@ -43,3 +43,34 @@ def test_a_failing_link_closes_the_ones_already_open() -> None:
         open_ports(cfg, LIMITS, MonotonicClock())
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", nav_port))  # the nav link's socket was released
+
+
+def test_signed_gcs_link_and_nav_link_from_the_config(tmp_path) -> None:
+    from _drv_helpers import KEY
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from drivers.mavlink_link import open_gcs_link, open_gcs_peer, open_state_source
+
+    key = tmp_path / "mavlink.key"
+    key.write_text(KEY.hex())
+    key.chmod(0o600)
+    clock = MonotonicClock()
+    gcs_port, nav_port = free_udp_port(), free_udp_port()
+    peer = open_gcs_peer(f"udpin:127.0.0.1:{gcs_port}", clock, signing_key_file=str(key))
+    cfg = drivers_config_from_dict({"mavlink": {"gcs_url": f"udpout:127.0.0.1:{gcs_port}",
+                                                "nav_url": f"udpin:127.0.0.1:{nav_port}",
+                                                "signing_key_file": str(key), "heartbeat_hz": 5.0}}, "t.toml")
+    gcs = open_gcs_link(cfg.mavlink, clock, {"X": 1.0})
+    nav = open_state_source(cfg.mavlink, clock)
+    nav_peer = open_gcs_peer(f"udpout:127.0.0.1:{nav_port}", clock, system_id=1, component_id=197,
+                             signing_key_file=str(key))
+    try:
+        assert gcs.ep.signed and nav.ep.signed and nav.ep is not gcs.ep
+        assert peer.wait_vehicle() is not None
+        assert peer.arm(True) == mavlink2.MAV_RESULT_ACCEPTED
+        nav_peer.send_odometry(1.0, 2.0, 0.3)
+        assert wait_until(nav.latest) is not None
+        assert gcs.stats().rejected_total == 0 and nav.stats().rejected_total == 0
+    finally:
+        for link in (nav_peer.ep, nav, gcs, peer.ep):
+            link.close()
