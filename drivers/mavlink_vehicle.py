@@ -113,7 +113,8 @@ class MavlinkVehicleLink:
         self._reported_rejects: dict[str, int] = {}
         self._next_reject_report_ns = 0
         self.mission = MissionServer(ep, self.options.origin, self._commands.append)
-        self._params = list(self.options.params.items())
+        # a GCS keeps re-requesting an empty parameter list, so there is always at least one
+        self._params = list((self.options.params or {"SYSID_THISMAV": float(ep.system_id)}).items())
         ep.add_handler(self._on_message)
         ep.add_ticker(self._tick)
 

@@ -270,3 +270,14 @@ def test_refused_packets_are_reported_to_the_operator_at_most_every_10_s(h: Harn
     h.clock.advance_ns(20_000_000_000)
     h.veh._tick(h.clock.now_ns())
     assert h.out("STATUSTEXT") == []  # nothing new
+
+
+def test_an_empty_parameter_table_still_answers_with_the_system_id() -> None:
+    clock = SimClock()
+    tr = MemTransport()
+    ep = MavEndpoint(tr, clock, 7, 1, "veh")
+    MavlinkVehicleLink(ep, clock, VehicleOptions(ORIGIN))
+    gcs, dec = SafeMAVLink(None, 255, 190), SafeMAVLink(None, 255, 190)
+    ep.feed(gcs.param_request_list_encode(7, 1).pack(gcs), 0)
+    (pv,) = [m for b in tr.out for m in dec.parse_buffer(b) or [] if m.get_type() == "PARAM_VALUE"]
+    assert (pv.param_id, pv.param_value, pv.param_count) == ("SYSID_THISMAV", 7.0, 1)
