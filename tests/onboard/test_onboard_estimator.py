@@ -145,7 +145,8 @@ def test_nees_is_consistent_with_chi_square(cfg: VesselConfig, runs: int, durati
     lo, hi = chi2.ppf([0.005, 0.995], runs * dim) / runs
     inside = float(np.mean((avg >= lo) & (avg <= hi)))
     anees = float(np.mean(avg))
-    print(f"NEES over {runs} runs of {duration_s:g} s: ANEES {anees:.2f} (dim 6), {inside:.0%} of times within the 99% band [{lo:.2f}, {hi:.2f}]")
+    print(f"NEES over {runs} runs of {duration_s:g} s: ANEES {anees:.2f} (dim 6), "
+          f"{inside:.0%} of times within the 99% band [{lo:.2f}, {hi:.2f}]")
     assert 0.8 * dim <= anees <= 1.25 * dim
     assert inside >= 0.85
 
