@@ -188,21 +188,21 @@ def test_hil_process_with_the_mavlink_thruster(tmp_path: Path, nav_port: int, cl
     (("height_m = 0.02", "height_m = -1"), "sim.waves.height_m"),
     (('nav_url = "udpin:127.0.0.1:14551"', 'nav_url = "serial:/dev/ttyUSB0:57600"'), "mavlink.nav_url"),
 ])
-def test_bad_config_is_one_line_and_exit_2(tmp_path: Path, edit: tuple[str, str], needle: str) -> None:
-    import subprocess
-    import sys
+def test_bad_config_is_one_line_and_exit_2(tmp_path: Path, edit: tuple[str, str], needle: str,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """In process (the CLI's main), so six cases cost no interpreter start-ups; the subprocess case is below."""
+    from _hil_helpers import HIL_EXAMPLE
 
-    from _hil_helpers import HIL_EXAMPLE, REPO
+    from riskpilot.cli import main
 
     text = HIL_EXAMPLE.read_text(encoding="utf-8")
     assert edit[0] in text
     cfg = write(tmp_path, text.replace(edit[0], edit[1], 1))
-    p = subprocess.run([sys.executable, "-m", "riskpilot", "sim", "hil", "--config", str(cfg)],
-                       capture_output=True, text=True, cwd=REPO, timeout=30)
-    assert p.returncode == 2, (p.stdout, p.stderr)
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0] and str(cfg) in lines[0], p.stderr
-    assert "Traceback" not in p.stderr
+    rc = main(["sim", "hil", "--config", str(cfg)])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and str(cfg) in lines[0], err
 
 
 def test_missing_config_file_is_exit_2(tmp_path: Path) -> None:
