@@ -94,12 +94,56 @@ def mavlink_cases(seconds: float) -> list[tuple[str, float, float, int]]:
     return out
 
 
+def link_cases(seconds: float) -> list[str]:
+    """End to end through our links: the per-cycle cost the control loop pays, and receive capacity."""
+    import math
+    import uuid
+
+    import can
+
+    from autopilot.messages import ThrusterLimits
+    from drivers.can_thruster import CanThrusterDevice, CanThrusterLink
+    from drivers.mavlink_core import MavEndpoint, Signing, UdpTransport
+    from drivers.mavlink_thruster import MavlinkThrusterLink
+
+    clock = MonotonicClock()
+    limits = ThrusterLimits(8.0, math.pi, True)
+    lines = []
+    ch = f"bench-{uuid.uuid4().hex[:6]}"
+    link = CanThrusterLink(can.Bus(interface="virtual", channel=ch), clock, limits)
+    dev = CanThrusterDevice(can.Bus(interface="virtual", channel=ch), clock, 300_000_000)
+    r = rate(lambda: link.command(2.5, 0.3, True), seconds)
+    n_sent = link.stats().tx
+    end = clock.now_ns() + 2_000_000_000
+    while dev.stats().rx + dev.stats().rejected_total < n_sent and clock.now_ns() < end:
+        clock.sleep_until_ns(clock.now_ns() + 10_000_000)
+    st = dev.stats()
+    lines.append(f"CAN link.command() on a virtual bus: {r:,.0f}/s ({1e6 / r:.1f} us per call); "
+                 f"device received {st.rx:,}/{n_sent:,}, rejected {st.rejected_total}")
+    link.close()
+    dev.close()
+    for signed in (False, True):
+        sig = Signing(KEY) if signed else None
+        rx = MavEndpoint(UdpTransport("udpin", "127.0.0.1", 0), clock, 1, 25, "rx", signing=sig).start()
+        tx = MavEndpoint(UdpTransport("udpout", "127.0.0.1", rx.transport.local_port), clock, 1, 1, "tx",
+                         signing=sig)
+        mlink = MavlinkThrusterLink(tx, clock, limits, 1, 25)
+        r = rate(lambda mlink=mlink: mlink.command(2.5, 0.3, True), seconds / 3)
+        lines.append(f"MAVLink link.command() over UDP{' signed' if signed else ''}: {r:,.0f}/s "
+                     f"({1e6 / r:.1f} us per call)")
+        mlink.close()
+        rx.close()
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=0.3, help="per encode run (best of 3)")
     args = ap.parse_args()
     for name, enc, dec, nbytes in can_cases(args.seconds) + mavlink_cases(args.seconds):
         print(f"{name}: {nbytes} B, encode {enc:,.0f}/s, decode {dec:,.0f}/s")
+    for line in link_cases(args.seconds):
+        print(line)
 
 
 if __name__ == "__main__":
