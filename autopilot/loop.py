@@ -1,0 +1,353 @@
+"""The onboard program's control cycle and its task table (ARCHITECTURE.md "The loop on the vessel").
+
+One control cycle, in this order: read the freshest inputs (GCS commands, state and sensor
+messages, thruster status) -> estimate (EKF predict with the force actually commanded last
+cycle, then the new measurements) -> failsafes (conditions -> FailsafeMonitor -> action) ->
+planning results (accept / refuse, offer for adoption) -> advance the maneuver (termination
+rules) -> LQR on the reference-frame error -> allocate to thrust and azimuth within limits ->
+send -> record the whole cycle to MCAP.  Replanning runs in the injected Replanner (a worker
+process onboard, in-line in lockstep), never on this thread.
+
+`Autopilot` is built from injected ports, clock, recorder and replanner, so the same object runs
+on the vessel (MonotonicClock, drivers) and in lockstep (SimClock, hil_sim.lockstep).
+`tasks()` is the declarative task table; `run()` drives it with autopilot.scheduler.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from autopilot.allocation import Allocator, produced_force
+from autopilot.clock import Clock
+from autopilot.estimator import StateEstimator
+from autopilot.executor import PlanExecutor, Tracking
+from autopilot.failsafe import Action, FailsafeConfig, FailsafeDecision, FailsafeMonitor, MissWindow, link_conditions
+from autopilot.loop_config import LoopConfig
+from autopilot.messages import (
+    ArmCommand,
+    GcsCommand,
+    GnssFix,
+    GoalCommand,
+    HeadingMeasurement,
+    MissionCommand,
+    NavState,
+    SetModeCommand,
+    Telemetry,
+    ThrusterFault,
+    VehicleMode,
+    YawRateMeasurement,
+)
+from autopilot.modes import ModeManager
+from autopilot.ports import GroundStationLink, StateSource, ThrusterLink
+from autopilot.records import (
+    TOPIC_CYCLE,
+    TOPIC_FAILSAFE,
+    TOPIC_MODE,
+    TOPIC_PLAN,
+    TOPICS,
+    ControlCycle,
+    ErrorVector,
+    EstimatedState,
+    FailsafeEvent,
+    ModeChange,
+    ReferenceState,
+)
+from autopilot.replan import Replanner
+from autopilot.replan_manager import ReplanManager, ReplanSettings
+from autopilot.scheduler import LoopHealth, Scheduler, Task
+from planner.trims import TrimLibrary
+from planner.vessel import VesselConfig
+from planner.world import World
+
+TOPIC_HEALTH = "/riskpilot/health"
+_UPPER = np.triu_indices(6)
+_ZERO_ACTIONS = (Action.ZERO_THRUST, Action.DISARM)
+
+
+@dataclass(frozen=True)
+class AutopilotConfig:
+    """The loop's settings: [loop], [failsafe] and the replanning details derived from them."""
+
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
+    replan_lead_s: float = 0.5            # adoption point this much beyond the planner deadline
+    replan_at_boundaries: bool = True
+
+    def replan_settings(self) -> ReplanSettings:
+        lp = self.loop
+        return ReplanSettings(
+            deadline_ns=lp.planner_deadline_ns, lead_ns=lp.planner_deadline_ns + round(self.replan_lead_s * 1e9),
+            period_ns=lp.replan_period_ns, band_k_sigma=lp.band_k_sigma,
+            band_debounce_ns=round(lp.band_debounce_s * 1e9), risk_budget=self.failsafe.risk_budget,
+            replan_at_boundaries=self.replan_at_boundaries)
+
+
+def _inside(poly: np.ndarray, x: float, y: float) -> bool:
+    """Point in polygon (even-odd rule)."""
+    inside = False
+    n = len(poly)
+    for i in range(n):
+        x1, y1 = poly[i]
+        x2, y2 = poly[(i + 1) % n]
+        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
+            inside = not inside
+    return inside
+
+
+class Autopilot:
+    """The onboard loop (see the module docstring)."""
+
+    def __init__(self, vessel: VesselConfig, world: World, clock: Clock, thruster: ThrusterLink, state: StateSource,
+                 gcs: GroundStationLink, replanner: Replanner, recorder: object | None = None,
+                 config: AutopilotConfig | None = None, estimator: StateEstimator | None = None,
+                 trims: TrimLibrary | None = None) -> None:
+        self.vessel = vessel
+        self.cfg = config or AutopilotConfig()
+        self.clock = clock
+        self.thruster, self.state_source, self.gcs = thruster, state, gcs
+        self.replanner = replanner
+        self.recorder = recorder
+        self.trims = trims or TrimLibrary(vessel)
+        self.estimator = estimator or StateEstimator(vessel)
+        self.executor = PlanExecutor(self.trims)
+        self.allocator = Allocator(vessel.thruster)
+        self.modes = ModeManager(clock.now_ns())
+        self.monitor = FailsafeMonitor(self.cfg.failsafe.policy())
+        self.misses = MissWindow(self.cfg.failsafe)
+        self.manager = ReplanManager(world, replanner, self.cfg.replan_settings())
+        self.scheduler: Scheduler | None = None
+        self.observers: list[Callable[[ControlCycle, Tracking], None]] = []
+        self.cycle = 0
+        self.decision: FailsafeDecision | None = None
+        self.last: ControlCycle | None = None
+        self._force = (0.0, 0.0)
+        self._modes_seen = len(self.modes.history)
+        self._last_nav_t: int | None = None
+        self._period_ns = self.cfg.loop.period_ns
+        self._expected_ns: int | None = None
+        self._cmd_thrust = self._cmd_az = 0.0
+        self._goal_reached = False
+        self.plans_adopted = 0
+        self.plan_codes: list[str] = []
+        self.raised: set[str] = set()
+        if recorder is not None:
+            for topic, cls in TOPICS.items():
+                recorder.register(topic, cls)  # type: ignore[attr-defined]
+            recorder.register(TOPIC_HEALTH, LoopHealth)  # type: ignore[attr-defined]
+
+    # --- task table ----------------------------------------------------------------------------
+    def tasks(self) -> list[Task]:
+        """The declarative task table: control at [loop] rate_hz, telemetry, loop health."""
+        lp = self.cfg.loop
+        return [
+            Task("control", lp.period_ns, lp.control_budget_ns, self.control, priority=10),
+            Task("telemetry", lp.telemetry_period_ns, max(1, lp.telemetry_period_ns // 10), self.telemetry),
+            Task("health", lp.health_period_ns, max(1, lp.health_period_ns // 10), self.health),
+        ]
+
+    def start(self) -> None:
+        """Start the replanner (its worker process, onboard) and build the scheduler."""
+        self.replanner.start()
+        if self.scheduler is None:
+            self.scheduler = Scheduler(self.clock, self.tasks(), self.cfg.loop.stats_window)
+
+    def stop(self) -> None:
+        """Stop the scheduler and the replanner (the worker process is joined here)."""
+        if self.scheduler is not None:
+            self.scheduler.stop()
+        self.replanner.stop()
+
+    def run(self, until_ns: int | None = None, stop: Callable[[], bool] | None = None) -> None:
+        self.start()
+        assert self.scheduler is not None
+        self.scheduler.run(until_ns=until_ns, stop=stop)
+
+    # --- inputs --------------------------------------------------------------------------------
+    def _command(self, cmd: GcsCommand, t_ns: int, checks: dict[str, bool]) -> None:
+        if isinstance(cmd, ArmCommand):
+            if cmd.arm:
+                self.modes.arm("ground station", t_ns, checks, force=cmd.force, source="gcs")
+            else:
+                self.modes.disarm("ground station", t_ns, source="gcs")
+        elif isinstance(cmd, SetModeCommand):
+            self.modes.request(cmd.mode, "ground station", t_ns, source="gcs")
+        elif isinstance(cmd, GoalCommand):
+            self.manager.set_goal(cmd.x_m, cmd.y_m)
+            self._goal_reached = False
+            self.executor.hold()
+        elif isinstance(cmd, MissionCommand) and cmd.items:
+            last = cmd.items[-1]
+            self.manager.set_goal(last.x_m, last.y_m, last.acceptance_radius_m or None)
+            self._goal_reached = False
+            self.executor.hold()
+
+    def _estimate(self, t_ns: int) -> NavState | None:
+        est = self.estimator
+        est.predict(t_ns, self._force)
+        for r in self.state_source.sensors():
+            if isinstance(r, GnssFix):
+                est.update_gnss(r)
+            elif isinstance(r, HeadingMeasurement):
+                est.update_heading(r)
+            elif isinstance(r, YawRateMeasurement):
+                est.update_yaw_rate(r)
+        nav = self.state_source.latest()
+        if nav is not None and nav.t_ns != self._last_nav_t:
+            self._last_nav_t = nav.t_ns
+            est.update_nav(nav)
+        return est.state(t_ns) if est.initialized else None
+
+    def _conditions(self, t_ns: int, nav: NavState | None) -> dict[str, bool]:
+        fs = self.cfg.failsafe
+        status = self.thruster.status()
+        conds = link_conditions(fs, t_ns, self.estimator.last_input_ns, self.gcs.stats().last_rx_ns,
+                                None if status is None else status.t_ns)
+        conds["thruster_fault"] = status is not None and status.fault != ThrusterFault.OK
+        conds.update(self.manager.conditions)
+        bounds = self.manager.world.bounds
+        conds["out_of_bounds"] = bool(nav is not None and bounds is not None and not _inside(bounds, nav.x_m, nav.y_m))
+        sched = self.scheduler
+        conds["loop_overrun"] = sched is not None and self.misses.update(t_ns, sched.health().misses)
+        return conds
+
+    def _apply(self, t_ns: int, d: FailsafeDecision) -> None:
+        auto = self.modes.mode != VehicleMode.HOLD
+        if d.action is Action.DISARM and self.modes.armed:
+            self.modes.disarm("failsafe: " + d.reason, t_ns, source="failsafe")
+        elif d.action in (Action.HOLD, Action.ZERO_THRUST) and auto:
+            self.modes.request(VehicleMode.HOLD, "failsafe: " + d.reason, t_ns, source="failsafe")
+
+    # --- the control cycle ---------------------------------------------------------------------
+    def control(self, t_ns: int) -> None:
+        """One control cycle at time t_ns (see the module docstring)."""
+        t_start = self.clock.now_ns()
+        expected = t_ns if self._expected_ns is None else self._expected_ns
+        lateness = t_ns - expected
+        self._expected_ns = (expected if lateness < self._period_ns else t_ns) + self._period_ns
+        est = self.estimator
+        fresh = est.last_input_ns is not None and t_ns - est.last_input_ns <= round(self.cfg.failsafe.stale_state_s * 1e9)
+        checks = {"state_fresh": fresh, "no_failsafe": not (self.decision and self.decision.active)}
+        for cmd in self.gcs.poll():
+            self._command(cmd, t_ns, checks)
+        nav = self._estimate(t_ns)
+        d = self.monitor.update(t_ns, self._conditions(t_ns, nav))
+        self._record_failsafe(t_ns, d)
+        self.raised |= d.newly_raised
+        self.decision = d
+        self._apply(t_ns, d)
+        auto = self.modes.armed and self.modes.mode == VehicleMode.AUTO
+        ready = self.manager.handle(t_ns, self.executor, self.replanner.poll())
+        if ready is not None and auto:
+            self.executor.offer(ready)
+        if not auto and not self.executor.holding:
+            self.executor.hold()
+        tr = self._track(t_ns, nav, auto)
+        zero = (not self.modes.armed) or nav is None or d.action in _ZERO_ACTIONS
+        fx, fy = (0.0, 0.0) if zero else (float(tr.tau[0]), float(tr.tau[1]))
+        alloc = self.allocator.allocate(fx, fy, self._period_ns * 1e-9)
+        thrust = 0.0 if zero else alloc.thrust_n
+        sent = self.thruster.command(thrust, alloc.azimuth_rad, not zero)
+        self._force = produced_force(sent.thrust_n, sent.azimuth_rad) if (sent.enable and sent.sent) else (0.0, 0.0)
+        self._cmd_thrust, self._cmd_az = sent.thrust_n, sent.azimuth_rad
+        self.cycle += 1
+        self._record(t_ns, nav, tr, fx, fy, sent, d, lateness, self.clock.now_ns() - t_start)
+
+    def _track(self, t_ns: int, nav: NavState | None, auto: bool) -> Tracking:
+        ex = self.executor
+        if nav is None:
+            return ex.step(t_ns, np.zeros(2), 0.0, np.zeros(3))
+        pos = np.array([nav.x_m, nav.y_m])
+        tr = ex.step(t_ns, pos, nav.heading_rad, np.array([nav.u_mps, nav.v_mps, nav.r_radps]))
+        if tr.adopted >= 0:
+            self.manager.adopted(t_ns, tr.adopted)
+            self.plans_adopted += 1
+            if ex.plan is not None:
+                self.plan_codes.append(ex.plan.code())
+        if tr.dropped >= 0:
+            self.manager.dropped(t_ns, tr.dropped)
+        if tr.finished:
+            g = self.manager.world.goal
+            self._goal_reached = math.hypot(nav.x_m - g.x_m, nav.y_m - g.y_m) <= g.radius_m
+            if self._goal_reached:
+                self.manager.goal_set = False
+                self.modes.request(VehicleMode.HOLD, "plan complete: goal reached", t_ns, source="mission")
+        self.manager.triggers(t_ns, ex, tr, auto)
+        self.manager.maybe_submit(t_ns, ex, tr, nav, auto)
+        return tr
+
+    # --- records -------------------------------------------------------------------------------
+    def _write(self, topic: str, msg: object) -> None:
+        if self.recorder is not None:
+            self.recorder.write(topic, msg)  # type: ignore[attr-defined]
+
+    def _record_failsafe(self, t_ns: int, d: FailsafeDecision) -> None:
+        prev = self.decision
+        if d.changed or (prev is not None and prev.action != d.action):
+            self._write(TOPIC_FAILSAFE, FailsafeEvent(t_ns, tuple(sorted(d.active)), tuple(sorted(d.newly_raised)),
+                                                      tuple(sorted(d.newly_cleared)), d.action.value, d.reason))
+
+    def _record(self, t_ns: int, nav: NavState | None, tr: Tracking, fx: float, fy: float, sent: object,
+                d: FailsafeDecision, lateness: int, compute: int) -> None:
+        for ev in self.manager.events:
+            self._write(TOPIC_PLAN, ev)
+        self.manager.events.clear()
+        hist = self.modes.history
+        for mc in hist[self._modes_seen:]:
+            self._write(TOPIC_MODE, ModeChange(mc.t_ns, mc.old.name, mc.new.name, mc.reason, mc.new_armed))
+        self._modes_seen = len(hist)
+        if nav is not None:
+            cov = () if nav.covariance is None else tuple(float(v) for v in np.asarray(nav.covariance)[_UPPER])
+            state = EstimatedState(nav.x_m, nav.y_m, nav.heading_rad, nav.u_mps, nav.v_mps, nav.r_radps, cov)
+        else:
+            state = EstimatedState(*(math.nan,) * 6)
+        last_in = self.estimator.last_input_ns
+        gcs_rx = self.gcs.stats().last_rx_ns
+        band = self.executor.band()
+        m = tr.maneuver
+        off = band is not None and self.executor.off_band(tr.e, self.cfg.loop.band_k_sigma)
+        cyc = ControlCycle(
+            t_ns=t_ns, cycle=self.cycle, mode=self.modes.mode.name, armed=self.modes.armed, state=state,
+            state_age_ns=-1 if last_in is None else t_ns - last_in, gcs_age_ns=-1 if gcs_rx is None else t_ns - gcs_rx,
+            plan_id=tr.plan_id, plan_t_s=tr.plan_t_s, maneuver_index=tr.index,
+            maneuver_letter="" if m is None else m.letter, maneuver_kind="hold" if m is None else m.kind,
+            maneuver_t_s=tr.local_s,
+            reference=ReferenceState(float(tr.ref[0]), float(tr.ref[1]), float(tr.ref[2]), float(tr.nu_r[0]),
+                                     float(tr.nu_r[1]), float(tr.nu_r[2])),
+            error=ErrorVector.of(tr.e),
+            predicted_mean=ErrorVector.of(band.mean) if band is not None else ErrorVector(*(math.nan,) * 6),
+            predicted_sd=ErrorVector.of(band.sd) if band is not None else ErrorVector(*(math.nan,) * 6),
+            off_band=off, force_x_n=fx, force_y_n=fy, achieved_x_n=self._force[0], achieved_y_n=self._force[1],
+            cmd_thrust_n=sent.thrust_n, cmd_azimuth_rad=sent.azimuth_rad,  # type: ignore[attr-defined]
+            cmd_enable=sent.enable, cmd_limited=sent.limited, cmd_sent=sent.sent,  # type: ignore[attr-defined]
+            failsafes=",".join(sorted(d.active)), failsafe_action=d.action.value,
+            lateness_ns=lateness, compute_ns=compute)
+        self.last = cyc
+        self._write(TOPIC_CYCLE, cyc)
+        for obs in self.observers:
+            obs(cyc, tr)
+
+    # --- other tasks ---------------------------------------------------------------------------
+    def telemetry(self, t_ns: int) -> None:
+        """Report state, mode and plan to the ground station."""
+        c = self.last
+        if c is None:
+            return
+        s = c.state
+        self.gcs.send_telemetry(Telemetry(
+            t_ns=t_ns, x_m=s.x_m, y_m=s.y_m, heading_rad=s.heading_rad, u_mps=s.u_mps, v_mps=s.v_mps,
+            r_radps=s.r_radps, mode=self.modes.mode, armed=self.modes.armed, p_hit=self.manager.last_p_hit,
+            plan=self.manager.last_code, thrust_n=self._cmd_thrust, azimuth_rad=self._cmd_az,
+            status_text=self.decision.reason if self.decision is not None and self.decision.active else ""))
+
+    def health(self, t_ns: int) -> None:
+        """Publish the scheduler's loop health."""
+        if self.scheduler is not None:
+            self._write(TOPIC_HEALTH, self.scheduler.health())
+
+    @property
+    def goal_reached(self) -> bool:
+        return self._goal_reached

@@ -1,0 +1,264 @@
+"""Lockstep software-in-the-loop missions: the unchanged onboard Autopilot on a SimClock, flying a VesselSim.
+
+`run_mission(scenario, sim_cfg, seed)` builds the simulator (plant, thruster, waves, sensors),
+the in-process ports (hil_sim.lockstep_ports), an InlineReplanner (planning results delivered
+after a simulated latency, so runs are deterministic), and the Autopilot, then scripts the
+ground station (arm, goal, AUTO) and runs the autopilot's own scheduler in 0.1 s slices,
+checking the truth for collision and the goal between slices.  Same scenario, config and seed
+give the same MissionResult, including `digest` (a SHA-256 over the per-cycle truth and the
+commands sent).  `riskpilot sim lockstep SCENARIO [--seed S] [--waves paper|none|FILE] [--json]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import struct
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from autopilot.clock import SimClock
+from autopilot.executor import Tracking
+from autopilot.failsafe import FailsafeConfig
+from autopilot.loop import Autopilot, AutopilotConfig
+from autopilot.loop_config import LoopConfig
+from autopilot.messages import ArmCommand, GcsCommand, GoalCommand, SetModeCommand, VehicleMode
+from autopilot.records import ControlCycle
+from autopilot.replan import InlineReplanner
+from autopilot.scenario import Scenario, load_scenario
+from hil_sim.lockstep_ports import LockstepState, LockstepThruster, ScriptedGcs
+from hil_sim.sim_config import SimConfig, parse_sim
+from hil_sim.vessel_sim import OdometryParams, VesselSim
+from planner.errors import RiskpilotError
+from planner.search import Planner
+from planner.trims import TrimLibrary
+
+SLICE_NS = 100_000_000
+ARM_S, GOAL_S = 2.5, 3.0      # the scripted operator arms, sends the goal and AUTO once the EKF has settled
+PAPER_WAVES = {"kind": "regular", "height_m": 0.02, "freq_hz": 2.4, "wavelength_m": 0.27, "direction_from_deg": 270.0}
+
+
+def waves_config(waves: str = "paper", seed: int = 1) -> SimConfig:
+    """The [sim] config for `--waves`: 'paper' (2.4 Hz, 2 cm, 0.27 m, beam sea from the west), 'none',
+    or a disturbance file to replay."""
+    if waves == "paper":
+        table: dict[str, Any] = {"seed": seed, "waves": dict(PAPER_WAVES)}
+    elif waves == "none":
+        table = {"seed": seed}
+    else:
+        path = Path(waves)
+        if not path.is_file():
+            raise RiskpilotError(f"--waves: {waves!r} is neither 'paper', 'none' nor an existing disturbance file")
+        table = {"seed": seed, "waves": {"kind": "replay", "file": str(path.resolve()), "replay_end": "repeat"}}
+    return parse_sim(table, "<lockstep>")
+
+
+@dataclass
+class MissionResult:
+    reached_goal: bool
+    collided: bool
+    min_clearance_m: float
+    time_s: float                       # sim time when the goal was reached (or the run ended)
+    cycles: int
+    plans_adopted: int
+    plans_refused: int
+    plan_codes: list[str]
+    failsafes: list[str]                # every cause raised during the run
+    modes: list[str]                    # mode history, "OLD->NEW: reason"
+    digest: str
+    wall_s: float
+    sim_s: float
+    # per AUTO cycle with a predicted band: true error and predicted mean / sd (along, cross)
+    err_along_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    err_cross_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    mean_along_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    mean_cross_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sd_along_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sd_cross_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    meas_along_m: np.ndarray = field(default_factory=lambda: np.zeros(0))   # the loop's own (estimated) error
+    meas_cross_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def speed_factor(self) -> float:
+        return self.sim_s / self.wall_s if self.wall_s > 0 else math.inf
+
+    def share_within(self, k: float, axis: str = "cross", measured: bool = False) -> float:
+        """Share of cycles whose true (or, with `measured`, the loop's estimated) error lies within the
+        predicted mean +- k sd on `axis` ('cross' or 'along')."""
+        if axis == "cross":
+            e, m, s = (self.meas_cross_m if measured else self.err_cross_m), self.mean_cross_m, self.sd_cross_m
+        else:
+            e, m, s = (self.meas_along_m if measured else self.err_along_m), self.mean_along_m, self.sd_along_m
+        ok = s > 1e-9
+        if not ok.any():
+            return math.nan
+        return float(np.mean(np.abs(e[ok] - m[ok]) <= k * s[ok]))
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "reached_goal": self.reached_goal, "collided": self.collided,
+            "min_clearance_m": round(self.min_clearance_m, 4), "time_s": round(self.time_s, 3),
+            "cycles": self.cycles, "plans_adopted": self.plans_adopted, "plans_refused": self.plans_refused,
+            "plans": self.plan_codes, "failsafes": self.failsafes,
+            "within_1sigma_cross": self.share_within(1, "cross"), "within_2sigma_cross": self.share_within(2, "cross"),
+            "within_1sigma_along": self.share_within(1, "along"), "within_2sigma_along": self.share_within(2, "along"),
+            "measured_within_1sigma_cross": self.share_within(1, "cross", True),
+            "measured_within_2sigma_cross": self.share_within(2, "cross", True),
+            "measured_within_1sigma_along": self.share_within(1, "along", True),
+            "measured_within_2sigma_along": self.share_within(2, "along", True),
+            "band_samples": int(self.err_cross_m.size), "digest": self.digest,
+            "sim_s": round(self.sim_s, 3), "wall_s": round(self.wall_s, 3), "speed_factor": round(self.speed_factor, 1),
+        }
+
+
+Injection = tuple[float, Callable[["Mission"], None]]
+
+
+@dataclass
+class Mission:
+    """Everything a lockstep run is made of (exposed so tests can inject faults mid-run)."""
+
+    clock: SimClock
+    sim: VesselSim
+    thruster: LockstepThruster
+    state: LockstepState
+    gcs: ScriptedGcs
+    replanner: InlineReplanner
+    autopilot: Autopilot
+
+
+def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: AutopilotConfig | None = None,
+                  nav: str = "sensors", planning_latency_s: float = 0.5, recorder: object | None = None,
+                  script: list[tuple[float, GcsCommand]] | None = None, trims: TrimLibrary | None = None,
+                  odometry: OdometryParams | None = None, planner: Planner | None = None) -> Mission:
+    clock = SimClock(0)
+    w = scenario.world
+    sim = VesselSim(scenario.vessel, sim_cfg, seed, start=(w.start.x_m, w.start.y_m, w.start.psi_rad),
+                    nu0=scenario.start_nu, odometry=odometry or OdometryParams(rate_hz=50.0, pos_sd_m=0.005,
+                                                                              heading_sd_rad=0.005,
+                                                                              vel_sd_mps=0.002,
+                                                                              yaw_rate_sd_rad_s=0.002))
+    trims = trims or TrimLibrary(scenario.vessel)
+    thr = LockstepThruster(sim, clock)
+    g_sd = sim_cfg.gnss.noise_sd_m if sim_cfg.gnss is not None else math.nan
+    h_sd = math.radians(sim_cfg.heading.noise_sd_deg) if sim_cfg.heading is not None else math.nan
+    r_sd = math.radians(sim_cfg.gyro.noise_sd_deg_s) if sim_cfg.gyro is not None else math.nan
+    st = LockstepState(sim, clock, nav, g_sd, h_sd, r_sd)
+    goal = w.goal
+    gcs = ScriptedGcs(clock, script if script is not None else [
+        (ARM_S, ArmCommand(0, True)), (GOAL_S, GoalCommand(0, goal.x_m, goal.y_m)),
+        (GOAL_S, SetModeCommand(0, VehicleMode.AUTO))])
+    rp = InlineReplanner(trims, clock, round(planning_latency_s * 1e9), planner=planner)
+    ap = Autopilot(scenario.vessel, w, clock, thr, st, gcs, rp, recorder, config or sil_config(), trims=trims)
+    return Mission(clock, sim, thr, st, gcs, rp, ap)
+
+
+def sil_config(rate_hz: float = 20.0, risk_budget: float = 0.35, replan_period_s: float = 0.0,
+               deadline_s: float = 0.4) -> AutopilotConfig:
+    """The SIL defaults: two-islands' best plan carries P(hit) ~ 0.13, so the budget is raised above it."""
+    return AutopilotConfig(LoopConfig(rate_hz=rate_hz, replan_period_s=replan_period_s, planner_deadline_s=deadline_s),
+                           FailsafeConfig(risk_budget=risk_budget))
+
+
+def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed: int = 1, *,
+                max_time_s: float | None = None, config: AutopilotConfig | None = None, nav: str = "sensors",
+                injections: list[Injection] | None = None, stop_at_goal: bool = True,
+                planning_latency_s: float = 0.5, script: list[tuple[float, GcsCommand]] | None = None,
+                recorder: object | None = None, trims: TrimLibrary | None = None,
+                planner: Planner | None = None) -> MissionResult:
+    """Fly one lockstep mission (see the module docstring)."""
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    cfg = sim_cfg if sim_cfg is not None else waves_config("paper", seed)
+    m = build_mission(sc, cfg, seed, config=config, nav=nav, planning_latency_s=planning_latency_s,
+                      recorder=recorder, script=script, trims=trims, planner=planner)
+    ap, sim, world = m.autopilot, m.sim, sc.world
+    h = hashlib.sha256()
+    rows: list[tuple[float, ...]] = []
+    min_clear = [math.inf]
+
+    def observe(c: ControlCycle, tr: Tracking) -> None:
+        h.update(struct.pack("<q7d", c.t_ns, sim.x, sim.y, sim.psi, sim.u, sim.v, c.cmd_thrust_n, c.cmd_azimuth_rad))
+        if c.mode == "AUTO" and tr.maneuver is not None and math.isfinite(c.predicted_sd.y_m):
+            cs, sn = math.cos(tr.ref[2]), math.sin(tr.ref[2])
+            dx, dy = sim.x - tr.ref[0], sim.y - tr.ref[1]
+            rows.append((cs * dx + sn * dy, -sn * dx + cs * dy, c.predicted_mean.x_m, c.predicted_mean.y_m,
+                         c.predicted_sd.x_m, c.predicted_sd.y_m, c.error.x_m, c.error.y_m))
+
+    ap.observers.append(observe)
+    todo = sorted(injections or [], key=lambda p: p[0])
+    limit_s = max_time_s if max_time_s is not None else 3.0 * _nominal_s(sc) + 60.0
+    collided = False
+    t_wall = time.perf_counter()
+    t = 0
+    while t < round(limit_s * 1e9):
+        while todo and todo[0][0] * 1e9 <= t:
+            todo.pop(0)[1](m)
+        t += SLICE_NS
+        ap.run(until_ns=t)
+        clear = float(world.clearance(np.array([[sim.x, sim.y]]))[0])
+        min_clear[0] = min(min_clear[0], clear)
+        if clear <= 0.0:
+            collided = True
+            break
+        if stop_at_goal and ap.goal_reached:
+            break
+    wall = time.perf_counter() - t_wall
+    ap.stop()
+    arr = np.array(rows) if rows else np.zeros((0, 8))
+    hist = ap.modes.history
+    ev = ap.manager
+    return MissionResult(
+        reached_goal=ap.goal_reached, collided=collided, min_clearance_m=min_clear[0], time_s=m.clock.now_ns() * 1e-9,
+        cycles=ap.cycle, plans_adopted=ap.plans_adopted, plans_refused=ev.refused, plan_codes=list(ap.plan_codes),
+        failsafes=sorted(ap.raised), modes=[f"{c.old.name}->{c.new.name}: {c.reason}" for c in hist[1:]],
+        digest=h.hexdigest(), wall_s=wall, sim_s=m.clock.now_ns() * 1e-9,
+        err_along_m=arr[:, 0], err_cross_m=arr[:, 1], mean_along_m=arr[:, 2], mean_cross_m=arr[:, 3],
+        sd_along_m=arr[:, 4], sd_cross_m=arr[:, 5], meas_along_m=arr[:, 6], meas_cross_m=arr[:, 7])
+
+
+def _nominal_s(sc: Scenario) -> float:
+    g, s = sc.world.goal, sc.world.start
+    return math.hypot(g.x_m - s.x_m, g.y_m - s.y_m) / max(sc.vessel.trims.speed_mps, 1e-3)
+
+
+# --- CLI ------------------------------------------------------------------------------------------------
+
+
+def cmd_lockstep(args: argparse.Namespace) -> int:
+    sc = load_scenario(args.scenario)
+    res = run_mission(sc, waves_config(args.waves, args.seed), args.seed, max_time_s=args.max_time)
+    out = res.summary()
+    if args.json:
+        print(json.dumps(out))
+    else:
+        verdict = "reached the goal" if res.reached_goal else ("COLLIDED" if res.collided else "did not reach the goal")
+        print(f"{sc.name}: {verdict} at t = {res.time_s:.1f} s, min clearance {res.min_clearance_m:.3f} m, "
+              f"plans {', '.join(res.plan_codes) or '-'}")
+        print(f"tracking error within predicted 1 sigma / 2 sigma: cross {out['within_1sigma_cross']:.0%} / "
+              f"{out['within_2sigma_cross']:.0%}, along {out['within_1sigma_along']:.0%} / "
+              f"{out['within_2sigma_along']:.0%} ({out['band_samples']} cycles)")
+        print(f"{res.cycles} cycles, {res.sim_s:.1f} s simulated in {res.wall_s:.2f} s ({res.speed_factor:.0f}x), "
+              f"digest {res.digest[:16]}")
+    return 0 if res.reached_goal and not res.collided else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("lockstep", help="fly a scenario with the onboard loop in lockstep with the simulator",
+                       description="Software in the loop: the unchanged autopilot on a simulated clock flies the "
+                                   "scenario in the nonlinear simulator with waves and sensors; deterministic.")
+    p.add_argument("scenario", help="scenario TOML file, or a built-in name (two-islands, harbour)")
+    p.add_argument("--seed", type=int, default=1, help="seed of waves, sensors and plant noise (default 1)")
+    p.add_argument("--waves", default="paper", help="'paper' (regular 2.4 Hz, 2 cm), 'none', or a disturbance file")
+    p.add_argument("--max-time", type=float, default=None, help="stop after this much simulated time (s)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_lockstep)
+
+
+__all__ = ["MissionResult", "Mission", "build_mission", "run_mission", "sil_config", "waves_config", "register"]
