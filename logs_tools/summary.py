@@ -1,0 +1,338 @@
+"""`riskpilot log summary`: what happened in one mission, computed in one streaming pass, memory-flat.
+
+Cycles are gathered in batches of `BATCH` and reduced with numpy into fixed-size accumulators
+(`logs_tools.stats`), so a one-hour 50 Hz log needs no more memory than a one-minute one.
+Event lists (plans, modes, failsafes, cycle gaps) are kept up to `max_events` entries each and
+counted beyond.  Times in the result are seconds from the first message of the log.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from logs_tools.logfile import LogFile
+from logs_tools.progress import Progress
+from logs_tools.stats import LogHistogram, ZStats
+from logs_tools.world_meta import Clearance
+
+BATCH = 4096
+ERR_KEYS = ("u_mps", "v_mps", "r_radps", "x_m", "y_m", "psi_rad")
+TRACK_AXES = {"along_m": 3, "cross_m": 4, "heading_rad": 5}
+SECURITY_REJECTS = ("unsigned", "bad_signature", "replay", "stale_stream")
+CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC = (
+    "/riskpilot/cycle", "/riskpilot/plan", "/riskpilot/mode", "/riskpilot/failsafe")
+
+
+def _f(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _r(v: float, nd: int = 6) -> float | None:
+    return round(float(v), nd) if v is not None and math.isfinite(v) else None
+
+
+class Summariser:
+    """Feeds on decoded messages (`cycle`, `plan`, `mode`, `failsafe`, `other`); `result()` at the end."""
+
+    def __init__(self, world: Any = None, period_ns: int | None = None, budget_ns: int | None = None,
+                 near_miss_m: float = 0.1, max_events: int = 200) -> None:
+        self.world = world
+        self.clear = Clearance(world) if world is not None else None
+        self.period_ns = period_ns
+        self.budget_ns = budget_ns
+        self.near_miss_m = near_miss_m
+        self.max_events = max_events
+        self.t0: int | None = None
+        self._rows: list[tuple[Any, ...]] = []
+        self._ints: list[tuple[int, int, int, int]] = []
+        self.n = 0
+        self.first_t = self.last_t = None
+        self.prev_cycle: int | None = None
+        self.prev_xy: tuple[float, float] | None = None
+        self.prev_t: int | None = None
+        self.last_xy = (math.nan, math.nan)
+        self.distance = 0.0
+        self.gaps: list[dict[str, Any]] = []
+        self.n_gaps = self.missing = self.time_gaps = 0
+        self.modes = Counter[str]()
+        self.track = {k: LogHistogram() for k in TRACK_AXES}
+        self.z = [ZStats() for _ in ERR_KEYS]
+        self.late = LogHistogram()
+        self.compute = LogHistogram()
+        self.overruns = 0
+        self.early = 0
+        self.thrust = LogHistogram()
+        self.limited = self.unsent = self.enabled = 0
+        self.min_clear = math.inf
+        self.min_clear_t: int | None = None
+        self.in_collision = self.in_near = False
+        self.collision_cycles = self.collision_episodes = self.near_episodes = 0
+        self.requests: dict[int, dict[str, Any]] = {}
+        self.n_requests = 0
+        self.plan_events = Counter[str]()
+        self.mode_changes: list[dict[str, Any]] = []
+        self.failsafe_events: list[dict[str, Any]] = []
+        self.n_mode_changes = self.n_failsafe_events = 0
+        self.goal_reached_reason = False
+        self.links: dict[str, dict[str, Any]] = {}
+        self.health: dict[str, Any] | None = None
+        self.recorder: dict[str, Any] | None = None
+
+    def _rel(self, t_ns: int) -> float:
+        return (t_ns - (self.t0 or 0)) * 1e-9
+
+    # --- feeding -----------------------------------------------------------------------------
+    def start_at(self, t_ns: int) -> None:
+        if self.t0 is None:
+            self.t0 = t_ns
+
+    def cycle(self, d: dict[str, Any]) -> None:
+        st, e, pm, ps = d["state"], d["error"], d["predicted_mean"], d["predicted_sd"]
+        self._ints.append((d["t_ns"], d["cycle"], d.get("lateness_ns", 0), d.get("compute_ns", 0)))
+        self._rows.append((st["x_m"], st["y_m"], d["maneuver_index"], d["plan_id"], d["cmd_thrust_n"],
+                           d["cmd_limited"], d["cmd_sent"], d["cmd_enable"],
+                           *(e[k] for k in ERR_KEYS), *(pm[k] for k in ERR_KEYS), *(ps[k] for k in ERR_KEYS)))
+        self.modes[d["mode"]] += 1
+        if len(self._rows) >= BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        if not self._rows:
+            return
+        a = np.array(self._rows, dtype=float)
+        ints = np.array(self._ints, dtype=np.int64)
+        self._rows, self._ints = [], []
+        t, cyc, late, comp = ints[:, 0], ints[:, 1], ints[:, 2], ints[:, 3]
+        self.n += len(a)
+        if self.first_t is None:
+            self.first_t = int(t[0])
+            if self.period_ns is None and len(t) > 1:
+                self.period_ns = int(np.median(np.diff(t)))
+        self.last_t = int(t[-1])
+        # cycle counter and time gaps
+        prev_c = np.concatenate([[self.prev_cycle if self.prev_cycle is not None else cyc[0] - 1], cyc[:-1]])
+        jump = cyc - prev_c
+        for k in np.nonzero(jump != 1)[0]:
+            self.n_gaps += 1
+            self.missing += int(max(jump[k] - 1, 0))
+            if len(self.gaps) < self.max_events:
+                self.gaps.append({"after_cycle": int(prev_c[k]), "next_cycle": int(cyc[k]),
+                                  "missing": int(jump[k] - 1), "t_s": _r(self._rel(int(t[k])))})
+        self.prev_cycle = int(cyc[-1])
+        if self.period_ns:
+            prev_t = np.concatenate([[self.prev_t if self.prev_t is not None else t[0]], t[:-1]])
+            self.time_gaps += int(((t - prev_t) > 1.5 * self.period_ns).sum())
+        self.prev_t = int(t[-1])
+        # distance travelled
+        x, y = a[:, 0], a[:, 1]
+        ok = np.isfinite(x) & np.isfinite(y)
+        xs, ys = x[ok], y[ok]
+        if xs.size:
+            if self.prev_xy is not None:
+                xs, ys = np.concatenate([[self.prev_xy[0]], xs]), np.concatenate([[self.prev_xy[1]], ys])
+            self.distance += float(np.hypot(np.diff(xs), np.diff(ys)).sum())
+            self.prev_xy = self.last_xy = (float(xs[-1]), float(ys[-1]))
+        # clearance
+        if self.clear is not None and ok.any():
+            c = np.full(len(a), math.inf)
+            c[ok] = self.clear.of(x[ok], y[ok])
+            k = int(np.argmin(c))
+            if c[k] < self.min_clear:
+                self.min_clear, self.min_clear_t = float(c[k]), int(t[k])
+            hit, near = c < 0.0, c < self.near_miss_m
+            self.collision_cycles += int(hit.sum())
+            self.collision_episodes += int((hit & ~np.concatenate([[self.in_collision], hit[:-1]])).sum())
+            self.near_episodes += int((near & ~np.concatenate([[self.in_near], near[:-1]])).sum())
+            self.in_collision, self.in_near = bool(hit[-1]), bool(near[-1])
+        # tracking error and bands (only while flying a plan)
+        active = (a[:, 2] >= 0) & (a[:, 3] >= 0)
+        e, m, s = a[:, 8:14], a[:, 14:20], a[:, 20:26]
+        for name, ax in TRACK_AXES.items():
+            self.track[name].add(e[active, ax])
+        for ax in range(6):
+            self.z[ax].add(e[active, ax], m[active, ax], s[active, ax])
+        # loop timing
+        self.early += int((late < 0).sum())
+        self.late.add(np.maximum(late, 0) * 1e-9)
+        self.compute.add(comp * 1e-9)
+        if self.budget_ns:
+            self.overruns += int((comp > self.budget_ns).sum())
+        # thruster
+        self.thrust.add(a[:, 4])
+        self.limited += int((a[:, 5] > 0).sum())
+        self.unsent += int((a[:, 6] == 0).sum())
+        self.enabled += int((a[:, 7] > 0).sum())
+
+    def plan(self, d: dict[str, Any]) -> None:
+        kind = d["event"]
+        self.plan_events[kind] += 1
+        rid = int(d["request_id"])
+        r = self.requests.get(rid)
+        if r is None:
+            self.n_requests += 1
+            if len(self.requests) >= self.max_events:
+                return
+            r = self.requests[rid] = {"id": rid, "reason": d["reason"], "t_request_s": _r(self._rel(d["t_ns"])),
+                                      "status": "", "code": "", "p_hit": None, "cost_s": None, "duration_s": None,
+                                      "planning_time_s": None, "outcome": "pending", "detail": ""}
+        if kind == "result":
+            r.update(status=d["status"] or "failed", code=d["code"], p_hit=_r(_f(d["p_hit"]), 9),
+                     cost_s=_r(_f(d["cost_s"])), duration_s=_r(_f(d["duration_s"])),
+                     planning_time_s=_r(_f(d["planning_time_s"])), detail=d.get("detail", ""),
+                     iterations=d.get("iterations", 0))
+            if not d["code"]:
+                r["outcome"] = "failed"
+        elif kind in ("adopted", "refused", "dropped"):
+            r["outcome"] = kind
+            r["t_" + kind + "_s"] = _r(self._rel(d["t_ns"]))
+            if d.get("detail"):
+                r["detail"] = d["detail"]
+
+    def mode(self, d: dict[str, Any]) -> None:
+        self.n_mode_changes += 1
+        if "goal reached" in d.get("reason", ""):
+            self.goal_reached_reason = True
+        if len(self.mode_changes) < self.max_events:
+            self.mode_changes.append({"t_s": _r(self._rel(d["t_ns"])), "old": d["old"], "new": d["new"],
+                                      "armed": d.get("armed"), "reason": d.get("reason", "")})
+
+    def failsafe(self, d: dict[str, Any]) -> None:
+        self.n_failsafe_events += 1
+        if len(self.failsafe_events) < self.max_events:
+            self.failsafe_events.append({"t_s": _r(self._rel(d["t_ns"])), "active": list(d["active"]),
+                                         "raised": list(d["raised"]), "cleared": list(d["cleared"]),
+                                         "action": d["action"], "reasons": d.get("reasons", "")})
+
+    def link(self, topic: str, d: dict[str, Any]) -> None:
+        self.links[topic] = d
+
+    # --- result ------------------------------------------------------------------------------
+    def result(self) -> dict[str, Any]:
+        self.flush()
+        span = (self.last_t - self.first_t) * 1e-9 if self.first_t is not None and self.last_t is not None else 0.0
+        return {
+            "mission": self._mission(span),
+            "safety": self._safety(),
+            "plans": self._plans(),
+            "tracking": {name: {"samples": h.n, "rms": _r(h.rms), "p95": _r(h.percentile(95)), "max": _r(h.max)}
+                         for name, h in self.track.items()},
+            "bands": {k: z.bands() for k, z in zip(ERR_KEYS, self.z)},
+            "modes": {"cycles_by_mode": dict(self.modes), "changes": self.mode_changes,
+                      "changes_total": self.n_mode_changes},
+            "failsafes": {"events": self.failsafe_events, "events_total": self.n_failsafe_events},
+            "loop": self._loop(span),
+            "thruster": {"mean_abs_thrust_n": _r(self.thrust.mean), "max_abs_thrust_n": _r(self.thrust.max),
+                         "limited_cycles": self.limited, "unsent_cycles": self.unsent, "enabled_cycles": self.enabled},
+            "links": self._links(),
+            "recorder": self.recorder,
+        }
+
+    def _mission(self, span: float) -> dict[str, Any]:
+        out: dict[str, Any] = {"cycles": self.n, "duration_s": _r(span), "distance_m": _r(self.distance, 4),
+                               "final_x_m": _r(self.last_xy[0]), "final_y_m": _r(self.last_xy[1])}
+        g = None if self.world is None else self.world.goal
+        if g is not None:
+            dist = math.hypot(self.last_xy[0] - g.x_m, self.last_xy[1] - g.y_m)
+            out["goal"] = {"x_m": g.x_m, "y_m": g.y_m, "radius_m": g.radius_m, "final_distance_m": _r(dist, 4)}
+            out["goal_reached"] = bool(math.isfinite(dist) and dist <= g.radius_m)
+        else:
+            out["goal"] = None
+            out["goal_reached"] = True if self.goal_reached_reason else None
+        out["goal_reached_mode_change"] = self.goal_reached_reason
+        return out
+
+    def _safety(self) -> dict[str, Any]:
+        if self.clear is None:
+            return {"world_known": False,
+                    "note": "the log records no world (metadata riskpilot.world or a scenario attachment): "
+                            "clearance and collisions not computed"}
+        return {"world_known": True, "min_clearance_m": _r(self.min_clear, 4),
+                "min_clearance_t_s": None if self.min_clear_t is None else _r(self._rel(self.min_clear_t)),
+                "collision_cycles": self.collision_cycles, "collisions": self.collision_episodes,
+                "near_misses": self.near_episodes, "near_miss_threshold_m": self.near_miss_m,
+                "footprint_radius_m": self.world.footprint_radius_m}
+
+    def _plans(self) -> dict[str, Any]:
+        reqs = sorted(self.requests.values(), key=lambda r: r["id"])
+        adopted = [r for r in reqs if r["outcome"] == "adopted"]
+        return {"requests": self.n_requests, "replans": max(self.n_requests - 1, 0),
+                "events": dict(self.plan_events), "adopted": len(adopted),
+                "refused": sum(r["outcome"] == "refused" for r in reqs),
+                "dropped": sum(r["outcome"] == "dropped" for r in reqs),
+                "failed": sum(r["outcome"] == "failed" for r in reqs),
+                "max_adopted_p_hit": max((r["p_hit"] for r in adopted if r["p_hit"] is not None), default=None),
+                "list": reqs}
+
+    def _loop(self, span: float) -> dict[str, Any]:
+        rate = (self.n - 1) / span if span > 0 and self.n > 1 else None
+        nominal = 1e9 / self.period_ns if self.period_ns else None
+        out = {"nominal_rate_hz": _r(nominal, 3) if nominal else None, "achieved_rate_hz": _r(rate, 3) if rate else None,
+               "jitter_p50_ms": _r(self.late.percentile(50) * 1e3, 3),
+               "jitter_p99_ms": _r(self.late.percentile(99) * 1e3, 3),
+               "jitter_max_ms": _r(self.late.max * 1e3, 3), "compute_p99_ms": _r(self.compute.percentile(99) * 1e3, 3),
+               "compute_max_ms": _r(self.compute.max * 1e3, 3),
+               "budget_ms": self.budget_ns * 1e-6 if self.budget_ns else None, "overruns": self.overruns,
+               "counter_gaps": self.n_gaps, "missing_cycles": self.missing, "gaps": self.gaps,
+               "time_gaps": self.time_gaps}
+        if self.health is not None:
+            out["scheduler"] = {k: self.health.get(k) for k in ("cycles", "misses", "overruns", "skipped")}
+        return out
+
+    def _links(self) -> dict[str, Any]:
+        if not self.links:
+            return {"topics": {}, "note": "no link statistics recorded"}
+        topics, rej, sec, bus = {}, 0, 0, 0
+        for topic, d in sorted(self.links.items()):
+            rj = {k: int(v) for k, v in (d.get("rejected") or {}).items()}
+            topics[topic] = {"tx": d.get("tx", 0), "rx": d.get("rx", 0), "rejected": rj,
+                             "rejected_total": sum(rj.values()), "bus_errors": d.get("bus_errors", 0)}
+            rej += sum(rj.values())
+            sec += sum(v for k, v in rj.items() if k in SECURITY_REJECTS)
+            bus += int(d.get("bus_errors", 0) or 0)
+        return {"topics": topics, "rejected_total": rej, "security_rejects": sec, "bus_errors": bus}
+
+
+def summarise(log: LogFile, near_miss_m: float = 0.1, world: Any = None, progress: Progress | None = None) -> dict[str, Any]:
+    """The summary of one log (see the module docstring)."""
+    if world is None:
+        world, world_src = log.world()
+    else:
+        world_src = "--scenario"
+    lc = log.loop_config()
+    s = Summariser(world, lc.period_ns if lc else None, lc.control_budget_ns if lc else None, near_miss_m)
+    topics = log.topics()
+    links = set(log.topics_with_schema("LinkStats"))
+    health = set(log.topics_with_schema("LoopHealth"))
+    rec = set(log.topics_with_schema("RecorderStatus"))
+    wanted = [t for t in topics if t in (CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC) or t in links | health | rec]
+    tr = log.time_range_ns()
+    if tr is not None:
+        s.start_at(tr[0])
+    prog = progress or Progress(0, "", False)
+    prog.total = log.message_count(wanted)
+    for i, (topic, _t, d) in enumerate(log.messages(wanted)):
+        if topic == CYCLE_TOPIC:
+            s.cycle(d)
+        elif topic == PLAN_TOPIC:
+            s.plan(d)
+        elif topic == MODE_TOPIC:
+            s.mode(d)
+        elif topic == FAILSAFE_TOPIC:
+            s.failsafe(d)
+        elif topic in links:
+            s.link(topic, d)
+        elif topic in health:
+            s.health = d
+        elif topic in rec:
+            s.recorder = d
+        if i & 1023 == 0:
+            prog.update(i)
+    prog.done()
+    out = {"file": str(log.path), "bytes": log.size, "software_version": log.software_version(),
+           "config_recorded": log.config() is not None, "world_source": world_src or None}
+    out.update(s.result())
+    return out

@@ -1,0 +1,98 @@
+"""Human-readable text of a summary dict (logs_tools.summary): short sections, one fact per line."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def _n(v: Any, fmt: str = "{:.3f}", none: str = "n/a") -> str:
+    return none if v is None else fmt.format(v)
+
+
+def _pct(v: Any) -> str:
+    return "n/a" if v is None else f"{100 * v:.1f} %"
+
+
+def _p_hit(v: Any) -> str:
+    return "n/a" if v is None else f"{100 * v:.3g} %"
+
+
+def format_summary(s: dict[str, Any], max_list: int = 20) -> str:
+    m, sf, pl, lp = s["mission"], s["safety"], s["plans"], s["loop"]
+    out = [f"log {s['file']} ({s['bytes']} B, software {s['software_version'] or 'unknown'})", "", "mission"]
+    out.append(f"  duration {_n(m['duration_s'], '{:.2f}')} s, {m['cycles']} cycles, "
+               f"distance travelled {_n(m['distance_m'], '{:.2f}')} m")
+    if m["goal"] is not None:
+        g = m["goal"]
+        out.append(f"  goal ({g['x_m']:g}, {g['y_m']:g}) r {g['radius_m']:g} m: "
+                   f"{'reached' if m['goal_reached'] else 'NOT reached'}, final distance {_n(g['final_distance_m'])} m")
+    else:
+        out.append("  goal: not recorded" + ("; a mode change reports 'goal reached'" if m["goal_reached"] else ""))
+    out += ["", "safety"]
+    if sf["world_known"]:
+        out.append(f"  minimum hull clearance {_n(sf['min_clearance_m'])} m at t = "
+                   f"{_n(sf['min_clearance_t_s'], '{:.2f}')} s")
+        out.append(f"  collisions {sf['collisions']} ({sf['collision_cycles']} cycles), near misses "
+                   f"{sf['near_misses']} (clearance < {sf['near_miss_threshold_m']:g} m)")
+    else:
+        out.append("  " + sf["note"])
+    out += ["", f"plans: {pl['requests']} requests ({pl['replans']} replans), {pl['adopted']} adopted, "
+                f"{pl['refused']} refused, {pl['dropped']} dropped, {pl['failed']} failed"]
+    for r in pl["list"][:max_list]:
+        out.append(f"  #{r['id']:<3} t {_n(r['t_request_s'], '{:7.2f}')} s  {r['reason']:<17} {r['status'] or '-':<10} "
+                   f"{r['code'] or '-':<14} P(hit) {_p_hit(r['p_hit']):<9} cost {_n(r['cost_s'], '{:.2f}')} s  "
+                   f"-> {r['outcome']}")
+    if len(pl["list"]) > max_list:
+        out.append(f"  ... {len(pl['list']) - max_list} more (see --json)")
+    out += ["", "tracking error while flying a plan (RMS / 95th percentile / max)"]
+    for name, unit in (("along_m", "m"), ("cross_m", "m"), ("heading_rad", "rad")):
+        t = s["tracking"][name]
+        out.append(f"  {name.split('_')[0]:<8} {_n(t['rms'], '{:.4f}')} / {_n(t['p95'], '{:.4f}')} / "
+                   f"{_n(t['max'], '{:.4f}')} {unit}  ({t['samples']} cycles)")
+    out += ["", "inside the predicted band (share of cycles; Gaussian: 68.3 % within 1 sd, 95.4 % within 2 sd)"]
+    for axis, b in s["bands"].items():
+        out.append(f"  {axis:<8} 1 sd {_pct(b['within_1sigma']):>8}   2 sd {_pct(b['within_2sigma']):>8}   "
+                   f"({b['cycles']} cycles)")
+    out += ["", "modes: " + ", ".join(f"{k} {v} cycles" for k, v in s["modes"]["cycles_by_mode"].items())]
+    for c in s["modes"]["changes"][:max_list]:
+        out.append(f"  t {_n(c['t_s'], '{:7.2f}')} s  {c['old']} -> {c['new']}{' (armed)' if c['armed'] else ''}: "
+                   f"{c['reason']}")
+    fse = s["failsafes"]
+    out.append(f"failsafes: {fse['events_total']} events")
+    for f in fse["events"][:max_list]:
+        what = (("raised " + ",".join(f["raised"]) + " ") if f["raised"] else "") + \
+               (("cleared " + ",".join(f["cleared"]) + " ") if f["cleared"] else "")
+        out.append(f"  t {_n(f['t_s'], '{:7.2f}')} s  {what}-> action {f['action']}"
+                   + (f" ({f['reasons']})" if f["reasons"] else ""))
+    out += ["", "loop health"]
+    out.append(f"  rate {_n(lp['achieved_rate_hz'], '{:.2f}')} Hz achieved "
+               f"(nominal {_n(lp['nominal_rate_hz'], '{:.2f}')} Hz); "
+               f"start lateness p50 {_n(lp['jitter_p50_ms'])} ms, p99 {_n(lp['jitter_p99_ms'])} ms, "
+               f"max {_n(lp['jitter_max_ms'])} ms")
+    out.append(f"  compute p99 {_n(lp['compute_p99_ms'])} ms, max {_n(lp['compute_max_ms'])} ms; "
+               f"overruns {lp['overruns']} (budget {_n(lp['budget_ms'], '{:g}')} ms)")
+    out.append(f"  cycle counter gaps {lp['counter_gaps']} ({lp['missing_cycles']} cycles missing), "
+               f"time gaps {lp['time_gaps']}")
+    for g in lp["gaps"][:max_list]:
+        out.append(f"    after cycle {g['after_cycle']} (t {_n(g['t_s'], '{:.2f}')} s): {g['missing']} missing")
+    if "scheduler" in lp:
+        sc = lp["scheduler"]
+        out.append(f"  scheduler: {sc['misses']} misses, {sc['overruns']} overruns, {sc['skipped']} skipped")
+    th = s["thruster"]
+    out += ["", f"thruster: mean |thrust| {_n(th['mean_abs_thrust_n'], '{:.2f}')} N, "
+                f"max {_n(th['max_abs_thrust_n'], '{:.2f}')} N, "
+                f"limited {th['limited_cycles']} cycles, not sent {th['unsent_cycles']} cycles"]
+    lk = s["links"]
+    if not lk["topics"]:
+        out.append("links: " + lk["note"])
+    else:
+        out.append(f"links: {lk['rejected_total']} packets rejected ({lk['security_rejects']} unsigned or badly signed), "
+                   f"{lk['bus_errors']} bus errors")
+        for topic, d in lk["topics"].items():
+            rj = ", ".join(f"{k} {v}" for k, v in sorted(d["rejected"].items())) or "none rejected"
+            out.append(f"  {topic}: rx {d['rx']}, tx {d['tx']}, {rj}, bus errors {d['bus_errors']}")
+    rec = s.get("recorder")
+    if rec:
+        out.append(f"recorder: {rec.get('written_count')} written, {rec.get('dropped_full_count')} dropped (queue full), "
+                   f"{rec.get('encode_error_count')} encode errors")
+    return "\n".join(out)

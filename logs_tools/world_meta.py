@@ -1,0 +1,90 @@
+"""The world (obstacles, bounds, goal, footprint) as MCAP metadata, so a log can be analysed on its own.
+
+Metadata record `riskpilot.world`, one key `world_json`: canonical JSON
+``{"name", "start": {"x_m", "y_m", "heading_rad"}, "goal": {"x_m", "y_m", "radius_m"},
+"obstacles": [[[x_m, y_m], ...], ...], "bounds": [[x_m, y_m], ...] | null,
+"moving": [{"vertices_m": [...], "velocity_mps": [n, e]}], "footprint_radius_m"}``.
+The onboard program writes it with ``recorder.add_metadata("riskpilot.world", {"world_json": ...})``
+(the same text `world_metadata()` builds); without it the tools fall back to a scenario TOML
+attachment, then to `--scenario`.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+
+from planner.errors import RiskpilotError
+from planner.world import Goal, MovingObstacle, Pose, World
+
+WORLD_METADATA = "riskpilot.world"
+
+
+def world_dict(world: World) -> dict[str, Any]:
+    return {
+        "name": world.name,
+        "start": {"x_m": world.start.x_m, "y_m": world.start.y_m, "heading_rad": world.start.psi_rad},
+        "goal": {"x_m": world.goal.x_m, "y_m": world.goal.y_m, "radius_m": world.goal.radius_m},
+        "obstacles": [np.asarray(p, dtype=float).tolist() for p in world.obstacles],
+        "bounds": None if world.bounds is None else np.asarray(world.bounds, dtype=float).tolist(),
+        "moving": [{"vertices_m": np.asarray(m.vertices_m, dtype=float).tolist(),
+                    "velocity_mps": [float(m.velocity_mps[0]), float(m.velocity_mps[1])]} for m in world.moving],
+        "footprint_radius_m": world.footprint_radius_m,
+    }
+
+
+def world_metadata(world: World) -> dict[str, str]:
+    """The `riskpilot.world` metadata record for `world`."""
+    return {"world_json": json.dumps(world_dict(world), sort_keys=True, separators=(",", ":"))}
+
+
+def _poly(v: Any, where: str) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 2 or len(a) < 3 or not np.all(np.isfinite(a)):
+        raise ValueError(f"{where} must be at least 3 finite [x_m, y_m] vertices")
+    return a
+
+
+def world_from_dict(d: dict[str, Any], source: str) -> World:
+    try:
+        st, gl = d["start"], d["goal"]
+        return World(
+            name=str(d.get("name", "logged")),
+            start=Pose(float(st["x_m"]), float(st["y_m"]), float(st["heading_rad"])),
+            goal=Goal(float(gl["x_m"]), float(gl["y_m"]), float(gl["radius_m"])),
+            obstacles=tuple(_poly(p, f"obstacles[{k}]") for k, p in enumerate(d.get("obstacles", []))),
+            bounds=None if d.get("bounds") is None else _poly(d["bounds"], "bounds"),
+            moving=tuple(MovingObstacle(_poly(m["vertices_m"], f"moving[{k}]"),
+                                        (float(m["velocity_mps"][0]), float(m["velocity_mps"][1])))
+                         for k, m in enumerate(d.get("moving", []))),
+            footprint_radius_m=float(d.get("footprint_radius_m", 0.0)),
+        )
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise RiskpilotError(f"{source}: the recorded world is malformed ({type(exc).__name__}: {exc})") from None
+
+
+def world_from_metadata(meta: dict[str, str], source: str) -> World:
+    try:
+        d = json.loads(meta["world_json"])
+    except (KeyError, ValueError):
+        raise RiskpilotError(f"{source}: expected a 'world_json' key holding JSON") from None
+    if not isinstance(d, dict):
+        raise RiskpilotError(f"{source}: 'world_json' must be a JSON object")
+    return world_from_dict(d, source)
+
+
+# --- clearance used by the summary ------------------------------------------------------------------
+
+
+class Clearance:
+    """Signed hull clearance of logged positions (planner.world.World.clearance: static obstacles and
+    bounds; negative = contact).  Moving obstacles are not checked (their mission time base is not logged)."""
+
+    def __init__(self, world: World) -> None:
+        self.world = World(world.name, world.start, world.goal, world.obstacles, world.bounds, (),
+                           world.footprint_radius_m)
+
+    def of(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return self.world.clearance(np.column_stack([x, y]))
