@@ -44,8 +44,21 @@ class Action(enum.StrEnum):
 
 _SEVERITY = {a: i for i, a in enumerate(Action)}
 
-CAUSES = ("stale_state", "gcs_lost", "thruster_lost", "thruster_fault", "planner_failed", "planner_timeout",
+CAUSES: tuple[str, ...] = ("stale_state", "gcs_lost", "thruster_lost", "thruster_fault", "planner_failed", "planner_timeout",
           "risk_over_budget", "out_of_bounds", "loop_overrun")
+
+# The condition the loop evaluates for each cause (docs/onboard.md's failsafe table is generated from this).
+CAUSE_CONDITIONS: dict[str, str] = {
+    "stale_state": "newest accepted estimator input older than stale_state_s",
+    "gcs_lost": "no ground-station heartbeat for gcs_lost_s",
+    "thruster_lost": "no thruster status for thruster_lost_s",
+    "thruster_fault": "thruster status reports a fault code (not OK)",
+    "planner_failed": "the planner returned no plan (infeasible, invalid start or goal)",
+    "planner_timeout": "the planner missed its deadline (loop.planner_deadline_s)",
+    "risk_over_budget": "the plan's predicted P(collision) exceeds risk_budget (unknown counts as over)",
+    "out_of_bounds": "the estimated position is outside the scenario's operating bounds",
+    "loop_overrun": "at least loop_overrun_misses deadline misses within loop_overrun_window_s",
+}
 
 # What an action needs, as the causes that make it impossible, and where it falls back to.
 DEFAULT_BLOCKED_BY: dict[Action, frozenset[str]] = {
@@ -329,3 +342,21 @@ class MissWindow:
         while len(self._samples) > 1 and t_ns - self._samples[1][0] >= self.window_ns:
             self._samples.popleft()
         return total_misses - self._samples[0][1] >= self.limit
+
+
+def policy_markdown(policy: FailsafePolicy) -> str:
+    """The failsafe table (cause, condition, debounce, action, fallback, clear) as markdown, for docs/onboard.md."""
+    lines = ["| cause | condition | debounce | action | fallback chain | clears after |",
+             "|---|---|---|---|---|---|"]
+    for r in policy.rules:
+        chain = []
+        a = r.action
+        while a in policy.fallback and policy.blocked_by.get(a):
+            nxt = Action(policy.fallback[a])
+            blockers = sorted(policy.blocked_by[a])
+            who = blockers[0] if len(blockers) == 1 else ", ".join(blockers[:-1]) + " or " + blockers[-1]
+            chain.append(f"`{nxt}` if {who}")
+            a = nxt
+        lines.append(f"| `{r.cause}` | {CAUSE_CONDITIONS.get(r.cause, '')} | {r.debounce_ns / 1e9:g} s | "
+                     f"`{r.action}` | {'; then '.join(chain) if chain else '-'} | {r.clear_debounce_ns / 1e9:g} s |")
+    return "\n".join(lines) + "\n"

@@ -132,10 +132,11 @@ def reference_markdown(sections: Mapping[str, Sequence[Field]]) -> str:
 
 
 def onboard_reference() -> str:
-    """The generated [loop] and [failsafe] reference of docs/onboard.md."""
-    from autopilot.failsafe import FAILSAFE_FIELDS
+    """The generated part of docs/onboard.md: the default failsafe table and the [loop] / [failsafe] reference."""
+    from autopilot.failsafe import FAILSAFE_FIELDS, default_policy, policy_markdown
 
-    return reference_markdown({"loop": LOOP_FIELDS, "failsafe": FAILSAFE_FIELDS})
+    return ("### Failsafe table (defaults)\n\n" + policy_markdown(default_policy(None)) + "\n"
+            + reference_markdown({"loop": LOOP_FIELDS, "failsafe": FAILSAFE_FIELDS}))
 
 
 if __name__ == "__main__":  # pragma: no cover - doc generation helper
