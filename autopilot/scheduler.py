@@ -174,6 +174,16 @@ class Scheduler:
         """Wake-ups so far: the counter the watchdog watches (read from any thread)."""
         return self._cycles
 
+    @property
+    def misses(self) -> int:
+        """Deadline misses of all tasks so far (cheap: for the per-cycle loop_overrun check; `health()` sorts)."""
+        return sum(s.misses for s in self._states)
+
+    @property
+    def overruns(self) -> int:
+        """Budget overruns of all tasks so far (cheap)."""
+        return sum(s.overruns for s in self._states)
+
     def stop(self) -> None:
         """Ask `run` to return at its next wake-up (thread-safe; also interrupts a later `run` at once)."""
         self._stop.set()

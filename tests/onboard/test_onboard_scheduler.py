@@ -242,3 +242,12 @@ def test_stop_is_thread_safe_on_a_real_clock() -> None:
     th.join(1.0)
     assert not th.is_alive()
     assert sched.ticks >= 3
+
+
+def test_cheap_counters_match_the_health_snapshot() -> None:
+    clock = SimClock()
+    log: list[int] = []
+    sched = Scheduler(clock, [Task("control", 50 * MS, 25 * MS, recorder(log, clock, {2: 60 * MS, 5: 30 * MS}))])
+    sched.run(until_ns=S)
+    h = sched.health()
+    assert (sched.misses, sched.overruns, sched.ticks) == (h.misses, h.overruns, h.cycles) == (1, 2, len(log))
