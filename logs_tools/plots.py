@@ -1,0 +1,234 @@
+"""`riskpilot log plot`: PNGs of one log — the paper's Fig. 6 map view, tracking error against the predicted
+band, thruster command, loop timing.  Long logs are decimated to at most `MAX_POINTS` cycles per plot
+(every k-th cycle, k fixed from the message count up front), so memory stays bounded.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from logs_tools.logfile import LogError, LogFile
+from logs_tools.progress import Progress
+
+MAX_POINTS = 20000
+AXES = (("along", "x_m", "m"), ("cross", "y_m", "m"), ("heading", "psi_rad", "rad"))
+COLS = ("t", "x", "y", "rx", "ry", "thrust", "azimuth", "limited", "late_ms", "comp_ms", "fx", "fy", "ax", "ay",
+        "e_x_m", "e_y_m", "e_psi_rad", "m_x_m", "m_y_m", "m_psi_rad", "s_x_m", "s_y_m", "s_psi_rad")
+
+
+@dataclass
+class LogSeries:
+    """Decimated cycle columns (seconds from the first message) and the adopted plans."""
+
+    cols: dict[str, np.ndarray] = field(default_factory=dict)
+    plans: list[dict[str, Any]] = field(default_factory=list)
+    stride: int = 1
+    world: Any = None
+    budget_ms: float | None = None
+
+
+def _nan(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
+def load_series(log: LogFile, world: Any = None, progress: bool = False) -> LogSeries:
+    n = log.message_count(["/riskpilot/cycle"])
+    stride = max(1, math.ceil(n / MAX_POINTS))
+    tr = log.time_range_ns()
+    t0 = tr[0] if tr else 0
+    rows: list[tuple[float, ...]] = []
+    results: dict[int, dict[str, Any]] = {}
+    adopted: list[dict[str, Any]] = []
+    prog = Progress(log.message_count(["/riskpilot/cycle", "/riskpilot/plan"]), "reading", Progress.wanted(progress))
+    k = 0
+    for i, (topic, _t, d) in enumerate(log.messages(["/riskpilot/cycle", "/riskpilot/plan"])):
+        if i & 1023 == 0:
+            prog.update(i)
+        if topic == "/riskpilot/plan":
+            if d["event"] == "result" and d.get("reference"):
+                results[int(d["request_id"])] = d
+            elif d["event"] == "adopted" and int(d["request_id"]) in results:
+                adopted.append(results.pop(int(d["request_id"])))
+            continue
+        k += 1
+        if (k - 1) % stride:
+            continue
+        st, ref, e, m, s = d["state"], d["reference"], d["error"], d["predicted_mean"], d["predicted_sd"]
+        rows.append(((d["t_ns"] - t0) * 1e-9, _nan(st["x_m"]), _nan(st["y_m"]), _nan(ref["x_m"]), _nan(ref["y_m"]),
+                     _nan(d["cmd_thrust_n"]), _nan(d["cmd_azimuth_rad"]), float(bool(d["cmd_limited"])),
+                     d["lateness_ns"] * 1e-6, d["compute_ns"] * 1e-6, _nan(d["force_x_n"]), _nan(d["force_y_n"]),
+                     _nan(d["achieved_x_n"]), _nan(d["achieved_y_n"]),
+                     *(_nan(e[a]) for _, a, _ in AXES), *(_nan(m[a]) for _, a, _ in AXES),
+                     *(_nan(s[a]) for _, a, _ in AXES)))
+    prog.done()
+    if not rows:
+        raise LogError(f"{log.path}: has no control cycles on /riskpilot/cycle, nothing to plot")
+    arr = np.array(rows, dtype=float)
+    lc = log.loop_config()
+    if world is None:
+        world, _ = log.world()
+    return LogSeries({c: arr[:, j] for j, c in enumerate(COLS)}, adopted, stride, world,
+                     lc.control_budget_ns * 1e-6 if lc else None)
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _envelope(plan: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    env, ref = plan.get("envelope") or [], plan.get("reference") or []
+    if len(env) < 2 or len(ref) < 2:
+        return None
+    rt = np.array([r["t_s"] for r in ref])
+    rh = np.unwrap(np.array([_nan(r["heading_rad"]) for r in ref]))
+    t = np.array([p["t_s"] for p in env])
+    mean = np.array([[_nan(p["x_m"]), _nan(p["y_m"])] for p in env])
+    sd = np.array([_nan(p["sd_cross_m"]) for p in env])
+    h = np.interp(t, rt, rh)
+    lat = np.column_stack([-np.sin(h), np.cos(h)])      # starboard unit vector (x north, y east)
+    return mean, mean + sd[:, None] * lat, mean - sd[:, None] * lat
+
+
+def plot_map(ser: LogSeries, path: Path, title: str) -> None:
+    """Fig. 6 view: obstacles, goal, each adopted plan with its predicted mean +/- 1 sd, the actual track."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 6), dpi=110)
+    w = ser.world
+    if w is not None:
+        if w.bounds is not None:
+            b = np.vstack([w.bounds, w.bounds[:1]])
+            ax.plot(b[:, 1], b[:, 0], color="0.4", lw=1)
+        for poly in w.obstacles:
+            ax.fill(poly[:, 1], poly[:, 0], color="#8c6d46", alpha=0.85, lw=0)
+        g = w.goal
+        ax.add_patch(plt.Rectangle((g.y_m - g.radius_m, g.x_m - g.radius_m), 2 * g.radius_m, 2 * g.radius_m,
+                                   color="#3aa655", alpha=0.6, zorder=2, label="goal"))
+    for k, p in enumerate(ser.plans):
+        ref = np.array([[r["x_m"], r["y_m"]] for r in p["reference"]], dtype=float)
+        ax.plot(ref[:, 1], ref[:, 0], color="k", lw=1.6 if k == 0 else 0.9, zorder=4,
+                label=f"plan {p['code']} (#{p['request_id']}, P(hit) {100 * _nan(p['p_hit']):.2g} %)" if k < 4 else None)
+        env = _envelope(p)
+        if env is not None:
+            mean, plus, minus = env
+            first = k == 0
+            ax.plot(mean[:, 1], mean[:, 0], "--", color="#2f5fb3", lw=1.0, zorder=5,
+                    label="predicted mean" if first else None)
+            ax.plot(plus[:, 1], plus[:, 0], ":", color="#2f5fb3", lw=1.0, zorder=5, label="mean ± 1σ" if first else None)
+            ax.plot(minus[:, 1], minus[:, 0], ":", color="#2f5fb3", lw=1.0, zorder=5)
+    c = ser.cols
+    ax.plot(c["y"], c["x"], color="#d03030", lw=1.2, zorder=6, label="actual track")
+    ok = np.isfinite(c["x"])
+    if ok.any():
+        i = int(np.argmax(ok))
+        ax.plot([c["y"][i]], [c["x"][i]], "o", color="k", zorder=7)
+    ax.set_aspect("equal")
+    ax.set_xlabel("east y (m)")
+    ax.set_ylabel("north x (m)")
+    ax.set_title(title + ("" if w is not None else "\n(no world recorded: obstacles not shown)"), fontsize=10)
+    ax.legend(loc="best", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_tracking(ser: LogSeries, path: Path) -> None:
+    """Along, cross and heading error against the predicted mean and its 1 and 2 sd bands."""
+    plt = _plt()
+    c = ser.cols
+    fig, axs = plt.subplots(3, 1, figsize=(9, 7), dpi=110, sharex=True)
+    for ax, (name, key, unit) in zip(axs, AXES):
+        m, s = c["m_" + key], c["s_" + key]
+        ax.fill_between(c["t"], m - 2 * s, m + 2 * s, color="#2f5fb3", alpha=0.15, lw=0, label="predicted ± 2σ")
+        ax.fill_between(c["t"], m - s, m + s, color="#2f5fb3", alpha=0.3, lw=0, label="predicted ± 1σ")
+        ax.plot(c["t"], m, "--", color="#2f5fb3", lw=0.8, label="predicted mean")
+        ax.plot(c["t"], c["e_" + key], color="k", lw=0.8, label="actual error")
+        ax.set_ylabel(f"{name} ({unit})")
+        ax.grid(alpha=0.3)
+    axs[0].legend(loc="upper right", fontsize=7, ncol=4)
+    axs[0].set_title("tracking error against the predicted band", fontsize=10)
+    axs[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_thruster(ser: LogSeries, path: Path) -> None:
+    plt = _plt()
+    c = ser.cols
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(9, 7), dpi=110, sharex=True)
+    a1.plot(c["t"], c["thrust"], color="k", lw=0.9, label="commanded thrust")
+    lim = c["limited"] > 0
+    if lim.any():
+        a1.plot(c["t"][lim], c["thrust"][lim], ".", color="#d03030", ms=3, label="limited")
+    a1.set_ylabel("thrust (N)")
+    a1.legend(loc="upper right", fontsize=7)
+    a2.plot(c["t"], np.degrees(c["azimuth"]), color="k", lw=0.9)
+    a2.set_ylabel("azimuth (deg)")
+    a3.plot(c["t"], c["fx"], color="#2f5fb3", lw=0.8, label="LQR surge request")
+    a3.plot(c["t"], c["ax"], "--", color="#2f5fb3", lw=0.8, label="achieved surge")
+    a3.plot(c["t"], c["fy"], color="#3aa655", lw=0.8, label="LQR sway request")
+    a3.plot(c["t"], c["ay"], "--", color="#3aa655", lw=0.8, label="achieved sway")
+    a3.set_ylabel("force (N)")
+    a3.legend(loc="upper right", fontsize=7, ncol=2)
+    a3.set_xlabel("time (s)")
+    for a in (a1, a2, a3):
+        a.grid(alpha=0.3)
+    a1.set_title("thruster command", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_timing(ser: LogSeries, path: Path) -> None:
+    plt = _plt()
+    c = ser.cols
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), dpi=110, gridspec_kw={"width_ratios": [3, 1]})
+    a1.plot(c["t"], c["late_ms"], color="k", lw=0.7, label="start lateness")
+    a1.plot(c["t"], c["comp_ms"], color="#2f5fb3", lw=0.7, label="compute time")
+    if ser.budget_ms:
+        a1.axhline(ser.budget_ms, color="#d03030", lw=1, ls="--", label=f"budget {ser.budget_ms:g} ms")
+    a1.set_xlabel("time (s)")
+    a1.set_ylabel("ms")
+    a1.legend(loc="upper right", fontsize=7)
+    a1.grid(alpha=0.3)
+    late = c["late_ms"][np.isfinite(c["late_ms"])]
+    a2.hist(late, bins=50, color="0.4")
+    a2.set_yscale("log")
+    a2.set_xlabel("start lateness (ms)")
+    a2.set_ylabel("cycles")
+    a1.set_title("loop timing" + (f" (every {ser.stride}th cycle)" if ser.stride > 1 else ""), fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+PLOTS = (("map.png", "map"), ("tracking_error.png", "tracking"), ("thruster.png", "thruster"),
+         ("loop_timing.png", "timing"))
+
+
+def plot_all(log: LogFile, out: Path, world: Any = None, progress: bool = False) -> list[Path]:
+    """Write the four PNGs into `out` (created if needed); returns their paths."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LogError(f"{out}: cannot create the output directory ({exc.strerror})") from None
+    ser = load_series(log, world, progress)
+    paths = [out / name for name, _ in PLOTS]
+    try:
+        plot_map(ser, paths[0], f"{log.path.name}: plan and track")
+        plot_tracking(ser, paths[1])
+        plot_thruster(ser, paths[2])
+        plot_timing(ser, paths[3])
+    except OSError as exc:
+        raise LogError(f"{out}: cannot write the plots ({exc.strerror})") from None
+    return paths
