@@ -40,6 +40,7 @@ from autopilot.messages import ThrusterFault, ThrusterStatus
 from hil_sim.disturbance_file import ReplayDisturbance
 from hil_sim.sensors import SENSOR_ORDER, Reading, Truth
 from hil_sim.sim_config import SimConfig, build_disturbance, build_sensors
+from hil_sim.waves import WaveDisturbance
 from planner.errors import ConfigError
 from planner.vessel import VesselConfig
 
@@ -193,6 +194,14 @@ class VesselSim:
         # disturbance and current
         self.disturbance = build_disturbance(self.sim_cfg, self.plant_cfg)
         self._replay = isinstance(self.disturbance, ReplayDisturbance)
+        self._forces = self.disturbance.forces
+        d = self.disturbance
+        if isinstance(d, WaveDisturbance) and d.comp.n == 1:
+            # one regular wave: the same table lookup as WaveDisturbance.forces_one, on floats (no numpy call)
+            self._w1k = tuple(d._kp[0].tolist())
+            self._w1tab = d._tab.tolist()
+            self._w1grid = (d._dpsi, d._n_psi)
+            self._forces = self._regular_forces
         self._cur = tuple(float(c) for c in self.disturbance.current_ne_mps(self.t_ns))
         # process noise
         w = self.plant_cfg.noise
@@ -211,6 +220,7 @@ class VesselSim:
         self._out_seq = 0
         self.lost = 0       # navigation messages lost to the state-loss fault
         self.silenced = 0   # readings lost to the sensor-dropout fault
+        self._sens_due = -1     # earliest time a sensor has a sample to take or a reading to deliver
         self._started = False   # the samples due at t0 are taken by the first advance (after faults are set)
 
     @staticmethod
@@ -252,65 +262,93 @@ class VesselSim:
         while self.t_ns + h_ns <= t_ns:
             self._step()
 
-    def _accel(self, u: float, v: float, r: float, psi: float, gx: float, gy: float, gn: float
-               ) -> tuple[float, float, float]:
-        vn, ve = self._cur
-        if vn or ve:
-            c, s = math.cos(psi), math.sin(psi)
-            u, v = u - (vn * c + ve * s), v - (-vn * s + ve * c)
-        m11, m22, m33 = self._m
-        xu, yv, yr, nv, nr = self._dl
-        xuu, yvv, nrr = self._dq
-        fu = -m22 * v * r + xu * u + xuu * abs(u) * u
-        fv = m11 * u * r + yv * v + yr * r + yvv * abs(v) * v
-        fr = (m22 - m11) * u * v + nv * v + nr * r + nrr * abs(r) * r
-        return (gx - fu) / m11, (gy - fv) / m22, (gn - fr) / m33
+    def _regular_forces(self, t_ns: int, x: float, y: float, psi: float) -> tuple[float, float, float]:
+        om, ph, kn, ke = self._w1k
+        th = om * (t_ns * 1e-9) + ph - kn * x - ke * y
+        sn, cs = math.sin(th), math.cos(th)
+        dpsi, n_psi = self._w1grid
+        f = (psi % TWO_PI) / dpsi
+        j = min(int(f), n_psi - 1)
+        w = f - j
+        (a0, b0, c0), (a1, b1, c1) = self._w1tab[j], self._w1tab[j + 1]
+        x0 = a0[0] * sn + a0[1] * cs + a0[2]
+        y0 = b0[0] * sn + b0[1] * cs + b0[2]
+        n0 = c0[0] * sn + c0[1] * cs + c0[2]
+        x1 = a1[0] * sn + a1[1] * cs + a1[2]
+        y1 = b1[0] * sn + b1[1] * cs + b1[2]
+        n1 = c1[0] * sn + c1[1] * cs + c1[2]
+        return x0 + w * (x1 - x0), y0 + w * (y1 - y0), n0 + w * (n1 - n0)
 
     def _step(self) -> None:
+        """One plant step of h (hot path: locals only, the two RK2 stages written out)."""
         h = self.h
         f = self.faults
         # thruster (as AzimuthThruster.step, on floats)
         tc, ac, en = self._cmd
-        cmd = min(max(tc, self._min_t), self._max_t) if en else 0.0
-        if f.thruster_failed or self.overheated:
+        if not en or f.thruster_failed or self.overheated:
             cmd = 0.0
-        self.thrust_n += self._a_thr * (cmd - self.thrust_n)
+        else:
+            cmd = self._min_t if tc < self._min_t else (self._max_t if tc > self._max_t else tc)
+        thrust = self.thrust_n + self._a_thr * (cmd - self.thrust_n)
+        self.thrust_n = thrust
+        az = self.azimuth_rad
         if not f.azimuth_stuck:
+            st = self._az_step
             if self._az_limited:
-                err = min(max(ac, -self._az_lim), self._az_lim) - self.azimuth_rad
+                lim = self._az_lim
+                err = (-lim if ac < -lim else (lim if ac > lim else ac)) - az
+                az += -st if err < -st else (st if err > st else err)
             else:
-                err = (ac - self.azimuth_rad + math.pi) % TWO_PI - math.pi
-            az = self.azimuth_rad + min(max(err, -self._az_step), self._az_step)
-            self.azimuth_rad = az if self._az_limited else (az + math.pi) % TWO_PI - math.pi
-        fx = self.thrust_n * math.cos(self.azimuth_rad)
-        fy = self.thrust_n * math.sin(self.azimuth_rad)
+                err = (ac - az + math.pi) % TWO_PI - math.pi
+                az = (az + (-st if err < -st else (st if err > st else err)) + math.pi) % TWO_PI - math.pi
+            self.azimuth_rad = az
+        fy = thrust * math.sin(az)
         # disturbance, held over the step
         t_ns = self.t_ns
-        X, Y, N = self.disturbance.forces(t_ns, self.x, self.y, self.psi)
+        x, y, psi = self.x, self.y, self.psi
+        X, Y, N = self._forces(t_ns, x, y, psi)
         if self._replay:
+            X, Y, N = float(X), float(Y), float(N)
             self._cur = tuple(float(c) for c in self.disturbance.current_ne_mps(t_ns))
-        gx, gy, gn = fx + float(X), fy + float(Y), -self._lt * fy + float(N)
-        # RK2 midpoint (as Plant.step)
-        u, v, r, psi = self.u, self.v, self.r, self.psi
-        du1, dv1, dr1 = self._accel(u, v, r, psi, gx, gy, gn)
+        gx, gy, gn = thrust * math.cos(az) + X, fy + Y, -self._lt * fy + N
+        # RK2 midpoint (as Plant.step), the model of planner.vessel.VesselModel.forces at nu - nu_current
+        m11, m22, m33 = self._m
+        xu, yv, yr, nv, nr = self._dl
+        xuu, yvv, nrr = self._dq
+        vn, ve = self._cur
+        u, v, r = self.u, self.v, self.r
+        if vn or ve:
+            c, s = math.cos(psi), math.sin(psi)
+            ur, vr = u - (vn * c + ve * s), v - (-vn * s + ve * c)
+        else:
+            ur, vr = u, v
+        du = (gx - (-m22 * vr * r + xu * ur + xuu * abs(ur) * ur)) / m11
+        dv = (gy - (m11 * ur * r + yv * vr + yr * r + yvv * abs(vr) * vr)) / m22
+        dr = (gn - ((m22 - m11) * ur * vr + nv * vr + nr * r + nrr * abs(r) * r)) / m33
         hh = 0.5 * h
-        um, vm, rm = u + hh * du1, v + hh * dv1, r + hh * dr1
+        um, vm, rm = u + hh * du, v + hh * dv, r + hh * dr
         psim = psi + hh * r
-        du2, dv2, dr2 = self._accel(um, vm, rm, psim, gx, gy, gn)
         c, s = math.cos(psim), math.sin(psim)
-        self.x += h * (c * um - s * vm)
-        self.y += h * (s * um + c * vm)
+        if vn or ve:
+            ur, vr = um - (vn * c + ve * s), vm - (-vn * s + ve * c)
+        else:
+            ur, vr = um, vm
+        du = (gx - (-m22 * vr * rm + xu * ur + xuu * abs(ur) * ur)) / m11
+        dv = (gy - (m11 * ur * rm + yv * vr + yr * rm + yvv * abs(vr) * vr)) / m22
+        dr = (gn - ((m22 - m11) * ur * vr + nv * vr + nr * rm + nrr * abs(rm) * rm)) / m33
+        self.x = x + h * (c * um - s * vm)
+        self.y = y + h * (s * um + c * vm)
         self.psi = psi + h * rm
-        u += h * du2
-        v += h * dv2
-        r += h * dr2
+        u += h * du
+        v += h * dv
+        r += h * dr
         sq = self._sqrt_wh
         if sq is not None:
             i = self._noise_i
-            if i + 3 > len(self._noise):
-                self._noise = self._noise_rng.standard_normal(NOISE_BLOCK * 3).tolist()
-                i = 0
             z = self._noise
+            if i + 3 > len(z):
+                z = self._noise = self._noise_rng.standard_normal(NOISE_BLOCK * 3).tolist()
+                i = 0
             u += sq[0] * z[i]
             v += sq[1] * z[i + 1]
             r += sq[2] * z[i + 2]
@@ -318,16 +356,18 @@ class VesselSim:
         self.u, self.v, self.r = u, v, r
         # motor temperature and thermal cutout
         th = self.thermal
-        load = abs(self.thrust_n) / self._max_t
-        target = th.ambient_c + th.rise_full_c * load * math.sqrt(load)
-        self.temperature_c += self._a_temp * (target - self.temperature_c)
-        if self.temperature_c >= th.overtemp_c:
+        load = abs(thrust) / self._max_t
+        temp = self.temperature_c + self._a_temp * (th.ambient_c + th.rise_full_c * load * math.sqrt(load)
+                                                    - self.temperature_c)
+        self.temperature_c = temp
+        if temp >= th.overtemp_c:
             self.overheated = True
-        elif self.temperature_c < th.overtemp_c - th.hysteresis_c:
+        elif temp < th.overtemp_c - th.hysteresis_c:
             self.overheated = False
-        self.t_ns = t_ns + self.h_ns
+        self.t_ns = t = t_ns + self.h_ns
         self.steps += 1
-        self._emit_outputs()
+        if t >= self._sens_due or (self._odo_period_ns and t >= self._odo_next_ns):
+            self._emit_outputs()
 
     # ---- outputs --------------------------------------------------------------------------------
 
@@ -350,14 +390,14 @@ class VesselSim:
 
     def _emit_outputs(self) -> None:
         t = self.t_ns
-        truth: Truth | None = None
-        for name, s in self.sensors.sensors.items():
-            if s._next_ns > t and not s._queue:   # nothing due: skip building a Truth (hot path)
-                continue
-            if truth is None:
-                truth = self.truth()
-            for reading in s.poll(t, truth):
-                self._enqueue(reading.t_ns, reading, name)
+        if t >= self._sens_due:   # (hot path: most steps have no sensor sample, so no Truth is built)
+            truth = self.truth()
+            due = math.inf
+            for name, s in self.sensors.sensors.items():
+                for reading in s.poll(t, truth):
+                    self._enqueue(reading.t_ns, reading, name)
+                due = min(due, s._next_ns, s._queue[0][0] if s._queue else math.inf)
+            self._sens_due = due
         if self._odo_period_ns and self._odo_next_ns <= t:
             o = self.odometry
             if o.pos_sd_m or o.heading_sd_rad or o.vel_sd_mps or o.yaw_rate_sd_rad_s:
