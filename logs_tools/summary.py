@@ -298,6 +298,12 @@ class Summariser:
 
 def summarise(log: LogFile, near_miss_m: float = 0.1, world: Any = None, progress: Progress | None = None) -> dict[str, Any]:
     """The summary of one log (see the module docstring)."""
+    return summarise_with(log, near_miss_m, world, progress)[0]
+
+
+def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None,
+                   progress: Progress | None = None) -> tuple[dict[str, Any], Summariser]:
+    """The summary and the Summariser that made it (its fixed-size accumulators, for calibration)."""
     if world is None:
         world, world_src = log.world()
     else:
@@ -335,4 +341,4 @@ def summarise(log: LogFile, near_miss_m: float = 0.1, world: Any = None, progres
     out = {"file": str(log.path), "bytes": log.size, "software_version": log.software_version(),
            "config_recorded": log.config() is not None, "world_source": world_src or None}
     out.update(s.result())
-    return out
+    return out, s

@@ -1,0 +1,178 @@
+"""`riskpilot log replay`: re-run the planner on every logged plan request and compare the decisions.
+
+For each request with a logged result, the planner is rebuilt from the vessel config recorded in
+the log (metadata riskpilot.config; else the scenario's or the built-in vessel, said so) and run
+on the world recorded in the log (metadata riskpilot.world or a scenario attachment; else
+`--scenario`) from the logged start: pose start_x/y/heading, velocity start_u/v/r, covariance
+diag(sigma0_diag), mission time of the adoption point (adopt_at_ns, or the request time when
+holding).  Same decision = same status, same plan code, cost and P(hit) equal to 1e-6 relative.
+
+What the log does not hold, and so can explain a difference: the start's mean pose error (taken
+as zero), the off-diagonal terms of Sigma0, a goal changed in flight (the world's goal is used),
+and the onboard wall-clock deadline (the replay has only the expansion budget).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from logs_tools.logfile import LogError, LogFile
+from logs_tools.progress import Progress
+from planner.errors import RiskpilotError
+
+REL_TOL = 1e-6
+
+
+def _num(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _close(a: float, b: float) -> bool:
+    if math.isnan(a) and math.isnan(b):
+        return True
+    if math.isinf(a) or math.isinf(b):
+        return a == b
+    return abs(a - b) <= REL_TOL * max(abs(a), abs(b)) + 1e-12
+
+
+def _setup(log: LogFile, scenario: str | None) -> tuple[Any, Any, list[str]]:
+    notes = []
+    sc = None
+    if scenario is not None:
+        from autopilot.scenario import load_scenario
+
+        sc = load_scenario(scenario)
+    world, src = log.world()
+    if world is None:
+        if sc is None:
+            raise LogError(f"{log.path}: records no world (no riskpilot.world metadata or scenario attachment); "
+                           "pass --scenario FILE to replay against it")
+        world, src = sc.world, f"--scenario {scenario}"
+    notes.append(f"world from {src}")
+    vessel = log.vessel()
+    if vessel is not None:
+        sha = log.metadata().get("riskpilot.config", {}).get("config_sha256", "")
+        notes.append(f"vessel config from the log (sha256 {sha[:12]})")
+    elif sc is not None:
+        vessel = sc.vessel
+        notes.append(f"the log records no config: vessel from --scenario {scenario}")
+    else:
+        from autopilot.config import load_vessel
+
+        vessel = load_vessel(None)
+        notes.append("the log records no config: built-in default vessel used")
+    return world, vessel, notes
+
+
+def _requests(log: LogFile) -> list[dict[str, Any]]:
+    """One entry per request with a logged result: the REQUESTED time and the RESULT event."""
+    req_t: dict[int, int] = {}
+    out = []
+    for _topic, _t, d in log.messages(["/riskpilot/plan"]):
+        rid = int(d["request_id"])
+        if d["event"] == "requested":
+            req_t[rid] = int(d["t_ns"])
+        elif d["event"] == "result":
+            d.pop("reference", None)
+            d.pop("envelope", None)
+            out.append({"t_request_ns": req_t.get(rid, int(d["t_ns"])), "result": d})
+    return out
+
+
+def _explain(logged: dict[str, Any], status: str, code: str, cost: float, p_hit: float, letters: list[str]) -> list[str]:
+    why = []
+    ls, lc = logged["status"] or "failed", logged["code"]
+    if ls != status:
+        if ls == "timeout":
+            why.append(f"onboard the search hit its deadline ({_num(logged['deadline_s']):g} s; it ran "
+                       f"{_num(logged['planning_time_s']):.2f} s, {logged['iterations']} expansions); "
+                       "the replay has no wall-clock deadline")
+        else:
+            why.append(f"status {ls} onboard, {status} in the replay")
+    if lc != code:
+        logged_letters = [m["letter"] for m in logged.get("maneuvers") or []]
+        k = next((i for i, (a, b) in enumerate(zip(logged_letters, letters)) if a != b),
+                 min(len(logged_letters), len(letters)))
+        lcost = _num(logged["cost_s"])
+        first = f"plans part at maneuver {k + 1}"
+        if cost < lcost - 1e-9:
+            why.append(f"{first}: the replay found a cheaper plan ({cost:.3f} s vs {lcost:.3f} s), so the onboard "
+                       "search was cut short or solved a different problem (goal changed in flight?)")
+        elif cost > lcost + 1e-9:
+            why.append(f"{first}: the logged plan is cheaper ({lcost:.3f} s vs {cost:.3f} s), so the replay is not "
+                       "solving the same problem (world, goal, vessel config or start error differ)")
+        else:
+            why.append(f"{first}: equal cost, a tie broken differently")
+    elif not (_close(_num(logged["cost_s"]), cost) and _close(_num(logged["p_hit"]), p_hit)):
+        why.append(f"same maneuvers, different cost/P(hit) ({_num(logged['cost_s']):.6f} s / {_num(logged['p_hit']):.3g} "
+                   f"logged, {cost:.6f} s / {p_hit:.3g} replayed): the start error statistics differ (the log keeps "
+                   "only the diagonal of Sigma0 and not the mean pose error at the start)")
+    return why
+
+
+def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 20000, progress: bool = False,
+           limit: int = 0) -> dict[str, Any]:
+    from planner.risk import initial_state
+    from planner.search import Budget, Planner
+    from planner.trims import TrimLibrary
+    from planner.world import Pose
+
+    world, vessel, notes = _setup(log, scenario)
+    reqs = _requests(log)
+    if not reqs:
+        raise LogError(f"{log.path}: has no plan results on /riskpilot/plan, nothing to replay")
+    if limit > 0:
+        reqs = reqs[:limit]
+    try:
+        planner = Planner(TrimLibrary(vessel))
+    except RiskpilotError as exc:
+        raise LogError(f"{log.path}: the planner cannot be built from the recorded vessel config ({exc})") from None
+    prog = Progress(len(reqs), "replay", Progress.wanted(progress))
+    rows = []
+    for i, item in enumerate(reqs):
+        prog.update(i)
+        d = item["result"]
+        pose = Pose(_num(d["start_x_m"]), _num(d["start_y_m"]), _num(d["start_heading_rad"]))
+        nu0 = np.array([_num(d["start_u_mps"]), _num(d["start_v_mps"]), _num(d["start_r_radps"])])
+        diag = [_num(v) for v in d.get("sigma0_diag") or []]
+        sigma0 = np.diag(diag) if len(diag) == 6 and all(math.isfinite(v) for v in diag) else np.zeros((6, 6))
+        row: dict[str, Any] = {"request_id": int(d["request_id"]), "reason": d["reason"],
+                               "logged": {"status": d["status"] or "failed", "code": d["code"],
+                                          "cost_s": d["cost_s"], "p_hit": d["p_hit"], "iterations": d["iterations"]}}
+        if not all(math.isfinite(v) for v in (pose.x_m, pose.y_m, pose.psi_rad, *nu0)):
+            row.update(same=None, why=["not replayed: the logged start state is incomplete (non-finite)"],
+                       replayed=None)
+            rows.append(row)
+            continue
+        t0_abs = (d["adopt_at_ns"] if d["adopt_at_ns"] >= 0 else item["t_request_ns"]) * 1e-9
+        res = planner.plan(world.with_start(pose), initial_state(nu0, np.zeros(3), sigma0), t0_abs=t0_abs,
+                           budget=Budget(max_expansions))
+        code = res.plan.code() if res.plan is not None else ""
+        letters = [m.letter for m in res.plan.maneuvers] if res.plan is not None else []
+        row["replayed"] = {"status": res.status.value, "code": code,
+                           "cost_s": res.cost_s if math.isfinite(res.cost_s) else None, "p_hit": res.p_hit, "iterations": res.iterations}
+        why = _explain(d, res.status.value, code, float(res.cost_s), float(res.p_hit), letters)
+        row.update(same=not why, why=why)
+        rows.append(row)
+    prog.done()
+    done = [r for r in rows if r["same"] is not None]
+    return {"file": str(log.path), "notes": notes, "requests": len(rows), "replayed": len(done),
+            "same": sum(bool(r["same"]) for r in done), "all_same": all(r["same"] for r in done), "list": rows}
+
+
+def format_replay(r: dict[str, Any]) -> str:
+    out = [f"replay of {r['requests']} plan requests in {r['file']}: {r['same']} same decision, "
+           f"{r['replayed'] - r['same']} different, {r['requests'] - r['replayed']} not replayable"] + [f"  ({n})" for n in r["notes"]]
+    for row in r["list"]:
+        lg, rp = row["logged"], row["replayed"]
+        head = f"#{row['request_id']:<3} {row['reason']:<17} logged {lg['status']} {lg['code'] or '-'} " \
+               f"cost {_num(lg['cost_s']):.3f} s P(hit) {_num(lg['p_hit']):.3g}"
+        if rp is not None:
+            head += f" | replay {rp['status']} {rp['code'] or '-'} cost {_num(rp['cost_s']):.3f} s P(hit) {rp['p_hit']:.3g}"
+        tag = "  same     " if row["same"] else "  skipped  " if row["same"] is None else "  DIFFERS  "
+        out.append(tag + head)
+        out += [f"             why: {w}" for w in row["why"]]
+    return "\n".join(out)
