@@ -153,7 +153,8 @@ def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 2000
         code = res.plan.code() if res.plan is not None else ""
         letters = [m.letter for m in res.plan.maneuvers] if res.plan is not None else []
         row["replayed"] = {"status": res.status.value, "code": code,
-                           "cost_s": res.cost_s if math.isfinite(res.cost_s) else None, "p_hit": res.p_hit, "iterations": res.iterations}
+                           "cost_s": res.cost_s if math.isfinite(res.cost_s) else None,
+                           "p_hit": res.p_hit, "iterations": res.iterations}
         why = _explain(d, res.status.value, code, float(res.cost_s), float(res.p_hit), letters)
         row.update(same=not why, why=why)
         rows.append(row)
@@ -165,7 +166,8 @@ def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 2000
 
 def format_replay(r: dict[str, Any]) -> str:
     out = [f"replay of {r['requests']} plan requests in {r['file']}: {r['same']} same decision, "
-           f"{r['replayed'] - r['same']} different, {r['requests'] - r['replayed']} not replayable"] + [f"  ({n})" for n in r["notes"]]
+           f"{r['replayed'] - r['same']} different, {r['requests'] - r['replayed']} not replayable"]
+    out += [f"  ({n})" for n in r["notes"]]
     for row in r["list"]:
         lg, rp = row["logged"], row["replayed"]
         head = f"#{row['request_id']:<3} {row['reason']:<17} logged {lg['status']} {lg['code'] or '-'} " \

@@ -1,0 +1,126 @@
+"""`riskpilot log export`: records of chosen topics flattened to CSV, one file per topic, streamed.
+
+Columns come from the channel's JSON schema (so every row has the same columns, in schema order,
+whatever the first message holds): `log_time_ns` first, then each field, nested objects dotted
+(`state.x_m`), fixed-length arrays indexed (`pair.0`, `pair.1`).  Variable-length arrays (plan
+maneuvers, reference, envelope, covariance) and maps (rejected-by-reason counters) go into one
+cell as JSON text.  JSON null (a NaN in the log) is an empty cell.  Header names carry the unit
+from the schema: `state.x_m [m]`.  Without a JSON schema the first message sets the columns.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+from logs_tools.logfile import LogError, LogFile
+from logs_tools.progress import Progress
+
+Column = tuple[str, tuple[Any, ...], bool, str]      # name, path, as_json, unit
+
+
+def _is_object(s: dict[str, Any]) -> bool:
+    t = s.get("type")
+    return t == "object" or (isinstance(t, list) and "object" in t)
+
+
+def columns_from_schema(schema: dict[str, Any], prefix: str = "", path: tuple[Any, ...] = ()) -> list[Column]:
+    out: list[Column] = []
+    for name, prop in schema.get("properties", {}).items():
+        full, p = prefix + name, (*path, name)
+        unit = str(prop.get("x-unit", ""))
+        if _is_object(prop) and "properties" in prop:
+            out += columns_from_schema(prop, full + ".", p)
+        elif (prop.get("type") == "array" and prop.get("minItems") is not None
+              and prop.get("minItems") == prop.get("maxItems") and not _is_object(prop.get("items", {}))):
+            out += [(f"{full}.{i}", (*p, i), False, unit) for i in range(int(prop["minItems"]))]
+        elif prop.get("type") == "array" or _is_object(prop):
+            out.append((full, p, True, unit))
+        else:
+            out.append((full, p, False, unit))
+    return out
+
+
+def columns_from_message(d: Any, prefix: str = "", path: tuple[Any, ...] = ()) -> list[Column]:
+    out: list[Column] = []
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out += columns_from_message(v, prefix + k + ".", (*path, k))
+        elif isinstance(v, list):
+            out.append((prefix + k, (*path, k), True, ""))
+        else:
+            out.append((prefix + k, (*path, k), False, ""))
+    return out
+
+
+def _get(d: Any, path: tuple[Any, ...]) -> Any:
+    for p in path:
+        if isinstance(p, int):
+            if not isinstance(d, list) or p >= len(d):
+                return None
+        elif not isinstance(d, dict):
+            return None
+        d = d[p] if isinstance(p, int) else d.get(p)
+    return d
+
+
+def _cell(v: Any, as_json: bool) -> Any:
+    if v is None:
+        return ""
+    if as_json:
+        return json.dumps(v, separators=(",", ":"))
+    if isinstance(v, bool):
+        return int(v)
+    return v
+
+
+def file_name(topic: str) -> str:
+    return (topic.strip("/").replace("/", "_") or "root") + ".csv"
+
+
+def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = False) -> list[tuple[Path, int]]:
+    """Write DIR/<topic>.csv for each topic ('all': every JSON topic); returns (path, rows)."""
+    have = log.topics()
+    wanted = sorted(have) if topics == ["all"] else list(dict.fromkeys(topics))
+    missing = [t for t in wanted if t not in have]
+    if missing:
+        raise LogError(f"{log.path}: has no topic {', '.join(missing)} (topics: {', '.join(sorted(have))})")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LogError(f"{out}: cannot create the output directory ({exc.strerror})") from None
+    cols: dict[str, list[Column]] = {}
+    for t in wanted:
+        sch = log.schema_json(t)
+        if sch is not None and "properties" in sch:
+            cols[t] = columns_from_schema(sch)
+    files: dict[str, Any] = {}
+    writers: dict[str, Any] = {}
+    rows: dict[str, int] = dict.fromkeys(wanted, 0)
+    prog = Progress(log.message_count(wanted), "export", Progress.wanted(progress))
+    try:
+        for t in wanted:
+            files[t] = (out / file_name(t)).open("w", newline="", encoding="utf-8")
+            writers[t] = csv.writer(files[t])
+        for i, (t, log_time, d) in enumerate(log.messages(wanted)):
+            if i & 1023 == 0:
+                prog.update(i)
+            c = cols.get(t)
+            if c is None:
+                c = cols[t] = columns_from_message(d) if isinstance(d, dict) else [("value", (), True, "")]
+            if rows[t] == 0:
+                writers[t].writerow(["log_time_ns"] + [f"{n} [{u}]" if u else n for n, _p, _j, u in c])
+            writers[t].writerow([log_time] + [_cell(_get(d, p), j) for _n, p, j, _u in c])
+            rows[t] += 1
+        for t in wanted:
+            if rows[t] == 0 and t in cols:
+                writers[t].writerow(["log_time_ns"] + [f"{n} [{u}]" if u else n for n, _p, _j, u in cols[t]])
+    except OSError as exc:
+        raise LogError(f"{out}: cannot write the CSV files ({exc.strerror})") from None
+    finally:
+        for f in files.values():
+            f.close()
+        prog.done()
+    return [(out / file_name(t), rows[t]) for t in wanted]
