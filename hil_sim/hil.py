@@ -94,7 +94,7 @@ HIL_FIELDS = (
     Field("thermal_time_constant_s", "s", "motor thermal time constant", lo=0.1, hi=3600.0, default=60.0),
     Field("overtemp_c", "degC", "thermal cutout: thrust off, fault OVERTEMP, until 10 K below", lo=0.0,
           hi=200.0, default=85.0),
-    Field("rpm_per_sqrt_n", "rpm/sqrt(N)", "reported rpm = this * sqrt(|thrust|)", lo=0.0, hi=1e5,
+    Field("rpm_per_sqrt_n", "rpm/sqrt(N)", "reported rpm = this * sqrt(abs(thrust))", lo=0.0, hi=1e5,
           default=600.0),
 )
 FAULT_FIELDS = (
@@ -463,6 +463,25 @@ def main(argv: list[str] | None = None) -> int:
     except RiskpilotError as exc:
         print(f"hil: error: {exc}", file=sys.stderr)
         return 2
+
+
+
+def config_reference_markdown() -> str:
+    """The `[sim.hil]` and `[sim.hil.faults]` reference tables (docs/hil.md holds this text)."""
+    lines: list[str] = []
+    for name, spec in (("sim.hil", HIL_FIELDS), ("sim.hil.faults", FAULT_FIELDS)):
+        lines += [f"`[{name}]`", "", "| key | unit | range | default | meaning |", "|---|---|---|---|---|"]
+        for f in spec:
+            if isinstance(f.default, bool):
+                default = "true" if f.default else "false"
+            elif isinstance(f.default, str):
+                default = f'"{f.default}"'
+            else:
+                default = f"{f.default:g}"
+            rng = f.describe_range().replace(" | ", ", ")
+            lines.append(f"| `{f.key}` | {f.unit} | {rng} | {default} | {f.doc} |")
+        lines.append("")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
