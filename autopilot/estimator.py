@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -44,6 +45,7 @@ from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from autopilot.messages import GnssFix, HeadingMeasurement, NavState, YawRateMeasurement
+from planner.schema import Field, parse_table
 from planner.vessel import VesselConfig, VesselModel
 
 FloatArray = NDArray[np.float64]
@@ -148,6 +150,53 @@ class _VesselEKF(ExtendedKalmanFilter):  # type: ignore[misc]
         self.x = self.dynamics.step_mean(self.x, tau, h)
 
 
+ESTIMATOR_FIELDS = (
+    Field("q_scale", "-", "multiplier of the vessel's [noise] densities in the filter (unmodelled waves, lag, current)",
+          lo=0.1, hi=1000.0, default=1.0),
+    Field("gnss_sd_m", "m", "GNSS position sd per axis when a fix carries none", lo=0.001, hi=100.0, default=0.05),
+    Field("heading_sd_deg", "deg", "heading sd when a reading carries none", lo=0.01, hi=90.0, default=2.0),
+    Field("yaw_rate_sd_deg_s", "deg/s", "yaw-rate sd when a reading carries none", lo=0.001, hi=90.0, default=0.5),
+    Field("nav_position_sd_m", "m", "ODOMETRY position sd when it carries no covariance", lo=0.001, hi=100.0,
+          default=0.05),
+    Field("nav_heading_sd_deg", "deg", "ODOMETRY heading sd when it carries no covariance", lo=0.01, hi=90.0,
+          default=2.0),
+    Field("nav_speed_sd_mps", "m/s", "ODOMETRY u, v sd when it carries no covariance", lo=0.0001, hi=10.0,
+          default=0.05),
+    Field("nav_yaw_rate_sd_deg_s", "deg/s", "ODOMETRY yaw-rate sd when it carries no covariance", lo=0.001, hi=90.0,
+          default=1.0),
+    Field("gate_probability", "-", "innovation gate: reject a measurement beyond this chi-square quantile",
+          lo=0.9, hi=0.9999999, default=0.9999),
+    Field("max_consecutive_rejections", "-", "after this many rejections in a row a sensor is accepted (P inflated)",
+          kind=int, lo=1, hi=100_000, default=10),
+    Field("max_step_s", "s", "longest prediction sub-step", lo=0.001, hi=1.0, default=0.05),
+    Field("max_lag_s", "s", "measurements older than the filter by more than this are dropped", lo=0.0, hi=10.0,
+          default=0.5),
+)
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Validated [estimator] values (the StateEstimator's tuning)."""
+
+    q_scale: float = 1.0
+    gnss_sd_m: float = 0.05
+    heading_sd_deg: float = 2.0
+    yaw_rate_sd_deg_s: float = 0.5
+    nav_position_sd_m: float = 0.05
+    nav_heading_sd_deg: float = 2.0
+    nav_speed_sd_mps: float = 0.05
+    nav_yaw_rate_sd_deg_s: float = 1.0
+    gate_probability: float = 0.9999
+    max_consecutive_rejections: int = 10
+    max_step_s: float = 0.05
+    max_lag_s: float = 0.5
+
+
+def estimator_config_from_dict(section: Any, source: str = "<config>") -> EstimatorConfig:
+    """Validate an [estimator] table (None or missing keys: defaults)."""
+    return EstimatorConfig(**parse_table({} if section is None else section, ESTIMATOR_FIELDS, source, "estimator"))
+
+
 def _default_sd(value: float, default: float) -> float:
     return value if math.isfinite(value) and value > 0 else default
 
@@ -200,6 +249,19 @@ class StateEstimator:
         self._consecutive: dict[str, int] = dict.fromkeys(SENSORS, 0)
         if initial is not None:
             self.reset(initial)
+
+    @classmethod
+    def from_config(cls, cfg: VesselConfig, ec: EstimatorConfig | None = None,
+                    initial: NavState | None = None) -> StateEstimator:
+        """A filter tuned by an [estimator] section (None: its defaults)."""
+        ec = ec if ec is not None else EstimatorConfig()
+        p, h, v, r = ec.nav_position_sd_m, math.radians(ec.nav_heading_sd_deg), ec.nav_speed_sd_mps, \
+            math.radians(ec.nav_yaw_rate_sd_deg_s)
+        return cls(cfg, initial=initial, q_scale=ec.q_scale, gnss_sd_m=ec.gnss_sd_m,
+                   heading_sd_rad=math.radians(ec.heading_sd_deg), yaw_rate_sd_radps=math.radians(ec.yaw_rate_sd_deg_s),
+                   nav_sd=(p, p, h, v, v, r), gate_probability=ec.gate_probability,
+                   max_consecutive_rejections=ec.max_consecutive_rejections, max_step_ns=round(ec.max_step_s * 1e9),
+                   max_lag_ns=round(ec.max_lag_s * 1e9))
 
     # ------------------------------------------------------------------ state in and out
 

@@ -1,6 +1,6 @@
 """The vessel config's [loop] section (rates, budgets, watchdog, replanning): schema, defaults and validation.
 
-`python -m autopilot.loop_config` prints the generated reference of [loop] and [failsafe] that
+`python -m autopilot.loop_config` prints the generated reference of [loop], [failsafe] and [estimator] that
 docs/onboard.md embeds (tests/onboard/test_onboard_docs.py keeps the two in step).
 """
 
@@ -132,11 +132,12 @@ def reference_markdown(sections: Mapping[str, Sequence[Field]]) -> str:
 
 
 def onboard_reference() -> str:
-    """The generated part of docs/onboard.md: the default failsafe table and the [loop] / [failsafe] reference."""
+    """The generated part of docs/onboard.md: the default failsafe table and the [loop], [failsafe], [estimator] keys."""
+    from autopilot.estimator import ESTIMATOR_FIELDS
     from autopilot.failsafe import FAILSAFE_FIELDS, default_policy, policy_markdown
 
     return ("### Failsafe table (defaults)\n\n" + policy_markdown(default_policy(None)) + "\n"
-            + reference_markdown({"loop": LOOP_FIELDS, "failsafe": FAILSAFE_FIELDS}))
+            + reference_markdown({"loop": LOOP_FIELDS, "failsafe": FAILSAFE_FIELDS, "estimator": ESTIMATOR_FIELDS}))
 
 
 if __name__ == "__main__":  # pragma: no cover - doc generation helper

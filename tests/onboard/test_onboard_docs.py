@@ -1,9 +1,10 @@
-"""docs/onboard.md embeds the generated failsafe table and [loop]/[failsafe] reference, byte for byte."""
+"""docs/onboard.md embeds the generated failsafe table and [loop]/[failsafe]/[estimator] reference, byte for byte."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from autopilot.estimator import ESTIMATOR_FIELDS
 from autopilot.failsafe import FAILSAFE_FIELDS
 from autopilot.loop_config import LOOP_FIELDS, onboard_reference
 
@@ -21,5 +22,5 @@ def test_generated_reference_in_docs_is_current() -> None:
 
 def test_every_key_is_documented() -> None:
     text = DOC.read_text(encoding="utf-8")
-    for f in (*LOOP_FIELDS, *FAILSAFE_FIELDS):
+    for f in (*LOOP_FIELDS, *FAILSAFE_FIELDS, *ESTIMATOR_FIELDS):
         assert f"| `{f.key}` |" in text, f.key

@@ -254,3 +254,19 @@ def test_predict_and_update_cost(cfg: VesselConfig) -> None:
     update_us = (time.perf_counter() - t0) / n * 1e6
     print(f"estimator: predict {predict_us:.0f} us, GNSS update {update_us:.0f} us")
     assert predict_us < 2000 and update_us < 2000  # loose: the budget is a 20 ms period at 50 Hz
+
+
+def test_estimator_section_defaults_match_the_constructor_and_errors_name_the_key(cfg: VesselConfig) -> None:
+    from autopilot.estimator import ESTIMATOR_FIELDS, EstimatorConfig, estimator_config_from_dict
+    from planner.errors import ConfigError
+
+    assert estimator_config_from_dict(None) == EstimatorConfig()
+    assert [f.key for f in ESTIMATOR_FIELDS] == list(EstimatorConfig.__dataclass_fields__)
+    a, b = StateEstimator(cfg), StateEstimator.from_config(cfg)
+    assert (a.gnss_sd_m, a.gate, a.max_step_ns, a.max_lag_ns) == (b.gnss_sd_m, b.gate, b.max_step_ns, b.max_lag_ns)
+    np.testing.assert_allclose(a.nav_R, b.nav_R)
+    tuned = StateEstimator.from_config(cfg, estimator_config_from_dict({"q_scale": 4.0, "gnss_sd_m": 0.5}, "b.toml"))
+    np.testing.assert_allclose(tuned.dynamics.Qc[3:, 3:], 4.0 * cfg.noise.W())
+    assert tuned.gnss_sd_m == 0.5
+    with pytest.raises(ConfigError, match="b.toml: 'estimator.gate_probability' = 0.5 is out of range"):
+        estimator_config_from_dict({"gate_probability": 0.5}, "b.toml")
