@@ -83,6 +83,7 @@ class TaskHealth:
     compute_max_ns: int = 0
     lateness_p99_ns: int = 0
     lateness_max_ns: int = 0
+    errors: int = _count("runs that raised (only with Scheduler(on_error=...); else the exception ends run())")
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,7 @@ class LoopHealth:
     jitter_p99_ns: int = 0
     jitter_max_ns: int = 0
     tasks: tuple[TaskHealth, ...] = ()
+    errors: int = _count("task runs that raised, all tasks")
 
     def task(self, name: str) -> TaskHealth:
         for t in self.tasks:
@@ -122,13 +124,13 @@ def _percentile(samples: Iterable[int], q: float) -> int:
 class _TaskState:
     """Mutable bookkeeping of one task (only the loop thread writes it)."""
 
-    __slots__ = ("task", "next_ns", "runs", "overruns", "misses", "skipped", "compute", "lateness",
+    __slots__ = ("task", "next_ns", "runs", "overruns", "misses", "skipped", "errors", "compute", "lateness",
                  "compute_last_ns", "compute_max_ns", "lateness_max_ns")
 
     def __init__(self, task: Task, window: int) -> None:
         self.task = task
         self.next_ns = 0
-        self.runs = self.overruns = self.misses = self.skipped = 0
+        self.runs = self.overruns = self.misses = self.skipped = self.errors = 0
         self.compute: deque[int] = deque(maxlen=window)
         self.lateness: deque[int] = deque(maxlen=window)
         self.compute_last_ns = self.compute_max_ns = self.lateness_max_ns = 0
@@ -137,17 +139,20 @@ class _TaskState:
         t = self.task
         return TaskHealth(t.name, t.period_ns, t.budget_ns, self.runs, self.overruns, self.misses, self.skipped,
                           self.compute_last_ns, _percentile(self.compute, 99), self.compute_max_ns,
-                          _percentile(self.lateness, 99), self.lateness_max_ns)
+                          _percentile(self.lateness, 99), self.lateness_max_ns, self.errors)
 
 
 class Scheduler:
     """Runs a task table on absolute deadlines from `clock` (see the module docstring for the timing model).
 
     `run()` may be called again after it returns (lockstep harnesses step it with `until_ns`): the
-    release times continue where they were.  `stop()` may be called from any thread.
+    release times continue where they were.  `stop()` may be called from any thread.  An exception
+    from a task ends `run()` unless `on_error(task_name, exc)` is given: then it is counted in the
+    task's `errors`, reported, and the run is timed like any other.
     """
 
-    def __init__(self, clock: Clock, tasks: Sequence[Task], stats_window: int = DEFAULT_STATS_WINDOW) -> None:
+    def __init__(self, clock: Clock, tasks: Sequence[Task], stats_window: int = DEFAULT_STATS_WINDOW,
+                 on_error: Callable[[str, Exception], None] | None = None) -> None:
         if not tasks:
             raise ValueError("the task table is empty")
         names = [t.name for t in tasks]
@@ -156,6 +161,7 @@ class Scheduler:
         if stats_window < 1:
             raise ValueError("stats_window must be >= 1")
         self.clock = clock
+        self.on_error = on_error
         order = sorted(range(len(tasks)), key=lambda i: (-tasks[i].priority, i))
         self._states = [_TaskState(tasks[i], stats_window) for i in order]
         self._stop = threading.Event()
@@ -224,7 +230,14 @@ class Scheduler:
                 continue
             release = s.next_ns
             start = clock.now_ns()
-            s.task.fn(start)
+            if self.on_error is None:
+                s.task.fn(start)
+            else:
+                try:
+                    s.task.fn(start)
+                except Exception as exc:  # counted and reported; the table keeps running
+                    s.errors += 1
+                    self.on_error(s.task.name, exc)
             end = clock.now_ns()
             compute = end - start
             lateness = start - release
@@ -260,4 +273,5 @@ class Scheduler:
             jitter_p99_ns=_percentile(self._jitter, 99),
             jitter_max_ns=self._jitter_max,
             tasks=tasks,
+            errors=sum(t.errors for t in tasks),
         )

@@ -251,3 +251,41 @@ def test_cheap_counters_match_the_health_snapshot() -> None:
     sched.run(until_ns=S)
     h = sched.health()
     assert (sched.misses, sched.overruns, sched.ticks) == (h.misses, h.overruns, h.cycles) == (1, 2, len(log))
+
+
+def test_task_exceptions_end_run_unless_an_error_handler_is_given() -> None:
+    def boom(t: int) -> None:
+        raise RuntimeError("sensor parse")
+
+    with pytest.raises(RuntimeError):
+        Scheduler(SimClock(), [Task("t", 50 * MS, 10 * MS, boom)]).run(until_ns=S)
+    seen: list[tuple[str, str]] = []
+    log: list[int] = []
+    sched = Scheduler(SimClock(), [Task("control", 50 * MS, 10 * MS, recorder(log), priority=1),
+                                   Task("telemetry", 100 * MS, 10 * MS, boom)],
+                      on_error=lambda name, exc: seen.append((name, str(exc))))
+    sched.run(until_ns=S)
+    assert len(log) == 20  # control unaffected
+    h = sched.health()
+    assert h.task("telemetry").errors == 10 == h.errors == len(seen)
+    assert seen[0] == ("telemetry", "sensor parse")
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.integers(min_value=0, max_value=70 * MS), min_size=4, max_size=40),
+       st.lists(st.integers(min_value=0, max_value=30 * MS), min_size=4, max_size=40))
+def test_jitter_statistics_are_ordered_and_the_max_is_the_worst_lateness(fast: list[int], slow: list[int]) -> None:
+    clock = SimClock()
+    a: list[int] = []
+    b: list[int] = []
+    tasks = [Task("control", 50 * MS, 25 * MS, recorder(a, clock, dict(enumerate(fast))), priority=1),
+             Task("telemetry", 100 * MS, 20 * MS, recorder(b, clock, dict(enumerate(slow))))]
+    sched = Scheduler(clock, tasks)
+    sched.run(until_ns=2 * S)
+    h = sched.health()
+    assert 0 <= h.jitter_p50_ns <= h.jitter_p99_ns <= h.jitter_max_ns
+    assert h.jitter_max_ns == max(t.lateness_max_ns for t in h.tasks)
+    for th in h.tasks:
+        assert th.lateness_p99_ns <= th.lateness_max_ns
+        assert th.compute_p99_ns <= th.compute_max_ns
+    assert h.misses == sum(t.misses for t in h.tasks) == sched.misses
