@@ -30,6 +30,7 @@ from autopilot.failsafe import FailsafeConfig
 from autopilot.loop import Autopilot, AutopilotConfig
 from autopilot.loop_config import LoopConfig
 from autopilot.messages import ArmCommand, GcsCommand, GoalCommand, SetModeCommand, VehicleMode
+from autopilot.recorder import Recorder
 from autopilot.records import ControlCycle
 from autopilot.replan import InlineReplanner
 from autopilot.scenario import Scenario, load_scenario
@@ -132,10 +133,11 @@ class Mission:
     gcs: ScriptedGcs
     replanner: InlineReplanner
     autopilot: Autopilot
+    recorder: Recorder | None = None
 
 
 def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: AutopilotConfig | None = None,
-                  nav: str = "sensors", planning_latency_s: float = 0.5, recorder: object | None = None,
+                  nav: str = "sensors", planning_latency_s: float = 0.5, record_path: Path | None = None,
                   script: list[tuple[float, GcsCommand]] | None = None, trims: TrimLibrary | None = None,
                   odometry: OdometryParams | None = None, planner: Planner | None = None) -> Mission:
     clock = SimClock(0)
@@ -156,8 +158,12 @@ def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: 
         (ARM_S, ArmCommand(0, True)), (GOAL_S, GoalCommand(0, goal.x_m, goal.y_m)),
         (GOAL_S, SetModeCommand(0, VehicleMode.AUTO))])
     rp = InlineReplanner(trims, clock, round(planning_latency_s * 1e9), planner=planner)
-    ap = Autopilot(scenario.vessel, w, clock, thr, st, gcs, rp, recorder, config or sil_config(), trims=trims)
-    return Mission(clock, sim, thr, st, gcs, rp, ap)
+    rec = Recorder(record_path, clock, lossless=True, overwrite=True) if record_path is not None else None
+    ap = Autopilot(scenario.vessel, w, clock, thr, st, gcs, rp, rec, config or sil_config(), trims=trims)
+    if rec is not None:
+        rec.add_config({"scenario": scenario.name, "seed": seed, "sim": repr(sim_cfg)}, "lockstep")
+        rec.start()
+    return Mission(clock, sim, thr, st, gcs, rp, ap, rec)
 
 
 def sil_config(rate_hz: float = 20.0, risk_budget: float = 0.35, replan_period_s: float = 0.0,
@@ -171,13 +177,13 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
                 max_time_s: float | None = None, config: AutopilotConfig | None = None, nav: str = "sensors",
                 injections: list[Injection] | None = None, stop_at_goal: bool = True,
                 planning_latency_s: float = 0.5, script: list[tuple[float, GcsCommand]] | None = None,
-                recorder: object | None = None, trims: TrimLibrary | None = None,
+                record_path: Path | None = None, trims: TrimLibrary | None = None,
                 planner: Planner | None = None) -> MissionResult:
     """Fly one lockstep mission (see the module docstring)."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     cfg = sim_cfg if sim_cfg is not None else waves_config("paper", seed)
     m = build_mission(sc, cfg, seed, config=config, nav=nav, planning_latency_s=planning_latency_s,
-                      recorder=recorder, script=script, trims=trims, planner=planner)
+                      record_path=record_path, script=script, trims=trims, planner=planner)
     ap, sim, world = m.autopilot, m.sim, sc.world
     h = hashlib.sha256()
     rows: list[tuple[float, ...]] = []
@@ -211,6 +217,8 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
             break
     wall = time.perf_counter() - t_wall
     ap.stop()
+    if m.recorder is not None:
+        m.recorder.close()
     arr = np.array(rows) if rows else np.zeros((0, 8))
     hist = ap.modes.history
     ev = ap.manager
