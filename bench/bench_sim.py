@@ -18,6 +18,7 @@ import argparse
 import math
 import time
 from pathlib import Path
+from typing import Any
 
 from autopilot.clock import MonotonicClock
 from autopilot.config import load_vessel
@@ -25,7 +26,7 @@ from hil_sim.sim_config import parse_sim
 from hil_sim.vessel_sim import VesselSim
 
 REPO = Path(__file__).resolve().parent.parent
-SEAS = {
+SEAS: dict[str, dict[str, Any]] = {
     "paper": {"waves": {"kind": "regular", "freq_hz": 2.4, "height_m": 0.02, "wavelength_m": 0.27,
                         "direction_from_deg": 270.0}},
     "jonswap": {"waves": {"kind": "jonswap", "hs_m": 0.02, "tp_s": 0.6, "n_components": 200}},

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -194,7 +195,7 @@ class VesselSim:
         # disturbance and current
         self.disturbance = build_disturbance(self.sim_cfg, self.plant_cfg)
         self._replay = isinstance(self.disturbance, ReplayDisturbance)
-        self._forces = self.disturbance.forces
+        self._forces: Callable[[int, float, float, float], tuple[float, float, float]] = self.disturbance.forces  # type: ignore[assignment]
         d = self.disturbance
         if isinstance(d, WaveDisturbance) and d.comp.n == 1:
             # one regular wave: the same table lookup as WaveDisturbance.forces_one, on floats (no numpy call)
@@ -220,7 +221,7 @@ class VesselSim:
         self._out_seq = 0
         self.lost = 0       # navigation messages lost to the state-loss fault
         self.silenced = 0   # readings lost to the sensor-dropout fault
-        self._sens_due = -1     # earliest time a sensor has a sample to take or a reading to deliver
+        self._sens_due: float = -1.0   # earliest time a sensor has a sample to take or a reading to deliver
         self._started = False   # the samples due at t0 are taken by the first advance (after faults are set)
 
     @staticmethod
@@ -392,7 +393,7 @@ class VesselSim:
         t = self.t_ns
         if t >= self._sens_due:   # (hot path: most steps have no sensor sample, so no Truth is built)
             truth = self.truth()
-            due = math.inf
+            due: float = math.inf
             for name, s in self.sensors.sensors.items():
                 for reading in s.poll(t, truth):
                     self._enqueue(reading.t_ns, reading, name)
