@@ -214,3 +214,41 @@ def test_missing_config_file_is_exit_2(tmp_path: Path) -> None:
     p = subprocess.run([sys.executable, "-m", "riskpilot", "sim", "hil", "--config", str(tmp_path / "nope.toml")],
                        capture_output=True, text=True, cwd=REPO, timeout=30)
     assert p.returncode == 2 and "no such file" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def _count_odometry(client: Client, seconds: float) -> tuple[int, list[int]]:
+    """ODOMETRY messages seen by the state source over `seconds` (distinct sender stamps), and the stamps."""
+    stamps: list[int] = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        nav = client.src.latest()
+        if nav is not None and (not stamps or nav.source_time_us != stamps[-1]):
+            stamps.append(nav.source_time_us)
+        time.sleep(0.002)
+    return len(stamps), stamps
+
+
+@pytest.mark.slow
+def test_real_time_pacing_and_message_loss_over_the_wire(tmp_path: Path, can_server_port: int, nav_port: int,
+                                                        client: Client) -> None:
+    """20 s in real time: ODOMETRY at 50 Hz with sender stamps 20 ms apart, sim time = wall time; then a
+    second run with state_loss_pct = 50 delivers half of them."""
+    cfg = write(tmp_path, hil_config_text(can_server_port, nav_port))
+    hil = start_hil(cfg, "--duration", "22")
+    assert wait_until(client.src.latest, 5.0) is not None
+    n, stamps = _count_odometry(client, 20.0)
+    rc, out, err = stop(hil, 0, timeout_s=15.0)
+    assert rc == 0, (out, err)
+    s = summary(out)
+    assert abs(float(s["sim_s"]) - float(s["elapsed_s"])) < 0.05, s
+    steps = [b - a for a, b in zip(stamps, stamps[1:])]
+    assert sorted(steps)[len(steps) // 2] == 20_000, steps[:20]   # the median stamp step is exactly 20 ms
+    assert 0.9 * 1000 <= n <= 1000 * 1.02, n   # (polling may merge a few under load)
+    cfg = write(tmp_path, hil_config_text(can_server_port, nav_port, faults="state_loss_pct = 50.0"))
+    hil = start_hil(cfg, "--duration", "12")
+    assert wait_until(client.src.latest, 5.0) is not None
+    n_lossy, _ = _count_odometry(client, 10.0)
+    rc, out, err = stop(hil, 0, timeout_s=15.0)
+    assert rc == 0, (out, err)
+    assert 200 <= n_lossy <= 300, n_lossy     # 500 sent in 10 s, half lost: 250 (binomial sd 11)
+    assert int(summary(out)["lost"]) > 0
