@@ -14,8 +14,11 @@ def open_world(radius: float = 0.15) -> World:
     return World("open", Pose(0.0, 0.0, 0.0), Goal(100.0, 0.0, 1.0), (), None, (), radius)
 
 
-def wall_world(y_wall: float, radius: float = 0.0, thickness: float = 50.0, half_length: float = 1000.0) -> World:
-    """A wall y >= y_wall (a huge rectangle that acts as a half-plane near the origin)."""
+def wall_world(y_wall: float, radius: float = 0.0, thickness: float = 5.0, half_length: float = 20.0) -> World:
+    """A wall y >= y_wall: a rectangle that acts as a half-plane within +-20 m of the origin (hundreds of sd).
+
+    Kept small on purpose: World.clearance_field grids the obstacles' bounding box at 5 cm, so a
+    2 km x 50 m wall would cost a 4e7-point grid (about 30 s) on the first conditioning call."""
     poly = np.array([[-half_length, y_wall], [half_length, y_wall],
                      [half_length, y_wall + thickness], [-half_length, y_wall + thickness]])
     return World("wall", Pose(0.0, 0.0, 0.0), Goal(100.0, 0.0, 1.0), (poly,), None, (), radius)

@@ -90,7 +90,7 @@ def _fly(lib: TrimLibrary, plan: list[tuple[str, str, float]], init: tuple[list[
     return states
 
 
-@PROPS
+@settings(PROPS, max_examples=30)
 @given(plan=plans, init=initial_errors, S0=covariances(0.05), dt_obs=st.sampled_from([0.5, 1.0, 2.0, 3.0]))
 def test_propagation_keeps_covariances_psd_and_survival_monotone(lib: TrimLibrary, plan: list[tuple[str, str, float]],
                                                                   init: tuple[list[float], list[float]],

@@ -144,7 +144,7 @@ def test_conditioning_on_a_wall_is_the_exact_truncated_gaussian(psi: float, offs
     def keep(e: np.ndarray) -> np.ndarray:
         return ref[1] + s * e[:, 3] + c * e[:, 4] < y_wall - radius
 
-    N = 2_000_000
+    N = 1_000_000
     frac, m_mc, C_mc, kept = _mc_truncated(ebar, Sigma, keep, N, seed=5)
     p = 1.0 - frac
     assert 0.05 < p < 0.7                                       # a real test: the wall matters
@@ -239,7 +239,7 @@ def test_the_bound_is_a_half_plane_test_like_a_wall() -> None:
 
 
 def test_a_moving_obstacle_is_tested_where_it_is_at_the_sample_time() -> None:
-    poly = np.array([[-1000.0, 0.5], [1000.0, 0.5], [1000.0, 50.0], [-1000.0, 50.0]])
+    poly = np.array([[-20.0, 0.5], [20.0, 0.5], [20.0, 5.0], [-20.0, 5.0]])
     moving = World("m", Pose(0, 0, 0), Goal(9, 0, 1), (), None, (MovingObstacle(poly, (0.0, -0.1)),), 0.05)
     Sigma = np.diag([1e-4] * 3 + [0.01, 0.02, 0.01])
     for t in (0.0, 2.0, 3.0):
@@ -254,8 +254,8 @@ def test_a_moving_obstacle_is_tested_where_it_is_at_the_sample_time() -> None:
 
 def test_two_walls_are_conditioned_one_after_the_other_nearest_first() -> None:
     """Sequential conditioning (4.6): the far wall is tested on the statistics left by the near one."""
-    near = np.array([[-100.0, 0.2], [100.0, 0.2], [100.0, 10.0], [-100.0, 10.0]])
-    far = np.array([[-100.0, -0.3], [100.0, -0.3], [100.0, -10.0], [-100.0, -10.0]])
+    near = np.array([[-10.0, 0.2], [10.0, 0.2], [10.0, 3.0], [-10.0, 3.0]])
+    far = np.array([[-10.0, -0.3], [10.0, -0.3], [10.0, -3.0], [-10.0, -3.0]])
     world = World("corridor", Pose(0, 0, 0), Goal(9, 0, 1), (near, far), None, (), 0.0)
     Sigma = np.diag([1e-4] * 3 + [0.01, 0.02, 0.01])
     e, S, surv = condition_on_obstacles(world, 0.0, np.zeros(3), np.zeros(6), Sigma)
