@@ -161,3 +161,21 @@ def test_waypoint_legs_complete_at_the_crossing_line(lib: TrimLibrary) -> None:
     assert r.samples is not None
     # at the last (termination) sample the along-track error relative to the waypoint is ~ one step
     assert np.nanmax(np.abs(r.samples[:, -1, 3])) < 0.01
+
+
+def test_the_analytic_risk_is_near_the_mc_estimate_for_a_grazing_wall(lib: TrimLibrary) -> None:
+    """Sanity only (300 runs): a straight 10-s run 4 cm inside the C-space rim of a parallel wall.
+    The analytic value depends on dt_obs (analytic-risk.md 4.7); at 2-3 s it sits within ~0.05 of MC."""
+    world = World("corridor", Pose(0.0, 0.0, 0.0), Goal(5.0, 0.0, 0.2),
+                  (np.array([[-1.0, 0.19], [3.0, 0.19], [3.0, 1.0], [-1.0, 1.0]]),), None, (), 0.15)
+    ms = _plan(lib, world.start, "bb")
+    mc = fly_plan(lib, world, ms, 300, seed=11)
+    lo, hi = mc.ci95()
+    for dt_obs in (2.0, 3.0):
+        risk = evaluate_plan(lib, world, ms, dt_obs, with_samples=False)
+        assert abs(risk.p_hit - mc.p_hit) < 0.1, (dt_obs, risk.p_hit, mc.p_hit)
+        assert lo - 0.02 <= risk.p_hit <= hi + 0.02
+        assert risk.cost_s == pytest.approx(10.0 / (1.0 - risk.p_hit), rel=1e-12)
+    # a smaller sample interval counts the same excursion more often: more risk (4.7)
+    p = [evaluate_plan(lib, world, ms, dt, with_samples=False).p_hit for dt in (0.5, 1.0, 2.0, 3.0)]
+    assert all(a > b for a, b in zip(p, p[1:])), p
