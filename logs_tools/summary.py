@@ -17,6 +17,7 @@ import numpy as np
 from logs_tools.logfile import LogFile
 from logs_tools.progress import Progress
 from logs_tools.stats import LogHistogram, ZStats
+from logs_tools.typed import cycle_decoder
 from logs_tools.world_meta import Clearance
 
 BATCH = 4096
@@ -73,6 +74,7 @@ class Summariser:
         self.collision_cycles = self.collision_episodes = self.near_episodes = 0
         self.requests: dict[int, dict[str, Any]] = {}
         self.n_requests = 0
+        self._last_rid = -1                 # request ids increase: counts distinct ids in fixed memory
         self.plan_events = Counter[str]()
         self.mode_changes: list[dict[str, Any]] = []
         self.failsafe_events: list[dict[str, Any]] = []
@@ -89,6 +91,18 @@ class Summariser:
     def start_at(self, t_ns: int) -> None:
         if self.t0 is None:
             self.t0 = t_ns
+
+    def cycle_lite(self, c: Any) -> None:
+        """A cycle decoded by logs_tools.typed.CycleLite (attributes instead of keys)."""
+        e, pm, ps = c.error, c.predicted_mean, c.predicted_sd
+        self._ints.append((c.t_ns, c.cycle, c.lateness_ns, c.compute_ns))
+        self._rows.append((c.state.x_m, c.state.y_m, c.maneuver_index, c.plan_id, c.cmd_thrust_n, c.cmd_limited,
+                           c.cmd_sent, c.cmd_enable, e.u_mps, e.v_mps, e.r_radps, e.x_m, e.y_m, e.psi_rad,
+                           pm.u_mps, pm.v_mps, pm.r_radps, pm.x_m, pm.y_m, pm.psi_rad,
+                           ps.u_mps, ps.v_mps, ps.r_radps, ps.x_m, ps.y_m, ps.psi_rad))
+        self.modes[c.mode] += 1
+        if len(self._rows) >= BATCH:
+            self.flush()
 
     def cycle(self, d: dict[str, Any]) -> None:
         st, e, pm, ps = d["state"], d["error"], d["predicted_mean"], d["predicted_sd"]
@@ -173,7 +187,9 @@ class Summariser:
         rid = int(d["request_id"])
         r = self.requests.get(rid)
         if r is None:
-            self.n_requests += 1
+            if rid > self._last_rid:
+                self.n_requests += 1
+                self._last_rid = rid
             if len(self.requests) >= self.max_events:
                 return
             r = self.requests[rid] = {"id": rid, "reason": d["reason"], "t_request_s": _r(self._rel(d["t_ns"])),
@@ -320,9 +336,11 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None,
         s.start_at(tr[0])
     prog = progress or Progress(0, "", False)
     prog.total = log.message_count(wanted)
-    for i, (topic, _t, d) in enumerate(log.messages(wanted)):
+    dec = cycle_decoder()
+    on_cycle = s.cycle if dec is None else s.cycle_lite
+    for i, (topic, _t, d) in enumerate(log.messages(wanted, None if dec is None else {CYCLE_TOPIC: dec})):
         if topic == CYCLE_TOPIC:
-            s.cycle(d)
+            on_cycle(d)
         elif topic == PLAN_TOPIC:
             s.plan(d)
         elif topic == MODE_TOPIC:
