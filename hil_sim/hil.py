@@ -416,13 +416,13 @@ def cmd_hil(args: argparse.Namespace) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= 0):
         raise ConfigError(f"--duration must be a number of seconds >= 0, got {args.duration!r}")
     runner = HilRunner(cfg, duration_s=args.duration)
-    runner.open()
 
     def on_signal(signum: int, frame: Any) -> None:
         runner.stop()
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}  # before opening: no window
     try:
+        runner.open()
         thr = cfg.drivers.drivers.thruster
         where = {"can": f"can:{cfg.drivers.can.interface}:{cfg.drivers.can.channel}",
                  "mavlink": f"mavlink:{cfg.thruster_url}", "none": "none"}[thr]
