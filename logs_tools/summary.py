@@ -36,6 +36,10 @@ def _r(v: float, nd: int = 6) -> float | None:
     return round(float(v), nd) if v is not None and math.isfinite(v) else None
 
 
+def _full(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
 class Summariser:
     """Feeds on decoded messages (`cycle`, `plan`, `mode`, `failsafe`, `other`); `result()` at the end."""
 
@@ -196,7 +200,7 @@ class Summariser:
                                       "status": "", "code": "", "p_hit": None, "cost_s": None, "duration_s": None,
                                       "planning_time_s": None, "outcome": "pending", "detail": ""}
         if kind == "result":
-            r.update(status=d["status"] or "failed", code=d["code"], p_hit=_r(_f(d["p_hit"]), 9),
+            r.update(status=d["status"] or "failed", code=d["code"], p_hit=_full(_f(d["p_hit"])),
                      cost_s=_r(_f(d["cost_s"])), duration_s=_r(_f(d["duration_s"])),
                      planning_time_s=_r(_f(d["planning_time_s"])), detail=d.get("detail", ""),
                      iterations=d.get("iterations", 0))

@@ -211,11 +211,11 @@ def write_mission(path: Path) -> Truth:
     return truth
 
 
-def write_run(path: Path, p_hit: float, collide: bool, n: int = 40) -> None:
-    """A short straight run (one adopted plan with `p_hit`) clear of the island or through it."""
-    world = small_world()
+def write_run(path: Path, p_hit: float, collide: bool, n: int = 40, world: bool = True) -> None:
+    """A short straight run (one adopted plan with `p_hit`) clear of the island or through it;
+    `world=False` leaves the world (and so the goal and obstacles) out of the log."""
     clock = SimClock(T0_NS)
-    rec = _recorder(path, clock, world)
+    rec = _recorder(path, clock, small_world() if world else None)
     rec.start()
     y = 0.7 if collide else 0.0
     rec.write("/riskpilot/plan", PlanEvent(_t(0), 1, PlanEventKind.RESULT, PlanReason.NEW_GOAL, status="exact",
