@@ -57,24 +57,25 @@ def test_every_schema_field_is_documented_with_unit_range_and_doc() -> None:
     for section, spec in SECTIONS.items():
         assert list(tables[section]) == [f.key for f in spec], section
         for f in spec:
-            key, unit, rng, default, _builtin, doc = tables[section][f.key]
+            key, unit, rng, default, doc = tables[section][f.key]
             assert key == f"`{f.key}`"
             assert unit == f.unit and doc == f.doc.replace("|", "\\|")
             assert rng == f.describe_range().replace("|", "\\|")
             assert default == ("required" if f.default is None else default)
 
 
-def test_every_key_of_the_builtin_vessel_is_documented_with_its_value() -> None:
+def test_every_key_of_the_builtin_vessel_is_documented() -> None:
     tables = _tables(DOC.read_text(encoding="utf-8"))
     for section, table in builtin_vessel_dict().items():
         if section not in SECTIONS:
             continue
-        for key, value in table.items():
+        for key in table:
             assert key in tables.get(section, {}), f"{section}.{key} is not in {DOC.name}"
-            shipped = tables[section][key][4]
-            text = f'"{value}"' if isinstance(value, str) else (str(value).lower() if isinstance(value, bool)
-                                                               else f"{value:g}")
-            assert shipped.startswith(f"`{text}`"), (section, key, shipped)
+
+
+def test_the_intro_quotes_the_basis_of_the_builtin_numbers() -> None:
+    text = DOC.read_text(encoding="utf-8")
+    assert "Basis of the numbers" in text and "F_x = 1.050 N" in text and "v_ss = -0.0451 m/s" in text
 
 
 def test_the_script_writes_and_checks_the_file() -> None:
