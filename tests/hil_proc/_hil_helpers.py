@@ -55,9 +55,11 @@ def start_can_server(port: int) -> subprocess.Popen[bytes]:
 
 
 def hil_config_text(can_port: int, nav_port: int, thruster: str = "can", thruster_port: int = 0,
-                    hil_extra: str = "", faults: str = "", sim_extra: str = "") -> str:
+                    hil_extra: str = "", faults: str = "", sim_extra: str = "", gcs_port: int = 0) -> str:
     """deploy/hil.toml pointed at test ports; `hil_extra` / `faults` / `sim_extra` append keys to those tables."""
     text = HIL_EXAMPLE.read_text(encoding="utf-8")
+    if gcs_port:
+        text = text.replace("udpout:127.0.0.1:14550", f"udpout:127.0.0.1:{gcs_port}")
     text = text.replace("ws://127.0.0.1:54701/", f"ws://127.0.0.1:{can_port}/")
     text = text.replace("udpin:127.0.0.1:14551", f"udpin:127.0.0.1:{nav_port}")
     text = text.replace('thruster = "can"', f'thruster = "{thruster}"')

@@ -12,14 +12,19 @@ import signal
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import can
 import pytest
 from _hil_helpers import free_udp_port, hil_config_text, start_hil, stop, summary, wait_until
 
 from autopilot.clock import MonotonicClock
+from autopilot.config import load_vessel, read_toml
 from autopilot.messages import GnssFix, HeadingMeasurement, ThrusterFault, ThrusterLimits, YawRateMeasurement
 from drivers.can_thruster import CanThrusterLink
+from drivers.config import drivers_config_from_dict
+from drivers.factory import open_ports
+from drivers.limits import limits_from_vessel
 from drivers.mavlink_core import MavEndpoint, UdpTransport
 from drivers.mavlink_nav import GeoOrigin
 from drivers.mavlink_thruster import MavlinkThrusterLink
@@ -35,9 +40,15 @@ class Client:
     def __init__(self, nav_port: int) -> None:
         self.clock = MonotonicClock()
         self.ep = MavEndpoint(UdpTransport("udpin", "127.0.0.1", nav_port), self.clock, 1, 1, "nav")
-        self.src = MavlinkStateSource(self.ep, self.clock, GeoOrigin(0.0, 0.0), own_endpoint=True)
+        self.src: Any = MavlinkStateSource(self.ep, self.clock, GeoOrigin(0.0, 0.0), own_endpoint=True)
         self.ep.start()
-        self.link: CanThrusterLink | MavlinkThrusterLink | None = None
+        self.link: Any = None
+
+    @classmethod
+    def from_ports(cls, src: Any, link: Any, clock: MonotonicClock) -> Client:
+        c = cls.__new__(cls)
+        c.clock, c.src, c.link = clock, src, link
+        return c
 
     def drive(self, thrust_n: float, azimuth_rad: float, seconds: float) -> None:
         assert self.link is not None
@@ -72,15 +83,18 @@ def write(tmp_path: Path, text: str) -> Path:
     return p
 
 
-def test_hil_process_over_can_and_mavlink(tmp_path: Path, can_server_port: int, nav_port: int,
-                                          client: Client) -> None:
-    """Thrust forward over CAN -> the reported position advances, status comes back; silence -> zero thrust;
-    SIGTERM -> clean exit."""
-    cfg = write(tmp_path, hil_config_text(can_server_port, nav_port))
+def test_hil_process_over_can_and_mavlink(tmp_path: Path, can_server_port: int) -> None:
+    """The service's own ports, opened by drivers.factory.open_ports from the same config file the HIL reads
+    (CanThrusterLink on the remote bus, MavlinkStateSource on mavlink.nav_url): thrust forward -> the reported
+    position advances and the status comes back; silence -> zero thrust; SIGTERM -> clean exit."""
+    cfg = write(tmp_path, hil_config_text(can_server_port, free_udp_port(), gcs_port=free_udp_port()))
+    dcfg = drivers_config_from_dict(read_toml(cfg), str(cfg))
+    clock = MonotonicClock()
+    ports = open_ports(dcfg, limits_from_vessel(load_vessel(cfg).thruster), clock)
     hil = start_hil(cfg)
     try:
-        client.link = CanThrusterLink(can.Bus(interface="remote", channel=f"ws://127.0.0.1:{can_server_port}/"),
-                                      client.clock, LIMITS)
+        assert ports.state is not None and ports.thruster is not None
+        client = Client.from_ports(ports.state, ports.thruster, clock)
         first = wait_until(client.src.latest, 5.0)
         assert first is not None, "no ODOMETRY from the HIL process"
         assert abs(first.x_m) < 0.05 and abs(first.u_mps) < 0.05
@@ -93,8 +107,8 @@ def test_hil_process_over_can_and_mavlink(tmp_path: Path, can_server_port: int, 
         assert 0.2 < nav.u_mps < 0.45, nav
         assert abs(st.thrust_n - 4.0) < 0.05 and st.enabled and st.fault == ThrusterFault.OK, st
         assert st.rpm > 1000 and abs(st.azimuth_rad) < 1e-3 and 15.0 < st.temperature_c < 60.0, st
-        assert client.clock.now_ns() - st.t_ns < 0.2e9  # fresh (status at 50 Hz)
-        assert client.clock.now_ns() - nav.t_ns < 0.2e9
+        assert clock.now_ns() - st.t_ns < 0.2e9  # fresh (status at 50 Hz)
+        assert clock.now_ns() - nav.t_ns < 0.2e9
         sensors = client.src.sensors()
         assert any(isinstance(s, GnssFix) for s in sensors)
         assert any(isinstance(s, HeadingMeasurement) for s in sensors)
@@ -109,6 +123,7 @@ def test_hil_process_over_can_and_mavlink(tmp_path: Path, can_server_port: int, 
         assert later is not None and later.u_mps < nav.u_mps  # coasting down
     finally:
         rc, out, err = stop(hil, signal.SIGTERM)
+        ports.close()
     assert rc == 0, (out, err)
     s = summary(out)
     assert s, out
