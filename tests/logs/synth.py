@@ -93,7 +93,8 @@ def _t(k: int) -> int:
 
 
 def _recorder(path: Path, clock: SimClock, world: World | None) -> Recorder:
-    rec = Recorder(path, clock, lossless=True, overwrite=True)
+    # small chunks so the 20 s mission spans a dozen of them (the truncation test cuts one)
+    rec = Recorder(path, clock, lossless=True, overwrite=True, chunk_size=16 * 1024)
     for topic, cls in TOPICS.items():
         rec.register(topic, cls)
     rec.register("/riskpilot/health", LoopHealth)

@@ -1,0 +1,107 @@
+"""Truncated logs: cut mid-chunk, `log recover`, and the result opens in python mcap and npm @mcap/core.
+Bad or foreign files: one clear line on stderr, exit 2, no traceback, for every subcommand."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import synth
+from conftest import run_cli
+from mcap.reader import make_reader
+
+from logs_tools.chunks import iter_json_messages
+from logs_tools.cli import main
+from logs_tools.logfile import LogFile
+from logs_tools.summary import summarise
+
+
+def _cut_mid_chunk(src: Path, dst: Path) -> tuple[int, int]:
+    """Copy `src` cut in the middle of its third-last chunk; (messages in the complete chunks, cycles in them)."""
+    with src.open("rb") as f:
+        summary = make_reader(f).get_summary()
+        idx = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        assert len(idx) >= 5, "the fixture should span several chunks"
+        victim = idx[-3]
+        cut = victim.chunk_start_offset + victim.chunk_length // 2
+        ids = {cid: ch.topic for cid, ch in summary.channels.items()}
+        kept = list(iter_json_messages(f, src, idx[:-3], ids))      # the chunks before the cut
+        f.seek(0)
+        dst.write_bytes(f.read(cut))
+    return len(kept), sum(1 for t, _, _ in kept if t == "/riskpilot/cycle")
+
+
+def test_cut_log_is_refused_then_recovered_and_read_by_both_readers(mission: synth.Truth, tmp_path: Path,
+                                                                    mcap_js, capsys) -> None:
+    broken, fixed = tmp_path / "broken.mcap", tmp_path / "fixed.mcap"
+    n_msgs, n_cycles = _cut_mid_chunk(mission.path, broken)
+    assert main(["summary", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert "truncated" in err and "riskpilot log recover" in err and len(err.strip().splitlines()) == 1
+    assert main(["recover", str(broken), str(fixed)]) == 0
+    assert "recovered" in capsys.readouterr().out
+    with fixed.open("rb") as f:                       # python mcap: indexed read
+        r = make_reader(f)
+        assert r.get_summary().statistics.message_count == n_msgs
+        assert sum(1 for _ in r.iter_messages()) == n_msgs
+    with LogFile(fixed) as log:                       # and our analysis
+        s = summarise(log)
+    assert s["mission"]["cycles"] == n_cycles > 100
+    assert s["config_recorded"] and s["world_source"] == "metadata riskpilot.world"
+    js = mcap_js(fixed)                               # npm @mcap/core: indexed read, same counts
+    assert js["mode"] == "indexed" and js["messages"] == n_msgs
+    assert js["topics"]["/riskpilot/cycle"] == n_cycles and js["json_errors"] == 0
+
+
+def _bad_files(tmp: Path, mission: Path) -> dict[str, tuple[Path, str]]:
+    empty = tmp / "empty.mcap"
+    empty.write_bytes(b"")
+    foreign = tmp / "notes.mcap"
+    foreign.write_text("this is not a log\n")
+    cut = tmp / "cut.mcap"
+    cut.write_bytes(mission.read_bytes()[: mission.stat().st_size // 2])
+    return {"missing": (tmp / "nope.mcap", "no such file"), "directory": (tmp, "is a directory"),
+            "empty": (empty, "is empty"), "foreign": (foreign, "not an MCAP file"),
+            "truncated": (cut, "riskpilot log recover")}
+
+
+SUBCOMMANDS = {
+    "summary": lambda f, o: ["summary", f],
+    "plot": lambda f, o: ["plot", f, "-o", o],
+    "report": lambda f, o: ["report", f, "-o", o + "/r.html"],
+    "calibrate": lambda f, o: ["calibrate", f],
+    "replay": lambda f, o: ["replay", f],
+    "export": lambda f, o: ["export", f, "--topics", "/riskpilot/cycle", "-o", o],
+}
+
+
+@pytest.mark.parametrize("sub", sorted(SUBCOMMANDS))
+def test_every_subcommand_gives_one_line_for_bad_files(sub: str, mission: synth.Truth, tmp_path: Path, capsys) -> None:
+    for kind, (path, expected) in _bad_files(tmp_path, mission.path).items():
+        rc = main(SUBCOMMANDS[sub](str(path), str(tmp_path / "out")))
+        err = capsys.readouterr().err
+        assert rc == 2, (sub, kind)
+        assert err.startswith("riskpilot: error: ") and expected in err, (sub, kind, err)
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+@pytest.mark.parametrize(("kind", "module"), [("truncated", "riskpilot"), ("foreign", "logs_tools"),
+                                             ("empty", "logs_tools")])
+def test_console_script_errors_have_no_traceback(kind: str, module: str, mission: synth.Truth, tmp_path: Path) -> None:
+    path, expected = _bad_files(tmp_path, mission.path)[kind]
+    args = ("log", "summary") if module == "riskpilot" else ("summary",)
+    proc = run_cli(*args, str(path), "--json", module=module)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert "Traceback" not in proc.stderr and expected in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_other_user_errors(mission: synth.Truth, runs: list[Path], tmp_path: Path, capsys) -> None:
+    assert main(["export", str(mission.path), "--topics", "/nope", "-o", str(tmp_path)]) == 2
+    assert "has no topic /nope" in capsys.readouterr().err
+    bare = tmp_path / "bare.mcap"
+    synth.write_run(bare, 0.01, False, world=False)
+    assert main(["replay", str(bare)]) == 2
+    assert "records no world" in capsys.readouterr().err
+    assert main(["summary", str(mission.path), "--scenario", str(tmp_path / "none.toml")]) == 2
+    assert "none.toml" in capsys.readouterr().err
