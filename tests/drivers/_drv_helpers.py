@@ -135,21 +135,43 @@ def stop_process(p: subprocess.Popen[str]) -> str:
     return p.stdout.read()
 
 
+_CHILDREN: dict[str, subprocess.Popen[str]] = {}  # fake thrusters reused across tests until silenced
+
+
+def _child(key: str, url: str, mavlink: bool) -> subprocess.Popen[str]:
+    p = _CHILDREN.get(key)
+    if p is None or p.poll() is not None:
+        p = _CHILDREN[key] = start_fake_thruster(url, mavlink)
+    return p
+
+
+def stop_children() -> None:
+    while _CHILDREN:
+        stop_process(_CHILDREN.popitem()[1])
+
+
 def can_remote_rig(url: str) -> ThrusterRig:
+    """The link in this process, the fake thruster in a child process, the bus in the can_remote server."""
     clock = MonotonicClock()
-    child = start_fake_thruster(url)
+    child = _child("can:" + url, url, mavlink=False)
     link = CanThrusterLink(can.Bus(interface="remote", channel=url), clock, LIMITS)
-    return ThrusterRig(link, clock, lambda: stop_process(child), [lambda: stop_process(child), link.close])
+    return ThrusterRig(link, clock, lambda: stop_process(child), [link.close])
+
+
+_MAV_CHILD_PORT: list[int] = []
 
 
 def mavlink_2proc_rig() -> ThrusterRig:
     clock = MonotonicClock()
-    port = free_udp_port()
-    child = start_fake_thruster(f"udpin:127.0.0.1:{port}", mavlink=True)
+    p = _CHILDREN.get("mavlink")
+    if p is None or p.poll() is not None or not _MAV_CHILD_PORT:
+        _MAV_CHILD_PORT[:] = [free_udp_port()]
+    port = _MAV_CHILD_PORT[0]
+    child = _child("mavlink", f"udpin:127.0.0.1:{port}", mavlink=True)
     link_ep = MavEndpoint(UdpTransport("udpout", "127.0.0.1", port), clock, 1, 1, "ap")
     link = MavlinkThrusterLink(link_ep, clock, LIMITS, 1, 25)
     link_ep.start()
-    return ThrusterRig(link, clock, lambda: stop_process(child), [lambda: stop_process(child), link.close])
+    return ThrusterRig(link, clock, lambda: stop_process(child), [link.close])
 
 
 def mavlink_thruster_rig(signed: bool) -> ThrusterRig:

@@ -15,6 +15,7 @@ from _drv_helpers import (
     mavlink_2proc_rig,
     mavlink_thruster_rig,
     start_can_remote,
+    stop_children,
     vehicle_rig,
 )
 
@@ -38,6 +39,12 @@ def can_remote_url() -> Iterator[str]:
 THRUSTER_KINDS = ["can-virtual", "can-remote-2proc", "mavlink-udp", "mavlink-udp-signed", "mavlink-udp-2proc"]
 VEHICLE_KINDS = ["udp", "udp-signed", "serial"]
 SOURCE_KINDS = ["udp", "udp-signed", "serial", "udp-navlink"]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _stop_fake_thrusters() -> Iterator[None]:
+    yield
+    stop_children()
 
 
 @pytest.fixture(params=THRUSTER_KINDS)
