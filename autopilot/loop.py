@@ -131,6 +131,7 @@ class Autopilot:
         self._expected_ns: int | None = None
         self._cmd_thrust = self._cmd_az = 0.0
         self._goal_reached = False
+        self._overrun = False
         self.plans_adopted = 0
         self.plan_codes: list[str] = []
         self.raised: set[str] = set()
@@ -210,8 +211,7 @@ class Autopilot:
         conds.update(self.manager.conditions)
         bounds = self.manager.world.bounds
         conds["out_of_bounds"] = bool(nav is not None and bounds is not None and not _inside(bounds, nav.x_m, nav.y_m))
-        sched = self.scheduler
-        conds["loop_overrun"] = sched is not None and self.misses.update(t_ns, sched.health().misses)
+        conds["loop_overrun"] = self._overrun       # evaluated by the health task (a percentile sort per call)
         return conds
 
     def _apply(self, t_ns: int, d: FailsafeDecision) -> None:
@@ -344,9 +344,11 @@ class Autopilot:
             status_text=self.decision.reason if self.decision is not None and self.decision.active else ""))
 
     def health(self, t_ns: int) -> None:
-        """Publish the scheduler's loop health."""
+        """Publish the scheduler's loop health and evaluate the loop_overrun condition from it."""
         if self.scheduler is not None:
-            self._write(TOPIC_HEALTH, self.scheduler.health())
+            h = self.scheduler.health()
+            self._overrun = self.misses.update(t_ns, h.misses)
+            self._write(TOPIC_HEALTH, h)
 
     @property
     def goal_reached(self) -> bool:

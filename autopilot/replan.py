@@ -31,6 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
+from autopilot.blas_threads import limit_blas_threads
 from autopilot.clock import Clock, MonotonicClock
 from autopilot.executor import AdoptionPoint
 from autopilot.records import PlanReason
@@ -96,6 +97,7 @@ def run_request(planner: Planner, req: PlanRequest, clock_ns: Callable[[], int] 
 
 def _worker_main(cfg: VesselConfig, requests: Any, responses: Any) -> None:
     """Entry point of the planner process: serve requests until the None sentinel."""
+    limit_blas_threads(1)
     clock = MonotonicClock()
     planner = Planner(TrimLibrary(cfg))
     responses.put(("ready", None))

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.blas_threads import limit_blas_threads
 from autopilot.clock import SimClock
 from autopilot.executor import Tracking
 from autopilot.failsafe import FailsafeConfig
@@ -180,6 +181,7 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
                 record_path: Path | None = None, trims: TrimLibrary | None = None,
                 planner: Planner | None = None) -> MissionResult:
     """Fly one lockstep mission (see the module docstring)."""
+    limit_blas_threads(1)   # in-line planning: small matrices, BLAS threads only contend (autopilot.blas_threads)
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     cfg = sim_cfg if sim_cfg is not None else waves_config("paper", seed)
     m = build_mission(sc, cfg, seed, config=config, nav=nav, planning_latency_s=planning_latency_s,
