@@ -52,18 +52,22 @@ def _setup(log: LogFile, scenario: str | None) -> tuple[Any, Any, list[str]]:
                            "pass --scenario FILE to replay against it")
         world, src = sc.world, f"--scenario {scenario}"
     notes.append(f"world from {src}")
-    vessel = log.vessel()
+    try:
+        vessel = log.vessel()
+    except LogError as exc:
+        vessel = None
+        notes.append(f"the recorded config is not a vessel config ({str(exc).split('(', 1)[-1].rstrip(')')})")
     if vessel is not None:
         sha = log.metadata().get("riskpilot.config", {}).get("config_sha256", "")
         notes.append(f"vessel config from the log (sha256 {sha[:12]})")
     elif sc is not None:
         vessel = sc.vessel
-        notes.append(f"the log records no config: vessel from --scenario {scenario}")
+        notes.append(f"vessel from --scenario {scenario} (none usable in the log)")
     else:
         from autopilot.config import load_vessel
 
         vessel = load_vessel(None)
-        notes.append("the log records no config: built-in default vessel used")
+        notes.append("no vessel config in the log: the built-in default vessel is used")
     return world, vessel, notes
 
 
