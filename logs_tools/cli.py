@@ -87,7 +87,7 @@ def run_replay(args: argparse.Namespace) -> int:
         res = replay(log, scenario=args.scenario, max_expansions=args.max_expansions, progress=args.progress,
                      limit=args.limit)
     print(_dump(res) if args.json else format_replay(res))
-    return 0 if res["all_same"] or not args.strict else 1
+    return 0 if res["all_same_plan"] or not args.strict else 1
 
 
 def run_export(args: argparse.Namespace) -> int:
@@ -140,7 +140,7 @@ def add_log_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p.add_argument("--scenario", help="scenario (world and vessel) when the log records no world")
     p.add_argument("--max-expansions", type=int, default=20000, help="expansion budget of each replayed search")
     p.add_argument("--limit", type=int, default=0, help="replay at most this many requests (0: all)")
-    p.add_argument("--strict", action="store_true", help="exit 1 when any decision differs")
+    p.add_argument("--strict", action="store_true", help="exit 1 when any replayed plan differs (status or code)")
     p.add_argument("--json", action="store_true")
     _progress_flag(p)
     p.set_defaults(func=run_replay)

@@ -5,7 +5,8 @@ the log (metadata riskpilot.config; else the scenario's or the built-in vessel, 
 on the world recorded in the log (metadata riskpilot.world or a scenario attachment; else
 `--scenario`) from the logged start: pose start_x/y/heading, velocity start_u/v/r, covariance
 diag(sigma0_diag), mission time of the adoption point (adopt_at_ns, or the request time when
-holding).  Same decision = same status, same plan code, cost and P(hit) equal to 1e-6 relative.
+holding).  Same decision = same status, same plan code, cost and P(hit) equal to 1e-6 relative; "same plan"
+= same status and code with different numbers; anything else is a different plan.
 
 What the log does not hold, and so can explain a difference: the start's mean pose error (taken
 as zero), the off-diagonal terms of Sigma0, a goal changed in flight (the world's goal is used),
@@ -160,17 +161,23 @@ def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 2000
                            "cost_s": res.cost_s if math.isfinite(res.cost_s) else None,
                            "p_hit": res.p_hit, "iterations": res.iterations}
         why = _explain(d, res.status.value, code, float(res.cost_s), float(res.p_hit), letters)
-        row.update(same=not why, why=why)
+        same_plan = res.status.value == (d["status"] or "failed") and code == d["code"]
+        row.update(same=not why, same_plan=same_plan, why=why)
         rows.append(row)
     prog.done()
     done = [r for r in rows if r["same"] is not None]
     return {"file": str(log.path), "notes": notes, "requests": len(rows), "replayed": len(done),
-            "same": sum(bool(r["same"]) for r in done), "all_same": all(r["same"] for r in done), "list": rows}
+            "same": sum(bool(r["same"]) for r in done),
+            "same_plan_only": sum(bool(r.get("same_plan")) and not r["same"] for r in done),
+            "all_same": all(r["same"] for r in done), "all_same_plan": all(r.get("same_plan") for r in done),
+            "list": rows}
 
 
 def format_replay(r: dict[str, Any]) -> str:
+    diff = r["replayed"] - r["same"] - r["same_plan_only"]
     out = [f"replay of {r['requests']} plan requests in {r['file']}: {r['same']} same decision, "
-           f"{r['replayed'] - r['same']} different, {r['requests'] - r['replayed']} not replayable"]
+           f"{r['same_plan_only']} same plan with different numbers, {diff} different plan, "
+           f"{r['requests'] - r['replayed']} not replayable"]
     out += [f"  ({n})" for n in r["notes"]]
     for row in r["list"]:
         lg, rp = row["logged"], row["replayed"]
@@ -178,7 +185,8 @@ def format_replay(r: dict[str, Any]) -> str:
                f"cost {_num(lg['cost_s']):.3f} s P(hit) {_num(lg['p_hit']):.3g}"
         if rp is not None:
             head += f" | replay {rp['status']} {rp['code'] or '-'} cost {_num(rp['cost_s']):.3f} s P(hit) {rp['p_hit']:.3g}"
-        tag = "  same     " if row["same"] else "  skipped  " if row["same"] is None else "  DIFFERS  "
+        tag = ("  same      " if row["same"] else "  skipped   " if row["same"] is None
+               else "  same plan " if row.get("same_plan") else "  DIFFERS   ")
         out.append(tag + head)
         out += [f"             why: {w}" for w in row["why"]]
     return "\n".join(out)

@@ -23,7 +23,7 @@ def test_replay_of_the_mission_makes_the_same_decisions(mission: synth.Truth) ->
     assert (r["requests"], r["replayed"], r["same"], r["all_same"]) == (2, 2, 2, True)
     assert [row["replayed"]["code"] for row in r["list"]] == mission.codes
     assert any("vessel config from the log" in n for n in r["notes"])
-    assert "same     #1" in format_replay(r)
+    assert "same      #1" in format_replay(r)
 
 
 def _doctored(path: Path) -> None:
@@ -48,7 +48,7 @@ def test_replay_explains_differences(tmp_path: Path, capsys) -> None:
         r = replay(log)
     assert (r["replayed"], r["same"], r["all_same"]) == (2, 0, False)
     first, second = r["list"]
-    assert "same maneuvers, different cost" in first["why"][0]
+    assert "same maneuvers, different cost" in first["why"][0] and first["same_plan"]
     assert "hit its deadline" in second["why"][0] and second["replayed"]["status"] == "exact"
     assert main(["replay", str(path), "--strict"]) == 1
     assert "DIFFERS" in capsys.readouterr().out
