@@ -80,3 +80,11 @@ def test_calibrate_cli_json(runs: list[Path], capsys) -> None:
     assert main(["calibrate", *map(str, runs[:3]), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["files"] == 3 and out["risk"]["observed_collisions"] == 0
+
+
+def test_progress_only_when_asked(mission: synth.Truth, capsys) -> None:
+    assert main(["summary", str(mission.path)]) == 0
+    assert capsys.readouterr().err == ""            # stderr is not a terminal here
+    assert main(["summary", str(mission.path), "--progress"]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("\rsummary: ") and err.endswith("\n") and "Traceback" not in err
