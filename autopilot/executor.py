@@ -246,7 +246,8 @@ class PlanExecutor:
 
     @staticmethod
     def _ref_at(m: Maneuver, tau: float) -> FloatArray:
-        return m.reference(np.array([tau]))[0]
+        out: FloatArray = m.reference(np.array([tau]))[0]
+        return out
 
     def _track(self, t_ns: int, pos: FloatArray, psi: float, nu: FloatArray, boundaries: int, finished: bool,
                adopted: int, dropped: int) -> Tracking:

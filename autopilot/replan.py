@@ -130,7 +130,7 @@ class ProcessReplanner:
 
     def __init__(self, cfg: VesselConfig, start_method: str = "spawn", name: str = "riskpilot-planner") -> None:
         self.cfg = cfg
-        self._ctx = mp.get_context(start_method)
+        self._ctx: Any = mp.get_context(start_method)
         self._name = name
         self._proc: Any = None
         self._req: Any = None

@@ -71,7 +71,7 @@ def error_covariance(nav: NavState, psi_ref: float) -> FloatArray:
     T[3, 0], T[3, 1] = c, s
     T[4, 0], T[4, 1] = -s, c
     T[5, 2] = 1.0
-    S = T @ P @ T.T
+    S: FloatArray = T @ P @ T.T
     return 0.5 * (S + S.T)
 
 
