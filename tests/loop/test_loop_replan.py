@@ -49,9 +49,9 @@ def test_process_replanner_answers_by_id_honours_the_deadline_and_stops():
         (resp,) = _wait(rp, 1, 30.0)
         assert resp.request_id == 7 and resp.result is not None and resp.result.status is Status.EXACT
         assert not rp.busy
-        # a cold two-islands search needs seconds: with a 50 ms deadline it must come back TIMEOUT, promptly
+        # a cold two-islands search builds its map tables first: past a 1 ms deadline it must stop, TIMEOUT
         hard = load_scenario("two-islands").world
-        rp.submit(_req(8, hard, 0.05))
+        rp.submit(_req(8, hard, 0.001))
         (resp,) = _wait(rp, 1, 30.0)
         assert resp.request_id == 8 and resp.result.status is Status.TIMEOUT
         assert resp.planning_time_s < 1.0
@@ -64,15 +64,14 @@ def test_process_replanner_answers_by_id_honours_the_deadline_and_stops():
 def test_newer_requests_supersede_queued_ones():
     rp = ProcessReplanner(load_vessel(None))
     try:
-        rp.start(wait_ready_s=60.0)
-        hard = load_scenario("two-islands").world
-        rp.submit(_req(1, hard, 0.5))
-        for i in (2, 3, 4):
+        rp.start()                      # no wait: the requests queue up while the worker starts
+        for i in (1, 2, 3, 4):
             rp.submit(_req(i, _open_world(), 5.0))
         got = {r.request_id: r for r in _wait(rp, 4, 60.0)}
-        assert set(got) == {1, 2, 3, 4}
+        assert set(got) == {1, 2, 3, 4}         # every request is answered exactly once
         assert got[4].result is not None and got[4].result.status is Status.EXACT
-        assert got[2].dropped and got[3].dropped
+        assert got[1].dropped and got[2].dropped and got[3].dropped
+        assert not rp.busy
     finally:
         rp.stop()
 
