@@ -95,6 +95,8 @@ def scenario_from_dict(data: dict[str, Any], source: str, base_dir: Path | None 
         if (not isinstance(vel, list) or len(vel) != 2
                 or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in vel)):
             raise ConfigError(f"{source}: '{where}.velocity_mps' must be [north_mps, east_mps]")
+        if not all(math.isfinite(float(c)) for c in vel):
+            raise ConfigError(f"{source}: '{where}.velocity_mps' must be finite, got {vel!r}")
         moving.append(MovingObstacle(_polygon(ob["vertices_m"], source, f"{where}.vertices_m"),
                                      (float(vel[0]), float(vel[1]))))
     bounds = None
@@ -112,7 +114,10 @@ def scenario_from_dict(data: dict[str, Any], source: str, base_dir: Path | None 
         vp = Path(vessel_ref)
         if not vp.is_absolute() and base_dir is not None:
             vp = base_dir / vp
-        vessel = load_vessel(vp)
+        try:
+            vessel = load_vessel(vp)
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: 'vessel' = {vessel_ref!r}: {exc}") from None
     if "planner" in data:
         vessel = vessel.with_planner(**planner_overrides(data["planner"], source))
     world = World(

@@ -11,7 +11,6 @@ ground of any trim (sideslip included).  Bounds and moving obstacles are ignored
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
@@ -88,24 +87,63 @@ class Heuristic:
                     return False
         return True
 
+    def segments_clear(self, a: FloatArray, b: FloatArray) -> NDArray[np.bool_]:
+        """For segments a[k] -> b[k] (k, 2): no proper crossing of any inner C-space polygon edge.
+
+        A segment that fails certainly collides (the inner polygons lie inside the C-space
+        obstacles), so this is a safe pre-filter for waypoint legs; passing it proves nothing.
+        """
+        if len(self.ea) == 0 or len(a) == 0:
+            return np.ones(len(a), dtype=bool)
+        d = (b - a)[:, None, :]                       # (k, 1, 2)
+        A = a[:, None, :]
+        ea, eb = self.ea[None], self.eb[None]         # (1, E, 2)
+        c1 = d[..., 0] * (ea[..., 1] - A[..., 1]) - d[..., 1] * (ea[..., 0] - A[..., 0])
+        c2 = d[..., 0] * (eb[..., 1] - A[..., 1]) - d[..., 1] * (eb[..., 0] - A[..., 0])
+        e = eb - ea
+        c3 = e[..., 0] * (A[..., 1] - ea[..., 1]) - e[..., 1] * (A[..., 0] - ea[..., 0])
+        B = b[:, None, :]
+        c4 = e[..., 0] * (B[..., 1] - ea[..., 1]) - e[..., 1] * (B[..., 0] - ea[..., 0])
+        eps = 1e-12
+        proper = (((c1 > eps) & (c2 < -eps)) | ((c1 < -eps) & (c2 > eps))) & \
+                 (((c3 > eps) & (c4 < -eps)) | ((c3 < -eps) & (c4 > eps)))
+        return ~proper.any(axis=1)
+
+    def _visibility_matrix(self) -> NDArray[np.bool_]:
+        """vis[i, j]: graph nodes i and j see each other (vectorised proper-crossing test; pairs on one
+        polygon are edges of it, or, for non-convex polygons, checked by interior sample points)."""
+        n = len(self.nodes)
+        owner = np.full(n, -1)
+        k = 1
+        for j, p in enumerate(self.polys):
+            owner[k:k + len(p)] = j
+            k += len(p)
+        vis = np.zeros((n, n), dtype=bool)
+        iu, ju = np.triu_indices(n, 1)
+        for lo in range(0, len(iu), 4096):
+            a_idx, b_idx = iu[lo:lo + 4096], ju[lo:lo + 4096]
+            vis[a_idx, b_idx] = self.segments_clear(self.nodes[a_idx], self.nodes[b_idx])
+        same = (owner[iu] == owner[ju]) & (owner[iu] >= 0)
+        for i, j in zip(iu[same], ju[same], strict=True):
+            if vis[i, j]:
+                vis[i, j] = self.visible(self.nodes[i], self.nodes[j])
+        return vis | vis.T
+
     def _dijkstra(self) -> FloatArray:
         n = len(self.nodes)
+        vis = self._visibility_matrix()
+        diff = self.nodes[:, None, :] - self.nodes[None, :, :]
+        W = np.where(vis, np.hypot(diff[..., 0], diff[..., 1]), np.inf)
         C = np.full(n, math.inf)
         C[0] = 0.0
         done = np.zeros(n, dtype=bool)
-        heap = [(0.0, 0)]
-        while heap:
-            c, i = heapq.heappop(heap)
-            if done[i]:
-                continue
+        for _ in range(n):
+            cand = np.where(done, np.inf, C)
+            i = int(np.argmin(cand))
+            if not math.isfinite(cand[i]):
+                break
             done[i] = True
-            for j in range(n):
-                if done[j] or j == i:
-                    continue
-                dist = float(np.hypot(*(self.nodes[j] - self.nodes[i])))
-                if c + dist < C[j] and self.visible(self.nodes[i], self.nodes[j]):
-                    C[j] = c + dist
-                    heapq.heappush(heap, (C[j], j))
+            C = np.minimum(C, C[i] + W[i])
         return C
 
     def distance(self, x: FloatArray) -> float:

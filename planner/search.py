@@ -6,7 +6,8 @@ is its nominal reference checked against the obstacles (with the footprint), its
 and P(hit) propagated (planner.risk), and its visibility-graph heuristic computed; it is then
 queued again with its true f = g + h.  Since every bound is below the true f, the first
 evaluated plan popped that ends in the goal region is optimal within the maneuver framework, as
-in the paper.  Ties break on the insertion counter, so the search is deterministic.
+in the paper.  Ties in f break towards more plan duration (deeper, more progress), then on the
+insertion counter, so the search is deterministic.
 """
 
 from __future__ import annotations
@@ -169,20 +170,34 @@ class Planner:
         if not _goal_reachable(world):
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
         heur, wps = self.map_tables(world)
+        h_wp = [heur(w) for w in wps]  # exact heuristic at every waypoint, for the children's bounds
         root = _Node(None, (), world.start, 0.0, 0.0, stats=st0, g=0.0)
         counter = 0
-        queue: list[tuple[float, int, _Node]] = []
-        heapq.heappush(queue, (heur(world.start.xy()), counter, root))
+        queue: list[tuple[float, float, int, _Node]] = []
+        heapq.heappush(queue, (heur(world.start.xy()), 0.0, counter, root))
         expansions = evaluations = generated = 0
         tree: list[tuple[Maneuver, ...]] = []
         max_sd = cfg.max_heading_sd_rad
+        eps_h = cfg.heuristic_weight  # 1: admissible A* (optimal); > 1: weighted A*, cost within that factor
+        closed: dict[tuple[int, ...], list[tuple[float, float]]] = {}
+        pruned = 0
+        merge = None if cfg.merge_heading_deg <= 0.0 else (cfg.merge_position_m, math.radians(cfg.merge_heading_deg))
+
+        def merge_key(n: _Node) -> tuple[int, ...]:
+            """End state cell: waypoint (legs) or position cell, heading cell, last reference velocity."""
+            assert merge is not None
+            last = n.maneuvers[-1]
+            psi = round(n.end.psi_rad / merge[1]) % round(2 * math.pi / merge[1])
+            if last.kind == "leg":
+                return (-1, int(last.waypoint or 0), 0, psi)
+            return (ord(last.letter), round(n.end.x_m / merge[0]), round(n.end.y_m / merge[0]), psi)
         dt_obs = cfg.dt_obs_s
         T_trim = cfg.trim_duration_s
         while queue:
             if budget.expired(expansions):
                 return PlanResult(Status.TIMEOUT, None, 0.0, 1.0, math.inf, expansions, evaluations, generated,
                                   tuple(tree))
-            f, _, node = heapq.heappop(queue)
+            f, _, _, node = heapq.heappop(queue)
             if node.stats is None:
                 # lazy evaluation of a child: collision check, risk propagation, true heuristic
                 parent = node.parent
@@ -204,7 +219,11 @@ class Planner:
                 if record_tree:
                     tree.append(node.maneuvers)
                 counter += 1
-                heapq.heappush(queue, (node.g + heur(node.end.xy()), counter, node))
+                h = heur(node.end.xy())
+                # f = (T + h) / surv^w: the final cost is T_final / surv_final^w with T_final >= T + h and
+                # surv_final <= surv, so this bound is admissible and tighter than g + h
+                f_true = (node.T + eps_h * h) / state.surv ** weight if weight > 0.0 else node.T + eps_h * h
+                heapq.heappush(queue, (max(f_true, f), -node.T, counter, node))
                 continue
             if node.parent is not None and _in_goal(node.end, world):
                 ms = node.plan_maneuvers()
@@ -212,30 +231,46 @@ class Planner:
                 risk = evaluate_plan(trims, world, ms, dt_obs, start=st0)
                 return PlanResult(Status.EXACT, plan, node.T, risk.p_hit, node.g if weight > 0 else node.T,
                                   expansions, evaluations, generated, tuple(tree), risk)
+            if merge is not None and node.parent is not None:
+                key = merge_key(node)
+                best = closed.get(key)
+                if best is not None and any(T0 <= node.T + 1e-9 and s0 >= node.stats.surv - 1e-12 for T0, s0 in best):
+                    pruned += 1
+                    continue  # an expanded plan reached the same state sooner and safer (dominance)
+                closed.setdefault(key, []).append((node.T, node.stats.surv))
             expansions += 1
             surv_w = node.stats.surv ** weight if weight > 0.0 else 1.0
-            for ext in self._extensions(node.end, wps, T_trim):
+            for ext in self._extensions(node.end, wps, T_trim, heur):
                 T = node.T + sum(m.duration_s for m in ext)
                 child = _Node(node, ext, ext[-1].end, T, node.T, depth=node.depth + 1)
-                bound = T / surv_w + float(np.hypot(*(child.end.xy() - goal_xy)) - world.goal.radius_m) / self.u_max
+                wp = ext[-1].waypoint
+                h0 = h_wp[wp] if wp is not None else \
+                    max(0.0, float(np.hypot(*(child.end.xy() - goal_xy))) - world.goal.radius_m) / self.u_max
+                bound = (T + eps_h * h0) / surv_w
                 counter += 1
                 generated += 1
-                heapq.heappush(queue, (max(bound, f), counter, child))
+                heapq.heappush(queue, (max(bound, f), -T, counter, child))
         return PlanResult(Status.INFEASIBLE, None, 0.0, 1.0, math.inf, expansions, evaluations, generated, tuple(tree))
 
-    def _extensions(self, pose: Pose, wps: FloatArray, T_trim: float) -> list[tuple[Maneuver, ...]]:
-        """Every fixed trim of the library and every waypoint maneuver (each allowed aligning turn)."""
+    def _extensions(self, pose: Pose, wps: FloatArray, T_trim: float, heur: Heuristic) -> list[tuple[Maneuver, ...]]:
+        """Every fixed trim of the library and every waypoint maneuver (each allowed aligning turn)
+        whose straight leg does not certainly cross an obstacle (Heuristic.segments_clear)."""
         cfg = self.cfg.planner
         out: list[tuple[Maneuver, ...]] = [(make_trim(self.trims[ch], pose, T_trim),) for ch in cfg.trims]
-        here = np.array([pose.x_m, pose.y_m])
         leg = self.trims["b"]
+        pairs: list[tuple[Maneuver, Maneuver]] = []
         for i, w in enumerate(wps):
-            if float(np.hypot(*(w - here))) < 1e-6:
+            if math.hypot(float(w[0]) - pose.x_m, float(w[1]) - pose.y_m) < 1e-6:
                 continue
             for ch in cfg.turn_trims:
                 pair = make_waypoint_maneuver(self.trims[ch], leg, pose, w, i)
                 if pair is not None:
-                    out.append(pair)
+                    pairs.append(pair)
+        if pairs:
+            a = np.array([[p[1].start.x_m, p[1].start.y_m] for p in pairs])
+            b = np.array([[p[1].end.x_m, p[1].end.y_m] for p in pairs])
+            ok = heur.segments_clear(a, b)
+            out.extend(p for p, keep in zip(pairs, ok, strict=True) if keep)
         return out
 
 

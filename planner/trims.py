@@ -51,20 +51,22 @@ class Discrete:
 
 
 def van_loan(A: FloatArray, c: FloatArray, GWG: FloatArray, h: float) -> Discrete:
-    """One exact piece: mean by the augmented exponential, covariance by Van Loan (2.6)."""
+    """One exact piece (2.6) from a single matrix exponential of
+
+        M = [[-A, G W G', 0], [0, A', 0], [0, c', 0]] h   ->   expm(M) = [[., F12, 0], [0, F22, 0], [0, g', 1]]
+
+    with Phi = F22' (transition), Q = Phi F12 (Van Loan) and g' = c' int_0^h e^{A's} ds, i.e.
+    g = int_0^h e^{As} ds c (the affine term; exact also for singular A)."""
     n = A.shape[0]
-    aug = np.zeros((n + 1, n + 1))
-    aug[:n, :n] = A
-    aug[:n, n] = c
-    E = sla.expm(aug * h)
-    vl = np.zeros((2 * n, 2 * n))
-    vl[:n, :n] = -A
-    vl[:n, n:] = GWG
-    vl[n:, n:] = A.T
-    F = sla.expm(vl * h)
-    Phi = F[n:, n:].T
-    Q = Phi @ F[:n, n:]
-    return Discrete(h, E[:n, :n], E[:n, n], 0.5 * (Q + Q.T))
+    M = np.zeros((2 * n + 1, 2 * n + 1))
+    M[:n, :n] = -A * h
+    M[:n, n:2 * n] = GWG * h
+    M[n:2 * n, n:2 * n] = A.T * h
+    M[2 * n, n:2 * n] = c * h
+    F = sla.expm(M)
+    Phi = F[n:2 * n, n:2 * n].T
+    Q = Phi @ F[:n, n:2 * n]
+    return Discrete(h, Phi, F[2 * n, n:2 * n].copy(), 0.5 * (Q + Q.T))
 
 
 @dataclass

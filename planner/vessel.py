@@ -92,6 +92,11 @@ PLANNER_FIELDS = (
     Field("deadline_s", "s", "search budget in seconds (0: none)", lo=0.0, hi=3600.0),
     Field("max_heading_sd_rad", "rad", "a plan whose predicted heading sd exceeds this is rejected", lo=0.01, hi=3.2),
     Field("risk_weight", "-", "1: cost g = T/(1-P) (paper eq 5); 0: duration only ('--no-risk')", lo=0.0, hi=1.0),
+    Field("heuristic_weight", "-", "weight on the heuristic: 1 is A* (optimal within the framework); w > 1 is "
+          "weighted A*, faster on large maps, cost at most w times the optimum", lo=1.0, hi=10.0),
+    Field("merge_heading_deg", "deg", "plans ending in the same cell (same waypoint, or position cell, and this heading "
+          "cell) are merged when one is both shorter and safer (0: pure tree search, strictly optimal)", lo=0.0, hi=90.0),
+    Field("merge_position_m", "m", "position cell of that merge, for plans ending on a fixed trim", lo=0.001, hi=10.0),
     Field("linearization", "-", "error model: 'mean' (relinearised at the predicted mean, statistically "
           "linearised drag) or 'fixed' (one affine model per trim at its steady state)", kind=str,
           choices=("mean", "fixed")),
@@ -183,6 +188,9 @@ class PlannerParams:
     deadline_s: float
     max_heading_sd_rad: float
     risk_weight: float
+    heuristic_weight: float
+    merge_heading_deg: float
+    merge_position_m: float
     linearization: str
     relinearize_dt_s: float
 

@@ -115,10 +115,6 @@ def test_the_wilson_interval_matches_its_definition(n: int, k_of: str) -> None:
         assert lo == pytest.approx(n / (n + Z95**2), rel=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG hil_sim.montecarlo.McResult.ci95: rounding puts the edges just inside (0, 1), so the interval "
-    "misses p: k = 0 of n = 3 gives lo = 5.6e-17 > 0; k = n = 10 gives hi = 0.9999999999999999 < 1 "
-    "(56 of n = 1..300 fail at k = 0, 96 at k = n). Fix: lo = 0 if k == 0, hi = 1 if k == n (or clamp to p)."))
 def test_the_wilson_interval_contains_p_exactly_at_k_0_and_k_n() -> None:
     for n in range(1, 301):
         for k in (0, n):

@@ -183,16 +183,10 @@ def test_a_nonexistent_vessel_file_is_a_config_error_naming_it(tmp_path: Path) -
     assert str(tmp_path / "boats" / "none.toml") in msg and "no such file" in msg and "\n" not in msg
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "autopilot.scenario: a missing vessel file is reported as '<vessel path>: no such file' only; the message "
-    "names neither the scenario file nor its key 'vessel' (load_vessel's ConfigError is not re-raised with them)"))
 def test_a_nonexistent_vessel_file_names_the_scenario_and_the_key(tmp_path: Path) -> None:
     expect(tmp_path, 'vessel = "boats/none.toml"\n' + GOOD, "'vessel'")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG autopilot.scenario: moving_obstacles[k].velocity_mps is type-checked but not checked for finiteness "
-    "(vertices are): velocity_mps = [nan, 0.0] loads, and the obstacle's position is NaN at every t > 0"))
 @pytest.mark.parametrize("value", ["[nan, 0.0]", "[0.0, inf]"])
 def test_a_non_finite_velocity_is_rejected(tmp_path: Path, value: str) -> None:
     expect(tmp_path, GOOD.replace("velocity_mps = [0.0, -0.05]", f"velocity_mps = {value}"),
