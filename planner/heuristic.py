@@ -107,7 +107,7 @@ class Heuristic:
         eps = 1e-12
         proper = (((c1 > eps) & (c2 < -eps)) | ((c1 < -eps) & (c2 > eps))) & \
                  (((c3 > eps) & (c4 < -eps)) | ((c3 < -eps) & (c4 > eps)))
-        return ~proper.any(axis=1)
+        return np.asarray(~proper.any(axis=1), dtype=bool)
 
     def _visibility_matrix(self) -> NDArray[np.bool_]:
         """vis[i, j]: graph nodes i and j see each other (vectorised proper-crossing test; pairs on one
