@@ -106,6 +106,11 @@ def generate(path: Path, hours: float, rate_hz: float) -> int:
     return n
 
 
+def _summary(path: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "logs_tools", "summary", str(path), "--json"],
+                          capture_output=True, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", type=float, default=1.0)
@@ -115,16 +120,19 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench-logs-") as tmp:
         out = Path(args.keep or tmp)
         out.mkdir(parents=True, exist_ok=True)
+        small = out / "bench_1min.mcap"                 # memory baseline: the same summary on one minute
+        small.unlink(missing_ok=True)
+        generate(small, 1 / 60, args.rate_hz)
+        _summary(small)
+        rss_small = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         path = out / "bench_1h.mcap"
-        if path.exists():
-            path.unlink()
+        path.unlink(missing_ok=True)
         t0 = time.perf_counter()
         n = generate(path, args.hours, args.rate_hz)
         gen_s = time.perf_counter() - t0
         size = path.stat().st_size
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "logs_tools", "summary", str(path), "--json"],
-                              capture_output=True, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        proc = _summary(path)
         sum_s = time.perf_counter() - t0
         if proc.returncode != 0:
             print(proc.stderr, file=sys.stderr)
@@ -133,7 +141,8 @@ def main() -> int:
         s = json.loads(proc.stdout)
         print(f"log: {n} ControlCycle records ({args.hours:g} h at {args.rate_hz:g} Hz), {size / 2**20:.1f} MiB, "
               f"generated in {gen_s:.1f} s ({1e6 * gen_s / n:.0f} us/cycle)")
-        print(f"summary: {sum_s:.2f} s wall (whole CLI process, target <= 10 s), peak RSS {rss_mib:.0f} MiB")
+        print(f"summary: {sum_s:.2f} s wall (whole CLI process, target <= 10 s), peak RSS {rss_mib:.0f} MiB "
+              f"(one-minute log: {rss_small:.0f} MiB)")
         print(f"  cycles {s['mission']['cycles']}, duration {s['mission']['duration_s']} s, "
               f"distance {s['mission']['distance_m']} m, plans {s['plans']['requests']}, "
               f"x band 1 sd {s['bands']['x_m']['within_1sigma']:.4f} / 2 sd {s['bands']['x_m']['within_2sigma']:.4f}, "
