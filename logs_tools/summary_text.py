@@ -20,6 +20,8 @@ def _p_hit(v: Any) -> str:
 def format_summary(s: dict[str, Any], max_list: int = 20) -> str:
     m, sf, pl, lp = s["mission"], s["safety"], s["plans"], s["loop"]
     out = [f"log {s['file']} ({s['bytes']} B, software {s['software_version'] or 'unknown'})", "", "mission"]
+    if m["cycles"] == 0:
+        out.append("  no control cycles recorded on /riskpilot/cycle")
     out.append(f"  duration {_n(m['duration_s'], '{:.2f}')} s, {m['cycles']} cycles, "
                f"distance travelled {_n(m['distance_m'], '{:.2f}')} m")
     if m["goal"] is not None:
