@@ -1,7 +1,7 @@
 """A fast reader of the JSON messages in an indexed MCAP file: chunk by chunk, straight from the bytes.
 
-python mcap's `iter_messages` costs about 80 us per message on a 50 Hz log (a heap merge across
-chunks and a record object per message); this reads each chunk named by the summary's chunk
+python mcap's `iter_messages` spent most of a one-hour summary (21 s of it, with its log-time heap
+merge across chunks and a record object per message); this reads each chunk named by the summary's chunk
 indexes, checks its CRC, decompresses it (zstd, lz4 or none) and walks its records with
 `struct`, decoding only the Message records of the wanted channels (msgspec's JSON decoder when
 installed, else the stdlib's).  Chunks are visited in order of their first log time, so a file

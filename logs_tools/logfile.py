@@ -137,7 +137,7 @@ class LogFile:
                  decoders: dict[str, Callable[[bytes], Any]] | None = None) -> Iterator[tuple[str, int, Any]]:
         """(topic, log_time_ns, decoded JSON) in file order (chunks by start time; the recorder writes in
         log-time order); non-JSON channels are skipped.  Chunked files go through `logs_tools.chunks`
-        (about 3x faster than mcap's reader); others through mcap's reader."""
+        (much faster than mcap's reader, see there); others through mcap's reader."""
         from logs_tools.chunks import iter_json_messages
 
         tlist = None if topics is None else list(topics)
