@@ -97,6 +97,55 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Choose dt_obs by Monte Carlo for the configured vessel; write the value and a short report."""
+    from pathlib import Path
+
+    from autopilot.config import load_vessel
+    from hil_sim.calibrate import DT_GRID, canonical_cases, case_error, choose_dt, run_case
+
+    cfg = load_vessel(args.vessel)
+    trims = TrimLibrary(cfg)
+    results = []
+    for case in canonical_cases(trims):
+        r = run_case(trims, case, args.runs, args.seed)
+        results.append(r)
+        if not args.json:
+            print(f"  {case.name:<20} P_MC {r.p_mc:.4f} [{r.ci95[0]:.4f}, {r.ci95[1]:.4f}]", flush=True)
+    best, score = choose_dt(results)
+    report = {
+        "vessel": cfg.hull.name, "runs": args.runs, "seed": args.seed, "dt_obs_s": best,
+        "score_by_dt": {str(k): v for k, v in score.items()},
+        "cases": [{"name": r.name, "plan": r.code, "p_mc": r.p_mc, "ci95": list(r.ci95),
+                   "p_analytic": {str(k): v for k, v in r.p_analytic.items()},
+                   "error_band": case_error(r.p_analytic[best], r.p_mc)} for r in results],
+    }
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "dt_obs.toml").write_text(f"# riskpilot calibrate: {cfg.hull.name}, {args.runs} runs, seed {args.seed}\n"
+                                         f"[planner]\ndt_obs_s = {best}\n", encoding="utf-8")
+        (out / "calibration.json").write_text(json.dumps(report, indent=1), encoding="utf-8")
+        lines = [f"# dt_obs calibration for {cfg.hull.name}", "",
+                 f"Chosen dt_obs = {best} s (smallest worst-case error in units of max(30 %, 1 point)); "
+                 f"{args.runs} Monte Carlo runs per case, seed {args.seed}.", "",
+                 "| case | plan | P_MC | 95 % CI | " + " | ".join(f"dt {d:g}" for d in DT_GRID) + " |",
+                 "|---|---|---|---|" + "---|" * len(DT_GRID)]
+        for r in results:
+            lines.append(f"| {r.name} | {r.code} | {r.p_mc:.4f} | [{r.ci95[0]:.4f}, {r.ci95[1]:.4f}] | "
+                         + " | ".join(f"{r.p_analytic[d]:.4f}" for d in DT_GRID) + " |")
+        lines += ["", "worst error/band by dt: " + ", ".join(f"{d:g} s: {score[d]:.2f}" for d in DT_GRID)]
+        (out / "calibration.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise RiskpilotError(f"--out {out}: cannot write the calibration files ({exc.strerror})") from None
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(f"dt_obs = {best} s  (worst error/band {score[best]:.2f}); written to {out / 'dt_obs.toml'} "
+              f"and {out / 'calibration.md'}")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     mc = sub.add_parser("montecarlo", help="fly a plan N times in the nonlinear simulator and compare P(hit)",
                         description="Plan (or take --plan), then fly the plan N times with the model's noise, "
@@ -109,6 +158,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     mc.add_argument("--dt-obs", type=float, default=None, help="override the obstacle sample interval (s)")
     mc.add_argument("--json", action="store_true", help="print one JSON object")
     mc.set_defaults(func=cmd_montecarlo)
+
+    cal = sub.add_parser("calibrate", help="choose the obstacle sample interval dt_obs by Monte Carlo",
+                         description="Fly canonical plan/obstacle cases in the nonlinear simulator and pick the "
+                                     "dt_obs whose analytic P(hit) agrees best (paper IV-B).")
+    cal.add_argument("--vessel", default=None, help="vessel config TOML (default: the built-in vessel)")
+    cal.add_argument("--runs", type=_positive_int, default=2000, help="Monte Carlo runs per case (default 2000)")
+    cal.add_argument("--seed", type=_seed, default=1, help="random seed (default 1)")
+    cal.add_argument("--out", default="riskpilot-calibration", help="directory for dt_obs.toml and the report")
+    cal.add_argument("--json", action="store_true", help="print one JSON object")
+    cal.set_defaults(func=cmd_calibrate)
 
     sim = sub.add_parser("sim", help="the simulator: wave series, lockstep missions, real-time HIL peer")
     sim_sub = sim.add_subparsers(dest="sim_command", metavar="SIMCOMMAND")
