@@ -59,6 +59,7 @@ from autopilot.records import (
 from autopilot.replan import Replanner
 from autopilot.replan_manager import ReplanManager, ReplanSettings
 from autopilot.scheduler import LoopHealth, Scheduler, Task
+from autopilot.watchdog import Watchdog
 from planner.trims import TrimLibrary
 from planner.vessel import VesselConfig
 from planner.world import World
@@ -161,6 +162,18 @@ class Autopilot:
         if self.scheduler is not None:
             self.scheduler.stop()
         self.replanner.stop()
+
+    def make_watchdog(self) -> Watchdog:
+        """The loop watchdog (real clock, own thread): zero thrust, disabled, if the scheduler's tick counter
+        stops for [loop] watchdog_s.  The composition root starts it right before `run` and stops it after."""
+
+        def ticks() -> int:
+            return self.scheduler.ticks if self.scheduler is not None else 0
+
+        def zero() -> None:
+            self.thruster.command(0.0, self._cmd_az, False)
+
+        return Watchdog(ticks, zero, self.cfg.loop.watchdog_ns)
 
     def run(self, until_ns: int | None = None, stop: Callable[[], bool] | None = None) -> None:
         self.start()
