@@ -41,7 +41,7 @@ from autopilot.messages import ThrusterFault, ThrusterStatus
 from hil_sim.disturbance_file import ReplayDisturbance
 from hil_sim.sensors import SENSOR_ORDER, Reading, Truth
 from hil_sim.sim_config import SimConfig, build_disturbance, build_sensors
-from hil_sim.waves import WaveDisturbance
+from hil_sim.waves import CalmWater, WaveDisturbance
 from planner.errors import ConfigError
 from planner.vessel import VesselConfig
 
@@ -197,7 +197,9 @@ class VesselSim:
         self._replay = isinstance(self.disturbance, ReplayDisturbance)
         self._forces: Callable[[int, float, float, float], tuple[float, float, float]] = self.disturbance.forces  # type: ignore[assignment]
         d = self.disturbance
-        if isinstance(d, WaveDisturbance) and d.comp.n == 1:
+        if isinstance(d, CalmWater):
+            self._forces = self._calm_forces
+        elif isinstance(d, WaveDisturbance) and d.comp.n == 1:
             # one regular wave: the same table lookup as WaveDisturbance.forces_one, on floats (no numpy call)
             self._w1k = tuple(d._kp[0].tolist())
             self._w1tab = d._tab.tolist()
@@ -262,6 +264,10 @@ class VesselSim:
         h_ns = self.h_ns
         while self.t_ns + h_ns <= t_ns:
             self._step()
+
+    @staticmethod
+    def _calm_forces(t_ns: int, x: float, y: float, psi: float) -> tuple[float, float, float]:
+        return 0.0, 0.0, 0.0
 
     def _regular_forces(self, t_ns: int, x: float, y: float, psi: float) -> tuple[float, float, float]:
         om, ph, kn, ke = self._w1k

@@ -21,6 +21,17 @@ def test_the_example_loads_for_the_hil_and_for_the_service() -> None:
     assert sim.h_ns == 5_000_000 and sim._sqrt_wh is None   # process_noise = false in the example
 
 
+def test_the_example_vessel_is_the_builtin_vessel() -> None:
+    """deploy/hil.toml repeats the built-in vessel (the service needs every section): keep them in step."""
+    import tomllib
+
+    from autopilot.config import builtin_vessel_dict
+
+    example = tomllib.loads(HIL_EXAMPLE.read_text(encoding="utf-8"))
+    for section, table in builtin_vessel_dict().items():
+        assert example.get(section) == table, f"deploy/hil.toml [{section}] differs from autopilot/data/vessel.toml"
+
+
 @pytest.mark.parametrize("url, mirror", [
     ("udpin:127.0.0.1:14551", "udpout:127.0.0.1:14551"),
     ("udpin:0.0.0.0:14551", "udpout:127.0.0.1:14551"),
