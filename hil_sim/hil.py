@@ -75,6 +75,9 @@ HIL_FIELDS = (
           "('': mirror of mavlink.thruster_url)", kind=str, default=""),
     Field("plant_vessel", "-", "vessel config whose [hull] [model] [thruster] [noise] the plant uses "
           "('': this file; relative to this file's folder) -- model mismatch", kind=str, default=""),
+    Field("truth_log", "-", "CSV file of the true state, the command in force and the thruster status "
+          "('': none; relative to the working directory; --truth-log overrides)", kind=str, default=""),
+    Field("truth_log_hz", "Hz", "rows per second of the truth log", lo=0.1, hi=1000.0, default=10.0),
     Field("process_noise", "-", "add the plant vessel's [noise] W as white acceleration noise", kind=bool,
           default=True),
     Field("start_x_m", "m", "initial north position", lo=-1e6, hi=1e6, default=0.0),
@@ -247,14 +250,18 @@ def load_hil_config(path: str | Path) -> HilConfig:
     return HilConfig(src, vessel, plant, sim, drivers, hil, sched, nav_url, thr_url)
 
 
-def build_sim(cfg: HilConfig) -> VesselSim:
-    """The VesselSim a HIL config describes (starting at sim time 0)."""
+TRUTH_COLUMNS = ("t_s", "x_m", "y_m", "psi_rad", "u_mps", "v_mps", "r_rad_s", "thrust_n", "azimuth_rad",
+                 "temperature_c", "fault", "cmd_thrust_n", "cmd_azimuth_rad", "cmd_enable")
+
+
+def build_sim(cfg: HilConfig, seed: int | None = None) -> VesselSim:
+    """The VesselSim a HIL config describes (starting at sim time 0); `seed` overrides sim.seed."""
     h = cfg.hil
     odo = OdometryParams(h["odometry_hz"], h["odometry_pos_sd_m"], math.radians(h["odometry_heading_sd_deg"]),
                          h["odometry_vel_sd_mps"], math.radians(h["odometry_yaw_rate_sd_deg_s"]))
     thermal = ThermalParams(h["ambient_c"], h["temp_rise_full_c"], h["thermal_time_constant_s"], h["overtemp_c"],
                             10.0, h["rpm_per_sqrt_n"])
-    return VesselSim(cfg.vessel, cfg.sim, None, cfg.plant_vessel, step_hz=h["step_hz"],
+    return VesselSim(cfg.vessel, cfg.sim, seed, cfg.plant_vessel, step_hz=h["step_hz"],
                      process_noise=h["process_noise"], thermal=thermal, odometry=odo,
                      start=(h["start_x_m"], h["start_y_m"], math.radians(h["start_heading_deg"])),
                      nu0=(h["start_speed_mps"], 0.0, 0.0))
@@ -303,11 +310,15 @@ class NavSender:
 class HilRunner:
     """The real-time loop; `stop()` (from a signal handler or another thread) ends it at the next tick."""
 
-    def __init__(self, cfg: HilConfig, clock: Clock | None = None, duration_s: float | None = None) -> None:
+    def __init__(self, cfg: HilConfig, clock: Clock | None = None, duration_s: float | None = None,
+                 seed: int | None = None, truth_log: str | None = None) -> None:
         self.cfg = cfg
         self.clock = clock or MonotonicClock()
         self.duration_s = cfg.hil["duration_s"] if duration_s is None else duration_s
-        self.sim = build_sim(cfg)
+        self.sim = build_sim(cfg, seed)
+        self.truth_path = cfg.hil["truth_log"] if truth_log is None else truth_log
+        self._truth: Any = None
+        self.truth_rows = 0
         self._stop = threading.Event()
         self.overruns = 0
         self.max_lag_ns = 0
@@ -322,6 +333,7 @@ class HilRunner:
         cfg = self.cfg
         mav = cfg.drivers.mavlink
         kind = cfg.drivers.drivers.thruster
+        ep = None
         try:
             if kind == "can":
                 self.device = CanThrusterDevice.open(cfg.drivers.can, self.clock)
@@ -332,7 +344,15 @@ class HilRunner:
             ep = open_endpoint(cfg.nav_url, self.clock, cfg.hil["nav_system_id"], cfg.hil["nav_component_id"],
                                name="hil-nav", signing_key_file=mav.signing_key_file,
                                signing_link_id=mav.signing_link_id)
+            if self.truth_path:
+                try:
+                    self._truth = open(self.truth_path, "w", encoding="utf-8", newline="")  # noqa: SIM115
+                except OSError as exc:
+                    raise ConfigError(f"truth log {self.truth_path}: cannot write it ({exc.strerror})") from None
+                self._truth.write(",".join(TRUTH_COLUMNS) + "\n")
         except BaseException:
+            if ep is not None:
+                ep.close()
             self.close()
             raise
         gnss = cfg.sim.gnss
@@ -346,6 +366,17 @@ class HilRunner:
             self.device.close()
         if self.nav is not None:
             self.nav.peer.ep.close()
+        if self._truth is not None:
+            self._truth.close()
+            self._truth = None
+
+    def _log_truth(self) -> None:
+        s = self.sim
+        tc, ac, en = s._cmd
+        row = (s.t_ns * 1e-9, s.x, s.y, s.psi, s.u, s.v, s.r, s.thrust_n, s.azimuth_rad, s.temperature_c)
+        self._truth.write(",".join(f"{v:.9g}" for v in row)
+                          + f",{int(s.thruster_fault())},{tc:.6g},{ac:.6g},{int(en)}\n")
+        self.truth_rows += 1
 
     def run(self) -> dict[str, Any]:
         """Run until stop() or the duration; returns the summary counters."""
@@ -354,7 +385,8 @@ class HilRunner:
         status_period = round(1e9 / self.cfg.hil["status_hz"])
         t0 = clock.now_ns()
         end = t0 + round(self.duration_s * 1e9) if self.duration_s > 0 else None
-        next_tick, next_status = t0, t0
+        next_tick, next_status, next_log = t0, t0, t0
+        log_period = round(1e9 / self.cfg.hil["truth_log_hz"])
         sched = self.cfg.faults
         faults = sched.at(0.0)
         sim.set_faults(faults)
@@ -382,6 +414,11 @@ class HilRunner:
                 next_status += status_period
                 if next_status <= now:
                     next_status = now + status_period
+            if self._truth is not None and now >= next_log:
+                self._log_truth()
+                next_log += log_period
+                if next_log <= now:
+                    next_log = now + log_period
             next_tick += period
             lag = clock.now_ns() - next_tick
             if lag > 0:   # late: keep the absolute grid, skip the ticks already missed
@@ -404,6 +441,7 @@ class HilRunner:
             "cmd_rejected": dict(st.rejected) if st else {},
             "cmd_timeouts": dev.timeouts if dev is not None else 0,
             "lost": self.sim.lost,
+            "truth_rows": self.truth_rows,
             "overruns": self.overruns,
             "max_lag_ms": round(self.max_lag_ns * 1e-6, 3),
             "x_m": round(self.sim.x, 4),
@@ -415,7 +453,9 @@ def cmd_hil(args: argparse.Namespace) -> int:
     cfg = load_hil_config(args.config)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= 0):
         raise ConfigError(f"--duration must be a number of seconds >= 0, got {args.duration!r}")
-    runner = HilRunner(cfg, duration_s=args.duration)
+    if args.seed is not None and not (0 <= args.seed < 2**32):
+        raise ConfigError(f"--seed must be in [0, 2^32), got {args.seed}")
+    runner = HilRunner(cfg, duration_s=args.duration, seed=args.seed, truth_log=args.truth_log)
 
     def on_signal(signum: int, frame: Any) -> None:
         runner.stop()
@@ -427,7 +467,7 @@ def cmd_hil(args: argparse.Namespace) -> int:
         where = {"can": f"can:{cfg.drivers.can.interface}:{cfg.drivers.can.channel}",
                  "mavlink": f"mavlink:{cfg.thruster_url}", "none": "none"}[thr]
         print(f"hil: ready nav={cfg.nav_url} thruster={where} step_hz={cfg.hil['step_hz']:g} "
-              f"tick_hz={cfg.hil['tick_hz']:g}", flush=True)
+              f"tick_hz={cfg.hil['tick_hz']:g} seed={runner.sim.seed}", flush=True)
         summary = runner.run()
     finally:
         runner.close()
@@ -447,6 +487,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--config", required=True, help="vessel config with [sim], [sim.hil], [drivers], [mavlink], [can]")
     p.add_argument("--duration", type=float, default=None, help="seconds to run (default: sim.hil.duration_s; "
                                                                 "0: until stopped)")
+    p.add_argument("--seed", type=int, default=None, help="seed of waves, sensors and noise (default: sim.seed)")
+    p.add_argument("--truth-log", default=None, metavar="FILE",
+                   help="write the true state as CSV (default: sim.hil.truth_log)")
     p.set_defaults(func=cmd_hil)
 
 

@@ -82,10 +82,11 @@ def start_hil(config: Path, *extra: str) -> subprocess.Popen[str]:
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=env)
     assert p.stdout is not None
     line = p.stdout.readline()
-    if not line.startswith("hil: ready"):
+    if not line.startswith("hil: ready"):  # (the line ends with seed=N)
         p.kill()
         out, err = p.communicate(timeout=5)
         raise RuntimeError(f"riskpilot sim hil did not start: {line!r} {out!r} {err!r}")
+    p.args_ready_line = line  # type: ignore[attr-defined]
     return p
 
 

@@ -267,3 +267,22 @@ def test_real_time_pacing_and_message_loss_over_the_wire(tmp_path: Path, can_ser
     assert rc == 0, (out, err)
     assert 200 <= n_lossy <= 300, n_lossy     # 500 sent in 10 s, half lost: 250 (binomial sd 11)
     assert int(summary(out)["lost"]) > 0
+
+
+def test_truth_log_and_seed_override(tmp_path: Path, nav_port: int, client: Client) -> None:
+    """--truth-log writes the true state as CSV at sim.hil.truth_log_hz; --seed is echoed in the ready line.
+    (drivers.thruster = 'none': no thruster device, the plant idles.)"""
+    import csv
+
+    cfg = write(tmp_path, hil_config_text(1, nav_port, thruster="none"))
+    log = tmp_path / "truth.csv"
+    hil = start_hil(cfg, "--duration", "1.0", "--seed", "42", "--truth-log", str(log))
+    assert hil.args_ready_line.strip().endswith("seed=42")  # type: ignore[attr-defined]
+    rc, out, err = stop(hil, 0, timeout_s=10.0)
+    assert rc == 0, (out, err)
+    rows = list(csv.DictReader(log.open(encoding="utf-8")))
+    assert 9 <= len(rows) <= 11 and int(summary(out)["truth_rows"]) == len(rows)
+    t = [float(r["t_s"]) for r in rows]
+    assert t == sorted(t) and t[0] < 0.05 and all(0.05 < b - a < 0.15 for a, b in zip(t, t[1:]))
+    assert {"x_m", "psi_rad", "thrust_n", "fault", "cmd_enable"} <= set(rows[0])
+    assert all(r["cmd_enable"] == "0" for r in rows)
