@@ -35,7 +35,8 @@ from autopilot.blas_threads import limit_blas_threads
 from autopilot.clock import Clock, MonotonicClock
 from autopilot.executor import AdoptionPoint
 from autopilot.records import PlanReason
-from planner.risk import StatState
+from planner.maneuvers import Maneuver
+from planner.risk import StatState, propagate_maneuver
 from planner.search import Budget, Planner, PlanResult, Status
 from planner.trims import TrimLibrary
 from planner.vessel import VesselConfig
@@ -56,6 +57,8 @@ class PlanRequest:
     t_request_ns: int
     max_expansions: int = 20000
     no_risk: bool = False
+    prefix: tuple[Maneuver, ...] = ()   # the active plan's rest up to the adoption point: `start` is carried
+    #                                     through it (planner model, no risk) to give the planner's start state
 
 
 @dataclass(frozen=True)
@@ -85,11 +88,22 @@ def _strip(result: PlanResult) -> PlanResult:
     return replace(result, tree=()) if result.tree else result
 
 
+def start_state(planner: Planner, req: PlanRequest) -> StatState:
+    """The planner's start: the request's state (error and covariance now) carried through `prefix` with the
+    planner's own error model and termination rules (planner.risk.propagate_maneuver, no obstacles), i.e.
+    the mean and covariance of the error predicted at the adoption point given what is known now."""
+    st = req.start
+    for m in req.prefix:
+        st = propagate_maneuver(planner.trims, req.world, st, m, planner.cfg.planner.dt_obs_s, with_risk=False)
+    return StatState(0.0, st.ebar, st.Sigma, st.nu_ref, 1.0)
+
+
 def run_request(planner: Planner, req: PlanRequest, clock_ns: Callable[[], int] | None) -> PlanResult:
     """One search for `req`; with `clock_ns`, the deadline runs from now on that clock."""
     deadline = None if clock_ns is None else clock_ns() + req.deadline_ns
     budget = Budget(req.max_expansions, deadline, clock_ns)
-    return _strip(planner.plan(req.world, req.start, t0_abs=req.t0_abs_s, no_risk=req.no_risk, budget=budget))
+    start = start_state(planner, req)
+    return _strip(planner.plan(req.world, start, t0_abs=req.t0_abs_s, no_risk=req.no_risk, budget=budget))
 
 
 # --- worker process ---------------------------------------------------------------------------

@@ -19,7 +19,7 @@ replanner it calls: no clock, no I/O.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,8 +35,8 @@ from autopilot.records import (
     ReferencePoint,
 )
 from autopilot.replan import PlanRequest, PlanResponse, Replanner
-from planner.maneuvers import CROSSING, HEADING
-from planner.risk import initial_state
+from planner.maneuvers import TIME, Maneuver
+from planner.risk import StatState, initial_state
 from planner.search import PlanResult, Status
 from planner.world import Goal, Pose, World
 
@@ -192,15 +192,17 @@ class ReplanManager:
             if math.hypot(pose.x_m - g.x_m, pose.y_m - g.y_m) <= g.radius_m:
                 self._wanted = None      # the plan ends in the goal region before a new one could start
                 return
-            nu_e = np.array([nav.u_mps, nav.v_mps, nav.r_radps]) - tr.nu_r
-            nu0 = np.asarray(point.nu_r) + nu_e
-            ebar_pose = tr.e[3:6].copy()
-            ebar_pose[:] = _zero_terminated(ex, point, ebar_pose)
-        Sigma0 = error_covariance(nav, pose.psi_rad)
-        start = initial_state(nu0, ebar_pose, Sigma0)
+        if point is None:
+            start = initial_state(nu0, ebar_pose, error_covariance(nav, pose.psi_rad))
+            prefix: tuple[Maneuver, ...] = ()
+        else:
+            # the error now (in the current reference frame) and the estimator's covariance; the planner
+            # process carries them to the adoption point through `prefix`
+            start = StatState(0.0, tr.e.copy(), error_covariance(nav, float(tr.ref[2])), tr.nu_r.copy(), 1.0)
+            prefix = _prefix(ex, tr, point)
         t0_abs = (t_ns * 1e-9) + (0.0 if point is None else point.eta_s)
         req = PlanRequest(self._next_id, self._wanted, self.world.with_start(pose), start, t0_abs,
-                          self.s.deadline_ns, point, t_ns, self.s.max_expansions)
+                          self.s.deadline_ns, point, t_ns, self.s.max_expansions, prefix=prefix)
         self._next_id += 1
         self._wanted = None
         self._last_request_ns = t_ns
@@ -260,20 +262,23 @@ class ReplanManager:
             self.events.append(plan_event(t_ns, req, PlanEventKind.DROPPED, detail="its adoption point was passed"))
 
 
-def _zero_terminated(ex: PlanExecutor, point: AdoptionPoint, e_pose: FloatArray) -> FloatArray:
-    """At a boundary the termination rule zeroes along-track (crossing) or heading error."""
-    out = e_pose.copy()
-    if ex.plan is None or not point.boundary:
-        return out
-    term = ex.plan.maneuvers[point.index].termination
-    if term == CROSSING:
-        out[0] = 0.0
-    elif term == HEADING:
-        out[2] = 0.0
-    return out
+def _prefix(ex: PlanExecutor, tr: Tracking, point: AdoptionPoint) -> tuple[Maneuver, ...]:
+    """The rest of the active plan from now to `point`: the current maneuver from its reference now (its own
+    termination rule if the point is at or beyond its end, else timed), the maneuvers in between, and the
+    point's maneuver up to the point."""
+    assert ex.plan is not None and tr.maneuver is not None
+    ms = ex.plan.maneuvers
+    out: list[Maneuver] = []
+    for k in range(ex.index, point.index + 1):
+        m = ms[k]
+        t_from = tr.local_s if k == ex.index else 0.0
+        t_to = point.tau_s if k == point.index else m.duration_s
+        ends = k < point.index or point.boundary
+        start = Pose(float(tr.ref[0]), float(tr.ref[1]), float(tr.ref[2])) if k == ex.index else m.start
+        out.append(replace(m, duration_s=max(t_to - t_from, 0.0), start=start,
+                           termination=m.termination if ends else TIME))
+    return tuple(out)
 
 
 def _with_goal(world: World, goal: Goal) -> World:
-    from dataclasses import replace
-
     return replace(world, goal=goal)

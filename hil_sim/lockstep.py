@@ -41,6 +41,7 @@ from hil_sim.vessel_sim import OdometryParams, VesselSim
 from planner.errors import RiskpilotError
 from planner.search import Planner
 from planner.trims import TrimLibrary
+from planner.vessel import VesselConfig
 
 SLICE_NS = 100_000_000
 ARM_S, GOAL_S = 2.5, 3.0      # the scripted operator arms, sends the goal and AUTO once the EKF has settled
@@ -140,10 +141,11 @@ class Mission:
 def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: AutopilotConfig | None = None,
                   nav: str = "sensors", planning_latency_s: float = 0.5, record_path: Path | None = None,
                   script: list[tuple[float, GcsCommand]] | None = None, trims: TrimLibrary | None = None,
-                  odometry: OdometryParams | None = None, planner: Planner | None = None) -> Mission:
+                  odometry: OdometryParams | None = None, planner: Planner | None = None,
+                  plant_vessel: VesselConfig | None = None) -> Mission:
     clock = SimClock(0)
     w = scenario.world
-    sim = VesselSim(scenario.vessel, sim_cfg, seed, start=(w.start.x_m, w.start.y_m, w.start.psi_rad),
+    sim = VesselSim(scenario.vessel, sim_cfg, seed, plant_vessel, start=(w.start.x_m, w.start.y_m, w.start.psi_rad),
                     nu0=scenario.start_nu, odometry=odometry or OdometryParams(rate_hz=50.0, pos_sd_m=0.005,
                                                                               heading_sd_rad=0.005,
                                                                               vel_sd_mps=0.002,
@@ -179,13 +181,14 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
                 injections: list[Injection] | None = None, stop_at_goal: bool = True,
                 planning_latency_s: float = 0.5, script: list[tuple[float, GcsCommand]] | None = None,
                 record_path: Path | None = None, trims: TrimLibrary | None = None,
-                planner: Planner | None = None) -> MissionResult:
+                planner: Planner | None = None, plant_vessel: VesselConfig | None = None) -> MissionResult:
     """Fly one lockstep mission (see the module docstring)."""
     limit_blas_threads(1)   # in-line planning: small matrices, BLAS threads only contend (autopilot.blas_threads)
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     cfg = sim_cfg if sim_cfg is not None else waves_config("paper", seed)
     m = build_mission(sc, cfg, seed, config=config, nav=nav, planning_latency_s=planning_latency_s,
-                      record_path=record_path, script=script, trims=trims, planner=planner)
+                      record_path=record_path, script=script, trims=trims, planner=planner,
+                      plant_vessel=plant_vessel)
     ap, sim, world = m.autopilot, m.sim, sc.world
     h = hashlib.sha256()
     rows: list[tuple[float, ...]] = []
