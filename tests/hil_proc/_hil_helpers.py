@@ -54,10 +54,22 @@ def start_can_server(port: int) -> subprocess.Popen[bytes]:
             time.sleep(0.05)
 
 
+def example_text() -> str:
+    """deploy/hil.toml with its vessel sections replaced by the built-in vessel's (see hil_config_text)."""
+    from autopilot.config import builtin_text
+
+    example = HIL_EXAMPLE.read_text(encoding="utf-8")
+    return builtin_text("vessel.toml") + "\n" + example[example.index("# ---- the wires"):]
+
+
 def hil_config_text(can_port: int, nav_port: int, thruster: str = "can", thruster_port: int = 0,
                     hil_extra: str = "", faults: str = "", sim_extra: str = "", gcs_port: int = 0) -> str:
-    """deploy/hil.toml pointed at test ports; `hil_extra` / `faults` / `sim_extra` append keys to those tables."""
-    text = HIL_EXAMPLE.read_text(encoding="utf-8")
+    """deploy/hil.toml pointed at test ports; `hil_extra` / `faults` / `sim_extra` append keys to those tables.
+
+    The vessel sections come from the built-in vessel (autopilot/data/vessel.toml), so a new planner key
+    does not break these tests; test_hil_config checks that deploy/hil.toml repeats them.
+    """
+    text = example_text()
     if gcs_port:
         text = text.replace("udpout:127.0.0.1:14550", f"udpout:127.0.0.1:{gcs_port}")
     text = text.replace("ws://127.0.0.1:54701/", f"ws://127.0.0.1:{can_port}/")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from _hil_helpers import HIL_EXAMPLE, REPO
+from _hil_helpers import HIL_EXAMPLE, REPO, example_text
 
 from autopilot.config import load_vessel
 from hil_sim.hil import build_sim, config_reference_markdown, load_hil_config, parse_hil, peer_url
@@ -47,7 +47,7 @@ def test_serial_urls_cannot_be_mirrored() -> None:
 
 
 def test_mavlink_thruster_and_plant_vessel_and_overrides(tmp_path: Path) -> None:
-    text = HIL_EXAMPLE.read_text(encoding="utf-8")
+    text = example_text()
     heavy = text.replace("m_u_kg = 22.0", "m_u_kg = 44.0")
     (tmp_path / "heavy.toml").write_text(heavy, encoding="utf-8")
     text = text.replace('thruster = "can"', 'thruster = "mavlink"')

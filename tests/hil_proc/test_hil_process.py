@@ -206,11 +206,11 @@ def test_hil_process_with_the_mavlink_thruster(tmp_path: Path, nav_port: int, cl
 def test_bad_config_is_one_line_and_exit_2(tmp_path: Path, edit: tuple[str, str], needle: str,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     """In process (the CLI's main), so six cases cost no interpreter start-ups; the subprocess case is below."""
-    from _hil_helpers import HIL_EXAMPLE
+    from _hil_helpers import example_text
 
     from riskpilot.cli import main
 
-    text = HIL_EXAMPLE.read_text(encoding="utf-8")
+    text = example_text()
     assert edit[0] in text
     cfg = write(tmp_path, text.replace(edit[0], edit[1], 1))
     rc = main(["sim", "hil", "--config", str(cfg)])
