@@ -1,0 +1,40 @@
+"""`riskpilot run --config FILE [--scenario S] [--log-dir DIR] [--duration S]`: the onboard service (systemd unit).
+
+The wiring is riskpilot.service; the config reading riskpilot.service_config.  A bad config file,
+a log directory that cannot be used or a driver that cannot be opened is one line on stderr and
+exit status 2 (riskpilot.cli); SIGTERM / SIGINT stop it cleanly with exit status 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from planner.errors import ConfigError
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from riskpilot.service import Service
+    from riskpilot.service_config import load_service_config
+
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError(f"--duration must be a number of seconds > 0, got {args.duration!r}")
+    cfg = load_service_config(args.config, scenario=args.scenario, log_dir=args.log_dir)
+    return Service(cfg, duration_s=args.duration).run()
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("run", help="the onboard service: drivers from the config, control loop, planner, MCAP log",
+                       description="Run the onboard autopilot (as the systemd unit deploy/riskpilot.service does): "
+                                   "open the drivers named in the vessel config, plan in a worker process, fly "
+                                   "goals from the ground station, record every cycle to MCAP.  SIGTERM/SIGINT "
+                                   "stop it cleanly.  See docs/service.md.")
+    p.add_argument("--config", required=True, metavar="FILE", help="vessel config TOML (e.g. deploy/vessel.toml)")
+    p.add_argument("--scenario", default=None, metavar="S",
+                   help="operating world (obstacles, bounds): scenario file or built-in name; "
+                        "overrides [mission] scenario")
+    p.add_argument("--log-dir", default=None, metavar="DIR",
+                   help="MCAP log directory (default: $LOGS_DIRECTORY, else [logging] dir)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop cleanly after this many seconds (default: run until SIGTERM/SIGINT)")
+    p.set_defaults(func=cmd_run)
