@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from scipy.special import log_ndtr, ndtr
 
 from planner.maneuvers import HEADING, TIME, Maneuver
-from planner.trims import TrimLibrary, error_jacobian, error_rhs
+from planner.trims import TrimDesign, TrimLibrary, error_jacobian, error_rhs
 from planner.world import World
 
 FloatArray = NDArray[np.float64]
@@ -29,6 +29,7 @@ FloatArray = NDArray[np.float64]
 ALPHA_SKIP = 8.0        # P < 1e-15 beyond this many sigmas: skip the obstacle
 SIGMA_EPS = 1e-14       # m^2: below this the position is deterministic (P is a step function)
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+CLOSEST_STEP_S = 0.25   # resolution of the search for an interval's closest approach (sample_at = "closest")
 
 
 def truncate_gaussian(ybar: float, Sy: float, d: float) -> tuple[float, float, float]:
@@ -173,42 +174,65 @@ def propagate_maneuver(
     if samples is not None:
         samples.append(Sample(state.t_s, m.reference(np.array([0.0]))[0], ebar.copy(), Sigma.copy()))
     refs = m.reference(np.cumsum(steps)) if steps else np.zeros((0, 3))
-    relin = trims.cfg.planner.linearization == "mean"
-    h_lin = trims.cfg.planner.relinearize_dt_s
-    model = trims.model
+    worst_point = with_risk and trims.cfg.planner.sample_at == "closest"
     for k, h in enumerate(steps):
-        if relin:
-            # relinearise every h_lin while the linearisation point moves; once it stays in its grid
-            # cell, the rest of the interval is one piece of the same affine model (exact for it)
-            left = h
-            last_key: bytes | None = None
-            while left > 1e-9:
-                key = trim.lin_key(ebar, Sigma)
-                hs = left if key == last_key else min(h_lin, left)
-                # midpoint rule: predict the mean (and spread) half-way with the start model, then
-                # take the whole step with the model linearised there (second order in hs)
-                half = trim.piece(model, key, 0.5 * hs)
-                mid_e = half.Phi @ ebar + half.g
-                mid_S = half.Phi @ Sigma @ half.Phi.T + half.Q
-                mid_key = trim.lin_key(mid_e, mid_S)
-                dsc = trim.piece(model, mid_key, hs)
-                ebar = dsc.Phi @ ebar + dsc.g
-                Sigma = dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q
-                left -= hs
-                last_key = key if mid_key == key else None
-        else:
-            dsc = trim.discrete(h)
-            ebar = dsc.Phi @ ebar + dsc.g
-            Sigma = dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q
+        tau_a = tau
         tau += h
-        if with_risk and surv > 0.0:
-            ebar, Sigma, s = condition_on_obstacles(world, t0_abs + state.t_s + tau, refs[k], ebar, Sigma)
-            surv *= s
+        t_sample = tau
+        if worst_point and surv > 0.0:
+            # sample this interval where the reference comes closest to an obstacle (not at its end),
+            # so that a brief close pass between two grid points is not missed (analytic-risk.md 4.7)
+            n_c = max(1, int(math.ceil(h / CLOSEST_STEP_S - 1e-9)))
+            cands = tau_a + h * np.arange(1, n_c + 1) / n_c
+            ref_c = m.reference(cands)
+            clear = world.clearance(ref_c[:, 0:2], t0_abs + state.t_s + cands)
+            j = int(np.argmin(clear))
+            t_sample = float(cands[j])
+        if t_sample < tau - 1e-9:
+            ebar, Sigma = _advance(trims, trim, ebar, Sigma, t_sample - tau_a)
+            ref_s = m.reference(np.array([t_sample]))[0]
+            ebar, Sigma, sv = condition_on_obstacles(world, t0_abs + state.t_s + t_sample, ref_s, ebar, Sigma)
+            surv *= sv
+            ebar, Sigma = _advance(trims, trim, ebar, Sigma, tau - t_sample)
+        else:
+            ebar, Sigma = _advance(trims, trim, ebar, Sigma, h)
+            if with_risk and surv > 0.0:
+                ebar, Sigma, sv = condition_on_obstacles(world, t0_abs + state.t_s + tau, refs[k], ebar, Sigma)
+                surv *= sv
         if samples is not None:
             samples.append(Sample(state.t_s + tau, refs[k], ebar.copy(), Sigma.copy()))
     if m.termination != TIME:
         ebar, Sigma = terminate(trims, m, ebar, Sigma)
     return StatState(state.t_s + T, ebar, 0.5 * (Sigma + Sigma.T), trim.nu_r.copy(), surv)
+
+
+def _advance(trims: TrimLibrary, trim: TrimDesign, ebar: FloatArray, Sigma: FloatArray,
+             h: float) -> tuple[FloatArray, FloatArray]:
+    """Mean and covariance h seconds on inside one trim (2.5-2.7)."""
+    if trims.cfg.planner.linearization != "mean":
+        dsc = trim.discrete(h)
+        return dsc.Phi @ ebar + dsc.g, dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q
+    # relinearise every h_lin while the linearisation point moves; once it stays in its grid cell,
+    # the rest of the interval is one piece of the same affine model (exact for it)
+    h_lin = trims.cfg.planner.relinearize_dt_s
+    model = trims.model
+    left = h
+    last_key: bytes | None = None
+    while left > 1e-9:
+        key = trim.lin_key(ebar, Sigma)
+        hs = left if key == last_key else min(h_lin, left)
+        # midpoint rule: predict the mean (and spread) half-way with the start model, then take the
+        # whole step with the model linearised there (second order in hs)
+        half = trim.piece(model, key, 0.5 * hs)
+        mid_e = half.Phi @ ebar + half.g
+        mid_S = half.Phi @ Sigma @ half.Phi.T + half.Q
+        mid_key = trim.lin_key(mid_e, mid_S)
+        dsc = trim.piece(model, mid_key, hs)
+        ebar = dsc.Phi @ ebar + dsc.g
+        Sigma = dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q
+        left -= hs
+        last_key = key if mid_key == key else None
+    return ebar, Sigma
 
 
 def terminate(trims: TrimLibrary, m: Maneuver, ebar: FloatArray, Sigma: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -97,6 +97,9 @@ PLANNER_FIELDS = (
     Field("merge_heading_deg", "deg", "plans ending in the same cell (same waypoint, or position cell, and this heading "
           "cell) are merged when one is both shorter and safer (0: pure tree search, strictly optimal)", lo=0.0, hi=90.0),
     Field("merge_position_m", "m", "position cell of that merge, for plans ending on a fixed trim", lo=0.001, hi=10.0),
+    Field("sample_at", "-", "where each dt_obs interval is tested: 'end' (the paper's fixed grid) or 'closest' "
+          "(the interval's point of closest approach of the reference, so brief close passes are not missed)",
+          kind=str, choices=("end", "closest")),
     Field("linearization", "-", "error model: 'mean' (relinearised at the predicted mean, statistically "
           "linearised drag) or 'fixed' (one affine model per trim at its steady state)", kind=str,
           choices=("mean", "fixed")),
@@ -191,6 +194,7 @@ class PlannerParams:
     heuristic_weight: float
     merge_heading_deg: float
     merge_position_m: float
+    sample_at: str
     linearization: str
     relinearize_dt_s: float
 
