@@ -286,3 +286,46 @@ def test_truth_log_and_seed_override(tmp_path: Path, nav_port: int, client: Clie
     assert t == sorted(t) and t[0] < 0.05 and all(0.05 < b - a < 0.15 for a, b in zip(t, t[1:]))
     assert {"x_m", "psi_rad", "thrust_n", "fault", "cmd_enable"} <= set(rows[0])
     assert all(r["cmd_enable"] == "0" for r in rows)
+
+
+def test_signed_navigation_link(tmp_path: Path, can_server_port: int) -> None:
+    """With [mavlink] signing_key_file set, the HIL signs its navigation messages with the same key, so the
+    service's state source (which rejects every unsigned packet) accepts them; a wrong key is rejected."""
+    import os
+
+    key = tmp_path / "mavlink.key"
+    key.write_bytes(bytes(range(32)))
+    os.chmod(key, 0o600)
+    text = hil_config_text(can_server_port, free_udp_port(), gcs_port=free_udp_port())
+    text = text.replace("[mavlink]\n", f'[mavlink]\nsigning_key_file = "{key}"\n', 1)
+    cfg = write(tmp_path, text)
+    clock = MonotonicClock()
+    dcfg = drivers_config_from_dict(read_toml(cfg), str(cfg))
+    ports = open_ports(dcfg, limits_from_vessel(load_vessel(cfg).thruster), clock)
+    hil = start_hil(cfg)
+    try:
+        assert ports.state is not None
+        assert wait_until(ports.state.latest, 5.0) is not None
+        assert not ports.state.stats().rejected
+    finally:
+        rc, out, err = stop(hil)
+    assert rc == 0, (out, err)
+    # the same service with another key: everything from the HIL is rejected as a bad signature
+    ports.close()
+    other = tmp_path / "other.key"
+    other.write_bytes(bytes(range(1, 33)))
+    os.chmod(other, 0o600)
+    cfg2 = tmp_path / "service-other-key.toml"
+    cfg2.write_text(text.replace(str(key), str(other)), encoding="utf-8")
+    ports = open_ports(drivers_config_from_dict(read_toml(cfg2), str(cfg2)),
+                       limits_from_vessel(load_vessel(cfg2).thruster), clock)
+    hil = start_hil(cfg)
+    try:
+        assert ports.state is not None
+        time.sleep(1.0)
+        assert ports.state.latest() is None
+        rejected = ports.state.ep.stats().rejected   # counted on the navigation endpoint (mavlink.nav_url)
+        assert rejected.get("bad_signature", 0) > 10, rejected
+    finally:
+        stop(hil)
+        ports.close()
