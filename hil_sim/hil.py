@@ -27,7 +27,7 @@ import re
 import signal
 import sys
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -320,6 +320,9 @@ class HilRunner:
         self._truth: Any = None
         self.truth_rows = 0
         self._stop = threading.Event()
+        self._override: Faults | None = None   # set by control commands; None: the [sim.hil.faults] schedule
+        self._override_lock = threading.Lock()
+        self._status_requests = 0
         self.overruns = 0
         self.max_lag_ns = 0
         self.status_sent = 0
@@ -328,6 +331,74 @@ class HilRunner:
 
     def stop(self) -> None:
         self._stop.set()
+
+    def control(self, line: str) -> str | None:
+        """One control command (from --control-stdin); returns an error sentence, or None.
+
+        `fault KEY=VALUE ...` overrides the fault schedule (keys of vessel_sim.Faults: thruster_failed,
+        thruster_fault_code, azimuth_stuck, azimuth_stuck_reported, sensor_dropout (comma list or none),
+        state_loss_pct, latency_ms); `clear` returns to the schedule; `status` prints one JSON line;
+        `stop` ends the run.
+        """
+        words = line.split()
+        if not words:
+            return None
+        cmd, args = words[0], words[1:]
+        if cmd == "stop":
+            self.stop()
+            return None
+        if cmd == "clear":
+            with self._override_lock:
+                self._override = None
+            return None
+        if cmd == "status":
+            with self._override_lock:
+                self._status_requests += 1
+            return None
+        if cmd != "fault":
+            return f"unknown control command {cmd!r} (expected fault, clear, status, stop)"
+        with self._override_lock:
+            base = self._override or self.sim.faults
+        changes: dict[str, Any] = {}
+        for a in args:
+            key, sep, value = a.partition("=")
+            try:
+                if not sep:
+                    raise ValueError("expected KEY=VALUE")
+                if key in ("thruster_failed", "azimuth_stuck", "azimuth_stuck_reported"):
+                    if value not in ("0", "1", "true", "false", "on", "off"):
+                        raise ValueError("expected 0/1, true/false or on/off")
+                    changes[key] = value in ("1", "true", "on")
+                elif key == "thruster_fault_code":
+                    if value not in FAULT_CODES:
+                        raise ValueError(f"expected one of {', '.join(FAULT_CODES)}")
+                    changes[key] = FAULT_CODES[value]
+                elif key == "sensor_dropout":
+                    changes[key] = frozenset() if value == "none" else frozenset(value.split(","))
+                elif key in ("state_loss_pct", "latency_ms"):
+                    changes[key] = float(value)
+                else:
+                    raise ValueError("unknown key")
+            except ValueError as exc:
+                return f"fault {a!r}: {exc}"
+        try:
+            new = replace(base, **changes)
+        except ConfigError as exc:
+            return f"fault: {exc}"
+        with self._override_lock:
+            self._override = new
+        return None
+
+    def _status_line(self, ts_ns: int) -> str:
+        st = self.sim.thruster_status()
+        f = self.sim.faults
+        return json.dumps({"t_s": round(ts_ns * 1e-9, 3), "x_m": self.sim.x, "y_m": self.sim.y, "psi_rad": self.sim.psi,
+                           "u_mps": self.sim.u, "thrust_n": st.thrust_n, "azimuth_rad": st.azimuth_rad,
+                           "fault": st.fault.name, "faults": {"thruster_failed": f.thruster_failed,
+                                                              "azimuth_stuck": f.azimuth_stuck,
+                                                              "sensor_dropout": sorted(f.sensor_dropout),
+                                                              "state_loss_pct": f.state_loss_pct,
+                                                              "latency_ms": f.latency_ms}})
 
     def open(self) -> None:
         cfg = self.cfg
@@ -396,9 +467,13 @@ class HilRunner:
             if end is not None and now >= end:
                 break
             ts = now - t0
-            f = sched.at(ts * 1e-9)
+            with self._override_lock:
+                f = self._override if self._override is not None else sched.at(ts * 1e-9)
+                n_status, self._status_requests = self._status_requests, 0
             if f != faults:
                 faults = sim.set_faults(f)
+            for _ in range(n_status):
+                print("hil: status " + self._status_line(ts), flush=True)
             dev = self.device
             if dev is not None:
                 sp = dev.setpoint()
@@ -463,6 +538,8 @@ def cmd_hil(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}  # before opening: no window
     try:
         runner.open()
+        if args.control_stdin:
+            threading.Thread(target=_read_control, args=(runner,), name="hil-control", daemon=True).start()
         thr = cfg.drivers.drivers.thruster
         where = {"can": f"can:{cfg.drivers.can.interface}:{cfg.drivers.can.channel}",
                  "mavlink": f"mavlink:{cfg.thruster_url}", "none": "none"}[thr]
@@ -479,6 +556,15 @@ def cmd_hil(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_control(runner: HilRunner) -> None:
+    """Feed stdin lines to runner.control until end of input, which stops the run."""
+    for line in sys.stdin:
+        err = runner.control(line)
+        if err:
+            print(f"hil: error: {err}", file=sys.stderr, flush=True)
+    runner.stop()
+
+
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("hil", help="real-time HIL peer: play the vessel's hardware (MAVLink nav out, CAN/MAVLink "
                                    "thruster in) for a running 'riskpilot run'",
@@ -490,6 +576,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--seed", type=int, default=None, help="seed of waves, sensors and noise (default: sim.seed)")
     p.add_argument("--truth-log", default=None, metavar="FILE",
                    help="write the true state as CSV (default: sim.hil.truth_log)")
+    p.add_argument("--control-stdin", action="store_true",
+                   help="read control commands from stdin: 'fault KEY=VALUE ...', 'clear', 'status', 'stop' "
+                        "(end of input stops the run)")
     p.set_defaults(func=cmd_hil)
 
 

@@ -88,10 +88,12 @@ def hil_config_text(can_port: int, nav_port: int, thruster: str = "can", thruste
 
 
 def start_hil(config: Path, *extra: str) -> subprocess.Popen[str]:
-    """`python -m riskpilot sim hil --config FILE`; returns after its 'hil: ready' line."""
+    """`python -m riskpilot sim hil --config FILE`; returns after its 'hil: ready' line (stdin is a pipe
+    with --control-stdin, else /dev/null)."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    stdin = subprocess.PIPE if "--control-stdin" in extra else subprocess.DEVNULL
     p = subprocess.Popen([sys.executable, "-m", "riskpilot", "sim", "hil", "--config", str(config), *extra],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=env)
+                         stdin=stdin, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=env)
     assert p.stdout is not None
     line = p.stdout.readline()
     if not line.startswith("hil: ready"):  # (the line ends with seed=N)

@@ -76,3 +76,25 @@ def test_docs_hold_the_generated_config_tables() -> None:
     doc = (REPO / "docs" / "hil.md").read_text(encoding="utf-8")
     assert config_reference_markdown() in doc
     assert "## 1. Running it against `riskpilot run`" in doc and "# Real-time HIL" in doc
+
+
+def test_control_commands_parse_and_refuse_bad_input(tmp_path: Path) -> None:
+    from hil_sim.hil import HilRunner
+
+    p = tmp_path / "hil.toml"
+    p.write_text(example_text(), encoding="utf-8")
+    runner = HilRunner(load_hil_config(p))
+    assert runner.control("fault sensor_dropout=gnss,odometry latency_ms=40 azimuth_stuck=on") is None
+    assert runner._override is not None and runner._override.sensor_dropout == {"gnss", "odometry"}
+    assert runner._override.latency_ms == 40.0 and runner._override.azimuth_stuck
+    assert runner.control("fault thruster_failed=1") is None
+    assert runner._override.azimuth_stuck and runner._override.thruster_failed   # changes accumulate
+    for bad, needle in (("fault state_loss_pct=200", "state_loss_pct"), ("fault thruster_failed=maybe", "0/1"),
+                        ("fault sensor_dropout=sonar", "sonar"), ("fault speed=3", "unknown key"),
+                        ("fault latency_ms", "KEY=VALUE"), ("fault thruster_fault_code=ok", "expected one of"),
+                        ("reboot", "unknown control command")):
+        err = runner.control(bad)
+        assert err is not None and needle in err, (bad, err)
+    assert runner.control("clear") is None and runner._override is None
+    assert runner.control("") is None
+    assert runner.control("stop") is None and runner._stop.is_set()

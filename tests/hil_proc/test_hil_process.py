@@ -329,3 +329,50 @@ def test_signed_navigation_link(tmp_path: Path, can_server_port: int) -> None:
     finally:
         stop(hil)
         ports.close()
+
+
+def test_faults_switched_at_run_time_over_the_control_channel(tmp_path: Path, can_server_port: int,
+                                                              nav_port: int, client: Client) -> None:
+    """--control-stdin: 'fault ...' overrides the schedule mid-run, 'clear' returns to it, 'status' prints a
+    JSON line, a bad command is one error line and the run goes on, end of input stops it (exit 0)."""
+    import json
+
+    cfg = write(tmp_path, hil_config_text(can_server_port, nav_port))
+    hil = start_hil(cfg, "--control-stdin")
+    assert hil.stdin is not None and hil.stdout is not None
+
+    def send(line: str) -> None:
+        assert hil.stdin is not None
+        hil.stdin.write(line + "\n")
+        hil.stdin.flush()
+
+    try:
+        client.link = CanThrusterLink(can.Bus(interface="remote", channel=f"ws://127.0.0.1:{can_server_port}/"),
+                                      client.clock, LIMITS)
+        assert wait_until(client.src.latest, 5.0) is not None
+        client.drive(4.0, 0.0, 1.0)
+        st = client.link.status()
+        assert st is not None and st.fault == ThrusterFault.OK and abs(st.thrust_n - 4.0) < 0.05, st
+        send("fault thruster_failed=1 thruster_fault_code=stall")
+        send("bogus command")
+        client.drive(4.0, 0.0, 1.0)
+        st = client.link.status()
+        assert st is not None and st.fault == ThrusterFault.STALL and abs(st.thrust_n) < 0.05, st
+        send("status")
+        line = hil.stdout.readline()
+        assert line.startswith("hil: status "), line
+        doc = json.loads(line[len("hil: status "):])
+        assert doc["fault"] == "STALL" and doc["faults"]["thruster_failed"] is True
+        send("clear")
+        client.drive(4.0, 0.0, 1.0)
+        st = client.link.status()
+        assert st is not None and st.fault == ThrusterFault.OK and abs(st.thrust_n - 4.0) < 0.05, st
+        hil.stdin.close()   # end of input: stop
+        rc = hil.wait(10)
+        out, err = hil.stdout.read(), (hil.stderr.read() if hil.stderr else "")
+    finally:
+        if hil.poll() is None:
+            stop(hil)
+    assert rc == 0 and "hil: stopped" in out, (out, err)
+    assert err.strip().splitlines() == ["hil: error: unknown control command 'bogus' (expected fault, clear, "
+                                        "status, stop)"], err
