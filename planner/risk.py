@@ -185,7 +185,11 @@ def propagate_maneuver(
             n_c = max(1, int(math.ceil(h / CLOSEST_STEP_S - 1e-9)))
             cands = tau_a + h * np.arange(1, n_c + 1) / n_c
             ref_c = m.reference(cands)
-            clear = world.clearance(ref_c[:, 0:2], t0_abs + state.t_s + cands)
+            if world.moving_edges.n_poly:
+                clear = world.clearance(ref_c[:, 0:2], t0_abs + state.t_s + cands)
+            else:
+                field = world.clearance_field()
+                clear = np.array([field.lower_bound(float(x), float(y)) for x, y in ref_c[:, 0:2]])
             j = int(np.argmin(clear))
             t_sample = float(cands[j])
         if t_sample < tau - 1e-9:

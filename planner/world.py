@@ -150,8 +150,25 @@ class ClearanceField:
 
     def lower_bound(self, x: float, y: float) -> float:
         """A lower bound on the static clearance at (x, y) (-inf off the grid)."""
-        i = int(round((x - self.x0) / self.step))
-        j = int(round((y - self.y0) / self.step))
-        if i < 0 or j < 0 or i >= self.values.shape[0] or j >= self.values.shape[1]:
+        i = round((x - self.x0) / self.step)
+        j = round((y - self.y0) / self.step)
+        if i < 0 or j < 0 or i >= self.nx or j >= self.ny:
             return -math.inf
-        return float(self.values[i, j]) - 0.7072 * self.step
+        return self.rows[i][j] - 0.7072 * self.step
+
+    @property
+    def nx(self) -> int:
+        return int(self.values.shape[0])
+
+    @property
+    def ny(self) -> int:
+        return int(self.values.shape[1])
+
+    @property
+    def rows(self) -> list[list[float]]:
+        """The grid as nested Python lists (scalar lookups without numpy overhead), built once."""
+        cached = self.__dict__.get("_rows")
+        if cached is None:
+            cached = self.values.tolist()
+            object.__setattr__(self, "_rows", cached)
+        return cached  # type: ignore[no-any-return]
