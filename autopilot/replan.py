@@ -68,6 +68,7 @@ class PlanResponse:
     planning_time_s: float              # wall time of the search (inline: the simulated latency)
     error: str = ""
     dropped: bool = False
+    start: StatState | None = None      # the start state the planner was given (after the prefix)
 
 
 class Replanner(Protocol):
@@ -98,12 +99,14 @@ def start_state(planner: Planner, req: PlanRequest) -> StatState:
     return StatState(0.0, st.ebar, st.Sigma, st.nu_ref, 1.0)
 
 
-def run_request(planner: Planner, req: PlanRequest, clock_ns: Callable[[], int] | None) -> PlanResult:
-    """One search for `req`; with `clock_ns`, the deadline runs from now on that clock."""
+def run_request(planner: Planner, req: PlanRequest,
+                clock_ns: Callable[[], int] | None) -> tuple[PlanResult, StatState]:
+    """One search for `req` and the start state it used; with `clock_ns`, the deadline runs from now."""
     deadline = None if clock_ns is None else clock_ns() + req.deadline_ns
     budget = Budget(req.max_expansions, deadline, clock_ns)
     start = start_state(planner, req)
-    return _strip(planner.plan(req.world, start, t0_abs=req.t0_abs_s, no_risk=req.no_risk, budget=budget))
+    result = planner.plan(req.world, start, t0_abs=req.t0_abs_s, no_risk=req.no_risk, budget=budget)
+    return _strip(result), start
 
 
 # --- worker process ---------------------------------------------------------------------------
@@ -132,8 +135,9 @@ def _worker_main(cfg: VesselConfig, requests: Any, responses: Any) -> None:
             req = nxt
         t0 = clock.now_ns()
         try:
-            result = run_request(planner, req, clock.now_ns)
-            responses.put(("response", PlanResponse(req.request_id, result, (clock.now_ns() - t0) * 1e-9)))
+            result, start = run_request(planner, req, clock.now_ns)
+            responses.put(("response", PlanResponse(req.request_id, result, (clock.now_ns() - t0) * 1e-9,
+                                                    start=start)))
         except Exception as exc:  # a planner bug must not kill the worker: report it as a failure
             responses.put(("response", PlanResponse(req.request_id, None, (clock.now_ns() - t0) * 1e-9,
                                                     error=f"{type(exc).__name__}: {exc}")))
@@ -256,14 +260,16 @@ class InlineReplanner:
     def submit(self, request: PlanRequest) -> None:
         superseded = [(t, PlanResponse(r.request_id, None, 0.0, dropped=True)) for t, r in self._due]
         t_wall = time.perf_counter()
+        start: StatState | None = None
         if self.fail_next is not None:
             result = PlanResult(self.fail_next, None, 0.0, 1.0, float("inf"), 0, 0, 0)
             self.fail_next = None
         else:
-            result = run_request(self.planner, request, None)
+            result, start = run_request(self.planner, request, None)
         self.cpu_s += time.perf_counter() - t_wall
         ready = self.clock.now_ns() + self.latency_ns
-        self._due = [*superseded, (ready, PlanResponse(request.request_id, result, self.latency_ns * 1e-9))]
+        self._due = [*superseded, (ready, PlanResponse(request.request_id, result, self.latency_ns * 1e-9,
+                                                                       start=start))]
 
     def poll(self) -> list[PlanResponse]:
         now = self.clock.now_ns()

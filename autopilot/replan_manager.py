@@ -76,16 +76,19 @@ def error_covariance(nav: NavState, psi_ref: float) -> FloatArray:
 
 
 def plan_event(t_ns: int, req: PlanRequest, kind: PlanEventKind, result: PlanResult | None = None,
-               planning_time_s: float = math.nan, detail: str = "", dt_ref_s: float = 0.5) -> PlanEvent:
-    """The MCAP record of a request (and of its result when given)."""
-    st = req.start
+               planning_time_s: float = math.nan, detail: str = "", dt_ref_s: float = 0.5,
+               start: StatState | None = None) -> PlanEvent:
+    """The MCAP record of a request (and of its result when given).  The start fields are the planner's
+    start state when known (`start`, after the prefix), else the request's state now."""
+    st = start if start is not None else req.start
+    nu = st.nu_ref + st.ebar[0:3]
     w = req.world.start
     base = dict(
         t_ns=t_ns, request_id=req.request_id, event=kind, reason=req.reason, detail=detail,
         deadline_s=req.deadline_ns * 1e-9, planning_time_s=planning_time_s,
         adopt_at_ns=-1 if req.point is None else req.t_request_ns + round(req.point.eta_s * 1e9),
         start_x_m=w.x_m, start_y_m=w.y_m, start_heading_rad=w.psi_rad,
-        start_u_mps=float(st.nu_ref[0]), start_v_mps=float(st.nu_ref[1]), start_r_radps=float(st.nu_ref[2]),
+        start_u_mps=float(nu[0]), start_v_mps=float(nu[1]), start_r_radps=float(nu[2]),
         sigma0_diag=tuple(float(v) for v in np.diag(st.Sigma)),
     )
     if result is None:
@@ -224,7 +227,7 @@ class ReplanManager:
                 if not resp.dropped:
                     self.conditions["planner_failed"] = True
                 continue
-            self.events.append(plan_event(t_ns, req, PlanEventKind.RESULT, r, resp.planning_time_s))
+            self.events.append(plan_event(t_ns, req, PlanEventKind.RESULT, r, resp.planning_time_s, start=resp.start))
             self.last_p_hit = r.p_hit
             if r.status is Status.TIMEOUT:
                 self.conditions["planner_timeout"] = True
