@@ -15,6 +15,7 @@ on the vessel (MonotonicClock, drivers) and in lockstep (SimClock, hil_sim.locks
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -133,6 +134,7 @@ class Autopilot:
         self._cmd_thrust = self._cmd_az = 0.0
         self._goal_reached = False
         self._overrun = False
+        self.errors = 0                 # control cycles that raised
         self.plans_adopted = 0
         self.plan_codes: list[str] = []
         self.raised: set[str] = set()
@@ -236,7 +238,17 @@ class Autopilot:
 
     # --- the control cycle ---------------------------------------------------------------------
     def control(self, t_ns: int) -> None:
-        """One control cycle at time t_ns (see the module docstring)."""
+        """One control cycle at time t_ns (see the module docstring).  If it raises, zero thrust (disabled)
+        is sent before the exception propagates to the scheduler: a bug never leaves the last setpoint on."""
+        try:
+            self._control(t_ns)
+        except Exception:
+            self.errors += 1
+            with contextlib.suppress(Exception):
+                self.thruster.command(0.0, self._cmd_az, False)
+            raise
+
+    def _control(self, t_ns: int) -> None:
         t_start = self.clock.now_ns()
         expected = t_ns if self._expected_ns is None else self._expected_ns
         lateness = t_ns - expected

@@ -125,3 +125,21 @@ def test_plan_above_the_risk_budget_is_refused(water):
     assert r.plans_adopted == 0 and r.plans_refused >= 1
     assert "risk_over_budget" in r.failsafes
     assert events and "above the budget" in events[0].detail
+
+
+def test_a_control_cycle_that_raises_sends_zero_thrust_first(water):
+    sc, trims, planner = water
+    from hil_sim.lockstep import build_mission
+
+    m = build_mission(sc, waves_config("none", 3), 3, trims=trims, planner=planner)
+    m.autopilot.run(until_ns=round(T_INJECT * 1e9))
+    assert m.sim.thruster_status().enabled
+
+    def boom(*a, **k):
+        raise RuntimeError("injected")
+
+    m.autopilot.executor.step = boom
+    with pytest.raises(RuntimeError):
+        m.autopilot.run(until_ns=round((T_INJECT + 0.2) * 1e9))
+    assert m.autopilot.errors == 1
+    assert not m.sim.thruster_status().enabled
