@@ -7,6 +7,7 @@ minus the radius, which is exact for a disc footprint.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +37,7 @@ class EdgeSet:
     n_poly: int
     lo: FloatArray        # (n_poly, 2) bounding boxes
     hi: FloatArray
+    n_edges: NDArray[np.int64]  # real (unpadded) edges per polygon
 
     @staticmethod
     def from_polygons(polys: list[FloatArray]) -> EdgeSet:
@@ -54,7 +56,7 @@ class EdgeSet:
             lo[j] = v.min(axis=0)
             hi[j] = v.max(axis=0)
         len2 = np.maximum(np.einsum("nek,nek->ne", vec, vec), 1e-300)
-        return EdgeSet(start, vec, len2, 1.0 / len2, n, lo, hi)
+        return EdgeSet(start, vec, len2, 1.0 / len2, n, lo, hi, np.array([len(v) for v in polys], dtype=np.int64))
 
     def candidates(self, p: FloatArray, reach: float, offset: FloatArray | None = None) -> NDArray[np.int64]:
         """Polygons whose bounding box lies within `reach` of p (broad phase)."""
@@ -64,8 +66,10 @@ class EdgeSet:
         return np.flatnonzero(np.einsum("ij,ij->i", gap, gap) <= reach * reach)
 
     def nearest(self, p: FloatArray, offset: FloatArray | None = None,
-                rows: NDArray[np.int64] | None = None) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-        """For one point p (2,): per polygon the nearest boundary point q (n, 2), distance, inside flag.
+                rows: NDArray[np.int64] | None = None
+                ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.int64], FloatArray]:
+        """For one point p (2,): per polygon the nearest boundary point q (n, 2), its distance, an inside
+        flag, and the edge index and edge parameter t in [0, 1] of q (t at 0 or 1: q is a vertex).
 
         `offset` (n_poly, 2) translates each polygon (moving obstacles); `rows` restricts the query.
         """
@@ -93,7 +97,25 @@ class EdgeSet:
         with np.errstate(divide="ignore", invalid="ignore"):
             xint = sx + (py - sy) * vx / np.where(vy == 0, 1e-300, vy)
         inside = (np.count_nonzero(crosses & (px < xint), axis=1) % 2) == 1
-        return q, np.sqrt(d2[idx, best]), inside
+        return q, np.sqrt(d2[idx, best]), inside, best, tb
+
+    def corner_normals(self, row: int, edge: int, t: float) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+        """If the nearest point (edge, t) of polygon `row` is a convex vertex: (vertex, outward normals of
+        the two incident edges); else None.  Polygons are counter-clockwise."""
+        n = int(self.n_edges[row])
+        if t <= 1e-9:
+            k = edge
+        elif t >= 1.0 - 1e-9:
+            k = (edge + 1) % n
+        else:
+            return None
+        e_in = self.vec[row, (k - 1) % n]
+        e_out = self.vec[row, k]
+        if e_in[0] * e_out[1] - e_in[1] * e_out[0] <= 1e-12:
+            return None  # reflex or flat vertex: the half-plane test stands
+        n1 = np.array([e_in[1], -e_in[0]]) / math.hypot(float(e_in[0]), float(e_in[1]))
+        n2 = np.array([e_out[1], -e_out[0]]) / math.hypot(float(e_out[0]), float(e_out[1]))
+        return self.start[row, k], n1, n2
 
     def min_distance_points(self, pts: FloatArray, offset: FloatArray | None = None) -> tuple[FloatArray, NDArray[np.bool_]]:
         """For many points (m, 2): distance to the nearest boundary of any polygon and 'inside any'."""

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import log_ndtr, ndtr
+from scipy.special import log_ndtr, ndtr, ndtri
 
 from planner.maneuvers import HEADING, TIME, Maneuver
 from planner.trims import TrimDesign, TrimLibrary, error_jacobian, error_rhs
@@ -42,6 +42,24 @@ def truncate_gaussian(ybar: float, Sy: float, d: float) -> tuple[float, float, f
     lam = math.exp(-0.5 * alpha * alpha - _LOG_SQRT_2PI - float(log_ndtr(alpha)))
     var_ratio = max(1.0 - alpha * lam - lam * lam, 0.0)
     return P, ybar - sy * lam, Sy * var_ratio
+
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
+
+
+def bvn_cdf(h: float, k: float, rho: float) -> float:
+    """P(X <= h, Y <= k) for standard normals with correlation rho (Sheppard's integral):
+    Phi(h) Phi(k) + 1/(2 pi) int_0^asin(rho) exp(-(h^2 - 2 h k sin t + k^2) / (2 cos^2 t)) dt,
+    by 24-point Gauss-Legendre; rho is clipped to +/-0.999."""
+    rho = min(0.999, max(-0.999, rho))
+    base = float(ndtr(h)) * float(ndtr(k))
+    top = math.asin(rho)
+    if top == 0.0:
+        return base
+    t = 0.5 * top * (_GL_X + 1.0)
+    st, ct2 = np.sin(t), np.cos(t) ** 2
+    f = np.exp(-(h * h - 2.0 * h * k * st + k * k) / (2.0 * ct2))
+    return min(1.0, max(0.0, base + 0.5 * top * float(np.dot(_GL_W, f)) / (2.0 * math.pi)))
 
 
 @dataclass(frozen=True)
@@ -92,16 +110,41 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
         return ebar, Sigma, 1.0  # broad phase: nothing within 8 sd of the mean (static clearance grid)
     tests: list[tuple[float, float, float, float]] = []  # (margin, n_ref_x, n_ref_y, d)
 
-    def add(qx: float, qy: float, dist: float) -> bool:
-        """Queue the half-plane test towards boundary point q at `dist` from p_hat; False: mean inside."""
+    def add(qx: float, qy: float, dist: float,
+            corner: tuple[FloatArray, FloatArray, FloatArray] | None = None) -> bool:
+        """Queue the test towards boundary point q at `dist` from p_hat; False: the mean is inside.
+
+        Half-plane (eq 6) through q; if q is a convex corner, the probability is that of the wedge
+        between the two offset edges (a bivariate normal orthant), carried by an equivalent
+        half-plane distance so that the truncation (eqs 8-10) stays one-dimensional.
+        """
         margin = dist - radius
         if margin <= 0.0:
             return False
         nx, ny = (qx - hx) / dist, (qy - hy) / dist
         rx, ry = c * nx + s * ny, -s * nx + c * ny       # n in the reference frame
         Sy = rx * rx * Sxx + 2.0 * rx * ry * Sxy + ry * ry * Syy
-        if margin < ALPHA_SKIP * math.sqrt(max(Sy, 0.0)):
-            tests.append((margin, rx, ry, nx * (qx - px) + ny * (qy - py) - radius))
+        if margin >= ALPHA_SKIP * math.sqrt(max(Sy, 0.0)):
+            return True
+        d = nx * (qx - px) + ny * (qy - py) - radius
+        if corner is not None and Sy > SIGMA_EPS:
+            v, n1, n2 = corner
+            # world-frame covariance of the position error
+            wxx = c * c * Sxx - 2 * c * s * Sxy + s * s * Syy
+            wyy = s * s * Sxx + 2 * c * s * Sxy + c * c * Syy
+            wxy = c * s * (Sxx - Syy) + (c * c - s * s) * Sxy
+            s1 = math.sqrt(max(n1[0] ** 2 * wxx + 2 * n1[0] * n1[1] * wxy + n1[1] ** 2 * wyy, 0.0))
+            s2 = math.sqrt(max(n2[0] ** 2 * wxx + 2 * n2[0] * n2[1] * wxy + n2[1] ** 2 * wyy, 0.0))
+            if s1 > 1e-12 and s2 > 1e-12:
+                rho = (n1[0] * n2[0] * wxx + (n1[0] * n2[1] + n1[1] * n2[0]) * wxy + n1[1] * n2[1] * wyy) / (s1 * s2)
+                a1 = radius - float(n1[0] * (hx - v[0]) + n1[1] * (hy - v[1]))
+                a2 = radius - float(n2[0] * (hx - v[0]) + n2[1] * (hy - v[1]))
+                P_w = bvn_cdf(a1 / s1, a2 / s2, rho)
+                if P_w < 1e-15:
+                    return True
+                ybar_now = float(ebar[3] * rx + ebar[4] * ry)
+                d = ybar_now - math.sqrt(Sy) * float(ndtri(P_w))  # 1 - Phi((d - ybar)/sd) = P_w
+        tests.append((margin, rx, ry, d))
         return True
 
     for edges, offset in ((world.edges, None),
@@ -111,11 +154,14 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
         rows = edges.candidates(p_hat, reach, offset)
         if rows.size == 0:
             continue
-        q, dist, inside = edges.nearest(p_hat, offset, rows)
+        q, dist, inside, edge, tpar = edges.nearest(p_hat, offset, rows)
         if bool(inside.any()):
             return ebar, Sigma, 0.0  # the mean is inside a C-space obstacle: P = 1 (6.11)
         for j in range(len(rows)):
-            if not add(float(q[j, 0]), float(q[j, 1]), float(dist[j])):
+            corner = edges.corner_normals(int(rows[j]), int(edge[j]), float(tpar[j]))
+            if corner is not None and offset is not None:
+                corner = (corner[0] + offset[int(rows[j])], corner[1], corner[2])
+            if not add(float(q[j, 0]), float(q[j, 1]), float(dist[j]), corner):
                 return ebar, Sigma, 0.0
     if world.bound_edges.n_poly:
         hp = world.bound_halfplanes
@@ -128,7 +174,7 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
             if dk < reach:
                 add(hx - dk * float(hp[0][k, 0]), hy - dk * float(hp[0][k, 1]), dk)
         else:
-            q, dist, inside = world.bound_edges.nearest(p_hat)
+            q, dist, inside, _, _ = world.bound_edges.nearest(p_hat)
             if not bool(inside[0]) or not add(float(q[0, 0]), float(q[0, 1]), float(dist[0])):
                 return ebar, Sigma, 0.0
     surv = 1.0

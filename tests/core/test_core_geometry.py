@@ -54,7 +54,7 @@ def test_edge_set_nearest_matches_brute_force() -> None:
     assert es.n_poly == 3 and es.start.shape == (3, 6, 2)
     rng = np.random.default_rng(0)
     for p in rng.uniform(-1.0, 7.0, size=(300, 2)):
-        q, dist, inside = es.nearest(p)
+        q, dist, inside, _, _ = es.nearest(p)
         for j, poly in enumerate(polys):
             d_ref, q_ref = brute_nearest(p, poly)
             assert dist[j] == pytest.approx(d_ref, abs=1e-12)
@@ -69,10 +69,10 @@ def test_edge_set_rows_offsets_and_broad_phase() -> None:
     es = EdgeSet.from_polygons([SQUARE, TRIANGLE])
     p = np.array([3.0, 3.0])
     off = np.array([[1.0, 2.0], [-1.0, -1.0]])
-    q, dist, _ = es.nearest(p, off)
+    q, dist, _, _, _ = es.nearest(p, off)
     assert dist[0] == pytest.approx(brute_nearest(p, SQUARE + off[0])[0], abs=1e-12)
     assert dist[1] == pytest.approx(brute_nearest(p, TRIANGLE + off[1])[0], abs=1e-12)
-    q1, d1, _ = es.nearest(p, off, np.array([1]))
+    q1, d1, _, _, _ = es.nearest(p, off, np.array([1]))
     assert d1.shape == (1,) and d1[0] == dist[1]
     # the bounding-box broad phase keeps every polygon within reach (and may keep more)
     for reach in (0.5, 1.5, 3.0, 10.0):
