@@ -1,0 +1,76 @@
+"""Optimality within the maneuver framework (issue 3, item 2): with plain A* (heuristic weight 1) and
+no dominance merging, the planner's cost equals an exhaustive enumeration's on small worlds, both
+risk-aware (T / (1 - P_hit)) and --no-risk (T)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from _planning_helpers import exhaustive, in_goal, plan_depth
+
+from planner.search import Planner, Status
+from planner.trims import TrimLibrary
+from planner.world import Goal, Pose, World
+
+R = 0.15
+
+
+def _box(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+
+
+WORLDS = {
+    "gap": World("gap", Pose(0, 0, 0), Goal(2.8, 0.0, 0.2),
+                 (_box(1.2, -0.45, 1.6, -0.2), _box(1.2, 0.2, 1.6, 0.45)), footprint_radius_m=R),
+    "wall-left": World("wall-left", Pose(0, 0, 0), Goal(2.6, 0.3, 0.2), (_box(1.2, -0.6, 1.5, 0.05),),
+                       footprint_radius_m=R),
+    "two-boxes": World("two-boxes", Pose(0, 0, 0.3), Goal(2.7, 0.5, 0.2),
+                       (_box(1.0, 0.3, 1.6, 0.6), _box(1.7, -0.6, 2.1, -0.1)), footprint_radius_m=R),
+    "offset-goal": World("offset-goal", Pose(0, 0, 0), Goal(2.2, 0.6, 0.2), (_box(0.9, 0.1, 1.3, 0.6),),
+                         footprint_radius_m=R),
+}
+FAST = [("gap", False), ("gap", True), ("wall-left", True), ("two-boxes", True), ("offset-goal", True)]
+SLOW = [("wall-left", False), ("two-boxes", False), ("offset-goal", False)]
+
+
+def _check(small_trims: TrimLibrary, name: str, no_risk: bool) -> None:
+    world = WORLDS[name]
+    planner = Planner(small_trims)
+    res = planner.plan(world, no_risk=no_risk)
+    assert res.status is Status.EXACT and res.plan is not None
+    assert in_goal(res.plan.maneuvers[-1].end, world)
+    depth = plan_depth(res.plan.maneuvers)
+    best = exhaustive(planner, world, depth, no_risk=no_risk)
+    assert math.isfinite(best.cost)
+    assert math.isclose(res.cost_s, best.cost, rel_tol=1e-9), (res.plan.code(), res.cost_s, best.cost)
+    if no_risk:
+        assert res.cost_s == res.duration_s
+    else:
+        assert math.isclose(res.cost_s, res.duration_s / (1.0 - res.p_hit), rel_tol=1e-9)
+    # one level deeper finds nothing cheaper either (the optimum is not just the best of A*'s depth)
+    if depth <= 2:
+        deeper = exhaustive(planner, world, depth + 1, no_risk=no_risk)
+        assert deeper.cost >= best.cost - 1e-9 * best.cost
+
+
+@pytest.mark.parametrize(("name", "no_risk"), FAST)
+def test_astar_cost_equals_exhaustive_search(small_trims: TrimLibrary, name: str, no_risk: bool) -> None:
+    _check(small_trims, name, no_risk)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "no_risk"), SLOW)
+def test_astar_cost_equals_exhaustive_search_risk_slow(small_trims: TrimLibrary, name: str, no_risk: bool) -> None:
+    _check(small_trims, name, no_risk)
+
+
+def test_no_plan_exists_within_reach_when_astar_says_infeasible(small_trims: TrimLibrary) -> None:
+    """A box too close ahead for forward-only trims: A* exhausts its tree; the enumeration to depth 4
+    confirms no plan of that length exists."""
+    world = World("tight", Pose(0, 0, 0), Goal(2.5, 0.0, 0.2), (_box(1.0, -0.25, 1.4, 0.25),), footprint_radius_m=R)
+    planner = Planner(small_trims)
+    res = planner.plan(world, no_risk=True)
+    assert res.status is Status.INFEASIBLE and res.plan is None
+    assert math.isinf(exhaustive(planner, world, 4, no_risk=True).cost)
