@@ -399,3 +399,30 @@ def test_the_initial_velocity_becomes_the_first_velocity_error(lib: TrimLibrary)
     np.testing.assert_allclose(risk.final.Sigma, s2.Sigma, atol=1e-15)
     assert risk.duration_s == 10.0 and risk.p_hit == 0.0 and risk.cost_s == 10.0
     assert len(risk.samples) == 12
+
+
+@pytest.mark.parametrize(("h", "k", "rho"), [(0.0, 0.0, 0.5), (1.0, -0.5, -0.7), (-2.0, 1.5, 0.95), (0.3, 0.2, -0.98),
+                                             (2.0, 2.0, 0.3), (-1.0, -1.0, 0.0), (3.0, -3.0, 0.6)])
+def test_the_bivariate_normal_cdf_matches_scipy(h: float, k: float, rho: float) -> None:
+    from scipy.stats import multivariate_normal
+
+    from planner.risk import bvn_cdf
+
+    exact = multivariate_normal(mean=[0.0, 0.0], cov=[[1.0, rho], [rho, 1.0]]).cdf([h, k])
+    assert bvn_cdf(h, k, rho) == pytest.approx(exact, abs=1e-7)
+
+
+def test_a_corner_is_less_likely_to_be_hit_than_its_tangent_half_plane(lib: TrimLibrary) -> None:
+    """Passing a square's corner diagonally: the wedge probability is below the half-plane one."""
+    from planner.risk import condition_on_obstacles
+    from planner.world import Goal, Pose, World
+
+    sq = np.array([[1.0, 0.3], [1.6, 0.3], [1.6, 0.9], [1.0, 0.9]])
+    world = World("corner", Pose(0.0, 0.0, 0.0), Goal(5.0, 0.0, 0.2), (sq,), None, (), 0.15)
+    wall = np.array([[-5.0, 0.3], [5.0, 0.3], [5.0, 0.9], [-5.0, 0.9]])   # same face, no corner nearby
+    flat = World("flat", Pose(0.0, 0.0, 0.0), Goal(5.0, 0.0, 0.2), (wall,), None, (), 0.15)
+    Sigma = np.diag([1e-4, 1e-4, 1e-4, 4e-3, 4e-3, 1e-3])
+    ref = np.array([0.9, 0.0, 0.0])           # just before the corner (1.0, 0.3): nearest point is the vertex
+    _, _, s_corner = condition_on_obstacles(world, 0.0, ref, np.zeros(6), Sigma)
+    _, _, s_flat = condition_on_obstacles(flat, 0.0, np.array([1.3, 0.0, 0.0]), np.zeros(6), Sigma)
+    assert 0.0 < 1.0 - s_corner < 1.0 - s_flat
