@@ -160,3 +160,15 @@ def test_every_cycle_plan_event_and_mode_change_is_recorded(tmp_path, two_island
     assert counts[TOPIC_CYCLE] == r.cycles
     assert counts[TOPIC_MODE] >= 2 and counts[TOPIC_PLAN] >= 2
     assert first_cycle is not None and first_cycle["mode"] == "HOLD"
+
+
+@pytest.mark.slow
+def test_twenty_paper_wave_missions_mostly_reach_the_goal(two_islands):
+    """Campaign: 20 seeds of the paper waves.  The adopted plans predict P(hit) of 0-6 % each (several per
+    mission), so a collision or two in 20 is within expectation; more means the loop or the prediction broke."""
+    sc, trims, planner = two_islands
+    rs = [run_mission(sc, waves_config("paper", s), s, trims=trims, planner=planner) for s in range(1, 21)]
+    ok = sum(r.reached_goal and not r.collided for r in rs)
+    print(f"{ok}/20 reached the goal; collisions at seeds {[s for s, r in zip(range(1, 21), rs) if r.collided]}")
+    assert ok >= 16
+    assert all(r.reached_goal or r.collided for r in rs)      # never stuck
