@@ -130,6 +130,9 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--only", choices=("prediction", "phit", "speed"), default=None)
     args = ap.parse_args()
+    from autopilot.blas_threads import limit_blas_threads
+
+    limit_blas_threads(1)
     trims = TrimLibrary(load_vessel())
     print(f"riskpilot risk-core benchmark: vessel {trims.cfg.hull.name}, linearization {trims.cfg.planner.linearization}")
     results = {}

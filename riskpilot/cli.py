@@ -24,6 +24,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from autopilot.blas_threads import limit_blas_threads
+
+    limit_blas_threads(1)  # 6x6..13x13 linear algebra: BLAS threads only contend (autopilot/blas_threads.py)
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
