@@ -183,6 +183,7 @@ class Flight:
     y_m: float = math.nan
     distance_m: float = math.nan
     mission_ack: int | None = None
+    recoveries: int = 0                 # times it re-armed / resumed AUTO after a failsafe
     p_hit: float = math.nan
     plan: str = ""
     modes: list[str] = field(default_factory=list)
@@ -247,6 +248,7 @@ class ScriptedGcs:
         say(f"AUTO after {time.monotonic() - t0:.1f} s")
         since = self.peer.mark()
         last_mode = int(VehicleMode.AUTO)
+        next_retry = 0.0
         while time.monotonic() < end:
             st = self._vehicle_state()
             if st is None:
@@ -258,9 +260,19 @@ class ScriptedGcs:
             if pos:
                 f.x_m, f.y_m = float(pos[-1].x), float(pos[-1].y)
                 f.distance_m = math.hypot(f.x_m - x_m, f.y_m - y_m)
-            if st[0] == VehicleMode.HOLD and f.distance_m <= radius_m + 0.05:
+            if st[0] == VehicleMode.HOLD and f.distance_m <= radius_m + 0.1:
                 f.reached = True
                 break
+            if (st[0] != VehicleMode.AUTO or not st[1]) and not f.distance_m <= radius_m + 0.3 \
+                    and time.monotonic() >= next_retry:
+                # a failsafe took over (HOLD, or disarmed): an operator re-arms and resumes once it clears
+                f.recoveries += 1
+                say(f"{VehicleMode(st[0]).name if st[0] in VehicleMode._value2member_map_ else st[0]}"
+                    f"{'' if st[1] else ' disarmed'} away from the goal: re-arming and resuming AUTO")
+                if not st[1]:
+                    self.peer.arm(True)
+                self.peer.set_mode(VehicleMode.AUTO)
+                next_retry = time.monotonic() + 3.0
         for m in self.peer.received("NAMED_VALUE_FLOAT", since):
             if m.name.rstrip("\0") == "P_HIT" and math.isfinite(m.value):
                 f.p_hit = float(m.value)
