@@ -6,13 +6,12 @@ docs/onboard.md embeds (tests/onboard/test_onboard_docs.py keeps the two in step
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from planner.errors import ConfigError
-from planner.schema import Field, parse_table
+from planner.schema import Field, parse_table, reference_table
 
 LOOP_FIELDS = (
     Field("rate_hz", "Hz", "control task rate (estimate, failsafes, tracking, allocation, send, record)",
@@ -103,31 +102,11 @@ def default_loop_config() -> LoopConfig:
     return loop_config_from_dict({}, "<defaults>")
 
 
-def _toml(value: object) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return f'"{value}"'
-    if isinstance(value, float):
-        return f"{value:g}"
-    return str(value)
-
-
-def _cell(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
-
-
 def reference_markdown(sections: Mapping[str, Sequence[Field]]) -> str:
     """A markdown table per section: key, unit, range, default, doc (generated, embedded in docs/onboard.md)."""
     lines: list[str] = []
     for name, fields in sections.items():
-        lines += [f"### `[{name}]`", "", "| key | unit | range | default | meaning |", "|---|---|---|---|---|"]
-        for f in fields:
-            rng = f.describe_range()
-            if f.kind is int and math.isfinite(f.lo) and math.isfinite(f.hi):
-                rng = f"[{int(f.lo)}, {int(f.hi)}]"
-            lines.append(f"| `{f.key}` | {_cell(f.unit)} | {_cell(rng)} | `{_toml(f.default)}` | {_cell(f.doc)} |")
-        lines.append("")
+        lines += [f"### `[{name}]`", "", *reference_table(fields), ""]
     return "\n".join(lines)
 
 

@@ -44,7 +44,7 @@ from hil_sim.sensors import GnssFix, GyroReading, HeadingReading
 from hil_sim.sim_config import SimConfig, parse_sim
 from hil_sim.vessel_sim import OUTPUT_NAMES, Faults, NavOutput, OdometryParams, ThermalParams, VesselSim
 from planner.errors import ConfigError
-from planner.schema import Field, parse_table
+from planner.schema import Field, parse_table, reference_table
 from planner.vessel import VesselConfig, vessel_from_dict
 
 FOREVER_S = 1e9
@@ -602,17 +602,7 @@ def config_reference_markdown() -> str:
     """The `[sim.hil]` and `[sim.hil.faults]` reference tables (docs/hil.md holds this text)."""
     lines: list[str] = []
     for name, spec in (("sim.hil", HIL_FIELDS), ("sim.hil.faults", FAULT_FIELDS)):
-        lines += [f"`[{name}]`", "", "| key | unit | range | default | meaning |", "|---|---|---|---|---|"]
-        for f in spec:
-            if isinstance(f.default, bool):
-                default = "true" if f.default else "false"
-            elif isinstance(f.default, str):
-                default = f'"{f.default}"'
-            else:
-                default = f"{f.default:g}"
-            rng = f.describe_range().replace(" | ", ", ")
-            lines.append(f"| `{f.key}` | {f.unit} | {rng} | {default} | {f.doc} |")
-        lines.append("")
+        lines += [f"`[{name}]`", "", *reference_table(spec), ""]
     return "\n".join(lines)
 
 

@@ -35,7 +35,7 @@ from hil_sim.waves import (
     regular_wave,
 )
 from planner.errors import ConfigError
-from planner.schema import Field, parse_table
+from planner.schema import Field, parse_table, reference_table
 from planner.vessel import VesselConfig
 
 WAVE_KINDS = ("none", "regular", "jonswap", "pm", "replay")
@@ -262,24 +262,9 @@ def build_sensors(cfg: SimConfig, seed: int | None = None) -> SensorSuite:
     return SensorSuite(cfg.seed if seed is None else seed, cfg.gnss, cfg.heading, cfg.gyro, cfg.dvl)
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, tuple | list):
-        return "[]"
-    if isinstance(v, str):
-        return f'"{v}"'
-    return f"{v:g}" if isinstance(v, float) else str(v)
-
-
 def config_reference_markdown() -> str:
     """The `[sim]` reference tables (docs/simulator.md sec. 5 is this text)."""
     lines = []
     for name, spec in (("sim", SIM_FIELDS), *((f"sim.{k}", v) for k, v in SUBTABLES.items())):
-        lines += [f"`[{name}]`", "", "| key | unit | range | default | meaning |", "|---|---|---|---|---|"]
-        for f in spec:
-            rng = "array of [start, end]" if f.kind is list else f.describe_range().replace(" | ", ", ")
-            default = _toml_value(f.default)
-            lines.append(f"| `{f.key}` | {f.unit} | {rng} | {default} | {f.doc} |")
-        lines.append("")
+        lines += [f"`[{name}]`", "", *reference_table(spec), ""]
     return "\n".join(lines)

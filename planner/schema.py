@@ -28,6 +28,10 @@ class Field:
             return " | ".join(repr(c) for c in self.choices) if self.choices else "text"
         if self.kind is bool:
             return "true | false"
+        if self.kind is int:
+            lo = "-inf" if self.lo == -math.inf else f"{int(self.lo)}"
+            hi = "inf" if self.hi == math.inf else f"{int(self.hi)}"
+            return f"[{lo}, {hi}]"
         lo = "-inf" if self.lo == -math.inf else f"{self.lo:g}"
         hi = "inf" if self.hi == math.inf else f"{self.hi:g}"
         return f"[{lo}, {hi}]"
@@ -81,3 +85,32 @@ def parse_table(
                 raise ConfigError(f"{where} = {value:g} is out of range {f.describe_range()} {f.unit}")
         out[f.key] = value
     return out
+
+
+def toml_literal(value: object) -> str:
+    """A value as it is written in TOML (for generated references)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_literal(v) for v in value) + "]"
+    return str(value)
+
+
+def md_cell(text: str) -> str:
+    """One markdown table cell: pipes escaped, no line breaks."""
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def reference_table(fields: Sequence[Field]) -> list[str]:
+    """Markdown table of config fields (key, unit, range, default, meaning): the one format of every
+    generated config reference in docs/."""
+    lines = ["| key | unit | range | default | meaning |", "|---|---|---|---|---|"]
+    for f in fields:
+        rng = "array of [start, end]" if f.kind is list else f.describe_range()
+        default = "required" if f.default is None else f"`{toml_literal(f.default)}`"
+        lines.append(f"| `{f.key}` | {md_cell(f.unit)} | {md_cell(rng)} | {default} | {md_cell(f.doc)} |")
+    return lines

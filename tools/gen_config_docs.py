@@ -17,27 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.config import builtin_text
-from planner.schema import Field
+from planner.schema import reference_table
 from planner.trims import steady_sway
 from planner.vessel import SECTIONS, VesselModel, vessel_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "vessel-config.md"
-
-def _cell(text: str) -> str:
-    """One markdown table cell: pipes escaped, no line breaks."""
-    return text.replace("|", "\\|").replace("\n", " ")
-
-
-def _toml(value: object) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return f'"{value}"'
-    if isinstance(value, float):
-        return f"{value:g}"
-    return str(value)
-
 
 def _header_comment(text: str) -> list[str]:
     """The leading comment block of the built-in vessel file, without the '#'."""
@@ -68,12 +53,6 @@ def _basis(builtin: dict[str, object]) -> list[str]:
         "far below the 2.4 Hz tank waves,",
         "  which the model therefore treats as white noise.",
     ]
-
-
-def _row(f: Field) -> str:
-    default = "required" if f.default is None else f"`{_toml(f.default)}`"
-    cells = (f"`{f.key}`", f.unit, f.describe_range(), default, f.doc)
-    return "| " + " | ".join(_cell(c) for c in cells) + " |"
 
 
 def render() -> str:
@@ -109,14 +88,7 @@ def render() -> str:
         "",
     ]
     for section, spec in SECTIONS.items():
-        lines += [
-            f"## `[{section}]`",
-            "",
-            "| key | unit | range | default | meaning |",
-            "|---|---|---|---|---|",
-        ]
-        lines += [_row(f) for f in spec]
-        lines.append("")
+        lines += [f"## `[{section}]`", "", *reference_table(spec), ""]
     return "\n".join(lines)
 
 
