@@ -49,6 +49,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
+from autopilot.blas_threads import limit_blas_threads
 from autopilot.clock import MonotonicClock, WallClock
 from autopilot.estimator import StateEstimator
 from autopilot.loop import Autopilot, AutopilotConfig
@@ -157,6 +158,7 @@ class Service:
         self.autopilot = Autopilot(cfg.vessel, cfg.world, self.clock, ports.thruster, ports.state, ports.gcs,
                                    self.replanner, rec, AutopilotConfig(cfg.loop, cfg.failsafe),
                                    estimator=StateEstimator.from_config(cfg.vessel, cfg.estimator))
+        limit_blas_threads(1)           # after numpy/scipy are loaded: 6x6..12x12 algebra, threads only contend
         digest = rec.add_config(cfg.resolved(), __version__)
         rec.add_metadata("riskpilot.service", {
             "config_file": str(Path(cfg.source).resolve()), "host": socket.gethostname(), "pid": os.getpid(),
