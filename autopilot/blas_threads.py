@@ -21,6 +21,9 @@ _SETTERS = ("openblas_set_num_threads", "openblas_set_num_threads64_", "scipy_op
 
 def limit_blas_threads(n: int = 1) -> int:
     """Set every loaded OpenBLAS to `n` threads; returns how many libraries were set."""
+    import numpy  # noqa: F401  - load the BLAS libraries first, or there is nothing to set
+    import scipy.linalg  # noqa: F401
+
     maps = Path("/proc/self/maps")
     if not maps.exists():
         return 0

@@ -11,7 +11,7 @@ from planner.errors import ConfigError
 from planner.vessel import VesselConfig, vessel_from_dict
 
 # Top-level tables of a vessel config that belong to the onboard layers, not to the planner model.
-SERVICE_SECTIONS = ("loop", "drivers", "failsafe", "logging", "estimator", "mavlink", "can", "sim")
+SERVICE_SECTIONS = ("loop", "drivers", "failsafe", "logging", "estimator", "mavlink", "can", "sim", "mission")
 
 BUILTIN_VESSEL = "builtin:vessel.toml"
 

@@ -112,8 +112,22 @@ def run_request(planner: Planner, req: PlanRequest,
 # --- worker process ---------------------------------------------------------------------------
 
 
+def _die_with_parent() -> None:
+    """Ask the kernel to SIGTERM this worker when the process that started it dies (Linux
+    PR_SET_PDEATHSIG), so a `kill -9` of the service does not leave an orphan planner behind."""
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass  # not Linux: systemd's cgroup still stops the worker on the boat
+
+
 def _worker_main(cfg: VesselConfig, requests: Any, responses: Any) -> None:
     """Entry point of the planner process: serve requests until the None sentinel."""
+    _die_with_parent()
     limit_blas_threads(1)
     clock = MonotonicClock()
     planner = Planner(TrimLibrary(cfg))

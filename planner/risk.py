@@ -114,9 +114,10 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
             corner: tuple[FloatArray, FloatArray, FloatArray] | None = None) -> bool:
         """Queue the test towards boundary point q at `dist` from p_hat; False: the mean is inside.
 
-        Half-plane (eq 6) through q; if q is a convex corner, the probability is that of the wedge
-        between the two offset edges (a bivariate normal orthant), carried by an equivalent
-        half-plane distance so that the truncation (eqs 8-10) stays one-dimensional.
+        Half-plane (eq 6) through q; if q is a convex corner, the probability is the smaller of that and
+        the wedge between the two offset edges (a bivariate normal orthant) - both contain the rounded
+        corner - carried by an equivalent half-plane distance so that the truncation (eqs 8-10) stays
+        one-dimensional.
         """
         margin = dist - radius
         if margin <= 0.0:
@@ -142,8 +143,11 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
                 P_w = bvn_cdf(a1 / s1, a2 / s2, rho)
                 if P_w < 1e-15:
                     return True
-                ybar_now = float(ebar[3] * rx + ebar[4] * ry)
-                d = ybar_now - math.sqrt(Sy) * float(ndtri(P_w))  # 1 - Phi((d - ybar)/sd) = P_w
+                # both the tangent half-plane and the mitred wedge contain the rounded C-space corner
+                # of a convex obstacle, so the smaller probability is the tighter bound
+                if P_w < float(ndtr(-margin / math.sqrt(Sy))):
+                    ybar_now = float(ebar[3] * rx + ebar[4] * ry)
+                    d = ybar_now - math.sqrt(Sy) * float(ndtri(P_w))  # 1 - Phi((d - ybar)/sd) = P_w
         tests.append((margin, rx, ry, d))
         return True
 
