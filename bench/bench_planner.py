@@ -1,0 +1,182 @@
+"""Issue-3 figures of the risk-aware A* planner, printed as plain lines.
+
+    python bench/bench_planner.py [--runs 2000] [--repeats 20] [--seed 1]
+
+(1) two-islands: risk-aware vs shortest (--no-risk) plan, analytic P(hit), ratios, Monte Carlo with
+    Wilson 95 % intervals; (2) optimality: A* vs exhaustive enumeration on small worlds;
+(3) speed: cold / warm planning time (median, p90) for two-islands and harbour; (4) determinism.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "planning"))
+
+from _planning_helpers import exhaustive, plan_depth  # noqa: E402
+
+from autopilot.config import load_vessel  # noqa: E402
+from autopilot.scenario import load_scenario  # noqa: E402
+from hil_sim.montecarlo import fly_plan  # noqa: E402
+from planner.risk import evaluate_plan, initial_state  # noqa: E402
+from planner.search import Planner, PlanResult  # noqa: E402
+from planner.trims import TrimLibrary  # noqa: E402
+from planner.world import Goal, Pose, World  # noqa: E402
+
+
+def verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def pct(xs: list[float], q: float) -> float:
+    s = sorted(xs)
+    k = min(len(s) - 1, max(0, int(math.ceil(q * len(s))) - 1))
+    return s[k]
+
+
+def section_risk(runs: int, seed: int) -> None:
+    print("== (1) two-islands: risk-aware vs shortest plan ==")
+    sc = load_scenario("two-islands")
+    trims = TrimLibrary(sc.vessel)
+    st0 = initial_state(sc.start_nu)
+    planner = Planner(trims)
+    risk = planner.plan(sc.world, st0)
+    short = planner.plan(sc.world, st0, no_risk=True)
+    assert risk.plan is not None and short.plan is not None
+    dt_obs = sc.vessel.planner.dt_obs_s
+    # the shortest plan's P(hit) is not computed during a --no-risk search: evaluate it analytically
+    p_short = evaluate_plan(trims, sc.world, list(short.plan.maneuvers), dt_obs, start=st0).p_hit
+    p_risk = risk.p_hit
+    print(f"risk-aware plan {risk.plan.paper_code()} (code {risk.plan.code()}): duration {risk.duration_s:.3f} s, "
+          f"analytic P(hit) {p_risk:.4f}, cost {risk.cost_s:.3f} s")
+    print(f"shortest plan   {short.plan.paper_code()} (code {short.plan.code()}): duration {short.duration_s:.3f} s, "
+          f"analytic P(hit) {p_short:.4f}")
+    d_ratio = risk.duration_s / short.duration_s
+    p_ratio = p_risk / p_short if p_short > 0 else math.inf
+    print(f"duration ratio {d_ratio:.4f} (target <= 1.10) {verdict(d_ratio <= 1.10)}")
+    factor = 1 / p_ratio if p_ratio > 0 else math.inf
+    print(f"P(hit) ratio   {p_ratio:.4f} (target <= 0.3333, i.e. {factor:.1f}x less likely) "
+          f"{verdict(p_ratio <= 1 / 3)}")
+    cis = []
+    for label, res in (("risk-aware", risk), ("shortest", short)):
+        assert res.plan is not None
+        mc = fly_plan(trims, sc.world, list(res.plan.maneuvers), runs, seed, nu0=np.array(sc.start_nu))
+        lo, hi = mc.ci95()
+        cis.append((lo, hi))
+        print(f"Monte Carlo {label:10s}: P(hit) {mc.p_hit:.4f}  Wilson 95% [{lo:.4f}, {hi:.4f}]  "
+              f"({runs} runs, seed {seed}, {mc.elapsed_s:.1f} s)")
+    (lo_r, hi_r), (lo_s, hi_s) = cis
+    overlap = not (hi_r < lo_s or hi_s < lo_r)
+    print(f"intervals overlap: {'yes' if overlap else 'no'} (target: no, risk-aware below) "
+          f"{verdict(not overlap and hi_r < lo_s)}")
+
+
+def _box(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+
+
+SMALL_WORLDS = [
+    World("gap", Pose(0, 0, 0), Goal(2.8, 0.0, 0.2), (_box(1.2, -0.45, 1.6, -0.2), _box(1.2, 0.2, 1.6, 0.45)),
+          footprint_radius_m=0.15),
+    World("wall-left", Pose(0, 0, 0), Goal(2.6, 0.3, 0.2), (_box(1.2, -0.6, 1.5, 0.05),), footprint_radius_m=0.15),
+    World("two-boxes", Pose(0, 0, 0.3), Goal(2.7, 0.5, 0.2), (_box(1.0, 0.3, 1.6, 0.6), _box(1.7, -0.6, 2.1, -0.1)),
+          footprint_radius_m=0.15),
+]
+
+
+def section_optimality() -> None:
+    print("== (2) optimality: A* vs exhaustive enumeration (trims abc, turns ac, no merging, weight 1) ==")
+    cfg = load_vessel(None).with_planner(trims="abc", turn_trims="ac", merge_heading_deg=0.0, heuristic_weight=1.0)
+    trims = TrimLibrary(cfg)
+    for w in SMALL_WORLDS:
+        for no_risk in (False, True):
+            p = Planner(trims)
+            res = p.plan(w, no_risk=no_risk)
+            if res.plan is None:
+                print(f"{w.name:10s} {'no-risk' if no_risk else 'risk':7s}: A* {res.status.value}")
+                continue
+            d = plan_depth(res.plan.maneuvers)
+            best = exhaustive(p, w, d, no_risk=no_risk)
+            eq = math.isclose(res.cost_s, best.cost, rel_tol=1e-9)
+            print(f"{w.name:10s} {'no-risk' if no_risk else 'risk':7s}: A* {res.plan.code():10s} cost {res.cost_s:.6f} s"
+                  f" ({res.iterations} it) | exhaustive depth {d} cost {best.cost:.6f} s ({best.visited} sequences)"
+                  f" | equal: {'yes' if eq else 'no'}")
+
+
+def _time_plans(name: str, repeats: int) -> None:
+    sc = load_scenario(name)
+    target = 0.010 if name == "two-islands" else 0.100
+    st0 = initial_state(sc.start_nu)
+    cold: list[float] = []
+    res: PlanResult | None = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        trims = TrimLibrary(sc.vessel)          # fresh library and planner: builds every cache
+        res = Planner(trims).plan(sc.world, st0)
+        cold.append(time.perf_counter() - t0)
+    assert res is not None
+    warm: list[float] = []
+    planner = Planner(TrimLibrary(sc.vessel))
+    planner.plan(sc.world, st0)
+    wres: PlanResult | None = None
+    for k in range(repeats):
+        nu = np.array(sc.start_nu, dtype=float) + np.array([1e-4 * (k + 1), 0.0, 0.0])  # a new measured velocity
+        t0 = time.perf_counter()
+        wres = planner.plan(sc.world, initial_state(nu))
+        warm.append(time.perf_counter() - t0)
+    assert wres is not None
+    mc, mw = statistics.median(cold), statistics.median(warm)
+    print(f"{name} cold: median {mc * 1e3:.1f} ms, p90 {pct(cold, 0.9) * 1e3:.1f} ms over {repeats} "
+          f"(fresh TrimLibrary + Planner); {res.iterations} iterations, {res.evaluations} evaluations, "
+          f"{res.generated} generated; target <= {target * 1e3:.0f} ms {verdict(mc <= target)}")
+    print(f"{name} warm: median {mw * 1e3:.1f} ms, p90 {pct(warm, 0.9) * 1e3:.1f} ms over {repeats} "
+          f"(same Planner, new start velocity); {wres.iterations} iterations, {wres.evaluations} evaluations; "
+          f"target <= {target * 1e3:.0f} ms {verdict(mw <= target)}; faster than cold {verdict(mw < mc)}")
+
+
+def section_speed(repeats: int) -> None:
+    print("== (3) speed (paper: 28 iterations in 1.33 s on a Core 2 Duo) ==")
+    for name in ("two-islands", "harbour"):
+        _time_plans(name, repeats)
+
+
+def _key(r: PlanResult) -> tuple[str | None, str, str]:
+    return (r.plan.code() if r.plan else None, float(r.cost_s).hex(), float(r.p_hit).hex())
+
+
+def section_determinism() -> None:
+    print("== (4) determinism ==")
+    for name in ("two-islands", "harbour"):
+        sc = load_scenario(name)
+        st0 = initial_state(sc.start_nu)
+        a = Planner(TrimLibrary(sc.vessel)).plan(sc.world, st0)
+        p = Planner(TrimLibrary(sc.vessel))
+        b = p.plan(sc.world, st0)
+        c = p.plan(sc.world, st0)
+        same = _key(a) == _key(b) == _key(c)
+        print(f"{name}: {a.plan.code() if a.plan else None} cost {a.cost_s!r} p_hit {a.p_hit!r}; "
+              f"bit-identical over 2 fresh planners and a repeat on one: {'yes' if same else 'no'}")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--runs", type=int, default=2000, help="Monte Carlo runs per plan (>= 2000 for the issue)")
+    ap.add_argument("--repeats", type=int, default=20, help="planning repeats for the timing figures")
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args()
+    section_risk(args.runs, args.seed)
+    section_optimality()
+    section_speed(args.repeats)
+    section_determinism()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
