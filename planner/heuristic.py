@@ -59,8 +59,9 @@ class Heuristic:
         self.nodes = np.array(nodes)
         self.goal_radius = world.goal.radius_m
         self.C = self._dijkstra()
-        order = np.argsort(self.C, kind="stable")
-        self._order = order[np.isfinite(self.C[order])]
+        finite = np.isfinite(self.C)
+        self._C_finite = self.C[finite]
+        self._nodes_finite = self.nodes[finite]
 
     def visible(self, a: FloatArray, b: FloatArray) -> bool:
         """The open segment ab crosses no polygon interior (touching vertices and edges is allowed)."""
@@ -147,16 +148,25 @@ class Heuristic:
         return C
 
     def distance(self, x: FloatArray) -> float:
-        """Shortest distance from x to the goal region around the inner C-space polygons."""
-        best = math.inf
-        for i in self._order:
-            Ci = float(self.C[i])
-            if Ci >= best:
-                break  # nodes are sorted by C: no later node can do better
-            dist = float(np.hypot(*(self.nodes[i] - x)))
-            if Ci + dist < best and self.visible(x, self.nodes[i]):
-                best = Ci + dist
-        return max(0.0, best - self.goal_radius)
+        """Shortest distance from x to the goal region around the inner C-space polygons (eq 11).
+
+        Candidates are taken in order of C(n) + |x - n| and tested for visibility in small batches
+        (one vectorised crossing test each); the first visible one is the minimum.  x is a free point,
+        not a polygon vertex, so a proper-crossing test decides visibility (a segment from outside
+        can only enter a polygon by crossing its boundary)."""
+        total = self._C_finite + np.hypot(self._nodes_finite[:, 0] - x[0], self._nodes_finite[:, 1] - x[1])
+        order = np.argsort(total, kind="stable")
+        start = 0
+        batch = 8
+        while start < len(order):
+            idx = order[start:start + batch]
+            ok = self.segments_clear(np.broadcast_to(x, (len(idx), 2)), self._nodes_finite[idx])
+            hit = np.flatnonzero(ok)
+            if hit.size:
+                return max(0.0, float(total[idx[hit[0]]]) - self.goal_radius)
+            start += batch
+            batch *= 4
+        return math.inf
 
     def __call__(self, x: FloatArray) -> float:
         return self.distance(x) / self.u_max
