@@ -1,0 +1,114 @@
+"""`riskpilot plan` and `riskpilot montecarlo` (no --plan) as a user runs them: subprocesses."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from autopilot.scenario import Scenario
+from planner.search import plan_scenario
+from planner.trims import TrimLibrary
+
+EXE = shutil.which("riskpilot", path=str(Path(sys.executable).parent)) or "riskpilot"
+
+
+def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([EXE, *args], capture_output=True, text=True, timeout=240, cwd=cwd)
+
+
+@pytest.fixture(scope="module")
+def plan_json() -> dict[str, object]:
+    p = run("plan", "two-islands", "--json")
+    assert p.returncode == 0, p.stderr
+    assert p.stderr == ""
+    out = json.loads(p.stdout)
+    assert isinstance(out, dict)
+    return out
+
+
+def test_plan_json_has_the_architecture_fields(plan_json: dict[str, object], two_islands: Scenario,
+                                               two_islands_trims: TrimLibrary) -> None:
+    out = plan_json
+    for key in ("status", "plan", "duration_s", "p_hit", "cost_s", "iterations", "planning_time_s", "maneuvers",
+                "reference"):
+        assert key in out, key
+    assert out["status"] == "exact"
+    assert isinstance(out["plan"], str) and out["plan"]
+    for key in ("duration_s", "p_hit", "cost_s", "planning_time_s"):
+        assert isinstance(out[key], float) and math.isfinite(out[key]), key  # type: ignore[arg-type]
+    assert 0.0 <= out["p_hit"] < 1.0  # type: ignore[operator]
+    assert out["cost_s"] >= out["duration_s"] > 0  # type: ignore[operator]
+    assert isinstance(out["iterations"], int) and out["iterations"] > 0
+    assert 0.0 < out["planning_time_s"] < 60.0  # type: ignore[operator]
+    ms = out["maneuvers"]
+    assert isinstance(ms, list) and ms
+    for m in ms:
+        assert {"kind", "letter", "duration_s", "start", "end"} <= set(m)
+        assert m["kind"] in ("trim", "turn", "leg") and len(m["start"]) == 3 and len(m["end"]) == 3
+    assert math.isclose(sum(m["duration_s"] for m in ms), out["duration_s"], rel_tol=1e-12)  # type: ignore[arg-type]
+    ref = out["reference"]
+    assert isinstance(ref, list) and all(isinstance(r, list) and len(r) == 4 for r in ref)
+    assert ref[0][0] == 0.0 and math.isclose(ref[-1][0], out["duration_s"], rel_tol=1e-12)  # type: ignore[arg-type]
+    # the same plan as the library gives in-process
+    res = plan_scenario(two_islands.world, two_islands_trims, nu0=two_islands.start_nu)
+    assert res.plan is not None and res.plan.code() == out["plan"]
+    assert res.cost_s == out["cost_s"] and res.p_hit == out["p_hit"]
+
+
+def test_plot_writes_a_png(tmp_path: Path) -> None:
+    png = tmp_path / "out.png"
+    p = run("plan", "two-islands", "--plot", str(png))
+    assert p.returncode == 0, p.stderr
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(data) > 10_000
+    assert "plot written to" in p.stdout
+
+
+@pytest.mark.parametrize("args", [("plan", "no/such/scenario.toml"),
+                                  ("plan", "not-a-builtin"),
+                                  ("plan", "two-islands", "--plot", "out.jpg"),
+                                  ("plan", "two-islands", "--plot", "out")])
+def test_user_errors_exit_2_with_one_line(args: tuple[str, ...], tmp_path: Path) -> None:
+    p = run(*args, cwd=tmp_path)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1, p.stderr
+    assert "Traceback" not in p.stderr
+    assert p.stdout == ""
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_bad_scenario_file_content_exits_2(tmp_path: Path) -> None:
+    f = tmp_path / "bad.toml"
+    f.write_text("name = 'x'\n[start]\nx_m = 0.0\n", encoding="utf-8")
+    p = run("plan", str(f))
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+    assert str(f) in p.stderr
+
+
+@pytest.mark.parametrize("no_risk", [False, True])
+def test_montecarlo_without_plan_flies_the_planners_plan(no_risk: bool, two_islands: Scenario,
+                                                        two_islands_trims: TrimLibrary) -> None:
+    args = ["montecarlo", "two-islands", "--runs", "50", "--seed", "1", "--json"] + (["--no-risk"] if no_risk else [])
+    p = run(*args)
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    res = plan_scenario(two_islands.world, two_islands_trims, no_risk=no_risk, nu0=two_islands.start_nu)
+    assert res.plan is not None
+    assert out["plan"] == res.plan.code()
+    assert out["status"] == "exact" and out["iterations"] == res.iterations
+    assert out["runs"] == 50 and out["seed"] == 1
+    assert math.isclose(out["p_hit_analytic"], res.p_hit, rel_tol=1e-12)
+    lo, hi = out["ci95"]
+    assert 0.0 <= lo <= out["p_hit_mc"] <= hi <= 1.0
+    if no_risk:
+        assert out["plan"] == "(aw)"  # the shortest plan threads the gap (paper V-B)
+    else:
+        assert out["plan"] != "(aw)"
