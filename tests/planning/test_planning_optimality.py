@@ -9,8 +9,10 @@ import math
 import numpy as np
 import pytest
 from _planning_helpers import exhaustive, in_goal, plan_depth
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 
-from planner.search import Planner, Status
+from planner.search import Budget, Planner, Status
 from planner.trims import TrimLibrary
 from planner.world import Goal, Pose, World
 
@@ -74,3 +76,46 @@ def test_no_plan_exists_within_reach_when_astar_says_infeasible(small_trims: Tri
     res = planner.plan(world, no_risk=True)
     assert res.status is Status.INFEASIBLE and res.plan is None
     assert math.isinf(exhaustive(planner, world, 4, no_risk=True).cost)
+
+
+@st.composite
+def small_worlds(draw: st.DrawFn) -> World:
+    n = draw(st.integers(1, 2))
+    obs = []
+    for _ in range(n):
+        x0 = draw(st.floats(0.8, 2.0))
+        y0 = draw(st.floats(-0.9, 0.6))
+        obs.append(_box(x0, y0, x0 + draw(st.floats(0.1, 0.5)), y0 + draw(st.floats(0.1, 0.6))))
+    dist = draw(st.floats(1.5, 3.0))
+    ang = draw(st.floats(-0.6, 0.6))
+    goal = Goal(dist * math.cos(ang), dist * math.sin(ang), 0.2)
+    return World("random-small", Pose(0, 0, draw(st.floats(-0.5, 0.5))), goal, tuple(obs), footprint_radius_m=R)
+
+
+@settings(max_examples=8, deadline=None, database=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(small_worlds())
+def test_astar_no_risk_equals_exhaustive_on_random_small_worlds(small_trims: TrimLibrary, world: World) -> None:
+    _random_case(small_trims, world, no_risk=True)
+
+
+@pytest.mark.slow
+@settings(max_examples=40, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.function_scoped_fixture])
+@given(small_worlds(), st.booleans())
+def test_astar_equals_exhaustive_on_random_small_worlds_slow(small_trims: TrimLibrary, world: World,
+                                                            no_risk: bool) -> None:
+    _random_case(small_trims, world, no_risk=no_risk)
+
+
+def _random_case(small_trims: TrimLibrary, world: World, no_risk: bool) -> None:
+    assume(world.clearance(np.array([[0.0, 0.0], [world.goal.x_m, world.goal.y_m]]))[0] > 0.0)
+    planner = Planner(small_trims)
+    res = planner.plan(world, no_risk=no_risk, budget=Budget(400))
+    assume(res.status is not Status.TIMEOUT)
+    if res.plan is None:
+        assert res.status in (Status.INFEASIBLE, Status.INVALID_GOAL)
+        assert math.isinf(exhaustive(planner, world, 2, no_risk=no_risk).cost)
+        return
+    best = exhaustive(planner, world, plan_depth(res.plan.maneuvers), no_risk=no_risk)
+    assert math.isclose(res.cost_s, best.cost, rel_tol=1e-9), (res.plan.code(), res.cost_s, best.cost)
