@@ -112,3 +112,11 @@ def test_montecarlo_without_plan_flies_the_planners_plan(no_risk: bool, two_isla
         assert out["plan"] == "(aw)"  # the shortest plan threads the gap (paper V-B)
     else:
         assert out["plan"] != "(aw)"
+
+
+def test_deadline_gives_a_typed_timeout_not_an_error() -> None:
+    p = run("plan", "two-islands", "--deadline", "0.001", "--json")
+    assert p.returncode == 1, p.stderr       # no plan: non-zero, but no error message
+    assert "Traceback" not in p.stderr
+    out = json.loads(p.stdout)
+    assert out["status"] == "timeout" and out["plan"] is None and out["maneuvers"] == [] and out["reference"] == []
