@@ -45,6 +45,7 @@ def truncate_gaussian(ybar: float, Sy: float, d: float) -> tuple[float, float, f
 
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
+_CONE_S = np.linspace(0.0, 1.0, 17)   # directions searched across a corner's normal cone
 
 
 def bvn_cdf(h: float, k: float, rho: float) -> float:
@@ -114,10 +115,11 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
             corner: tuple[FloatArray, FloatArray, FloatArray] | None = None) -> bool:
         """Queue the test towards boundary point q at `dist` from p_hat; False: the mean is inside.
 
-        Half-plane (eq 6) through q; if q is a convex corner, the probability is the smaller of that and
-        the wedge between the two offset edges (a bivariate normal orthant) - both contain the rounded
-        corner - carried by an equivalent half-plane distance so that the truncation (eqs 8-10) stays
-        one-dimensional.
+        Half-plane (eq 6) through q.  If q is a convex corner, the half-plane is the least likely of the
+        corner's supporting half-planes (in the Mahalanobis sense), and its probability is replaced by
+        that of the wedge between the two offset edges (a bivariate normal orthant) when smaller - all
+        contain the rounded corner - carried by an equivalent half-plane distance so that the
+        truncation (eqs 8-10) stays one-dimensional.
         """
         margin = dist - radius
         if margin <= 0.0:
@@ -134,6 +136,26 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
             wxx = c * c * Sxx - 2 * c * s * Sxy + s * s * Syy
             wyy = s * s * Sxx + 2 * c * s * Sxy + c * c * Syy
             wxy = c * s * (Sxx - Syy) + (c * c - s * s) * Sxy
+            # (1) every outward normal u of the corner's normal cone gives a half-plane containing the whole
+            # (convex) C-obstacle, touching it at v + r u: take the least likely one (largest margin / sd)
+            # instead of the tangent at the Euclidean nearest point
+            th1 = math.atan2(float(n1[1]), float(n1[0]))
+            dth = (math.atan2(float(n2[1]), float(n2[0])) - th1) % (2.0 * math.pi)
+            th = th1 + dth * _CONE_S
+            ux, uy = np.cos(th), np.sin(th)
+            m_u = ux * (hx - float(v[0])) + uy * (hy - float(v[1])) - radius
+            sd_u = np.sqrt(np.maximum(ux * ux * wxx + 2.0 * ux * uy * wxy + uy * uy * wyy, 1e-300))
+            k = int(np.argmax(m_u / sd_u))
+            if m_u[k] / sd_u[k] > margin / math.sqrt(Sy):
+                nx, ny = -float(ux[k]), -float(uy[k])
+                rx, ry = c * nx + s * ny, -s * nx + c * ny
+                Sy = rx * rx * Sxx + 2.0 * rx * ry * Sxy + ry * ry * Syy
+                d = float(ebar[3] * rx + ebar[4] * ry) + float(m_u[k])   # d - ybar = the margin along n
+            P_hp = float(ndtr(-(d - float(ebar[3] * rx + ebar[4] * ry)) / math.sqrt(Sy)))
+            if P_hp < 1e-15:
+                return True
+            # (2) the mitred wedge between the two offset edges also contains the rounded corner: its
+            # probability (a bivariate normal orthant) is used when it is the smaller bound
             s1 = math.sqrt(max(n1[0] ** 2 * wxx + 2 * n1[0] * n1[1] * wxy + n1[1] ** 2 * wyy, 0.0))
             s2 = math.sqrt(max(n2[0] ** 2 * wxx + 2 * n2[0] * n2[1] * wxy + n2[1] ** 2 * wyy, 0.0))
             if s1 > 1e-12 and s2 > 1e-12:
@@ -143,9 +165,7 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
                 P_w = bvn_cdf(a1 / s1, a2 / s2, rho)
                 if P_w < 1e-15:
                     return True
-                # both the tangent half-plane and the mitred wedge contain the rounded C-space corner
-                # of a convex obstacle, so the smaller probability is the tighter bound
-                if P_w < float(ndtr(-margin / math.sqrt(Sy))):
+                if P_w < P_hp:
                     ybar_now = float(ebar[3] * rx + ebar[4] * ry)
                     d = ybar_now - math.sqrt(Sy) * float(ndtri(P_w))  # 1 - Phi((d - ybar)/sd) = P_w
         tests.append((margin, rx, ry, d))
@@ -225,6 +245,7 @@ def propagate_maneuver(
         samples.append(Sample(state.t_s, m.reference(np.array([0.0]))[0], ebar.copy(), Sigma.copy()))
     refs = m.reference(np.cumsum(steps)) if steps else np.zeros((0, 3))
     worst_point = with_risk and trims.cfg.planner.sample_at == "closest"
+    last_sample = -math.inf
     for k, h in enumerate(steps):
         tau_a = tau
         tau += h
@@ -234,6 +255,10 @@ def propagate_maneuver(
             # so that a brief close pass between two grid points is not missed (analytic-risk.md 4.7)
             n_c = max(1, int(math.ceil(h / CLOSEST_STEP_S - 1e-9)))
             cands = tau_a + h * np.arange(1, n_c + 1) / n_c
+            # keep samples at least dt_obs / 2 apart: two tests of one close pass would count it twice
+            cands = cands[cands >= last_sample + 0.5 * dt_obs - 1e-9]
+            if cands.size == 0:
+                cands = np.array([tau])
             ref_c = m.reference(cands)
             if world.moving_edges.n_poly:
                 clear = world.clearance(ref_c[:, 0:2], t0_abs + state.t_s + cands)
@@ -242,6 +267,7 @@ def propagate_maneuver(
                 clear = np.array([field.lower_bound(float(x), float(y)) for x, y in ref_c[:, 0:2]])
             j = int(np.argmin(clear))
             t_sample = float(cands[j])
+        last_sample = t_sample
         if t_sample < tau - 1e-9:
             ebar, Sigma = _advance(trims, trim, ebar, Sigma, t_sample - tau_a)
             ref_s = m.reference(np.array([t_sample]))[0]
