@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from autopilot.scenario import Scenario, load_scenario
 from planner.maneuvers import Maneuver
@@ -53,6 +55,49 @@ def test_larger_initial_covariance_never_lowers_p_hit(two_islands: Scenario, two
                                 start=initial_state(NU0, EBAR0, S), with_samples=False).p_hit)
     assert all(b >= a - 1e-12 for a, b in zip(ps, ps[1:], strict=False)), ps
     assert ps[-1] > ps[0]
+
+
+@pytest.fixture(scope="module")
+def fixed_trims(two_islands: Scenario) -> TrimLibrary:
+    """One affine model per trim (no Sigma-dependent relinearisation): the paper's predictor."""
+    return TrimLibrary(two_islands.vessel.with_planner(linearization="fixed"))
+
+
+def _p_pair(lib: TrimLibrary, world: object, ms: list[Maneuver], seed: int, s0: float, s1: float) -> tuple[float, float]:
+    rng = np.random.default_rng(seed)
+    A, B = rng.normal(size=(6, 6)) * s0, rng.normal(size=(6, 6)) * s1
+    e0 = rng.normal(size=3) * 0.03
+    dt = lib.cfg.planner.dt_obs_s
+    lo = evaluate_plan(lib, world, ms, dt, start=initial_state(None, e0, A @ A.T), with_samples=False)  # type: ignore[arg-type]
+    hi = evaluate_plan(lib, world, ms, dt, start=initial_state(None, e0, A @ A.T + B @ B.T),  # type: ignore[arg-type]
+                       with_samples=False)
+    return lo.p_hit, hi.p_hit
+
+
+@settings(max_examples=15, deadline=None, database=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(st.integers(0, 2**32 - 1), st.floats(0.001, 0.05), st.floats(0.001, 0.05), st.booleans())
+def test_adding_any_covariance_never_lowers_p_hit(two_islands: Scenario, two_islands_trims: TrimLibrary,
+                                                  fixed_trims: TrimLibrary, seed: int, s0: float, s1: float,
+                                                  shortest: bool) -> None:
+    """p_hit(Sigma0 + D) >= p_hit(Sigma0) for random PSD Sigma0, D and a random mean pose error, with the
+    fixed-linearisation predictor (the default 'mean' one is not monotone: see the xfail below)."""
+    res = Planner(two_islands_trims).plan(two_islands.world, no_risk=shortest)
+    assert res.plan is not None
+    lo, hi = _p_pair(fixed_trims, two_islands.world, list(res.plan.maneuvers), seed, s0, s1)
+    assert hi >= lo - 1e-12, (lo, hi)
+
+
+@pytest.mark.xfail(strict=True, reason="FINDING: with linearization = 'mean' (the default) the linearisation point "
+                   "is chosen on a grid of (ebar, Sigma) (TrimDesign.lin_key), so a larger start covariance can move "
+                   "it to another cell and lower p_hit: 0.043159 -> 0.043096 for a(cw2)(cw) on two-islands "
+                   "(seed 18499; the 'fixed' predictor gives 0.055678 -> 0.055719, monotone)")
+def test_default_predictor_p_hit_monotone_in_start_covariance(two_islands: Scenario,
+                                                              two_islands_trims: TrimLibrary) -> None:
+    res = Planner(two_islands_trims).plan(two_islands.world)
+    assert res.plan is not None
+    lo, hi = _p_pair(two_islands_trims, two_islands.world, list(res.plan.maneuvers), 18499, 0.001953125, 0.001)
+    assert hi >= lo - 1e-12, (lo, hi)
 
 
 # ---- moving obstacles ----------------------------------------------------------------------------
