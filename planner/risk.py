@@ -29,6 +29,7 @@ FloatArray = NDArray[np.float64]
 ALPHA_SKIP = 8.0        # P < 1e-15 beyond this many sigmas: skip the obstacle
 SIGMA_EPS = 1e-14       # m^2: below this the position is deterministic (P is a step function)
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+MEAN_DELAY_S = 0.05     # a termination lagging more than this on average is flown on first (terminate)
 CLOSEST_STEP_S = 0.25   # resolution of the search for an interval's closest approach (sample_at = "closest")
 
 
@@ -336,16 +337,22 @@ def terminate(trims: TrimLibrary, m: Maneuver, ebar: FloatArray, Sigma: FloatArr
     idx = 5 if m.termination == HEADING else 3
     trim = trims[m.letter if m.kind != "leg" else "b"]
     model = trims.model
-    F = error_rhs(model, trim, ebar)
-    # relative to the fixed end pose: drop the reference's own motion and the frame rotation
-    F[3] += trim.u_r - trim.r_r * ebar[4]
-    F[4] += trim.v_r + trim.r_r * ebar[3]
-    F[5] += trim.r_r
-    J = error_jacobian(model, trim.nu_r, 0.0, ebar, trim.K)  # r_r = 0: fixed end frame
-    a_s = float(F[idx])
-    nominal = m.nu_r[2] if idx == 5 else m.nu_r[0]
-    if abs(a_s) < 0.2 * abs(nominal) or a_s * nominal <= 0:
-        a_s = float(nominal)  # the mean rate is unreliable: fall back to the nominal rate
+    F, J, a_s = _event_rates(trims, trim, m, idx, ebar)
+    delay = -float(ebar[idx]) / a_s
+    if delay > MEAN_DELAY_S:
+        # lagging on average: fly on for the mean delay first (the reference keeps extending, the same
+        # trim and gains act), then re-express the error in the planned end pose's frame; the
+        # transform below then only handles the spread of the event time around its mean
+        ebar, Sigma = _advance(trims, trim, ebar, Sigma, delay)
+        ext = m.reference(np.array([m.duration_s + delay]))[0]
+        dpsi = float(ext[2]) - m.end.psi_rad
+        ce, se = math.cos(m.end.psi_rad), math.sin(m.end.psi_rad)
+        dx, dy = float(ext[0]) - m.end.x_m, float(ext[1]) - m.end.y_m
+        M = np.eye(6)
+        M[3:5, 3:5] = [[math.cos(dpsi), -math.sin(dpsi)], [math.sin(dpsi), math.cos(dpsi)]]
+        ebar = M @ ebar + np.array([0.0, 0.0, 0.0, ce * dx + se * dy, -se * dx + ce * dy, dpsi])
+        Sigma = M @ Sigma @ M.T
+        F, J, a_s = _event_rates(trims, trim, m, idx, ebar)
     sel = np.zeros(6)
     sel[idx] = 1.0
     Ss = Sigma[:, idx]
@@ -362,6 +369,24 @@ def terminate(trims: TrimLibrary, m: Maneuver, ebar: FloatArray, Sigma: FloatArr
     cov[idx, :] = 0.0
     cov[:, idx] = 0.0
     return mean, 0.5 * (cov + cov.T)
+
+
+def _event_rates(trims: TrimLibrary, trim: TrimDesign, m: Maneuver, idx: int,
+                 ebar: FloatArray) -> tuple[FloatArray, FloatArray, float]:
+    """Rates F(ebar) of the error relative to the fixed end pose, their Jacobian J, and the event
+    coordinate's rate a_s (the nominal rate where the mean rate is unreliable)."""
+    model = trims.model
+    F = error_rhs(model, trim, ebar)
+    # relative to the fixed end pose: drop the reference's own motion and the frame rotation
+    F[3] += trim.u_r - trim.r_r * ebar[4]
+    F[4] += trim.v_r + trim.r_r * ebar[3]
+    F[5] += trim.r_r
+    J = error_jacobian(model, trim.nu_r, 0.0, ebar, trim.K)  # r_r = 0: fixed end frame
+    a_s = float(F[idx])
+    nominal = m.nu_r[2] if idx == 5 else m.nu_r[0]
+    if abs(a_s) < 0.2 * abs(nominal) or a_s * nominal <= 0:
+        a_s = float(nominal)
+    return F, J, a_s
 
 
 def initial_state(nu0: FloatArray | None = None, ebar_pose0: FloatArray | None = None,

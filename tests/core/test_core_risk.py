@@ -306,10 +306,29 @@ def test_termination_zeroes_the_heading_error_of_a_turn_in_place(lib: TrimLibrar
         assert m.termination == HEADING
         for seed in range(3):
             Sigma = _cov(seed)
-            e, S = terminate(lib, m, np.random.default_rng(seed).normal(0.0, 0.01, 6), Sigma)
+            ebar = np.random.default_rng(seed).normal(0.0, 0.001, 6)   # mean delay well under MEAN_DELAY_S
+            e, S = terminate(lib, m, ebar, Sigma)
             assert e[5] == 0.0 and np.all(S[5, :] == 0.0) and np.all(S[:, 5] == 0.0)
             np.testing.assert_array_equal(S[0:3, 0:3], Sigma[0:3, 0:3])
             assert np.linalg.eigvalsh(S).min() > -1e-15
+
+
+def test_a_termination_lagging_on_average_is_flown_on_for_the_mean_delay(lib: TrimLibrary) -> None:
+    """A heading 0.2 rad behind at the nominal end (about 1.3 s at 9 deg/s): the velocity statistics
+    are those of the trim flown on for the mean delay, and psi_e is still zeroed."""
+    from planner.risk import MEAN_DELAY_S, _advance
+
+    m = make_trim(lib["f"], Pose(0.0, 0.0, 0.0), 5.0)
+    Sigma = _cov(1)
+    ebar = np.zeros(6)
+    ebar[5] = 0.2                       # f turns to port (r_r < 0): a positive psi_e lags
+    delay = -ebar[5] / lib["f"].r_r
+    assert delay > MEAN_DELAY_S
+    e_adv, S_adv = _advance(lib, lib["f"], ebar, Sigma, delay)
+    e, S = terminate(lib, m, ebar, Sigma)
+    assert e[5] == 0.0 and np.all(S[5, :] == 0.0)
+    np.testing.assert_allclose(S[0:3, 0:3], S_adv[0:3, 0:3], rtol=0, atol=1e-15)
+    assert abs(e[0] - e_adv[0]) < 0.05 * np.sqrt(S_adv[0, 0])   # only the small selection term remains
 
 
 def test_the_first_order_part_of_a_straight_leg_termination_is_the_marginal_projection(lib: TrimLibrary) -> None:
