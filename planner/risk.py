@@ -336,7 +336,6 @@ def terminate(trims: TrimLibrary, m: Maneuver, ebar: FloatArray, Sigma: FloatArr
     """
     idx = 5 if m.termination == HEADING else 3
     trim = trims[m.letter if m.kind != "leg" else "b"]
-    model = trims.model
     F, J, a_s = _event_rates(trims, trim, m, idx, ebar)
     delay = -float(ebar[idx]) / a_s
     if delay > MEAN_DELAY_S:
