@@ -120,3 +120,15 @@ def test_deadline_gives_a_typed_timeout_not_an_error() -> None:
     assert "Traceback" not in p.stderr
     out = json.loads(p.stdout)
     assert out["status"] == "timeout" and out["plan"] is None and out["maneuvers"] == [] and out["reference"] == []
+
+
+def test_montecarlo_flies_a_given_plan_with_waypoint_maneuvers(plan_json: dict[str, object]) -> None:
+    code = str(plan_json["plan"])
+    assert "(" in code  # the risk-aware plan uses waypoint maneuvers
+    p = run("montecarlo", "two-islands", "--plan", code, "--runs", "20", "--seed", "3", "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["plan"] == code and "status" not in out  # flown as given, no planning
+    assert math.isclose(out["duration_s"], round(float(plan_json["duration_s"]), 4), abs_tol=1e-9)  # type: ignore[arg-type]
+    bad = run("montecarlo", "two-islands", "--plan", "a(bw)", "--runs", "5", "--seed", "1")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "Traceback" not in bad.stderr
