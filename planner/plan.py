@@ -54,6 +54,10 @@ class Plan:
         rows: list[list[float]] = []
         t0 = 0.0
         for m in self.maneuvers:
+            if m.duration_s <= 1e-12:
+                if not rows:  # a zero-length aligning turn adds no row of its own (only the start)
+                    rows.append([t0, m.start.x_m, m.start.y_m, m.start.psi_rad])
+                continue
             n = max(1, int(np.ceil(m.duration_s / dt_s - 1e-9)))
             taus = np.linspace(0.0, m.duration_s, n + 1)
             ref = m.reference(taus)

@@ -165,9 +165,10 @@ class Planner:
         pts0 = np.array([[world.start.x_m, world.start.y_m]])
         if float(world.clearance(pts0, t0_abs)[0]) <= 0.0:
             return PlanResult(Status.INVALID_START, None, 0.0, 1.0, math.inf, 0, 0, 0)
-        if float(world.clearance(goal_xy[None, :], 0.0)[0]) <= 0.0 and world.goal.radius_m < 1e-9:
+        # the goal is judged against the static map: a moving obstacle on it now may be gone on arrival
+        if float(world.static().clearance(goal_xy[None, :])[0]) <= 0.0 and world.goal.radius_m < 1e-9:
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
-        if not _goal_reachable(world):
+        if not _goal_reachable(world.static()):
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
         heur, wps = self.map_tables(world)
         h_wp = [heur(w) for w in wps]  # exact heuristic at every waypoint, for the children's bounds

@@ -40,6 +40,7 @@ def waypoint_library(world: World, buffer_m: float) -> FloatArray:
     obstacle's C-space (and the bounds) is at least `buffer_m` away, so none sits in a gap
     narrower than the buffer.
     """
+    world = world.static()  # waypoints belong to the map: moving obstacles do not remove them
     dist = world.footprint_radius_m + buffer_m
     r = world.footprint_radius_m
     keep = []
@@ -56,7 +57,7 @@ def waypoint_library(world: World, buffer_m: float) -> FloatArray:
                     break
             if ok and world.bound_edges.n_poly:
                 ok = bool(world.clearance(pts)[0] > 0.0) and _bound_clearance(world, w) >= buffer_m - 1e-9
-            if ok and world.moving_edges.n_poly == 0:
+            if ok:
                 ok = bool(world.clearance(pts)[0] > 0.0)
             if ok:
                 keep.append(w)

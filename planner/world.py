@@ -82,6 +82,12 @@ class World:
     def moving_offset(self, t_s: float) -> FloatArray:
         return self.moving_vel * t_s
 
+    def static(self) -> World:
+        """The same world without its moving obstacles (for checks that must not depend on time)."""
+        if not self.moving:
+            return self
+        return World(self.name, self.start, self.goal, self.obstacles, self.bounds, (), self.footprint_radius_m)
+
     def with_start(self, start: Pose) -> World:
         return World(self.name, start, self.goal, self.obstacles, self.bounds, self.moving, self.footprint_radius_m)
 

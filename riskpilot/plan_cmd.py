@@ -58,6 +58,8 @@ def run_planner(scenario_ref: str, no_risk: bool, record_tree: bool = False,
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    if args.deadline is not None and not args.deadline > 0.0:
+        raise RiskpilotError(f"--deadline {args.deadline:g}: the planning deadline must be a positive number of seconds")
     if args.plot is not None and not str(args.plot).lower().endswith(".png"):
         raise RiskpilotError(f"--plot {args.plot}: the plot is written as PNG, give a file name ending in .png")
     scenario, trims, result, dt = run_planner(args.scenario, args.no_risk, record_tree=args.plot is not None,

@@ -1,9 +1,8 @@
-"""Strict xfails pinning planner bugs found while testing issue 3 (each reason gives the cause)."""
+"""Regression tests for planner bugs found while testing issue 3."""
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from planner.search import Planner, Status
 from planner.trims import TrimLibrary
@@ -19,20 +18,12 @@ BOUNDS = _box(-1, -2, 6, 2)
 ISLANDS = (_box(1.5, -0.34, 2.3, -0.24), _box(1.5, 0.24, 2.3, 0.34))
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: Planner.plan's goal checks (goal centre and _goal_reachable) call "
-                   "world.clearance at t = 0, so a moving obstacle that covers the goal at absolute time 0 makes "
-                   "it INVALID_GOAL for good, even when replanning at t0_abs = 20 s with the obstacle 4 m away")
 def test_goal_left_by_a_moving_obstacle_is_valid(trims: TrimLibrary) -> None:
     ferry = MovingObstacle(_box(4.2, -0.3, 4.8, 0.3), (0.0, 0.2))   # on the goal at t = 0, leaving east
     w = World("ferry", Pose(0, 0, 0), Goal(4.5, 0.0, 0.2), (), BOUNDS, (ferry,), footprint_radius_m=0.15)
     assert Planner(trims).plan(w, no_risk=True, t0_abs=20.0).status is Status.EXACT
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: Planner.map_tables' cache key omits the moving obstacles, but "
-                   "waypoint_library drops waypoints covered by a moving obstacle at t = 0 (world.clearance with "
-                   "bounds); a Planner that planned the map with a moving obstacle first keeps the shorter waypoint "
-                   "list for the same static map without it, so identical inputs give a different plan string "
-                   "('c(aw1)(aw)' instead of 'a(cw2)(cw)') depending on the planner's history")
 def test_plan_does_not_depend_on_the_planners_history(trims: TrimLibrary) -> None:
     mover = MovingObstacle(_box(2.3, 0.5, 3.1, 1.5), (0.0, 1.0))   # over two corner waypoints at t = 0 only
     with_mover = World("a", Pose(0, 0, 0), Goal(4.5, 0.0, 0.2), ISLANDS, BOUNDS, (mover,), footprint_radius_m=0.15)

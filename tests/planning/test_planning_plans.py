@@ -131,8 +131,6 @@ def test_heuristic_cache_reused_and_rebuilt(two_islands: Scenario, two_islands_t
     assert p.map_tables(world)[0] is h1
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: Plan.reference repeats a row (same t, same pose) for a zero-duration "
-                   "aligning turn, e.g. the shortest two-islands plan '(aw)': rows 0 and 1 are both t = 0")
 def test_reference_times_strictly_increase(two_islands: Scenario, two_islands_trims: TrimLibrary) -> None:
     r = Planner(two_islands_trims).plan(two_islands.world, no_risk=True)
     assert r.plan is not None and r.plan.maneuvers[0].duration_s == 0.0  # the aligning turn has nothing to do
