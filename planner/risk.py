@@ -247,6 +247,16 @@ def propagate_maneuver(
     refs = m.reference(np.cumsum(steps)) if steps else np.zeros((0, 3))
     worst_point = with_risk and trims.cfg.planner.sample_at == "closest"
     last_sample = -math.inf
+    if worst_point and steps:
+        # the reference on the whole closest-approach search grid, in one call
+        n_grid = int(math.ceil(T / CLOSEST_STEP_S - 1e-9))
+        grid = np.arange(1, n_grid + 1, dtype=np.float64) * (T / n_grid)
+        grid_ref = m.reference(grid)
+        if world.moving_edges.n_poly:
+            grid_clear = world.clearance(grid_ref[:, 0:2], t0_abs + state.t_s + grid)
+        else:
+            field = world.clearance_field()
+            grid_clear = np.array([field.lower_bound(x, y) for x, y in grid_ref[:, 0:2].tolist()])
     for k, h in enumerate(steps):
         tau_a = tau
         tau += h
@@ -254,24 +264,17 @@ def propagate_maneuver(
         if worst_point and surv > 0.0:
             # sample this interval where the reference comes closest to an obstacle (not at its end),
             # so that a brief close pass between two grid points is not missed (analytic-risk.md 4.7)
-            n_c = max(1, int(math.ceil(h / CLOSEST_STEP_S - 1e-9)))
-            cands = tau_a + h * np.arange(1, n_c + 1) / n_c
-            # keep samples at least dt_obs / 2 apart: two tests of one close pass would count it twice
-            cands = cands[cands >= last_sample + 0.5 * dt_obs - 1e-9]
-            if cands.size == 0:
-                cands = np.array([tau])
-            ref_c = m.reference(cands)
-            if world.moving_edges.n_poly:
-                clear = world.clearance(ref_c[:, 0:2], t0_abs + state.t_s + cands)
-            else:
-                field = world.clearance_field()
-                clear = np.array([field.lower_bound(float(x), float(y)) for x, y in ref_c[:, 0:2]])
-            j = int(np.argmin(clear))
-            t_sample = float(cands[j])
+            # candidates: grid points in (tau_a, tau], at least dt_obs / 2 after the previous sample (two
+            # tests of one close pass would count it twice)
+            sel = np.flatnonzero((grid > tau_a + 1e-9) & (grid <= tau + 1e-9) & (grid >= last_sample + 0.5 * dt_obs - 1e-9))
+            ref_s = refs[k]
+            if sel.size:
+                j = int(sel[np.argmin(grid_clear[sel])])
+                t_sample = float(grid[j])
+                ref_s = grid_ref[j]
         last_sample = t_sample
         if t_sample < tau - 1e-9:
             ebar, Sigma = _advance(trims, trim, ebar, Sigma, t_sample - tau_a)
-            ref_s = m.reference(np.array([t_sample]))[0]
             ebar, Sigma, sv = condition_on_obstacles(world, t0_abs + state.t_s + t_sample, ref_s, ebar, Sigma)
             surv *= sv
             ebar, Sigma = _advance(trims, trim, ebar, Sigma, tau - t_sample)
@@ -298,7 +301,7 @@ def _advance(trims: TrimLibrary, trim: TrimDesign, ebar: FloatArray, Sigma: Floa
     h_lin = trims.cfg.planner.relinearize_dt_s
     model = trims.model
     left = h
-    last_key: bytes | None = None
+    last_key: tuple[int, ...] | None = None
     while left > 1e-9:
         key = trim.lin_key(ebar, Sigma)
         hs = left if key == last_key else min(h_lin, left)

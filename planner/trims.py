@@ -9,6 +9,7 @@ e_off into  e_dot = A e + c + G w,  G = [I3; 0].
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -86,7 +87,7 @@ class TrimDesign:
     lqr: LqrDesign
     h_max: float              # longest single Van Loan piece (2.6 numerics)
     _cache: dict[int, Discrete] = field(default_factory=dict, repr=False)
-    _pieces: dict[tuple[bytes, int], Discrete] = field(default_factory=dict, repr=False)
+    _pieces: dict[tuple[tuple[int, ...], int], Discrete] = field(default_factory=dict, repr=False)
 
     @property
     def u_r(self) -> float:
@@ -116,24 +117,24 @@ class TrimDesign:
         return out
 
     @staticmethod
-    def lin_key(ebar: FloatArray, Sigma: FloatArray) -> bytes:
+    def lin_key(ebar: FloatArray, Sigma: FloatArray) -> tuple[int, ...]:
         """Grid cell of the linearisation point.  The affine model depends only on (nu_e, psi_e) and the
         velocity spread, since f is linear in p_e: cells of 1 mm/s, 2 mrad/s, 2 mrad for the mean and
-        2 mm/s, 5 mrad/s for the sd."""
-        v = np.empty(7)
-        v[0:3] = ebar[0:3]
-        v[3] = ebar[5]
-        v[4:7] = np.sqrt(np.maximum(Sigma.diagonal()[0:3], 0.0))
-        return bytes(np.rint(v * _KEY_SCALE).astype(np.int64).tobytes())
+        2 mm/s, 5 mrad/s for the sd.  (Scalar arithmetic: this runs every propagation step.)"""
+        e0, e1, e2, e5 = ebar[0].item(), ebar[1].item(), ebar[2].item(), ebar[5].item()
+        s0, s1, s2 = Sigma[0, 0].item(), Sigma[1, 1].item(), Sigma[2, 2].item()
+        return (round(e0 * 1e3), round(e1 * 1e3), round(e2 * 500.0), round(e5 * 500.0),
+                round(math.sqrt(s0 if s0 > 0.0 else 0.0) * 500.0), round(math.sqrt(s1 if s1 > 0.0 else 0.0) * 500.0),
+                round(math.sqrt(s2 if s2 > 0.0 else 0.0) * 200.0))
 
-    def piece(self, model: VesselModel, key: bytes, h: float) -> Discrete:
+    def piece(self, model: VesselModel, key: tuple[int, ...], h: float) -> Discrete:
         """(Phi, g, Q) over h of the error model relinearised at grid cell `key` (analytic-risk.md 2.7),
         with the quadratic drag statistically linearised over the velocity spread; cached."""
         full = (key, round(h * 1e6))
         hit = self._pieces.get(full)
         if hit is not None:
             return hit
-        cell = np.frombuffer(key, dtype=np.int64) / _KEY_SCALE
+        cell = np.asarray(key, dtype=float) / _KEY_SCALE
         e_lin = np.zeros(6)
         e_lin[0:3] = cell[0:3]
         e_lin[5] = cell[3]

@@ -110,7 +110,7 @@ def test_the_relinearised_piece_at_the_steady_state_is_the_fixed_model(lib: Trim
 def test_lin_key_quantises_the_mean_velocity_heading_and_spread() -> None:
     S = np.diag([1e-4, 4e-4, 1e-4, 1.0, 1.0, 1e-2])
     e = np.array([0.0101, -0.002, 0.004, 5.0, -3.0, 0.05])
-    k = np.frombuffer(TrimDesign.lin_key(e, S), dtype=np.int64)
+    k = np.array(TrimDesign.lin_key(e, S))
     np.testing.assert_array_equal(k, [10, -2, 2, 25, 5, 10, 2])  # cells 1 mm/s, 2 mrad/s, 2 mrad; sd 2 mm/s, 5 mrad/s
     # the position error does not enter (f is linear in p_e), nor do off-diagonal covariances
     e2 = e.copy()
