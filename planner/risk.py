@@ -255,8 +255,7 @@ def propagate_maneuver(
         if world.moving_edges.n_poly:
             grid_clear = world.clearance(grid_ref[:, 0:2], t0_abs + state.t_s + grid)
         else:
-            field = world.clearance_field()
-            grid_clear = np.array([field.lower_bound(x, y) for x, y in grid_ref[:, 0:2].tolist()])
+            grid_clear = world.clearance_field().lower_bounds(grid_ref[:, 0:2])
     for k, h in enumerate(steps):
         tau_a = tau
         tau += h
@@ -304,7 +303,11 @@ def _advance(trims: TrimLibrary, trim: TrimDesign, ebar: FloatArray, Sigma: Floa
     last_key: tuple[int, ...] | None = None
     while left > 1e-9:
         key = trim.lin_key(ebar, Sigma)
-        hs = left if key == last_key else min(h_lin, left)
+        if key == last_key:
+            # the last step started and ended in this cell: the rest is one piece of this model
+            dsc = trim.piece(model, key, left)
+            return dsc.Phi @ ebar + dsc.g, dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q
+        hs = min(h_lin, left)
         # midpoint rule: predict the mean (and spread) half-way with the start model, then take the
         # whole step with the model linearised there (second order in hs)
         half = trim.piece(model, key, 0.5 * hs)

@@ -162,6 +162,15 @@ class ClearanceField:
             return -math.inf
         return self.rows[i][j] - 0.7072 * self.step
 
+    def lower_bounds(self, pts: FloatArray) -> FloatArray:
+        """Vectorised lower_bound for points (m, 2)."""
+        i = np.rint((pts[:, 0] - self.x0) / self.step).astype(np.int64)
+        j = np.rint((pts[:, 1] - self.y0) / self.step).astype(np.int64)
+        ok = (i >= 0) & (j >= 0) & (i < self.nx) & (j < self.ny)
+        out = np.full(len(pts), -math.inf)
+        out[ok] = self.values[i[ok], j[ok]] - 0.7072 * self.step
+        return out
+
     @property
     def nx(self) -> int:
         return int(self.values.shape[0])
