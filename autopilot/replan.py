@@ -26,7 +26,6 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import queue
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any, Protocol
@@ -188,8 +187,9 @@ class ProcessReplanner:
                                        name=self._name, daemon=True)
         self._proc.start()
         if wait_ready_s > 0:
-            end = time.monotonic() + wait_ready_s
-            while not self.ready and time.monotonic() < end and self._proc.is_alive():
+            clock = MonotonicClock()  # start-up wait only: real time whatever clock the loop runs on
+            end_ns = clock.now_ns() + int(wait_ready_s * 1e9)
+            while not self.ready and clock.now_ns() < end_ns and self._proc.is_alive():
                 try:
                     kind, _ = self._resp.get(timeout=0.05)
                 except queue.Empty:
@@ -273,14 +273,15 @@ class InlineReplanner:
 
     def submit(self, request: PlanRequest) -> None:
         superseded = [(t, PlanResponse(r.request_id, None, 0.0, dropped=True)) for t, r in self._due]
-        t_wall = time.perf_counter()
+        wall = MonotonicClock()  # compute-cost accounting only (the result is delivered on self.clock)
+        t_wall = wall.now_ns()
         start: StatState | None = None
         if self.fail_next is not None:
             result = PlanResult(self.fail_next, None, 0.0, 1.0, float("inf"), 0, 0, 0)
             self.fail_next = None
         else:
             result, start = run_request(self.planner, request, None)
-        self.cpu_s += time.perf_counter() - t_wall
+        self.cpu_s += (wall.now_ns() - t_wall) * 1e-9
         ready = self.clock.now_ns() + self.latency_ns
         self._due = [*superseded, (ready, PlanResponse(request.request_id, result, self.latency_ns * 1e-9,
                                                                        start=start))]

@@ -1,14 +1,8 @@
-"""Analytic collision probability along a plan (paper IV-B, eqs 5-10 as restored in analytic-risk.md 4). Pure.
+"""Error statistics and collision probability along a plan (paper II-D, III-C, IV-B). Pure.
 
-Per sample time t_k and obstacle j (4.1): the nearest point q of the C-space obstacle to the
-predicted mean position p_hat, the unit direction n towards it, the separation d from the
-*reference* position and the error component y = h'e along n.  Then (4.2, 4.4, 4.5)
-
-    P_kj     = 1 - Phi(alpha),  alpha = (d - ybar) / sqrt(Sigma_y)
-    ybar+    = ybar - sigma lambda,      Sigma_y+ = Sigma_y (1 - alpha lambda - lambda^2),  lambda = phi/Phi
-    ebar+    = ebar + k (ybar+ - ybar),  Sigma+ = Sigma + k k' (Sigma_y+ - Sigma_y),  k = Sigma h / Sigma_y
-
-and the plan survives with prod (1 - P_kj) (eq 7); g = T / (1 - P_hit) (eq 5).
+Propagation of the mean and covariance through each maneuver (analytic-risk.md 2), obstacle tests
+once per dt_obs interval (planner.collision), termination transforms (section 3); the plan
+survives with prod (1 - P_kj) (eq 7) and costs g = T / (1 - P_hit) (eq 5).
 """
 
 from __future__ import annotations
@@ -18,50 +12,19 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import log_ndtr, ndtr, ndtri
 
+from planner.collision import ALPHA_SKIP, SIGMA_EPS, bvn_cdf, condition_on_obstacles, truncate_gaussian
 from planner.maneuvers import HEADING, TIME, Maneuver
 from planner.trims import TrimDesign, TrimLibrary, error_jacobian, error_rhs
 from planner.world import World
 
 FloatArray = NDArray[np.float64]
 
-ALPHA_SKIP = 8.0        # P < 1e-15 beyond this many sigmas: skip the obstacle
-SIGMA_EPS = 1e-14       # m^2: below this the position is deterministic (P is a step function)
-_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+__all__ = ["ALPHA_SKIP", "SIGMA_EPS", "bvn_cdf", "condition_on_obstacles", "truncate_gaussian",  # re-exported
+           "StatState", "Sample", "PlanRisk", "propagate_maneuver", "terminate", "initial_state", "evaluate_plan"]
+
 MEAN_DELAY_S = 0.05     # a termination lagging more than this on average is flown on first (terminate)
 CLOSEST_STEP_S = 0.25   # resolution of the search for an interval's closest approach (sample_at = "closest")
-
-
-def truncate_gaussian(ybar: float, Sy: float, d: float) -> tuple[float, float, float]:
-    """Survivors of y <= d for y ~ N(ybar, Sy): (P(y > d), mean+, variance+), stable in the tails."""
-    if Sy <= SIGMA_EPS:
-        return (1.0, ybar, Sy) if ybar >= d else (0.0, ybar, Sy)
-    sy = math.sqrt(Sy)
-    alpha = (d - ybar) / sy
-    P = float(ndtr(-alpha))
-    lam = math.exp(-0.5 * alpha * alpha - _LOG_SQRT_2PI - float(log_ndtr(alpha)))
-    var_ratio = max(1.0 - alpha * lam - lam * lam, 0.0)
-    return P, ybar - sy * lam, Sy * var_ratio
-
-
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
-_CONE_S = np.linspace(0.0, 1.0, 17)   # directions searched across a corner's normal cone
-
-
-def bvn_cdf(h: float, k: float, rho: float) -> float:
-    """P(X <= h, Y <= k) for standard normals with correlation rho (Sheppard's integral):
-    Phi(h) Phi(k) + 1/(2 pi) int_0^asin(rho) exp(-(h^2 - 2 h k sin t + k^2) / (2 cos^2 t)) dt,
-    by 24-point Gauss-Legendre; rho is clipped to +/-0.999."""
-    rho = min(0.999, max(-0.999, rho))
-    base = float(ndtr(h)) * float(ndtr(k))
-    top = math.asin(rho)
-    if top == 0.0:
-        return base
-    t = 0.5 * top * (_GL_X + 1.0)
-    st, ct2 = np.sin(t), np.cos(t) ** 2
-    f = np.exp(-(h * h - 2.0 * h * k * st + k * k) / (2.0 * ct2))
-    return min(1.0, max(0.0, base + 0.5 * top * float(np.dot(_GL_W, f)) / (2.0 * math.pi)))
 
 
 @dataclass(frozen=True)
@@ -91,136 +54,6 @@ class Sample:
     ref: FloatArray          # [x, y, psi]
     ebar: FloatArray
     Sigma: FloatArray
-
-
-def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: FloatArray,
-                           Sigma: FloatArray) -> tuple[FloatArray, FloatArray, float]:
-    """Test every obstacle (and the bounds) at one sample; return updated (ebar, Sigma) and survival.
-
-    Obstacles are conditioned on one after another, nearest first (analytic-risk.md 4.6, 6.13).
-    """
-    psi = float(ref[2])
-    c, s = math.cos(psi), math.sin(psi)
-    px, py = float(ref[0]), float(ref[1])
-    ex, ey = float(ebar[3]), float(ebar[4])
-    hx, hy = px + c * ex - s * ey, py + s * ex + c * ey
-    p_hat = np.array([hx, hy])
-    radius = world.footprint_radius_m
-    Sxx, Sxy, Syy = float(Sigma[3, 3]), float(Sigma[3, 4]), float(Sigma[4, 4])
-    reach = radius + ALPHA_SKIP * math.sqrt(max(Sxx + Syy, 0.0))  # >= 8 sd in any direction
-    if not world.moving_edges.n_poly and world.clearance_field().lower_bound(hx, hy) > reach - radius:
-        return ebar, Sigma, 1.0  # broad phase: nothing within 8 sd of the mean (static clearance grid)
-    tests: list[tuple[float, float, float, float]] = []  # (margin, n_ref_x, n_ref_y, d)
-
-    def add(qx: float, qy: float, dist: float,
-            corner: tuple[FloatArray, FloatArray, FloatArray] | None = None) -> bool:
-        """Queue the test towards boundary point q at `dist` from p_hat; False: the mean is inside.
-
-        Half-plane (eq 6) through q.  If q is a convex corner, the half-plane is the least likely of the
-        corner's supporting half-planes (in the Mahalanobis sense), and its probability is replaced by
-        that of the wedge between the two offset edges (a bivariate normal orthant) when smaller - all
-        contain the rounded corner - carried by an equivalent half-plane distance so that the
-        truncation (eqs 8-10) stays one-dimensional.
-        """
-        margin = dist - radius
-        if margin <= 0.0:
-            return False
-        nx, ny = (qx - hx) / dist, (qy - hy) / dist
-        rx, ry = c * nx + s * ny, -s * nx + c * ny       # n in the reference frame
-        Sy = rx * rx * Sxx + 2.0 * rx * ry * Sxy + ry * ry * Syy
-        if margin >= ALPHA_SKIP * math.sqrt(max(Sy, 0.0)):
-            return True
-        d = nx * (qx - px) + ny * (qy - py) - radius
-        if corner is not None and Sy > SIGMA_EPS:
-            v, n1, n2 = corner
-            # world-frame covariance of the position error
-            wxx = c * c * Sxx - 2 * c * s * Sxy + s * s * Syy
-            wyy = s * s * Sxx + 2 * c * s * Sxy + c * c * Syy
-            wxy = c * s * (Sxx - Syy) + (c * c - s * s) * Sxy
-            # (1) every outward normal u of the corner's normal cone gives a half-plane containing the whole
-            # (convex) C-obstacle, touching it at v + r u: take the least likely one (largest margin / sd)
-            # instead of the tangent at the Euclidean nearest point
-            th1 = math.atan2(float(n1[1]), float(n1[0]))
-            dth = (math.atan2(float(n2[1]), float(n2[0])) - th1) % (2.0 * math.pi)
-            th = th1 + dth * _CONE_S
-            ux, uy = np.cos(th), np.sin(th)
-            m_u = ux * (hx - float(v[0])) + uy * (hy - float(v[1])) - radius
-            sd_u = np.sqrt(np.maximum(ux * ux * wxx + 2.0 * ux * uy * wxy + uy * uy * wyy, 1e-300))
-            k = int(np.argmax(m_u / sd_u))
-            if m_u[k] / sd_u[k] > margin / math.sqrt(Sy):
-                nx, ny = -float(ux[k]), -float(uy[k])
-                rx, ry = c * nx + s * ny, -s * nx + c * ny
-                Sy = rx * rx * Sxx + 2.0 * rx * ry * Sxy + ry * ry * Syy
-                d = float(ebar[3] * rx + ebar[4] * ry) + float(m_u[k])   # d - ybar = the margin along n
-            P_hp = float(ndtr(-(d - float(ebar[3] * rx + ebar[4] * ry)) / math.sqrt(Sy)))
-            if P_hp < 1e-15:
-                return True
-            # (2) the mitred wedge between the two offset edges also contains the rounded corner: its
-            # probability (a bivariate normal orthant) is used when it is the smaller bound
-            s1 = math.sqrt(max(n1[0] ** 2 * wxx + 2 * n1[0] * n1[1] * wxy + n1[1] ** 2 * wyy, 0.0))
-            s2 = math.sqrt(max(n2[0] ** 2 * wxx + 2 * n2[0] * n2[1] * wxy + n2[1] ** 2 * wyy, 0.0))
-            if s1 > 1e-12 and s2 > 1e-12:
-                rho = (n1[0] * n2[0] * wxx + (n1[0] * n2[1] + n1[1] * n2[0]) * wxy + n1[1] * n2[1] * wyy) / (s1 * s2)
-                a1 = radius - float(n1[0] * (hx - v[0]) + n1[1] * (hy - v[1]))
-                a2 = radius - float(n2[0] * (hx - v[0]) + n2[1] * (hy - v[1]))
-                P_w = bvn_cdf(a1 / s1, a2 / s2, rho)
-                if P_w < 1e-15:
-                    return True
-                if P_w < P_hp:
-                    ybar_now = float(ebar[3] * rx + ebar[4] * ry)
-                    d = ybar_now - math.sqrt(Sy) * float(ndtri(P_w))  # 1 - Phi((d - ybar)/sd) = P_w
-        tests.append((margin, rx, ry, d))
-        return True
-
-    for edges, offset in ((world.edges, None),
-                          (world.moving_edges, world.moving_offset(t_abs) if world.moving_edges.n_poly else None)):
-        if edges.n_poly == 0:
-            continue
-        rows = edges.candidates(p_hat, reach, offset)
-        if rows.size == 0:
-            continue
-        q, dist, inside, edge, tpar = edges.nearest(p_hat, offset, rows)
-        if bool(inside.any()):
-            return ebar, Sigma, 0.0  # the mean is inside a C-space obstacle: P = 1 (6.11)
-        for j in range(len(rows)):
-            corner = edges.corner_normals(int(rows[j]), int(edge[j]), float(tpar[j]))
-            if corner is not None and offset is not None:
-                corner = (corner[0] + offset[int(rows[j])], corner[1], corner[2])
-            if not add(float(q[j, 0]), float(q[j, 1]), float(dist[j]), corner):
-                return ebar, Sigma, 0.0
-    if world.bound_edges.n_poly:
-        hp = world.bound_halfplanes
-        if hp is not None:
-            sd = hp[0] @ p_hat - hp[1]
-            k = int(np.argmin(sd))
-            dk = float(sd[k])
-            if dk <= radius:
-                return ebar, Sigma, 0.0  # outside the operating area (or the footprint is)
-            if dk < reach:
-                add(hx - dk * float(hp[0][k, 0]), hy - dk * float(hp[0][k, 1]), dk)
-        else:
-            q, dist, inside, _, _ = world.bound_edges.nearest(p_hat)
-            if not bool(inside[0]) or not add(float(q[0, 0]), float(q[0, 1]), float(dist[0])):
-                return ebar, Sigma, 0.0
-    surv = 1.0
-    if not tests:
-        return ebar, Sigma, surv
-    tests.sort()
-    for _, rx, ry, d in tests:
-        Sh = Sigma[:, 3] * rx + Sigma[:, 4] * ry           # Sigma h, h = [0, 0, 0, n_ref, 0]
-        Sy_j = float(Sh[3] * rx + Sh[4] * ry)
-        ybar = float(ebar[3] * rx + ebar[4] * ry)
-        P, y_new, S_new = truncate_gaussian(ybar, Sy_j, d)
-        surv *= 1.0 - P
-        if surv <= 0.0:
-            return ebar, Sigma, 0.0
-        if Sy_j > SIGMA_EPS:
-            gain = Sh / Sy_j
-            ebar = ebar + gain * (y_new - ybar)
-            Sigma = Sigma + np.outer(gain, gain * (S_new - Sy_j))
-            Sigma = 0.5 * (Sigma + Sigma.T)
-    return ebar, Sigma, surv
-
 
 def propagate_maneuver(
     trims: TrimLibrary, world: World, state: StatState, m: Maneuver, dt_obs: float,
