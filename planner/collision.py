@@ -24,6 +24,7 @@ FloatArray = NDArray[np.float64]
 
 ALPHA_SKIP = 8.0        # P < 1e-15 beyond this many sigmas: skip the obstacle
 SIGMA_EPS = 1e-14       # m^2: below this the position is deterministic (P is a step function)
+CORNER_ALPHA = 3.7      # corner refinements only where the half-plane P exceeds ~1e-4 (alpha < 3.7)
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
@@ -96,7 +97,8 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
         if margin >= ALPHA_SKIP * math.sqrt(max(Sy, 0.0)):
             return True
         d = nx * (qx - px) + ny * (qy - py) - radius
-        if corner is not None and Sy > SIGMA_EPS:
+        # the corner refinements only ever lower P: not worth their cost where the half-plane P is negligible
+        if corner is not None and Sy > SIGMA_EPS and margin < CORNER_ALPHA * math.sqrt(Sy):
             v, n1, n2 = corner
             # world-frame covariance of the position error
             wxx = c * c * Sxx - 2 * c * s * Sxy + s * s * Syy
