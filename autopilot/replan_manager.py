@@ -195,6 +195,14 @@ class ReplanManager:
             if math.hypot(pose.x_m - g.x_m, pose.y_m - g.y_m) <= g.radius_m:
                 self._wanted = None      # the plan ends in the goal region before a new one could start
                 return
+            if ex.plan is not None and self._wanted != PlanReason.NEW_GOAL:
+                last = ex.plan.maneuvers[-1]
+                end_in_goal = math.hypot(last.end.x_m - g.x_m, last.end.y_m - g.y_m) <= g.radius_m
+                if point.index == len(ex.plan.maneuvers) - 1 and last.kind == "leg" and end_in_goal:
+                    # on the final waypoint leg into the goal the crossing-line rule ends the plan in the goal
+                    # region; a replan from a few decimetres away can only offer short trims that miss it
+                    self._wanted = None
+                    return
         if point is None:
             start = initial_state(nu0, ebar_pose, error_covariance(nav, pose.psi_rad))
             prefix: tuple[Maneuver, ...] = ()

@@ -61,16 +61,13 @@ def test_two_islands_in_paper_waves_reaches_the_goal_without_collision(paper_mis
     print(json.dumps(r.summary(), indent=1))
     assert r.reached_goal and not r.collided
     assert r.min_clearance_m > 0.0
-    assert r.plans_adopted >= 1 and r.time_s < 90.0
+    assert r.plans_adopted >= 1 and r.time_s < 60.0
     assert not (set(r.failsafes) - {"planner_timeout"})
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "DEFECT (issue 6 note): near the goal the loop replans from a few decimetres away and adopts short trim "
-    "plans (ba, a, d, i(cw), d, id, h(aw)) whose nominal end is in the goal region but whose flown end is not; "
-    "seed 1 then needs 75.5 s instead of ~36 s. Which seeds dither depends chaotically on small model changes "
-    "(it appeared with the closest-approach sampling and again with the mean-delay termination)."))
 def test_two_islands_mission_time_has_no_near_goal_dithering(paper_mission):
+    """Seed 1 once needed 75.5 s: replans from a few decimetres before the goal offered short trim plans that
+    missed it; the final waypoint leg into the goal is now left to finish (ReplanManager.maybe_submit)."""
     r = paper_mission
     assert r.time_s < 60.0
 
@@ -129,12 +126,11 @@ def test_along_track_band_is_too_narrow_by_a_known_factor(band_missions):
     (the plant has a 0.1 s thrust lag and a 180 deg/s azimuth slew: an ideal actuator brings the
     shares to ~55 % / 85 %), the crossing-line termination is detected on the 20 Hz grid (up to
     u dt = 7.5 mm late while the prediction restarts at exactly 0), and the EKF's noise is fed back.
-    This pins the gap so that a change that widens it fails, and one that closes it is noticed.
-    (z mean was +0.48 before the planner's mean-delay termination transform, +0.51 with it.)"""
+    This pins the gap so that a change that widens it fails, and one that closes it is noticed."""
     z, _, n_eff = _pooled(band_missions, "along")
     print(f"along: within 1 sigma {np.mean(np.abs(z) <= 1):.1%}, 2 sigma {np.mean(np.abs(z) <= 2):.1%}, "
           f"z mean {z.mean():+.2f} sd {z.std():.2f}, n_eff {n_eff:.0f}")
-    assert abs(z.mean()) < 0.6
+    assert abs(z.mean()) < 0.5
     assert 1.0 < z.std() < 2.2
     assert np.mean(np.abs(z) <= 2) > 0.70
 
