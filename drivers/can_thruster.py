@@ -24,7 +24,7 @@ from drivers.config import CanConfig
 from drivers.errors import BusOpenError, LinkClosedError
 from drivers.limits import clamp_setpoint
 from drivers.stats import LinkCounters
-from drivers.watchdog import CommandWatchdog
+from drivers.watchdog import CommandWatchdog, WatchdogDevice
 
 CMD_NAME = "THRUSTER_CMD"
 STATUS_NAME = "THRUSTER_STATUS"
@@ -273,7 +273,7 @@ class CanThrusterLink(_CanEndpoint):
         self.counters.on_rx(t_ns)
 
 
-class CanThrusterDevice(_CanEndpoint):
+class CanThrusterDevice(_CanEndpoint, WatchdogDevice):
     """The thruster's side (for the simulator): obeys valid THRUSTER_CMD frames, stops on a timeout.
 
     A frame whose counter repeats the previous one is rejected ("counter_stale"); a jump is
@@ -323,14 +323,6 @@ class CanThrusterDevice(_CanEndpoint):
         )
         self.counters.on_rx(t_ns)
 
-    def setpoint(self) -> ThrusterCommand:
-        """The command in force now: the last valid one, or zero thrust once it is older than the timeout."""
-        return self.watchdog.setpoint(self.clock.now_ns())
-
-    @property
-    def timed_out(self) -> bool:
-        return self.watchdog.timed_out(self.clock.now_ns())
-
     def send_status(
         self,
         thrust_n: float,
@@ -342,10 +334,7 @@ class CanThrusterDevice(_CanEndpoint):
     ) -> bool:
         """Send one THRUSTER_STATUS; fault defaults to CMD_TIMEOUT while timed out, else OK."""
         now = self.clock.now_ns()
-        if fault is None:
-            fault = self.watchdog.fault(now)
-        if enabled is None:
-            enabled = self.watchdog.setpoint(now).enable
+        fault, enabled = self.watchdog.status_defaults(now, fault, enabled)
         return self._send(
             self.codec.status_id,
             self.codec.encode_status(thrust_n, rpm, azimuth_rad, temperature_c, fault, enabled),

@@ -19,7 +19,7 @@ from drivers.errors import LinkClosedError
 from drivers.limits import clamp_setpoint
 from drivers.mavlink_core import MavEndpoint
 from drivers.stats import LinkCounters
-from drivers.watchdog import CommandWatchdog
+from drivers.watchdog import CommandWatchdog, WatchdogDevice
 
 STATUS_ACTIVE = 0x3F
 N_STATUS = 6
@@ -137,7 +137,7 @@ def status_from_msg(m: Any, t_ns: int) -> ThrusterStatus | str:
     )
 
 
-class MavlinkThrusterDevice:
+class MavlinkThrusterDevice(WatchdogDevice):
     """The thruster controller's side (for the simulator): obeys SET_ACTUATOR_CONTROL_TARGET, reports status.
 
     Commands must be addressed to this endpoint (or broadcast), group 0, finite, within [-1, 1],
@@ -197,13 +197,6 @@ class MavlinkThrusterDevice:
         )
         self.counters.on_rx(t_ns)
 
-    def setpoint(self) -> ThrusterCommand:
-        return self.watchdog.setpoint(self.clock.now_ns())
-
-    @property
-    def timed_out(self) -> bool:
-        return self.watchdog.timed_out(self.clock.now_ns())
-
     def send_status(
         self,
         thrust_n: float,
@@ -214,10 +207,7 @@ class MavlinkThrusterDevice:
         enabled: bool | None = None,
     ) -> bool:
         now = self.clock.now_ns()
-        if fault is None:
-            fault = self.watchdog.fault(now)
-        if enabled is None:
-            enabled = self.watchdog.setpoint(now).enable
+        fault, enabled = self.watchdog.status_defaults(now, fault, enabled)
         values = [thrust_n, azimuth_rad, rpm, temperature_c, float(int(fault)), 1.0 if enabled else 0.0]
         msg = self.ep.mav.actuator_output_status_encode(now // 1000, STATUS_ACTIVE, values + [0.0] * 26)
         ok = self.ep.send(msg)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from autopilot.clock import Clock
 from autopilot.messages import ThrusterCommand, ThrusterFault
 
 
@@ -38,3 +39,25 @@ class CommandWatchdog:
             if self.last is not None and self.timed_out(now_ns)
             else ThrusterFault.OK
         )
+
+    def status_defaults(self, now_ns: int, fault: ThrusterFault | None,
+                        enabled: bool | None) -> tuple[ThrusterFault, bool]:
+        """A status report's fault and enabled flag, defaulted from the watchdog where not given."""
+        return (self.fault(now_ns) if fault is None else fault,
+                self.setpoint(now_ns).enable if enabled is None else enabled)
+
+
+class WatchdogDevice:
+    """The part every thruster device side shares: its setpoint and timeout through a CommandWatchdog.
+    Subclasses set `self.watchdog` and `self.clock`."""
+
+    watchdog: CommandWatchdog
+    clock: Clock
+
+    def setpoint(self) -> ThrusterCommand:
+        """The command in force now: the last valid one, or zero thrust once it is older than the timeout."""
+        return self.watchdog.setpoint(self.clock.now_ns())
+
+    @property
+    def timed_out(self) -> bool:
+        return self.watchdog.timed_out(self.clock.now_ns())
