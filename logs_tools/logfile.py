@@ -25,11 +25,11 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from autopilot.loop_config import LoopConfig, loop_config_from_dict
+from logs_tools.recover import MCAP_MAGIC, check_mcap_start
 from planner.errors import ConfigError, RiskpilotError
 from planner.vessel import VesselConfig
 from planner.world import World
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 CONFIG_METADATA = "riskpilot.config"
 
 
@@ -43,22 +43,13 @@ def _recover_hint(path: Path) -> str:
 
 def check_mcap(path: Path) -> int:
     """Size of a complete MCAP file at `path`; LogError (naming it) for anything else."""
-    if not path.exists():
-        raise LogError(f"{path}: no such file")
-    if path.is_dir():
-        raise LogError(f"{path}: is a directory, expected an MCAP file")
-    size = path.stat().st_size
-    if size == 0:
-        raise LogError(f"{path}: is empty (0 bytes), not an MCAP log")
+    size = check_mcap_start(path, LogError, "MCAP log")
     try:
         with path.open("rb") as f:
-            head = f.read(len(MCAP_MAGIC))
             f.seek(max(0, size - len(MCAP_MAGIC)))
             tail = f.read(len(MCAP_MAGIC))
     except OSError as exc:
         raise LogError(f"{path}: cannot be read ({exc.strerror})") from None
-    if head != MCAP_MAGIC:
-        raise LogError(f"{path}: is not an MCAP file (it does not start with the MCAP magic bytes)")
     if size < 2 * len(MCAP_MAGIC) + 1 or tail != MCAP_MAGIC:
         raise LogError(f"{path}: is truncated (no MCAP footer, the writer did not finish); {_recover_hint(path)}")
     return size

@@ -60,21 +60,23 @@ class RecoverReport:
         )
 
 
-def _check_input(path: Path) -> int:
+def check_mcap_start(path: Path, error: type[RiskpilotError], noun: str) -> int:
+    """Size of the file at `path` if it exists, is readable and starts with the MCAP magic; else `error`
+    naming it (one sentence).  `noun` names what was expected ("MCAP file", "MCAP log")."""
     if not path.exists():
-        raise RecoverError(f"{path}: no such file")
+        raise error(f"{path}: no such file")
     if path.is_dir():
-        raise RecoverError(f"{path}: is a directory, expected an MCAP file")
+        raise error(f"{path}: is a directory, expected an MCAP file")
     size = path.stat().st_size
     if size == 0:
-        raise RecoverError(f"{path}: is empty (0 bytes), not an MCAP file")
+        raise error(f"{path}: is empty (0 bytes), not an {noun}")
     try:
         with path.open("rb") as f:
             head = f.read(len(MCAP_MAGIC))
     except OSError as exc:
-        raise RecoverError(f"{path}: cannot be read ({exc.strerror})") from None
-    if head != MCAP_MAGIC[: len(head)] or len(head) < len(MCAP_MAGIC):
-        raise RecoverError(f"{path}: is not an MCAP file (it does not start with the MCAP magic bytes)")
+        raise error(f"{path}: cannot be read ({exc.strerror})") from None
+    if head != MCAP_MAGIC:
+        raise error(f"{path}: is not an MCAP file (it does not start with the MCAP magic bytes)")
     return size
 
 
@@ -123,7 +125,7 @@ class _Copier:
 def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[str]) -> RecoverReport:
     """Copy every complete record of `broken_path` into a valid indexed MCAP at `fixed_path`."""
     src, dst = Path(broken_path), Path(fixed_path)
-    size = _check_input(src)
+    size = check_mcap_start(src, RecoverError, "MCAP file")
     if dst.exists() and dst.resolve() == src.resolve():
         raise RecoverError(f"{dst}: the recovered file must not overwrite the broken one")
     chunks = bad_chunks = bad_chunk_bytes = 0
