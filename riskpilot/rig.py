@@ -104,9 +104,9 @@ def _env() -> dict[str, str]:
     return dict(os.environ, PYTHONUNBUFFERED="1")
 
 
-def start_can_server(port: int, timeout_s: float = 15.0) -> subprocess.Popen[bytes]:
-    """python -m can_remote hosting virtual channel 'hil' on 127.0.0.1:port; returns once it accepts."""
-    proc = subprocess.Popen([sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "hil", "-H", "127.0.0.1",
+def start_can_server(port: int, timeout_s: float = 15.0, channel: str = "hil") -> subprocess.Popen[bytes]:
+    """python -m can_remote hosting virtual `channel` on 127.0.0.1:port; returns once it accepts."""
+    proc = subprocess.Popen([sys.executable, "-m", "can_remote", "-i", "virtual", "-c", channel, "-H", "127.0.0.1",
                              "-p", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     end = time.monotonic() + timeout_s
     while True:

@@ -25,6 +25,7 @@ from drivers.mavlink_gcs import MavlinkPeer
 from drivers.mavlink_nav import GeoOrigin
 from drivers.mavlink_thruster import MavlinkThrusterDevice, MavlinkThrusterLink
 from drivers.mavlink_vehicle import MavlinkStateSource, MavlinkVehicleLink, VehicleOptions
+from riskpilot import rig
 
 LIMITS = ThrusterLimits(max_thrust_n=8.0, azimuth_limit_rad=math.radians(150.0), reverse_thrust=True)
 TIMEOUT_NS = 300_000_000
@@ -47,19 +48,7 @@ def free_udp_port() -> int:
 
 def start_can_remote(port: int, channel: str = "hil") -> subprocess.Popen[bytes]:
     """`python -m can_remote` on 127.0.0.1:port (a virtual bus in its own process); waits until it listens."""
-    proc = subprocess.Popen([sys.executable, "-m", "can_remote", "-i", "virtual", "-c", channel,
-                             "-H", "127.0.0.1", "-p", str(port)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    end = time.monotonic() + 10.0
-    while True:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
-                return proc
-        except OSError:
-            if proc.poll() is not None or time.monotonic() > end:
-                proc.kill()
-                raise RuntimeError("python -m can_remote did not start") from None
-            time.sleep(0.05)
+    return rig.start_can_server(port, timeout_s=10.0, channel=channel)
 
 
 def wait_until(pred: Callable[[], Any], timeout_s: float = 2.0, step_s: float = 0.005) -> Any:

@@ -11,6 +11,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from riskpilot import rig
+
 REPO = Path(__file__).resolve().parent.parent.parent
 HIL_EXAMPLE = REPO / "deploy" / "hil.toml"
 
@@ -39,19 +41,7 @@ def wait_until(pred: Callable[[], Any], timeout_s: float = 3.0, step_s: float = 
 
 def start_can_server(port: int) -> subprocess.Popen[bytes]:
     """python -m can_remote hosting virtual channel 'hil' on 127.0.0.1:port; returns once it accepts."""
-    proc = subprocess.Popen([sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "hil",
-                             "-H", "127.0.0.1", "-p", str(port)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    end = time.monotonic() + 10.0
-    while True:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
-                return proc
-        except OSError:
-            if proc.poll() is not None or time.monotonic() > end:
-                proc.kill()
-                raise RuntimeError("python -m can_remote did not start") from None
-            time.sleep(0.05)
+    return rig.start_can_server(port, timeout_s=10.0)
 
 
 def example_text() -> str:
@@ -106,15 +96,7 @@ def start_hil(config: Path, *extra: str) -> subprocess.Popen[str]:
 
 def stop(p: subprocess.Popen[Any], sig: int = 15, timeout_s: float = 5.0) -> tuple[int, str, str]:
     """Send `sig`, wait; (returncode, stdout, stderr).  Kills it if it does not exit in time."""
-    if p.poll() is None:
-        p.send_signal(sig)
-    try:
-        out, err = p.communicate(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        out, err = p.communicate()
-        return -999, out or "", err or ""
-    return p.returncode, out or "", err or ""
+    return rig.stop_process(p, sig, timeout_s)
 
 
 def summary(stdout: str) -> dict[str, str]:
