@@ -73,7 +73,11 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
     p_hat = np.array([hx, hy])
     radius = world.footprint_radius_m
     Sxx, Sxy, Syy = float(Sigma[3, 3]), float(Sigma[3, 4]), float(Sigma[4, 4])
-    reach = radius + ALPHA_SKIP * math.sqrt(max(Sxx + Syy, 0.0))  # >= 8 sd in any direction
+    # the largest position variance over directions (the 2x2 block's top eigenvalue): every per-obstacle
+    # test below skips at margin >= ALPHA_SKIP sqrt(n' S n) <= ALPHA_SKIP sqrt(lam_max), so this reach loses none
+    half_tr, half_df = 0.5 * (Sxx + Syy), 0.5 * (Sxx - Syy)
+    lam_max = half_tr + math.sqrt(half_df * half_df + Sxy * Sxy)
+    reach = radius + ALPHA_SKIP * math.sqrt(max(lam_max, 0.0))  # >= 8 sd in any direction
     if not world.moving_edges.n_poly and world.clearance_field().lower_bound(hx, hy) > reach - radius:
         return ebar, Sigma, 1.0  # broad phase: nothing within 8 sd of the mean (static clearance grid)
     tests: list[tuple[float, float, float, float]] = []  # (margin, n_ref_x, n_ref_y, d)

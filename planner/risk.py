@@ -7,6 +7,7 @@ survives with prod (1 - P_kj) (eq 7) and costs g = T / (1 - P_hit) (eq 5).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -77,18 +78,23 @@ def propagate_maneuver(
     tau = 0.0
     if samples is not None:
         samples.append(Sample(state.t_s, m.reference(np.array([0.0]))[0], ebar.copy(), Sigma.copy()))
-    refs = m.reference(np.cumsum(steps)) if steps else np.zeros((0, 3))
     worst_point = with_risk and trims.cfg.planner.sample_at == "closest"
     last_sample = -math.inf
+    ends = np.cumsum(steps)
     if worst_point and steps:
-        # the reference on the whole closest-approach search grid, in one call
+        # the reference at the interval ends and on the whole closest-approach search grid, in one call
         n_grid = int(math.ceil(T / CLOSEST_STEP_S - 1e-9))
         grid = np.arange(1, n_grid + 1, dtype=np.float64) * (T / n_grid)
-        grid_ref = m.reference(grid)
+        both = m.reference(np.concatenate([ends, grid]))
+        refs, grid_ref = both[:len(steps)], both[len(steps):]
         if world.moving_edges.n_poly:
             grid_clear = world.clearance(grid_ref[:, 0:2], t0_abs + state.t_s + grid)
         else:
             grid_clear = world.clearance_field().lower_bounds(grid_ref[:, 0:2])
+        g_list: list[float] = grid.tolist()
+        c_list: list[float] = grid_clear.tolist()
+    else:
+        refs = m.reference(ends) if steps else np.zeros((0, 3))
     for k, h in enumerate(steps):
         tau_a = tau
         tau += h
@@ -97,12 +103,13 @@ def propagate_maneuver(
             # sample this interval where the reference comes closest to an obstacle (not at its end),
             # so that a brief close pass between two grid points is not missed (analytic-risk.md 4.7)
             # candidates: grid points in (tau_a, tau], at least dt_obs / 2 after the previous sample (two
-            # tests of one close pass would count it twice)
-            sel = np.flatnonzero((grid > tau_a + 1e-9) & (grid <= tau + 1e-9) & (grid >= last_sample + 0.5 * dt_obs - 1e-9))
+            # tests of one close pass would count it twice); the grid is sorted, the first minimum wins
+            lo = max(bisect.bisect_right(g_list, tau_a + 1e-9), bisect.bisect_left(g_list, last_sample + 0.5 * dt_obs - 1e-9))
+            hi = bisect.bisect_right(g_list, tau + 1e-9)
             ref_s = refs[k]
-            if sel.size:
-                j = int(sel[np.argmin(grid_clear[sel])])
-                t_sample = float(grid[j])
+            if lo < hi:
+                j = min(range(lo, hi), key=c_list.__getitem__)
+                t_sample = g_list[j]
                 ref_s = grid_ref[j]
         last_sample = t_sample
         if t_sample < tau - 1e-9:

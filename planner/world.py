@@ -160,7 +160,8 @@ class ClearanceField:
         j = round((y - self.y0) / self.step)
         if i < 0 or j < 0 or i >= self.nx or j >= self.ny:
             return -math.inf
-        return self.rows[i][j] - 0.7072 * self.step
+        # 1-Lipschitz: the node's clearance less the exact distance to the node (<= half a cell diagonal)
+        return self.rows[i][j] - math.hypot(x - (self.x0 + i * self.step), y - (self.y0 + j * self.step)) - 1e-12
 
     def lower_bounds(self, pts: FloatArray) -> FloatArray:
         """Vectorised lower_bound for points (m, 2)."""
