@@ -104,7 +104,8 @@ def propagate_maneuver(
             # so that a brief close pass between two grid points is not missed (analytic-risk.md 4.7)
             # candidates: grid points in (tau_a, tau], at least dt_obs / 2 after the previous sample (two
             # tests of one close pass would count it twice); the grid is sorted, the first minimum wins
-            lo = max(bisect.bisect_right(g_list, tau_a + 1e-9), bisect.bisect_left(g_list, last_sample + 0.5 * dt_obs - 1e-9))
+            lo = max(bisect.bisect_right(g_list, tau_a + 1e-9),
+                     bisect.bisect_left(g_list, last_sample + 0.5 * dt_obs - 1e-9))
             hi = bisect.bisect_right(g_list, tau + 1e-9)
             ref_s = refs[k]
             if lo < hi:
