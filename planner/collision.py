@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import log_ndtr, ndtr, ndtri
 
+from planner.geometry import EdgeSet
 from planner.world import World
 
 FloatArray = NDArray[np.float64]
@@ -59,6 +60,67 @@ def bvn_cdf(h: float, k: float, rho: float) -> float:
     return min(1.0, max(0.0, base + 0.5 * top * float(np.dot(_GL_W, f)) / (2.0 * math.pi)))
 
 
+_Edge = tuple[float, float, float, float, float]
+_Corner = tuple[float, float, float, float, float, float]
+
+
+def _edge_tables(edges: EdgeSet) -> tuple[list[list[_Edge]], list[list[_Corner | None]]]:
+    """Per polygon its real edges as (sx, sy, vx, vy, 1/len2) and per vertex, if convex, the vertex and
+    the outward unit normals of its two incident edges; Python floats, built once per EdgeSet (the
+    per-sample queries touch a handful of edges, where scalar code beats numpy's per-call overhead)."""
+    cached = edges.__dict__.get("_scalar_tables")
+    if cached is not None:
+        return cached  # type: ignore[no-any-return]
+    tab: list[list[_Edge]] = []
+    corners: list[list[_Corner | None]] = []
+    for row in range(edges.n_poly):
+        n = int(edges.n_edges[row])
+        st, vec, inv = edges.start[row].tolist(), edges.vec[row].tolist(), edges.inv_len2[row].tolist()
+        tab.append([(st[k][0], st[k][1], vec[k][0], vec[k][1], inv[k]) for k in range(n)])
+        cs: list[_Corner | None] = []
+        for k in range(n):
+            c = edges.corner_normals(row, k, 0.0)
+            cs.append(None if c is None else (float(c[0][0]), float(c[0][1]), float(c[1][0]), float(c[1][1]),
+                                              float(c[2][0]), float(c[2][1])))
+        corners.append(cs)
+    out = (tab, corners)
+    object.__setattr__(edges, "_scalar_tables", out)
+    return out
+
+
+def _nearest_one(tab: list[_Edge], px: float, py: float, ox: float, oy: float
+                 ) -> tuple[float, float, float, bool, int, float]:
+    """EdgeSet.nearest for one point and one polygon (translated by (ox, oy)), in scalar arithmetic with
+    the same operations: (qx, qy, dist, inside, edge, t); the first nearest edge wins, as argmin."""
+    best_d2 = math.inf
+    bq = (0.0, 0.0)
+    be, bt = 0, 0.0
+    crossings = 0
+    for k, (sx, sy, vx, vy, inv) in enumerate(tab):
+        sx += ox
+        sy += oy
+        rx, ry = px - sx, py - sy
+        t = (rx * vx + ry * vy) * inv
+        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+        dx, dy = rx - t * vx, ry - t * vy
+        d2 = dx * dx + dy * dy
+        if d2 < best_d2:
+            best_d2, be, bt = d2, k, t
+            bq = (sx + t * vx, sy + t * vy)
+        if (sy > py) != (sy + vy > py) and px < sx + (py - sy) * vx / vy:
+            crossings += 1
+    return bq[0], bq[1], math.sqrt(best_d2), crossings % 2 == 1, be, bt
+
+
+def _corner_at(corners: list[_Corner | None], n: int, edge: int, t: float) -> _Corner | None:
+    """EdgeSet.corner_normals from the table: the convex vertex the nearest point (edge, t) sits on."""
+    if t <= 1e-9:
+        return corners[edge]
+    if t >= 1.0 - 1e-9:
+        return corners[(edge + 1) % n]
+    return None
+
+
 def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: FloatArray,
                            Sigma: FloatArray) -> tuple[FloatArray, FloatArray, float]:
     """Test every obstacle (and the bounds) at one sample; return updated (ebar, Sigma) and survival.
@@ -82,8 +144,7 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
         return ebar, Sigma, 1.0  # broad phase: nothing within 8 sd of the mean (static clearance grid)
     tests: list[tuple[float, float, float, float]] = []  # (margin, n_ref_x, n_ref_y, d)
 
-    def add(qx: float, qy: float, dist: float,
-            corner: tuple[FloatArray, FloatArray, FloatArray] | None = None) -> bool:
+    def add(qx: float, qy: float, dist: float, corner: _Corner | None = None) -> bool:
         """Queue the test towards boundary point q at `dist` from p_hat; False: the mean is inside.
 
         Half-plane (eq 6) through q.  If q is a convex corner, the half-plane is the least likely of the
@@ -103,7 +164,7 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
         d = nx * (qx - px) + ny * (qy - py) - radius
         # the corner refinements only ever lower P: not worth their cost where the half-plane P is negligible
         if corner is not None and Sy > SIGMA_EPS and margin < CORNER_ALPHA * math.sqrt(Sy):
-            v, n1, n2 = corner
+            vx_, vy_, n1x, n1y, n2x, n2y = corner
             # world-frame covariance of the position error
             wxx = c * c * Sxx - 2 * c * s * Sxy + s * s * Syy
             wyy = s * s * Sxx + 2 * c * s * Sxy + c * c * Syy
@@ -111,11 +172,11 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
             # (1) every outward normal u of the corner's normal cone gives a half-plane containing the whole
             # (convex) C-obstacle, touching it at v + r u: take the least likely one (largest margin / sd)
             # instead of the tangent at the Euclidean nearest point
-            th1 = math.atan2(float(n1[1]), float(n1[0]))
-            dth = (math.atan2(float(n2[1]), float(n2[0])) - th1) % (2.0 * math.pi)
+            th1 = math.atan2(n1y, n1x)
+            dth = (math.atan2(n2y, n2x) - th1) % (2.0 * math.pi)
             th = th1 + dth * _CONE_S
             ux, uy = np.cos(th), np.sin(th)
-            m_u = ux * (hx - float(v[0])) + uy * (hy - float(v[1])) - radius
+            m_u = ux * (hx - vx_) + uy * (hy - vy_) - radius
             sd_u = np.sqrt(np.maximum(ux * ux * wxx + 2.0 * ux * uy * wxy + uy * uy * wyy, 1e-300))
             k = int(np.argmax(m_u / sd_u))
             if m_u[k] / sd_u[k] > margin / math.sqrt(Sy):
@@ -128,12 +189,12 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
                 return True
             # (2) the mitred wedge between the two offset edges also contains the rounded corner: its
             # probability (a bivariate normal orthant) is used when it is the smaller bound
-            s1 = math.sqrt(max(n1[0] ** 2 * wxx + 2 * n1[0] * n1[1] * wxy + n1[1] ** 2 * wyy, 0.0))
-            s2 = math.sqrt(max(n2[0] ** 2 * wxx + 2 * n2[0] * n2[1] * wxy + n2[1] ** 2 * wyy, 0.0))
+            s1 = math.sqrt(max(n1x ** 2 * wxx + 2 * n1x * n1y * wxy + n1y ** 2 * wyy, 0.0))
+            s2 = math.sqrt(max(n2x ** 2 * wxx + 2 * n2x * n2y * wxy + n2y ** 2 * wyy, 0.0))
             if s1 > 1e-12 and s2 > 1e-12:
-                rho = (n1[0] * n2[0] * wxx + (n1[0] * n2[1] + n1[1] * n2[0]) * wxy + n1[1] * n2[1] * wyy) / (s1 * s2)
-                a1 = radius - float(n1[0] * (hx - v[0]) + n1[1] * (hy - v[1]))
-                a2 = radius - float(n2[0] * (hx - v[0]) + n2[1] * (hy - v[1]))
+                rho = (n1x * n2x * wxx + (n1x * n2y + n1y * n2x) * wxy + n1y * n2y * wyy) / (s1 * s2)
+                a1 = radius - (n1x * (hx - vx_) + n1y * (hy - vy_))
+                a2 = radius - (n2x * (hx - vx_) + n2y * (hy - vy_))
                 P_w = bvn_cdf(a1 / s1, a2 / s2, rho)
                 if P_w < 1e-15:
                     return True
@@ -150,14 +211,16 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
         rows = edges.candidates(p_hat, reach, offset)
         if rows.size == 0:
             continue
-        q, dist, inside, edge, tpar = edges.nearest(p_hat, offset, rows)
-        if bool(inside.any()):
-            return ebar, Sigma, 0.0  # the mean is inside a C-space obstacle: P = 1 (6.11)
-        for j in range(len(rows)):
-            corner = edges.corner_normals(int(rows[j]), int(edge[j]), float(tpar[j]))
+        tab, corners = _edge_tables(edges)
+        for row in rows.tolist():
+            ox, oy = (0.0, 0.0) if offset is None else (float(offset[row, 0]), float(offset[row, 1]))
+            qx, qy, dist, inside, edge, tpar = _nearest_one(tab[row], hx, hy, ox, oy)
+            if inside:
+                return ebar, Sigma, 0.0  # the mean is inside a C-space obstacle: P = 1 (6.11)
+            corner = _corner_at(corners[row], len(tab[row]), edge, tpar)
             if corner is not None and offset is not None:
-                corner = (corner[0] + offset[int(rows[j])], corner[1], corner[2])
-            if not add(float(q[j, 0]), float(q[j, 1]), float(dist[j]), corner):
+                corner = (corner[0] + ox, corner[1] + oy) + corner[2:]
+            if not add(qx, qy, dist, corner):
                 return ebar, Sigma, 0.0
     if world.bound_edges.n_poly:
         hp = world.bound_halfplanes
@@ -170,8 +233,8 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
             if dk < reach:
                 add(hx - dk * float(hp[0][k, 0]), hy - dk * float(hp[0][k, 1]), dk)
         else:
-            q, dist, inside, _, _ = world.bound_edges.nearest(p_hat)
-            if not bool(inside[0]) or not add(float(q[0, 0]), float(q[0, 1]), float(dist[0])):
+            bq, bdist, binside, _, _ = world.bound_edges.nearest(p_hat)
+            if not bool(binside[0]) or not add(float(bq[0, 0]), float(bq[0, 1]), float(bdist[0])):
                 return ebar, Sigma, 0.0
     surv = 1.0
     if not tests:
