@@ -9,7 +9,7 @@ Section -> validator (the owner of each section):
 | [failsafe] | `autopilot.failsafe.failsafe_config_from_dict` |
 | [estimator] | `autopilot.estimator.estimator_config_from_dict` |
 | [drivers] [mavlink] [can] | `drivers.config.drivers_config_from_dict` |
-| [sim] (optional: a combined service + HIL file) | `hil_sim.sim_config.parse_sim` and `hil_sim.hil.parse_hil` |
+| [sim] (optional: a combined service + HIL file) | `hil_sim.sim_config.parse_sim` and `hil_sim.hil_config.parse_hil` |
 | [logging] [mission] | this module (`LOGGING_FIELDS`, `MISSION_FIELDS`) |
 
 Every error is one `ConfigError` naming the file and `section.key`; the CLI prints it as one line
@@ -205,7 +205,7 @@ def load_service_config(path: str | os.PathLike[str], *, scenario: str | None = 
                           "station, set 'mavlink'")
     has_sim = "sim" in data
     if has_sim:
-        from hil_sim.hil import parse_hil
+        from hil_sim.hil_config import parse_hil
         from hil_sim.sim_config import parse_sim
 
         sim_table = data["sim"]

@@ -8,7 +8,7 @@ import pytest
 from _hil_helpers import HIL_EXAMPLE, REPO, example_text
 
 from autopilot.config import load_vessel
-from hil_sim.hil import build_sim, config_reference_markdown, load_hil_config, parse_hil, peer_url
+from hil_sim.hil_config import build_sim, config_reference_markdown, load_hil_config, parse_hil, peer_url
 from planner.errors import ConfigError
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from autopilot.config import load_vessel
 from autopilot.messages import ThrusterFault
-from hil_sim.hil import FaultSchedule, Window
+from hil_sim.hil_config import FaultSchedule, Window
 from hil_sim.sensors import GnssFix, GyroReading, HeadingReading
 from hil_sim.sim_config import parse_sim
 from hil_sim.vessel_sim import Faults, NavOutput, ThermalParams, VesselSim
