@@ -54,6 +54,12 @@ class Heuristic:
         self.hi = np.array([p.max(axis=0) for p in self.polys]).reshape(-1, 2)
         self.ea = np.vstack([a for a, _ in edges]) if edges else np.zeros((0, 2))
         self.eb = np.vstack([b for _, b in edges]) if edges else np.zeros((0, 2))
+        # rows for segments_clear's broadcasting: both edge ends [ea, eb], edge starts and edge vectors
+        self._ends_x = np.concatenate([self.ea[:, 0], self.eb[:, 0]])[None, :]
+        self._ends_y = np.concatenate([self.ea[:, 1], self.eb[:, 1]])[None, :]
+        self._eax, self._eay = self.ea[:, 0][None, :], self.ea[:, 1][None, :]
+        e = self.eb - self.ea
+        self._ex, self._ey = e[:, 0][None, :], e[:, 1][None, :]
         goal = world.goal.xy()
         nodes = [goal] + [v for p in self.polys for v in p]
         self.nodes = np.array(nodes)
@@ -96,18 +102,19 @@ class Heuristic:
         """
         if len(self.ea) == 0 or len(a) == 0:
             return np.ones(len(a), dtype=bool)
-        d = (b - a)[:, None, :]                       # (k, 1, 2)
-        A = a[:, None, :]
-        ea, eb = self.ea[None], self.eb[None]         # (1, E, 2)
-        c1 = d[..., 0] * (ea[..., 1] - A[..., 1]) - d[..., 1] * (ea[..., 0] - A[..., 0])
-        c2 = d[..., 0] * (eb[..., 1] - A[..., 1]) - d[..., 1] * (eb[..., 0] - A[..., 0])
-        e = eb - ea
-        c3 = e[..., 0] * (A[..., 1] - ea[..., 1]) - e[..., 1] * (A[..., 0] - ea[..., 0])
-        B = b[:, None, :]
-        c4 = e[..., 0] * (B[..., 1] - ea[..., 1]) - e[..., 1] * (B[..., 0] - ea[..., 0])
+        k, n = len(a), len(self.ea)
+        ax, ay = a[:, 0:1], a[:, 1:2]
+        dx, dy = b[:, 0:1] - ax, b[:, 1:2] - ay
+        # the edge ends against the segment's line (both ends at once: c1 | c2), then the segment's ends
+        # against each edge's line (c3 for a, c4 for b)
+        c12 = dx * (self._ends_y - ay) - dy * (self._ends_x - ax)
+        q = np.concatenate([a, b])
+        c34 = self._ex * (q[:, 1:2] - self._eay) - self._ey * (q[:, 0:1] - self._eax)
         eps = 1e-12
-        proper = (((c1 > eps) & (c2 < -eps)) | ((c1 < -eps) & (c2 > eps))) & \
-                 (((c3 > eps) & (c4 < -eps)) | ((c3 < -eps) & (c4 > eps)))
+        pos12, neg12 = c12 > eps, c12 < -eps
+        pos34, neg34 = c34 > eps, c34 < -eps
+        proper = ((pos12[:, :n] & neg12[:, n:]) | (neg12[:, :n] & pos12[:, n:])) & \
+                 ((pos34[:k] & neg34[k:]) | (neg34[:k] & pos34[k:]))
         return np.asarray(~proper.any(axis=1), dtype=bool)
 
     def _visibility_matrix(self) -> NDArray[np.bool_]:
