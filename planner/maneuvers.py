@@ -26,18 +26,22 @@ PROJECTED_INDEX = {TIME: None, HEADING: 5, CROSSING: 3}
 LEG_TRIM = "b"  # waypoint legs are driven at (U, 0)
 
 
-def advance(pose: Pose, nu: FloatArray | tuple[float, float, float], tau: float) -> Pose:
-    """Reference pose after `tau` seconds of constant body velocity `nu` = [u, v, r] (scalar math)."""
+def displacement(nu: FloatArray | tuple[float, float, float], tau: float) -> tuple[float, float, float]:
+    """Motion over `tau` seconds of constant body velocity `nu` = [u, v, r] in the start body frame:
+    (bx, by, heading change).  advance rotates it onto the start pose."""
     u, v, r = float(nu[0]), float(nu[1]), float(nu[2])
     if abs(r) < 1e-12:
-        bx, by = u * tau, v * tau
-    else:
-        th = r * tau
-        s, c = math.sin(th), math.cos(th)
-        bx = (s * u + (c - 1.0) * v) / r
-        by = ((1.0 - c) * u + s * v) / r
+        return u * tau, v * tau, r * tau
+    th = r * tau
+    s, c = math.sin(th), math.cos(th)
+    return (s * u + (c - 1.0) * v) / r, ((1.0 - c) * u + s * v) / r, r * tau
+
+
+def advance(pose: Pose, nu: FloatArray | tuple[float, float, float], tau: float) -> Pose:
+    """Reference pose after `tau` seconds of constant body velocity `nu` = [u, v, r] (scalar math)."""
+    bx, by, dpsi = displacement(nu, tau)
     cp, sp = math.cos(pose.psi_rad), math.sin(pose.psi_rad)
-    return Pose(pose.x_m + cp * bx - sp * by, pose.y_m + sp * bx + cp * by, pose.psi_rad + r * tau)
+    return Pose(pose.x_m + cp * bx - sp * by, pose.y_m + sp * bx + cp * by, pose.psi_rad + dpsi)
 
 
 def _advance_arrays(pose: Pose, nu: FloatArray, tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -84,57 +88,144 @@ def make_trim(trim: TrimDesign, start: Pose, duration_s: float, kind: str = "tri
     return Maneuver(kind, trim.letter, duration_s, start, end, term, nu)
 
 
+@dataclass(frozen=True)
+class TurnCircle:
+    """Constants of a turning trim's circle for aligning turns (align_duration), computed once per trim:
+    the centre (bx, by) in the start body frame, rho sin(gamma), rho cos(gamma) and the period."""
+
+    letter: str
+    nu: tuple[float, float, float]
+    bx: float
+    by: float
+    rho_sin: float
+    rho_cos: float
+    period: float
+
+    @staticmethod
+    def of(trim: TrimDesign) -> TurnCircle | None:
+        """None for a trim that does not turn (r = 0: it never aligns)."""
+        u, v, r = float(trim.nu_r[0]), float(trim.nu_r[1]), float(trim.nu_r[2])
+        if r == 0.0:
+            return None
+        rho = math.hypot(u, v) / abs(r)
+        gamma = math.atan2(-u / r, v / r)
+        return TurnCircle(trim.letter, (u, v, r), -v / r, u / r, rho * math.sin(gamma), rho * math.cos(gamma),
+                          2.0 * math.pi / abs(r))
+
+
+@dataclass(frozen=True)
+class WaypointFan:
+    """Aligning turns from one start pose (waypoint_fan), ordered by target and then by turn: target
+    index, turn index, turn duration tau, turn end pose (x1, y1, psi1), the legs from there as
+    arrays (starts, ends: (k, 2)) and their lengths."""
+
+    target: list[int]
+    turn: list[int]
+    tau: list[float]
+    x1: list[float]
+    y1: list[float]
+    psi1: list[float]
+    starts: FloatArray
+    ends: FloatArray
+    leg_m: list[float]
+
+
+def waypoint_fan(turns: list[TurnCircle], start: Pose, targets: FloatArray,
+                 skip_within_m: float | None = None) -> WaypointFan:
+    """The aligning turn with each of `turns` from `start` towards each target (rows of `targets`) that
+    can be aligned, its end pose and the leg from there to the target; targets within `skip_within_m`
+    of the start are left out.
+
+    Scalar arithmetic in one loop (the closed form of align_duration, the kinematics of advance), the leg
+    lengths in one vectorised call.  This is the implementation of align_duration and
+    make_waypoint_maneuver, so the search's children and parsed plans are the same numbers.
+    """
+    x0, y0, psi0 = start.x_m, start.y_m, start.psi_rad
+    c0, s0 = math.cos(psi0), math.sin(psi0)
+    centres = [(x0 + c0 * t.bx - s0 * t.by, y0 + s0 * t.bx + c0 * t.by) for t in turns]
+    cos, atan2, asin, hypot, pi = math.cos, math.atan2, math.asin, math.hypot, math.pi
+    out_k: list[int] = []
+    out_j: list[int] = []
+    out_tau: list[float] = []
+    out_x: list[float] = []
+    out_y: list[float] = []
+    out_psi: list[float] = []
+    for k, (wx, wy) in enumerate(targets.tolist()):
+        if skip_within_m is not None and hypot(wx - x0, wy - y0) < skip_within_m:
+            continue
+        for j, t in enumerate(turns):
+            cx, cy = centres[j]
+            dx, dy = wx - cx, wy - cy
+            dist = hypot(dx, dy)
+            if dist < 1e-12:
+                continue
+            ratio = t.rho_sin / dist
+            if abs(ratio) > 1.0:
+                continue  # the target is inside the turning circle
+            delta = atan2(dy, dx)
+            a = asin(ratio)
+            r = t.nu[2]
+            period = t.period
+            best: float | None = None
+            for psi in (delta - a, delta - pi + a):
+                if dist * cos(delta - psi) <= t.rho_cos + 1e-9:
+                    continue  # the target would be behind the vessel
+                tau = ((psi - psi0) / r) % period
+                if tau > period - 1e-9:
+                    tau = 0.0
+                if best is None or tau < best:
+                    best = tau
+            if best is None:
+                continue
+            bx, by, dpsi = displacement(t.nu, best)  # the turn's end pose, as advance(start, nu, best)
+            out_k.append(k)
+            out_j.append(j)
+            out_tau.append(best)
+            out_x.append(x0 + c0 * bx - s0 * by)
+            out_y.append(y0 + s0 * bx + c0 * by)
+            out_psi.append(psi0 + dpsi)
+    starts = np.array([out_x, out_y]).T.reshape(-1, 2)
+    ends = np.asarray(targets, dtype=float)[out_k].reshape(-1, 2)
+    legs: list[float] = np.hypot(ends[:, 0] - starts[:, 0], ends[:, 1] - starts[:, 1]).tolist()
+    return WaypointFan(out_k, out_j, out_tau, out_x, out_y, out_psi, starts, ends, legs)
+
+
 def align_duration(trim: TrimDesign, start: Pose, target: FloatArray) -> float | None:
     """Shortest tau >= 0 after which the heading of the turn `trim` points at `target` (paper III-B).
 
     Closed form: in a trim the vessel runs on a circle about C = p0 + R(psi0) [-v/r, u/r] with
     p - C = R(psi) [v/r, -u/r] = rho e(psi + gamma).  With D = W - C = |D| e(delta), the heading
     psi points at W iff |D| sin(delta - psi) = rho sin(gamma) and |D| cos(delta - psi) > rho cos(gamma).
-    Returns None if no heading does (the target is inside the turning circle).
+    Returns None if no heading does (the target is inside the turning circle).  (Computed by waypoint_fan.)
     """
-    u, v, r = float(trim.nu_r[0]), float(trim.nu_r[1]), float(trim.nu_r[2])
-    if r == 0.0:
+    circle = TurnCircle.of(trim)
+    if circle is None:
         return None
-    c0, s0 = math.cos(start.psi_rad), math.sin(start.psi_rad)
-    bx, by = -v / r, u / r                                   # centre in the start body frame
-    cx, cy = start.x_m + c0 * bx - s0 * by, start.y_m + s0 * bx + c0 * by
-    rho = math.hypot(u, v) / abs(r)
-    gamma = math.atan2(-u / r, v / r)
-    dx, dy = float(target[0]) - cx, float(target[1]) - cy
-    dist = math.hypot(dx, dy)
-    if dist < 1e-12:
-        return None
-    ratio = rho * math.sin(gamma) / dist
-    if abs(ratio) > 1.0:
-        return None
-    delta = math.atan2(dy, dx)
-    a = math.asin(ratio)
-    period = 2.0 * math.pi / abs(r)
-    best: float | None = None
-    for psi in (delta - a, delta - math.pi + a):
-        if dist * math.cos(delta - psi) <= rho * math.cos(gamma) + 1e-9:
-            continue  # the target would be behind the vessel
-        tau = ((psi - start.psi_rad) / r) % period
-        if tau > period - 1e-9:
-            tau = 0.0
-        if best is None or tau < best:
-            best = tau
-    return best
+    fan = waypoint_fan([circle], start, np.array([[float(target[0]), float(target[1])]]))
+    return fan.tau[0] if fan.tau else None
+
+
+def waypoint_pair(turn: TrimDesign, leg: TrimDesign, start: Pose, fan: WaypointFan, i: int, target_xy: tuple[float, float],
+                  index: int) -> tuple[Maneuver, Maneuver]:
+    """The maneuvers of entry i of a waypoint fan from `start`: the aligning turn (as make_trim with its
+    duration) and the straight leg at U to the target, waypoint `index`, ending on its crossing line."""
+    nu = (float(turn.nu_r[0]), float(turn.nu_r[1]), float(turn.nu_r[2]))
+    p = Pose(fan.x1[i], fan.y1[i], fan.psi1[i])
+    term = HEADING if nu[0] == 0.0 and nu[2] != 0.0 else TIME
+    m_turn = Maneuver("turn", turn.letter, fan.tau[i], start, p, term, nu)
+    m_leg = Maneuver("leg", "w", fan.leg_m[i] / leg.u_r, p, Pose(target_xy[0], target_xy[1], p.psi_rad), CROSSING,
+                     (float(leg.nu_r[0]), float(leg.nu_r[1]), float(leg.nu_r[2])), waypoint=index)
+    return m_turn, m_leg
 
 
 def make_waypoint_maneuver(turn: TrimDesign, leg: TrimDesign, start: Pose, target: FloatArray,
                            index: int) -> tuple[Maneuver, Maneuver] | None:
     """Aligning turn with `turn` then a straight leg at U ending on the waypoint's crossing line."""
-    tau = align_duration(turn, start, target)
-    if tau is None:
+    circle = TurnCircle.of(turn)
+    if circle is None:
         return None
-    m_turn = make_trim(turn, start, tau, kind="turn")
-    p = m_turn.end
-    dist = float(np.hypot(target[0] - p.x_m, target[1] - p.y_m))
-    if dist < 1e-6:
+    xy = (float(target[0]), float(target[1]))
+    fan = waypoint_fan([circle], start, np.array([xy]))
+    if not fan.tau or fan.leg_m[0] < 1e-6:
         return None
-    leg_time = dist / leg.u_r
-    end = Pose(float(target[0]), float(target[1]), p.psi_rad)
-    m_leg = Maneuver("leg", "w", leg_time, p, end, CROSSING,
-                     (float(leg.nu_r[0]), float(leg.nu_r[1]), float(leg.nu_r[2])), waypoint=index)
-    return m_turn, m_leg
+    return waypoint_pair(turn, leg, start, fan, 0, xy, index)

@@ -22,10 +22,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.heuristic import Heuristic
-from planner.maneuvers import Maneuver, make_trim, make_waypoint_maneuver
+from planner.maneuvers import Maneuver, TurnCircle, WaypointFan, displacement, make_trim, waypoint_fan, waypoint_pair
 from planner.plan import Plan
 from planner.risk import PlanRisk, StatState, evaluate_plan, initial_state, propagate_maneuver
-from planner.trims import TrimLibrary
+from planner.trims import TrimDesign, TrimLibrary
 from planner.waypoints import waypoint_library
 from planner.world import Pose, World
 
@@ -71,26 +71,62 @@ class PlanResult:
     risk: PlanRisk | None = None
 
 
-@dataclass(eq=False)
 class _Node:
-    parent: _Node | None
-    maneuvers: tuple[Maneuver, ...]
-    end: Pose
-    T: float
-    t_parent: float
-    stats: StatState | None = None
-    g: float = 0.0
-    depth: int = 0
-    bound: float = 0.0
-    children: list[_Node] = field(default_factory=list)
+    """A partial plan: its last extension's maneuvers, end pose and duration.  A child is queued
+    unbuilt (maneuvers and end None, `spec` set): its maneuvers are made from the parent's end pose
+    only when it is popped (most children never are)."""
+
+    __slots__ = ("parent", "maneuvers", "end", "T", "t_parent", "stats", "g", "depth", "spec")
+
+    def __init__(self, parent: _Node | None, maneuvers: tuple[Maneuver, ...] | None, end: Pose | None, T: float,
+                 t_parent: float, stats: StatState | None = None, g: float = 0.0, depth: int = 0,
+                 spec: _Spec | None = None) -> None:
+        self.parent = parent
+        self.maneuvers = maneuvers
+        self.end = end
+        self.T = T
+        self.t_parent = t_parent
+        self.stats = stats
+        self.g = g
+        self.depth = depth
+        self.spec = spec
 
     def plan_maneuvers(self) -> list[Maneuver]:
         out: list[Maneuver] = []
         node: _Node | None = self
         while node is not None:
+            assert node.maneuvers is not None
             out[:0] = node.maneuvers
             node = node.parent
         return out
+
+
+# an unbuilt child: a fixed trim (letter), or entry i of the parent's waypoint fan with the target's
+# waypoint index and position and the turn's trim
+_Spec = tuple[str] | tuple[WaypointFan, int, int, float, float, TrimDesign]
+
+
+@dataclass
+class _Tables:
+    """Per (map, goal): heuristic, waypoints (also as lists), the heuristic at every waypoint, and
+    the heuristic at other points asked for (trim ends, starts), kept across replans."""
+
+    heur: Heuristic
+    wps: FloatArray
+    wx: list[float]
+    wy: list[float]
+    h_wp: list[float]
+    h_at: dict[tuple[float, float], float] = field(default_factory=dict)
+
+    def h(self, p: Pose) -> float:
+        """heur(p.xy()), cached."""
+        key = (p.x_m, p.y_m)
+        hit = self.h_at.get(key)
+        if hit is None:
+            if len(self.h_at) > 200000:
+                self.h_at.clear()
+            hit = self.h_at[key] = self.heur(p.xy())
+        return hit
 
 
 class Planner:
@@ -100,16 +136,31 @@ class Planner:
     def __init__(self, trims: TrimLibrary) -> None:
         self.trims = trims
         self.cfg = trims.cfg
-        self._maps: dict[tuple[object, ...], tuple[Heuristic, FloatArray]] = {}
+        self._maps: dict[tuple[object, ...], _Tables] = {}
         self.u_max = max(float(np.hypot(t.nu_r[0], t.nu_r[1])) for t in trims.trims.values())
+        cfg = self.cfg.planner
+        # the fixed trims' motion over trim_duration_s in the start body frame (make_trim's end pose)
+        fixed = [displacement(trims[ch].nu_r, cfg.trim_duration_s) for ch in cfg.trims]
+        self._fixed_bx = np.array([d[0] for d in fixed])
+        self._fixed_by = np.array([d[1] for d in fixed])
+        self._fixed_specs: list[_Spec] = [(ch,) for ch in cfg.trims]
+        circles = [(trims[ch], TurnCircle.of(trims[ch])) for ch in cfg.turn_trims]
+        self._turns = [t for t, c in circles if c is not None]
+        self._circles = [c for _, c in circles if c is not None]
 
     def map_tables(self, world: World) -> tuple[Heuristic, FloatArray]:
+        t = self._tables(world)
+        return t.heur, t.wps
+
+    def _tables(self, world: World) -> _Tables:
         key = (tuple(o.tobytes() for o in world.obstacles),
                None if world.bounds is None else world.bounds.tobytes(),
                world.goal, world.footprint_radius_m, self.cfg.planner.waypoint_buffer_m)
         hit = self._maps.get(key)
         if hit is None:
-            hit = (Heuristic(world, self.u_max), waypoint_library(world, self.cfg.planner.waypoint_buffer_m))
+            heur = Heuristic(world, self.u_max)
+            wps = waypoint_library(world, self.cfg.planner.waypoint_buffer_m)
+            hit = _Tables(heur, wps, wps[:, 0].tolist(), wps[:, 1].tolist(), [heur(w) for w in wps])
             if len(self._maps) > 16:
                 self._maps.clear()
             self._maps[key] = hit
@@ -170,12 +221,12 @@ class Planner:
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
         if not _goal_reachable(world.static()):
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
-        heur, wps = self.map_tables(world)
-        h_wp = [heur(w) for w in wps]  # exact heuristic at every waypoint, for the children's bounds
+        tables = self._tables(world)
+        wps, h_wp = tables.wps, tables.h_wp  # exact heuristic at every waypoint, for the children's bounds
         root = _Node(None, (), world.start, 0.0, 0.0, stats=st0, g=0.0)
         counter = 0
         queue: list[tuple[float, float, int, _Node]] = []
-        heapq.heappush(queue, (heur(world.start.xy()), 0.0, counter, root))
+        heapq.heappush(queue, (tables.h(world.start), 0.0, counter, root))
         expansions = evaluations = generated = 0
         tree: list[tuple[Maneuver, ...]] = []
         max_sd = cfg.max_heading_sd_rad
@@ -186,7 +237,7 @@ class Planner:
 
         def merge_key(n: _Node) -> tuple[int, ...]:
             """End state cell: waypoint (legs) or position cell, heading cell, last reference velocity."""
-            assert merge is not None
+            assert merge is not None and n.maneuvers is not None and n.end is not None
             last = n.maneuvers[-1]
             psi = round(n.end.psi_rad / merge[1]) % round(2 * math.pi / merge[1])
             if last.kind == "leg":
@@ -194,20 +245,30 @@ class Planner:
             return (ord(last.letter), round(n.end.x_m / merge[0]), round(n.end.y_m / merge[0]), psi)
         dt_obs = cfg.dt_obs_s
         T_trim = cfg.trim_duration_s
+        leg = self.trims["b"]
         while queue:
             if budget.expired(expansions):
                 return PlanResult(Status.TIMEOUT, None, 0.0, 1.0, math.inf, expansions, evaluations, generated,
                                   tuple(tree))
             f, _, _, node = heapq.heappop(queue)
             if node.stats is None:
-                # lazy evaluation of a child: collision check, risk propagation, true heuristic
+                # lazy evaluation of a child: its maneuvers, collision check, risk propagation, true heuristic
                 parent = node.parent
-                assert parent is not None and parent.stats is not None
-                if not self.reference_clear(world, node.maneuvers, t0_abs + node.t_parent):
+                assert parent is not None and parent.stats is not None and parent.end is not None
+                spec = node.spec
+                assert spec is not None
+                if len(spec) == 1:
+                    ms: tuple[Maneuver, ...] = (make_trim(trims[spec[0]], parent.end, T_trim),)
+                else:
+                    fan, i, wp, wx, wy, turn = spec
+                    ms = waypoint_pair(turn, leg, parent.end, fan, i, (wx, wy), wp)
+                node.maneuvers = ms
+                node.end = ms[-1].end
+                if not self.reference_clear(world, ms, t0_abs + node.t_parent):
                     continue
                 state = parent.stats
                 if weight > 0.0:
-                    for m in node.maneuvers:
+                    for m in ms:
                         state = propagate_maneuver(trims, world, state, m, dt_obs, t0_abs)
                     evaluations += 1
                     if math.sqrt(max(float(state.Sigma[5, 5]), 0.0)) > max_sd:
@@ -218,18 +279,20 @@ class Planner:
                 node.stats = state
                 node.g = node.T / (state.surv ** weight) if weight > 0.0 else node.T
                 if record_tree:
-                    tree.append(node.maneuvers)
+                    tree.append(ms)
                 counter += 1
-                h = heur(node.end.xy())
+                # a leg ends on its waypoint, where the heuristic is known
+                h = h_wp[spec[2]] if len(spec) > 1 else tables.h(node.end)
                 # f = (T + h) / surv^w: the final cost is T_final / surv_final^w with T_final >= T + h and
                 # surv_final <= surv, so this bound is admissible and tighter than g + h
                 f_true = (node.T + eps_h * h) / state.surv ** weight if weight > 0.0 else node.T + eps_h * h
                 heapq.heappush(queue, (max(f_true, f), -node.T, counter, node))
                 continue
+            assert node.end is not None
             if node.parent is not None and _in_goal(node.end, world):
-                ms = node.plan_maneuvers()
-                plan = Plan(tuple(ms), len(wps) - 1)
-                risk = evaluate_plan(trims, world, ms, dt_obs, start=st0)
+                plan_ms = node.plan_maneuvers()
+                plan = Plan(tuple(plan_ms), len(wps) - 1)
+                risk = evaluate_plan(trims, world, plan_ms, dt_obs, start=st0)
                 return PlanResult(Status.EXACT, plan, node.T, risk.p_hit, node.g if weight > 0 else node.T,
                                   expansions, evaluations, generated, tuple(tree), risk)
             if merge is not None and node.parent is not None:
@@ -241,37 +304,41 @@ class Planner:
                 closed.setdefault(key, []).append((node.T, node.stats.surv))
             expansions += 1
             surv_w = node.stats.surv ** weight if weight > 0.0 else 1.0
-            for ext in self._extensions(node.end, wps, T_trim, heur):
-                T = node.T + sum(m.duration_s for m in ext)
-                child = _Node(node, ext, ext[-1].end, T, node.T, depth=node.depth + 1)
-                wp = ext[-1].waypoint
-                h0 = h_wp[wp] if wp is not None else \
-                    max(0.0, float(np.hypot(*(child.end.xy() - goal_xy))) - world.goal.radius_m) / self.u_max
+            depth = node.depth + 1
+            T_node = node.T
+            for T_ext, h0, spec in self._extensions(node.end, tables, T_trim, world):
+                T = T_node + T_ext
                 bound = (T + eps_h * h0) / surv_w
                 counter += 1
                 generated += 1
+                child = _Node(node, None, None, T, T_node, depth=depth, spec=spec)
                 heapq.heappush(queue, (max(bound, f), -T, counter, child))
         return PlanResult(Status.INFEASIBLE, None, 0.0, 1.0, math.inf, expansions, evaluations, generated, tuple(tree))
 
-    def _extensions(self, pose: Pose, wps: FloatArray, T_trim: float, heur: Heuristic) -> list[tuple[Maneuver, ...]]:
+    def _extensions(self, pose: Pose, tables: _Tables, T_trim: float, world: World) -> list[tuple[float, float, _Spec]]:
         """Every fixed trim of the library and every waypoint maneuver (each allowed aligning turn)
-        whose straight leg does not certainly cross an obstacle (Heuristic.segments_clear)."""
-        cfg = self.cfg.planner
-        out: list[tuple[Maneuver, ...]] = [(make_trim(self.trims[ch], pose, T_trim),) for ch in cfg.trims]
-        leg = self.trims["b"]
-        pairs: list[tuple[Maneuver, Maneuver]] = []
-        for i, w in enumerate(wps):
-            if math.hypot(float(w[0]) - pose.x_m, float(w[1]) - pose.y_m) < 1e-6:
-                continue
-            for ch in cfg.turn_trims:
-                pair = make_waypoint_maneuver(self.trims[ch], leg, pose, w, i)
-                if pair is not None:
-                    pairs.append(pair)
-        if pairs:
-            a = np.array([[p[1].start.x_m, p[1].start.y_m] for p in pairs])
-            b = np.array([[p[1].end.x_m, p[1].end.y_m] for p in pairs])
-            ok = heur.segments_clear(a, b)
-            out.extend(p for p, keep in zip(pairs, ok, strict=True) if keep)
+        whose straight leg does not certainly cross an obstacle (Heuristic.segments_clear), unbuilt:
+        (duration, heuristic lower bound at the end, spec).  The bound is the exact heuristic at a
+        waypoint, and the straight-line time to the goal region after a fixed trim."""
+        x, y, psi = pose.x_m, pose.y_m, pose.psi_rad
+        c, s = math.cos(psi), math.sin(psi)
+        # the fixed trims' end points, as make_trim (advance) computes them, and their straight-line bounds
+        bx, by = self._fixed_bx, self._fixed_by
+        goal = world.goal
+        dist = np.hypot((x + c * bx - s * by) - goal.x_m, (y + s * bx + c * by) - goal.y_m)
+        h0s = (np.maximum(dist - goal.radius_m, 0.0) / self.u_max).tolist()
+        out: list[tuple[float, float, _Spec]] = [(T_trim, h0, spec) for h0, spec in zip(h0s, self._fixed_specs, strict=True)]
+        fan = waypoint_fan(self._circles, pose, tables.wps, skip_within_m=1e-6)
+        if not fan.target:
+            return out
+        ok = tables.heur.segments_clear(fan.starts, fan.ends).tolist()
+        u_leg = self.trims["b"].u_r
+        h_wp, turns, wx, wy = tables.h_wp, self._turns, tables.wx, tables.wy
+        for i, leg_m in enumerate(fan.leg_m):
+            # a turn ending on its waypoint leaves no leg
+            if ok[i] and leg_m >= 1e-6:
+                k = fan.target[i]
+                out.append((fan.tau[i] + leg_m / u_leg, h_wp[k], (fan, i, k, wx[k], wy[k], turns[fan.turn[i]])))
         return out
 
 

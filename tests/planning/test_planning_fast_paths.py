@@ -1,15 +1,19 @@
 """The search's fast paths against the straightforward computations they replace, bit for bit:
-the leg pre-filter (Heuristic.segments_clear)."""
+the leg pre-filter (Heuristic.segments_clear) and the waypoint maneuvers of a node (waypoint_fan)."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 
 from autopilot.scenario import Scenario
 from planner.heuristic import Heuristic
+from planner.maneuvers import TurnCircle, align_duration, make_waypoint_maneuver, waypoint_fan
 from planner.search import Planner
-from planner.trims import TrimLibrary
+from planner.trims import TrimDesign, TrimLibrary
+from planner.world import Pose
 
 
 def _segments_clear_reference(h: Heuristic, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -45,3 +49,90 @@ def test_segments_clear_is_the_written_out_crossing_test(which: str, request: py
     assert 0 < int(got.sum()) < len(got)
     for k in range(0, len(a), 97):  # one segment at a time: the same answers
         assert h.segments_clear(a[k:k + 1], b[k:k + 1])[0] == got[k]
+
+
+def _align_reference(trim: TrimDesign, start: Pose, target: np.ndarray) -> float | None:
+    """align_duration's closed form, written out in scalar math."""
+    u, v, r = float(trim.nu_r[0]), float(trim.nu_r[1]), float(trim.nu_r[2])
+    if r == 0.0:
+        return None
+    c0, s0 = math.cos(start.psi_rad), math.sin(start.psi_rad)
+    bx, by = -v / r, u / r
+    cx, cy = start.x_m + c0 * bx - s0 * by, start.y_m + s0 * bx + c0 * by
+    rho = math.hypot(u, v) / abs(r)
+    gamma = math.atan2(-u / r, v / r)
+    dx, dy = float(target[0]) - cx, float(target[1]) - cy
+    dist = math.hypot(dx, dy)
+    if dist < 1e-12:
+        return None
+    ratio = rho * math.sin(gamma) / dist
+    if abs(ratio) > 1.0:
+        return None
+    delta = math.atan2(dy, dx)
+    a = math.asin(ratio)
+    period = 2.0 * math.pi / abs(r)
+    best: float | None = None
+    for psi in (delta - a, delta - math.pi + a):
+        if dist * math.cos(delta - psi) <= rho * math.cos(gamma) + 1e-9:
+            continue
+        tau = ((psi - start.psi_rad) / r) % period
+        if tau > period - 1e-9:
+            tau = 0.0
+        if best is None or tau < best:
+            best = tau
+    return best
+
+
+def _turn_end_reference(trim: TrimDesign, start: Pose, tau: float) -> tuple[float, float, float]:
+    u, v, r = float(trim.nu_r[0]), float(trim.nu_r[1]), float(trim.nu_r[2])
+    if abs(r) < 1e-12:
+        bx, by = u * tau, v * tau
+    else:
+        th = r * tau
+        s, c = math.sin(th), math.cos(th)
+        bx = (s * u + (c - 1.0) * v) / r
+        by = ((1.0 - c) * u + s * v) / r
+    cp, sp = math.cos(start.psi_rad), math.sin(start.psi_rad)
+    return start.x_m + cp * bx - sp * by, start.y_m + sp * bx + cp * by, start.psi_rad + r * tau
+
+
+def test_waypoint_fan_is_the_scalar_waypoint_maneuver(harbour: Scenario, harbour_trims: TrimLibrary) -> None:
+    lib = harbour_trims
+    _, wps = Planner(lib).map_tables(harbour.world)
+    rng = np.random.default_rng(5)
+    letters = "acdfgi"
+    circles = [TurnCircle.of(lib[ch]) for ch in letters]
+    assert all(c is not None for c in circles) and TurnCircle.of(lib["b"]) is None
+    n_pairs = 0
+    for trial in range(30):
+        x, y = rng.uniform(wps.min(axis=0), wps.max(axis=0))
+        start = Pose(float(x), float(y), float(rng.uniform(-4.0, 4.0)))
+        if trial == 0:
+            start = Pose(float(wps[3, 0]), float(wps[3, 1]), 0.4)   # on a waypoint: that one is skipped
+        fan = waypoint_fan([c for c in circles if c is not None], start, wps, skip_within_m=1e-6)
+        expected = []
+        for k, w in enumerate(wps):
+            if math.hypot(float(w[0]) - start.x_m, float(w[1]) - start.y_m) < 1e-6:
+                continue
+            for j, ch in enumerate(letters):
+                tau = _align_reference(lib[ch], start, w)
+                assert align_duration(lib[ch], start, w) == tau
+                if tau is None:
+                    continue
+                x1, y1, psi1 = _turn_end_reference(lib[ch], start, tau)
+                leg = float(np.hypot(w[0] - x1, w[1] - y1))
+                expected.append((k, j, tau, x1, y1, psi1, leg))
+                pair = make_waypoint_maneuver(lib[ch], lib["b"], start, w, k)
+                if leg < 1e-6:
+                    assert pair is None
+                    continue
+                assert pair is not None
+                turn, run = pair
+                assert (turn.duration_s, turn.end) == (tau, Pose(x1, y1, psi1))
+                assert run.duration_s == leg / lib["b"].u_r and run.end == Pose(float(w[0]), float(w[1]), psi1)
+                n_pairs += 1
+        got = list(zip(fan.target, fan.turn, fan.tau, fan.x1, fan.y1, fan.psi1, fan.leg_m, strict=True))
+        assert got == expected  # exact float equality
+        np.testing.assert_array_equal(fan.starts, np.array([[e[3], e[4]] for e in expected]).reshape(-1, 2))
+        np.testing.assert_array_equal(fan.ends, wps[[e[0] for e in expected]].reshape(-1, 2))
+    assert n_pairs > 1000
