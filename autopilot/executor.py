@@ -10,7 +10,31 @@ Rules (paper III-C, the same as hil_sim.montecarlo.fly_plan, which a test holds 
     end pose) at the actual termination time.
   * error e = [nu - nu_r, R(psi_r)' (p - p_r), wrap(psi - psi_r)]   (analytic-risk.md 2.1)
   * control tau = tau_ss - K (e - e_off) with the trim's own LQR gain, the gain the planner
-    predicted with (waypoint legs use trim 'b'); hold is trim 'e' (stop, velocity-only gain).
+    predicted with (waypoint legs use trim 'b').
+  * hold: trim 'e' (stop: velocity-only gain) plus, with a StationKeeper, station keeping
+    (autopilot.station_keeping: a push towards the hold point latched on entry, from outside a
+    radius); without one the vessel stops and drifts.
+
+Slowed flight (failsafe SLOW, `step(..., slow=True)`): the same plan flown at s = SlowFlight.scale of
+its speed, by *time dilation* of the reference.  Each maneuver's reference is a function of its
+local time tau (p(tau), psi(tau) above); the executor keeps a plan clock that advances at rate s
+instead of 1, so the reference pose moves along exactly the same path at s times the speed, and its
+velocity is s nu_r.  Straight legs keep their line; a turn of (U, R) becomes (sU, sR), whose radius
+|(u, v)| / r is unchanged, so the geometry the planner checked against the obstacles is the
+geometry flown.  The tracking setpoint is s nu_r; the feed-forward tau_ss, the steady state nu_ss and
+the LQR gain K come from a second trim library designed once for the scaled grid (trims.speed_mps
+and yaw_rate_deg_s times s, SlowFlight.build), so the controller is linearised where the vessel
+actually is; e_off is taken against s nu_r, so the velocity term drives nu to the slow trim's own
+steady state (its sideslip differs from s v_ss(U, R) by a few mm/s; the position feedback absorbs the
+< 1 cm difference in turning radius).  Termination rules are geometric (crossing line, end heading)
+and keep working; timed trims end on the plan clock, so they last T / s; the give-up time likewise.
+Entering or leaving SLOW changes only the clock's rate, never its value, so the reference pose is
+continuous (its velocity steps between nu_r and s nu_r and the LQR absorbs the step).  Why not simply
+scale the speed setpoint: with the reference still advancing at full speed the vessel would fall
+behind it, the along-track error would grow without bound and the LQR would fight the slow-down.
+The planner's predicted band is for full-speed flight, so `band()` is None while slowed (no band
+replans, no band in the record); the start state of a replan requested while slowed carries the
+actual velocity (e against s nu_r), which the planner re-expresses against its own trims.
 
 A new plan is adopted only at a safe point: an AdoptionPoint on the active plan (a maneuver
 boundary, or a point inside a maneuver, where the reference pose is the new plan's start pose,
@@ -20,16 +44,19 @@ passed without reaching it (the maneuver terminated early) is dropped.  Pure: no
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from autopilot.station_keeping import StationKeeper
 from planner.maneuvers import CROSSING, HEADING, LEG_TRIM, Maneuver
 from planner.plan import Plan
 from planner.risk import Sample
 from planner.trims import TrimDesign, TrimLibrary
+from planner.vessel import VesselConfig
 from planner.world import Pose
 
 FloatArray = NDArray[np.float64]
@@ -44,6 +71,28 @@ def wrap_pi(a: float) -> float:
 
 def trim_of(trims: TrimLibrary, m: Maneuver) -> TrimDesign:
     return trims[m.letter if m.kind != "leg" else LEG_TRIM]
+
+
+def scaled_vessel(cfg: VesselConfig, scale: float) -> VesselConfig:
+    """The vessel config with its trim grid scaled: speed_mps and yaw_rate_deg_s times `scale` (same radii)."""
+    trims = dataclasses.replace(cfg.trims, speed_mps=cfg.trims.speed_mps * scale,
+                                yaw_rate_deg_s=cfg.trims.yaw_rate_deg_s * scale)
+    return dataclasses.replace(cfg, trims=trims)
+
+
+@dataclass(frozen=True)
+class SlowFlight:
+    """Failsafe SLOW: the plan's reference clock runs at `scale`; `trims` are designed for the scaled grid."""
+
+    scale: float
+    trims: TrimLibrary
+
+    @staticmethod
+    def build(trims: TrimLibrary, scale: float) -> SlowFlight:
+        """Design the scaled library once (about 0.15 s); scale 1 reuses `trims`."""
+        if not 0.0 < scale <= 1.0:
+            raise ValueError(f"slow speed fraction must be in (0, 1], got {scale!r}")
+        return SlowFlight(scale, trims if scale == 1.0 else TrimLibrary(scaled_vessel(trims.cfg, scale)))
 
 
 @dataclass(frozen=True)
@@ -94,6 +143,7 @@ class Tracking:
     finished: bool               # the plan completed at this step
     adopted: int                 # id of a plan adopted at this step (-1: none)
     dropped: int                 # id of a pending plan dropped at this step (-1: none)
+    speed_scale: float = 1.0     # rate of the plan clock at this step (SlowFlight.scale while slowed)
 
 
 _Band = tuple[FloatArray, FloatArray, FloatArray]
@@ -119,21 +169,39 @@ def _group_samples(plan: Plan, samples: tuple[Sample, ...], dt_obs: float) -> li
 
 
 class PlanExecutor:
-    """Flies one plan at a time for one vessel; `step` once per control cycle."""
+    """Flies one plan at a time for one vessel; `step` once per control cycle.
 
-    def __init__(self, trims: TrimLibrary) -> None:
+    `slow`: the scaled trims for failsafe SLOW (None: `step(slow=True)` is an error); `station`: the
+    hold controller (None: hold is trim 'e', the vessel stops and drifts)."""
+
+    def __init__(self, trims: TrimLibrary, slow: SlowFlight | None = None, station: StationKeeper | None = None) -> None:
         self.trims = trims
+        self.slow = slow
+        self.station = station
         self.dt_obs = trims.cfg.planner.dt_obs_s
         self.plan: Plan | None = None
         self.plan_id = -1
         self.index = -1
         self.pending: PendingPlan | None = None
         self._t0_ns = 0
-        self._tstart_ns = 0
+        self._vstart_ns = 0               # plan clock at the start of the current maneuver
+        self._vnow_ns = 0                 # plan clock now: advances at `_rate` per ns of t_ns
+        self._last_t_ns: int | None = None
+        self._rate = 1.0
         self._bands: list[_Band] = []
-        self._hold_pose = np.zeros(3)
+        self._hold_pose: FloatArray | None = None    # None: latch the next estimated pose
         self._hold_trim = trims[HOLD_TRIM]
         self._last_local = 0.0
+
+    @property
+    def slowed(self) -> bool:
+        """True while the plan clock runs slow (the last step was made with slow=True)."""
+        return self._rate != 1.0
+
+    @property
+    def hold_point(self) -> FloatArray | None:
+        """The pose being held [x, y, psi] (None: not latched yet)."""
+        return None if self._hold_pose is None else self._hold_pose.copy()
 
     # --- plan management -------------------------------------------------------------------
     @property
@@ -145,11 +213,12 @@ class PlanExecutor:
         return None if self.holding or self.plan is None else self.plan.maneuvers[self.index]
 
     def hold(self, pose: FloatArray | None = None) -> None:
-        """Stop flying the plan: trim e (zero velocity) from now on; pending plans may adopt at once."""
-        if not self.holding and pose is None and self.plan is not None:
-            pose = self._ref_at(self.plan.maneuvers[self.index], self._last_local)
+        """Stop flying the plan and hold at `pose`, or, when entering the hold without one, at the estimated pose
+        of the next step (already holding without a pose: the hold point is kept).  Pending plans may adopt at once."""
         if pose is not None:
             self._hold_pose = np.asarray(pose, dtype=float).copy()
+        elif not self.holding:
+            self._hold_pose = None
         self.index = -1
 
     def offer(self, pending: PendingPlan) -> None:
@@ -160,7 +229,8 @@ class PlanExecutor:
         self.plan = p.plan
         self.plan_id = p.plan_id
         self.index = 0 if p.plan.maneuvers else -1
-        self._t0_ns = self._tstart_ns = t_ns
+        self._t0_ns = t_ns
+        self._vstart_ns = self._vnow_ns
         self._bands = _group_samples(p.plan, p.samples, self.dt_obs) if p.samples else []
         self._last_local = 0.0
         self.pending = None
@@ -178,15 +248,30 @@ class PlanExecutor:
             if not boundary and end >= lead_s and m.termination != HEADING:
                 tau = max(lead_s - ahead, 0.0)
                 return AdoptionPoint(self.plan_id, k, tau, self._pose_at(m, tau), m.nu_r, tau >= m.duration_s - 1e-9,
-                                     lead_s)
+                                     lead_s / self._rate)
             if end >= lead_s:
-                return AdoptionPoint(self.plan_id, k, m.duration_s, m.end, m.nu_r, True, end)
+                return AdoptionPoint(self.plan_id, k, m.duration_s, m.end, m.nu_r, True, end / self._rate)
             ahead = end
         return None
 
     # --- one step --------------------------------------------------------------------------
-    def step(self, t_ns: int, pos: FloatArray, psi: float, nu: FloatArray) -> Tracking:
-        """Advance the sequencer to t_ns with the vessel's pose/velocity; error and LQR force there."""
+    def _advance_clock(self, t_ns: int, slow: bool) -> None:
+        """The plan clock to t_ns at the rate that held since the last step; then the rate for what follows."""
+        if self._last_t_ns is None:
+            self._vnow_ns = t_ns
+        else:
+            dt = t_ns - self._last_t_ns
+            self._vnow_ns += dt if self._rate == 1.0 else round(self._rate * dt)
+        self._last_t_ns = t_ns
+        if slow and self.slow is None:
+            raise ValueError("step(slow=True) on an executor built without SlowFlight")
+        self._rate = self.slow.scale if (slow and self.slow is not None) else 1.0
+
+    def step(self, t_ns: int, pos: FloatArray, psi: float, nu: FloatArray, slow: bool = False) -> Tracking:
+        """Advance the sequencer to t_ns with the vessel's pose/velocity; error and LQR force there.  `slow`: fly
+        at SlowFlight.scale of the plan's speed from now on (module docstring).  A non-finite pose (no estimate
+        yet) latches no hold point."""
+        self._advance_clock(t_ns, slow)
         adopted = dropped = -1
         boundaries = 0
         finished = False
@@ -200,7 +285,7 @@ class PlanExecutor:
             ms = self.plan.maneuvers
             for _ in range(len(ms) + 1):
                 m = ms[self.index]
-                local = (t_ns - self._tstart_ns) * 1e-9
+                local = (self._vnow_ns - self._vstart_ns) * 1e-9
                 pt = self.pending.point if self.pending is not None else None
                 if pt is not None and pt.index == self.index and not pt.boundary and local >= pt.tau_s - 1e-9:
                     assert self.pending is not None
@@ -221,7 +306,7 @@ class PlanExecutor:
                         continue
                     dropped, self.pending = self.pending.plan_id, None   # ended before its point
                 self.index += 1
-                self._tstart_ns = t_ns
+                self._vstart_ns = self._vnow_ns
                 if self.index >= len(ms):
                     self.hold(np.array([m.end.x_m, m.end.y_m, m.end.psi_rad]))
                     finished = True
@@ -253,33 +338,45 @@ class PlanExecutor:
                adopted: int, dropped: int) -> Tracking:
         m = self.maneuver
         e = np.empty(6)
+        e_off: FloatArray | None = None
         if m is None:
             trim = self._hold_trim
-            ref = self._hold_pose
+            if self._hold_pose is None and math.isfinite(psi) and bool(np.all(np.isfinite(pos))):
+                self._hold_pose = np.array([float(pos[0]), float(pos[1]), float(psi)])
+            ref = self._hold_pose if self._hold_pose is not None else np.full(3, math.nan)
             nu_r = trim.nu_r
             local = 0.0
         else:
-            trim = trim_of(self.trims, m)
-            local = (t_ns - self._tstart_ns) * 1e-9
+            local = (self._vnow_ns - self._vstart_ns) * 1e-9
             self._last_local = local
             ref = self._ref_at(m, local)
-            nu_r = np.asarray(m.nu_r)
+            if self.slowed and self.slow is not None:
+                trim = trim_of(self.slow.trims, m)
+                nu_r = self._rate * np.asarray(m.nu_r)
+                e_off = trim.e_off.copy()
+                e_off[0:3] = trim.nu_ss - nu_r        # the slow trim's steady state, against the dilated reference
+            else:
+                trim = trim_of(self.trims, m)
+                nu_r = np.asarray(m.nu_r)
         e[0:3] = np.asarray(nu, dtype=float) - nu_r
         c, s = math.cos(ref[2]), math.sin(ref[2])
         dx, dy = float(pos[0]) - ref[0], float(pos[1]) - ref[1]
         e[3] = c * dx + s * dy
         e[4] = -s * dx + c * dy
         e[5] = wrap_pi(psi - ref[2])
-        tau = trim.tau_ss - trim.K @ (e - trim.e_off)
+        tau = trim.tau_ss - trim.K @ (e - (trim.e_off if e_off is None else e_off))
+        if m is None and self.station is not None:
+            tau = tau + self.station.force(pos, psi, nu, ref[0:2])
         plan_t = (t_ns - self._t0_ns) * 1e-9 if self.plan is not None else 0.0
         return Tracking(self.plan_id, self.index, m, local, plan_t, ref, np.asarray(nu_r, dtype=float), e, tau,
-                        boundaries, finished, adopted, dropped)
+                        boundaries, finished, adopted, dropped, self._rate)
 
     # --- predicted band --------------------------------------------------------------------
     def band(self, local_s: float | None = None) -> Band | None:
         """Predicted mean and sd of e at maneuver-local time `local_s` (default: now) of the current
-        maneuver, interpolated linearly (mean, variance) between the planner's samples."""
-        if self.holding or not self._bands:
+        maneuver, interpolated linearly (mean, variance) between the planner's samples.  None while holding, without
+        samples, and while slowed (the prediction is for full-speed flight)."""
+        if self.holding or not self._bands or self.slowed:
             return None
         ts, mean, var = self._bands[self.index]
         if ts.size == 0:

@@ -32,8 +32,8 @@ class Action(enum.StrEnum):
 
     NONE = "none"  # fly on
     REFUSE_PLAN = "refuse_plan"  # do not adopt the new plan: keep flying the current one, or hold without one
-    SLOW = "slow"  # keep flying with the speed reference scaled by loop.slow_speed_fraction
-    HOLD = "hold"  # station-keep at the current position (needs state and thruster)
+    SLOW = "slow"  # fly the same path at loop.slow_speed_fraction of the plan's speed (time-dilated reference)
+    HOLD = "hold"  # station-keep at the current position, loop.hold_* (needs state and thruster)
     ZERO_THRUST = "zero_thrust"  # command zero thrust, stay armed
     DISARM = "disarm"  # zero thrust and disarm: only the operator re-arms
 

@@ -25,7 +25,7 @@ import numpy as np
 from autopilot.allocation import Allocator, produced_force
 from autopilot.clock import Clock
 from autopilot.estimator import StateEstimator
-from autopilot.executor import PlanExecutor, Tracking
+from autopilot.executor import PlanExecutor, SlowFlight, Tracking
 from autopilot.failsafe import Action, FailsafeConfig, FailsafeDecision, FailsafeMonitor, MissWindow, link_conditions
 from autopilot.loop_config import LoopConfig
 from autopilot.messages import (
@@ -60,6 +60,7 @@ from autopilot.records import (
 from autopilot.replan import Replanner
 from autopilot.replan_manager import ReplanManager, ReplanSettings
 from autopilot.scheduler import LoopHealth, Scheduler, Task
+from autopilot.station_keeping import StationKeeper
 from autopilot.watchdog import Watchdog
 from planner.trims import TrimLibrary
 from planner.vessel import VesselConfig
@@ -115,7 +116,10 @@ class Autopilot:
         self.recorder = recorder
         self.trims = trims or TrimLibrary(vessel)
         self.estimator = estimator or StateEstimator(vessel)
-        self.executor = PlanExecutor(self.trims)
+        lp = self.cfg.loop
+        station = (StationKeeper(lp.hold_radius_m, lp.hold_kp, lp.hold_kd, lp.hold_max_thrust_n)
+                   if lp.hold_mode == "station_keep" else None)
+        self.executor = PlanExecutor(self.trims, SlowFlight.build(self.trims, lp.slow_speed_fraction), station)
         self.allocator = Allocator(vessel.thruster)
         self.modes = ModeManager(clock.now_ns())
         self.monitor = FailsafeMonitor(self.cfg.failsafe.policy())
@@ -270,7 +274,7 @@ class Autopilot:
             self.executor.offer(ready)
         if not auto and not self.executor.holding:
             self.executor.hold()
-        tr = self._track(t_ns, nav, auto)
+        tr = self._track(t_ns, nav, auto, slow=auto and d.action is Action.SLOW)
         zero = (not self.modes.armed) or nav is None or d.action in _ZERO_ACTIONS
         fx, fy = (0.0, 0.0) if zero else (float(tr.tau[0]), float(tr.tau[1]))
         alloc = self.allocator.allocate(fx, fy, self._period_ns * 1e-9)
@@ -281,12 +285,12 @@ class Autopilot:
         self.cycle += 1
         self._record(t_ns, nav, tr, fx, fy, sent, d, lateness, self.clock.now_ns() - t_start)
 
-    def _track(self, t_ns: int, nav: NavState | None, auto: bool) -> Tracking:
+    def _track(self, t_ns: int, nav: NavState | None, auto: bool, slow: bool = False) -> Tracking:
         ex = self.executor
         if nav is None:
-            return ex.step(t_ns, np.zeros(2), 0.0, np.zeros(3))
+            return ex.step(t_ns, np.full(2, math.nan), math.nan, np.full(3, math.nan), slow)
         pos = np.array([nav.x_m, nav.y_m])
-        tr = ex.step(t_ns, pos, nav.heading_rad, np.array([nav.u_mps, nav.v_mps, nav.r_radps]))
+        tr = ex.step(t_ns, pos, nav.heading_rad, np.array([nav.u_mps, nav.v_mps, nav.r_radps]), slow)
         if tr.adopted >= 0:
             self.manager.adopted(t_ns, tr.adopted)
             self.plans_adopted += 1
@@ -348,7 +352,7 @@ class Autopilot:
             off_band=off, force_x_n=fx, force_y_n=fy, achieved_x_n=self._force[0], achieved_y_n=self._force[1],
             cmd_thrust_n=sent.thrust_n, cmd_azimuth_rad=sent.azimuth_rad,  # type: ignore[attr-defined]
             cmd_enable=sent.enable, cmd_limited=sent.limited, cmd_sent=sent.sent,  # type: ignore[attr-defined]
-            failsafes=",".join(sorted(d.active)), failsafe_action=d.action.value,
+            failsafes=",".join(sorted(d.active)), failsafe_action=d.action.value, speed_scale=tr.speed_scale,
             lateness_ns=lateness, compute_ns=compute)
         self.last = cyc
         self._write(TOPIC_CYCLE, cyc)

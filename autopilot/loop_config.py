@@ -33,8 +33,18 @@ LOOP_FIELDS = (
           lo=0.0, hi=60.0, default=1.0),
     Field("planner_deadline_s", "s", "deadline given to the planner worker for one search",
           lo=0.05, hi=600.0, default=2.0),
-    Field("slow_speed_fraction", "-", "failsafe SLOW: the speed reference is scaled by this", lo=0.0, hi=1.0,
-          default=0.5),
+    Field("slow_speed_fraction", "-", "failsafe SLOW: the plan is flown on its path at this fraction of its speed "
+          "(reference clock, speed and yaw-rate setpoints scaled)", lo=0.05, hi=1.0, default=0.5),
+    Field("hold_mode", "-", "HOLD: 'station_keep' (push back to the hold point, loiter style) or 'stop' "
+          "(trim e: stop and drift)", kind=str, choices=("station_keep", "stop"), default="station_keep"),
+    Field("hold_radius_m", "m", "station keeping: inside this distance of the hold point only velocity damping acts "
+          "(the vessel rests and drifts)", lo=0.0, hi=1000.0, default=0.1),
+    Field("hold_kp", "N/m", "station keeping: force per metre beyond hold_radius_m, towards the hold point",
+          lo=0.0, hi=1e6, default=8.0),
+    Field("hold_kd", "N s/m", "station keeping: extra force per m/s of speed over ground against the motion "
+          "(on top of trim e's velocity LQR)", lo=0.0, hi=1e6, default=10.0),
+    Field("hold_max_thrust_n", "N", "station keeping: largest force requested (the thruster's own limit also applies)",
+          lo=0.0, hi=1e6, default=2.0),
 )
 
 
@@ -53,6 +63,11 @@ class LoopConfig:
     band_debounce_s: float = 1.0
     planner_deadline_s: float = 2.0
     slow_speed_fraction: float = 0.5
+    hold_mode: str = "station_keep"
+    hold_radius_m: float = 0.1
+    hold_kp: float = 8.0
+    hold_kd: float = 10.0
+    hold_max_thrust_n: float = 2.0
 
     @property
     def period_ns(self) -> int:

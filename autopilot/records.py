@@ -104,7 +104,8 @@ class ControlCycle:
     maneuver_index: int = field(metadata={**_ONE, "doc": "index in the active plan (-1: holding)"})
     maneuver_letter: str = ""
     maneuver_kind: str = ""
-    maneuver_t_s: float = 0.0
+    maneuver_t_s: float = field(default=0.0, metadata={"unit": "s", "doc": "time in the maneuver on the plan's "
+                                                                           "reference clock"})
     reference: ReferenceState = field(default_factory=lambda: ReferenceState(*(float("nan"),) * 6))
     error: ErrorVector = NAN_ERROR
     predicted_mean: ErrorVector = NAN_ERROR
@@ -121,6 +122,8 @@ class ControlCycle:
     cmd_sent: bool = False
     failsafes: str = field(default="", metadata={"doc": "active failsafe causes, comma separated"})
     failsafe_action: str = ""
+    speed_scale: float = field(default=1.0, metadata={**_ONE, "doc": "rate of the plan's reference clock: 1, or "
+                                                                     "loop.slow_speed_fraction while failsafe SLOW acts"})
     lateness_ns: int = field(default=0, metadata={"doc": "cycle start minus its deadline"})
     compute_ns: int = field(default=0, metadata={"doc": "time spent in this cycle"})
 
