@@ -27,7 +27,7 @@ from planner.plan import Plan
 from planner.risk import PlanRisk, StatState, evaluate_plan, initial_state, propagate_maneuver
 from planner.trims import TrimDesign, TrimLibrary
 from planner.waypoints import waypoint_library
-from planner.world import Pose, World
+from planner.world import ClearanceField, Pose, World
 
 FloatArray = NDArray[np.float64]
 
@@ -167,20 +167,39 @@ class Planner:
         return hit
 
     def reference_clear(self, world: World, ms: tuple[Maneuver, ...], t0: float) -> bool:
-        """Nominal reference of the maneuvers (footprint included) clear of obstacles and inside bounds."""
-        t = t0
-        for m in ms:
-            if not world.moving_edges.n_poly and self._far_from_everything(world, m):
+        """Nominal reference of the maneuvers (footprint included) clear of obstacles and inside bounds.
+
+        The reference is sampled every COLLISION_STEP_M / COLLISION_STEP_S and each sample's clearance
+        must be positive.  Without moving obstacles, broad phases on the static clearance grid first
+        (World.clearance_field; clearance is 1-Lipschitz): a maneuver is clear if the grid's lower bound
+        at its chord's middle exceeds half its path length (the path stays that close to the middle),
+        if it is far from every obstacle box, or if its samples' lower bounds are all positive; it
+        collides if a sample's upper bound is negative.  Only the others get the exact clearance, with
+        the same outcome.
+        """
+        if world.moving_edges.n_poly:
+            t = t0
+            for m in ms:
+                taus, pts = _samples(m)
+                if float(world.clearance(pts, t + taus).min()) <= 0.0:
+                    return False
                 t += m.duration_s
+            return True
+        grid = world.clearance_field()
+        for m in ms:
+            half = 0.5 * math.hypot(m.nu_r[0], m.nu_r[1]) * m.duration_s
+            if grid.lower_bound(0.5 * (m.start.x_m + m.end.x_m), 0.5 * (m.start.y_m + m.end.y_m)) > half + 1e-9:
                 continue
-            speed = math.hypot(m.nu_r[0], m.nu_r[1])
-            n = max(1, int(math.ceil(max(m.duration_s * speed / COLLISION_STEP_M, m.duration_s / COLLISION_STEP_S))))
-            taus = np.linspace(0.0, m.duration_s, n + 1)
-            pts = m.reference(taus)[:, 0:2]
-            clear = world.clearance(pts, t + taus) if world.moving_edges.n_poly else world.clearance(pts)
-            if float(clear.min()) <= 0.0:
+            if self._far_from_everything(world, m):
+                continue
+            _, pts = _samples(m)
+            lo, hi = _grid_bounds(grid, pts)
+            if float(hi.min()) < -1e-9:
+                return False  # some sample is certainly in collision
+            if float(lo.min()) > 0.0:
+                continue
+            if float(world.clearance(pts).min()) <= 0.0:
                 return False
-            t += m.duration_s
         return True
 
     @staticmethod
@@ -340,6 +359,32 @@ class Planner:
                 k = fan.target[i]
                 out.append((fan.tau[i] + leg_m / u_leg, h_wp[k], (fan, i, k, wx[k], wy[k], turns[fan.turn[i]])))
         return out
+
+
+def _samples(m: Maneuver) -> tuple[FloatArray, FloatArray]:
+    """Local times and reference positions of a maneuver's collision-check samples (both ends included)."""
+    speed = math.hypot(m.nu_r[0], m.nu_r[1])
+    n = max(1, int(math.ceil(max(m.duration_s * speed / COLLISION_STEP_M, m.duration_s / COLLISION_STEP_S))))
+    taus = np.linspace(0.0, m.duration_s, n + 1)
+    return taus, m.reference(taus)[:, 0:2]
+
+
+def _grid_bounds(grid: ClearanceField, pts: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Lower and upper bounds on the static clearance at points (m, 2) from the clearance grid: the
+    nearest node's value -/+ a half cell diagonal (clearance is 1-Lipschitz); off the grid -inf, inf."""
+    i = np.rint((pts[:, 0] - grid.x0) / grid.step).astype(np.int64)
+    j = np.rint((pts[:, 1] - grid.y0) / grid.step).astype(np.int64)
+    ok = (i >= 0) & (j >= 0) & (i < grid.values.shape[0]) & (j < grid.values.shape[1])
+    half_diag = 0.7072 * grid.step
+    if ok.all():
+        v = grid.values[i, j]
+        return v - half_diag, v + half_diag
+    lo = np.full(len(pts), -math.inf)
+    hi = np.full(len(pts), math.inf)
+    v = grid.values[i[ok], j[ok]]
+    lo[ok] = v - half_diag
+    hi[ok] = v + half_diag
+    return lo, hi
 
 
 def _in_goal(p: Pose, world: World) -> bool:

@@ -1,5 +1,6 @@
 """The search's fast paths against the straightforward computations they replace, bit for bit:
-the leg pre-filter (Heuristic.segments_clear) and the waypoint maneuvers of a node (waypoint_fan)."""
+the leg pre-filter (Heuristic.segments_clear), the waypoint maneuvers of a node (waypoint_fan) and
+the nominal-reference collision check's broad phases (Planner.reference_clear)."""
 
 from __future__ import annotations
 
@@ -10,10 +11,10 @@ import pytest
 
 from autopilot.scenario import Scenario
 from planner.heuristic import Heuristic
-from planner.maneuvers import TurnCircle, align_duration, make_waypoint_maneuver, waypoint_fan
-from planner.search import Planner
+from planner.maneuvers import Maneuver, TurnCircle, align_duration, make_trim, make_waypoint_maneuver, waypoint_fan
+from planner.search import COLLISION_STEP_M, COLLISION_STEP_S, Planner
 from planner.trims import TrimDesign, TrimLibrary
-from planner.world import Pose
+from planner.world import Pose, World
 
 
 def _segments_clear_reference(h: Heuristic, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -136,3 +137,36 @@ def test_waypoint_fan_is_the_scalar_waypoint_maneuver(harbour: Scenario, harbour
         np.testing.assert_array_equal(fan.starts, np.array([[e[3], e[4]] for e in expected]).reshape(-1, 2))
         np.testing.assert_array_equal(fan.ends, wps[[e[0] for e in expected]].reshape(-1, 2))
     assert n_pairs > 1000
+
+
+def _reference_clear_exact(world: World, m: Maneuver) -> bool:
+    """Every collision-check sample of the maneuver's reference has positive exact clearance."""
+    speed = math.hypot(m.nu_r[0], m.nu_r[1])
+    n = max(1, int(math.ceil(max(m.duration_s * speed / COLLISION_STEP_M, m.duration_s / COLLISION_STEP_S))))
+    taus = np.linspace(0.0, m.duration_s, n + 1)
+    return bool(float(world.clearance(m.reference(taus)[:, 0:2]).min()) > 0.0)
+
+
+@pytest.mark.parametrize("which", ["two_islands", "harbour"])
+def test_reference_clear_broad_phases_give_the_exact_answer(which: str, request: pytest.FixtureRequest) -> None:
+    sc: Scenario = request.getfixturevalue(which)
+    lib = TrimLibrary(sc.vessel)
+    planner = Planner(lib)
+    world = sc.world
+    _, wps = planner.map_tables(world)
+    rng = np.random.default_rng(11)
+    lo, hi = wps.min(axis=0) - 0.5, wps.max(axis=0) + 0.5
+    outcomes = []
+    for _ in range(40):
+        x, y = rng.uniform(lo, hi)
+        start = Pose(float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
+        ms: list[Maneuver] = [make_trim(lib[ch], start, float(rng.choice([0.0, 2.0, 5.0]))) for ch in "abcdefghi"]
+        for k in rng.integers(0, len(wps), 6):
+            pair = make_waypoint_maneuver(lib[str(rng.choice(list("acdfgi")))], lib["b"], start, wps[k], int(k))
+            if pair is not None:
+                ms.extend(pair)
+        for m in ms:
+            exact = _reference_clear_exact(world, m)
+            assert planner.reference_clear(world, (m,), 0.0) == exact, m
+            outcomes.append(exact)
+    assert 0.1 * len(outcomes) < sum(outcomes) < 0.9 * len(outcomes)
