@@ -72,15 +72,13 @@ class PlanResult:
 
 
 class _Node:
-    """A partial plan: its last extension's maneuvers, end pose and duration.  A child is queued
-    unbuilt (maneuvers and end None, `spec` set): its maneuvers are made from the parent's end pose
-    only when it is popped (most children never are)."""
+    """An evaluated partial plan: its last extension's maneuvers, end pose, duration, error statistics
+    and cost.  (Children wait in the queue unbuilt, as the parent and a spec.)"""
 
-    __slots__ = ("parent", "maneuvers", "end", "T", "t_parent", "stats", "g", "depth", "spec")
+    __slots__ = ("parent", "maneuvers", "end", "T", "t_parent", "stats", "g", "depth")
 
-    def __init__(self, parent: _Node | None, maneuvers: tuple[Maneuver, ...] | None, end: Pose | None, T: float,
-                 t_parent: float, stats: StatState | None = None, g: float = 0.0, depth: int = 0,
-                 spec: _Spec | None = None) -> None:
+    def __init__(self, parent: _Node | None, maneuvers: tuple[Maneuver, ...], end: Pose, T: float, t_parent: float,
+                 stats: StatState, g: float = 0.0, depth: int = 0) -> None:
         self.parent = parent
         self.maneuvers = maneuvers
         self.end = end
@@ -89,13 +87,11 @@ class _Node:
         self.stats = stats
         self.g = g
         self.depth = depth
-        self.spec = spec
 
     def plan_maneuvers(self) -> list[Maneuver]:
         out: list[Maneuver] = []
         node: _Node | None = self
         while node is not None:
-            assert node.maneuvers is not None
             out[:0] = node.maneuvers
             node = node.parent
         return out
@@ -137,6 +133,7 @@ class Planner:
         self.trims = trims
         self.cfg = trims.cfg
         self._maps: dict[tuple[object, ...], _Tables] = {}
+        self._goals: dict[tuple[object, ...], bool] = {}
         self.u_max = max(float(np.hypot(t.nu_r[0], t.nu_r[1])) for t in trims.trims.values())
         cfg = self.cfg.planner
         # the fixed trims' motion over trim_duration_s in the start body frame (make_trim's end pose)
@@ -152,10 +149,26 @@ class Planner:
         t = self._tables(world)
         return t.heur, t.wps
 
+    def _map_key(self, world: World) -> tuple[object, ...]:
+        return (tuple(o.tobytes() for o in world.obstacles), None if world.bounds is None else world.bounds.tobytes(),
+                world.goal, world.footprint_radius_m, self.cfg.planner.waypoint_buffer_m)
+
+    def _goal_valid(self, world: World) -> bool:
+        """The goal is free on the static map (or a region) and some point of it is free; kept per map."""
+        key = self._map_key(world)
+        hit = self._goals.get(key)
+        if hit is None:
+            static = world.static()
+            # the goal is judged against the static map: a moving obstacle on it now may be gone on arrival
+            hit = not (float(static.clearance(world.goal.xy()[None, :])[0]) <= 0.0 and world.goal.radius_m < 1e-9) \
+                and _goal_reachable(static)
+            if len(self._goals) > 16:
+                self._goals.clear()
+            self._goals[key] = hit
+        return hit
+
     def _tables(self, world: World) -> _Tables:
-        key = (tuple(o.tobytes() for o in world.obstacles),
-               None if world.bounds is None else world.bounds.tobytes(),
-               world.goal, world.footprint_radius_m, self.cfg.planner.waypoint_buffer_m)
+        key = self._map_key(world)
         hit = self._maps.get(key)
         if hit is None:
             heur = Heuristic(world, self.u_max)
@@ -231,21 +244,18 @@ class Planner:
         weight = 0.0 if no_risk else cfg.risk_weight
         budget = budget or Budget(cfg.max_expansions)
         st0 = start if start is not None else initial_state()
-        goal_xy = world.goal.xy()
         pts0 = np.array([[world.start.x_m, world.start.y_m]])
         if float(world.clearance(pts0, t0_abs)[0]) <= 0.0:
             return PlanResult(Status.INVALID_START, None, 0.0, 1.0, math.inf, 0, 0, 0)
-        # the goal is judged against the static map: a moving obstacle on it now may be gone on arrival
-        if float(world.static().clearance(goal_xy[None, :])[0]) <= 0.0 and world.goal.radius_m < 1e-9:
-            return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
-        if not _goal_reachable(world.static()):
+        if not self._goal_valid(world):
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
         tables = self._tables(world)
         wps, h_wp = tables.wps, tables.h_wp  # exact heuristic at every waypoint, for the children's bounds
         root = _Node(None, (), world.start, 0.0, 0.0, stats=st0, g=0.0)
         counter = 0
-        queue: list[tuple[float, float, int, _Node]] = []
-        heapq.heappush(queue, (tables.h(world.start), 0.0, counter, root))
+        # (f, -T, counter, node, None) for an evaluated node; (bound, -T, counter, parent, spec) for a child
+        queue: list[tuple[float, float, int, _Node, _Spec | None]] = []
+        heapq.heappush(queue, (tables.h(world.start), 0.0, counter, root, None))
         expansions = evaluations = generated = 0
         tree: list[tuple[Maneuver, ...]] = []
         max_sd = cfg.max_heading_sd_rad
@@ -256,7 +266,7 @@ class Planner:
 
         def merge_key(n: _Node) -> tuple[int, ...]:
             """End state cell: waypoint (legs) or position cell, heading cell, last reference velocity."""
-            assert merge is not None and n.maneuvers is not None and n.end is not None
+            assert merge is not None
             last = n.maneuvers[-1]
             psi = round(n.end.psi_rad / merge[1]) % round(2 * math.pi / merge[1])
             if last.kind == "leg":
@@ -269,21 +279,16 @@ class Planner:
             if budget.expired(expansions):
                 return PlanResult(Status.TIMEOUT, None, 0.0, 1.0, math.inf, expansions, evaluations, generated,
                                   tuple(tree))
-            f, _, _, node = heapq.heappop(queue)
-            if node.stats is None:
+            f, neg_T, _, node, spec = heapq.heappop(queue)
+            if spec is not None:
                 # lazy evaluation of a child: its maneuvers, collision check, risk propagation, true heuristic
-                parent = node.parent
-                assert parent is not None and parent.stats is not None and parent.end is not None
-                spec = node.spec
-                assert spec is not None
+                parent = node
                 if len(spec) == 1:
                     ms: tuple[Maneuver, ...] = (make_trim(trims[spec[0]], parent.end, T_trim),)
                 else:
                     fan, i, wp, wx, wy, turn = spec
                     ms = waypoint_pair(turn, leg, parent.end, fan, i, (wx, wy), wp)
-                node.maneuvers = ms
-                node.end = ms[-1].end
-                if not self.reference_clear(world, ms, t0_abs + node.t_parent):
+                if not self.reference_clear(world, ms, t0_abs + parent.T):
                     continue
                 state = parent.stats
                 if weight > 0.0:
@@ -295,8 +300,9 @@ class Planner:
                     if state.surv <= 0.0:
                         continue
                 # duration only (--no-risk): no statistics are needed during the search
-                node.stats = state
-                node.g = node.T / (state.surv ** weight) if weight > 0.0 else node.T
+                T = -neg_T
+                node = _Node(parent, ms, ms[-1].end, T, parent.T, state,
+                             T / (state.surv ** weight) if weight > 0.0 else T, parent.depth + 1)
                 if record_tree:
                     tree.append(ms)
                 counter += 1
@@ -304,10 +310,9 @@ class Planner:
                 h = h_wp[spec[2]] if len(spec) > 1 else tables.h(node.end)
                 # f = (T + h) / surv^w: the final cost is T_final / surv_final^w with T_final >= T + h and
                 # surv_final <= surv, so this bound is admissible and tighter than g + h
-                f_true = (node.T + eps_h * h) / state.surv ** weight if weight > 0.0 else node.T + eps_h * h
-                heapq.heappush(queue, (max(f_true, f), -node.T, counter, node))
+                f_true = (T + eps_h * h) / state.surv ** weight if weight > 0.0 else T + eps_h * h
+                heapq.heappush(queue, (max(f_true, f), neg_T, counter, node, None))
                 continue
-            assert node.end is not None
             if node.parent is not None and _in_goal(node.end, world):
                 plan_ms = node.plan_maneuvers()
                 plan = Plan(tuple(plan_ms), len(wps) - 1)
@@ -323,15 +328,13 @@ class Planner:
                 closed.setdefault(key, []).append((node.T, node.stats.surv))
             expansions += 1
             surv_w = node.stats.surv ** weight if weight > 0.0 else 1.0
-            depth = node.depth + 1
             T_node = node.T
-            for T_ext, h0, spec in self._extensions(node.end, tables, T_trim, world):
+            for T_ext, h0, child in self._extensions(node.end, tables, T_trim, world):
                 T = T_node + T_ext
                 bound = (T + eps_h * h0) / surv_w
                 counter += 1
                 generated += 1
-                child = _Node(node, None, None, T, T_node, depth=depth, spec=spec)
-                heapq.heappush(queue, (max(bound, f), -T, counter, child))
+                heapq.heappush(queue, (max(bound, f), -T, counter, node, child))
         return PlanResult(Status.INFEASIBLE, None, 0.0, 1.0, math.inf, expansions, evaluations, generated, tuple(tree))
 
     def _extensions(self, pose: Pose, tables: _Tables, T_trim: float, world: World) -> list[tuple[float, float, _Spec]]:
