@@ -60,6 +60,15 @@ class Heuristic:
         self._eax, self._eay = self.ea[:, 0][None, :], self.ea[:, 1][None, :]
         e = self.eb - self.ea
         self._ex, self._ey = e[:, 0][None, :], e[:, 1][None, :]
+        # the same edges per polygon, padded with zero-length edges (never a proper crossing), for
+        # segments_clear's pruned path
+        m = max((len(p) for p in self.polys), default=1)
+        pad_a = np.array([np.vstack([p, np.repeat(p[:1], m - len(p), axis=0)]) for p in self.polys]).reshape(-1, m, 2)
+        pad_b = np.array([np.vstack([np.roll(p, -1, axis=0), np.repeat(p[:1], m - len(p), axis=0)])
+                          for p in self.polys]).reshape(-1, m, 2)
+        pad_e = pad_b - pad_a
+        self._pad = tuple(np.ascontiguousarray(x) for x in (pad_a[..., 0], pad_a[..., 1], pad_b[..., 0], pad_b[..., 1],
+                                                              pad_e[..., 0], pad_e[..., 1]))
         goal = world.goal.xy()
         nodes = [goal] + [v for p in self.polys for v in p]
         self.nodes = np.array(nodes)
@@ -103,6 +112,8 @@ class Heuristic:
         if len(self.ea) == 0 or len(a) == 0:
             return np.ones(len(a), dtype=bool)
         k, n = len(a), len(self.ea)
+        if k * n > 4096:
+            return self._segments_clear_pruned(a, b)
         ax, ay = a[:, 0:1], a[:, 1:2]
         dx, dy = b[:, 0:1] - ax, b[:, 1:2] - ay
         # the edge ends against the segment's line (both ends at once: c1 | c2), then the segment's ends
@@ -116,6 +127,32 @@ class Heuristic:
         proper = ((pos12[:, :n] & neg12[:, n:]) | (neg12[:, :n] & pos12[:, n:])) & \
                  ((pos34[:k] & neg34[k:]) | (neg34[:k] & pos34[k:]))
         return np.asarray(~proper.any(axis=1), dtype=bool)
+
+    def _segments_clear_pruned(self, a: FloatArray, b: FloatArray) -> NDArray[np.bool_]:
+        """segments_clear for many segments: the same test, only against the edges of polygons whose
+        bounding box (widened by 1e-6) meets the segment's; a segment can only cross an edge inside both
+        boxes."""
+        tol = 1e-6
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        meets = (lo[:, None, 0] <= self.hi[None, :, 0] + tol) & (hi[:, None, 0] >= self.lo[None, :, 0] - tol) & \
+                (lo[:, None, 1] <= self.hi[None, :, 1] + tol) & (hi[:, None, 1] >= self.lo[None, :, 1] - tol)
+        seg, poly = np.nonzero(meets)
+        ok = np.ones(len(a), dtype=bool)
+        if len(seg) == 0:
+            return ok
+        ax, ay = a[seg, 0:1], a[seg, 1:2]
+        bx, by = b[seg, 0:1], b[seg, 1:2]
+        dx, dy = bx - ax, by - ay
+        eax, eay, ebx, eby, ex, ey = (x[poly] for x in self._pad)
+        c1 = dx * (eay - ay) - dy * (eax - ax)
+        c2 = dx * (eby - ay) - dy * (ebx - ax)
+        c3 = ex * (ay - eay) - ey * (ax - eax)
+        c4 = ex * (by - eay) - ey * (bx - eax)
+        eps = 1e-12
+        proper = (((c1 > eps) & (c2 < -eps)) | ((c1 < -eps) & (c2 > eps))) & \
+                 (((c3 > eps) & (c4 < -eps)) | ((c3 < -eps) & (c4 > eps)))
+        ok[seg[proper.any(axis=1)]] = False
+        return ok
 
     def _visibility_matrix(self) -> NDArray[np.bool_]:
         """vis[i, j]: graph nodes i and j see each other (vectorised proper-crossing test; pairs on one
