@@ -185,10 +185,10 @@ class Planner:
         The reference is sampled every COLLISION_STEP_M / COLLISION_STEP_S and each sample's clearance
         must be positive.  Without moving obstacles, broad phases on the static clearance grid first
         (World.clearance_field; clearance is 1-Lipschitz): a maneuver is clear if the grid's lower bound
-        at its chord's middle exceeds half its path length (the path stays that close to the middle),
-        if it is far from every obstacle box, or if its samples' lower bounds are all positive; it
-        collides if a sample's upper bound is negative.  Only the others get the exact clearance, with
-        the same outcome.
+        at its chord's middle exceeds half its path length (the path stays that close to the middle)
+        or if it is far from every obstacle box; it collides if a sample's upper bound is negative;
+        otherwise only the samples whose lower bound is not positive get the exact clearance.  The
+        outcome is the exact check's.
         """
         if world.moving_edges.n_poly:
             t = t0
@@ -209,9 +209,8 @@ class Planner:
             lo, hi = _grid_bounds(grid, pts)
             if float(hi.min()) < -1e-9:
                 return False  # some sample is certainly in collision
-            if float(lo.min()) > 0.0:
-                continue
-            if float(world.clearance(pts).min()) <= 0.0:
+            unsure = lo <= 0.0
+            if unsure.any() and float(world.clearance(pts[unsure]).min()) <= 0.0:
                 return False
         return True
 

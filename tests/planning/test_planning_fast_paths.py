@@ -170,3 +170,18 @@ def test_reference_clear_broad_phases_give_the_exact_answer(which: str, request:
             assert planner.reference_clear(world, (m,), 0.0) == exact, m
             outcomes.append(exact)
     assert 0.1 * len(outcomes) < sum(outcomes) < 0.9 * len(outcomes)
+
+
+@pytest.mark.parametrize("which", ["two_islands", "harbour"])
+def test_clearance_of_a_point_does_not_depend_on_its_batch(which: str, request: pytest.FixtureRequest) -> None:
+    """reference_clear computes the exact clearance of only the samples the grid cannot decide."""
+    world = request.getfixturevalue(which).world
+    rng = np.random.default_rng(2)
+    lo, hi = world.edges.lo.min(axis=0) - 1.0, world.edges.hi.max(axis=0) + 1.0
+    for n in (1, 7, 64, 333):
+        pts = np.concatenate([rng.uniform(lo, hi, (n, 2)), np.zeros((n, 1))], axis=1)[:, 0:2]  # a strided view
+        full = world.clearance(pts)
+        sub = rng.random(n) < 0.3
+        sub[0] = True
+        np.testing.assert_array_equal(world.clearance(pts[sub]), full[sub])
+        np.testing.assert_array_equal(world.clearance(pts[-1:]), full[-1:])
