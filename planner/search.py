@@ -97,15 +97,44 @@ class _Node:
         return out
 
 
-# an unbuilt child: a fixed trim (letter), or entry i of the parent's waypoint fan with the target's
-# waypoint index and position and the turn's trim
-_Spec = tuple[str] | tuple[WaypointFan, int, int, float, float, TrimDesign]
+class _Child:
+    """An extension of a pose, queued unbuilt: a fixed trim (`letter`), or entry `i` of the pose's
+    waypoint fan (waypoint `wp` at (wx, wy), aligning turn `turn`).  Once popped it keeps its maneuvers
+    and whether their reference is clear of the static map, so that a replan reaching the same pose
+    (children are cached per pose, _Tables.children) does not redo them."""
+
+    __slots__ = ("letter", "fan", "i", "wp", "wx", "wy", "turn", "ms", "clear")
+
+    def __init__(self, letter: str | None, fan: WaypointFan | None = None, i: int = 0, wp: int = -1,
+                 wx: float = 0.0, wy: float = 0.0, turn: TrimDesign | None = None) -> None:
+        self.letter = letter
+        self.fan = fan
+        self.i = i
+        self.wp = wp
+        self.wx = wx
+        self.wy = wy
+        self.turn = turn
+        self.ms: tuple[Maneuver, ...] | None = None
+        self.clear: bool | None = None
+
+    def maneuvers(self, trims: TrimLibrary, start: Pose, T_trim: float) -> tuple[Maneuver, ...]:
+        if self.ms is None:
+            if self.letter is not None:
+                self.ms = (make_trim(trims[self.letter], start, T_trim),)
+            else:
+                assert self.fan is not None and self.turn is not None
+                self.ms = waypoint_pair(self.turn, trims["b"], start, self.fan, self.i, (self.wx, self.wy), self.wp)
+        return self.ms
+
+
+_MAX_CACHED_CHILDREN = 10000  # per map: several replans' worth (under 1 kB each once built)
 
 
 @dataclass
 class _Tables:
-    """Per (map, goal): heuristic, waypoints (also as lists), the heuristic at every waypoint, and
-    the heuristic at other points asked for (trim ends, starts), kept across replans."""
+    """Per (map, goal), kept across replans: heuristic, waypoints (also as lists), the heuristic at
+    every waypoint and at other points asked for (trim ends, starts), and the children of the poses
+    expanded (Planner._extensions)."""
 
     heur: Heuristic
     wps: FloatArray
@@ -113,6 +142,8 @@ class _Tables:
     wy: list[float]
     h_wp: list[float]
     h_at: dict[tuple[float, float], float] = field(default_factory=dict)
+    children: dict[tuple[float, float, float], list[tuple[float, float, _Child]]] = field(default_factory=dict)
+    n_children: int = 0
 
     def h(self, p: Pose) -> float:
         """heur(p.xy()), cached."""
@@ -140,7 +171,6 @@ class Planner:
         fixed = [displacement(trims[ch].nu_r, cfg.trim_duration_s) for ch in cfg.trims]
         self._fixed_bx = np.array([d[0] for d in fixed])
         self._fixed_by = np.array([d[1] for d in fixed])
-        self._fixed_specs: list[_Spec] = [(ch,) for ch in cfg.trims]
         circles = [(trims[ch], TurnCircle.of(trims[ch])) for ch in cfg.turn_trims]
         self._turns = [t for t, c in circles if c is not None]
         self._circles = [c for _, c in circles if c is not None]
@@ -252,8 +282,8 @@ class Planner:
         wps, h_wp = tables.wps, tables.h_wp  # exact heuristic at every waypoint, for the children's bounds
         root = _Node(None, (), world.start, 0.0, 0.0, stats=st0, g=0.0)
         counter = 0
-        # (f, -T, counter, node, None) for an evaluated node; (bound, -T, counter, parent, spec) for a child
-        queue: list[tuple[float, float, int, _Node, _Spec | None]] = []
+        # (f, -T, counter, node, None) for an evaluated node; (bound, -T, counter, parent, child) for a child
+        queue: list[tuple[float, float, int, _Node, _Child | None]] = []
         heapq.heappush(queue, (tables.h(world.start), 0.0, counter, root, None))
         expansions = evaluations = generated = 0
         tree: list[tuple[Maneuver, ...]] = []
@@ -273,21 +303,22 @@ class Planner:
             return (ord(last.letter), round(n.end.x_m / merge[0]), round(n.end.y_m / merge[0]), psi)
         dt_obs = cfg.dt_obs_s
         T_trim = cfg.trim_duration_s
-        leg = self.trims["b"]
+        static = not world.moving_edges.n_poly
         while queue:
             if budget.expired(expansions):
                 return PlanResult(Status.TIMEOUT, None, 0.0, 1.0, math.inf, expansions, evaluations, generated,
                                   tuple(tree))
-            f, neg_T, _, node, spec = heapq.heappop(queue)
-            if spec is not None:
+            f, neg_T, _, node, child = heapq.heappop(queue)
+            if child is not None:
                 # lazy evaluation of a child: its maneuvers, collision check, risk propagation, true heuristic
                 parent = node
-                if len(spec) == 1:
-                    ms: tuple[Maneuver, ...] = (make_trim(trims[spec[0]], parent.end, T_trim),)
-                else:
-                    fan, i, wp, wx, wy, turn = spec
-                    ms = waypoint_pair(turn, leg, parent.end, fan, i, (wx, wy), wp)
-                if not self.reference_clear(world, ms, t0_abs + parent.T):
+                ms = child.maneuvers(trims, parent.end, T_trim)
+                if static:  # the outcome depends on the maneuvers and the static map only: kept
+                    if child.clear is None:
+                        child.clear = self.reference_clear(world, ms, t0_abs + parent.T)
+                    if not child.clear:
+                        continue
+                elif not self.reference_clear(world, ms, t0_abs + parent.T):
                     continue
                 state = parent.stats
                 if weight > 0.0:
@@ -306,7 +337,7 @@ class Planner:
                     tree.append(ms)
                 counter += 1
                 # a leg ends on its waypoint, where the heuristic is known
-                h = h_wp[spec[2]] if len(spec) > 1 else tables.h(node.end)
+                h = h_wp[child.wp] if child.letter is None else tables.h(node.end)
                 # f = (T + h) / surv^w: the final cost is T_final / surv_final^w with T_final >= T + h and
                 # surv_final <= surv, so this bound is admissible and tighter than g + h
                 f_true = (T + eps_h * h) / state.surv ** weight if weight > 0.0 else T + eps_h * h
@@ -336,30 +367,39 @@ class Planner:
                 heapq.heappush(queue, (max(bound, f), -T, counter, node, child))
         return PlanResult(Status.INFEASIBLE, None, 0.0, 1.0, math.inf, expansions, evaluations, generated, tuple(tree))
 
-    def _extensions(self, pose: Pose, tables: _Tables, T_trim: float, world: World) -> list[tuple[float, float, _Spec]]:
+    def _extensions(self, pose: Pose, tables: _Tables, T_trim: float, world: World) -> list[tuple[float, float, _Child]]:
         """Every fixed trim of the library and every waypoint maneuver (each allowed aligning turn)
         whose straight leg does not certainly cross an obstacle (Heuristic.segments_clear), unbuilt:
-        (duration, heuristic lower bound at the end, spec).  The bound is the exact heuristic at a
-        waypoint, and the straight-line time to the goal region after a fixed trim."""
-        x, y, psi = pose.x_m, pose.y_m, pose.psi_rad
+        (duration, heuristic lower bound at the end, child).  The bound is the exact heuristic at a
+        waypoint, and the straight-line time to the goal region after a fixed trim.  Kept per pose."""
+        key = (pose.x_m, pose.y_m, pose.psi_rad)
+        out = tables.children.get(key)
+        if out is not None:
+            return out
+        x, y, psi = key
         c, s = math.cos(psi), math.sin(psi)
         # the fixed trims' end points, as make_trim (advance) computes them, and their straight-line bounds
         bx, by = self._fixed_bx, self._fixed_by
         goal = world.goal
         dist = np.hypot((x + c * bx - s * by) - goal.x_m, (y + s * bx + c * by) - goal.y_m)
         h0s = (np.maximum(dist - goal.radius_m, 0.0) / self.u_max).tolist()
-        out: list[tuple[float, float, _Spec]] = [(T_trim, h0, spec) for h0, spec in zip(h0s, self._fixed_specs, strict=True)]
+        out = [(T_trim, h0, _Child(ch)) for h0, ch in zip(h0s, self.cfg.planner.trims, strict=True)]
         fan = waypoint_fan(self._circles, pose, tables.wps, skip_within_m=1e-6)
-        if not fan.target:
-            return out
-        ok = tables.heur.segments_clear(fan.starts, fan.ends).tolist()
-        u_leg = self.trims["b"].u_r
-        h_wp, turns, wx, wy = tables.h_wp, self._turns, tables.wx, tables.wy
-        for i, leg_m in enumerate(fan.leg_m):
-            # a turn ending on its waypoint leaves no leg
-            if ok[i] and leg_m >= 1e-6:
-                k = fan.target[i]
-                out.append((fan.tau[i] + leg_m / u_leg, h_wp[k], (fan, i, k, wx[k], wy[k], turns[fan.turn[i]])))
+        if fan.target:
+            ok = tables.heur.segments_clear(fan.starts, fan.ends).tolist()
+            u_leg = self.trims["b"].u_r
+            h_wp, turns, wx, wy = tables.h_wp, self._turns, tables.wx, tables.wy
+            for i, leg_m in enumerate(fan.leg_m):
+                # a turn ending on its waypoint leaves no leg
+                if ok[i] and leg_m >= 1e-6:
+                    k = fan.target[i]
+                    child = _Child(None, fan, i, k, wx[k], wy[k], turns[fan.turn[i]])
+                    out.append((fan.tau[i] + leg_m / u_leg, h_wp[k], child))
+        if tables.n_children > _MAX_CACHED_CHILDREN:
+            tables.children.clear()
+            tables.n_children = 0
+        tables.children[key] = out
+        tables.n_children += len(out)
         return out
 
 

@@ -1,6 +1,7 @@
 """The search's fast paths against the straightforward computations they replace, bit for bit:
 the leg pre-filter (Heuristic.segments_clear), the waypoint maneuvers of a node (waypoint_fan) and
-the nominal-reference collision check's broad phases (Planner.reference_clear)."""
+the nominal-reference collision check's broad phases (Planner.reference_clear); and the planner's
+per-map caches against a fresh planner."""
 
 from __future__ import annotations
 
@@ -12,9 +13,10 @@ import pytest
 from autopilot.scenario import Scenario
 from planner.heuristic import Heuristic
 from planner.maneuvers import Maneuver, TurnCircle, align_duration, make_trim, make_waypoint_maneuver, waypoint_fan
-from planner.search import COLLISION_STEP_M, COLLISION_STEP_S, Planner
+from planner.risk import initial_state
+from planner.search import COLLISION_STEP_M, COLLISION_STEP_S, Budget, Planner, PlanResult
 from planner.trims import TrimDesign, TrimLibrary
-from planner.world import Pose, World
+from planner.world import MovingObstacle, Pose, World
 
 
 def _segments_clear_reference(h: Heuristic, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -185,3 +187,27 @@ def test_clearance_of_a_point_does_not_depend_on_its_batch(which: str, request: 
         sub[0] = True
         np.testing.assert_array_equal(world.clearance(pts[sub]), full[sub])
         np.testing.assert_array_equal(world.clearance(pts[-1:]), full[-1:])
+
+
+def _result_key(r: PlanResult) -> tuple[object, ...]:
+    tree = tuple(tuple((m.letter, m.duration_s.hex(), m.end) for m in ms) for ms in r.tree)
+    return (r.status, r.plan.code() if r.plan else None, r.cost_s.hex(), r.p_hit.hex(), r.iterations,
+            r.evaluations, r.generated, tree)
+
+
+def test_a_planners_caches_do_not_change_its_answers(two_islands: Scenario, two_islands_trims: TrimLibrary) -> None:
+    """Children, their maneuvers and static collision outcomes, heuristic values and goal checks are
+    kept per map across replans: a reused planner answers as a fresh one, from the same pose, from a
+    new one, and on the same map with a moving obstacle added (whose collision checks are not kept)."""
+    base = two_islands.world
+    moving = World(base.name, base.start, base.goal, base.obstacles, base.bounds,
+                   (MovingObstacle(np.array([[1.6, -0.9], [1.9, -0.9], [1.9, -0.6], [1.6, -0.6]]), (0.0, 0.04)),),
+                   base.footprint_radius_m)
+    moved = base.with_start(Pose(base.start.x_m + 0.05, base.start.y_m - 0.03, base.start.psi_rad + 0.2))
+    reused = Planner(two_islands_trims)
+    for world, no_risk in [(base, False), (base, False), (moving, False), (base, True), (moved, False), (moving, True),
+                           (base, False)]:
+        st0 = initial_state(np.asarray(two_islands.start_nu, dtype=float))
+        got = reused.plan(world, st0, no_risk=no_risk, record_tree=True, budget=Budget(300))
+        fresh = Planner(two_islands_trims).plan(world, st0, no_risk=no_risk, record_tree=True, budget=Budget(300))
+        assert _result_key(got) == _result_key(fresh)
