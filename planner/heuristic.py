@@ -77,6 +77,13 @@ class Heuristic:
         finite = np.isfinite(self.C)
         self._C_finite = self.C[finite]
         self._nodes_finite = self.nodes[finite]
+        # small graphs: the nodes' side of every edge's line (segments_clear's c4 for segments ending on
+        # the nodes), for distance's one-shot visibility test
+        self._node_sides: tuple[NDArray[np.bool_], NDArray[np.bool_]] | None = None
+        nf = self._nodes_finite
+        if len(nf) * len(self.ea) <= 4096:
+            c4 = self._ex * (nf[:, 1:2] - self._eay) - self._ey * (nf[:, 0:1] - self._eax)
+            self._node_sides = (c4 > 1e-12, c4 < -1e-12)
 
     def visible(self, a: FloatArray, b: FloatArray) -> bool:
         """The open segment ab crosses no polygon interior (touching vertices and edges is allowed)."""
@@ -199,6 +206,10 @@ class Heuristic:
         not a polygon vertex, so a proper-crossing test decides visibility (a segment from outside
         can only enter a polygon by crossing its boundary)."""
         total = self._C_finite + np.hypot(self._nodes_finite[:, 0] - x[0], self._nodes_finite[:, 1] - x[1])
+        if self._node_sides is not None:
+            # small graph: every node at once (the minimum over the visible ones is the same)
+            ok = self._visible_nodes(float(x[0]), float(x[1]))
+            return max(0.0, float(total[ok].min()) - self.goal_radius) if ok.any() else math.inf
         order = np.argsort(total, kind="stable")
         start = 0
         batch = 8
@@ -211,6 +222,22 @@ class Heuristic:
             start += batch
             batch *= 4
         return math.inf
+
+    def _visible_nodes(self, x0: float, y0: float) -> NDArray[np.bool_]:
+        """segments_clear from (x0, y0) to every finite graph node, with the nodes' sides precomputed."""
+        assert self._node_sides is not None
+        nf = self._nodes_finite
+        if len(self.ea) == 0:
+            return np.ones(len(nf), dtype=bool)
+        n = len(self.ea)
+        c12 = (nf[:, 0:1] - x0) * (self._ends_y - y0) - (nf[:, 1:2] - y0) * (self._ends_x - x0)
+        c3 = self._ex * (y0 - self._eay) - self._ey * (x0 - self._eax)
+        eps = 1e-12
+        pos12, neg12 = c12 > eps, c12 < -eps
+        pos4, neg4 = self._node_sides
+        proper = ((pos12[:, :n] & neg12[:, n:]) | (neg12[:, :n] & pos12[:, n:])) & \
+                 (((c3 > eps) & neg4) | ((c3 < -eps) & pos4))
+        return np.asarray(~proper.any(axis=1), dtype=bool)
 
     def __call__(self, x: FloatArray) -> float:
         return self.distance(x) / self.u_max

@@ -5,6 +5,7 @@ per-map caches against a fresh planner."""
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -211,3 +212,18 @@ def test_a_planners_caches_do_not_change_its_answers(two_islands: Scenario, two_
         got = reused.plan(world, st0, no_risk=no_risk, record_tree=True, budget=Budget(300))
         fresh = Planner(two_islands_trims).plan(world, st0, no_risk=no_risk, record_tree=True, budget=Budget(300))
         assert _result_key(got) == _result_key(fresh)
+
+
+def test_heuristic_one_shot_visibility_is_the_batched_search(two_islands: Scenario, two_islands_trims: TrimLibrary) -> None:
+    """On a small graph Heuristic.distance tests every node at once; the batched search in order of
+    C(n) + |x - n| (used on large graphs) gives the same value."""
+    h, _ = Planner(two_islands_trims).map_tables(two_islands.world)
+    assert h._node_sides is not None
+    batched = copy.copy(h)
+    batched._node_sides = None
+    rng = np.random.default_rng(4)
+    lo, hi = h.nodes.min(axis=0) - 1.0, h.nodes.max(axis=0) + 1.0
+    pts = np.vstack([rng.uniform(lo, hi, (300, 2)), h.nodes + rng.normal(0.0, 1e-3, h.nodes.shape)])
+    values = [h.distance(p) for p in pts]
+    assert values == [batched.distance(p) for p in pts]
+    assert len(set(values)) > 100
