@@ -151,7 +151,7 @@ _Band = tuple[FloatArray, FloatArray, FloatArray]
 
 def _group_samples(plan: Plan, samples: tuple[Sample, ...], dt_obs: float) -> list[_Band]:
     """Per maneuver: local sample times, means (k, 6), variances (k, 6), as planner.risk emits them
-    (one sample at the start, one every dt_obs, one at the end)."""
+    (one sample at the start, one per dt_obs interval at its obstacle test, the last one at the end)."""
     out: list[_Band] = []
     i = 0
     for m in plan.maneuvers:

@@ -63,6 +63,10 @@ def propagate_maneuver(
     """Carry the statistics through maneuver m: velocity jump, propagation with obstacle samples
     every dt_obs (grid restarted at the maneuver start, plus its end, 6.14), then the termination
     projection (3).  `t0_abs` is the plan's start on the moving-obstacle clock.
+
+    With sample_at = "closest" each interval is tested at its closest approach; the statistics are
+    carried straight from one test to the next (and from the last to the end).  `samples` gets the
+    start, the state after each interval's test at the test's time, and for the last interval the end.
     """
     trim = trims[m.letter if m.kind != "leg" else "b"]
     ebar = state.ebar.copy()
@@ -95,10 +99,12 @@ def propagate_maneuver(
         c_list: list[float] = grid_clear.tolist()
     else:
         refs = m.reference(ends) if steps else np.zeros((0, 3))
+    t_at = 0.0          # local time the statistics (ebar, Sigma) are at
     for k, h in enumerate(steps):
         tau_a = tau
         tau += h
         t_sample = tau
+        ref_s = refs[k]
         if worst_point and surv > 0.0:
             # sample this interval where the reference comes closest to an obstacle (not at its end),
             # so that a brief close pass between two grid points is not missed (analytic-risk.md 4.7)
@@ -107,24 +113,24 @@ def propagate_maneuver(
             lo = max(bisect.bisect_right(g_list, tau_a + 1e-9),
                      bisect.bisect_left(g_list, last_sample + 0.5 * dt_obs - 1e-9))
             hi = bisect.bisect_right(g_list, tau + 1e-9)
-            ref_s = refs[k]
             if lo < hi:
                 j = min(range(lo, hi), key=c_list.__getitem__)
                 t_sample = g_list[j]
                 ref_s = grid_ref[j]
         last_sample = t_sample
-        if t_sample < tau - 1e-9:
-            ebar, Sigma = _advance(trims, trim, ebar, Sigma, t_sample - tau_a)
+        # straight from the previous test to this one: the statistics change only at the tests
+        ebar, Sigma = _advance(trims, trim, ebar, Sigma, t_sample - t_at)
+        t_at = t_sample
+        if with_risk and surv > 0.0:
             ebar, Sigma, sv = condition_on_obstacles(world, t0_abs + state.t_s + t_sample, ref_s, ebar, Sigma)
             surv *= sv
-            ebar, Sigma = _advance(trims, trim, ebar, Sigma, tau - t_sample)
-        else:
-            ebar, Sigma = _advance(trims, trim, ebar, Sigma, h)
-            if with_risk and surv > 0.0:
-                ebar, Sigma, sv = condition_on_obstacles(world, t0_abs + state.t_s + tau, refs[k], ebar, Sigma)
-                surv *= sv
         if samples is not None:
-            samples.append(Sample(state.t_s + tau, refs[k], ebar.copy(), Sigma.copy()))
+            if k == len(steps) - 1 and t_at < T - 1e-9:
+                ebar, Sigma = _advance(trims, trim, ebar, Sigma, T - t_at)   # the last sample is the end
+                t_at, t_sample, ref_s = T, T, refs[k]
+            samples.append(Sample(state.t_s + t_sample, ref_s, ebar.copy(), Sigma.copy()))
+    if t_at < T - 1e-9:
+        ebar, Sigma = _advance(trims, trim, ebar, Sigma, T - t_at)
     if m.termination != TIME:
         ebar, Sigma = terminate(trims, m, ebar, Sigma)
     return StatState(state.t_s + T, ebar, 0.5 * (Sigma + Sigma.T), trim.nu_r.copy(), surv)

@@ -406,7 +406,9 @@ def test_the_initial_velocity_becomes_the_first_velocity_error(lib: TrimLibrary)
     s1 = propagate_maneuver(lib, open_world(), s0, m, 1.0, samples=samples)
     np.testing.assert_allclose(samples[0].ebar[0:3], nu0 - lib["b"].nu_r, atol=1e-15)   # the jump of 2.7
     np.testing.assert_allclose(samples[0].ebar[3:6], [0.01, -0.02, 0.03], atol=0)
-    assert [round(s.t_s, 9) for s in samples] == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    # a sample at the start, then one at each interval's test (open water: every grid point ties, the first one
+    # at least dt_obs / 2 after the previous test wins), the last one at the end
+    assert [round(s.t_s, 9) for s in samples] == [0.0, 0.25, 1.25, 2.25, 3.25, 5.0]
     assert s1.t_s == 5.0 and np.array_equal(s1.nu_ref, lib["b"].nu_r) and s1.surv == 1.0
     # the closed loop pulls the velocity error back towards zero
     assert np.abs(s1.ebar[0:3]).max() < 0.3 * np.abs(nu0 - lib["b"].nu_r).max()

@@ -182,9 +182,10 @@ def test_band_interpolates_the_planner_samples_and_off_band_flags(setup):
     ex = PlanExecutor(trims)
     ex.offer(PendingPlan(plan, 1, risk.samples))
     ex.step(0, np.zeros(2), 0.0, np.zeros(3))
-    tr = ex.step(round(2e9), np.array([0.3, 0.0]), 0.0, np.array([0.15, 0, 0]))
+    s2 = risk.samples[1]                     # the first interval's test (at its closest approach)
+    assert 0.0 < s2.t_s <= 2.0
+    tr = ex.step(round(s2.t_s * 1e9), np.array([0.3, 0.0]), 0.0, np.array([0.15, 0, 0]))
     b = ex.band()
-    s2 = next(s for s in risk.samples if abs(s.t_s - 2.0) < 1e-9)
     np.testing.assert_allclose(b.sd, np.sqrt(np.diag(s2.Sigma)), rtol=1e-9)
     assert not ex.off_band(b.mean, 2.0)
     far = b.mean.copy()
