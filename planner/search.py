@@ -1,10 +1,11 @@
 """Risk-aware A* over partial plans (paper Algorithm 1), with lazy evaluation and typed results. Pure.
 
-Children are queued first with a cheap admissible bound (duration so far over the parent's
-survival, plus straight-line time to the goal); only when a child reaches the front of the queue
-is its nominal reference checked against the obstacles (with the footprint), its error statistics
-and P(hit) propagated (planner.risk), and its visibility-graph heuristic computed; it is then
-queued again with its true f = g + h.  Since every bound is below the true f, the first
+Children are queued first, unbuilt, with a cheap admissible bound (duration so far over the
+parent's survival, plus the heuristic at a waypoint or the straight-line time to the goal); only
+when a child reaches the front of the queue are its maneuvers made, its nominal reference checked
+against the obstacles (with the footprint), its error statistics and P(hit) propagated
+(planner.risk), and its visibility-graph heuristic computed; it is then queued again with its true
+f = g + h.  Since every bound is below the true f, the first
 evaluated plan popped that ends in the goal region is optimal within the maneuver framework, as
 in the paper.  Ties in f break towards more plan duration (deeper, more progress), then on the
 insertion counter, so the search is deterministic.
@@ -73,17 +74,16 @@ class PlanResult:
 
 class _Node:
     """An evaluated partial plan: its last extension's maneuvers, end pose, duration, error statistics
-    and cost.  (Children wait in the queue unbuilt, as the parent and a spec.)"""
+    and cost.  (Children wait in the queue unbuilt, as their parent and a _Child.)"""
 
-    __slots__ = ("parent", "maneuvers", "end", "T", "t_parent", "stats", "g", "depth")
+    __slots__ = ("parent", "maneuvers", "end", "T", "stats", "g", "depth")
 
-    def __init__(self, parent: _Node | None, maneuvers: tuple[Maneuver, ...], end: Pose, T: float, t_parent: float,
+    def __init__(self, parent: _Node | None, maneuvers: tuple[Maneuver, ...], end: Pose, T: float,
                  stats: StatState, g: float = 0.0, depth: int = 0) -> None:
         self.parent = parent
         self.maneuvers = maneuvers
         self.end = end
         self.T = T
-        self.t_parent = t_parent
         self.stats = stats
         self.g = g
         self.depth = depth
@@ -150,15 +150,15 @@ class _Tables:
         key = (p.x_m, p.y_m)
         hit = self.h_at.get(key)
         if hit is None:
-            if len(self.h_at) > 200000:
+            if len(self.h_at) > 50000:
                 self.h_at.clear()
             hit = self.h_at[key] = self.heur(p.xy())
         return hit
 
 
 class Planner:
-    """A* planner holding caches across replans: trim library (per vessel), waypoints and
-    visibility-graph heuristic per (map, goal)."""
+    """A* planner holding caches across replans: trim library (per vessel); per (map, goal) waypoints,
+    visibility-graph heuristic, goal checks and the children of expanded poses (_Tables)."""
 
     def __init__(self, trims: TrimLibrary) -> None:
         self.trims = trims
@@ -176,16 +176,15 @@ class Planner:
         self._circles = [c for _, c in circles if c is not None]
 
     def map_tables(self, world: World) -> tuple[Heuristic, FloatArray]:
-        t = self._tables(world)
+        t = self._tables(world, self._map_key(world))
         return t.heur, t.wps
 
     def _map_key(self, world: World) -> tuple[object, ...]:
         return (tuple(o.tobytes() for o in world.obstacles), None if world.bounds is None else world.bounds.tobytes(),
                 world.goal, world.footprint_radius_m, self.cfg.planner.waypoint_buffer_m)
 
-    def _goal_valid(self, world: World) -> bool:
+    def _goal_valid(self, world: World, key: tuple[object, ...]) -> bool:
         """The goal is free on the static map (or a region) and some point of it is free; kept per map."""
-        key = self._map_key(world)
         hit = self._goals.get(key)
         if hit is None:
             static = world.static()
@@ -197,8 +196,7 @@ class Planner:
             self._goals[key] = hit
         return hit
 
-    def _tables(self, world: World) -> _Tables:
-        key = self._map_key(world)
+    def _tables(self, world: World, key: tuple[object, ...]) -> _Tables:
         hit = self._maps.get(key)
         if hit is None:
             heur = Heuristic(world, self.u_max)
@@ -276,11 +274,12 @@ class Planner:
         pts0 = np.array([[world.start.x_m, world.start.y_m]])
         if float(world.clearance(pts0, t0_abs)[0]) <= 0.0:
             return PlanResult(Status.INVALID_START, None, 0.0, 1.0, math.inf, 0, 0, 0)
-        if not self._goal_valid(world):
+        key = self._map_key(world)
+        if not self._goal_valid(world, key):
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
-        tables = self._tables(world)
+        tables = self._tables(world, key)
         wps, h_wp = tables.wps, tables.h_wp  # exact heuristic at every waypoint, for the children's bounds
-        root = _Node(None, (), world.start, 0.0, 0.0, stats=st0, g=0.0)
+        root = _Node(None, (), world.start, 0.0, stats=st0, g=0.0)
         counter = 0
         # (f, -T, counter, node, None) for an evaluated node; (bound, -T, counter, parent, child) for a child
         queue: list[tuple[float, float, int, _Node, _Child | None]] = []
@@ -331,7 +330,7 @@ class Planner:
                         continue
                 # duration only (--no-risk): no statistics are needed during the search
                 T = -neg_T
-                node = _Node(parent, ms, ms[-1].end, T, parent.T, state,
+                node = _Node(parent, ms, ms[-1].end, T, state,
                              T / (state.surv ** weight) if weight > 0.0 else T, parent.depth + 1)
                 if record_tree:
                     tree.append(ms)
