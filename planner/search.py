@@ -165,6 +165,7 @@ class Planner:
         self.cfg = trims.cfg
         self._maps: dict[tuple[object, ...], _Tables] = {}
         self._goals: dict[tuple[object, ...], bool] = {}
+        self._fields: dict[tuple[object, ...], ClearanceField] = {}
         self.u_max = max(float(np.hypot(t.nu_r[0], t.nu_r[1])) for t in trims.trims.values())
         cfg = self.cfg.planner
         # the fixed trims' motion over trim_duration_s in the start body frame (make_trim's end pose)
@@ -265,7 +266,26 @@ class Planner:
     def plan(self, world: World, start: StatState | None = None, t0_abs: float = 0.0, no_risk: bool = False,
              budget: Budget | None = None, record_tree: bool = False) -> PlanResult:
         """Plan from world.start to the goal region.  `start` carries the measured velocity, mean pose
-        error and covariance at the start (default: at rest, perfect knowledge)."""
+        error and covariance at the start (default: at rest, perfect knowledge).
+
+        The static clearance grid (World.clearance_field) is kept per static map across plans: a replan
+        arrives with a new World (new start) of the same map, which then does not rebuild it."""
+        fkey = (tuple(o.tobytes() for o in world.obstacles), None if world.bounds is None else world.bounds.tobytes(),
+                world.footprint_radius_m)
+        known = self._fields.get(fkey)
+        if known is not None:
+            world.use_clearance_field(known)
+        try:
+            return self._plan(world, start, t0_abs, no_risk, budget, record_tree)
+        finally:
+            built = world.built_clearance_field()
+            if known is None and built is not None:
+                if len(self._fields) > 8:
+                    self._fields.clear()
+                self._fields[fkey] = built
+
+    def _plan(self, world: World, start: StatState | None, t0_abs: float, no_risk: bool,
+              budget: Budget | None, record_tree: bool) -> PlanResult:
         cfg = self.cfg.planner
         trims = self.trims
         weight = 0.0 if no_risk else cfg.risk_weight

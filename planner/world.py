@@ -79,6 +79,23 @@ class World:
             object.__setattr__(self, "_field", f)
         return f
 
+    def built_clearance_field(self) -> ClearanceField | None:
+        """The grid if it has been built (or adopted), else None."""
+        f = self.__dict__.get("_field")
+        return f if isinstance(f, ClearanceField) else None
+
+    def use_clearance_field(self, f: ClearanceField) -> None:
+        """Adopt a grid built for the same static map (obstacles, bounds, footprint radius), e.g. by an
+        earlier World of the map with another start, instead of building it again."""
+        if "_field" not in self.__dict__:
+            object.__setattr__(self, "_field", f)
+
+    def _share_field(self, other: World) -> World:
+        f = self.built_clearance_field()
+        if f is not None:
+            other.use_clearance_field(f)
+        return other
+
     def moving_offset(self, t_s: float) -> FloatArray:
         return self.moving_vel * t_s
 
@@ -86,10 +103,12 @@ class World:
         """The same world without its moving obstacles (for checks that must not depend on time)."""
         if not self.moving:
             return self
-        return World(self.name, self.start, self.goal, self.obstacles, self.bounds, (), self.footprint_radius_m)
+        return self._share_field(World(self.name, self.start, self.goal, self.obstacles, self.bounds, (),
+                                       self.footprint_radius_m))
 
     def with_start(self, start: Pose) -> World:
-        return World(self.name, start, self.goal, self.obstacles, self.bounds, self.moving, self.footprint_radius_m)
+        return self._share_field(World(self.name, start, self.goal, self.obstacles, self.bounds, self.moving,
+                                       self.footprint_radius_m))
 
     def clearance(self, pts: FloatArray, t_s: float | FloatArray = 0.0) -> FloatArray:
         """Signed clearance of the footprint centred at each point (m, 2): > 0 free, <= 0 collision.

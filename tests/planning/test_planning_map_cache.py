@@ -1,0 +1,48 @@
+"""The static clearance grid is built once per map: a replan arrives as a new World (new start) of the
+same map and reuses the Planner's grid; worlds derived with with_start / static share it; another map
+gets its own."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from autopilot.scenario import load_scenario
+from planner.risk import initial_state
+from planner.search import Planner
+from planner.trims import TrimLibrary
+from planner.world import Pose, World
+
+
+def test_a_replan_on_a_new_world_of_the_same_map_reuses_the_grid() -> None:
+    sc = load_scenario("two-islands")
+    planner = Planner(TrimLibrary(sc.vessel))
+    w1 = sc.world.with_start(Pose(0.0, 0.0, 0.0))
+    assert w1.built_clearance_field() is None
+    r1 = planner.plan(w1, initial_state(np.array(sc.start_nu)))
+    grid = w1.built_clearance_field()
+    assert grid is not None
+    w2 = World(sc.world.name, Pose(0.3, 0.05, 0.1), sc.world.goal, sc.world.obstacles, sc.world.bounds,
+               footprint_radius_m=sc.world.footprint_radius_m)           # as the replanning worker receives it
+    r2 = planner.plan(w2, initial_state(np.array(sc.start_nu)))
+    assert w2.built_clearance_field() is grid
+    assert r1.plan is not None and r2.plan is not None
+    # the same answer as a planner that builds its own grid
+    fresh = Planner(TrimLibrary(sc.vessel)).plan(World(w2.name, w2.start, w2.goal, w2.obstacles, w2.bounds,
+                                                       footprint_radius_m=w2.footprint_radius_m),
+                                                 initial_state(np.array(sc.start_nu)))
+    assert fresh.plan is not None and fresh.plan.code() == r2.plan.code()
+    assert float(fresh.cost_s).hex() == float(r2.cost_s).hex()
+
+
+def test_derived_worlds_share_the_grid_and_another_map_does_not() -> None:
+    sc = load_scenario("two-islands")
+    w = sc.world.with_start(sc.world.start)
+    grid = w.clearance_field()
+    assert w.with_start(Pose(1.0, 0.0, 0.0)).built_clearance_field() is grid
+    assert w.static().built_clearance_field() is grid
+    planner = Planner(TrimLibrary(sc.vessel))
+    planner.plan(w, initial_state())
+    other = World("moved", w.start, w.goal, tuple(o + np.array([0.0, 0.3]) for o in w.obstacles), w.bounds,
+                  footprint_radius_m=w.footprint_radius_m)
+    planner.plan(other, initial_state())
+    assert other.built_clearance_field() is not None and other.built_clearance_field() is not grid
