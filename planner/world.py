@@ -138,9 +138,13 @@ def _ccw(v: FloatArray) -> FloatArray:
     return v if polygon_area(v) >= 0 else v[::-1].copy()
 
 
+FIELD_CAP_M = 3.0   # the clearance grid holds min(clearance, this): farther is "far" for every broad phase
+
+
 @dataclass(frozen=True)
 class ClearanceField:
-    """Static clearance sampled on a grid, for broad-phase rejection.
+    """Static clearance sampled on a grid, for broad-phase rejection; each node holds
+    min(clearance, FIELD_CAP_M), still a lower bound (and exact below the cap).
 
     Clearance is 1-Lipschitz, so at any point p the true clearance is at least
     field(nearest node) - |p - node| >= field(nearest node) - half_diag.  Points off the grid get
@@ -167,11 +171,29 @@ class ClearanceField:
         ny = int(np.ceil((hi[1] - lo[1]) / step)) + 1
         gx = lo[0] + step * np.arange(nx)
         gy = lo[1] + step * np.arange(ny)
-        X, Y = np.meshgrid(gx, gy, indexing="ij")
-        grid = np.stack([X.ravel(), Y.ravel()], axis=1)
-        static = World(world.name, world.start, world.goal, world.obstacles, world.bounds, (), world.footprint_radius_m)
-        vals = np.concatenate([static.clearance(grid[k:k + 4096]) for k in range(0, len(grid), 4096)])
-        return ClearanceField(float(lo[0]), float(lo[1]), step, vals.reshape(nx, ny))
+        r = world.footprint_radius_m
+        vals = np.full((nx, ny), FIELD_CAP_M)
+        reach = FIELD_CAP_M + r + step
+        # per obstacle only the nodes within reach of its bounding box: a node farther from every obstacle
+        # (and the bounds) than that has clearance >= FIELD_CAP_M, which is what it keeps
+        for poly in world.obstacles:
+            i0 = max(0, int(math.floor((float(poly[:, 0].min()) - reach - lo[0]) / step)))
+            i1 = min(nx, int(math.ceil((float(poly[:, 0].max()) + reach - lo[0]) / step)) + 1)
+            j0 = max(0, int(math.floor((float(poly[:, 1].min()) - reach - lo[1]) / step)))
+            j1 = min(ny, int(math.ceil((float(poly[:, 1].max()) + reach - lo[1]) / step)) + 1)
+            if i0 >= i1 or j0 >= j1:
+                continue
+            X, Y = np.meshgrid(gx[i0:i1], gy[j0:j1], indexing="ij")
+            pts = np.stack([X.ravel(), Y.ravel()], axis=1)
+            d, inside = EdgeSet.from_polygons([poly]).min_distance_points(pts)
+            c = (np.where(inside, -d, d) - r).reshape(i1 - i0, j1 - j0)
+            np.minimum(vals[i0:i1, j0:j1], c, out=vals[i0:i1, j0:j1])
+        if world.bounds is not None:
+            X, Y = np.meshgrid(gx, gy, indexing="ij")
+            pts = np.stack([X.ravel(), Y.ravel()], axis=1)
+            d, inside = world.bound_edges.min_distance_points(pts)
+            np.minimum(vals, (np.where(inside, d, -d) - r).reshape(nx, ny), out=vals)
+        return ClearanceField(float(lo[0]), float(lo[1]), step, vals)
 
     def lower_bound(self, x: float, y: float) -> float:
         """A lower bound on the static clearance at (x, y) (-inf off the grid)."""

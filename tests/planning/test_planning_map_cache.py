@@ -46,3 +46,19 @@ def test_derived_worlds_share_the_grid_and_another_map_does_not() -> None:
                   footprint_radius_m=w.footprint_radius_m)
     planner.plan(other, initial_state())
     assert other.built_clearance_field() is not None and other.built_clearance_field() is not grid
+
+
+def test_the_grid_is_the_clearance_capped_exact_outside_the_obstacles_and_a_lower_bound_inside() -> None:
+    from planner.world import FIELD_CAP_M, ClearanceField
+
+    sc = load_scenario("harbour")
+    f = ClearanceField.build(sc.world)
+    gx = f.x0 + f.step * np.arange(f.nx)
+    gy = f.y0 + f.step * np.arange(f.ny)
+    X, Y = np.meshgrid(gx, gy, indexing="ij")
+    pts = np.stack([X.ravel(), Y.ravel()], axis=1)
+    true = np.concatenate([sc.world.clearance(pts[k:k + 4096]) for k in range(0, len(pts), 4096)]).reshape(f.nx, f.ny)
+    free = true > 0.0
+    assert np.array_equal(f.values[free], np.minimum(true, FIELD_CAP_M)[free])
+    assert np.all(f.values <= true)
+    assert (f.values == FIELD_CAP_M).any() and (true > FIELD_CAP_M).any()   # the cap is in use on this map
