@@ -184,14 +184,14 @@ class ClearanceField:
             if i0 >= i1 or j0 >= j1:
                 continue
             X, Y = np.meshgrid(gx[i0:i1], gy[j0:j1], indexing="ij")
-            pts = np.stack([X.ravel(), Y.ravel()], axis=1)
-            d, inside = EdgeSet.from_polygons([poly]).min_distance_points(pts)
+            nodes = np.stack([X.ravel(), Y.ravel()], axis=1)
+            d, inside = EdgeSet.from_polygons([poly]).min_distance_points(nodes)
             c = (np.where(inside, -d, d) - r).reshape(i1 - i0, j1 - j0)
             np.minimum(vals[i0:i1, j0:j1], c, out=vals[i0:i1, j0:j1])
         if world.bounds is not None:
             X, Y = np.meshgrid(gx, gy, indexing="ij")
-            pts = np.stack([X.ravel(), Y.ravel()], axis=1)
-            d, inside = world.bound_edges.min_distance_points(pts)
+            nodes = np.stack([X.ravel(), Y.ravel()], axis=1)
+            d, inside = world.bound_edges.min_distance_points(nodes)
             np.minimum(vals, (np.where(inside, d, -d) - r).reshape(nx, ny), out=vals)
         return ClearanceField(float(lo[0]), float(lo[1]), step, vals)
 
