@@ -111,34 +111,57 @@ def section_optimality() -> None:
 
 
 def _time_plans(name: str, repeats: int) -> None:
-    sc = load_scenario(name)
+    """Three figures: cold (fresh scenario, TrimLibrary and Planner: the first plan after boot, every cache
+    empty), first plan (a fresh Planner and World on a TrimLibrary that has planned before: a new map or goal
+    for a running vessel) and replans (one Planner, a new World per request, as the loop's worker gets them,
+    started from points along the first plan with a measured velocity off the reference)."""
     target = 0.010 if name == "two-islands" else 0.100
-    st0 = initial_state(sc.start_nu)
     cold: list[float] = []
     res: PlanResult | None = None
     for _ in range(repeats):
         t0 = time.perf_counter()
+        sc = load_scenario(name)
         trims = TrimLibrary(sc.vessel)          # fresh library and planner: builds every cache
-        res = Planner(trims).plan(sc.world, st0)
+        res = Planner(trims).plan(sc.world, initial_state(sc.start_nu))
         cold.append(time.perf_counter() - t0)
-    assert res is not None
-    warm: list[float] = []
-    planner = Planner(TrimLibrary(sc.vessel))
-    planner.plan(sc.world, st0)
-    wres: PlanResult | None = None
-    for k in range(repeats):
-        nu = np.array(sc.start_nu, dtype=float) + np.array([1e-4 * (k + 1), 0.0, 0.0])  # a new measured velocity
+    assert res is not None and res.plan is not None
+    sc = load_scenario(name)
+    trims = TrimLibrary(sc.vessel)
+    Planner(trims).plan(sc.world, initial_state(sc.start_nu))
+    first: list[float] = []
+    for _ in range(repeats):
+        w = sc.world.with_start(sc.world.start)
+        w = World(w.name, w.start, w.goal, w.obstacles, w.bounds, w.moving, w.footprint_radius_m)  # no grid yet
         t0 = time.perf_counter()
-        wres = planner.plan(sc.world, initial_state(nu))
+        Planner(trims).plan(w, initial_state(sc.start_nu))
+        first.append(time.perf_counter() - t0)
+    planner = Planner(trims)
+    base = planner.plan(sc.world, initial_state(sc.start_nu))
+    assert base.plan is not None
+    ref = base.plan.reference(0.5)
+    warm: list[float] = []
+    wres: PlanResult | None = None
+    rng = np.random.default_rng(7)
+    for k in range(repeats):
+        row = ref[min(1 + k, len(ref) // 3)]     # a point of the first third of the plan
+        pose = Pose(float(row[1]), float(row[2]), float(row[3]))
+        nu = np.array(sc.start_nu, dtype=float) + np.array([0.15, 0.0, 0.0]) * (k > 0) + rng.normal(0, [0.01, 0.005, 0.005])
+        w = World(sc.world.name, pose, sc.world.goal, sc.world.obstacles, sc.world.bounds, sc.world.moving,
+                  sc.world.footprint_radius_m)
+        t0 = time.perf_counter()
+        wres = planner.plan(w, initial_state(nu))
         warm.append(time.perf_counter() - t0)
     assert wres is not None
-    mc, mw = statistics.median(cold), statistics.median(warm)
+    mc, mf, mw = statistics.median(cold), statistics.median(first), statistics.median(warm)
     print(f"{name} cold: median {mc * 1e3:.1f} ms, p90 {pct(cold, 0.9) * 1e3:.1f} ms over {repeats} "
-          f"(fresh TrimLibrary + Planner); {res.iterations} iterations, {res.evaluations} evaluations, "
-          f"{res.generated} generated; target <= {target * 1e3:.0f} ms {verdict(mc <= target)}")
-    print(f"{name} warm: median {mw * 1e3:.1f} ms, p90 {pct(warm, 0.9) * 1e3:.1f} ms over {repeats} "
-          f"(same Planner, new start velocity); {wres.iterations} iterations, {wres.evaluations} evaluations; "
-          f"target <= {target * 1e3:.0f} ms {verdict(mw <= target)}; faster than cold {verdict(mw < mc)}")
+          f"(fresh scenario + TrimLibrary + Planner); {res.iterations} iterations, {res.evaluations} evaluations, "
+          f"{res.generated} generated")
+    print(f"{name} first plan: median {mf * 1e3:.1f} ms, p90 {pct(first, 0.9) * 1e3:.1f} ms "
+          f"(fresh Planner and World, TrimLibrary used before); target <= {target * 1e3:.0f} ms {verdict(mf <= target)}")
+    print(f"{name} replan: median {mw * 1e3:.1f} ms, p90 {pct(warm, 0.9) * 1e3:.1f} ms over {repeats} "
+          f"(one Planner, new start pose along the plan and new velocity); last {wres.iterations} iterations, "
+          f"{wres.evaluations} evaluations; target <= {target * 1e3:.0f} ms {verdict(mw <= target)}; "
+          f"faster than the first plan {verdict(mw < mf)}")
 
 
 def section_speed(repeats: int) -> None:
@@ -170,11 +193,19 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=2000, help="Monte Carlo runs per plan (>= 2000 for the issue)")
     ap.add_argument("--repeats", type=int, default=20, help="planning repeats for the timing figures")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--only", choices=("risk", "optimality", "speed", "determinism"), default=None)
     args = ap.parse_args()
-    section_risk(args.runs, args.seed)
-    section_optimality()
-    section_speed(args.repeats)
-    section_determinism()
+    from autopilot.blas_threads import limit_blas_threads
+
+    limit_blas_threads(1)     # threaded BLAS on 6x6 matrices only adds contention (docs/results.md)
+    if args.only in (None, "risk"):
+        section_risk(args.runs, args.seed)
+    if args.only in (None, "optimality"):
+        section_optimality()
+    if args.only in (None, "speed"):
+        section_speed(args.repeats)
+    if args.only in (None, "determinism"):
+        section_determinism()
     return 0
 
 

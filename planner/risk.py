@@ -87,8 +87,12 @@ def propagate_maneuver(
     ends = np.cumsum(steps)
     if worst_point and steps:
         # the reference at the interval ends and on the whole closest-approach search grid, in one call
-        n_grid = int(math.ceil(T / CLOSEST_STEP_S - 1e-9))
-        grid = np.arange(1, n_grid + 1, dtype=np.float64) * (T / n_grid)
+        # at whole multiples of CLOSEST_STEP_S from the maneuver start (and its end), so that the steps
+        # between tests repeat across maneuvers of any duration and their discretisations stay cached
+        n_grid = int(math.floor(T / CLOSEST_STEP_S + 1e-9))
+        grid = np.arange(1, n_grid + 1, dtype=np.float64) * CLOSEST_STEP_S
+        if n_grid == 0 or T - float(grid[-1]) > 1e-9:
+            grid = np.append(grid, T)
         both = m.reference(np.concatenate([ends, grid]))
         refs, grid_ref = both[:len(steps)], both[len(steps):]
         if world.moving_edges.n_poly:
