@@ -70,6 +70,9 @@ class Heuristic:
         self._pad = tuple(np.ascontiguousarray(x) for x in (pad_a[..., 0], pad_a[..., 1], pad_b[..., 0], pad_b[..., 1],
                                                               pad_e[..., 0], pad_e[..., 1]))
         goal = world.goal.xy()
+        # the goal centre is a proper graph node only outside every polygon; otherwise nothing "sees" it and
+        # an infinite h says nothing about reachability (the goal region may still be partly free)
+        self.goal_free = not any(_strictly_inside(goal, p) for p in self.polys)
         nodes = [goal] + [v for p in self.polys for v in p]
         self.nodes = np.array(nodes)
         self.goal_radius = world.goal.radius_m

@@ -299,11 +299,16 @@ class Planner:
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
         tables = self._tables(world, key)
         wps, h_wp = tables.wps, tables.h_wp  # exact heuristic at every waypoint, for the children's bounds
+        h_start = tables.h(world.start)
+        if math.isinf(h_start) and tables.heur.goal_free:
+            # no path at all around the (inner) C-space obstacles joins the start to the goal: no plan can
+            # exist, whatever the dynamics; say so now instead of exhausting the budget
+            return PlanResult(Status.INFEASIBLE, None, 0.0, 1.0, math.inf, 0, 0, 0)
         root = _Node(None, (), world.start, 0.0, stats=st0, g=0.0)
         counter = 0
         # (f, -T, counter, node, None) for an evaluated node; (bound, -T, counter, parent, child) for a child
         queue: list[tuple[float, float, int, _Node, _Child | None]] = []
-        heapq.heappush(queue, (tables.h(world.start), 0.0, counter, root, None))
+        heapq.heappush(queue, (h_start, 0.0, counter, root, None))
         expansions = evaluations = generated = 0
         tree: list[tuple[Maneuver, ...]] = []
         max_sd = cfg.max_heading_sd_rad

@@ -59,11 +59,29 @@ def test_goal_partly_free_is_not_invalid(trims: TrimLibrary) -> None:
     assert res.status is not Status.INVALID_GOAL
 
 
-def test_infeasible_goal_inside_a_wall_ring(cfg: VesselConfig) -> None:
-    """Goal enclosed by four walls: the search exhausts the (bounded, merged) state space."""
-    lib = TrimLibrary(cfg.with_planner(trims="abc", merge_heading_deg=45.0, merge_position_m=0.25))
+def test_infeasible_goal_inside_a_wall_ring_is_known_at_once(trims: TrimLibrary) -> None:
+    """Goal enclosed by four walls: no path around the C-space obstacles joins start and goal (the
+    visibility graph says so), so the default planner answers INFEASIBLE without searching."""
     ring = (_box(2.0, -0.8, 2.2, 0.8), _box(3.6, -0.8, 3.8, 0.8), _box(2.0, -0.8, 3.8, -0.6), _box(2.0, 0.6, 3.8, 0.8))
     w = World("ring", Pose(0, 0, 0), Goal(2.9, 0.0, 0.2), ring, BOUNDS, footprint_radius_m=0.15)
+    for no_risk in (True, False):
+        res = Planner(trims).plan(w, no_risk=no_risk)
+        assert res.status is Status.INFEASIBLE, res.status
+        _no_plan(res)
+        assert res.iterations == 0
+    # a gap wider than the footprint opens the ring again: a plan is searched for (and found)
+    gap = (_box(2.0, -0.8, 2.2, -0.25), _box(2.0, 0.25, 2.2, 0.8)) + ring[1:]
+    opened = World("ring-gap", Pose(0, 0, 0), Goal(2.9, 0.0, 0.2), gap, BOUNDS, footprint_radius_m=0.15)
+    assert Planner(trims).plan(opened, no_risk=True).status is Status.EXACT
+
+
+def test_infeasible_goal_walled_in_by_the_bounds_exhausts_the_search(cfg: VesselConfig) -> None:
+    """Three walls and the operating bounds enclose the goal: the heuristic ignores the bounds, so only the
+    search can tell; it exhausts the (bounded, merged) state space and says INFEASIBLE."""
+    lib = TrimLibrary(cfg.with_planner(trims="abc", merge_heading_deg=45.0, merge_position_m=0.25))
+    top = float(BOUNDS[:, 1].max())
+    walls = (_box(2.0, -0.8, 2.2, top + 0.5), _box(3.6, -0.8, 3.8, top + 0.5), _box(2.0, -0.8, 3.8, -0.6))
+    w = World("u", Pose(0, 0, 0), Goal(2.9, 0.0, 0.2), walls, BOUNDS, footprint_radius_m=0.15)
     for no_risk in (True, False):
         res = Planner(lib).plan(w, no_risk=no_risk, budget=Budget(3000))
         assert res.status is Status.INFEASIBLE, res.status
