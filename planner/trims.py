@@ -5,6 +5,12 @@ Error coordinates (analytic-risk.md 2.1), in the *reference* body frame:
 Control law (2.1): tau = tau_ss - K (e - e_off), with K = [K_nu | K_p | K_psi]; K_p = K_psi = 0 on the
 velocity-only trims d..i.  Error dynamics inside a trim are autonomous (2.2) and are linearised at
 e_off into  e_dot = A e + c + G w,  G = [I3; 0].
+
+Imperfect state knowledge (`feedback_noise`): onboard the LQR acts on the estimated error, so with
+eps = truth - estimate the true error obeys e_dot = A e + c + G w + B K eps.  For an estimator whose error
+is orthogonal to its estimate (a Kalman filter in steady state, error covariance P) the true error's
+covariance is the estimate's plus P, and it evolves with the noise term  G W G' + B K P + P K' B'  in place
+of G W G' (docs/risk-model.md).  P comes from the vessel config's [noise] est_* fields; zero by default.
 """
 
 from __future__ import annotations
@@ -83,7 +89,7 @@ class TrimDesign:
     e_off: FloatArray         # steady error offset [nu_ss - nu_r, 0, 0, 0]
     A: FloatArray             # 6x6 closed-loop error Jacobian at e_off
     c: FloatArray             # affine term f(e_off) - A e_off
-    GWG: FloatArray           # G W G'
+    GWG: FloatArray           # noise term: G W G' + B K P + P K' B' (P: estimation error, zero by default)
     lqr: LqrDesign
     h_max: float              # longest single Van Loan piece (2.6 numerics)
     _cache: dict[int, Discrete] = field(default_factory=dict, repr=False)
@@ -222,6 +228,23 @@ def steady_sway(model: VesselModel, u: float, r: float) -> tuple[float, FloatArr
     return v_ss, np.array([f[0], f[1]])
 
 
+def feedback_noise(b: FloatArray, K: FloatArray, P: FloatArray) -> FloatArray:
+    """Noise term of the state estimate's error fed back through the gain: B K P + P K' B', B = [b; 0].
+
+    With u = -K (e - eps) the true error gets the input B K eps.  Split e = e_hat + eps: for an estimator
+    in steady state whose error eps (covariance P) is orthogonal to its estimate (Kalman filter), the
+    estimate e_hat is driven by the filter's innovations, of intensity F P + P F' + G W G' (the steady
+    Riccati equation, F = A + B K the open loop), and Cov(e) = Cov(e_hat) + P.  Then
+        d Cov(e)/dt = A Cov(e) + Cov(e) A' + G W G' + B K P + P K' B'
+    exactly, so adding this term to G W G' makes the usual propagation predict the true error.  The term
+    is symmetric but indefinite; the covariance it propagates stays positive while it starts at or above P
+    (the estimator's own covariance at a plan start).  P = 0: zero (perfect state knowledge)."""
+    B = np.vstack([b, np.zeros((3, 2))])
+    BKP = B @ K @ P
+    out: FloatArray = BKP + BKP.T
+    return out
+
+
 def design_trim(cfg: VesselConfig, model: VesselModel, letter: str) -> TrimDesign:
     """Steady state, LQR and linear error model of setpoint `letter`."""
     su, sr = GRID[letter]
@@ -247,9 +270,10 @@ def design_trim(cfg: VesselConfig, model: VesselModel, letter: str) -> TrimDesig
         K = np.hstack([lqr.K, np.zeros((2, 3))])
     A = error_jacobian(model, nu_r, r_r, e_off, K)
     W = cfg.noise.W()
+    GWG = G_NOISE @ W @ G_NOISE.T + feedback_noise(model.b, K, cfg.noise.estimation_covariance())
     trim = TrimDesign(
         letter=letter, nu_r=nu_r, nu_ss=nu_ss, tau_ss=tau_ss, position_feedback=position_feedback, K=K,
-        e_off=e_off, A=A, c=np.zeros(6), GWG=G_NOISE @ W @ G_NOISE.T, lqr=lqr, h_max=1.0,
+        e_off=e_off, A=A, c=np.zeros(6), GWG=GWG, lqr=lqr, h_max=1.0,
     )
     trim.c = error_rhs(model, trim, e_off) - A @ e_off
     fastest = float(np.abs(np.linalg.eigvals(A).real).max())

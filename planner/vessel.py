@@ -63,6 +63,24 @@ NOISE_FIELDS = (
     Field("w_u", "m^2/s^3", "spectral density of the surge acceleration noise", lo=0.0, hi=10.0),
     Field("w_v", "m^2/s^3", "spectral density of the sway acceleration noise", lo=0.0, hi=10.0),
     Field("w_r", "rad^2/s^3", "spectral density of the yaw acceleration noise", lo=0.0, hi=10.0),
+    # the onboard state estimate's steady error eps = truth - estimate, in the reference frame: the LQR acts on
+    # the estimate, u = -K (e - eps), so eps enters the closed loop through the gain (planner.trims.feedback_noise);
+    # all 0 (the default): perfect state knowledge, the paper's assumption and the Monte Carlo's
+    Field("est_surge_sd_mps", "m/s", "sd of the estimate's surge-speed error fed back by the LQR (0: perfect knowledge)",
+          lo=0.0, hi=10.0, default=0.0),
+    Field("est_sway_sd_mps", "m/s", "sd of the estimate's sway-speed error fed back by the LQR", lo=0.0, hi=10.0,
+          default=0.0),
+    Field("est_yaw_rate_sd_deg_s", "deg/s", "sd of the estimate's yaw-rate error fed back by the LQR", lo=0.0,
+          hi=90.0, default=0.0),
+    Field("est_along_sd_m", "m", "sd of the estimate's along-track (reference x) position error", lo=0.0, hi=100.0,
+          default=0.0),
+    Field("est_cross_sd_m", "m", "sd of the estimate's cross-track (reference y) position error", lo=0.0, hi=100.0,
+          default=0.0),
+    Field("est_heading_sd_deg", "deg", "sd of the estimate's heading error", lo=0.0, hi=90.0, default=0.0),
+    Field("est_surge_along_corr", "-", "correlation of the estimate's surge-speed and along-track errors", lo=-1.0,
+          hi=1.0, default=0.0),
+    Field("est_sway_cross_corr", "-", "correlation of the estimate's sway-speed and cross-track errors", lo=-1.0,
+          hi=1.0, default=0.0),
 )
 TRIM_FIELDS = (
     Field("speed_mps", "m/s", "nominal forward speed U of the setpoint grid (paper eq 4)", lo=0.01, hi=20.0),
@@ -155,10 +173,30 @@ class NoiseParams:
     w_u: float
     w_v: float
     w_r: float
+    est_surge_sd_mps: float = 0.0
+    est_sway_sd_mps: float = 0.0
+    est_yaw_rate_sd_deg_s: float = 0.0
+    est_along_sd_m: float = 0.0
+    est_cross_sd_m: float = 0.0
+    est_heading_sd_deg: float = 0.0
+    est_surge_along_corr: float = 0.0
+    est_sway_cross_corr: float = 0.0
 
     def W(self) -> FloatArray:
         """Spectral density matrix of the velocity noise (m^2/s^3, rad^2/s^3)."""
         return np.diag([self.w_u, self.w_v, self.w_r])
+
+    def estimation_covariance(self) -> FloatArray:
+        """Covariance P of the state estimate's error eps = truth - estimate in the error coordinates
+        [u, v, r, x_e, y_e, psi_e] (reference frame; rad for angles): the est_* sds on the diagonal, the
+        surge/along and sway/cross correlations off it (a velocity error integrates into the position error
+        on the same axis); other correlations neglected.  Zero (the default): perfect state knowledge."""
+        sd = np.array([self.est_surge_sd_mps, self.est_sway_sd_mps, np.deg2rad(self.est_yaw_rate_sd_deg_s),
+                       self.est_along_sd_m, self.est_cross_sd_m, np.deg2rad(self.est_heading_sd_deg)])
+        P = np.diag(sd * sd)
+        P[0, 3] = P[3, 0] = self.est_surge_along_corr * sd[0] * sd[3]
+        P[1, 4] = P[4, 1] = self.est_sway_cross_corr * sd[1] * sd[4]
+        return P
 
 
 @dataclass(frozen=True)

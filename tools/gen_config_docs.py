@@ -66,8 +66,8 @@ def render() -> str:
         "",
         "A vessel config is a TOML file with the sections below, named by a scenario's `vessel = \"FILE\"`",
         "(relative to the scenario file); without one the built-in vessel `autopilot/data/vessel.toml` is used.",
-        "Every key of every section is required; an unknown section or key, a missing key, a value of the",
-        "wrong type or out of its range is rejected with one line naming the file and `section.key`.",
+        "Every key is required unless its table gives a default; an unknown section or key, a missing key, a",
+        "value of the wrong type or out of its range is rejected with one line naming the file and `section.key`.",
         "Units: SI, angles in degrees where the key says `_deg`, otherwise radians.  Frames as everywhere",
         "in riskpilot: body x forward, y starboard; global x north, y east; headings clockwise from north.",
         "A scenario's `[planner]` table may override any subset of the `[planner]` keys.",
@@ -85,6 +85,11 @@ def render() -> str:
         "",
         "The noise densities `w_*` follow the one convention of riskpilot: continuous white noise of",
         "spectral density W on the body accelerations (Ito form; a step h adds N(0, W h) to the velocity).",
+        "The `est_*` keys describe the onboard state estimate's error (truth - estimate, in the reference",
+        "frame), which the LQR feeds back: the planner then predicts the true error, not that of a vessel",
+        "with perfect state knowledge (`planner.trims.feedback_noise`, docs/risk-model.md).  They default",
+        "to 0 (the paper's assumption, and the Monte Carlo's); the lockstep SIL sets them to what its EKF",
+        "measures (`hil_sim.lockstep.SIL_ESTIMATION`).",
         "",
     ]
     for section, spec in SECTIONS.items():

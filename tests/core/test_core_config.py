@@ -139,11 +139,29 @@ def test_service_sections_are_left_to_their_layers(tmp_path: Path) -> None:
 # ----------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("section", "f"), ALL_FIELDS, ids=FIELD_IDS)
+REQUIRED = [(s, f) for s, f in ALL_FIELDS if f.default is None]
+OPTIONAL = [(s, f) for s, f in ALL_FIELDS if f.default is not None]
+
+
+@pytest.mark.parametrize(("section", "f"), REQUIRED, ids=[f"{s}.{f.key}" for s, f in REQUIRED])
 def test_a_missing_key_names_file_and_key(tmp_path: Path, section: str, f: Field) -> None:
     doc = builtin()
     del doc[section][f.key]
     expect_error(write_vessel(tmp_path, doc), f"'{section}.{f.key}'", "missing")
+
+
+@pytest.mark.parametrize(("section", "f"), OPTIONAL, ids=[f"{s}.{f.key}" for s, f in OPTIONAL])
+def test_a_missing_key_with_a_default_takes_it(tmp_path: Path, section: str, f: Field) -> None:
+    doc = builtin()
+    del doc[section][f.key]
+    assert getattr(getattr(load_vessel(write_vessel(tmp_path, doc)), section), f.key) == f.default
+
+
+def test_only_the_estimation_error_keys_are_optional() -> None:
+    """The [noise] est_* keys default to 0 (perfect state knowledge), so configs written before them still load."""
+    assert {f"{s}.{f.key}" for s, f in OPTIONAL} == {
+        f"noise.est_{k}" for k in ("surge_sd_mps", "sway_sd_mps", "yaw_rate_sd_deg_s", "along_sd_m", "cross_sd_m",
+                                   "heading_sd_deg", "surge_along_corr", "sway_cross_corr")}
 
 
 @pytest.mark.parametrize("section", list(SECTIONS))
