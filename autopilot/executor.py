@@ -116,6 +116,7 @@ class PendingPlan:
     plan_id: int
     samples: tuple[Sample, ...] = ()
     point: AdoptionPoint | None = None     # None: adopt at once (only while holding)
+    sample_dt_s: float = 0.0               # the samples' step (autopilot.replan.plan_band); 0: the planner's dt_obs
 
 
 @dataclass(frozen=True)
@@ -231,7 +232,7 @@ class PlanExecutor:
         self.index = 0 if p.plan.maneuvers else -1
         self._t0_ns = t_ns
         self._vstart_ns = self._vnow_ns
-        self._bands = _group_samples(p.plan, p.samples, self.dt_obs) if p.samples else []
+        self._bands = _group_samples(p.plan, p.samples, p.sample_dt_s or self.dt_obs) if p.samples else []
         self._last_local = 0.0
         self.pending = None
 

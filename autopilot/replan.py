@@ -35,7 +35,8 @@ from autopilot.clock import Clock, MonotonicClock
 from autopilot.executor import AdoptionPoint
 from autopilot.records import PlanReason
 from planner.maneuvers import Maneuver
-from planner.risk import StatState, propagate_maneuver
+from planner.plan import Plan
+from planner.risk import Sample, StatState, propagate_maneuver
 from planner.search import Budget, Planner, PlanResult, Status
 from planner.trims import TrimLibrary
 from planner.vessel import VesselConfig
@@ -68,6 +69,7 @@ class PlanResponse:
     error: str = ""
     dropped: bool = False
     start: StatState | None = None      # the start state the planner was given (after the prefix)
+    band: tuple[Sample, ...] = ()       # the plan's predicted error statistics every BAND_STEP_S (plan_band)
 
 
 class Replanner(Protocol):
@@ -96,6 +98,26 @@ def start_state(planner: Planner, req: PlanRequest) -> StatState:
     for m in req.prefix:
         st = propagate_maneuver(planner.trims, req.world, st, m, planner.cfg.planner.dt_obs_s, with_risk=False)
     return StatState(0.0, st.ebar, st.Sigma, st.nu_ref, 1.0)
+
+
+BAND_STEP_S = 0.25   # step of the predicted band the executor interpolates (plan_band)
+
+
+def plan_band(planner: Planner, req: PlanRequest, start: StatState, plan: Plan | None) -> tuple[Sample, ...]:
+    """The predicted error statistics along `plan` from `start`, every BAND_STEP_S of each maneuver (and at
+    its start and end): planner.risk.propagate_maneuver without obstacle tests, the same model and termination
+    rules as the plan's risk.  The executor's band interpolates these linearly; the planner's own samples
+    (one per dt_obs interval, at its obstacle test) are too sparse for that: the start-from-rest and
+    trim-switch transients bend within one interval (at the start of a plan from rest the interpolated mean
+    along-track error was 1.5-2.5 sd off).  Unconditioned on the obstacles: the band of the vessel, not of the
+    planner's survivors.  About 1 ms per 10 s of plan once the planner's model cache is warm (30 ms cold)."""
+    if plan is None:
+        return ()
+    out: list[Sample] = []
+    st = start
+    for m in plan.maneuvers:
+        st = propagate_maneuver(planner.trims, req.world, st, m, BAND_STEP_S, samples=out, with_risk=False)
+    return tuple(out)
 
 
 def run_request(planner: Planner, req: PlanRequest,
@@ -149,8 +171,9 @@ def _worker_main(cfg: VesselConfig, requests: Any, responses: Any) -> None:
         t0 = clock.now_ns()
         try:
             result, start = run_request(planner, req, clock.now_ns)
+            band = plan_band(planner, req, start, result.plan)
             responses.put(("response", PlanResponse(req.request_id, result, (clock.now_ns() - t0) * 1e-9,
-                                                    start=start)))
+                                                    start=start, band=band)))
         except Exception as exc:  # a planner bug must not kill the worker: report it as a failure
             responses.put(("response", PlanResponse(req.request_id, None, (clock.now_ns() - t0) * 1e-9,
                                                     error=f"{type(exc).__name__}: {exc}")))
@@ -276,15 +299,17 @@ class InlineReplanner:
         wall = MonotonicClock()  # compute-cost accounting only (the result is delivered on self.clock)
         t_wall = wall.now_ns()
         start: StatState | None = None
+        band: tuple[Sample, ...] = ()
         if self.fail_next is not None:
             result = PlanResult(self.fail_next, None, 0.0, 1.0, float("inf"), 0, 0, 0)
             self.fail_next = None
         else:
             result, start = run_request(self.planner, request, None)
+            band = plan_band(self.planner, request, start, result.plan)
         self.cpu_s += (wall.now_ns() - t_wall) * 1e-9
         ready = self.clock.now_ns() + self.latency_ns
         self._due = [*superseded, (ready, PlanResponse(request.request_id, result, self.latency_ns * 1e-9,
-                                                                       start=start))]
+                                                                       start=start, band=band))]
 
     def poll(self) -> list[PlanResponse]:
         now = self.clock.now_ns()

@@ -34,7 +34,7 @@ from autopilot.records import (
     PlanReason,
     ReferencePoint,
 )
-from autopilot.replan import PlanRequest, PlanResponse, Replanner
+from autopilot.replan import BAND_STEP_S, PlanRequest, PlanResponse, Replanner
 from planner.maneuvers import TIME, Maneuver
 from planner.risk import StatState, initial_state
 from planner.search import PlanResult, Status
@@ -251,8 +251,10 @@ class ReplanManager:
                                               f"P(hit) {r.p_hit:.4f} above the budget {self.s.risk_budget:.4f}"))
                 continue
             self.conditions["risk_over_budget"] = False
-            samples = r.risk.samples if r.risk is not None else ()
-            pending = PendingPlan(r.plan, req.request_id, samples, req.point)
+            if resp.band:       # the fine band (autopilot.replan.plan_band); else the planner's own samples
+                pending = PendingPlan(r.plan, req.request_id, resp.band, req.point, sample_dt_s=BAND_STEP_S)
+            else:
+                pending = PendingPlan(r.plan, req.request_id, r.risk.samples if r.risk is not None else (), req.point)
             self._accepted = {req.request_id: req}
             self.last_code = r.plan.code()
             if req.point is None:
