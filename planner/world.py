@@ -138,7 +138,7 @@ def _ccw(v: FloatArray) -> FloatArray:
     return v if polygon_area(v) >= 0 else v[::-1].copy()
 
 
-FIELD_CAP_M = 3.0   # the clearance grid holds min(clearance, this): farther is "far" for every broad phase
+FIELD_CAP_M = 2.0   # the clearance grid holds min(clearance, this): farther is "far" for every broad phase
 
 
 @dataclass(frozen=True)
@@ -189,10 +189,25 @@ class ClearanceField:
             c = (np.where(inside, -d, d) - r).reshape(i1 - i0, j1 - j0)
             np.minimum(vals[i0:i1, j0:j1], c, out=vals[i0:i1, j0:j1])
         if world.bounds is not None:
-            X, Y = np.meshgrid(gx, gy, indexing="ij")
-            nodes = np.stack([X.ravel(), Y.ravel()], axis=1)
-            d, inside = world.bound_edges.min_distance_points(nodes)
-            np.minimum(vals, (np.where(inside, d, -d) - r).reshape(nx, ny), out=vals)
+            hp = world.bound_halfplanes
+            if hp is not None:
+                # convex bounds: inside, the distance to the boundary is the nearest edge line's (exact);
+                # outside (<= 0) the exact distance is computed for those nodes only
+                (nrm, off) = hp
+                dist_in = np.min(gx[:, None, None] * nrm[None, None, :, 0] + gy[None, :, None] * nrm[None, None, :, 1]
+                                 - off[None, None, :], axis=2)
+                c = dist_in - r - 1e-12          # (a rounding below the exact distance: still a lower bound)
+                out = dist_in <= 0.0
+                if out.any():
+                    io, jo = np.nonzero(out)
+                    d, inside = world.bound_edges.min_distance_points(np.stack([gx[io], gy[jo]], axis=1))
+                    c[io, jo] = np.where(inside, d, -d) - r
+            else:
+                X, Y = np.meshgrid(gx, gy, indexing="ij")
+                nodes = np.stack([X.ravel(), Y.ravel()], axis=1)
+                d, inside = world.bound_edges.min_distance_points(nodes)
+                c = (np.where(inside, d, -d) - r).reshape(nx, ny)
+            np.minimum(vals, c, out=vals)
         return ClearanceField(float(lo[0]), float(lo[1]), step, vals)
 
     def lower_bound(self, x: float, y: float) -> float:

@@ -48,7 +48,7 @@ def test_derived_worlds_share_the_grid_and_another_map_does_not() -> None:
     assert other.built_clearance_field() is not None and other.built_clearance_field() is not grid
 
 
-def test_the_grid_is_the_clearance_capped_exact_outside_the_obstacles_and_a_lower_bound_inside() -> None:
+def test_the_grid_is_the_clearance_capped_exact_outside_the_obstacles_and_a_lower_bound_everywhere() -> None:
     from planner.world import FIELD_CAP_M, ClearanceField
 
     sc = load_scenario("harbour")
@@ -59,6 +59,6 @@ def test_the_grid_is_the_clearance_capped_exact_outside_the_obstacles_and_a_lowe
     pts = np.stack([X.ravel(), Y.ravel()], axis=1)
     true = np.concatenate([sc.world.clearance(pts[k:k + 4096]) for k in range(0, len(pts), 4096)]).reshape(f.nx, f.ny)
     free = true > 0.0
-    assert np.array_equal(f.values[free], np.minimum(true, FIELD_CAP_M)[free])
+    np.testing.assert_allclose(f.values[free], np.minimum(true, FIELD_CAP_M)[free], rtol=0, atol=2e-12)
     assert np.all(f.values <= true)
     assert (f.values == FIELD_CAP_M).any() and (true > FIELD_CAP_M).any()   # the cap is in use on this map
