@@ -7,6 +7,12 @@ ground station (arm, goal, AUTO) and runs the autopilot's own scheduler in 0.1 s
 checking the truth for collision and the goal between slices.  Same scenario, config and seed
 give the same MissionResult, including `digest` (a SHA-256 over the per-cycle truth and the
 commands sent).  `riskpilot sim lockstep SCENARIO [--seed S] [--waves paper|none|FILE] [--json]`.
+
+The loop's planner and executor predict with `sil_vessel(scenario.vessel)`: the scenario's vessel with the
+estimation error of the SIL's EKF on its default sensors (SIL_ESTIMATION, the [noise] est_* fields; the
+prediction then contains the estimation error the LQR feeds back, planner.trims.feedback_noise).
+`MissionResult.est_err` holds the measured truth - estimate per cycle and `estimation_error()` its
+statistics in the same fields, which tests/loop/test_loop_sil.py holds SIL_ESTIMATION to.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ import math
 import struct
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +52,25 @@ from planner.vessel import VesselConfig
 SLICE_NS = 100_000_000
 ARM_S, GOAL_S = 2.5, 3.0      # the scripted operator arms, sends the goal and AUTO once the EKF has settled
 PAPER_WAVES = {"kind": "regular", "height_m": 0.02, "freq_hz": 2.4, "wavelength_m": 0.27, "direction_from_deg": 270.0}
+# Estimation error (truth - estimate, reference frame) of the onboard EKF with the simulator's default sensors
+# (GNSS 5 Hz, 2 cm, 0.1 s latency; compass 10 Hz, 1 deg; gyro 50 Hz, 0.1 deg/s), measured over the AUTO cycles
+# of 40 two-islands missions in the paper's waves (MissionResult.estimation_error; calm water gives the same
+# within 5 %).  The surge-speed error is as large as the closed loop's own speed spread: GNSS positions alone
+# pin the speed down only slowly.
+SIL_ESTIMATION = {
+    "est_surge_sd_mps": 0.017, "est_sway_sd_mps": 0.013, "est_yaw_rate_sd_deg_s": 0.69,
+    "est_along_sd_m": 0.0135, "est_cross_sd_m": 0.0113, "est_heading_sd_deg": 0.23,
+    "est_surge_along_corr": 0.64, "est_sway_cross_corr": 0.49,
+}
+EST_FIELDS = tuple(SIL_ESTIMATION)
+
+
+def sil_vessel(vessel: VesselConfig) -> VesselConfig:
+    """The vessel config the SIL's planner and executor predict with: `vessel` with SIL_ESTIMATION as its
+    estimation error, unless it states one of its own (any est_* field non-zero)."""
+    if any(getattr(vessel.noise, k) != 0.0 for k in EST_FIELDS):
+        return vessel
+    return replace(vessel, noise=replace(vessel.noise, **SIL_ESTIMATION))
 
 
 def waves_config(waves: str = "paper", seed: int = 1) -> SimConfig:
@@ -61,6 +86,22 @@ def waves_config(waves: str = "paper", seed: int = 1) -> SimConfig:
             raise RiskpilotError(f"--waves: {waves!r} is neither 'paper', 'none' nor an existing disturbance file")
         table = {"seed": seed, "waves": {"kind": "replay", "file": str(path.resolve()), "replay_end": "repeat"}}
     return parse_sim(table, "<lockstep>")
+
+
+def estimation_error_stats(est_err: np.ndarray) -> dict[str, float]:
+    """Statistics of per-cycle estimation errors (n, 6), truth - estimate in [u, v, r, x_e, y_e, psi_e], as the
+    [noise] est_* fields (sds about the mean, the two correlations), plus the mean along-track error
+    (`along_mean_m`: a bias, which the est_* fields do not describe).  Empty with fewer than two cycles."""
+    e = np.asarray(est_err, dtype=float)
+    if e.ndim != 2 or e.shape[0] < 2:
+        return {}
+    sd = e.std(axis=0)
+    corr = np.corrcoef(e.T)
+    return {"est_surge_sd_mps": float(sd[0]), "est_sway_sd_mps": float(sd[1]),
+            "est_yaw_rate_sd_deg_s": math.degrees(float(sd[2])), "est_along_sd_m": float(sd[3]),
+            "est_cross_sd_m": float(sd[4]), "est_heading_sd_deg": math.degrees(float(sd[5])),
+            "est_surge_along_corr": float(corr[0, 3]), "est_sway_cross_corr": float(corr[1, 4]),
+            "along_mean_m": float(e[:, 3].mean())}
 
 
 @dataclass
@@ -87,6 +128,9 @@ class MissionResult:
     sd_cross_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
     meas_along_m: np.ndarray = field(default_factory=lambda: np.zeros(0))   # the loop's own (estimated) error
     meas_cross_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # per AUTO cycle: the estimate's error truth - estimate, [u, v, r, x_e, y_e, psi_e] in the reference frame
+    est_err: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    ref_heading_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))   # reference heading per cycle
 
     @property
     def speed_factor(self) -> float:
@@ -103,6 +147,10 @@ class MissionResult:
         if not ok.any():
             return math.nan
         return float(np.mean(np.abs(e[ok] - m[ok]) <= k * s[ok]))
+
+    def estimation_error(self) -> dict[str, float]:
+        """`estimation_error_stats` of this mission's `est_err`."""
+        return estimation_error_stats(self.est_err)
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -150,7 +198,7 @@ def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: 
                                                                               heading_sd_rad=0.005,
                                                                               vel_sd_mps=0.002,
                                                                               yaw_rate_sd_rad_s=0.002))
-    trims = trims or TrimLibrary(scenario.vessel)
+    trims = trims or TrimLibrary(sil_vessel(scenario.vessel))
     thr = LockstepThruster(sim, clock)
     g_sd = sim_cfg.gnss.noise_sd_m if sim_cfg.gnss is not None else math.nan
     h_sd = math.radians(sim_cfg.heading.noise_sd_deg) if sim_cfg.heading is not None else math.nan
@@ -192,6 +240,7 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
     ap, sim, world = m.autopilot, m.sim, sc.world
     h = hashlib.sha256()
     rows: list[tuple[float, ...]] = []
+    est_rows: list[tuple[float, ...]] = []
     min_clear = [math.inf]
 
     def observe(c: ControlCycle, tr: Tracking) -> None:
@@ -201,6 +250,11 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
             dx, dy = sim.x - tr.ref[0], sim.y - tr.ref[1]
             rows.append((cs * dx + sn * dy, -sn * dx + cs * dy, c.predicted_mean.x_m, c.predicted_mean.y_m,
                          c.predicted_sd.x_m, c.predicted_sd.y_m, c.error.x_m, c.error.y_m))
+            st = c.state
+            ex, ey = sim.x - st.x_m, sim.y - st.y_m
+            est_rows.append((sim.u - st.u_mps, sim.v - st.v_mps, sim.r - st.r_radps, cs * ex + sn * ey,
+                             -sn * ex + cs * ey, (sim.psi - st.heading_rad + math.pi) % (2.0 * math.pi) - math.pi,
+                             float(tr.ref[2])))
 
     ap.observers.append(observe)
     todo = sorted(injections or [], key=lambda p: p[0])
@@ -225,6 +279,7 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
     if m.recorder is not None:
         m.recorder.close()
     arr = np.array(rows) if rows else np.zeros((0, 8))
+    est = np.array(est_rows) if est_rows else np.zeros((0, 7))
     hist = ap.modes.history
     ev = ap.manager
     return MissionResult(
@@ -233,7 +288,8 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
         failsafes=sorted(ap.raised), modes=[f"{c.old.name}->{c.new.name}: {c.reason}" for c in hist[1:]],
         digest=h.hexdigest(), wall_s=wall, sim_s=m.clock.now_ns() * 1e-9,
         err_along_m=arr[:, 0], err_cross_m=arr[:, 1], mean_along_m=arr[:, 2], mean_cross_m=arr[:, 3],
-        sd_along_m=arr[:, 4], sd_cross_m=arr[:, 5], meas_along_m=arr[:, 6], meas_cross_m=arr[:, 7])
+        sd_along_m=arr[:, 4], sd_cross_m=arr[:, 5], meas_along_m=arr[:, 6], meas_cross_m=arr[:, 7],
+        est_err=est[:, 0:6], ref_heading_rad=est[:, 6])
 
 
 def _nominal_s(sc: Scenario) -> float:
@@ -274,4 +330,5 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.set_defaults(func=cmd_lockstep)
 
 
-__all__ = ["MissionResult", "Mission", "build_mission", "run_mission", "sil_config", "waves_config", "register"]
+__all__ = ["MissionResult", "Mission", "build_mission", "run_mission", "sil_config", "sil_vessel", "SIL_ESTIMATION",
+           "estimation_error_stats", "waves_config", "register"]

@@ -1,6 +1,7 @@
 """Lockstep SIL: the unchanged Autopilot flies the simulator.  Two-islands in the paper's regular waves
 reaches the goal without collision, with its tracking error inside the predicted band about as often as
-predicted; the same seed gives the same run (hash); the loop records every cycle to MCAP."""
+predicted (the prediction contains the EKF's estimation error that the LQR feeds back, [noise] est_*); the
+same seed gives the same run (hash); the loop records every cycle to MCAP."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from scipy.stats import norm
 
 from autopilot.records import TOPIC_CYCLE, TOPIC_MODE, TOPIC_PLAN
 from autopilot.scenario import load_scenario
-from hil_sim.lockstep import run_mission, waves_config
+from hil_sim.lockstep import SIL_ESTIMATION, estimation_error_stats, run_mission, sil_vessel, waves_config
 from hil_sim.sim_config import build_disturbance
 from planner.search import Planner
 from planner.trims import TrimLibrary
@@ -23,7 +24,7 @@ from planner.trims import TrimLibrary
 @pytest.fixture(scope="module")
 def two_islands():
     sc = load_scenario("two-islands")
-    trims = TrimLibrary(sc.vessel)
+    trims = TrimLibrary(sil_vessel(sc.vessel))     # what run_mission's loop predicts with by default
     return sc, trims, Planner(trims)
 
 
@@ -47,13 +48,19 @@ def _n_eff(z: np.ndarray) -> float:
     return z.size / tau
 
 
-def _drift_offset_m(sc, trims) -> float:
-    """Steady cross-track offset the paper waves' mean drift (W4) pushes the vessel to on a northward leg:
-    e_ss = -A^-1 [M^-1 F_drift; 0] with trim b's closed-loop error matrix (the planner does not model it)."""
+def _drift_offset(sc, trims, psi_ref: float = 0.0) -> np.ndarray:
+    """Steady error offset [u, v, r, x_e, y_e, psi_e] the paper waves' mean drift (W4) pushes the vessel to on
+    a straight leg of heading psi_ref: e_ss = -A^-1 [M^-1 F_drift(psi_ref); 0] with trim b's closed-loop error
+    matrix (the planner does not model the drift)."""
     dist = build_disturbance(waves_config("paper", 1), sc.vessel)
-    F = np.asarray(dist.mean_drift(0.0), dtype=float)
+    F = np.asarray(dist.mean_drift(psi_ref), dtype=float)
     rhs = np.r_[F / np.asarray(trims.model.m), 0.0, 0.0, 0.0]
-    return float(-np.linalg.solve(trims["b"].A, rhs)[4])
+    return np.asarray(-np.linalg.solve(trims["b"].A, rhs))
+
+
+def _drift_offset_m(sc, trims) -> float:
+    """The drift's steady cross-track offset on a northward leg."""
+    return float(_drift_offset(sc, trims, 0.0)[4])
 
 
 def test_two_islands_in_paper_waves_reaches_the_goal_without_collision(paper_mission):
@@ -120,27 +127,52 @@ def test_cross_track_error_stays_in_the_predicted_band_about_as_often_as_predict
     assert 0.0 < z.mean() < 2.0 * b / float(np.median(sd))     # the drift pushes to leeward (+y), not beyond b
 
 
-def test_along_track_band_is_too_narrow_by_a_known_factor(band_missions):
-    """Along track the prediction is unbiased but too narrow: the true error's z-score has sd ~1.6, not 1
-    (68 % / 95 % become ~45 % / ~78 %).  Measured causes: the predictor treats the thrust as instantaneous
-    (the plant has a 0.1 s thrust lag and a 180 deg/s azimuth slew: an ideal actuator brings the
-    shares to ~55 % / 85 %), the crossing-line termination is detected on the 20 Hz grid (up to
-    u dt = 7.5 mm late while the prediction restarts at exactly 0), and the EKF's noise is fed back.
-    This pins the gap so that a change that widens it fails, and one that closes it is noticed."""
-    z, _, n_eff = _pooled(band_missions, "along")
-    print(f"along: within 1 sigma {np.mean(np.abs(z) <= 1):.1%}, 2 sigma {np.mean(np.abs(z) <= 2):.1%}, "
-          f"z mean {z.mean():+.2f} sd {z.std():.2f}, n_eff {n_eff:.0f}")
-    assert abs(z.mean()) < 0.5
-    assert 1.0 < z.std() < 2.2
-    assert np.mean(np.abs(z) <= 2) > 0.70
+def test_along_track_error_stays_in_the_predicted_band_about_as_often_as_predicted(two_islands, band_missions):
+    """Shares of AUTO cycles whose true along-track error lies within the predicted mean +- k sd, pooled over
+    the same six seeds, with the same tolerance (n_eff) as across track.
 
-
-@pytest.mark.xfail(strict=True, reason="along-track band too narrow: actuator lag and termination quantisation "
-                                       "are not in the predictor (see the test above)")
-def test_along_track_error_stays_in_the_predicted_band_about_as_often_as_predicted(band_missions):
-    z, _, n_eff = _pooled(band_missions, "along")
+    The loop's LQR acts on the EKF's estimate, so the estimation error (truth - estimate) enters the closed loop
+    through the gain; the prediction contains it ([noise] est_* = SIL_ESTIMATION, planner.trims.feedback_noise):
+    stationary along-track sd 2.8 -> 4.3 cm on trim b.  Without it the z-score had sd 1.9 (40 % / 69 %; an ideal
+    actuator or 100 Hz control changed that by 1-3 points each, cycles where the 20 Hz crossing detection
+    matters are 0.3 %: the estimator's error was the cause).  The predicted band is sampled every 0.25 s
+    (autopilot.replan.plan_band): the planner's own one-per-dt_obs samples bend too little in the
+    start-from-rest transient.  What is still not predicted: the waves' mean drift, which pushes along track
+    wherever the reference heading has a component along the waves (up to +-2.8 cm, trim b's closed loop, in
+    the 45-deg turns of a and c); as across track, the share must lie between that offset case
+    P(|Z + b/sd| < k) and the nominal one.
+    """
+    sc, trims, _ = two_islands
+    z, sd, n_eff = _pooled(band_missions, "along")
+    psi = np.concatenate([r.ref_heading_rad[r.sd_along_m > 1e-9] for r in band_missions])
+    grid = np.linspace(-math.pi, math.pi, 361)
+    table = np.array([_drift_offset(sc, trims, float(p))[3] for p in grid])
+    assert 0.015 < float(np.abs(table).max()) < 0.05
+    b = np.interp((psi + math.pi) % (2.0 * math.pi) - math.pi, grid, table)
     for k, p in ((1, 0.6827), (2, 0.9545)):
-        assert abs(float(np.mean(np.abs(z) <= k)) - p) <= 2.5 * math.sqrt(p * (1 - p) / n_eff)
+        share = float(np.mean(np.abs(z) <= k))
+        tol = 2.5 * math.sqrt(p * (1 - p) / n_eff)
+        p_bias = float(np.mean(norm.cdf(k - b / sd) - norm.cdf(-k - b / sd)))
+        print(f"along: within {k} sigma {share:.1%} (nominal {p:.1%}, with drift {p_bias:.1%}, n_eff {n_eff:.0f}, "
+              f"tol {tol:.1%}); z mean {z.mean():+.2f} sd {z.std():.2f}")
+        assert p_bias - tol <= share <= p + tol
+    assert abs(z.mean()) < 0.5
+
+
+def test_the_sil_estimation_error_is_what_its_planner_is_told(band_missions):
+    """SIL_ESTIMATION, the estimation error the SIL's planner predicts with (measured over 40 missions), is what
+    the EKF's error (truth - estimate, per AUTO cycle) measures in these six: sds within 25 %, correlations within
+    0.15 (one mission's sds scatter by up to +-35 % with its maneuvers: along track 0.9-1.9 cm).  A change of the
+    estimator or the sensors that moves it needs new values, not a wider band."""
+    got = estimation_error_stats(np.concatenate([r.est_err for r in band_missions]))
+    print("measured estimation error: " + ", ".join(f"{k} {v:.4g}" for k, v in got.items()))
+    for key, want in SIL_ESTIMATION.items():
+        if key.endswith("_corr"):
+            assert abs(got[key] - want) <= 0.15, key
+        else:
+            assert got[key] == pytest.approx(want, rel=0.25), key
+    # the GNSS fixes' 0.1 s latency, which the EKF treats as current, lags the estimate by u * 0.1 s
+    assert 0.005 < got["along_mean_m"] < 0.025
 
 
 def test_same_seed_same_run_and_a_different_seed_differs(two_islands):
