@@ -12,6 +12,7 @@ ground of any trim (sideslip included).  Bounds and moving obstacles are ignored
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,6 +20,9 @@ from numpy.typing import NDArray
 from planner.world import World
 
 FloatArray = NDArray[np.float64]
+
+_EPS = 1e-12        # segments_clear's sign threshold
+_PAIR_CHUNK = 4096  # _visibility_matrix's pairs per segments_clear call
 
 
 def inner_cspace_polygon(poly: FloatArray, radius: float) -> FloatArray:
@@ -40,6 +44,17 @@ def inner_cspace_polygon(poly: FloatArray, radius: float) -> FloatArray:
         else:               # reflex or flat corner: the vertex itself is inside the C-space obstacle
             out.append(p.copy())
     return np.array(out)
+
+
+class _PairTables(NamedTuple):
+    """Heuristic._pair_tables: per (node, polygon) and per polygon, for the node pairs' crossing tests."""
+
+    rel_x: FloatArray            # (nodes, polygons, m + 1)
+    rel_y: FloatArray
+    pos: NDArray[np.uint8]       # (nodes, polygons, ceil(m / 8))
+    neg: NDArray[np.uint8]
+    centre: FloatArray           # (polygons, 2)
+    rad: FloatArray              # (polygons,)
 
 
 class Heuristic:
@@ -69,6 +84,7 @@ class Heuristic:
         pad_e = pad_b - pad_a
         self._pad = tuple(np.ascontiguousarray(x) for x in (pad_a[..., 0], pad_a[..., 1], pad_b[..., 0], pad_b[..., 1],
                                                               pad_e[..., 0], pad_e[..., 1]))
+        self._pad_real = np.arange(m)[None, :] < np.array([len(p) for p in self.polys], dtype=np.int64).reshape(-1)[:, None]
         goal = world.goal.xy()
         # the goal centre is a proper graph node only outside every polygon; otherwise nothing "sees" it and
         # an infinite h says nothing about reachability (the goal region may still be partly free)
@@ -165,24 +181,160 @@ class Heuristic:
         return ok
 
     def _visibility_matrix(self) -> NDArray[np.bool_]:
-        """vis[i, j]: graph nodes i and j see each other (vectorised proper-crossing test; pairs on one
-        polygon are edges of it, or, for non-convex polygons, checked by interior sample points)."""
+        """vis[i, j]: graph nodes i and j see each other: segments_clear over the node pairs (taken in
+        chunks of 4096, as the pairs of one chunk share its edge pruning), and for pairs on one polygon
+        also visible() (diagonals and collinear vertices: interior sample points).
+
+        The same answers, computed faster (_pairs_clear, _visible_many): a pair is first tested
+        against its own polygons (which block most pairs), then against the other polygons whose box
+        meets its box and whose bounding circle its line passes near."""
         n = len(self.nodes)
         owner = np.full(n, -1)
         k = 1
         for j, p in enumerate(self.polys):
             owner[k:k + len(p)] = j
             k += len(p)
-        vis = np.zeros((n, n), dtype=bool)
         iu, ju = np.triu_indices(n, 1)
-        for lo in range(0, len(iu), 4096):
-            a_idx, b_idx = iu[lo:lo + 4096], ju[lo:lo + 4096]
-            vis[a_idx, b_idx] = self.segments_clear(self.nodes[a_idx], self.nodes[b_idx])
-        same = (owner[iu] == owner[ju]) & (owner[iu] >= 0)
-        for i, j in zip(iu[same], ju[same], strict=True):
-            if vis[i, j]:
-                vis[i, j] = self.visible(self.nodes[i], self.nodes[j])
+        clear = np.ones(len(iu), dtype=bool)
+        if len(self.ea):
+            tables = self._pair_tables()
+            step = 4 * _PAIR_CHUNK
+            for lo in range(0, len(iu), step):
+                clear[lo:lo + step] = self._pairs_clear(iu[lo:lo + step], ju[lo:lo + step], owner, lo, len(iu), tables)
+        same = np.flatnonzero((owner[iu] == owner[ju]) & (owner[iu] >= 0) & clear)
+        clear[same] = self._visible_many(iu[same], ju[same])
+        vis = np.zeros((n, n), dtype=bool)
+        vis[iu, ju] = clear
         return vis | vis.T
+
+    def _pair_tables(self) -> _PairTables:
+        """Per (node, polygon): the polygon's padded vertices, its first vertex once more at the end,
+        relative to the node (x, y: segments_clear's eax - ax), and which side of each padded edge's line
+        the node is on (segments_clear's c3 / c4 with the node as the segment end: > eps, < -eps) as bits
+        (np.packbits, little bit order); per polygon its box centre and a radius about it."""
+        eax, eay, _, _, ex, ey = self._pad
+        vx, vy = np.hstack([eax, eax[:, :1]]), np.hstack([eay, eay[:, :1]])
+        nx, ny = self.nodes[:, 0, None, None], self.nodes[:, 1, None, None]
+        rel_x = vx[None] - nx
+        rel_y = vy[None] - ny
+        side = ex[None] * (ny - eay[None]) - ey[None] * (nx - eax[None])
+        pos = np.packbits(side > _EPS, axis=2, bitorder="little")
+        neg = np.packbits(side < -_EPS, axis=2, bitorder="little")
+        centre = 0.5 * (self.lo + self.hi)
+        rad = np.array([float(np.hypot(p[:, 0] - c[0], p[:, 1] - c[1]).max())
+                        for p, c in zip(self.polys, centre, strict=True)])
+        return _PairTables(rel_x, rel_y, pos, neg, centre, rad)
+
+    def _pairs_clear(self, iu: NDArray[np.intp], ju: NDArray[np.intp], owner: NDArray[np.int_], offset: int, total: int,
+                     tables: _PairTables) -> NDArray[np.bool_]:
+        """segments_clear(nodes[iu], nodes[ju]) as _visibility_matrix's chunks of 4096 pairs compute it
+        (these pairs sit at `offset` of `total`): no proper crossing with an edge of a polygon whose box
+        meets the pair's box (every polygon in a chunk of c pairs with c * edges <= 4096).
+
+        The same test per (pair, polygon), in an order that settles most pairs early: the pair's own
+        polygons first (a segment from a vertex into its polygon crosses an edge of it; the box always
+        meets), then for the pairs still clear the other polygons, leaving out those whose vertices the
+        pair's line has all on one side by a margin far beyond rounding (then every c1, c2 of their
+        edges has the same sign, beyond eps: no proper crossing)."""
+        centre, rad = tables.centre, tables.rad
+        nodes = self.nodes
+        ok = np.ones(len(iu), dtype=bool)
+        # own polygons: of the first node, then of the second (for the pairs the first left clear)
+        for first in (True, False):
+            own = owner[iu] if first else owner[ju]
+            cand = np.flatnonzero(ok & (own >= 0)) if first else np.flatnonzero(ok & (own >= 0) & (own != owner[iu]))
+            ok[cand[self._crosses(iu[cand], ju[cand], own[cand], tables)]] = False
+        act = np.flatnonzero(ok)
+        if len(act) == 0:
+            return ok
+        ia, ja = iu[act], ju[act]
+        a, b = nodes[ia], nodes[ja]
+        tol = 1e-6
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        meets = (lo[:, None, 0] <= self.hi[None, :, 0] + tol) & (hi[:, None, 0] >= self.lo[None, :, 0] - tol) & \
+                (lo[:, None, 1] <= self.hi[None, :, 1] + tol) & (hi[:, None, 1] >= self.lo[None, :, 1] - tol)
+        # the reference's chunks that test every edge (segments_clear's unpruned path)
+        n_edges = len(self.ea)
+        for c0 in range(offset - offset % _PAIR_CHUNK, offset + len(iu), _PAIR_CHUNK):
+            size = min(_PAIR_CHUNK, total - c0)
+            if size * n_edges <= 4096:
+                sel = (act + offset >= c0) & (act + offset < c0 + size)
+                meets[sel] = True
+        rows = np.arange(len(act))
+        for own in (owner[ia], owner[ja]):
+            has = own >= 0
+            meets[rows[has], own[has]] = False  # tested above
+        r, p = np.nonzero(meets)
+        i, j = ia[r], ja[r]
+        ax, ay = nodes[i, 0], nodes[i, 1]
+        dx, dy = nodes[j, 0] - ax, nodes[j, 1] - ay
+        gx, gy = centre[p, 0] - ax, centre[p, 1] - ay
+        g = dx * gy - dy * gx
+        adx, ady = np.abs(dx), np.abs(dy)
+        reach = np.hypot(dx, dy) * rad[p] * (1.0 + 1e-9) + 1e-9 * ((adx + ady) * (np.abs(gx) + np.abs(gy) + rad[p]) + 1.0)
+        near = np.flatnonzero(np.abs(g) <= reach)
+        hit = self._crosses(i[near], j[near], p[near], tables)
+        ok[act[r[near[hit]]]] = False
+        return ok
+
+    def _crosses(self, i: NDArray[np.intp], j: NDArray[np.intp], p: NDArray[np.int_], t: _PairTables) -> NDArray[np.bool_]:
+        """Segment nodes[i] -> nodes[j] properly crosses an edge of polygon p (segments_clear's test:
+        c1, c2 are the pair's line at the edge's two ends, c3, c4 the edge's line at the nodes)."""
+        if len(i) == 0:
+            return np.zeros(0, dtype=bool)
+        nodes = self.nodes
+        dx = (nodes[j, 0] - nodes[i, 0])[:, None]
+        dy = (nodes[j, 1] - nodes[i, 1])[:, None]
+        c = dx * t.rel_y[i, p] - dy * t.rel_x[i, p]  # c1 of every padded edge (and c2: the next column)
+        cp, cn = c > _EPS, c < -_EPS
+        s12 = np.packbits((cp[:, :-1] & cn[:, 1:]) | (cn[:, :-1] & cp[:, 1:]), axis=1, bitorder="little")
+        s34 = (t.pos[i, p] & t.neg[j, p]) | (t.neg[i, p] & t.pos[j, p])
+        return np.asarray((s12 & s34).any(axis=1), dtype=bool)
+
+    def _visible_many(self, i: NDArray[np.intp], j: NDArray[np.intp]) -> NDArray[np.bool_]:
+        """[visible(nodes[i[k]], nodes[j[k]]) for k], vectorised with the same arithmetic: no sample point
+        (a + s d, s = 0.5, 0.25, 0.75) strictly inside a polygon whose box holds it, and no proper
+        crossing of any edge.  For a convex polygon's diagonal the midpoint settles it."""
+        ok = np.ones(len(i), dtype=bool)
+        if len(self.ea) == 0 or len(i) == 0:
+            return ok
+        a, b = self.nodes[i], self.nodes[j]
+        d = b - a
+        for s in (0.5, 0.25, 0.75):
+            k = np.flatnonzero(ok)
+            m = a[k] + s * d[k]
+            pt, poly = np.nonzero(np.all((self.lo[None] <= m[:, None]) & (m[:, None] <= self.hi[None]), axis=2))
+            inside = self._strictly_inside_many(m[pt], poly)
+            ok[k[pt[inside]]] = False
+        k = np.flatnonzero(ok)
+        if len(k):
+            ak, bk, dk = a[k][:, None, :], b[k][:, None, :], d[k][:, None, :]
+            ea, eb = self.ea[None], self.eb[None]
+            c1 = dk[..., 0] * (ea[..., 1] - ak[..., 1]) - dk[..., 1] * (ea[..., 0] - ak[..., 0])
+            c2 = dk[..., 0] * (eb[..., 1] - ak[..., 1]) - dk[..., 1] * (eb[..., 0] - ak[..., 0])
+            e = self.eb - self.ea
+            c3 = e[:, 0] * (ak[..., 1] - ea[..., 1]) - e[:, 1] * (ak[..., 0] - ea[..., 0])
+            c4 = e[:, 0] * (bk[..., 1] - ea[..., 1]) - e[:, 1] * (bk[..., 0] - ea[..., 0])
+            proper = (((c1 > _EPS) & (c2 < -_EPS)) | ((c1 < -_EPS) & (c2 > _EPS))) & \
+                     (((c3 > _EPS) & (c4 < -_EPS)) | ((c3 < -_EPS) & (c4 > _EPS)))
+            ok[k[proper.any(axis=1)]] = False
+        return ok
+
+    def _strictly_inside_many(self, pts: FloatArray, poly: NDArray[np.intp]) -> NDArray[np.bool_]:
+        """[_strictly_inside(pts[k], polys[poly[k]]) for k], vectorised with the same arithmetic."""
+        if len(pts) == 0:
+            return np.zeros(0, dtype=bool)
+        eax, eay, ebx, eby, _, _ = self._pad
+        real = self._pad_real[poly]
+        x0, y0, x1, y1 = eax[poly], eay[poly], ebx[poly], eby[poly]
+        x, y = pts[:, 0:1], pts[:, 1:2]
+        cross = (x1 - x0) * (y - y0) - (y1 - y0) * (x - x0)
+        on_edge = (np.abs(cross) < 1e-12) & (np.minimum(x0, x1) - 1e-12 <= x) & (x <= np.maximum(x0, x1) + 1e-12) & \
+                  (np.minimum(y0, y1) - 1e-12 <= y) & (y <= np.maximum(y0, y1) + 1e-12)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            left = x < x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+        flips = ((y0 > y) != (y1 > y)) & left & real
+        return np.asarray(~(on_edge & real).any(axis=1) & (np.count_nonzero(flips, axis=1) % 2 == 1), dtype=bool)
 
     def _dijkstra(self) -> FloatArray:
         n = len(self.nodes)
