@@ -94,6 +94,7 @@ class TrimDesign:
     h_max: float              # longest single Van Loan piece (2.6 numerics)
     _cache: dict[int, Discrete] = field(default_factory=dict, repr=False)
     _pieces: dict[tuple[tuple[int, ...], int], Discrete] = field(default_factory=dict, repr=False)
+    _models: dict[tuple[int, ...], tuple[FloatArray, FloatArray]] = field(default_factory=dict, repr=False)
 
     @property
     def u_r(self) -> float:
@@ -140,13 +141,19 @@ class TrimDesign:
         hit = self._pieces.get(full)
         if hit is not None:
             return hit
-        cell = np.asarray(key, dtype=float) / _KEY_SCALE
-        e_lin = np.zeros(6)
-        e_lin[0:3] = cell[0:3]
-        e_lin[5] = cell[3]
-        sd_lin = cell[4:7]
-        A, c = stat_linearize(model, self, e_lin, sd_lin)
-        out = van_loan(A, c, self.GWG, h)
+        lin = self._models.get(key)
+        if lin is None:
+            # one affine model per cell, shared by its pieces of every length (the midpoint rule asks for
+            # half and whole steps of the same cell)
+            cell = np.asarray(key, dtype=float) / _KEY_SCALE
+            e_lin = np.zeros(6)
+            e_lin[0:3] = cell[0:3]
+            e_lin[5] = cell[3]
+            sd_lin = cell[4:7]
+            lin = stat_linearize(model, self, e_lin, sd_lin)
+            if len(self._models) < 100_000:
+                self._models[key] = lin
+        out = van_loan(lin[0], lin[1], self.GWG, h)
         if len(self._pieces) < 200_000:
             self._pieces[full] = out
         return out
