@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from _water import open_water
 
-from autopilot.config import load_vessel
 from autopilot.failsafe import FailsafeConfig
 from autopilot.loop import AutopilotConfig
 from autopilot.loop_config import LoopConfig
@@ -17,18 +17,12 @@ from autopilot.scenario import Scenario
 from hil_sim.lockstep import Mission, run_mission, waves_config
 from planner.search import Planner, Status
 from planner.trims import TrimLibrary
-from planner.world import Goal, Pose, World
 
 T_INJECT = 8.0   # s: the vessel is flying its first plan by then (goal at 3 s + 0.5 s planning latency)
 
 
 def _open_water(obstacle: bool = False) -> Scenario:
-    vessel = load_vessel(None)
-    obs = (np.array([[1.2, 0.22], [2.2, 0.22], [2.2, 0.6], [1.2, 0.6]]),) if obstacle else ()
-    world = World("open-water", Pose(0.0, 0.0, 0.0), Goal(3.0, 0.0, 0.2), obs,
-                  np.array([[-2.0, -3.0], [8.0, -3.0], [8.0, 3.0], [-2.0, 3.0]]),
-                  footprint_radius_m=vessel.hull.footprint_radius_m)
-    return Scenario("open-water", "<test>", world, vessel, (0.0, 0.0, 0.0))
+    return open_water(obstacles=(np.array([[1.2, 0.22], [2.2, 0.22], [2.2, 0.6], [1.2, 0.6]]),) if obstacle else ())
 
 
 @pytest.fixture(scope="module")

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from _water import open_water
 
 from autopilot.config import load_vessel
 from autopilot.executor import PendingPlan, PlanExecutor, SlowFlight
@@ -126,11 +127,7 @@ T_LOSE, T_BACK = 8.0, 28.0     # s: ground-station heartbeat lost / back (gcs_lo
 
 
 def _open_water(goal=(6.0, 0.0)) -> Scenario:
-    vessel = load_vessel(None)
-    world = World("open-water", Pose(0.0, 0.0, 0.0), Goal(goal[0], goal[1], 0.2), (),
-                  np.array([[-3.0, -4.0], [10.0, -4.0], [10.0, 4.0], [-3.0, 4.0]]),
-                  footprint_radius_m=vessel.hull.footprint_radius_m)
-    return Scenario("open-water", "<test>", world, vessel, (0.0, 0.0, 0.0))
+    return open_water(goal, box=(-3.0, -4.0, 10.0, 4.0))
 
 
 @pytest.fixture(scope="module")
