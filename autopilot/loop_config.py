@@ -127,7 +127,7 @@ def reference_markdown(sections: Mapping[str, Sequence[Field]]) -> str:
 
 def onboard_reference() -> str:
     """The generated part of docs/onboard.md: the default failsafe table and the [loop], [failsafe], [estimator] keys."""
-    from autopilot.estimator import ESTIMATOR_FIELDS
+    from autopilot.estimator_models import ESTIMATOR_FIELDS
     from autopilot.failsafe import FAILSAFE_FIELDS, default_policy, policy_markdown
 
     return ("### Failsafe table (defaults)\n\n" + policy_markdown(default_policy(None)) + "\n"

@@ -7,7 +7,7 @@ Section -> validator (the owner of each section):
 | [hull] [model] [thruster] [noise] [trims] [lqr] [planner] | `planner.vessel.vessel_from_dict` |
 | [loop] | `autopilot.loop_config.loop_config_from_dict` |
 | [failsafe] | `autopilot.failsafe.failsafe_config_from_dict` |
-| [estimator] | `autopilot.estimator.estimator_config_from_dict` |
+| [estimator] | `autopilot.estimator_models.estimator_config_from_dict` |
 | [drivers] [mavlink] [can] | `drivers.config.drivers_config_from_dict` |
 | [sim] (optional: a combined service + HIL file) | `hil_sim.sim_config.parse_sim` and `hil_sim.hil_config.parse_hil` |
 | [logging] [mission] | this module (`LOGGING_FIELDS`, `MISSION_FIELDS`) |
@@ -31,7 +31,7 @@ from typing import Any
 from mcap.writer import CompressionType
 
 from autopilot.config import SERVICE_SECTIONS, read_toml
-from autopilot.estimator import EstimatorConfig, estimator_config_from_dict
+from autopilot.estimator_models import EstimatorConfig, estimator_config_from_dict
 from autopilot.failsafe import FailsafeConfig, failsafe_config_from_dict
 from autopilot.loop_config import LoopConfig, loop_config_from_dict
 from autopilot.scenario import BUILTIN_SCENARIOS, load_scenario

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from autopilot.estimator import ESTIMATOR_FIELDS
+from autopilot.estimator_models import ESTIMATOR_FIELDS
 from autopilot.failsafe import FAILSAFE_FIELDS
 from autopilot.loop_config import LOOP_FIELDS, onboard_reference
 

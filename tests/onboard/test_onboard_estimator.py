@@ -11,7 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.stats import chi2
 
-from autopilot.estimator import StateEstimator, VesselDynamics, wrap_pi
+from autopilot.estimator import StateEstimator
+from autopilot.estimator_models import VesselDynamics, wrap_pi
 from autopilot.messages import GnssFix, HeadingMeasurement, NavState, YawRateMeasurement
 from hil_sim.plant import Plant
 from planner.vessel import VesselConfig, VesselModel
@@ -257,7 +258,7 @@ def test_predict_and_update_cost(cfg: VesselConfig) -> None:
 
 
 def test_estimator_section_defaults_match_the_constructor_and_errors_name_the_key(cfg: VesselConfig) -> None:
-    from autopilot.estimator import ESTIMATOR_FIELDS, EstimatorConfig, estimator_config_from_dict
+    from autopilot.estimator_models import ESTIMATOR_FIELDS, EstimatorConfig, estimator_config_from_dict
     from planner.errors import ConfigError
 
     assert estimator_config_from_dict(None) == EstimatorConfig()
@@ -270,3 +271,12 @@ def test_estimator_section_defaults_match_the_constructor_and_errors_name_the_ke
     assert tuned.gnss_sd_m == 0.5
     with pytest.raises(ConfigError, match="b.toml: 'estimator.gate_probability' = 0.5 is out of range"):
         estimator_config_from_dict({"gate_probability": 0.5}, "b.toml")
+
+
+def test_names_moved_to_estimator_models_stay_importable_from_estimator() -> None:
+    import autopilot.estimator as est
+    import autopilot.estimator_models as models
+
+    for name in ("FloatArray", "VesselDynamics", "wrap_pi", "ESTIMATOR_FIELDS", "EstimatorConfig",
+                 "estimator_config_from_dict"):
+        assert name in est.__all__ and getattr(est, name) is getattr(models, name)
