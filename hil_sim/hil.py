@@ -38,7 +38,7 @@ from drivers.mavlink_link import open_mavlink_thruster_device
 from drivers.mavlink_nav import GeoOrigin
 from hil_sim.hil_config import FAULT_CODES, TRUTH_COLUMNS, HilConfig, build_sim, load_hil_config
 from hil_sim.sensors import GnssFix, GyroReading, HeadingReading
-from hil_sim.vessel_sim import Faults, NavOutput
+from hil_sim.vessel_io import Faults, NavOutput
 from planner.errors import ConfigError
 
 
@@ -110,7 +110,7 @@ class HilRunner:
     def control(self, line: str) -> str | None:
         """One control command (from --control-stdin); returns an error sentence, or None.
 
-        `fault KEY=VALUE ...` overrides the fault schedule (keys of vessel_sim.Faults: thruster_failed,
+        `fault KEY=VALUE ...` overrides the fault schedule (keys of vessel_io.Faults: thruster_failed,
         thruster_fault_code, azimuth_stuck, azimuth_stuck_reported, sensor_dropout (comma list or none),
         state_loss_pct, latency_ms); `clear` returns to the schedule; `status` prints one JSON line;
         `stop` ends the run.

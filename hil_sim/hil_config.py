@@ -14,7 +14,8 @@ from autopilot.config import SERVICE_SECTIONS, read_toml
 from autopilot.messages import ThrusterFault
 from drivers.config import DriversConfig, check_url, drivers_config_from_dict
 from hil_sim.sim_config import SimConfig, parse_sim
-from hil_sim.vessel_sim import OUTPUT_NAMES, Faults, OdometryParams, ThermalParams, VesselSim
+from hil_sim.vessel_io import OUTPUT_NAMES, Faults, OdometryParams, ThermalParams
+from hil_sim.vessel_sim import VesselSim
 from planner.errors import ConfigError
 from planner.schema import Field, parse_table, reference_table
 from planner.vessel import VesselConfig, vessel_from_dict

@@ -43,7 +43,8 @@ from autopilot.replan import InlineReplanner
 from autopilot.scenario import Scenario, load_scenario
 from hil_sim.lockstep_ports import LockstepState, LockstepThruster, ScriptedGcs
 from hil_sim.sim_config import SimConfig, parse_sim
-from hil_sim.vessel_sim import OdometryParams, VesselSim
+from hil_sim.vessel_io import OdometryParams
+from hil_sim.vessel_sim import VesselSim
 from planner.errors import RiskpilotError
 from planner.search import Planner
 from planner.trims import TrimLibrary

@@ -27,7 +27,8 @@ from autopilot.messages import (
 )
 from drivers.limits import clamp_setpoint, limits_from_vessel
 from hil_sim import sensors as hs
-from hil_sim.vessel_sim import NavOutput, VesselSim
+from hil_sim.vessel_io import NavOutput
+from hil_sim.vessel_sim import VesselSim
 
 NAV_MODES = ("sensors", "odometry", "both")
 

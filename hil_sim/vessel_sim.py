@@ -25,120 +25,47 @@ trajectory against `Plant.step` + `AzimuthThruster.step` to 1e-12.
 Outputs (`poll_outputs`): a fused navigation state `NavOutput` at `OdometryParams.rate_hz` (the
 ODOMETRY a navigation computer would send) and the raw sensor readings of hil_sim.sensors, each
 delivered after its own latency plus the fault latency, and dropped by the state-loss fault.
+The output and fault types, the thermal parameters, the delivery queue and the regular wave's
+float fast path are in hil_sim/vessel_io.py.
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from autopilot.messages import ThrusterFault, ThrusterStatus
 from hil_sim.disturbance_file import ReplayDisturbance
-from hil_sim.sensors import SENSOR_ORDER, Reading, Truth
+from hil_sim.sensors import Truth
 from hil_sim.sim_config import SimConfig, build_disturbance, build_sensors
+from hil_sim.vessel_io import (
+    OUTPUT_NAMES,
+    Faults,
+    NavOutput,
+    OdometryParams,
+    Output,
+    OutputQueue,
+    RegularWaveForces,
+    ThermalParams,
+    reported_fault,
+)
 from hil_sim.waves import CalmWater, WaveDisturbance
 from planner.errors import ConfigError
 from planner.vessel import VesselConfig
+
+# the output and fault types stay importable from here (hil_sim.vessel_io holds them)
+__all__ = ["DEFAULT_STEP_HZ", "PLANT_STREAM", "OUTPUT_STREAM", "NOISE_BLOCK", "TWO_PI", "OUTPUT_NAMES", "Faults",
+           "ThermalParams", "OdometryParams", "NavOutput", "Output", "VesselSim"]
 
 DEFAULT_STEP_HZ = 200.0
 PLANT_STREAM = 0x504C4E54   # "PLNT": process-noise stream tag
 OUTPUT_STREAM = 0x4F555450  # "OUTP": odometry noise and message-loss streams
 NOISE_BLOCK = 4096          # standard normals drawn at once (3 per step)
-OUTPUT_NAMES = (*SENSOR_ORDER, "odometry")   # what a sensor-dropout fault may silence
 TWO_PI = 2.0 * math.pi
-
-
-@dataclass
-class Faults:
-    """Faults a test can switch on (and off) at any time; they act from the next plant step.
-
-    thruster_failed: no thrust at all; status reports `thruster_fault_code`.
-    azimuth_stuck: the azimuth does not move; status reports AZIMUTH_FAULT if `azimuth_stuck_reported`.
-    sensor_dropout: names in OUTPUT_NAMES whose readings are all lost ('odometry': the fused state).
-    state_loss_pct: every outgoing navigation message (odometry and raw readings) is lost with this
-        probability (%), drawn from its own seeded stream.
-    latency_ms: extra delay of every outgoing navigation message (on top of each sensor's latency).
-    """
-
-    thruster_failed: bool = False
-    thruster_fault_code: ThrusterFault = ThrusterFault.OVERCURRENT
-    azimuth_stuck: bool = False
-    azimuth_stuck_reported: bool = True
-    sensor_dropout: frozenset[str] = field(default_factory=frozenset)
-    state_loss_pct: float = 0.0
-    latency_ms: float = 0.0
-
-    def __post_init__(self) -> None:
-        self.sensor_dropout = frozenset(self.sensor_dropout)
-        bad = self.sensor_dropout - set(OUTPUT_NAMES)
-        if bad:
-            raise ConfigError(f"sensor_dropout names {sorted(bad)}; expected some of {', '.join(OUTPUT_NAMES)}")
-        if not (0.0 <= self.state_loss_pct <= 100.0):
-            raise ConfigError(f"state_loss_pct must be in [0, 100], got {self.state_loss_pct!r}")
-        if not (0.0 <= self.latency_ms <= 60_000.0):
-            raise ConfigError(f"latency_ms must be in [0, 60000], got {self.latency_ms!r}")
-        if self.thruster_fault_code == ThrusterFault.OK:
-            raise ConfigError("thruster_fault_code must be a fault, not OK")
-
-
-@dataclass(frozen=True)
-class ThermalParams:
-    """Motor temperature: dT/dt = (ambient + rise (|thrust| / max)^1.5 - T) / tau (propeller power ~ thrust^1.5).
-
-    At or above `overtemp_c` the controller cuts the thrust (fault OVERTEMP) until the motor cools below
-    overtemp_c - hysteresis_c.  rpm = rpm_per_sqrt_n sqrt(|thrust|), signed like the thrust.
-    """
-
-    ambient_c: float = 20.0
-    rise_full_c: float = 40.0
-    time_constant_s: float = 60.0
-    overtemp_c: float = 85.0
-    hysteresis_c: float = 10.0
-    rpm_per_sqrt_n: float = 600.0
-
-    def __post_init__(self) -> None:
-        if not (self.time_constant_s > 0.0 and self.hysteresis_c >= 0.0 and self.rise_full_c >= 0.0):
-            raise ConfigError("thermal model: time constant > 0, rise and hysteresis >= 0")
-
-
-@dataclass(frozen=True)
-class OdometryParams:
-    """The fused navigation state a navigation computer would send: rate and white noise per axis (0: truth)."""
-
-    rate_hz: float = 50.0            # 0: no odometry
-    pos_sd_m: float = 0.0
-    heading_sd_rad: float = 0.0
-    vel_sd_mps: float = 0.0
-    yaw_rate_sd_rad_s: float = 0.0
-
-    def covariance(self) -> tuple[tuple[float, ...], ...] | None:
-        """Diagonal 6x6 over [x, y, psi, u, v, r], or None (unknown) when every sd is 0."""
-        sd = (self.pos_sd_m, self.pos_sd_m, self.heading_sd_rad, self.vel_sd_mps, self.vel_sd_mps,
-              self.yaw_rate_sd_rad_s)
-        if not any(sd):
-            return None
-        return tuple(tuple(s * s if i == j else 0.0 for j in range(6)) for i, s in enumerate(sd))
-
-
-@dataclass(frozen=True)
-class NavOutput:
-    """One fused navigation state sample (ODOMETRY): pose (heading unwrapped), body velocity, sample time."""
-
-    t_ns: int
-    x_m: float
-    y_m: float
-    psi_rad: float
-    u_mps: float
-    v_mps: float
-    r_rad_s: float
-
-
-Output = NavOutput | Reading
 
 
 class VesselSim:
@@ -201,10 +128,7 @@ class VesselSim:
             self._forces = self._calm_forces
         elif isinstance(d, WaveDisturbance) and d.comp.n == 1:
             # one regular wave: the same table lookup as WaveDisturbance.forces_one, on floats (no numpy call)
-            self._w1k = tuple(d._kp[0].tolist())
-            self._w1tab = d._tab.tolist()
-            self._w1grid = (d._dpsi, d._n_psi)
-            self._forces = self._regular_forces
+            self._forces = RegularWaveForces(d).forces
         self._cur = tuple(float(c) for c in self.disturbance.current_ne_mps(self.t_ns))
         # process noise
         w = self.plant_cfg.noise
@@ -216,13 +140,9 @@ class VesselSim:
         self.sensors = build_sensors(self.sim_cfg, self.seed)
         odo_ss, loss_ss = np.random.SeedSequence([self.seed, OUTPUT_STREAM]).spawn(2)
         self._odo_rng = np.random.default_rng(odo_ss)
-        self._loss_rng = np.random.default_rng(loss_ss)
+        self.outbox = OutputQueue(np.random.default_rng(loss_ss))
         self._odo_period_ns = round(1e9 / self.odometry.rate_hz) if self.odometry.rate_hz > 0 else 0
         self._odo_next_ns = self.t_ns
-        self._out: list[tuple[int, int, Output]] = []
-        self._out_seq = 0
-        self.lost = 0       # navigation messages lost to the state-loss fault
-        self.silenced = 0   # readings lost to the sensor-dropout fault
         self._sens_due: float = -1.0   # earliest time a sensor has a sample to take or a reading to deliver
         self._started = False   # the samples due at t0 are taken by the first advance (after faults are set)
 
@@ -268,23 +188,6 @@ class VesselSim:
     @staticmethod
     def _calm_forces(t_ns: int, x: float, y: float, psi: float) -> tuple[float, float, float]:
         return 0.0, 0.0, 0.0
-
-    def _regular_forces(self, t_ns: int, x: float, y: float, psi: float) -> tuple[float, float, float]:
-        om, ph, kn, ke = self._w1k
-        th = om * (t_ns * 1e-9) + ph - kn * x - ke * y
-        sn, cs = math.sin(th), math.cos(th)
-        dpsi, n_psi = self._w1grid
-        f = (psi % TWO_PI) / dpsi
-        j = min(int(f), n_psi - 1)
-        w = f - j
-        (a0, b0, c0), (a1, b1, c1) = self._w1tab[j], self._w1tab[j + 1]
-        x0 = a0[0] * sn + a0[1] * cs + a0[2]
-        y0 = b0[0] * sn + b0[1] * cs + b0[2]
-        n0 = c0[0] * sn + c0[1] * cs + c0[2]
-        x1 = a1[0] * sn + a1[1] * cs + a1[2]
-        y1 = b1[0] * sn + b1[1] * cs + b1[2]
-        n1 = c1[0] * sn + c1[1] * cs + c1[2]
-        return x0 + w * (x1 - x0), y0 + w * (y1 - y0), n0 + w * (n1 - n0)
 
     def _step(self) -> None:
         """One plant step of h (hot path: locals only, the two RK2 stages written out)."""
@@ -382,18 +285,15 @@ class VesselSim:
         """The true state now: pose (heading unwrapped, rad) and body velocity over ground."""
         return Truth(self.x, self.y, self.psi, self.u, self.v, self.r)
 
-    def _enqueue(self, t_ns: int, item: Output, name: str) -> None:
-        f = self.faults
-        lost = self._loss_rng.random() * 100.0 < f.state_loss_pct  # drawn for every message: loss never shifts noise
-        if name in f.sensor_dropout:
-            self.silenced += 1
-            return
-        if lost:
-            self.lost += 1
-            return
-        deliver = self.t_ns + round(f.latency_ms * 1e6)   # sensor latency already elapsed in poll()
-        heapq.heappush(self._out, (deliver, self._out_seq, item))
-        self._out_seq += 1
+    @property
+    def lost(self) -> int:
+        """Navigation messages lost to the state-loss fault so far."""
+        return self.outbox.lost
+
+    @property
+    def silenced(self) -> int:
+        """Readings lost to the sensor-dropout fault so far."""
+        return self.outbox.silenced
 
     def _emit_outputs(self) -> None:
         t = self.t_ns
@@ -402,41 +302,23 @@ class VesselSim:
             due: float = math.inf
             for name, s in self.sensors.sensors.items():
                 for reading in s.poll(t, truth):
-                    self._enqueue(reading.t_ns, reading, name)
+                    self.outbox.push(t, reading, name, self.faults)
                 due = min(due, s._next_ns, s._queue[0][0] if s._queue else math.inf)
             self._sens_due = due
         if self._odo_period_ns and self._odo_next_ns <= t:
-            o = self.odometry
-            if o.pos_sd_m or o.heading_sd_rad or o.vel_sd_mps or o.yaw_rate_sd_rad_s:
-                n = self._odo_rng.standard_normal(6).tolist()
-                nav = NavOutput(t, self.x + o.pos_sd_m * n[0], self.y + o.pos_sd_m * n[1],
-                                self.psi + o.heading_sd_rad * n[2], self.u + o.vel_sd_mps * n[3],
-                                self.v + o.vel_sd_mps * n[4], self.r + o.yaw_rate_sd_rad_s * n[5])
-            else:
-                nav = NavOutput(t, self.x, self.y, self.psi, self.u, self.v, self.r)
-            self._enqueue(t, nav, "odometry")
+            nav = self.odometry.sample(t, (self.x, self.y, self.psi, self.u, self.v, self.r), self._odo_rng)
+            self.outbox.push(t, nav, "odometry", self.faults)
             while self._odo_next_ns <= t:
                 self._odo_next_ns += self._odo_period_ns
 
     def poll_outputs(self, t_ns: int) -> list[Output]:
         """Advance to t_ns; every navigation message delivered by then, in delivery order."""
         self.advance_to(t_ns)
-        out: list[Output] = []
-        q = self._out
-        while q and q[0][0] <= t_ns:
-            out.append(heapq.heappop(q)[2])
-        return out
+        return self.outbox.pop_due(t_ns)
 
     def thruster_fault(self) -> ThrusterFault:
         """The fault the thruster controller reports now (thruster fault > overtemp > stuck azimuth > OK)."""
-        f = self.faults
-        if f.thruster_failed:
-            return f.thruster_fault_code
-        if self.overheated:
-            return ThrusterFault.OVERTEMP
-        if f.azimuth_stuck and f.azimuth_stuck_reported:
-            return ThrusterFault.AZIMUTH_FAULT
-        return ThrusterFault.OK
+        return reported_fault(self.faults, self.overheated)
 
     def thruster_status(self) -> ThrusterStatus:
         """What the thruster controller reports now: actual thrust, rpm, azimuth, temperature, fault, enabled."""

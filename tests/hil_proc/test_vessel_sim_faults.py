@@ -13,7 +13,8 @@ from autopilot.messages import ThrusterFault
 from hil_sim.hil_config import FaultSchedule, Window
 from hil_sim.sensors import GnssFix, GyroReading, HeadingReading
 from hil_sim.sim_config import parse_sim
-from hil_sim.vessel_sim import Faults, NavOutput, ThermalParams, VesselSim
+from hil_sim.vessel_io import Faults, NavOutput, ThermalParams
+from hil_sim.vessel_sim import VesselSim
 from planner.errors import ConfigError
 
 VESSEL = load_vessel(None)
@@ -145,3 +146,11 @@ def test_hil_fault_windows_are_half_open_and_whole_run_faults_always_apply() -> 
     assert s.at(2.9).sensor_dropout == frozenset() and s.at(3.0).sensor_dropout == {"gnss"}
     assert s.at(0.0).state_loss_pct == 10.0 and s.at(0.0).latency_ms == 50.0
     assert s.at(2.5).thruster_fault_code == ThrusterFault.STALL
+
+
+def test_names_moved_to_vessel_io_stay_importable_from_vessel_sim() -> None:
+    import hil_sim.vessel_io as io
+    import hil_sim.vessel_sim as vs
+
+    for name in ("OUTPUT_NAMES", "Faults", "ThermalParams", "OdometryParams", "NavOutput", "Output"):
+        assert name in vs.__all__ and getattr(vs, name) is getattr(io, name)
