@@ -14,12 +14,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 
 import synth  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[2]
-MCAP_JS = ROOT / "tools" / "mcap-js"
-
-# (predicted P(hit), collided) of the runs for the calibration test
-RUNS = ((0.0005, False), (0.002, False), (0.004, False), (0.03, True), (0.04, False), (0.3, True), (0.4, False))
+from _logs_helpers import MCAP_JS, RUNS  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -55,9 +50,3 @@ def mcap_js() -> Any:
         return json.loads(proc.stdout)
 
     return run
-
-
-def run_cli(*args: str, module: str = "logs_tools") -> subprocess.CompletedProcess[str]:
-    """`python -m logs_tools ARGS` (or `python -m riskpilot ARGS`) as a user runs it."""
-    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=120,
-                          cwd=ROOT)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 import synth
-from conftest import RUNS
+from _logs_helpers import RUNS
 
 from logs_tools.calibrate import calibrate, format_calibration
 from logs_tools.cli import main

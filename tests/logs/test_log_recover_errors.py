@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 import synth
-from conftest import run_cli
+from _logs_helpers import run_cli
 from mcap.reader import make_reader
 
 from logs_tools.chunks import iter_json_messages

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 import synth
-from conftest import run_cli
+from _logs_helpers import run_cli
 
 from logs_tools.logfile import LogFile
 from logs_tools.stats import LogHistogram

@@ -9,7 +9,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from conftest import REPO, VESSEL_EXAMPLE
+from _service_helpers import REPO, VESSEL_EXAMPLE
 
 from planner.errors import ConfigError
 from riskpilot.cli import main

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import Rig, read_cycles, read_indexed
+from _service_helpers import Rig, read_cycles, read_indexed
 
 from logs_tools.recover import recover
 from riskpilot import rig

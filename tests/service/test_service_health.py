@@ -13,7 +13,7 @@ import time
 from dataclasses import dataclass
 from types import SimpleNamespace
 
-from conftest import VESSEL_EXAMPLE, NotifySocket
+from _service_helpers import VESSEL_EXAMPLE, NotifySocket
 
 from autopilot.sdnotify import Notifier
 from riskpilot.service import Service

@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from conftest import REPO, NotifySocket, Rig, read_cycles, read_indexed
+from _service_helpers import REPO, NotifySocket, Rig, read_cycles, read_indexed
 
 from riskpilot import rig
 
