@@ -8,6 +8,8 @@ import math
 import time
 from typing import Any
 
+import numpy as np
+
 from autopilot.scenario import load_scenario
 from planner.errors import RiskpilotError
 from planner.plan import Plan, parse_plan
@@ -64,10 +66,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     nu0 = scenario.start_nu
     t0 = time.perf_counter()
     risk = evaluate_plan(trims, scenario.world, list(plan.maneuvers), cfg.planner.dt_obs_s,
-                         start=initial_state(nu0), with_samples=False)
+                         start=initial_state(np.asarray(nu0, dtype=float)), with_samples=False)
     analytic_time = time.perf_counter() - t0
-    import numpy as np
-
     mc = fly_plan(trims, scenario.world, list(plan.maneuvers), args.runs, args.seed, nu0=np.array(nu0))
     lo, hi = mc.ci95()
     out = {
