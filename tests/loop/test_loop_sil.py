@@ -101,6 +101,18 @@ def _pooled(missions, axis):
     return z, sd[ok], n_eff
 
 
+def _assert_band_shares(axis: str, z: np.ndarray, sd: np.ndarray, n_eff: float, b: float | np.ndarray) -> None:
+    """The shares within 1 and 2 sd lie between the drift-offset case P(|Z + b/sd| < k) and the nominal share,
+    each widened by 2.5 sd of a share over n_eff independent samples; printed."""
+    for k, p in ((1, 0.6827), (2, 0.9545)):
+        share = float(np.mean(np.abs(z) <= k))
+        tol = 2.5 * math.sqrt(p * (1 - p) / n_eff)
+        p_bias = float(np.mean(norm.cdf(k - b / sd) - norm.cdf(-k - b / sd)))
+        print(f"{axis}: within {k} sigma {share:.1%} (nominal {p:.1%}, with drift {p_bias:.1%}, n_eff {n_eff:.0f}, "
+              f"tol {tol:.1%}); z mean {z.mean():+.2f} sd {z.std():.2f}")
+        assert p_bias - tol <= share <= p + tol
+
+
 def test_cross_track_error_stays_in_the_predicted_band_about_as_often_as_predicted(two_islands, band_missions):
     """Shares of AUTO cycles whose true cross-track error lies within the predicted mean +- k sd, pooled
     over six seeds of the paper's waves.
@@ -117,13 +129,7 @@ def test_cross_track_error_stays_in_the_predicted_band_about_as_often_as_predict
     b = _drift_offset_m(sc, trims)
     assert 0.03 < b < 0.12
     z, sd, n_eff = _pooled(band_missions, "cross")
-    for k, p in ((1, 0.6827), (2, 0.9545)):
-        share = float(np.mean(np.abs(z) <= k))
-        tol = 2.5 * math.sqrt(p * (1 - p) / n_eff)
-        p_bias = float(np.mean(norm.cdf(k - b / sd) - norm.cdf(-k - b / sd)))
-        print(f"cross: within {k} sigma {share:.1%} (nominal {p:.1%}, with drift {p_bias:.1%}, n_eff {n_eff:.0f}, "
-              f"tol {tol:.1%}); z mean {z.mean():+.2f} sd {z.std():.2f}")
-        assert p_bias - tol <= share <= p + tol
+    _assert_band_shares("cross", z, sd, n_eff, b)
     assert 0.0 < z.mean() < 2.0 * b / float(np.median(sd))     # the drift pushes to leeward (+y), not beyond b
 
 
@@ -149,13 +155,7 @@ def test_along_track_error_stays_in_the_predicted_band_about_as_often_as_predict
     table = np.array([_drift_offset(sc, trims, float(p))[3] for p in grid])
     assert 0.015 < float(np.abs(table).max()) < 0.05
     b = np.interp((psi + math.pi) % (2.0 * math.pi) - math.pi, grid, table)
-    for k, p in ((1, 0.6827), (2, 0.9545)):
-        share = float(np.mean(np.abs(z) <= k))
-        tol = 2.5 * math.sqrt(p * (1 - p) / n_eff)
-        p_bias = float(np.mean(norm.cdf(k - b / sd) - norm.cdf(-k - b / sd)))
-        print(f"along: within {k} sigma {share:.1%} (nominal {p:.1%}, with drift {p_bias:.1%}, n_eff {n_eff:.0f}, "
-              f"tol {tol:.1%}); z mean {z.mean():+.2f} sd {z.std():.2f}")
-        assert p_bias - tol <= share <= p + tol
+    _assert_band_shares("along", z, sd, n_eff, b)
     assert abs(z.mean()) < 0.5
 
 
