@@ -235,7 +235,7 @@ class Planner:
             if self._far_from_everything(world, m):
                 continue
             _, pts = _samples(m)
-            lo, hi = _grid_bounds(grid, pts)
+            lo, hi = grid.value_bounds(pts)
             if float(hi.min()) < -1e-9:
                 return False  # some sample is certainly in collision
             unsure = lo <= 0.0
@@ -270,13 +270,13 @@ class Planner:
 
         The static clearance grid (World.clearance_field) is kept per static map across plans: a replan
         arrives with a new World (new start) of the same map, which then does not rebuild it."""
-        fkey = (tuple(o.tobytes() for o in world.obstacles), None if world.bounds is None else world.bounds.tobytes(),
-                world.footprint_radius_m)
+        key = self._map_key(world)
+        fkey = (key[0], key[1], key[3])     # the static map: obstacles, bounds, footprint radius (not the goal)
         known = self._fields.get(fkey)
         if known is not None:
             world.use_clearance_field(known)
         try:
-            return self._plan(world, start, t0_abs, no_risk, budget, record_tree)
+            return self._plan(world, key, start, t0_abs, no_risk, budget, record_tree)
         finally:
             built = world.built_clearance_field()
             if known is None and built is not None:
@@ -284,7 +284,7 @@ class Planner:
                     self._fields.clear()
                 self._fields[fkey] = built
 
-    def _plan(self, world: World, start: StatState | None, t0_abs: float, no_risk: bool,
+    def _plan(self, world: World, key: tuple[object, ...], start: StatState | None, t0_abs: float, no_risk: bool,
               budget: Budget | None, record_tree: bool) -> PlanResult:
         cfg = self.cfg.planner
         trims = self.trims
@@ -294,7 +294,6 @@ class Planner:
         pts0 = np.array([[world.start.x_m, world.start.y_m]])
         if float(world.clearance(pts0, t0_abs)[0]) <= 0.0:
             return PlanResult(Status.INVALID_START, None, 0.0, 1.0, math.inf, 0, 0, 0)
-        key = self._map_key(world)
         if not self._goal_valid(world, key):
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
         tables = self._tables(world, key)
@@ -433,24 +432,6 @@ def _samples(m: Maneuver) -> tuple[FloatArray, FloatArray]:
     n = max(1, int(math.ceil(max(m.duration_s * speed / COLLISION_STEP_M, m.duration_s / COLLISION_STEP_S))))
     taus = np.linspace(0.0, m.duration_s, n + 1)
     return taus, m.reference(taus)[:, 0:2]
-
-
-def _grid_bounds(grid: ClearanceField, pts: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Lower and upper bounds on the static clearance at points (m, 2) from the clearance grid: the
-    nearest node's value -/+ a half cell diagonal (clearance is 1-Lipschitz); off the grid -inf, inf."""
-    i = np.rint((pts[:, 0] - grid.x0) / grid.step).astype(np.int64)
-    j = np.rint((pts[:, 1] - grid.y0) / grid.step).astype(np.int64)
-    ok = (i >= 0) & (j >= 0) & (i < grid.values.shape[0]) & (j < grid.values.shape[1])
-    half_diag = 0.7072 * grid.step
-    if ok.all():
-        v = grid.values[i, j]
-        return v - half_diag, v + half_diag
-    lo = np.full(len(pts), -math.inf)
-    hi = np.full(len(pts), math.inf)
-    v = grid.values[i[ok], j[ok]]
-    lo[ok] = v - half_diag
-    hi[ok] = v + half_diag
-    return lo, hi
 
 
 def _in_goal(p: Pose, world: World) -> bool:

@@ -220,13 +220,27 @@ class ClearanceField:
         return self.rows[i][j] - math.hypot(x - (self.x0 + i * self.step), y - (self.y0 + j * self.step)) - 1e-12
 
     def lower_bounds(self, pts: FloatArray) -> FloatArray:
-        """Vectorised lower_bound for points (m, 2)."""
+        """Lower bounds on the static clearance at points (m, 2): the nearest node's value less half a
+        cell diagonal (lower_bound's bound, with the worst-case distance to the node); -inf off the grid."""
+        return self.value_bounds(pts)[0]
+
+    def value_bounds(self, pts: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(lower, upper) bounds on the static clearance at points (m, 2): the nearest node's value -/+ half a
+        cell diagonal (1-Lipschitz).  Off the grid -inf, inf; at a node held at FIELD_CAP_M there is no upper
+        bound (inf)."""
         i = np.rint((pts[:, 0] - self.x0) / self.step).astype(np.int64)
         j = np.rint((pts[:, 1] - self.y0) / self.step).astype(np.int64)
         ok = (i >= 0) & (j >= 0) & (i < self.nx) & (j < self.ny)
-        out = np.full(len(pts), -math.inf)
-        out[ok] = self.values[i[ok], j[ok]] - 0.7072 * self.step
-        return out
+        half_diag = 0.7072 * self.step
+        if ok.all():
+            v = self.values[i, j]
+            return v - half_diag, np.where(v < FIELD_CAP_M, v + half_diag, math.inf)
+        lo = np.full(len(pts), -math.inf)
+        hi = np.full(len(pts), math.inf)
+        v = self.values[i[ok], j[ok]]
+        lo[ok] = v - half_diag
+        hi[ok] = np.where(v < FIELD_CAP_M, v + half_diag, math.inf)
+        return lo, hi
 
     @property
     def nx(self) -> int:
