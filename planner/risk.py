@@ -128,13 +128,11 @@ def propagate_maneuver(
         if with_risk and surv > 0.0:
             ebar, Sigma, sv = condition_on_obstacles(world, t0_abs + state.t_s + t_sample, ref_s, ebar, Sigma)
             surv *= sv
+        if k == len(steps) - 1 and t_at < T - 1e-9:
+            ebar, Sigma = _advance(trims, trim, ebar, Sigma, T - t_at)   # on from the last test to the end
+            t_at, t_sample, ref_s = T, T, refs[k]
         if samples is not None:
-            if k == len(steps) - 1 and t_at < T - 1e-9:
-                ebar, Sigma = _advance(trims, trim, ebar, Sigma, T - t_at)   # the last sample is the end
-                t_at, t_sample, ref_s = T, T, refs[k]
             samples.append(Sample(state.t_s + t_sample, ref_s, ebar.copy(), Sigma.copy()))
-    if t_at < T - 1e-9:
-        ebar, Sigma = _advance(trims, trim, ebar, Sigma, T - t_at)
     if m.termination != TIME:
         ebar, Sigma = terminate(trims, m, ebar, Sigma)
     return StatState(state.t_s + T, ebar, 0.5 * (Sigma + Sigma.T), trim.nu_r.copy(), surv)
