@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import log_ndtr, ndtr, ndtri
 
-from planner.geometry import EdgeSet
+from planner.geometry import EdgeSet, vertex_at
 from planner.world import World
 
 FloatArray = NDArray[np.float64]
@@ -114,11 +114,8 @@ def _nearest_one(tab: list[_Edge], px: float, py: float, ox: float, oy: float
 
 def _corner_at(corners: list[_Corner | None], n: int, edge: int, t: float) -> _Corner | None:
     """EdgeSet.corner_normals from the table: the convex vertex the nearest point (edge, t) sits on."""
-    if t <= 1e-9:
-        return corners[edge]
-    if t >= 1.0 - 1e-9:
-        return corners[(edge + 1) % n]
-    return None
+    k = vertex_at(n, edge, t)
+    return None if k is None else corners[k]
 
 
 def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: FloatArray,

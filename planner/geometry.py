@@ -22,6 +22,15 @@ def polygon_area(v: FloatArray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
+def vertex_at(n_edges: int, edge: int, t: float) -> int | None:
+    """The vertex a boundary point (edge, parameter t in [0, 1]) of an n-edge polygon sits on, if any."""
+    if t <= 1e-9:
+        return edge
+    if t >= 1.0 - 1e-9:
+        return (edge + 1) % n_edges
+    return None
+
+
 @dataclass(frozen=True)
 class EdgeSet:
     """All edges of several polygons in a padded (n_poly, max_edges) layout for vectorised queries.
@@ -103,11 +112,8 @@ class EdgeSet:
         """If the nearest point (edge, t) of polygon `row` is a convex vertex: (vertex, outward normals of
         the two incident edges); else None.  Polygons are counter-clockwise."""
         n = int(self.n_edges[row])
-        if t <= 1e-9:
-            k = edge
-        elif t >= 1.0 - 1e-9:
-            k = (edge + 1) % n
-        else:
+        k = vertex_at(n, edge, t)
+        if k is None:
             return None
         e_in = self.vec[row, (k - 1) % n]
         e_out = self.vec[row, k]
