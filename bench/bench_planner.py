@@ -130,8 +130,8 @@ def _time_plans(name: str, repeats: int) -> None:
     Planner(trims).plan(sc.world, initial_state(sc.start_nu))
     first: list[float] = []
     for _ in range(repeats):
-        w = sc.world.with_start(sc.world.start)
-        w = World(w.name, w.start, w.goal, w.obstacles, w.bounds, w.moving, w.footprint_radius_m)  # no grid yet
+        w0 = sc.world
+        w = World(w0.name, w0.start, w0.goal, w0.obstacles, w0.bounds, w0.moving, w0.footprint_radius_m)  # no grid yet
         t0 = time.perf_counter()
         Planner(trims).plan(w, initial_state(sc.start_nu))
         first.append(time.perf_counter() - t0)
