@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from planner.heuristic import Heuristic
 from planner.maneuvers import Maneuver, TurnCircle, WaypointFan, displacement, make_trim, waypoint_fan, waypoint_pair
 from planner.plan import Plan
+from planner.reference_check import reference_clear
 from planner.risk import PlanRisk, StatState, evaluate_plan, initial_state, propagate_maneuver
 from planner.trims import TrimDesign, TrimLibrary
 from planner.waypoints import waypoint_library
@@ -32,8 +33,6 @@ from planner.world import ClearanceField, Pose, World
 
 FloatArray = NDArray[np.float64]
 
-COLLISION_STEP_M = 0.02      # spacing of the nominal-reference collision check along the path
-COLLISION_STEP_S = 0.25      # ... and in time (turns in place barely move)
 
 
 class Status(Enum):
@@ -209,59 +208,9 @@ class Planner:
         return hit
 
     def reference_clear(self, world: World, ms: tuple[Maneuver, ...], t0: float) -> bool:
-        """Nominal reference of the maneuvers (footprint included) clear of obstacles and inside bounds.
-
-        The reference is sampled every COLLISION_STEP_M / COLLISION_STEP_S and each sample's clearance
-        must be positive.  Without moving obstacles, broad phases on the static clearance grid first
-        (World.clearance_field; clearance is 1-Lipschitz): a maneuver is clear if the grid's lower bound
-        at its chord's middle exceeds half its path length (the path stays that close to the middle)
-        or if it is far from every obstacle box; it collides if a sample's upper bound is negative;
-        otherwise only the samples whose lower bound is not positive get the exact clearance.  The
-        outcome is the exact check's.
-        """
-        if world.moving_edges.n_poly:
-            t = t0
-            for m in ms:
-                taus, pts = _samples(m)
-                if float(world.clearance(pts, t + taus).min()) <= 0.0:
-                    return False
-                t += m.duration_s
-            return True
-        grid = world.clearance_field()
-        for m in ms:
-            half = 0.5 * math.hypot(m.nu_r[0], m.nu_r[1]) * m.duration_s
-            if grid.lower_bound(0.5 * (m.start.x_m + m.end.x_m), 0.5 * (m.start.y_m + m.end.y_m)) > half + 1e-9:
-                continue
-            if self._far_from_everything(world, m):
-                continue
-            _, pts = _samples(m)
-            lo, hi = grid.value_bounds(pts)
-            if float(hi.min()) < -1e-9:
-                return False  # some sample is certainly in collision
-            unsure = lo <= 0.0
-            if unsure.any() and float(world.clearance(pts[unsure]).min()) <= 0.0:
-                return False
-        return True
-
-    @staticmethod
-    def _far_from_everything(world: World, m: Maneuver) -> bool:
-        """Broad phase: the maneuver's path (within a disc around its chord) is clear of every
-        obstacle's bounding box and well inside the bounds' half-planes, so the fine check can be skipped."""
-        r = world.footprint_radius_m
-        cx, cy = 0.5 * (m.start.x_m + m.end.x_m), 0.5 * (m.start.y_m + m.end.y_m)
-        speed = math.hypot(m.nu_r[0], m.nu_r[1])
-        reach = 0.5 * speed * m.duration_s + r + 1e-6  # the path lies within half its length of the chord's middle
-        if world.edges.n_poly:
-            lo, hi = world.edges.lo, world.edges.hi
-            gx = np.maximum(np.maximum(lo[:, 0] - cx, cx - hi[:, 0]), 0.0)
-            gy = np.maximum(np.maximum(lo[:, 1] - cy, cy - hi[:, 1]), 0.0)
-            if float(np.min(gx * gx + gy * gy)) <= reach * reach:
-                return False
-        if world.bound_edges.n_poly:
-            hp = world.bound_halfplanes
-            if hp is None or float(np.min(hp[0] @ np.array([cx, cy]) - hp[1])) <= reach:
-                return False
-        return True
+        """Nominal reference of the maneuvers (footprint included) clear of obstacles and inside bounds
+        (planner.reference_check.reference_clear)."""
+        return reference_clear(world, ms, t0)
 
     def plan(self, world: World, start: StatState | None = None, t0_abs: float = 0.0, no_risk: bool = False,
              budget: Budget | None = None, record_tree: bool = False) -> PlanResult:
@@ -424,14 +373,6 @@ class Planner:
         tables.children[key] = out
         tables.n_children += len(out)
         return out
-
-
-def _samples(m: Maneuver) -> tuple[FloatArray, FloatArray]:
-    """Local times and reference positions of a maneuver's collision-check samples (both ends included)."""
-    speed = math.hypot(m.nu_r[0], m.nu_r[1])
-    n = max(1, int(math.ceil(max(m.duration_s * speed / COLLISION_STEP_M, m.duration_s / COLLISION_STEP_S))))
-    taus = np.linspace(0.0, m.duration_s, n + 1)
-    return taus, m.reference(taus)[:, 0:2]
 
 
 def _in_goal(p: Pose, world: World) -> bool:

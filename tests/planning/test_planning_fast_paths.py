@@ -14,8 +14,9 @@ import pytest
 from autopilot.scenario import Scenario
 from planner.heuristic import Heuristic
 from planner.maneuvers import Maneuver, TurnCircle, align_duration, make_trim, make_waypoint_maneuver, waypoint_fan
+from planner.reference_check import COLLISION_STEP_M, COLLISION_STEP_S
 from planner.risk import initial_state
-from planner.search import COLLISION_STEP_M, COLLISION_STEP_S, Budget, Planner, PlanResult
+from planner.search import Budget, Planner, PlanResult
 from planner.trims import TrimDesign, TrimLibrary
 from planner.world import MovingObstacle, Pose, World
 
