@@ -88,6 +88,58 @@ def _edge_tables(edges: EdgeSet) -> tuple[list[list[_Edge]], list[list[_Corner |
     return out
 
 
+_Cone = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+
+
+def _cone_tables(edges: EdgeSet) -> list[list[_Cone | None]]:
+    """Per convex vertex the directions searched across its normal cone (_CONE_S) as arrays
+    (ux, uy, ux ux, 2 ux uy, uy uy), computed once per EdgeSet with the arithmetic condition_on_obstacles
+    used per sample (translation leaves them unchanged, so moving obstacles share them)."""
+    cached = edges.__dict__.get("_cone_tables")
+    if cached is not None:
+        return cached  # type: ignore[no-any-return]
+    out: list[list[_Cone | None]] = []
+    for row in _edge_tables(edges)[1]:
+        cones: list[_Cone | None] = []
+        for c in row:
+            if c is None:
+                cones.append(None)
+                continue
+            th1 = math.atan2(c[3], c[2])
+            dth = (math.atan2(c[5], c[4]) - th1) % (2.0 * math.pi)
+            th = th1 + dth * _CONE_S
+            ux, uy = np.cos(th), np.sin(th)
+            cones.append((ux, uy, ux * ux, 2.0 * ux * uy, uy * uy))
+        out.append(cones)
+    object.__setattr__(edges, "_cone_tables", out)
+    return out
+
+
+_SCALAR_CANDIDATES = 12   # up to this many polygons the bounding-box broad phase runs in scalar code
+
+
+def _candidates(edges: EdgeSet, px: float, py: float, reach: float, offset: FloatArray | None) -> list[int]:
+    """EdgeSet.candidates for the point (px, py), as a list; scalar arithmetic (the same operations)
+    for a few polygons, numpy for many."""
+    if edges.n_poly > _SCALAR_CANDIDATES:
+        return edges.candidates(np.array([px, py]), reach, offset).tolist()  # type: ignore[no-any-return]
+    boxes = edges.__dict__.get("_scalar_boxes")
+    if boxes is None:
+        boxes = [(a[0], a[1], b[0], b[1]) for a, b in zip(edges.lo.tolist(), edges.hi.tolist(), strict=True)]
+        object.__setattr__(edges, "_scalar_boxes", boxes)
+    r2 = reach * reach
+    out: list[int] = []
+    for row, (lx, ly, ux, uy) in enumerate(boxes):
+        if offset is not None:
+            ox, oy = float(offset[row, 0]), float(offset[row, 1])
+            lx, ly, ux, uy = lx + ox, ly + oy, ux + ox, uy + oy
+        gx = max(max(lx - px, px - ux), 0.0)
+        gy = max(max(ly - py, py - uy), 0.0)
+        if gx * gx + gy * gy <= r2:
+            out.append(row)
+    return out
+
+
 def _nearest_one(tab: list[_Edge], px: float, py: float, ox: float, oy: float
                  ) -> tuple[float, float, float, bool, int, float]:
     """EdgeSet.nearest for one point and one polygon (translated by (ox, oy)), in scalar arithmetic with
@@ -141,7 +193,7 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
         return ebar, Sigma, 1.0  # broad phase: nothing within 8 sd of the mean (static clearance grid)
     tests: list[tuple[float, float, float, float]] = []  # (margin, n_ref_x, n_ref_y, d)
 
-    def add(qx: float, qy: float, dist: float, corner: _Corner | None = None) -> bool:
+    def add(qx: float, qy: float, dist: float, corner: _Corner | None = None, cone: _Cone | None = None) -> bool:
         """Queue the test towards boundary point q at `dist` from p_hat; False: the mean is inside.
 
         Half-plane (eq 6) through q.  If q is a convex corner, the half-plane is the least likely of the
@@ -160,7 +212,7 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
             return True
         d = nx * (qx - px) + ny * (qy - py) - radius
         # the corner refinements only ever lower P: not worth their cost where the half-plane P is negligible
-        if corner is not None and Sy > SIGMA_EPS and margin < CORNER_ALPHA * math.sqrt(Sy):
+        if corner is not None and cone is not None and Sy > SIGMA_EPS and margin < CORNER_ALPHA * math.sqrt(Sy):
             vx_, vy_, n1x, n1y, n2x, n2y = corner
             # world-frame covariance of the position error
             wxx = c * c * Sxx - 2 * c * s * Sxy + s * s * Syy
@@ -169,12 +221,9 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
             # (1) every outward normal u of the corner's normal cone gives a half-plane containing the whole
             # (convex) C-obstacle, touching it at v + r u: take the least likely one (largest margin / sd)
             # instead of the tangent at the Euclidean nearest point
-            th1 = math.atan2(n1y, n1x)
-            dth = (math.atan2(n2y, n2x) - th1) % (2.0 * math.pi)
-            th = th1 + dth * _CONE_S
-            ux, uy = np.cos(th), np.sin(th)
+            ux, uy, uxx, uxy2, uyy = cone     # the cone's directions (_cone_tables)
             m_u = ux * (hx - vx_) + uy * (hy - vy_) - radius
-            sd_u = np.sqrt(np.maximum(ux * ux * wxx + 2.0 * ux * uy * wxy + uy * uy * wyy, 1e-300))
+            sd_u = np.sqrt(np.maximum(uxx * wxx + uxy2 * wxy + uyy * wyy, 1e-300))
             k = int(np.argmax(m_u / sd_u))
             if m_u[k] / sd_u[k] > margin / math.sqrt(Sy):
                 nx, ny = -float(ux[k]), -float(uy[k])
@@ -205,19 +254,19 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
                           (world.moving_edges, world.moving_offset(t_abs) if world.moving_edges.n_poly else None)):
         if edges.n_poly == 0:
             continue
-        rows = edges.candidates(p_hat, reach, offset)
-        if rows.size == 0:
-            continue
         tab, corners = _edge_tables(edges)
-        for row in rows.tolist():
+        cones = _cone_tables(edges)
+        for row in _candidates(edges, hx, hy, reach, offset):
             ox, oy = (0.0, 0.0) if offset is None else (float(offset[row, 0]), float(offset[row, 1]))
             qx, qy, dist, inside, edge, tpar = _nearest_one(tab[row], hx, hy, ox, oy)
             if inside:
                 return ebar, Sigma, 0.0  # the mean is inside a C-space obstacle: P = 1 (6.11)
-            corner = _corner_at(corners[row], len(tab[row]), edge, tpar)
+            n_row = len(tab[row])
+            k_v = vertex_at(n_row, edge, tpar)
+            corner = None if k_v is None else corners[row][k_v]
             if corner is not None and offset is not None:
                 corner = (corner[0] + ox, corner[1] + oy) + corner[2:]
-            if not add(qx, qy, dist, corner):
+            if not add(qx, qy, dist, corner, None if k_v is None else cones[row][k_v]):
                 return ebar, Sigma, 0.0
     if world.bound_edges.n_poly:
         hp = world.bound_halfplanes
