@@ -25,6 +25,7 @@ __all__ = ["ALPHA_SKIP", "SIGMA_EPS", "bvn_cdf", "condition_on_obstacles", "trun
            "StatState", "Sample", "PlanRisk", "propagate_maneuver", "terminate", "initial_state", "evaluate_plan"]
 
 MEAN_DELAY_S = 0.05     # a termination lagging more than this on average is flown on first (terminate)
+DELAY_STEP_S = 0.01     # ... for its mean delay rounded to this (the transform takes the rest; pieces repeat)
 CLOSEST_STEP_S = 0.25   # resolution of the search for an interval's closest approach (sample_at = "closest")
 
 
@@ -104,6 +105,7 @@ def propagate_maneuver(
     else:
         refs = m.reference(ends) if steps else np.zeros((0, 3))
     t_at = 0.0          # local time the statistics (ebar, Sigma) are at
+    settled: tuple[int, ...] | None = None   # cell the linearisation point has settled in (_advance_keyed)
     for k, h in enumerate(steps):
         tau_a = tau
         tau += h
@@ -123,13 +125,13 @@ def propagate_maneuver(
                 ref_s = grid_ref[j]
         last_sample = t_sample
         # straight from the previous test to this one: the statistics change only at the tests
-        ebar, Sigma = _advance(trims, trim, ebar, Sigma, t_sample - t_at)
+        ebar, Sigma, settled = _advance_keyed(trims, trim, ebar, Sigma, t_sample - t_at, settled)
         t_at = t_sample
         if with_risk and surv > 0.0:
             ebar, Sigma, sv = condition_on_obstacles(world, t0_abs + state.t_s + t_sample, ref_s, ebar, Sigma)
             surv *= sv
         if k == len(steps) - 1 and t_at < T - 1e-9:
-            ebar, Sigma = _advance(trims, trim, ebar, Sigma, T - t_at)   # on from the last test to the end
+            ebar, Sigma, settled = _advance_keyed(trims, trim, ebar, Sigma, T - t_at, settled)  # on to the end
             t_at, t_sample, ref_s = T, T, refs[k]
         if samples is not None:
             samples.append(Sample(state.t_s + t_sample, ref_s, ebar.copy(), Sigma.copy()))
@@ -141,21 +143,31 @@ def propagate_maneuver(
 def _advance(trims: TrimLibrary, trim: TrimDesign, ebar: FloatArray, Sigma: FloatArray,
              h: float) -> tuple[FloatArray, FloatArray]:
     """Mean and covariance h seconds on inside one trim (2.5-2.7)."""
+    e, S, _ = _advance_keyed(trims, trim, ebar, Sigma, h, None)
+    return e, S
+
+
+def _advance_keyed(trims: TrimLibrary, trim: TrimDesign, ebar: FloatArray, Sigma: FloatArray, h: float,
+                   settled: tuple[int, ...] | None) -> tuple[FloatArray, FloatArray, tuple[int, ...] | None]:
+    """_advance, also told and telling the cell the linearisation point has settled in: `settled` is the
+    cell the previous advance of this maneuver ended settled in (or None); the result's third item is the
+    cell this one ends settled in (its last step started and ended in it), else None."""
     if trims.cfg.planner.linearization != "mean":
         dsc = trim.discrete(h)
-        return dsc.Phi @ ebar + dsc.g, dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q
+        return dsc.Phi @ ebar + dsc.g, dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q, None
     # relinearise every h_lin while the linearisation point moves; once it stays in its grid cell,
-    # the rest of the interval is one piece of the same affine model (exact for it)
+    # the rest of the interval is one piece of the same affine model (exact for it).  A cell the point
+    # settled in before an obstacle test still holds it after the test if the test left it there.
     h_lin = trims.cfg.planner.relinearize_dt_s
     model = trims.model
     left = h
-    last_key: tuple[int, ...] | None = None
+    last_key = settled
     while left > 1e-9:
         key = trim.lin_key(ebar, Sigma)
         if key == last_key:
             # the last step started and ended in this cell: the rest is one piece of this model
             dsc = trim.piece(model, key, left)
-            return dsc.Phi @ ebar + dsc.g, dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q
+            return dsc.Phi @ ebar + dsc.g, dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q, key
         hs = min(h_lin, left)
         # midpoint rule: predict the mean (and spread) half-way with the start model, then take the
         # whole step with the model linearised there (second order in hs)
@@ -168,7 +180,7 @@ def _advance(trims: TrimLibrary, trim: TrimDesign, ebar: FloatArray, Sigma: Floa
         Sigma = dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q
         left -= hs
         last_key = key if mid_key == key else None
-    return ebar, Sigma
+    return ebar, Sigma, None if last_key is None or trim.lin_key(ebar, Sigma) != last_key else last_key
 
 
 def terminate(trims: TrimLibrary, m: Maneuver, ebar: FloatArray, Sigma: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -194,6 +206,9 @@ def terminate(trims: TrimLibrary, m: Maneuver, ebar: FloatArray, Sigma: FloatArr
     F, J, a_s = _event_rates(trims, trim, m, idx, ebar)
     delay = -float(ebar[idx]) / a_s
     if delay > MEAN_DELAY_S:
+        # on a 10-ms grid: the discretisations of the fly-on then repeat across maneuvers (cached), and the
+        # event transform below handles the remaining +/- 5 ms of mean delay with the spread
+        delay = round(delay / DELAY_STEP_S) * DELAY_STEP_S
         # lagging on average: fly on for the mean delay first (the reference keeps extending, the same
         # trim and gains act), then re-express the error in the planned end pose's frame; the
         # transform below then only handles the spread of the event time around its mean

@@ -316,7 +316,7 @@ def test_termination_zeroes_the_heading_error_of_a_turn_in_place(lib: TrimLibrar
 def test_a_termination_lagging_on_average_is_flown_on_for_the_mean_delay(lib: TrimLibrary) -> None:
     """A heading 0.2 rad behind at the nominal end (about 1.3 s at 9 deg/s): the velocity statistics
     are those of the trim flown on for the mean delay, and psi_e is still zeroed."""
-    from planner.risk import MEAN_DELAY_S, _advance
+    from planner.risk import DELAY_STEP_S, MEAN_DELAY_S, _advance
 
     m = make_trim(lib["f"], Pose(0.0, 0.0, 0.0), 5.0)
     Sigma = _cov(1)
@@ -324,6 +324,7 @@ def test_a_termination_lagging_on_average_is_flown_on_for_the_mean_delay(lib: Tr
     ebar[5] = 0.2                       # f turns to port (r_r < 0): a positive psi_e lags
     delay = -ebar[5] / lib["f"].r_r
     assert delay > MEAN_DELAY_S
+    delay = round(delay / DELAY_STEP_S) * DELAY_STEP_S      # flown on for the delay on its 10-ms grid
     e_adv, S_adv = _advance(lib, lib["f"], ebar, Sigma, delay)
     e, S = terminate(lib, m, ebar, Sigma)
     assert e[5] == 0.0 and np.all(S[5, :] == 0.0)
