@@ -297,6 +297,6 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
         if Sy_j > SIGMA_EPS:
             gain = Sh / Sy_j
             ebar = ebar + gain * (y_new - ybar)
-            Sigma = Sigma + np.outer(gain, gain * (S_new - Sy_j))
+            Sigma = Sigma + gain[:, None] * (gain * (S_new - Sy_j))[None, :]     # np.outer's arithmetic
             Sigma = 0.5 * (Sigma + Sigma.T)
     return ebar, Sigma, surv

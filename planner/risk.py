@@ -8,6 +8,7 @@ survives with prod (1 - P_kj) (eq 7) and costs g = T / (1 - P_hit) (eq 5).
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from dataclasses import dataclass
 
@@ -75,35 +76,28 @@ def propagate_maneuver(
     Sigma = state.Sigma
     surv = state.surv
     T = m.duration_s
-    n_full = int(math.floor(T / dt_obs + 1e-9))
-    steps = [dt_obs] * n_full
-    rest = T - n_full * dt_obs
-    if rest > 1e-9:
-        steps.append(rest)
+    lay = _layout(m.nu_r, T, dt_obs)
+    steps = lay.steps
     tau = 0.0
     if samples is not None:
         samples.append(Sample(state.t_s, m.reference(np.array([0.0]))[0], ebar.copy(), Sigma.copy()))
     worst_point = with_risk and trims.cfg.planner.sample_at == "closest"
     last_sample = -math.inf
-    ends = np.cumsum(steps)
+    # the reference at the interval ends and on the whole closest-approach search grid (_layout), placed
+    # on the maneuver's start pose (Maneuver.reference's arithmetic)
+    st = m.start
+    cp, sp = math.cos(st.psi_rad), math.sin(st.psi_rad)
+    both = np.stack([st.x_m + cp * lay.bx - sp * lay.by, st.y_m + sp * lay.bx + cp * lay.by,
+                     st.psi_rad + lay.dpsi], axis=-1)
+    refs = both[:len(steps)]
     if worst_point and steps:
-        # the reference at the interval ends and on the whole closest-approach search grid, in one call
-        # at whole multiples of CLOSEST_STEP_S from the maneuver start (and its end), so that the steps
-        # between tests repeat across maneuvers of any duration and their discretisations stay cached
-        n_grid = int(math.floor(T / CLOSEST_STEP_S + 1e-9))
-        grid = np.arange(1, n_grid + 1, dtype=np.float64) * CLOSEST_STEP_S
-        if n_grid == 0 or T - float(grid[-1]) > 1e-9:
-            grid = np.append(grid, T)
-        both = m.reference(np.concatenate([ends, grid]))
-        refs, grid_ref = both[:len(steps)], both[len(steps):]
+        grid_ref = both[len(steps):]
         if world.moving_edges.n_poly:
-            grid_clear = world.clearance(grid_ref[:, 0:2], t0_abs + state.t_s + grid)
+            grid_clear = world.clearance(grid_ref[:, 0:2], t0_abs + state.t_s + lay.grid)
         else:
             grid_clear = world.clearance_field().lower_bounds(grid_ref[:, 0:2])
-        g_list: list[float] = grid.tolist()
+        g_list = lay.g_list
         c_list: list[float] = grid_clear.tolist()
-    else:
-        refs = m.reference(ends) if steps else np.zeros((0, 3))
     t_at = 0.0          # local time the statistics (ebar, Sigma) are at
     settled: tuple[int, ...] | None = None   # cell the linearisation point has settled in (_advance_keyed)
     for k, h in enumerate(steps):
@@ -138,6 +132,45 @@ def propagate_maneuver(
     if m.termination != TIME:
         ebar, Sigma = terminate(trims, m, ebar, Sigma)
     return StatState(state.t_s + T, ebar, 0.5 * (Sigma + Sigma.T), trim.nu_r.copy(), surv)
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """A maneuver's time layout, fixed by its reference velocity, duration and dt_obs: the obstacle test
+    intervals (`steps`), the closest-approach search grid at whole multiples of CLOSEST_STEP_S from the
+    start (and its end; the steps between tests then repeat across maneuvers of any duration and their
+    discretisations stay cached), and the reference's motion in the start body frame at the interval
+    ends followed by the grid (bx, by, dpsi: Maneuver.reference before rotation onto the start pose)."""
+
+    steps: list[float]
+    grid: FloatArray
+    g_list: list[float]
+    bx: FloatArray
+    by: FloatArray
+    dpsi: FloatArray
+
+
+@functools.lru_cache(maxsize=4096)
+def _layout(nu: tuple[float, float, float], T: float, dt_obs: float) -> _Layout:
+    n_full = int(math.floor(T / dt_obs + 1e-9))
+    steps = [dt_obs] * n_full
+    rest = T - n_full * dt_obs
+    if rest > 1e-9:
+        steps.append(rest)
+    n_grid = int(math.floor(T / CLOSEST_STEP_S + 1e-9))
+    grid = np.arange(1, n_grid + 1, dtype=np.float64) * CLOSEST_STEP_S
+    if n_grid == 0 or T - float(grid[-1]) > 1e-9:
+        grid = np.append(grid, T)
+    tau = np.concatenate([np.cumsum(steps), grid])
+    u, v, r = float(nu[0]), float(nu[1]), float(nu[2])
+    if abs(r) < 1e-12:
+        bx, by = u * tau, v * tau
+    else:
+        th = r * tau
+        s, c = np.sin(th), np.cos(th)
+        bx = (s * u + (c - 1.0) * v) / r
+        by = ((1.0 - c) * u + s * v) / r
+    return _Layout(steps, grid, grid.tolist(), bx, by, r * tau)
 
 
 def _advance(trims: TrimLibrary, trim: TrimDesign, ebar: FloatArray, Sigma: FloatArray,
