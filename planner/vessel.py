@@ -13,6 +13,7 @@ rad^2/s^3 on r): over a step h it adds N(0, W h) to nu.  This is the one convent
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -351,6 +352,24 @@ class VesselModel:
         dq = np.diag(self.D_q * expected_abs_slope(nu_mean, nu_sd))
         return np.asarray(-(dcor + self.D_l + dq) / self.m[:, None], dtype=float)
 
+    def expected_point(self, u: float, v: float, r: float, su: float, sv: float,
+                       sr: float) -> tuple[tuple[float, float, float], tuple[tuple[float, float, float], ...]]:
+        """forces_expected and jac_nu_expected at one nu ~ N([u, v, r], diag([su, sv, sr]^2)) in scalar
+        arithmetic (the per-cell path of TrimDesign.piece, where numpy on 3-vectors costs more than the
+        arithmetic): (F, rows of A_nu).  The same operations in the same order as the vectorised pair, up to
+        the rounding of math.erf and math.exp against scipy's and numpy's and of numpy's dot product D_l nu."""
+        p = self.p
+        m11, m22, m33 = p.m_u_kg, p.m_v_kg, p.m_r_kgm2
+        (eu, ev, er), (du, dv, dr) = expected_abs_moments((u, v, r), (su, sv, sr))
+        dm = m22 - m11
+        forces = (-m22 * v * r + p.x_u * u + p.x_uu * eu,
+                  m11 * u * r + (p.y_v * v + p.y_r * r) + p.y_vv * ev,
+                  dm * u * v + (p.n_v * v + p.n_r * r) + p.n_rr * er)
+        jac = ((-(p.x_u + p.x_uu * du) / m11, -(-m22 * r) / m11, -(-m22 * v) / m11),
+               (-(m11 * r) / m22, -(p.y_v + p.y_vv * dv) / m22, -(m11 * u + p.y_r) / m22),
+               (-(dm * v) / m33, -(dm * u + p.n_v) / m33, -(p.n_r + p.n_rr * dr) / m33))
+        return forces, jac
+
     def accel(self, nu: FloatArray, tau: FloatArray) -> FloatArray:
         """nu_dot without noise: a(nu) nu + b tau (m/s^2, rad/s^2); nu (..., 3), tau (..., 2)."""
         return np.asarray((tau @ self.B_t.T - self.forces(nu)) / self.m, dtype=float)
@@ -389,6 +408,28 @@ def expected_abs_slope(mu: FloatArray, sd: FloatArray) -> FloatArray:
         out = out.copy()
         out[pos] = 2.0 * (m * _erf(z / np.sqrt(2.0)) + 2.0 * s * phi)
     return out
+
+
+_SQRT_2PI = math.sqrt(2.0 * math.pi)
+_SQRT_2 = math.sqrt(2.0)
+
+
+def expected_abs_moments(mu: tuple[float, ...], sd: tuple[float, ...]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(E[X |X|], E[2 |X|]) per component for X ~ N(mu, sd^2): expected_abs_square and expected_abs_slope
+    in scalar arithmetic (math.erf, math.exp), the two sharing z, phi and the erf term."""
+    sq: list[float] = []
+    sl: list[float] = []
+    for m, s in zip(mu, sd, strict=True):
+        if s > 1e-12:
+            z = m / s
+            phi = math.exp(-0.5 * z * z) / _SQRT_2PI
+            erf_term = math.erf(z / _SQRT_2)
+            sq.append((m * m + s * s) * erf_term + 2.0 * m * s * phi)
+            sl.append(2.0 * (m * erf_term + 2.0 * s * phi))
+        else:
+            sq.append(abs(m) * m)
+            sl.append(2.0 * abs(m))
+    return tuple(sq), tuple(sl)
 
 
 def _erf(x: FloatArray) -> FloatArray:
