@@ -27,11 +27,16 @@ from planner.errors import ModelError
 from planner.lqr import LqrDesign, design_lqr
 from planner.vessel import TRIM_LETTERS, VesselConfig, VesselModel
 
+try:  # scipy.linalg.expm's own Pade steps: its bandwidth test and input checks are half its cost at 13x13
+    from scipy.linalg._matfuncs_expm import pade_UV_calc as _pade_uv
+    from scipy.linalg._matfuncs_expm import pick_pade_structure as _pade_pick
+except ImportError:  # pragma: no cover - a scipy without them: the public expm
+    _pade_uv = _pade_pick = None
+
 FloatArray = NDArray[np.float64]
 
 S2 = np.array([[0.0, -1.0], [1.0, 0.0]])  # d/dt R(psi_r)' = -r_r S R(psi_r)'
 G_NOISE = np.vstack([np.eye(3), np.zeros((3, 3))])
-_KEY_SCALE = np.array([1e3, 1e3, 500.0, 500.0, 500.0, 500.0, 200.0])  # 1/cell size of TrimDesign.lin_key
 
 # letter -> (sign of u_r in units of U, sign of r_r in units of R)   (paper eq 4)
 GRID: dict[str, tuple[int, int]] = {
@@ -76,6 +81,44 @@ def van_loan(A: FloatArray, c: FloatArray, GWG: FloatArray, h: float) -> Discret
     return Discrete(h, Phi, F[2 * n, n:2 * n].copy(), 0.5 * (Q + Q.T))
 
 
+def _van_loan_exp(M1: FloatArray, h: float) -> Discrete:
+    """van_loan from its M over h = 1 (M1 h is van_loan's M bit for bit, and so is the result).
+
+    expm(M) runs scipy.linalg.expm's steps for a general matrix (scaled Pade, then squaring) without the
+    test for a triangular or diagonal one, which this M never is: -A h holds A[5, 2] h = h below the
+    diagonal and A' h holds cos(psi_e) h, sin(psi_e) h above it."""
+    n = 6
+    F: FloatArray | None = None
+    if _pade_pick is not None:
+        Am = np.empty((5, 2 * n + 1, 2 * n + 1))   # expm's scratch: Am[0] = M in, expm(M) out (s = 0)
+        np.multiply(M1, h, out=Am[0])
+        m, s = _pade_pick(Am)
+        if m >= 0 and _pade_uv(Am, m) == 0:
+            F = Am[0].copy()                       # not a view: the cached piece keeps no scratch alive
+            for _ in range(s):
+                F = F @ F
+    if F is None:  # pragma: no cover - no such scipy, or an allocation/LAPACK failure that expm reports
+        F = np.asarray(sla.expm(M1 * h), dtype=float)
+    Phi = F[n:2 * n, n:2 * n].T
+    Q = Phi @ F[:n, n:2 * n]
+    return Discrete(h, Phi, F[2 * n, n:2 * n].copy(), 0.5 * (Q + Q.T))
+
+
+@dataclass(frozen=True)
+class PointConstants:
+    """A trim's constants as Python floats for stat_linearize_point (TrimDesign.point_constants)."""
+
+    model: VesselModel
+    nu_r: tuple[float, ...]
+    tau_ss: tuple[float, ...]
+    e_off: tuple[float, ...]
+    K: list[list[float]]
+    bK: list[list[float]]           # b K, as error_jacobian computes it
+    m: tuple[float, ...]            # model.m
+    arm: float                      # B_t[2, 1] = -l_t
+    M1_noise: FloatArray            # van_loan's M over h = 1 with only its noise block G W G'
+
+
 @dataclass
 class TrimDesign:
     """One setpoint: reference velocity, steady state, LQR, linear error model and its discretisations."""
@@ -94,7 +137,8 @@ class TrimDesign:
     h_max: float              # longest single Van Loan piece (2.6 numerics)
     _cache: dict[int, Discrete] = field(default_factory=dict, repr=False)
     _pieces: dict[tuple[tuple[int, ...], int], Discrete] = field(default_factory=dict, repr=False)
-    _models: dict[tuple[int, ...], tuple[FloatArray, FloatArray]] = field(default_factory=dict, repr=False)
+    _models: dict[tuple[int, ...], FloatArray] = field(default_factory=dict, repr=False)
+    _point: PointConstants | None = field(default=None, repr=False)
 
     @property
     def u_r(self) -> float:
@@ -136,27 +180,47 @@ class TrimDesign:
 
     def piece(self, model: VesselModel, key: tuple[int, ...], h: float) -> Discrete:
         """(Phi, g, Q) over h of the error model relinearised at grid cell `key` (analytic-risk.md 2.7),
-        with the quadratic drag statistically linearised over the velocity spread; cached."""
+        with the quadratic drag statistically linearised over the velocity spread; cached.  A miss runs in
+        scalar arithmetic (stat_linearize_point) and one matrix exponential (van_loan's, less its checks)."""
         full = (key, round(h * 1e6))
         hit = self._pieces.get(full)
         if hit is not None:
             return hit
-        lin = self._models.get(key)
-        if lin is None:
+        M1 = self._models.get(key)
+        if M1 is None:
             # one affine model per cell, shared by its pieces of every length (the midpoint rule asks for
-            # half and whole steps of the same cell)
-            cell = np.asarray(key, dtype=float) / _KEY_SCALE
-            e_lin = np.zeros(6)
-            e_lin[0:3] = cell[0:3]
-            e_lin[5] = cell[3]
-            sd_lin = cell[4:7]
-            lin = stat_linearize(model, self, e_lin, sd_lin)
+            # half and whole steps of the same cell); kept as van_loan's M over h = 1
+            k0, k1, k2, k3, k4, k5, k6 = key
+            A, c = stat_linearize_point(model, self, (k0 / 1e3, k1 / 1e3, k2 / 500.0, 0.0, 0.0, k3 / 500.0),
+                                        (k4 / 500.0, k5 / 500.0, k6 / 200.0))
+            M1 = self._van_loan_m1(model, A, c)
             if len(self._models) < 100_000:
-                self._models[key] = lin
-        out = van_loan(lin[0], lin[1], self.GWG, h)
+                self._models[key] = M1
+        out = _van_loan_exp(M1, h)
         if len(self._pieces) < 200_000:
             self._pieces[full] = out
         return out
+
+    def point_constants(self, model: VesselModel) -> PointConstants:
+        """The trim's constants as floats for stat_linearize_point with `model` (cached)."""
+        k = self._point
+        if k is None or k.model is not model:
+            M1 = np.zeros((13, 13))
+            M1[0:6, 6:12] = self.GWG
+            k = PointConstants(model, tuple(self.nu_r.tolist()), tuple(self.tau_ss.tolist()),
+                               tuple(self.e_off.tolist()), self.K.tolist(), (model.b @ self.K).tolist(),
+                               tuple(model.m.tolist()), float(model.B_t[2, 1]), M1)
+            self._point = k
+        return k
+
+    def _van_loan_m1(self, model: VesselModel, A: list[list[float]], c: list[float]) -> FloatArray:
+        """van_loan's M over h = 1 for the affine model (A, c) and this trim's noise."""
+        M1 = self.point_constants(model).M1_noise.copy()
+        Aa = np.array(A)
+        M1[0:6, 0:6] = -Aa
+        M1[6:12, 6:12] = Aa.T
+        M1[12, 6:12] = c
+        return M1
 
     def tau(self, e: FloatArray) -> FloatArray:
         """Control law tau = tau_ss - K (e - e_off), vectorised over leading axes of e (..., 6)."""
@@ -192,6 +256,38 @@ def error_jacobian(model: VesselModel, nu_r: FloatArray, r_r: float, e_lin: Floa
     A[3:5, 5] = S2 @ R @ nu_bar[0:2]
     A[5, 2] = 1.0
     return A
+
+
+def stat_linearize_point(model: VesselModel, trim: TrimDesign, e_lin: tuple[float, ...],
+                         sd_nu: tuple[float, ...]) -> tuple[list[list[float]], list[float]]:
+    """stat_linearize in scalar arithmetic, as the rows of A and the list c: the per-cell path of
+    TrimDesign.piece, where numpy on 3- and 6-vectors costs more than the arithmetic.  The same operations
+    in the same order as stat_linearize (error_jacobian, error_rhs), up to the rounding of erf, exp and of
+    numpy's dot products (a few ulp)."""
+    e0, e1, e2, e3, e4, e5 = e_lin
+    k = trim.point_constants(model)
+    u_r, v_r, r_r = k.nu_r
+    u, v, r = u_r + e0, v_r + e1, r_r + e2
+    F, J = model.expected_point(u, v, r, *sd_nu)
+    cs, sn = math.cos(e5), math.sin(e5)
+    b0, b1, b2 = k.bK
+    A = [[J[0][0] - b0[0], J[0][1] - b0[1], J[0][2] - b0[2], -b0[3], -b0[4], -b0[5]],
+         [J[1][0] - b1[0], J[1][1] - b1[1], J[1][2] - b1[2], -b1[3], -b1[4], -b1[5]],
+         [J[2][0] - b2[0], J[2][1] - b2[1], J[2][2] - b2[2], -b2[3], -b2[4], -b2[5]],
+         [cs, -sn, 0.0, 0.0, r_r, -sn * u - cs * v],
+         [sn, cs, 0.0, -r_r, 0.0, cs * u - sn * v],
+         [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]
+    # tau = tau_ss - K (e - e_off), f_nu = (B_t tau - E[forces]) / m; the kinematic rows of error_rhs
+    o = k.e_off
+    d0, d1, d2, d3, d4, d5 = e0 - o[0], e1 - o[1], e2 - o[2], e3 - o[3], e4 - o[4], e5 - o[5]
+    K0, K1 = k.K
+    t0 = k.tau_ss[0] - (K0[0] * d0 + K0[1] * d1 + K0[2] * d2 + K0[3] * d3 + K0[4] * d4 + K0[5] * d5)
+    t1 = k.tau_ss[1] - (K1[0] * d0 + K1[1] * d1 + K1[2] * d2 + K1[3] * d3 + K1[4] * d4 + K1[5] * d5)
+    m = k.m
+    f = ((t0 - F[0]) / m[0], (t1 - F[1]) / m[1], (k.arm * t1 - F[2]) / m[2],
+         r_r * e4 + cs * u - sn * v - u_r, -r_r * e3 + sn * u + cs * v - v_r, e2)
+    c = [fi - (a[0] * e0 + a[1] * e1 + a[2] * e2 + a[3] * e3 + a[4] * e4 + a[5] * e5) for fi, a in zip(f, A)]
+    return A, c
 
 
 def stat_linearize(model: VesselModel, trim: TrimDesign, e_lin: FloatArray,

@@ -1,0 +1,129 @@
+"""The scalar per-cell path of TrimDesign.piece (stat_linearize_point, VesselModel.expected_point,
+expected_abs_moments, scipy's Pade steps without expm's checks) against the vectorised functions it stands in
+for: equal to rounding (1e-12 relative), and the exponential bit for bit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from planner.trims import GRID, TrimDesign, TrimLibrary, stat_linearize, stat_linearize_point, van_loan
+from planner.vessel import VesselModel, expected_abs_moments, expected_abs_slope, expected_abs_square
+
+LETTERS = list(GRID)
+RTOL = 1e-12
+
+
+def rel_err(x: np.ndarray, ref: np.ndarray) -> float:
+    """max |x - ref| over max |ref|: the relative error of the array as a whole."""
+    return float(np.abs(x - ref).max()) / max(1e-300, float(np.abs(ref).max()))
+
+
+def _cells(trim: TrimDesign, n: int, seed: int) -> list[tuple[int, ...]]:
+    """Grid cells of lin_key around the trim's steady state, some with zero or tiny spread."""
+    rng = np.random.default_rng(seed)
+    keys = []
+    for k in range(n):
+        ebar = trim.e_off + rng.normal(0.0, [0.05, 0.03, 0.08, 0.5, 0.5, 0.4])
+        sd = np.abs(rng.normal(0.0, [0.03, 0.02, 0.05]))
+        if k % 5 == 0:
+            sd[:] = 0.0
+        elif k % 5 == 1:
+            sd[k % 3] = 0.0
+        keys.append(TrimDesign.lin_key(ebar, np.diag(np.concatenate([sd * sd, np.ones(3)]))))
+    return keys
+
+
+def _cell_point(key: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(e_lin, sd_nu) of a cell, as TrimDesign.piece computed them with numpy."""
+    cell = np.asarray(key, dtype=float) / np.array([1e3, 1e3, 500.0, 500.0, 500.0, 500.0, 200.0])
+    e_lin = np.zeros(6)
+    e_lin[0:3] = cell[0:3]
+    e_lin[5] = cell[3]
+    return e_lin, cell[4:7]
+
+
+def test_expected_abs_moments_match_the_vectorised_square_and_slope() -> None:
+    rng = np.random.default_rng(3)
+    mu = rng.normal(0.0, 0.3, 600)
+    sd = np.abs(rng.normal(0.0, 0.2, 600))
+    sd[::7] = 0.0
+    sd[1::7] = 1e-13                    # below the 1e-12 switch: the deterministic branch
+    sd[2::7] = 2e-12                    # just above it: z large, erf = 1
+    mu[3::7] = 0.0
+    for k in range(0, 600, 3):
+        sq, sl = expected_abs_moments(tuple(mu[k:k + 3]), tuple(sd[k:k + 3]))
+        ref_sq = expected_abs_square(mu[k:k + 3], sd[k:k + 3])
+        ref_sl = expected_abs_slope(mu[k:k + 3], sd[k:k + 3])
+        np.testing.assert_allclose(sq, ref_sq, rtol=RTOL, atol=1e-300)
+        np.testing.assert_allclose(sl, ref_sl, rtol=RTOL, atol=1e-300)
+        zero = sd[k:k + 3] <= 1e-12
+        np.testing.assert_array_equal(np.array(sq)[zero], ref_sq[zero])   # same formula, no rounding
+        np.testing.assert_array_equal(np.array(sl)[zero], ref_sl[zero])
+
+
+def test_expected_point_matches_forces_and_jac_nu_expected(model: VesselModel) -> None:
+    rng = np.random.default_rng(5)
+    for k in range(300):
+        nu = rng.normal(0.0, [0.2, 0.08, 0.25])
+        sd = np.abs(rng.normal(0.0, [0.03, 0.02, 0.05])) if k % 4 else np.zeros(3)
+        F, J = model.expected_point(*nu.tolist(), *sd.tolist())
+        assert rel_err(np.array(F), model.forces_expected(nu, sd)) < RTOL
+        assert rel_err(np.array(J), model.jac_nu_expected(nu, sd)) < RTOL
+
+
+@pytest.mark.parametrize("letter", LETTERS)
+def test_stat_linearize_point_matches_stat_linearize(lib: TrimLibrary, letter: str) -> None:
+    trim = lib[letter]
+    rng = np.random.default_rng(ord(letter))
+    for key in _cells(trim, 120, ord(letter)):
+        e_lin, sd = _cell_point(key)
+        if key[0] % 2:                  # off the cells' p_e = 0 too: the general affine model
+            e_lin[3:5] = rng.normal(0.0, 0.5, 2)
+        A0, c0 = stat_linearize(lib.model, trim, e_lin, sd)
+        A1, c1 = stat_linearize_point(lib.model, trim, tuple(e_lin.tolist()), tuple(sd.tolist()))
+        assert rel_err(np.array(A1), A0) < RTOL
+        # c = f - A e cancels: relative to the terms it is the difference of
+        scale = float(np.abs(A0).max()) * float(np.abs(e_lin).max()) + float(np.abs(c0).max())
+        assert float(np.abs(np.array(c1) - c0).max()) < RTOL * scale
+
+
+@pytest.mark.parametrize("letter", LETTERS)
+def test_piece_is_van_loan_of_stat_linearize(lib: TrimLibrary, letter: str) -> None:
+    """Against the code path it replaced; with the same (A, c) the exponential is van_loan's bit for bit
+    (h up to 5 s: scipy's scaling and squaring too)."""
+    fresh = TrimLibrary(lib.cfg)
+    trim = fresh[letter]
+    for i, key in enumerate(_cells(trim, 40, 100 + ord(letter))):
+        h = (0.02, 0.1, 0.25, 1.0, 2.5, 5.0)[i % 6]
+        d = trim.piece(fresh.model, key, h)
+        e_lin, sd = _cell_point(key)
+        ref = van_loan(*stat_linearize(fresh.model, trim, e_lin, sd), trim.GWG, h)
+        assert d.h == h
+        assert rel_err(d.Phi, ref.Phi) < RTOL
+        assert rel_err(d.g, ref.g) < RTOL
+        # Van Loan's Q = Phi F12 cancels e^{-A h} against e^{A h}: over 5 s a 1-ulp change of A moves it by
+        # up to 7e-11 (2.5 s: 1e-13), so past 1 s compare to that conditioning, not to 1e-12
+        assert rel_err(d.Q, ref.Q) < (RTOL if h <= 1.0 else 1e-10)
+        np.testing.assert_array_equal(d.Q, d.Q.T)
+        A, c = stat_linearize_point(fresh.model, trim, tuple(e_lin.tolist()), tuple(sd.tolist()))
+        same = van_loan(np.array(A), np.array(c), trim.GWG, h)
+        for x, y in ((d.Phi, same.Phi), (d.g, same.g), (d.Q, same.Q)):
+            np.testing.assert_array_equal(x, y)
+        assert d.Phi.strides == same.Phi.strides    # the same layout, so the same BLAS calls downstream
+        assert trim.piece(fresh.model, key, h) is d  # cached
+        assert trim.piece(fresh.model, key, h + 1e-8) is d
+
+
+def test_a_cell_keeps_one_model_for_pieces_of_every_length(lib: TrimLibrary) -> None:
+    fresh = TrimLibrary(lib.cfg)
+    trim = fresh["a"]
+    key = _cells(trim, 3, 1)[2]
+    half = trim.piece(fresh.model, key, 0.125)
+    whole = trim.piece(fresh.model, key, 0.25)
+    assert len(trim._models) == 1 and len(trim._pieces) == 2
+    # over twice the time the transition is the square of the half one (same model)
+    assert rel_err(whole.Phi, half.Phi @ half.Phi) < 1e-13
+    assert math.isclose(float(np.abs(half.then(half).Q - whole.Q).max()), 0.0, abs_tol=1e-13 * np.abs(whole.Q).max())
