@@ -35,6 +35,12 @@ except ImportError:  # pragma: no cover - a scipy without them: the public expm
 
 FloatArray = NDArray[np.float64]
 
+# per trim: cached cell models (13x13 Van Loan matrices, ~1.5 kB) and pieces (~2 kB: Phi keeps its 13x13
+# exponential alive); when full a cache is emptied rather than frozen, so that a long mission's replans, which
+# keep visiting new cells, neither grow memory nor stop caching (<= ~28 MB a trim)
+MAX_CELL_MODELS = 5_000
+MAX_PIECES = 10_000
+
 S2 = np.array([[0.0, -1.0], [1.0, 0.0]])  # d/dt R(psi_r)' = -r_r S R(psi_r)'
 G_NOISE = np.vstack([np.eye(3), np.zeros((3, 3))])
 
@@ -194,11 +200,13 @@ class TrimDesign:
             A, c = stat_linearize_point(model, self, (k0 / 1e3, k1 / 1e3, k2 / 500.0, 0.0, 0.0, k3 / 500.0),
                                         (k4 / 500.0, k5 / 500.0, k6 / 200.0))
             M1 = self._van_loan_m1(model, A, c)
-            if len(self._models) < 100_000:
-                self._models[key] = M1
+            if len(self._models) >= MAX_CELL_MODELS:
+                self._models.clear()     # bounded memory; the cells in use come back at ~25 us each
+            self._models[key] = M1
         out = _van_loan_exp(M1, h)
-        if len(self._pieces) < 200_000:
-            self._pieces[full] = out
+        if len(self._pieces) >= MAX_PIECES:
+            self._pieces.clear()
+        self._pieces[full] = out
         return out
 
     def point_constants(self, model: VesselModel) -> PointConstants:

@@ -127,3 +127,23 @@ def test_a_cell_keeps_one_model_for_pieces_of_every_length(lib: TrimLibrary) -> 
     # over twice the time the transition is the square of the half one (same model)
     assert rel_err(whole.Phi, half.Phi @ half.Phi) < 1e-13
     assert math.isclose(float(np.abs(half.then(half).Q - whole.Q).max()), 0.0, abs_tol=1e-13 * np.abs(whole.Q).max())
+
+
+def test_the_piece_caches_are_bounded_and_keep_caching_when_full(lib: TrimLibrary, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A long mission keeps visiting new cells: the caches empty when full (memory bounded) instead of
+    freezing (every later miss recomputed), and an emptied cache serves the same pieces again."""
+    import planner.trims as trims_mod
+
+    monkeypatch.setattr(trims_mod, "MAX_PIECES", 8)
+    monkeypatch.setattr(trims_mod, "MAX_CELL_MODELS", 5)
+    trim = lib["a"]
+    trim._pieces.clear()
+    trim._models.clear()
+    keys = _cells(trim, 12, seed=3)
+    first = [trim.piece(lib.model, k, 0.5) for k in keys]
+    assert 0 < len(trim._pieces) <= 8 and 0 < len(trim._models) <= 5
+    assert trim.piece(lib.model, keys[-1], 0.5) is first[-1]          # the newest is still cached
+    again = trim.piece(lib.model, keys[0], 0.5)                        # evicted: computed anew, same values
+    assert again is not first[0]
+    np.testing.assert_array_equal(again.Phi, first[0].Phi)
+    np.testing.assert_array_equal(again.Q, first[0].Q)
