@@ -448,3 +448,21 @@ def test_a_corner_is_less_likely_to_be_hit_than_its_tangent_half_plane(lib: Trim
     _, _, s_corner = condition_on_obstacles(world, 0.0, ref, np.zeros(6), Sigma)
     _, _, s_flat = condition_on_obstacles(flat, 0.0, np.array([1.3, 0.0, 0.0]), np.zeros(6), Sigma)
     assert 0.0 < 1.0 - s_corner < 1.0 - s_flat
+
+
+def test_the_scalar_event_rates_equal_the_vectorised_definition(lib: TrimLibrary) -> None:
+    """terminate's rates in scalar arithmetic agree with error_rhs / error_jacobian (to rounding) for every
+    trim, both termination coordinates and errors far from the trim's steady state."""
+    from planner.risk import _event_rates, _event_rates_reference
+
+    rng = np.random.default_rng(5)
+    for letter in "abcdefghi":
+        m = make_trim(lib[letter], Pose(0.0, 0.0, 0.3), 5.0)
+        for idx in (3, 5):
+            for _ in range(50):
+                e = rng.normal(0.0, [0.05, 0.03, 0.05, 0.3, 0.3, 0.3])
+                F1, J1, a1 = _event_rates(lib, lib[letter], m, idx, e)
+                F2, J2, a2 = _event_rates_reference(lib, lib[letter], m, idx, e)
+                np.testing.assert_allclose(F1, F2, rtol=0, atol=1e-14 * np.abs(F2).max())
+                np.testing.assert_allclose(J1, J2, rtol=0, atol=1e-14 * np.abs(J2).max())
+                assert abs(a1 - a2) <= 1e-14 * abs(a2)
