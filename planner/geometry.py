@@ -129,20 +129,51 @@ class EdgeSet:
             return np.full(len(pts), np.inf), np.zeros(len(pts), dtype=bool)
         start = (self.start if offset is None else self.start + offset[:, None, :]).reshape(-1, 2)
         vec = self.vec.reshape(-1, 2)
-        len2 = self.len2.reshape(-1)
-        rel = pts[:, None, :] - start[None, :, :]
-        t = np.clip(np.einsum("mik,ik->mi", rel, vec) / len2, 0.0, 1.0)
-        diff = rel - t[..., None] * vec[None]
-        d2 = np.einsum("mik,mik->mi", diff, diff)
-        y0 = start[:, 1]
-        vy = vec[:, 1]
-        py = pts[:, 1:2]
-        crosses = (y0[None] > py) != ((y0 + vy)[None] > py)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xint = start[None, :, 0] + (py - y0[None]) * vec[None, :, 0] / np.where(vy == 0, 1e-300, vy)[None]
-        hit = (crosses & (pts[:, 0:1] < xint)).reshape(len(pts), self.n_poly, -1)
-        inside_poly = (np.count_nonzero(hit, axis=2) % 2) == 1
+        d2, hit = _edge_tests(pts[:, 0:1], pts[:, 1:2], start[:, 0], start[:, 1], vec[:, 0], vec[:, 1],
+                              self.len2.reshape(-1))
+        inside_poly = (np.count_nonzero(hit.reshape(len(pts), self.n_poly, -1), axis=2) % 2) == 1
         return np.sqrt(d2.min(axis=1)), inside_poly.any(axis=1)
+
+    def polygon_distance_grid(self, xs: FloatArray, ys: FloatArray, rows: NDArray[np.int64]
+                              ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """At the nodes (xs[i], ys[j]) of a grid, for each polygon in `rows` (k,): the distance to that
+        polygon's boundary and 'inside it', (k, len(xs), len(ys)) each.  Bit for bit what min_distance_points
+        of an EdgeSet of that polygon alone gives at the node (the same arithmetic per point and edge,
+        padding edges left out), at a fraction of the cost of listing the nodes as points."""
+        ne = self.n_edges[rows]
+        k = len(rows)
+        E = int(ne.max()) if k else 1
+        sx, sy = self.start[rows, :E, 0].reshape(-1, 1, 1), self.start[rows, :E, 1].reshape(-1, 1, 1)
+        vx, vy = self.vec[rows, :E, 0].reshape(-1, 1, 1), self.vec[rows, :E, 1].reshape(-1, 1, 1)
+        d2, hit = _edge_tests(xs[None, :, None], ys[None, None, :], sx, sy, vx, vy,
+                              self.len2[rows, :E].reshape(-1, 1, 1))
+        shape = (k, E, len(xs), len(ys))
+        d2 = d2.reshape(shape)
+        pad = np.arange(E)[None, :] >= ne[:, None]
+        if pad.any():
+            d2 = np.where(pad[:, :, None, None], np.inf, d2)   # (a padding edge never crosses a ray: hit is False)
+        inside = (np.count_nonzero(hit.reshape(shape), axis=1) % 2) == 1
+        return np.sqrt(d2.min(axis=1)), inside
+
+
+def _edge_tests(px: FloatArray, py: FloatArray, sx: FloatArray, sy: FloatArray, vx: FloatArray, vy: FloatArray,
+                len2: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Points (px, py) against edges (start sx, sy; vector vx, vy; squared length), all broadcast together:
+    the squared distance from each point to each edge, and whether the point's ray towards +x crosses it.
+
+    Per coordinate, not on (..., 2) arrays (numpy is slow on a last axis of length 2); each dot product is
+    the x product plus the y product, each rounded, as the einsum calls this replaced formed it (the same
+    numbers bit for bit)."""
+    rx = px - sx
+    ry = py - sy
+    t = np.clip((rx * vx + ry * vy) / len2, 0.0, 1.0)
+    dx = rx - t * vx
+    dy = ry - t * vy
+    d2 = dx * dx + dy * dy
+    crosses = (sy > py) != ((sy + vy) > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xint = sx + (py - sy) * vx / np.where(vy == 0, 1e-300, vy)
+    return d2, crosses & (px < xint)
 
 
 def point_in_polygon(p: FloatArray, v: FloatArray) -> bool:

@@ -150,3 +150,26 @@ def test_the_clearance_grid_is_a_lower_bound() -> None:
     assert np.all(lower <= true + 1e-12)
     assert np.median(true - lower) < 0.1              # and it is a useful bound, not -inf
     assert field.lower_bound(50.0, 50.0) == -math.inf
+
+
+def test_polygon_distance_grid_is_each_polygons_own_min_distance_points_bit_for_bit() -> None:
+    rng = np.random.default_rng(5)
+    polys = [SQUARE, L_SHAPE, TRIANGLE]
+    for _ in range(6):   # star-shaped, 3 to 8 vertices: padded edges in the shared layout
+        n = int(rng.integers(3, 9))
+        ang = np.sort(rng.uniform(0.0, 2 * np.pi, n))
+        rad = rng.uniform(0.2, 2.0, n)
+        polys.append(rng.uniform(-1.0, 6.0, 2) + np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1))
+    es = EdgeSet.from_polygons(polys)
+    xs = np.linspace(-2.0, 7.0, 37)
+    ys = -1.5 + 0.05 * np.arange(23) * 7.0
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    nodes = np.stack([X.ravel(), Y.ravel()], axis=1)
+    for rows in (np.arange(len(polys)), np.array([7, 2, 4]), np.array([1]), np.array([0, 0])):
+        d, inside = es.polygon_distance_grid(xs, ys, rows)
+        assert d.shape == inside.shape == (len(rows), len(xs), len(ys))
+        for c, k in enumerate(rows.tolist()):
+            d1, in1 = EdgeSet.from_polygons([polys[k]]).min_distance_points(nodes)
+            assert d[c].ravel().tobytes() == d1.tobytes()
+            assert np.array_equal(inside[c].ravel(), in1)
+    assert inside.any() and not inside.all()
