@@ -72,7 +72,8 @@ class World:
         object.__setattr__(self, "bound_halfplanes", convex_halfplanes(b[0]) if b else None)
 
     def clearance_field(self) -> ClearanceField:
-        """Grid of the static clearance (obstacles and bounds), built on first use; see ClearanceField."""
+        """Grid of the static clearance (obstacles and bounds), laid out on first use and computed tile by tile
+        as queries reach it; see ClearanceField."""
         f = self.__dict__.get("_field")
         if f is None:
             f = ClearanceField.build(self)
@@ -139,30 +140,74 @@ def _ccw(v: FloatArray) -> FloatArray:
 
 
 FIELD_CAP_M = 2.0   # the clearance grid holds min(clearance, this): farther is "far" for every broad phase
+FIELD_TILE_SHIFT = 4                # the grid is filled in tiles of 2**FIELD_TILE_SHIFT (16) nodes square
+_TILE = 1 << FIELD_TILE_SHIFT
+_TILE_MASK = _TILE - 1
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
+class _FieldSource:
+    """What a ClearanceField's tiles are computed from: the node coordinates, the obstacles with per obstacle
+    the node ranges [i0, i1) x [j0, j1) it can hold below the cap (boxes: (n, 4) rows i0, i1, j0, j1), the
+    footprint radius and the bounds."""
+
+    gx: FloatArray
+    gy: FloatArray
+    base: float                                               # a node's value before any obstacle
+    edges: EdgeSet
+    boxes: NDArray[np.int64]
+    radius: float
+    bound_edges: EdgeSet | None
+    bound_halfplanes: tuple[FloatArray, FloatArray] | None
+
+
+@dataclass(frozen=True, eq=False)
 class ClearanceField:
-    """Static clearance sampled on a grid, for broad-phase rejection; each node holds
-    min(clearance, FIELD_CAP_M), still a lower bound (and exact below the cap).
+    """Static clearance sampled on a grid (nodes x0 + i step, y0 + j step), for broad-phase rejection; each
+    node holds min(clearance, FIELD_CAP_M), still a lower bound (and exact below the cap).
 
     Clearance is 1-Lipschitz, so at any point p the true clearance is at least
     field(nearest node) - |p - node| >= field(nearest node) - half_diag.  Points off the grid get
     -inf (no shortcut).
+
+    The grid is lazy: `build` only lays it out, and a tile of 16 x 16 nodes is computed the first time a
+    query needs one of its nodes (a plan reads a few percent of a harbour-sized grid).  A tile is always
+    computed whole, by the same per-node arithmetic - per obstacle (in the map's order) the distance to
+    its polygon at the nodes within reach of its bounding box, then the bounds - so a node's value does
+    not depend on which queries came first.  `values` computes every tile and returns the whole grid.
+    The field is shared by the Worlds of one static map (World.use_clearance_field); the tiles it has
+    computed are kept for all of them.
     """
 
     x0: float
     y0: float
     step: float
-    values: FloatArray
+    nx: int
+    ny: int
+    source: _FieldSource = field(repr=False)
+    _grid: FloatArray = field(init=False, repr=False)                # (nx, ny), valid in the filled tiles
+    _filled: NDArray[np.bool_] = field(init=False, repr=False)       # (tiles along x, tiles along y)
+    _rows: list[list[list[float]] | None] = field(init=False, repr=False)   # per tile its nodes as lists
+    _nty: int = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        ntx = (self.nx + _TILE - 1) >> FIELD_TILE_SHIFT
+        nty = (self.ny + _TILE - 1) >> FIELD_TILE_SHIFT
+        object.__setattr__(self, "_grid", np.empty((self.nx, self.ny)))
+        object.__setattr__(self, "_filled", np.zeros((ntx, nty), dtype=bool))
+        object.__setattr__(self, "_rows", [None] * (ntx * nty))
+        object.__setattr__(self, "_nty", nty)
 
     @staticmethod
     def build(world: World, step: float = 0.05) -> ClearanceField:
+        """Lay out the grid of a world's static map (obstacles' and bounds' extent); no node is computed yet."""
         pts = [o for o in world.obstacles]
         if world.bounds is not None:
             pts.append(world.bounds)
         if not pts:
-            return ClearanceField(0.0, 0.0, step, np.full((1, 1), np.inf))
+            empty = _FieldSource(np.zeros(1), np.zeros(1), math.inf, world.edges, np.zeros((0, 4), dtype=np.int64),
+                                 0.0, None, None)
+            return ClearanceField(0.0, 0.0, step, 1, 1, empty)
         allv = np.vstack(pts)
         pad = 2.0
         lo = allv.min(axis=0) - (0.0 if world.bounds is not None else pad)
@@ -172,43 +217,85 @@ class ClearanceField:
         gx = lo[0] + step * np.arange(nx)
         gy = lo[1] + step * np.arange(ny)
         r = world.footprint_radius_m
-        vals = np.full((nx, ny), FIELD_CAP_M)
         reach = FIELD_CAP_M + r + step
         # per obstacle only the nodes within reach of its bounding box: a node farther from every obstacle
         # (and the bounds) than that has clearance >= FIELD_CAP_M, which is what it keeps
-        for poly in world.obstacles:
+        boxes = np.zeros((len(world.obstacles), 4), dtype=np.int64)
+        for k, poly in enumerate(world.obstacles):
             i0 = max(0, int(math.floor((float(poly[:, 0].min()) - reach - lo[0]) / step)))
             i1 = min(nx, int(math.ceil((float(poly[:, 0].max()) + reach - lo[0]) / step)) + 1)
             j0 = max(0, int(math.floor((float(poly[:, 1].min()) - reach - lo[1]) / step)))
             j1 = min(ny, int(math.ceil((float(poly[:, 1].max()) + reach - lo[1]) / step)) + 1)
-            if i0 >= i1 or j0 >= j1:
-                continue
-            X, Y = np.meshgrid(gx[i0:i1], gy[j0:j1], indexing="ij")
-            nodes = np.stack([X.ravel(), Y.ravel()], axis=1)
-            d, inside = EdgeSet.from_polygons([poly]).min_distance_points(nodes)
-            c = (np.where(inside, -d, d) - r).reshape(i1 - i0, j1 - j0)
-            np.minimum(vals[i0:i1, j0:j1], c, out=vals[i0:i1, j0:j1])
-        if world.bounds is not None:
-            hp = world.bound_halfplanes
+            boxes[k] = (i0, i1, j0, j1) if i0 < i1 and j0 < j1 else (0, 0, 0, 0)
+        has_bounds = world.bounds is not None
+        src = _FieldSource(gx, gy, FIELD_CAP_M, world.edges, boxes, r, world.bound_edges if has_bounds else None,
+                           world.bound_halfplanes if has_bounds else None)
+        return ClearanceField(float(lo[0]), float(lo[1]), step, nx, ny, src)
+
+    def _fill(self, ti: int, tj: int) -> list[list[float]]:
+        """Compute tile (ti, tj): nodes [ti, ti + 1) x [tj, tj + 1) times the tile size, clipped to the grid."""
+        s = self.source
+        a0, b0 = ti << FIELD_TILE_SHIFT, tj << FIELD_TILE_SHIFT
+        a1, b1 = min(self.nx, a0 + _TILE), min(self.ny, b0 + _TILE)
+        gx, gy, r = s.gx, s.gy, s.radius
+        vals = np.full((a1 - a0, b1 - b0), s.base)
+        tx, ty = gx[a0:a1], gy[b0:b1]
+        bx = s.boxes
+        near = np.flatnonzero((bx[:, 0] < a1) & (bx[:, 1] > a0) & (bx[:, 2] < b1) & (bx[:, 3] > b0))
+        if len(near):
+            # every obstacle whose range meets the tile, at every node of the tile in one call (per node and
+            # obstacle the numbers of that obstacle's own min_distance_points), applied in the map's order
+            # on its range only
+            d, inside = s.edges.polygon_distance_grid(tx, ty, near)
+            cs = np.where(inside, -d, d) - r
+            for c, (i0, i1, j0, j1) in zip(cs, bx[near].tolist(), strict=True):
+                p0, p1, q0, q1 = max(i0, a0) - a0, min(i1, a1) - a0, max(j0, b0) - b0, min(j1, b1) - b0
+                np.minimum(vals[p0:p1, q0:q1], c[p0:p1, q0:q1], out=vals[p0:p1, q0:q1])
+        if s.bound_edges is not None:
+            hp = s.bound_halfplanes
             if hp is not None:
                 # convex bounds: inside, the distance to the boundary is the nearest edge line's (exact);
-                # outside (<= 0) the exact distance is computed for those nodes only
+                # outside (<= 0) the exact distance is computed for those nodes only.  (The half-planes on
+                # the first axis: numpy is slow on a short last one.)
                 (nrm, off) = hp
-                dist_in = np.min(gx[:, None, None] * nrm[None, None, :, 0] + gy[None, :, None] * nrm[None, None, :, 1]
-                                 - off[None, None, :], axis=2)
+                dist_in = np.min(tx[None, :, None] * nrm[:, 0, None, None] + ty[None, None, :] * nrm[:, 1, None, None]
+                                 - off[:, None, None], axis=0)
                 c = dist_in - r - 1e-12          # (a rounding below the exact distance: still a lower bound)
                 out = dist_in <= 0.0
                 if out.any():
                     io, jo = np.nonzero(out)
-                    d, inside = world.bound_edges.min_distance_points(np.stack([gx[io], gy[jo]], axis=1))
+                    d, inside = s.bound_edges.min_distance_points(np.stack([tx[io], ty[jo]], axis=1))
                     c[io, jo] = np.where(inside, d, -d) - r
             else:
-                X, Y = np.meshgrid(gx, gy, indexing="ij")
+                X, Y = np.meshgrid(tx, ty, indexing="ij")
                 nodes = np.stack([X.ravel(), Y.ravel()], axis=1)
-                d, inside = world.bound_edges.min_distance_points(nodes)
-                c = (np.where(inside, d, -d) - r).reshape(nx, ny)
+                d, inside = s.bound_edges.min_distance_points(nodes)
+                c = (np.where(inside, d, -d) - r).reshape(a1 - a0, b1 - b0)
             np.minimum(vals, c, out=vals)
-        return ClearanceField(float(lo[0]), float(lo[1]), step, vals)
+        self._grid[a0:a1, b0:b1] = vals
+        rows: list[list[float]] = vals.tolist()
+        self._rows[ti * self._nty + tj] = rows
+        self._filled[ti, tj] = True
+        return rows
+
+    def _fill_tiles(self, i: NDArray[np.int64], j: NDArray[np.int64]) -> None:
+        """Compute the tiles holding nodes (i, j) (on the grid) that are not computed yet."""
+        ti, tj = i >> FIELD_TILE_SHIFT, j >> FIELD_TILE_SHIFT
+        filled = self._filled[ti, tj]
+        if not filled.all():
+            missing = ~filled
+            for k in np.unique(ti[missing] * self._nty + tj[missing]).tolist():
+                self._fill(k // self._nty, k % self._nty)
+
+    @property
+    def values(self) -> FloatArray:
+        """The whole grid (nx, ny), every tile computed (read-only: the field is shared)."""
+        if not self._filled.all():
+            for ti, tj in zip(*np.nonzero(~self._filled), strict=True):
+                self._fill(int(ti), int(tj))
+        v = self._grid.view()
+        v.flags.writeable = False
+        return v
 
     def lower_bound(self, x: float, y: float) -> float:
         """A lower bound on the static clearance at (x, y) (-inf off the grid)."""
@@ -216,8 +303,12 @@ class ClearanceField:
         j = round((y - self.y0) / self.step)
         if i < 0 or j < 0 or i >= self.nx or j >= self.ny:
             return -math.inf
+        rows = self._rows[(i >> FIELD_TILE_SHIFT) * self._nty + (j >> FIELD_TILE_SHIFT)]
+        if rows is None:
+            rows = self._fill(i >> FIELD_TILE_SHIFT, j >> FIELD_TILE_SHIFT)
         # 1-Lipschitz: the node's clearance less the exact distance to the node (<= half a cell diagonal)
-        return self.rows[i][j] - math.hypot(x - (self.x0 + i * self.step), y - (self.y0 + j * self.step)) - 1e-12
+        return (rows[i & _TILE_MASK][j & _TILE_MASK]
+                - math.hypot(x - (self.x0 + i * self.step), y - (self.y0 + j * self.step)) - 1e-12)
 
     def lower_bounds(self, pts: FloatArray) -> FloatArray:
         """Lower bounds on the static clearance at points (m, 2): the nearest node's value less half a
@@ -233,28 +324,14 @@ class ClearanceField:
         ok = (i >= 0) & (j >= 0) & (i < self.nx) & (j < self.ny)
         half_diag = 0.7072 * self.step
         if ok.all():
-            v = self.values[i, j]
+            self._fill_tiles(i, j)
+            v = self._grid[i, j]
             return v - half_diag, np.where(v < FIELD_CAP_M, v + half_diag, math.inf)
         lo = np.full(len(pts), -math.inf)
         hi = np.full(len(pts), math.inf)
-        v = self.values[i[ok], j[ok]]
+        i, j = i[ok], j[ok]
+        self._fill_tiles(i, j)
+        v = self._grid[i, j]
         lo[ok] = v - half_diag
         hi[ok] = np.where(v < FIELD_CAP_M, v + half_diag, math.inf)
         return lo, hi
-
-    @property
-    def nx(self) -> int:
-        return int(self.values.shape[0])
-
-    @property
-    def ny(self) -> int:
-        return int(self.values.shape[1])
-
-    @property
-    def rows(self) -> list[list[float]]:
-        """The grid as nested Python lists (scalar lookups without numpy overhead), built once."""
-        cached = self.__dict__.get("_rows")
-        if cached is None:
-            cached = self.values.tolist()
-            object.__setattr__(self, "_rows", cached)
-        return cached  # type: ignore[no-any-return]

@@ -18,7 +18,7 @@ def wall_world(y_wall: float, radius: float = 0.0, thickness: float = 5.0, half_
     """A wall y >= y_wall: a rectangle that acts as a half-plane within +-20 m of the origin (hundreds of sd).
 
     Kept small on purpose: World.clearance_field grids the obstacles' bounding box at 5 cm, so a
-    2 km x 50 m wall would cost a 4e7-point grid (about 30 s) on the first conditioning call."""
+    2 km x 50 m wall would cost a 4e7-node grid (320 MB laid out; its tiles are computed as queries reach them)."""
     poly = np.array([[-half_length, y_wall], [half_length, y_wall],
                      [half_length, y_wall + thickness], [-half_length, y_wall + thickness]])
     return World("wall", Pose(0.0, 0.0, 0.0), Goal(100.0, 0.0, 1.0), (poly,), None, (), radius)
