@@ -170,6 +170,16 @@ def _corner_at(corners: list[_Corner | None], n: int, edge: int, t: float) -> _C
     return None if k is None else corners[k]
 
 
+def beyond_reach(clear_ref: float, ebar: FloatArray, Sigma: FloatArray) -> bool:
+    """condition_on_obstacles' broad phase from a lower bound `clear_ref` on the static clearance at the
+    *reference* position: the mean lies within |p_e| of it (clearance is 1-Lipschitz), so if even then
+    nothing is within ALPHA_SKIP sd of the mean, every test would skip (survival 1, statistics unchanged)."""
+    Sxx, Sxy, Syy = float(Sigma[3, 3]), float(Sigma[3, 4]), float(Sigma[4, 4])
+    half_tr, half_df = 0.5 * (Sxx + Syy), 0.5 * (Sxx - Syy)
+    lam_max = half_tr + math.sqrt(half_df * half_df + Sxy * Sxy)
+    return clear_ref - math.hypot(float(ebar[3]), float(ebar[4])) > ALPHA_SKIP * math.sqrt(max(lam_max, 0.0))
+
+
 def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: FloatArray,
                            Sigma: FloatArray) -> tuple[FloatArray, FloatArray, float]:
     """Test every obstacle (and the bounds) at one sample; return updated (ebar, Sigma) and survival.

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.collision import ALPHA_SKIP, SIGMA_EPS, bvn_cdf, condition_on_obstacles, truncate_gaussian
+from planner.collision import ALPHA_SKIP, SIGMA_EPS, beyond_reach, bvn_cdf, condition_on_obstacles, truncate_gaussian
 from planner.maneuvers import HEADING, TIME, Maneuver
 from planner.trims import TrimDesign, TrimLibrary, error_jacobian, error_rhs
 from planner.world import World
@@ -90,9 +90,10 @@ def propagate_maneuver(
     both = np.stack([st.x_m + cp * lay.bx - sp * lay.by, st.y_m + sp * lay.bx + cp * lay.by,
                      st.psi_rad + lay.dpsi], axis=-1)
     refs = both[:len(steps)]
+    static = not world.moving_edges.n_poly
     if worst_point and steps:
         grid_ref = both[len(steps):]
-        if world.moving_edges.n_poly:
+        if not static:
             grid_clear = world.clearance(grid_ref[:, 0:2], t0_abs + state.t_s + lay.grid)
         else:
             grid_clear = world.clearance_field().lower_bounds(grid_ref[:, 0:2])
@@ -105,6 +106,7 @@ def propagate_maneuver(
         tau += h
         t_sample = tau
         ref_s = refs[k]
+        clear_s = -math.inf      # a lower bound on the static clearance at the test's reference position
         if worst_point and surv > 0.0:
             # sample this interval where the reference comes closest to an obstacle (not at its end),
             # so that a brief close pass between two grid points is not missed (analytic-risk.md 4.7)
@@ -117,11 +119,12 @@ def propagate_maneuver(
                 j = min(range(lo, hi), key=c_list.__getitem__)
                 t_sample = g_list[j]
                 ref_s = grid_ref[j]
+                clear_s = c_list[j] if static else -math.inf
         last_sample = t_sample
         # straight from the previous test to this one: the statistics change only at the tests
         ebar, Sigma, settled = _advance_keyed(trims, trim, ebar, Sigma, t_sample - t_at, settled)
         t_at = t_sample
-        if with_risk and surv > 0.0:
+        if with_risk and surv > 0.0 and not beyond_reach(clear_s, ebar, Sigma):
             ebar, Sigma, sv = condition_on_obstacles(world, t0_abs + state.t_s + t_sample, ref_s, ebar, Sigma)
             surv *= sv
         if k == len(steps) - 1 and t_at < T - 1e-9:
