@@ -164,10 +164,62 @@ def _time_plans(name: str, repeats: int) -> None:
           f"faster than the first plan {verdict(mw < mf)}")
 
 
+def _where_the_time_goes(name: str, repeats: int) -> None:
+    """The first plan's time split: risk propagation (planner.risk.propagate_maneuver, as the search calls
+    it), the nominal-reference collision checks, the extensions (trim ends, waypoint fans, leg pre-checks),
+    the heuristic and per-map tables, and the rest; medians over `repeats` plans."""
+    import planner.search as search_mod
+
+    sc = load_scenario(name)
+    trims = TrimLibrary(sc.vessel)
+    Planner(trims).plan(sc.world, initial_state(sc.start_nu))
+    parts: dict[str, float] = {}
+
+    def timed(label: str, fn):  # type: ignore[no-untyped-def]
+        def wrapper(*a, **k):  # type: ignore[no-untyped-def]
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                parts[label] = parts.get(label, 0.0) + time.perf_counter() - t0
+        return wrapper
+
+    saved = (search_mod.propagate_maneuver, search_mod.reference_clear, Planner._extensions, Planner._tables)
+    search_mod.propagate_maneuver = timed("risk propagation", saved[0])
+    search_mod.reference_clear = timed("reference collision checks", saved[1])
+    Planner._extensions = timed("extensions (trim ends, waypoint fans, leg pre-checks)", saved[2])  # type: ignore[method-assign]
+    Planner._tables = timed("per-map tables (visibility graph, waypoints, heuristic at waypoints)", saved[3])  # type: ignore[method-assign]
+    rows: dict[str, list[float]] = {}
+    try:
+        for _ in range(repeats):
+            w0 = sc.world
+            w = World(w0.name, w0.start, w0.goal, w0.obstacles, w0.bounds, w0.moving, w0.footprint_radius_m)
+            parts.clear()
+            t0 = time.perf_counter()
+            res = Planner(trims).plan(w, initial_state(sc.start_nu))
+            total = time.perf_counter() - t0
+            for k, v in parts.items():
+                rows.setdefault(k, []).append(v)
+            rows.setdefault("total", []).append(total)
+            rows.setdefault("rest (search, heuristic at nodes, final evaluation, clearance tiles)", []).append(
+                total - sum(parts.values()))
+    finally:
+        (search_mod.propagate_maneuver, search_mod.reference_clear, Planner._extensions, Planner._tables) = saved
+    med = {k: statistics.median(v) for k, v in rows.items()}
+    print(f"{name} first plan, where the time goes (median of {repeats}, timers add a little): total "
+          f"{med['total'] * 1e3:.1f} ms; {res.evaluations} risk evaluations")
+    for k, v in med.items():
+        if k != "total":
+            per = f" ({v / max(res.evaluations, 1) * 1e6:.0f} us per evaluation)" if k == "risk propagation" else ""
+            print(f"  {k}: {v * 1e3:.1f} ms{per}")
+
+
 def section_speed(repeats: int) -> None:
     print("== (3) speed (paper: 28 iterations in 1.33 s on a Core 2 Duo) ==")
     for name in ("two-islands", "harbour"):
         _time_plans(name, repeats)
+    for name in ("two-islands", "harbour"):
+        _where_the_time_goes(name, repeats)
 
 
 def _key(r: PlanResult) -> tuple[str | None, str, str]:
