@@ -16,6 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra as csgraph_dijkstra
 
 from planner.world import World
 
@@ -23,6 +25,7 @@ FloatArray = NDArray[np.float64]
 
 _EPS = 1e-12        # segments_clear's sign threshold
 _PAIR_CHUNK = 4096  # _visibility_matrix's pairs per segments_clear call
+_ALL_PAIRS = 1024   # _dijkstra tests every pair of a graph with at most this many
 
 
 def inner_cspace_polygon(poly: FloatArray, radius: float) -> FloatArray:
@@ -47,14 +50,17 @@ def inner_cspace_polygon(poly: FloatArray, radius: float) -> FloatArray:
 
 
 class _PairTables(NamedTuple):
-    """Heuristic._pair_tables: per (node, polygon) and per polygon, for the node pairs' crossing tests."""
+    """Heuristic._pair_tables: per polygon and per (node, polygon), for the node pairs' crossing tests."""
 
-    rel_x: FloatArray            # (nodes, polygons, m + 1)
-    rel_y: FloatArray
-    pos: NDArray[np.uint8]       # (nodes, polygons, ceil(m / 8))
-    neg: NDArray[np.uint8]
+    vx: FloatArray               # (polygons, m + 1): padded vertices, the first once more at the end
+    vy: FloatArray
+    side: NDArray[np.int8]       # (nodes, polygons, m): the node's side of each padded edge's line
     centre: FloatArray           # (polygons, 2)
     rad: FloatArray              # (polygons,)
+    x: FloatArray                # (nodes,): the nodes' coordinates
+    y: FloatArray
+    lo: FloatArray               # (polygons, 2): the boxes widened by 1e-6
+    hi: FloatArray
 
 
 class Heuristic:
@@ -92,6 +98,8 @@ class Heuristic:
         nodes = [goal] + [v for p in self.polys for v in p]
         self.nodes = np.array(nodes)
         self.goal_radius = world.goal.radius_m
+        self._owner_of: NDArray[np.int_] | None = None
+        self._tables: _PairTables | None = None
         self.C = self._dijkstra()
         finite = np.isfinite(self.C)
         self._C_finite = self.C[finite]
@@ -185,59 +193,80 @@ class Heuristic:
         chunks of 4096, as the pairs of one chunk share its edge pruning), and for pairs on one polygon
         also visible() (diagonals and collinear vertices: interior sample points).
 
-        The same answers, computed faster (_pairs_clear, _visible_many): a pair is first tested
-        against its own polygons (which block most pairs), then against the other polygons whose box
-        meets its box and whose bounding circle its line passes near."""
+        Every pair through _pairs_visible (the Dijkstra distances need only some of them)."""
         n = len(self.nodes)
-        owner = np.full(n, -1)
-        k = 1
-        for j, p in enumerate(self.polys):
-            owner[k:k + len(p)] = j
-            k += len(p)
         iu, ju = np.triu_indices(n, 1)
         clear = np.ones(len(iu), dtype=bool)
-        if len(self.ea):
-            tables = self._pair_tables()
-            step = 4 * _PAIR_CHUNK
-            for lo in range(0, len(iu), step):
-                clear[lo:lo + step] = self._pairs_clear(iu[lo:lo + step], ju[lo:lo + step], owner, lo, len(iu), tables)
-        same = np.flatnonzero((owner[iu] == owner[ju]) & (owner[iu] >= 0) & clear)
-        clear[same] = self._visible_many(iu[same], ju[same])
+        step = 4 * _PAIR_CHUNK
+        for lo in range(0, len(iu), step):
+            clear[lo:lo + step] = self._pairs_visible(iu[lo:lo + step], ju[lo:lo + step])
         vis = np.zeros((n, n), dtype=bool)
         vis[iu, ju] = clear
         return vis | vis.T
 
+    def _owner(self) -> NDArray[np.int_]:
+        """The polygon of each graph node (-1: the goal)."""
+        if self._owner_of is None:
+            owner = np.full(len(self.nodes), -1)
+            k = 1
+            for j, p in enumerate(self.polys):
+                owner[k:k + len(p)] = j
+                k += len(p)
+            self._owner_of = owner
+        return self._owner_of
+
+    def _pairs_visible(self, i: NDArray[np.intp], j: NDArray[np.intp]) -> NDArray[np.bool_]:
+        """_visibility_matrix()[i, j] for node pairs i < j, any subset of the pairs in any order.
+
+        The pair's place in the upper triangle (row-major, as np.triu_indices) names its chunk of 4096
+        and so whether it is tested against every edge (a chunk of c pairs with c * edges <= 4096:
+        segments_clear's unpruned path) or only against polygons whose box meets its own; the fast
+        test (_pairs_clear) first against the pair's own polygons, then the other polygons its line
+        passes near; pairs on one polygon also visible()'s sample points (_visible_many)."""
+        clear = np.ones(len(i), dtype=bool)
+        if len(i) == 0 or len(self.ea) == 0:
+            return clear
+        n = len(self.nodes)
+        total = n * (n - 1) // 2
+        idx = i * (2 * n - i - 1) // 2 + (j - i - 1)
+        c0 = idx - idx % _PAIR_CHUNK
+        every_edge = np.minimum(_PAIR_CHUNK, total - c0) * len(self.ea) <= 4096
+        owner = self._owner()
+        if self._tables is None:
+            self._tables = self._pair_tables()
+        clear = self._pairs_clear(i, j, owner, every_edge, self._tables)
+        same = np.flatnonzero((owner[i] == owner[j]) & (owner[i] >= 0) & clear)
+        clear[same] = self._visible_many(i[same], j[same], every_edge[same])
+        return clear
+
     def _pair_tables(self) -> _PairTables:
-        """Per (node, polygon): the polygon's padded vertices, its first vertex once more at the end,
-        relative to the node (x, y: segments_clear's eax - ax), and which side of each padded edge's line
-        the node is on (segments_clear's c3 / c4 with the node as the segment end: > eps, < -eps) as bits
-        (np.packbits, little bit order); per polygon its box centre and a radius about it."""
+        """Per polygon its padded vertices with the first once more at the end (segments_clear's edge
+        ends), its box centre and a radius about it, and its box widened by 1e-6; per (node, polygon)
+        which side of each padded edge's line the node is on (segments_clear's c3 / c4 with the node as
+        the segment end: 1 above eps, -1 below -eps, else 0)."""
         eax, eay, _, _, ex, ey = self._pad
         vx, vy = np.hstack([eax, eax[:, :1]]), np.hstack([eay, eay[:, :1]])
-        nx, ny = self.nodes[:, 0, None, None], self.nodes[:, 1, None, None]
-        rel_x = vx[None] - nx
-        rel_y = vy[None] - ny
+        x, y = np.ascontiguousarray(self.nodes[:, 0]), np.ascontiguousarray(self.nodes[:, 1])
+        nx, ny = x[:, None, None], y[:, None, None]
         side = ex[None] * (ny - eay[None]) - ey[None] * (nx - eax[None])
-        pos = np.packbits(side > _EPS, axis=2, bitorder="little")
-        neg = np.packbits(side < -_EPS, axis=2, bitorder="little")
+        sign = (side > _EPS).view(np.int8) - (side < -_EPS).view(np.int8)
         centre = 0.5 * (self.lo + self.hi)
         rad = np.array([float(np.hypot(p[:, 0] - c[0], p[:, 1] - c[1]).max())
                         for p, c in zip(self.polys, centre, strict=True)])
-        return _PairTables(rel_x, rel_y, pos, neg, centre, rad)
+        tol = 1e-6
+        return _PairTables(vx, vy, sign, centre, rad, x, y, self.lo - tol, self.hi + tol)
 
-    def _pairs_clear(self, iu: NDArray[np.intp], ju: NDArray[np.intp], owner: NDArray[np.int_], offset: int, total: int,
-                     tables: _PairTables) -> NDArray[np.bool_]:
-        """segments_clear(nodes[iu], nodes[ju]) as _visibility_matrix's chunks of 4096 pairs compute it
-        (these pairs sit at `offset` of `total`): no proper crossing with an edge of a polygon whose box
-        meets the pair's box (every polygon in a chunk of c pairs with c * edges <= 4096).
+    def _pairs_clear(self, iu: NDArray[np.intp], ju: NDArray[np.intp], owner: NDArray[np.int_],
+                     every_edge: NDArray[np.bool_], tables: _PairTables) -> NDArray[np.bool_]:
+        """segments_clear(nodes[iu], nodes[ju]) as _visibility_matrix's chunks of 4096 pairs compute it:
+        no proper crossing with an edge of a polygon whose box meets the pair's box (every polygon for
+        the pairs flagged `every_edge`: those of a chunk of c pairs with c * edges <= 4096).
 
         The same test per (pair, polygon), in an order that settles most pairs early: the pair's own
         polygons first (a segment from a vertex into its polygon crosses an edge of it; the box always
         meets), then for the pairs still clear the other polygons, leaving out those whose vertices the
         pair's line has all on one side by a margin far beyond rounding (then every c1, c2 of their
-        edges has the same sign, beyond eps: no proper crossing)."""
-        centre, rad = tables.centre, tables.rad
-        nodes = self.nodes
+        edges has the same sign, beyond eps: no proper crossing: _near)."""
         ok = np.ones(len(iu), dtype=bool)
         # own polygons: of the first node, then of the second (for the pairs the first left clear)
         for first in (True, False):
@@ -248,53 +277,63 @@ class Heuristic:
         if len(act) == 0:
             return ok
         ia, ja = iu[act], ju[act]
-        a, b = nodes[ia], nodes[ja]
-        tol = 1e-6
-        lo, hi = np.minimum(a, b), np.maximum(a, b)
-        meets = (lo[:, None, 0] <= self.hi[None, :, 0] + tol) & (hi[:, None, 0] >= self.lo[None, :, 0] - tol) & \
-                (lo[:, None, 1] <= self.hi[None, :, 1] + tol) & (hi[:, None, 1] >= self.lo[None, :, 1] - tol)
+        meets = self._boxes_meet(ia, ja, tables)
         # the reference's chunks that test every edge (segments_clear's unpruned path)
-        n_edges = len(self.ea)
-        for c0 in range(offset - offset % _PAIR_CHUNK, offset + len(iu), _PAIR_CHUNK):
-            size = min(_PAIR_CHUNK, total - c0)
-            if size * n_edges <= 4096:
-                sel = (act + offset >= c0) & (act + offset < c0 + size)
-                meets[sel] = True
+        meets[every_edge[act]] = True
         rows = np.arange(len(act))
         for own in (owner[ia], owner[ja]):
             has = own >= 0
             meets[rows[has], own[has]] = False  # tested above
         r, p = np.nonzero(meets)
-        i, j = ia[r], ja[r]
-        ax, ay = nodes[i, 0], nodes[i, 1]
-        dx, dy = nodes[j, 0] - ax, nodes[j, 1] - ay
-        gx, gy = centre[p, 0] - ax, centre[p, 1] - ay
-        g = dx * gy - dy * gx
-        adx, ady = np.abs(dx), np.abs(dy)
-        reach = np.hypot(dx, dy) * rad[p] * (1.0 + 1e-9) + 1e-9 * ((adx + ady) * (np.abs(gx) + np.abs(gy) + rad[p]) + 1.0)
-        near = np.flatnonzero(np.abs(g) <= reach)
-        hit = self._crosses(i[near], j[near], p[near], tables)
+        near = self._near(ia[r], ja[r], p, tables)
+        hit = self._crosses(ia[r[near]], ja[r[near]], p[near], tables)
         ok[act[r[near[hit]]]] = False
         return ok
 
+    def _boxes_meet(self, i: NDArray[np.intp], j: NDArray[np.intp], t: _PairTables) -> NDArray[np.bool_]:
+        """(pairs, polygons): the box of nodes i, j meets the polygon's box widened by 1e-6 (the
+        pruning of _segments_clear_pruned)."""
+        ax, ay, bx, by = t.x[i], t.y[i], t.x[j], t.y[j]
+        lox, hix = np.minimum(ax, bx)[:, None], np.maximum(ax, bx)[:, None]
+        loy, hiy = np.minimum(ay, by)[:, None], np.maximum(ay, by)[:, None]
+        return np.asarray((lox <= t.hi[:, 0]) & (hix >= t.lo[:, 0]) & (loy <= t.hi[:, 1]) & (hiy >= t.lo[:, 1]), dtype=bool)
+
+    def _near(self, i: NDArray[np.intp], j: NDArray[np.intp], p: NDArray[np.intp], t: _PairTables) -> NDArray[np.intp]:
+        """The k for which the line through nodes i[k], j[k] may pass through polygon p[k]: all others have
+        every vertex on one side of the line by a margin far beyond rounding (the line's distance from
+        the polygon's box centre exceeds the radius about it), so every c1, c2 of their edges has the
+        same sign, beyond eps: no proper crossing.  (|d| as sqrt(dx^2 + dy^2): within the margin.)"""
+        ax, ay = t.x[i], t.y[i]
+        dx, dy = t.x[j] - ax, t.y[j] - ay
+        gx, gy = t.centre[p, 0] - ax, t.centre[p, 1] - ay
+        g = dx * gy - dy * gx
+        adx, ady = np.abs(dx), np.abs(dy)
+        rad = t.rad[p]
+        reach = np.sqrt(dx * dx + dy * dy) * rad * (1.0 + 1e-9) + \
+            1e-9 * ((adx + ady) * (np.abs(gx) + np.abs(gy) + rad) + 1.0)
+        return np.flatnonzero(np.abs(g) <= reach)
+
     def _crosses(self, i: NDArray[np.intp], j: NDArray[np.intp], p: NDArray[np.int_], t: _PairTables) -> NDArray[np.bool_]:
         """Segment nodes[i] -> nodes[j] properly crosses an edge of polygon p (segments_clear's test:
-        c1, c2 are the pair's line at the edge's two ends, c3, c4 the edge's line at the nodes)."""
+        c1, c2 are the pair's line at the edge's two ends, c3, c4 the edge's line at the nodes; as signs
+        beyond eps, a product -1 is a strict crossing)."""
         if len(i) == 0:
             return np.zeros(0, dtype=bool)
-        nodes = self.nodes
-        dx = (nodes[j, 0] - nodes[i, 0])[:, None]
-        dy = (nodes[j, 1] - nodes[i, 1])[:, None]
-        c = dx * t.rel_y[i, p] - dy * t.rel_x[i, p]  # c1 of every padded edge (and c2: the next column)
-        cp, cn = c > _EPS, c < -_EPS
-        s12 = np.packbits((cp[:, :-1] & cn[:, 1:]) | (cn[:, :-1] & cp[:, 1:]), axis=1, bitorder="little")
-        s34 = (t.pos[i, p] & t.neg[j, p]) | (t.neg[i, p] & t.pos[j, p])
-        return np.asarray((s12 & s34).any(axis=1), dtype=bool)
+        ax, ay = t.x[i][:, None], t.y[i][:, None]
+        dx, dy = t.x[j][:, None] - ax, t.y[j][:, None] - ay
+        c = dx * (t.vy[p] - ay) - dy * (t.vx[p] - ax)  # c1 of every padded edge (and c2: the next column)
+        sign = (c > _EPS).view(np.int8) - (c < -_EPS).view(np.int8)
+        s12 = sign[:, :-1] * sign[:, 1:]
+        s34 = t.side[i, p] * t.side[j, p]
+        return np.asarray((s12 + s34 == -2).any(axis=1), dtype=bool)
 
-    def _visible_many(self, i: NDArray[np.intp], j: NDArray[np.intp]) -> NDArray[np.bool_]:
-        """[visible(nodes[i[k]], nodes[j[k]]) for k], vectorised with the same arithmetic: no sample point
-        (a + s d, s = 0.5, 0.25, 0.75) strictly inside a polygon whose box holds it, and no proper
-        crossing of any edge.  For a convex polygon's diagonal the midpoint settles it."""
+    def _visible_many(self, i: NDArray[np.intp], j: NDArray[np.intp], every_edge: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """[visible(nodes[i[k]], nodes[j[k]]) for k] for pairs _pairs_clear found clear, vectorised with the
+        same arithmetic: no sample point (a + s d, s = 0.5, 0.25, 0.75) strictly inside a polygon whose box
+        holds it, and no proper crossing of any edge.  For a convex polygon's diagonal the midpoint
+        settles it.  Of the crossings only those with polygons _pairs_clear left out are still open:
+        polygons whose box does not meet the pair's (unless `every_edge`), and of those only the ones
+        the pair's line passes near (_near)."""
         ok = np.ones(len(i), dtype=bool)
         if len(self.ea) == 0 or len(i) == 0:
             return ok
@@ -306,18 +345,13 @@ class Heuristic:
             pt, poly = np.nonzero(np.all((self.lo[None] <= m[:, None]) & (m[:, None] <= self.hi[None]), axis=2))
             inside = self._strictly_inside_many(m[pt], poly)
             ok[k[pt[inside]]] = False
-        k = np.flatnonzero(ok)
+        k = np.flatnonzero(ok & ~every_edge)
         if len(k):
-            ak, bk, dk = a[k][:, None, :], b[k][:, None, :], d[k][:, None, :]
-            ea, eb = self.ea[None], self.eb[None]
-            c1 = dk[..., 0] * (ea[..., 1] - ak[..., 1]) - dk[..., 1] * (ea[..., 0] - ak[..., 0])
-            c2 = dk[..., 0] * (eb[..., 1] - ak[..., 1]) - dk[..., 1] * (eb[..., 0] - ak[..., 0])
-            e = self.eb - self.ea
-            c3 = e[:, 0] * (ak[..., 1] - ea[..., 1]) - e[:, 1] * (ak[..., 0] - ea[..., 0])
-            c4 = e[:, 0] * (bk[..., 1] - ea[..., 1]) - e[:, 1] * (bk[..., 0] - ea[..., 0])
-            proper = (((c1 > _EPS) & (c2 < -_EPS)) | ((c1 < -_EPS) & (c2 > _EPS))) & \
-                     (((c3 > _EPS) & (c4 < -_EPS)) | ((c3 < -_EPS) & (c4 > _EPS)))
-            ok[k[proper.any(axis=1)]] = False
+            assert self._tables is not None
+            r, p = np.nonzero(~self._boxes_meet(i[k], j[k], self._tables))
+            near = self._near(i[k[r]], j[k[r]], p, self._tables)
+            hit = self._crosses(i[k[r[near]]], j[k[r[near]]], p[near], self._tables)
+            ok[k[r[near[hit]]]] = False
         return ok
 
     def _strictly_inside_many(self, pts: FloatArray, poly: NDArray[np.intp]) -> NDArray[np.bool_]:
@@ -337,21 +371,77 @@ class Heuristic:
         return np.asarray(~(on_edge & real).any(axis=1) & (np.count_nonzero(flips, axis=1) % 2 == 1), dtype=bool)
 
     def _dijkstra(self) -> FloatArray:
+        """C(n): shortest graph distance from the goal (node 0) to every node, as Dijkstra over the full
+        visibility matrix computes it (C[j] = min over visible i of C[i] + |n_i - n_j|, in floating point:
+        the least left-to-right sum over graph paths from the goal), testing only the pairs it needs.
+
+        On larger graphs the pairs tangent at both ends (neither end's polygon neighbours on opposite
+        sides of the pair's line: the edges of shortest paths) are tested first (on small graphs every
+        pair) and Dijkstra runs on the visible ones.  Then every untested pair that would lower a
+        distance, C[i] + |n_i - n_j| < C[j] either way round, is tested and Dijkstra runs again, until
+        there is none.  Then no untested pair can lower any distance, so the distances are those of the
+        full matrix (along a shortest full-matrix path each step's distance is at most its value there,
+        whether the step was tested or not: by induction, as sums round monotonically)."""
         n = len(self.nodes)
-        vis = self._visibility_matrix()
-        diff = self.nodes[:, None, :] - self.nodes[None, :, :]
-        W = np.where(vis, np.hypot(diff[..., 0], diff[..., 1]), np.inf)
-        C = np.full(n, math.inf)
-        C[0] = 0.0
-        done = np.zeros(n, dtype=bool)
-        for _ in range(n):
-            cand = np.where(done, np.inf, C)
-            i = int(np.argmin(cand))
-            if not math.isfinite(cand[i]):
-                break
-            done[i] = True
-            C = np.minimum(C, C[i] + W[i])
-        return C
+        if n == 1:
+            return np.zeros(1)
+        iu, ju = np.triu_indices(n, 1)
+        x, y = self.nodes[:, 0], self.nodes[:, 1]
+        dx, dy = x[iu] - x[ju], y[iu] - y[ju]
+        if len(iu) <= _ALL_PAIRS:
+            sel = np.arange(len(iu))
+        else:
+            # each node's polygon neighbours relative to it (the goal: none, tangent to every pair); only a
+            # choice of pairs to start with, so in single precision
+            prv, nxt = np.arange(n), np.arange(n)
+            k = 1
+            for poly in self.polys:
+                ring = np.arange(k, k + len(poly))
+                prv[ring], nxt[ring] = np.roll(ring, 1), np.roll(ring, -1)
+                k += len(poly)
+            x32, y32 = x.astype(np.float32), y.astype(np.float32)
+            px, py = (x32[prv] - x32)[:, None], (y32[prv] - y32)[:, None]
+            qx, qy = (x32[nxt] - x32)[:, None], (y32[nxt] - y32)[:, None]
+            ex, ey = x32[None, :] - x32[:, None], y32[None, :] - y32[:, None]
+            at_row = (ex * py - ey * px) * (ex * qy - ey * qx) >= 0.0  # tangent at the row's node
+            sel = np.flatnonzero((at_row & at_row.T).ravel()[iu * n + ju])
+        # the full matrix's weights |n_i - n_j| (np.hypot, even in the difference) where needed; a
+        # lower bound elsewhere
+        length = np.full(len(iu), np.nan)
+        approx = np.sqrt(dx * dx + dy * dy)
+        tested = np.zeros(len(iu), dtype=bool)
+        seen = np.zeros(len(iu), dtype=bool)
+        while True:
+            vis = sel[self._pairs_visible(iu[sel], ju[sel])]
+            tested[sel] = True
+            seen[vis] = True
+            length[vis] = np.hypot(dx[vis], dy[vis])
+            C = self._graph_distances(iu[seen], ju[seen], length[seen], n)
+            sel = self._lowering(C[iu], C[ju], approx, tested)
+            if len(sel):
+                w = np.hypot(dx[sel], dy[sel])
+                ci, cj = C[iu[sel]], C[ju[sel]]
+                sel = sel[(ci + w < cj) | (cj + w < ci)]
+            if len(sel) == 0:
+                return C
+
+    @staticmethod
+    def _lowering(ci: FloatArray, cj: FloatArray, approx: FloatArray, tested: NDArray[np.bool_]) -> NDArray[np.intp]:
+        """The untested pairs k for which ci + w < cj or cj + w < ci may hold, w = np.hypot of the pair's
+        difference: approx = sqrt(dx^2 + dy^2) is within 3 ulp of w (or below it, on underflow), so
+        (ci + approx) (1 - 1e-9) >= cj proves ci + w >= cj in floating point (all terms >= 0)."""
+        keep = 1.0 - 1e-9
+        return np.flatnonzero((((ci + approx) * keep < cj) | ((cj + approx) * keep < ci) | ~np.isfinite(approx)) & ~tested)
+
+    @staticmethod
+    def _graph_distances(i: NDArray[np.intp], j: NDArray[np.intp], w: FloatArray, n: int) -> FloatArray:
+        """Dijkstra from node 0 over the undirected edges (i, j) of length w (zero lengths kept)."""
+        rows, cols, data = np.concatenate([i, j]), np.concatenate([j, i]), np.concatenate([w, w])
+        order = np.argsort(rows * n + cols)
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+        graph = csr_matrix((data[order], cols[order], indptr), shape=(n, n))
+        return np.asarray(csgraph_dijkstra(graph, directed=True, indices=0), dtype=float)
 
     def distance(self, x: FloatArray) -> float:
         """Shortest distance from x to the goal region around the inner C-space polygons (eq 11).

@@ -269,3 +269,31 @@ def test_last_chunk_of_all_edges_matches_the_reference() -> None:
     h = Heuristic(world, 1.0)
     assert len(h.nodes) == 240
     _assert_tables_match(world)
+
+
+@pytest.mark.parametrize("seed", [0, 3, 100, 101])
+def test_any_subset_of_pairs_gets_its_matrix_entries(seed: int) -> None:
+    """Heuristic._pairs_visible (what the Dijkstra distances test, a few pairs at a time) gives the reference
+    matrix's entries for any subset of the node pairs in any order (each pair's chunk of the reference's
+    4096 decides its edge pruning)."""
+    world = _random_world(seed, 30 if seed >= 100 else 5)
+    h = Heuristic(world, 1.0)
+    vis = _RefHeuristic(h).visibility_matrix()
+    iu, ju = np.triu_indices(len(h.nodes), 1)
+    rng = np.random.default_rng(seed)
+    for size in (1, 7, 300, len(iu)):
+        k = rng.permutation(len(iu))[:size]
+        np.testing.assert_array_equal(h._pairs_visible(iu[k], ju[k]), vis[iu[k], ju[k]])
+
+
+@pytest.mark.parametrize("seed", range(200, 212))
+def test_large_coordinate_worlds_match_the_reference(seed: int) -> None:
+    """Far from the origin (and scaled) the crossing products carry rounding near eps: the pruning,
+    chunking and margin filters still give the reference's matrix and distances."""
+    w0 = _random_world(seed, 30 if seed % 3 == 0 else 1 + seed % 7)
+    off, scale = [(1e4, 1.0), (1e6, 1.0), (3e7, 1.0), (0.0, 1e-3), (1e5, 10.0), (0.0, 50.0)][seed % 6]
+    g = w0.goal
+    world = World(w0.name, Pose(off, off, 0.0), Goal(g.x_m * scale + off, g.y_m * scale + off, g.radius_m * scale),
+                  tuple(o * scale + off for o in w0.obstacles), None if w0.bounds is None else w0.bounds * scale + off,
+                  footprint_radius_m=w0.footprint_radius_m * scale)
+    _assert_tables_match(world, ())
