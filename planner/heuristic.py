@@ -29,23 +29,26 @@ _ALL_PAIRS = 1024   # _dijkstra tests every pair of a graph with at most this ma
 
 
 def inner_cspace_polygon(poly: FloatArray, radius: float) -> FloatArray:
-    """Polygon offset by `radius` with convex corners bevelled; contained in poly (+) disc(radius)."""
+    """Polygon offset by `radius` with convex corners bevelled; contained in poly (+) disc(radius).
+
+    Scalar arithmetic (the same IEEE operations as on the 2-vectors: p + radius * n, n the edge's
+    outward normal over math.hypot of the edge)."""
     if radius <= 0.0:
         return poly.copy()
-    n = len(poly)
-    out = []
+    pts = poly.tolist()
+    n = len(pts)
+    hypot = math.hypot
+    out: list[tuple[float, float]] = []
     for i in range(n):
-        p_prev, p, p_next = poly[i - 1], poly[i], poly[(i + 1) % n]
-        e1 = p - p_prev
-        e2 = p_next - p
-        n1 = np.array([e1[1], -e1[0]]) / math.hypot(*e1)  # outward normal of a CCW polygon
-        n2 = np.array([e2[1], -e2[0]]) / math.hypot(*e2)
-        cross = e1[0] * e2[1] - e1[1] * e2[0]
-        if cross > 1e-12:   # convex corner: the two offset edge ends (a chord of the rounded corner)
-            out.append(p + radius * n1)
-            out.append(p + radius * n2)
+        (x0, y0), (x, y), (x1, y1) = pts[i - 1], pts[i], pts[(i + 1) % n]
+        e1x, e1y = x - x0, y - y0
+        e2x, e2y = x1 - x, y1 - y
+        if e1x * e2y - e1y * e2x > 1e-12:  # convex corner: the two offset edge ends (a chord of the rounded corner)
+            h1, h2 = hypot(e1x, e1y), hypot(e2x, e2y)  # outward normals of a CCW polygon: (e_y, -e_x) / |e|
+            out.append((x + radius * (e1y / h1), y + radius * (-e1x / h1)))
+            out.append((x + radius * (e2y / h2), y + radius * (-e2x / h2)))
         else:               # reflex or flat corner: the vertex itself is inside the C-space obstacle
-            out.append(p.copy())
+            out.append((x, y))
     return np.array(out)
 
 
@@ -70,33 +73,41 @@ class Heuristic:
         self.u_max = u_max
         r = world.footprint_radius_m
         self.polys = [inner_cspace_polygon(p, r) for p in world.obstacles]
-        edges = [(p, np.roll(p, -1, axis=0)) for p in self.polys]
-        self.lo = np.array([p.min(axis=0) for p in self.polys]).reshape(-1, 2)
-        self.hi = np.array([p.max(axis=0) for p in self.polys]).reshape(-1, 2)
-        self.ea = np.vstack([a for a, _ in edges]) if edges else np.zeros((0, 2))
-        self.eb = np.vstack([b for _, b in edges]) if edges else np.zeros((0, 2))
+        sizes = np.array([len(p) for p in self.polys], dtype=np.int64)
+        starts = np.cumsum(sizes) - sizes
+        verts = np.concatenate(self.polys) if self.polys else np.zeros((0, 2))
+        # each vertex's successor on its polygon (np.roll(p, -1) of each polygon)
+        nxt = np.arange(len(verts)) + 1
+        if len(sizes):
+            nxt[starts + sizes - 1] = starts
+        self.lo = np.minimum.reduceat(verts, starts, axis=0) if len(sizes) else np.zeros((0, 2))
+        self.hi = np.maximum.reduceat(verts, starts, axis=0) if len(sizes) else np.zeros((0, 2))
+        self.ea = verts
+        self.eb = verts[nxt]
         # rows for segments_clear's broadcasting: both edge ends [ea, eb], edge starts and edge vectors
         self._ends_x = np.concatenate([self.ea[:, 0], self.eb[:, 0]])[None, :]
         self._ends_y = np.concatenate([self.ea[:, 1], self.eb[:, 1]])[None, :]
         self._eax, self._eay = self.ea[:, 0][None, :], self.ea[:, 1][None, :]
         e = self.eb - self.ea
         self._ex, self._ey = e[:, 0][None, :], e[:, 1][None, :]
-        # the same edges per polygon, padded with zero-length edges (never a proper crossing), for
-        # segments_clear's pruned path
-        m = max((len(p) for p in self.polys), default=1)
-        pad_a = np.array([np.vstack([p, np.repeat(p[:1], m - len(p), axis=0)]) for p in self.polys]).reshape(-1, m, 2)
-        pad_b = np.array([np.vstack([np.roll(p, -1, axis=0), np.repeat(p[:1], m - len(p), axis=0)])
-                          for p in self.polys]).reshape(-1, m, 2)
+        # the same edges per polygon, padded with zero-length edges at the first vertex (never a proper
+        # crossing), for segments_clear's pruned path
+        m = int(sizes.max()) if len(sizes) else 1
+        col = np.arange(m)[None, :]
+        self._pad_real = col < sizes[:, None]
+        ia = np.where(self._pad_real, starts[:, None] + col, starts[:, None])
+        ib = np.where(self._pad_real, nxt[np.minimum(ia, max(len(verts) - 1, 0))], starts[:, None])
+        pad_a, pad_b = verts[ia], verts[ib]
         pad_e = pad_b - pad_a
         self._pad = tuple(np.ascontiguousarray(x) for x in (pad_a[..., 0], pad_a[..., 1], pad_b[..., 0], pad_b[..., 1],
                                                               pad_e[..., 0], pad_e[..., 1]))
-        self._pad_real = np.arange(m)[None, :] < np.array([len(p) for p in self.polys], dtype=np.int64).reshape(-1)[:, None]
         goal = world.goal.xy()
         # the goal centre is a proper graph node only outside every polygon; otherwise nothing "sees" it and
         # an infinite h says nothing about reachability (the goal region may still be partly free)
-        self.goal_free = not any(_strictly_inside(goal, p) for p in self.polys)
-        nodes = [goal] + [v for p in self.polys for v in p]
-        self.nodes = np.array(nodes)
+        # (a polygon whose y-range does not hold the goal has no crossing of its ray: not inside)
+        self.goal_free = not any(_strictly_inside(goal, p) for p, lo, hi in zip(self.polys, self.lo[:, 1], self.hi[:, 1],
+                                                                                 strict=True) if lo <= goal[1] < hi)
+        self.nodes = np.vstack([goal[None, :], verts])
         self.goal_radius = world.goal.radius_m
         self._owner_of: NDArray[np.int_] | None = None
         self._tables: _PairTables | None = None

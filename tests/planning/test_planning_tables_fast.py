@@ -1,7 +1,8 @@
 """The per-(map, goal) tables' fast code against the code it replaced, kept here as a reference copy:
-the heuristic's visibility matrix and Dijkstra distances, and the waypoint library, bit for bit, on the
-built-in scenarios and on seeded random worlds (convex, non-convex, axis-aligned touching and
-overlapping polygons, with and without bounds, several footprint radii)."""
+the heuristic's inner polygons and edge arrays, visibility matrix and Dijkstra distances, and the
+waypoint library, bit for bit, on the built-in scenarios and on seeded random worlds (convex,
+non-convex, axis-aligned touching and overlapping polygons, with and without bounds, several
+footprint radii, far from the origin)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import pytest
 
 from autopilot.scenario import Scenario
 from planner.geometry import point_in_polygon
-from planner.heuristic import Heuristic
+from planner.heuristic import Heuristic, inner_cspace_polygon
 from planner.waypoints import convex_corners, waypoint_library
 from planner.world import Goal, Pose, World
 
@@ -155,6 +156,59 @@ def _ref_strictly_inside(p: np.ndarray, poly: np.ndarray) -> bool:
     return inside
 
 
+# --- reference copy of the former inner_cspace_polygon and Heuristic edge arrays ------------------------------
+
+
+def _ref_inner_cspace_polygon(poly: np.ndarray, radius: float) -> np.ndarray:
+    if radius <= 0.0:
+        return poly.copy()
+    n = len(poly)
+    out = []
+    for i in range(n):
+        p_prev, p, p_next = poly[i - 1], poly[i], poly[(i + 1) % n]
+        e1 = p - p_prev
+        e2 = p_next - p
+        with np.errstate(divide="ignore", invalid="ignore"):
+            n1 = np.array([e1[1], -e1[0]]) / math.hypot(*e1)
+            n2 = np.array([e2[1], -e2[0]]) / math.hypot(*e2)
+        cross = e1[0] * e2[1] - e1[1] * e2[0]
+        if cross > 1e-12:
+            out.append(p + radius * n1)
+            out.append(p + radius * n2)
+        else:
+            out.append(p.copy())
+    return np.array(out)
+
+
+def _ref_edge_arrays(polys: list[np.ndarray]) -> dict[str, object]:
+    edges = [(p, np.roll(p, -1, axis=0)) for p in polys]
+    m = max((len(p) for p in polys), default=1)
+    pad_a = np.array([np.vstack([p, np.repeat(p[:1], m - len(p), axis=0)]) for p in polys]).reshape(-1, m, 2)
+    pad_b = np.array([np.vstack([np.roll(p, -1, axis=0), np.repeat(p[:1], m - len(p), axis=0)])
+                      for p in polys]).reshape(-1, m, 2)
+    pad_e = pad_b - pad_a
+    return {"lo": np.array([p.min(axis=0) for p in polys]).reshape(-1, 2),
+            "hi": np.array([p.max(axis=0) for p in polys]).reshape(-1, 2),
+            "ea": np.vstack([a for a, _ in edges]) if edges else np.zeros((0, 2)),
+            "eb": np.vstack([b for _, b in edges]) if edges else np.zeros((0, 2)),
+            "_pad": tuple(np.ascontiguousarray(x) for x in (pad_a[..., 0], pad_a[..., 1], pad_b[..., 0], pad_b[..., 1],
+                                                              pad_e[..., 0], pad_e[..., 1])),
+            "_pad_real": np.arange(m)[None, :] < np.array([len(p) for p in polys], dtype=np.int64).reshape(-1)[:, None]}
+
+
+def _assert_edge_arrays_match(world: World, h: Heuristic) -> None:
+    polys = [_ref_inner_cspace_polygon(p, world.footprint_radius_m) for p in world.obstacles]
+    assert len(h.polys) == len(polys) and all(a.shape == b.shape and np.array_equal(a, b)
+                                              for a, b in zip(h.polys, polys, strict=True))
+    for name, want in _ref_edge_arrays(polys).items():
+        got = getattr(h, name)
+        for g, w in zip(got, want, strict=True) if name == "_pad" else [(got, want)]:
+            assert g.shape == w.shape and g.dtype == w.dtype and np.array_equal(g, w), name
+    goal = world.goal.xy()
+    assert h.goal_free == (not any(_ref_strictly_inside(goal, p) for p in polys))
+    assert np.array_equal(h.nodes, np.array([goal] + [v for p in polys for v in p]))
+
+
 # --- reference copy of the former waypoint_library ---------------------------------------------------------
 
 
@@ -231,6 +285,7 @@ def _random_world(seed: int, n_poly: int) -> World:
 
 def _assert_tables_match(world: World, buffers: tuple[float, ...] = (0.3,)) -> None:
     h = Heuristic(world, 1.0)
+    _assert_edge_arrays_match(world, h)
     ref = _RefHeuristic(h)
     np.testing.assert_array_equal(h._visibility_matrix(), ref.visibility_matrix())
     C = ref.dijkstra()
@@ -269,6 +324,19 @@ def test_last_chunk_of_all_edges_matches_the_reference() -> None:
     h = Heuristic(world, 1.0)
     assert len(h.nodes) == 240
     _assert_tables_match(world)
+
+
+def test_inner_polygons_of_flat_and_doubled_vertices_match_the_reference() -> None:
+    """Zero-length edges (a doubled vertex) and flat vertices keep the vertex, as before; goal inside,
+    on an edge and outside; no obstacles."""
+    sq = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
+    for r in (0.0, 0.1, 0.5):
+        got, want = inner_cspace_polygon(sq, r), _ref_inner_cspace_polygon(sq, r)
+        assert got.shape == want.shape and np.array_equal(got, want)
+    for goal in (Goal(1.0, 0.5, 0.0), Goal(1.0, 1.1, 0.0), Goal(3.5, 0.5, 0.2), Goal(-0.1, 0.5, 0.0)):
+        for obstacles in ((sq,), (), (sq, sq + 3.0)):
+            world = World("flat", Pose(-1.0, -1.0, 0.0), goal, obstacles, footprint_radius_m=0.1)
+            _assert_edge_arrays_match(world, Heuristic(world, 1.0))
 
 
 @pytest.mark.parametrize("seed", [0, 3, 100, 101])
