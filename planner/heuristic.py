@@ -115,6 +115,7 @@ class Heuristic:
         finite = np.isfinite(self.C)
         self._C_finite = self.C[finite]
         self._nodes_finite = self.nodes[finite]
+        self._finite_index = np.flatnonzero(finite)
         # small graphs: the nodes' side of every edge's line (segments_clear's c4 for segments ending on
         # the nodes), for distance's one-shot visibility test
         self._node_sides: tuple[NDArray[np.bool_], NDArray[np.bool_]] | None = None
@@ -243,9 +244,7 @@ class Heuristic:
         c0 = idx - idx % _PAIR_CHUNK
         every_edge = np.minimum(_PAIR_CHUNK, total - c0) * len(self.ea) <= 4096
         owner = self._owner()
-        if self._tables is None:
-            self._tables = self._pair_tables()
-        clear = self._pairs_clear(i, j, owner, every_edge, self._tables)
+        clear = self._pairs_clear(i, j, owner, every_edge, self._table())
         same = np.flatnonzero((owner[i] == owner[j]) & (owner[i] >= 0) & clear)
         clear[same] = self._visible_many(i[same], j[same], every_edge[same])
         return clear
@@ -467,17 +466,62 @@ class Heuristic:
             ok = self._visible_nodes(float(x[0]), float(x[1]))
             return max(0.0, float(total[ok].min()) - self.goal_radius) if ok.any() else math.inf
         order = np.argsort(total, kind="stable")
+        if len(order) == 0:
+            return math.inf
+        if len(self.ea) == 0:
+            return max(0.0, float(total[order[0]]) - self.goal_radius)
+        # the batches of 8, 32, 128, ... of segments_clear(x, nodes) (_clear_from: the same answers)
+        x0, y0 = float(x[0]), float(x[1])
+        t = self._table()
+        eax, eay, _, _, ex, ey = self._pad
+        c3 = ex * (y0 - eay) - ey * (x0 - eax)  # x's side of every padded edge's line (segments_clear's c3)
+        side = (c3 > _EPS).view(np.int8) - (c3 < -_EPS).view(np.int8)
         start = 0
         batch = 8
         while start < len(order):
             idx = order[start:start + batch]
-            ok = self.segments_clear(np.broadcast_to(x, (len(idx), 2)), self._nodes_finite[idx])
+            ok = self._clear_from(x0, y0, side, self._finite_index[idx], len(idx) * len(self.ea) <= 4096, t)
             hit = np.flatnonzero(ok)
             if hit.size:
                 return max(0.0, float(total[idx[hit[0]]]) - self.goal_radius)
             start += batch
             batch *= 4
         return math.inf
+
+    def _clear_from(self, x0: float, y0: float, side: NDArray[np.int8], nodes: NDArray[np.intp], every_edge: bool,
+                    t: _PairTables) -> NDArray[np.bool_]:
+        """segments_clear((x0, y0) broadcast, self.nodes[nodes]) for one call's segments: no proper crossing
+        with an edge of any polygon (every_edge: the unpruned path) or of a polygon whose box meets the
+        segment's (the pruned path); polygons the segment's line passes far from are left out (_near's
+        margin), the others tested per padded edge (_crosses' arithmetic, `side`: (x0, y0)'s sides)."""
+        bx, by = t.x[nodes], t.y[nodes]
+        n_poly = len(t.rad)
+        if every_edge:
+            k, p = np.divmod(np.arange(len(nodes) * n_poly), n_poly)
+        else:
+            lox, hix = np.minimum(x0, bx)[:, None], np.maximum(x0, bx)[:, None]
+            loy, hiy = np.minimum(y0, by)[:, None], np.maximum(y0, by)[:, None]
+            k, p = np.nonzero((lox <= t.hi[:, 0]) & (hix >= t.lo[:, 0]) & (loy <= t.hi[:, 1]) & (hiy >= t.lo[:, 1]))
+        dx, dy = bx[k] - x0, by[k] - y0
+        gx, gy = t.centre[p, 0] - x0, t.centre[p, 1] - y0
+        rad = t.rad[p]
+        reach = np.sqrt(dx * dx + dy * dy) * rad * (1.0 + 1e-9) + \
+            1e-9 * ((np.abs(dx) + np.abs(dy)) * (np.abs(gx) + np.abs(gy) + rad) + 1.0)
+        near = np.flatnonzero(np.abs(dx * gy - dy * gx) <= reach)
+        k, p = k[near], p[near]
+        dx, dy = dx[near, None], dy[near, None]
+        c = dx * (t.vy[p] - y0) - dy * (t.vx[p] - x0)
+        sign = (c > _EPS).view(np.int8) - (c < -_EPS).view(np.int8)
+        s12 = sign[:, :-1] * sign[:, 1:]
+        s34 = side[p] * t.side[nodes[k], p]
+        ok = np.ones(len(nodes), dtype=bool)
+        ok[k[(s12 + s34 == -2).any(axis=1)]] = False
+        return ok
+
+    def _table(self) -> _PairTables:
+        if self._tables is None:
+            self._tables = self._pair_tables()
+        return self._tables
 
     def _visible_nodes(self, x0: float, y0: float) -> NDArray[np.bool_]:
         """segments_clear from (x0, y0) to every finite graph node, with the nodes' sides precomputed."""

@@ -140,6 +140,55 @@ class _RefHeuristic:
         return C
 
 
+def _ref_distance(h: Heuristic, ref: _RefHeuristic, x: np.ndarray) -> float:
+    """The former Heuristic.distance: every node at once on small graphs, else candidates in order of
+    C + |x - n| in batches of 8, 32, ... through segments_clear."""
+    finite = np.isfinite(h.C)
+    C, nf = h.C[finite], h.nodes[finite]
+    total = C + np.hypot(nf[:, 0] - x[0], nf[:, 1] - x[1])
+    if len(nf) * len(ref.ea) <= 4096:
+        x0, y0 = float(x[0]), float(x[1])
+        if len(ref.ea) == 0:
+            ok = np.ones(len(nf), dtype=bool)
+        else:
+            c4 = ref._ex * (nf[:, 1:2] - ref._eay) - ref._ey * (nf[:, 0:1] - ref._eax)
+            pos4, neg4 = c4 > 1e-12, c4 < -1e-12
+            n = len(ref.ea)
+            c12 = (nf[:, 0:1] - x0) * (ref._ends_y - y0) - (nf[:, 1:2] - y0) * (ref._ends_x - x0)
+            c3 = ref._ex * (y0 - ref._eay) - ref._ey * (x0 - ref._eax)
+            eps = 1e-12
+            pos12, neg12 = c12 > eps, c12 < -eps
+            proper = ((pos12[:, :n] & neg12[:, n:]) | (neg12[:, :n] & pos12[:, n:])) & \
+                     (((c3 > eps) & neg4) | ((c3 < -eps) & pos4))
+            ok = ~proper.any(axis=1)
+        return max(0.0, float(total[ok].min()) - h.goal_radius) if ok.any() else math.inf
+    order = np.argsort(total, kind="stable")
+    start, batch = 0, 8
+    while start < len(order):
+        idx = order[start:start + batch]
+        ok = ref.segments_clear(np.broadcast_to(x, (len(idx), 2)), nf[idx])
+        hit = np.flatnonzero(ok)
+        if hit.size:
+            return max(0.0, float(total[idx[hit[0]]]) - h.goal_radius)
+        start += batch
+        batch *= 4
+    return math.inf
+
+
+def _query_points(h: Heuristic, rng: np.random.Generator, k: int) -> list[np.ndarray]:
+    """Free and blocked points: uniform over the map, next to graph nodes, on polygon edges, at nodes."""
+    lo, hi = h.nodes.min(axis=0) - 1.0, h.nodes.max(axis=0) + 1.0
+    span = float(np.max(hi - lo))
+    pts = [rng.uniform(lo, hi, 2) for _ in range(k)]
+    pts += [n + rng.normal(0.0, 1e-3 * span, 2) for n in h.nodes[rng.integers(0, len(h.nodes), k)]]
+    if len(h.ea):
+        e = rng.integers(0, len(h.ea), k // 4 + 1)
+        s = rng.uniform(0.0, 1.0, len(e))[:, None]
+        pts += list(h.ea[e] + s * (h.eb[e] - h.ea[e]))
+    pts += list(h.nodes[: k // 4 + 1])
+    return pts
+
+
 def _ref_strictly_inside(p: np.ndarray, poly: np.ndarray) -> bool:
     x, y = float(p[0]), float(p[1])
     n = len(poly)
@@ -283,13 +332,15 @@ def _random_world(seed: int, n_poly: int) -> World:
     return World(f"random-{seed}", Pose(0.0, 0.0, 0.0), goal, obstacles, bounds, footprint_radius_m=radius)
 
 
-def _assert_tables_match(world: World, buffers: tuple[float, ...] = (0.3,)) -> None:
+def _assert_tables_match(world: World, buffers: tuple[float, ...] = (0.3,), queries: int = 40) -> None:
     h = Heuristic(world, 1.0)
     _assert_edge_arrays_match(world, h)
     ref = _RefHeuristic(h)
     np.testing.assert_array_equal(h._visibility_matrix(), ref.visibility_matrix())
     C = ref.dijkstra()
     assert h.C.shape == C.shape and np.array_equal(h.C, C)
+    for x in _query_points(h, np.random.default_rng(len(h.nodes)), queries):
+        assert float(h.distance(x)).hex() == float(_ref_distance(h, ref, x)).hex(), x.tolist()
     for buf in buffers:
         got, want = waypoint_library(world, buf), _ref_waypoint_library(world, buf)
         assert got.shape == want.shape and np.array_equal(got, want), buf
@@ -298,7 +349,7 @@ def _assert_tables_match(world: World, buffers: tuple[float, ...] = (0.3,)) -> N
 @pytest.mark.parametrize("which", ["two_islands", "harbour"])
 def test_scenario_tables_match_the_reference(which: str, request: pytest.FixtureRequest) -> None:
     sc: Scenario = request.getfixturevalue(which)
-    _assert_tables_match(sc.world, (0.0, 0.1, 0.3, 1.0))
+    _assert_tables_match(sc.world, (0.0, 0.1, 0.3, 1.0), queries=400)
 
 
 @pytest.mark.parametrize("seed", range(40))
