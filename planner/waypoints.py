@@ -12,23 +12,33 @@ FloatArray = NDArray[np.float64]
 
 def convex_corners(poly: FloatArray) -> list[tuple[FloatArray, FloatArray]]:
     """(vertex, outward unit bisector) of every convex corner of a counter-clockwise polygon."""
-    out = []
+    v, bis = convex_corner_arrays(poly)
+    return list(zip(v, bis, strict=True))
+
+
+def convex_corner_arrays(poly: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """convex_corners as arrays: the convex vertices (k, 2) and their outward unit bisectors (k, 2)."""
     n = len(poly)
-    for i in range(n):
-        p_prev, p, p_next = poly[i - 1], poly[i], poly[(i + 1) % n]
-        e1 = p - p_prev
-        e2 = p_next - p
-        cross = e1[0] * e2[1] - e1[1] * e2[0]
-        if cross <= 1e-12:  # reflex or straight corner (CCW polygon: left turns are convex)
-            continue
-        d1 = e1 / np.hypot(*e1)
-        d2 = e2 / np.hypot(*e2)
-        bis = d1 - d2  # points out of the polygon at a convex corner
-        norm = np.hypot(*bis)
-        if norm < 1e-12:
-            continue
-        out.append((p, bis / norm))
-    return out
+    k, bis = _corners(poly, (np.arange(n) - 1) % n, (np.arange(n) + 1) % n)
+    return poly[k], bis
+
+
+def _corners(v: FloatArray, prv: NDArray[np.intp], nxt: NDArray[np.intp]) -> tuple[NDArray[np.intp], FloatArray]:
+    """The convex corners among vertices v (rows) with ring neighbours prv, nxt: their indices and outward
+    unit bisectors.  Left turns beyond 1e-12 (CCW polygons) with a bisector of norm >= 1e-12; the edges
+    as unit vectors e / np.hypot(e), the bisector d1 - d2 over its np.hypot (element-wise, as on each
+    corner's 2-vectors)."""
+    e1 = v - v[prv]   # into each vertex
+    e2 = v[nxt] - v   # out of it
+    cross = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    k = np.flatnonzero(cross > 1e-12)  # reflex or straight corners are left out
+    e1, e2 = e1[k], e2[k]
+    d1 = e1 / np.hypot(e1[:, 0], e1[:, 1])[:, None]
+    d2 = e2 / np.hypot(e2[:, 0], e2[:, 1])[:, None]
+    bis = d1 - d2  # points out of the polygon at a convex corner
+    norm = np.hypot(bis[:, 0], bis[:, 1])
+    keep = norm >= 1e-12
+    return k[keep], bis[keep] / norm[keep, None]
 
 
 def waypoint_library(world: World, buffer_m: float) -> FloatArray:
@@ -38,42 +48,47 @@ def waypoint_library(world: World, buffer_m: float) -> FloatArray:
     A waypoint is a point known to be safe (paper III-B): it is kept only if every *other*
     obstacle's C-space (and the bounds) is at least `buffer_m` away, so none sits in a gap
     narrower than the buffer.  All candidates are tested at once (the same arithmetic as one at a
-    time: _edge_distances over every obstacle edge, the crossing-number test, World.clearance).
+    time: _edge_distances over every obstacle edge, the crossing-number test, World.clearance),
+    against every obstacle edge (each obstacle's nearest edge and crossing count by reduceat; a
+    candidate's own obstacle is left out).
     """
     world = world.static()  # waypoints belong to the map: moving obstacles do not remove them
     dist = world.footprint_radius_m + buffer_m
     r = world.footprint_radius_m
-    pts, owner = [], []
-    for j, poly in enumerate(world.obstacles):
-        for p, bis in convex_corners(poly):
-            pts.append(p + dist * bis)
-            owner.append(j)
-    if not pts:
-        return world.goal.xy()[None, :].copy()
-    w = np.array(pts)
-    own = np.array(owner)
-    ok = np.ones(len(w), dtype=bool)
     obs = world.obstacles
+    if not obs:
+        return world.goal.xy()[None, :].copy()
+    # every obstacle's vertices in one array, with their ring neighbours (np.roll of each polygon)
+    a = np.concatenate(obs)
+    sizes = np.array([len(o) for o in obs])
+    starts = np.cumsum(sizes) - sizes
+    idx = np.arange(len(a))
+    prv, nxt = idx - 1, idx + 1
+    prv[starts] = starts + sizes - 1
+    nxt[starts + sizes - 1] = starts
+    k, bis = _corners(a, prv, nxt)
+    if len(k) == 0:
+        return world.goal.xy()[None, :].copy()
+    w = a[k] + dist * bis
+    own = np.repeat(np.arange(len(obs)), sizes)[k]
+    ok = np.ones(len(w), dtype=bool)
     if len(obs) > 1:
-        a = np.vstack(obs)
-        b = np.vstack([np.roll(o, -1, axis=0) for o in obs])
-        poly_of = np.repeat(np.arange(len(obs)), [len(o) for o in obs])
-        # every (candidate, edge of another obstacle): the edge's distance and its crossing-number step
-        ci, ei = np.nonzero(own[:, None] != poly_of[None, :])
-        d = _edge_distances_many(w[ci], a[ei], b[ei])
-        nearest = np.full((len(w), len(obs)), np.inf)
-        np.minimum.at(nearest, (ci, poly_of[ei]), d)
-        x, y = w[ci, 0], w[ci, 1]
-        x0, y0, x1, y1 = a[ei, 0], a[ei, 1], b[ei, 0], b[ei, 1]
+        b = a[nxt]
+        n_w, n_e = len(w), len(a)
+        # every (candidate, obstacle edge): the edge's distance and its crossing-number step
+        d = _edge_distances_many(np.repeat(w, n_e, axis=0), np.tile(a, (n_w, 1)), np.tile(b, (n_w, 1))).reshape(n_w, n_e)
+        nearest = np.minimum.reduceat(d, starts, axis=1)
+        x, y = w[:, 0:1], w[:, 1:2]
+        x0, y0, x1, y1 = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
         with np.errstate(divide="ignore", invalid="ignore"):
             flips = ((y0 > y) != (y1 > y)) & (x < x0 + (y - y0) * (x1 - x0) / (y1 - y0))
-        count = np.zeros((len(w), len(obs)), dtype=np.int64)
-        np.add.at(count, (ci, poly_of[ei]), flips)
+        count = np.add.reduceat(flips.view(np.int8), starts, axis=1, dtype=np.int64)
         other = own[:, None] != np.arange(len(obs))[None, :]
         bad = other & ((count % 2 == 1) | (nearest - r < buffer_m - 1e-9))
         ok &= ~bad.any(axis=1)
-    free = world.clearance(w) > 0.0
-    ok &= free
+    k = np.flatnonzero(ok)
+    if len(k):
+        ok[k[~(world.clearance(w[k]) > 0.0)]] = False
     if world.bound_edges.n_poly:
         assert world.bounds is not None
         bnd = world.bounds

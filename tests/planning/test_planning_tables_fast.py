@@ -258,7 +258,27 @@ def _assert_edge_arrays_match(world: World, h: Heuristic) -> None:
     assert np.array_equal(h.nodes, np.array([goal] + [v for p in polys for v in p]))
 
 
-# --- reference copy of the former waypoint_library ---------------------------------------------------------
+# --- reference copy of the former waypoint_library (and convex_corners) -----------------------------------
+
+
+def _ref_convex_corners(poly: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    out = []
+    n = len(poly)
+    for i in range(n):
+        p_prev, p, p_next = poly[i - 1], poly[i], poly[(i + 1) % n]
+        e1 = p - p_prev
+        e2 = p_next - p
+        cross = e1[0] * e2[1] - e1[1] * e2[0]
+        if cross <= 1e-12:
+            continue
+        d1 = e1 / np.hypot(*e1)
+        d2 = e2 / np.hypot(*e2)
+        bis = d1 - d2
+        norm = np.hypot(*bis)
+        if norm < 1e-12:
+            continue
+        out.append((p, bis / norm))
+    return out
 
 
 def _ref_waypoint_library(world: World, buffer_m: float) -> np.ndarray:
@@ -268,7 +288,7 @@ def _ref_waypoint_library(world: World, buffer_m: float) -> np.ndarray:
     keep = []
     for j, poly in enumerate(world.obstacles):
         others = [o for k, o in enumerate(world.obstacles) if k != j]
-        for p, bis in convex_corners(poly):
+        for p, bis in _ref_convex_corners(poly):
             w = p + dist * bis
             pts = w[None, :]
             ok = True
@@ -344,6 +364,11 @@ def _assert_tables_match(world: World, buffers: tuple[float, ...] = (0.3,), quer
     for buf in buffers:
         got, want = waypoint_library(world, buf), _ref_waypoint_library(world, buf)
         assert got.shape == want.shape and np.array_equal(got, want), buf
+    for poly in world.obstacles:
+        corners, ref_corners = convex_corners(poly), _ref_convex_corners(poly)
+        assert len(corners) == len(ref_corners)
+        for (v, b), (rv, rb) in zip(corners, ref_corners, strict=True):
+            assert np.array_equal(v, rv) and np.array_equal(b, rb)
 
 
 @pytest.mark.parametrize("which", ["two_islands", "harbour"])
@@ -378,8 +403,8 @@ def test_last_chunk_of_all_edges_matches_the_reference() -> None:
 
 
 def test_inner_polygons_of_flat_and_doubled_vertices_match_the_reference() -> None:
-    """Zero-length edges (a doubled vertex) and flat vertices keep the vertex, as before; goal inside,
-    on an edge and outside; no obstacles."""
+    """Zero-length edges (a doubled vertex) and flat vertices keep the vertex, as before (and give no
+    waypoint); goal inside, on an edge and outside; no obstacles."""
     sq = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
     for r in (0.0, 0.1, 0.5):
         got, want = inner_cspace_polygon(sq, r), _ref_inner_cspace_polygon(sq, r)
@@ -387,7 +412,7 @@ def test_inner_polygons_of_flat_and_doubled_vertices_match_the_reference() -> No
     for goal in (Goal(1.0, 0.5, 0.0), Goal(1.0, 1.1, 0.0), Goal(3.5, 0.5, 0.2), Goal(-0.1, 0.5, 0.0)):
         for obstacles in ((sq,), (), (sq, sq + 3.0)):
             world = World("flat", Pose(-1.0, -1.0, 0.0), goal, obstacles, footprint_radius_m=0.1)
-            _assert_edge_arrays_match(world, Heuristic(world, 1.0))
+            _assert_tables_match(world, (0.0, 0.3))
 
 
 @pytest.mark.parametrize("seed", [0, 3, 100, 101])
@@ -415,4 +440,4 @@ def test_large_coordinate_worlds_match_the_reference(seed: int) -> None:
     world = World(w0.name, Pose(off, off, 0.0), Goal(g.x_m * scale + off, g.y_m * scale + off, g.radius_m * scale),
                   tuple(o * scale + off for o in w0.obstacles), None if w0.bounds is None else w0.bounds * scale + off,
                   footprint_radius_m=w0.footprint_radius_m * scale)
-    _assert_tables_match(world, ())
+    _assert_tables_match(world, (0.3 * scale,))
