@@ -396,19 +396,19 @@ class Heuristic:
         if n == 1:
             return np.zeros(1)
         iu, ju = np.triu_indices(n, 1)
-        x, y = self.nodes[:, 0], self.nodes[:, 1]
+        x, y = np.ascontiguousarray(self.nodes[:, 0]), np.ascontiguousarray(self.nodes[:, 1])
         dx, dy = x[iu] - x[ju], y[iu] - y[ju]
         if len(iu) <= _ALL_PAIRS:
             sel = np.arange(len(iu))
         else:
             # each node's polygon neighbours relative to it (the goal: none, tangent to every pair); only a
             # choice of pairs to start with, so in single precision
-            prv, nxt = np.arange(n), np.arange(n)
-            k = 1
-            for poly in self.polys:
-                ring = np.arange(k, k + len(poly))
-                prv[ring], nxt[ring] = np.roll(ring, 1), np.roll(ring, -1)
-                k += len(poly)
+            sizes = np.array([len(p) for p in self.polys])
+            first = 1 + np.cumsum(sizes) - sizes
+            prv, nxt = np.arange(n) - 1, np.arange(n) + 1
+            prv[0] = nxt[0] = 0
+            prv[first] = first + sizes - 1
+            nxt[first + sizes - 1] = first
             x32, y32 = x.astype(np.float32), y.astype(np.float32)
             px, py = (x32[prv] - x32)[:, None], (y32[prv] - y32)[:, None]
             qx, qy = (x32[nxt] - x32)[:, None], (y32[nxt] - y32)[:, None]
@@ -421,12 +421,14 @@ class Heuristic:
         approx = np.sqrt(dx * dx + dy * dy)
         tested = np.zeros(len(iu), dtype=bool)
         seen = np.zeros(len(iu), dtype=bool)
+        C = np.zeros(0)
         while True:
             vis = sel[self._pairs_visible(iu[sel], ju[sel])]
             tested[sel] = True
-            seen[vis] = True
-            length[vis] = np.hypot(dx[vis], dy[vis])
-            C = self._graph_distances(iu[seen], ju[seen], length[seen], n)
+            if len(vis) or len(C) == 0:  # else the distances stay, and every pair that could lower one is tested
+                seen[vis] = True
+                length[vis] = np.hypot(dx[vis], dy[vis])
+                C = self._graph_distances(iu[seen], ju[seen], length[seen], n)
             sel = self._lowering(C[iu], C[ju], approx, tested)
             if len(sel):
                 w = np.hypot(dx[sel], dy[sel])
