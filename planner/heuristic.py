@@ -118,11 +118,19 @@ class Heuristic:
         self._finite_index = np.flatnonzero(finite)
         # small graphs: the nodes' side of every edge's line (segments_clear's c4 for segments ending on
         # the nodes), for distance's one-shot visibility test
-        self._node_sides: tuple[NDArray[np.bool_], NDArray[np.bool_]] | None = None
+        self._node_sides: NDArray[np.int8] | None = None  # 1 above eps, -1 below -eps, else 0
         nf = self._nodes_finite
         if len(nf) * len(self.ea) <= 4096:
             c4 = self._ex * (nf[:, 1:2] - self._eay) - self._ey * (nf[:, 0:1] - self._eax)
-            self._node_sides = (c4 > 1e-12, c4 < -1e-12)
+            self._node_sides = (c4 > _EPS).view(np.int8) - (c4 < -_EPS).view(np.int8)
+            # _sees' tables as lists: per polygon its vertices, edge vectors and first edge; the node sides
+            rings: list[tuple[list[float], list[float], list[float], list[float], int]] = []
+            k = 0
+            for poly in self.polys:
+                m = len(poly)
+                rings.append((poly[:, 0].tolist(), poly[:, 1].tolist(), e[k:k + m, 0].tolist(), e[k:k + m, 1].tolist(), k))
+                k += m
+            self._small = (rings, self._node_sides.tolist(), nf[:, 0].tolist(), nf[:, 1].tolist())
 
     def visible(self, a: FloatArray, b: FloatArray) -> bool:
         """The open segment ab crosses no polygon interior (touching vertices and edges is allowed)."""
@@ -163,40 +171,38 @@ class Heuristic:
         ax, ay = a[:, 0:1], a[:, 1:2]
         dx, dy = b[:, 0:1] - ax, b[:, 1:2] - ay
         # the edge ends against the segment's line (both ends at once: c1 | c2), then the segment's ends
-        # against each edge's line (c3 for a, c4 for b)
+        # against each edge's line (c3 for a, c4 for b); as signs beyond eps, a product -1 is strict
         c12 = dx * (self._ends_y - ay) - dy * (self._ends_x - ax)
         q = np.concatenate([a, b])
         c34 = self._ex * (q[:, 1:2] - self._eay) - self._ey * (q[:, 0:1] - self._eax)
-        eps = 1e-12
-        pos12, neg12 = c12 > eps, c12 < -eps
-        pos34, neg34 = c34 > eps, c34 < -eps
-        proper = ((pos12[:, :n] & neg12[:, n:]) | (neg12[:, :n] & pos12[:, n:])) & \
-                 ((pos34[:k] & neg34[k:]) | (neg34[:k] & pos34[k:]))
+        s12 = (c12 > _EPS).view(np.int8) - (c12 < -_EPS).view(np.int8)
+        s34 = (c34 > _EPS).view(np.int8) - (c34 < -_EPS).view(np.int8)
+        proper = s12[:, :n] * s12[:, n:] + s34[:k] * s34[k:] == -2
         return np.asarray(~proper.any(axis=1), dtype=bool)
 
     def _segments_clear_pruned(self, a: FloatArray, b: FloatArray) -> NDArray[np.bool_]:
         """segments_clear for many segments: the same test, only against the edges of polygons whose
         bounding box (widened by 1e-6) meets the segment's; a segment can only cross an edge inside both
-        boxes."""
-        tol = 1e-6
+        boxes.  (c1, c2 of all of a polygon's padded edges from its vertex columns, as _crosses.)"""
+        t = self._table()
         lo, hi = np.minimum(a, b), np.maximum(a, b)
-        meets = (lo[:, None, 0] <= self.hi[None, :, 0] + tol) & (hi[:, None, 0] >= self.lo[None, :, 0] - tol) & \
-                (lo[:, None, 1] <= self.hi[None, :, 1] + tol) & (hi[:, None, 1] >= self.lo[None, :, 1] - tol)
-        seg, poly = np.nonzero(meets)
+        seg, poly = np.nonzero((lo[:, 0:1] <= t.hi[:, 0]) & (hi[:, 0:1] >= t.lo[:, 0]) &
+                               (lo[:, 1:2] <= t.hi[:, 1]) & (hi[:, 1:2] >= t.lo[:, 1]))
         ok = np.ones(len(a), dtype=bool)
         if len(seg) == 0:
             return ok
         ax, ay = a[seg, 0:1], a[seg, 1:2]
         bx, by = b[seg, 0:1], b[seg, 1:2]
         dx, dy = bx - ax, by - ay
-        eax, eay, ebx, eby, ex, ey = (x[poly] for x in self._pad)
-        c1 = dx * (eay - ay) - dy * (eax - ax)
-        c2 = dx * (eby - ay) - dy * (ebx - ax)
+        eax, eay, _, _, ex, ey = self._pad
+        eax, eay, ex, ey = eax[poly], eay[poly], ex[poly], ey[poly]
+        c12 = dx * (t.vy[poly] - ay) - dy * (t.vx[poly] - ax)
         c3 = ex * (ay - eay) - ey * (ax - eax)
         c4 = ex * (by - eay) - ey * (bx - eax)
-        eps = 1e-12
-        proper = (((c1 > eps) & (c2 < -eps)) | ((c1 < -eps) & (c2 > eps))) & \
-                 (((c3 > eps) & (c4 < -eps)) | ((c3 < -eps) & (c4 > eps)))
+        s12 = (c12 > _EPS).view(np.int8) - (c12 < -_EPS).view(np.int8)
+        s3 = (c3 > _EPS).view(np.int8) - (c3 < -_EPS).view(np.int8)
+        s4 = (c4 > _EPS).view(np.int8) - (c4 < -_EPS).view(np.int8)
+        proper = s12[:, :-1] * s12[:, 1:] + s3 * s4 == -2
         ok[seg[proper.any(axis=1)]] = False
         return ok
 
@@ -464,8 +470,15 @@ class Heuristic:
         can only enter a polygon by crossing its boundary)."""
         total = self._C_finite + np.hypot(self._nodes_finite[:, 0] - x[0], self._nodes_finite[:, 1] - x[1])
         if self._node_sides is not None:
-            # small graph: every node at once (the minimum over the visible ones is the same)
-            ok = self._visible_nodes(float(x[0]), float(x[1]))
+            if len(total) == 0:
+                return math.inf
+            # small graph: the nearest candidate alone (usually visible: then it is the minimum), else every
+            # node at once (the minimum over the visible ones is the same)
+            x0, y0 = float(x[0]), float(x[1])
+            q = int(np.argmin(total))
+            if self._sees(x0, y0, q):
+                return max(0.0, float(total[q]) - self.goal_radius)
+            ok = self._visible_nodes(x0, y0)
             return max(0.0, float(total[ok].min()) - self.goal_radius) if ok.any() else math.inf
         order = np.argsort(total, kind="stable")
         if len(order) == 0:
@@ -525,6 +538,29 @@ class Heuristic:
             self._tables = self._pair_tables()
         return self._tables
 
+    def _sees(self, x0: float, y0: float, q: int) -> bool:
+        """_visible_nodes(x0, y0)[q] in scalar arithmetic (the same operations): the pair's line at each
+        polygon vertex (c1 / c2 of the edges from and to it), and for an edge whose ends it separates the
+        edge's line at (x0, y0) (c3) against the node's side (c4)."""
+        rings, sides, nx, ny = self._small
+        bx, by = nx[q], ny[q]
+        dx, dy = bx - x0, by - y0
+        side = sides[q]
+        eps = _EPS
+        for vx, vy, ex, ey, first in rings:
+            sg = []
+            for px, py in zip(vx, vy, strict=True):
+                c = dx * (py - y0) - dy * (px - x0)
+                sg.append(1 if c > eps else (-1 if c < -eps else 0))
+            sg.append(sg[0])
+            for e in range(len(vx)):
+                if sg[e] * sg[e + 1] == -1:
+                    c3 = ex[e] * (y0 - vy[e]) - ey[e] * (x0 - vx[e])
+                    s3 = 1 if c3 > eps else (-1 if c3 < -eps else 0)
+                    if s3 * side[first + e] == -1:
+                        return False
+        return True
+
     def _visible_nodes(self, x0: float, y0: float) -> NDArray[np.bool_]:
         """segments_clear from (x0, y0) to every finite graph node, with the nodes' sides precomputed."""
         assert self._node_sides is not None
@@ -534,11 +570,9 @@ class Heuristic:
         n = len(self.ea)
         c12 = (nf[:, 0:1] - x0) * (self._ends_y - y0) - (nf[:, 1:2] - y0) * (self._ends_x - x0)
         c3 = self._ex * (y0 - self._eay) - self._ey * (x0 - self._eax)
-        eps = 1e-12
-        pos12, neg12 = c12 > eps, c12 < -eps
-        pos4, neg4 = self._node_sides
-        proper = ((pos12[:, :n] & neg12[:, n:]) | (neg12[:, :n] & pos12[:, n:])) & \
-                 (((c3 > eps) & neg4) | ((c3 < -eps) & pos4))
+        s12 = (c12 > _EPS).view(np.int8) - (c12 < -_EPS).view(np.int8)
+        s3 = (c3 > _EPS).view(np.int8) - (c3 < -_EPS).view(np.int8)
+        proper = s12[:, :n] * s12[:, n:] + s3 * self._node_sides == -2
         return np.asarray(~proper.any(axis=1), dtype=bool)
 
     def __call__(self, x: FloatArray) -> float:

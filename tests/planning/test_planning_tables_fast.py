@@ -441,3 +441,32 @@ def test_large_coordinate_worlds_match_the_reference(seed: int) -> None:
                   tuple(o * scale + off for o in w0.obstacles), None if w0.bounds is None else w0.bounds * scale + off,
                   footprint_radius_m=w0.footprint_radius_m * scale)
     _assert_tables_match(world, (0.3 * scale,))
+
+
+@pytest.mark.parametrize("seed", [1, 2, 5, 100, 201, 204])
+def test_segments_clear_matches_the_reference(seed: int) -> None:
+    """Heuristic.segments_clear (both paths: every edge for a few segments, the pruned test for many)
+    against the reference copy, on segments between free points, graph nodes and edge points."""
+    world = _random_world(seed, 30 if seed in (100, 204) else 1 + seed % 7)
+    if seed > 200:  # far from the origin
+        world = World(world.name, world.start, Goal(world.goal.x_m + 1e5, world.goal.y_m, world.goal.radius_m),
+                      tuple(o + np.array([1e5, 0.0]) for o in world.obstacles), None,
+                      footprint_radius_m=world.footprint_radius_m)
+    h = Heuristic(world, 1.0)
+    ref = _RefHeuristic(h)
+    rng = np.random.default_rng(seed)
+    pts = np.array(_query_points(h, rng, 120))
+    for k in (1, 3, 8, 40, len(pts)):
+        i, j = rng.integers(0, len(pts), (2, k))
+        np.testing.assert_array_equal(h.segments_clear(pts[i], pts[j]), ref.segments_clear(pts[i], pts[j]))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_nearest_candidate_test_is_the_one_shot_test(seed: int) -> None:
+    """On small graphs Heuristic._sees(x, q) (scalar) is _visible_nodes(x)[q] for every node."""
+    world = _random_world(seed, 1 + seed % 4)
+    h = Heuristic(world, 1.0)
+    assert h._node_sides is not None
+    for x in _query_points(h, np.random.default_rng(seed), 30):
+        x0, y0 = float(x[0]), float(x[1])
+        assert [h._sees(x0, y0, q) for q in range(len(h._C_finite))] == h._visible_nodes(x0, y0).tolist()
