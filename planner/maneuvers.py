@@ -142,8 +142,10 @@ def waypoint_fan(turns: list[TurnCircle], start: Pose, targets: FloatArray,
     """
     x0, y0, psi0 = start.x_m, start.y_m, start.psi_rad
     c0, s0 = math.cos(psi0), math.sin(psi0)
-    centres = [(x0 + c0 * t.bx - s0 * t.by, y0 + s0 * t.bx + c0 * t.by) for t in turns]
-    cos, atan2, asin, hypot, pi = math.cos, math.atan2, math.asin, math.hypot, math.pi
+    cos, sin, atan2, asin, hypot, pi = math.cos, math.sin, math.atan2, math.asin, math.hypot, math.pi
+    # per turn: its index, circle centre and constants (unpacked once per call)
+    circles = [(j, x0 + c0 * t.bx - s0 * t.by, y0 + s0 * t.bx + c0 * t.by, t.rho_sin, t.rho_cos + 1e-9, t.nu[0], t.nu[1],
+                t.nu[2], t.period, t.period - 1e-9) for j, t in enumerate(turns)]
     out_k: list[int] = []
     out_j: list[int] = []
     out_tau: list[float] = []
@@ -153,31 +155,38 @@ def waypoint_fan(turns: list[TurnCircle], start: Pose, targets: FloatArray,
     for k, (wx, wy) in enumerate(targets.tolist()):
         if skip_within_m is not None and hypot(wx - x0, wy - y0) < skip_within_m:
             continue
-        for j, t in enumerate(turns):
-            cx, cy = centres[j]
+        for j, cx, cy, rho_sin, ahead, u, v, r, period, wrap in circles:
             dx, dy = wx - cx, wy - cy
             dist = hypot(dx, dy)
             if dist < 1e-12:
                 continue
-            ratio = t.rho_sin / dist
+            ratio = rho_sin / dist
             if abs(ratio) > 1.0:
                 continue  # the target is inside the turning circle
             delta = atan2(dy, dx)
             a = asin(ratio)
-            r = t.nu[2]
-            period = t.period
             best: float | None = None
-            for psi in (delta - a, delta - pi + a):
-                if dist * cos(delta - psi) <= t.rho_cos + 1e-9:
-                    continue  # the target would be behind the vessel
+            # the two headings that point the vessel's line at the target; one ahead of it is kept
+            psi = delta - a
+            if not dist * cos(delta - psi) <= ahead:
                 tau = ((psi - psi0) / r) % period
-                if tau > period - 1e-9:
+                best = 0.0 if tau > wrap else tau
+            psi = delta - pi + a
+            if not dist * cos(delta - psi) <= ahead:
+                tau = ((psi - psi0) / r) % period
+                if tau > wrap:
                     tau = 0.0
                 if best is None or tau < best:
                     best = tau
             if best is None:
                 continue
-            bx, by, dpsi = displacement(t.nu, best)  # the turn's end pose, as advance(start, nu, best)
+            # the turn's end pose, as advance(start, nu, best) (displacement written out)
+            if abs(r) < 1e-12:
+                bx, by, dpsi = u * best, v * best, r * best
+            else:
+                th = r * best
+                sn, cs = sin(th), cos(th)
+                bx, by, dpsi = (sn * u + (cs - 1.0) * v) / r, ((1.0 - cs) * u + sn * v) / r, r * best
             out_k.append(k)
             out_j.append(j)
             out_tau.append(best)
