@@ -351,11 +351,12 @@ class Planner:
         x, y, psi = key
         c, s = math.cos(psi), math.sin(psi)
         # the fixed trims' end points, as make_trim (advance) computes them, and their straight-line bounds
-        bx, by = self._fixed_bx, self._fixed_by
-        goal = world.goal
-        dist = np.hypot((x + c * bx - s * by) - goal.x_m, (y + s * bx + c * by) - goal.y_m)
-        h0s = (np.maximum(dist - goal.radius_m, 0.0) / self.u_max).tolist()
-        out = [(T_trim, h0, _Child(ch)) for h0, ch in zip(h0s, self.cfg.planner.trims, strict=True)]
+        # (scalar arithmetic, np.hypot on the lot)
+        gx, gy, gr, u_max = world.goal.x_m, world.goal.y_m, world.goal.radius_m, self.u_max
+        bx, by = self._fixed_bx.tolist(), self._fixed_by.tolist()
+        dist = np.hypot([(x + c * p - s * q) - gx for p, q in zip(bx, by, strict=True)],
+                        [(y + s * p + c * q) - gy for p, q in zip(bx, by, strict=True)]).tolist()
+        out = [(T_trim, max(d - gr, 0.0) / u_max, _Child(ch)) for d, ch in zip(dist, self.cfg.planner.trims, strict=True)]
         fan = waypoint_fan(self._circles, pose, tables.wps, skip_within_m=1e-6)
         if fan.target:
             ok = tables.heur.segments_clear(fan.starts, fan.ends).tolist()
