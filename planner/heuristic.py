@@ -355,10 +355,32 @@ class Heuristic:
             return ok
         a, b = self.nodes[i], self.nodes[j]
         d = b - a
+        # a pair of neighbours on its polygon runs along the edge between them (its padded column): a sample
+        # point _strictly_inside finds on that edge is not strictly inside (whatever the other edges)
+        own = self._owner()[i]
+        size = np.array([len(p) for p in self.polys])[own]
+        first = np.array([0] + [len(p) for p in self.polys]).cumsum()[own] + 1
+        ci, cj = i - first, j - first
+        col = np.where((ci + 1) % size == cj, ci, np.where((cj + 1) % size == ci, cj, -1))
+        eax, eay, ebx, eby, _, _ = self._pad
+        lox, hix, loy, hiy = self.lo[:, 0], self.hi[:, 0], self.lo[:, 1], self.hi[:, 1]
         for s in (0.5, 0.25, 0.75):
             k = np.flatnonzero(ok)
             m = a[k] + s * d[k]
-            pt, poly = np.nonzero(np.all((self.lo[None] <= m[:, None]) & (m[:, None] <= self.hi[None]), axis=2))
+            mx, my = m[:, 0:1], m[:, 1:2]
+            pt, poly = np.nonzero((lox <= mx) & (mx <= hix) & (loy <= my) & (my <= hiy))
+            e = col[k[pt]]
+            along = np.flatnonzero((poly == own[k[pt]]) & (e >= 0))
+            if len(along):
+                q, e = poly[along], e[along]
+                x0, y0, x1, y1 = eax[q, e], eay[q, e], ebx[q, e], eby[q, e]
+                x, y = m[pt[along], 0], m[pt[along], 1]
+                cross = (x1 - x0) * (y - y0) - (y1 - y0) * (x - x0)
+                on_edge = (np.abs(cross) < 1e-12) & (np.minimum(x0, x1) - 1e-12 <= x) & (x <= np.maximum(x0, x1) + 1e-12) & \
+                          (np.minimum(y0, y1) - 1e-12 <= y) & (y <= np.maximum(y0, y1) + 1e-12)
+                rest = np.ones(len(pt), dtype=bool)
+                rest[along[on_edge]] = False
+                pt, poly = pt[rest], poly[rest]
             inside = self._strictly_inside_many(m[pt], poly)
             ok[k[pt[inside]]] = False
         k = np.flatnonzero(ok & ~every_edge)
