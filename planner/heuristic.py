@@ -507,17 +507,21 @@ class Heuristic:
             return math.inf
         if len(self.ea) == 0:
             return max(0.0, float(total[order[0]]) - self.goal_radius)
-        # the batches of 8, 32, 128, ... of segments_clear(x, nodes) (_clear_from: the same answers)
+        # the batches of 8, 32, 128, ... of segments_clear(x, nodes), each with its pruning (every edge for
+        # a batch of c with c * edges <= 4096): _clear_from, the same answers
         x0, y0 = float(x[0]), float(x[1])
         t = self._table()
         eax, eay, _, _, ex, ey = self._pad
         c3 = ex * (y0 - eay) - ey * (x0 - eax)  # x's side of every padded edge's line (segments_clear's c3)
         side = (c3 > _EPS).view(np.int8) - (c3 < -_EPS).view(np.int8)
+        gx, gy = t.centre[:, 0] - x0, t.centre[:, 1] - y0
+        query = (x0, y0, side, gx, gy, np.abs(gx) + np.abs(gy) + t.rad)
+        n_edges = len(self.ea)
         start = 0
         batch = 8
         while start < len(order):
             idx = order[start:start + batch]
-            ok = self._clear_from(x0, y0, side, self._finite_index[idx], len(idx) * len(self.ea) <= 4096, t)
+            ok = self._clear_from(query, self._finite_index[idx], len(idx) * n_edges <= 4096, t)
             hit = np.flatnonzero(ok)
             if hit.size:
                 return max(0.0, float(total[idx[hit[0]]]) - self.goal_radius)
@@ -525,29 +529,27 @@ class Heuristic:
             batch *= 4
         return math.inf
 
-    def _clear_from(self, x0: float, y0: float, side: NDArray[np.int8], nodes: NDArray[np.intp], every_edge: bool,
-                    t: _PairTables) -> NDArray[np.bool_]:
-        """segments_clear((x0, y0) broadcast, self.nodes[nodes]) for one call's segments: no proper crossing
-        with an edge of any polygon (every_edge: the unpruned path) or of a polygon whose box meets the
-        segment's (the pruned path); polygons the segment's line passes far from are left out (_near's
-        margin), the others tested per padded edge (_crosses' arithmetic, `side`: (x0, y0)'s sides)."""
+    def _clear_from(self, query: tuple[float, float, NDArray[np.int8], FloatArray, FloatArray, FloatArray],
+                    nodes: NDArray[np.intp], every_edge: bool, t: _PairTables) -> NDArray[np.bool_]:
+        """segments_clear from the query point (x0, y0) to self.nodes[nodes], each segment as its call
+        tests it: no proper crossing with an edge of any polygon (every_edge: the unpruned path) or of a
+        polygon whose box meets the segment's (the pruned path); polygons the segment's line passes far
+        from are left out (_near's margin), the others tested per padded edge (_crosses' arithmetic).
+        `query`: (x0, y0), its sides of the padded edges' lines, the box centres relative to it (gx, gy)
+        and |gx| + |gy| + radius."""
+        x0, y0, side, gx, gy, spread = query
         bx, by = t.x[nodes], t.y[nodes]
-        n_poly = len(t.rad)
-        if every_edge:
-            k, p = np.divmod(np.arange(len(nodes) * n_poly), n_poly)
-        else:
+        dx, dy = bx - x0, by - y0
+        dxc, dyc = dx[:, None], dy[:, None]
+        reach = np.sqrt(dxc * dxc + dyc * dyc) * t.rad * (1.0 + 1e-9) + 1e-9 * ((np.abs(dxc) + np.abs(dyc)) * spread + 1.0)
+        near = np.abs(dxc * gy - dyc * gx) <= reach
+        if not every_edge:
             lox, hix = np.minimum(x0, bx)[:, None], np.maximum(x0, bx)[:, None]
             loy, hiy = np.minimum(y0, by)[:, None], np.maximum(y0, by)[:, None]
-            k, p = np.nonzero((lox <= t.hi[:, 0]) & (hix >= t.lo[:, 0]) & (loy <= t.hi[:, 1]) & (hiy >= t.lo[:, 1]))
-        dx, dy = bx[k] - x0, by[k] - y0
-        gx, gy = t.centre[p, 0] - x0, t.centre[p, 1] - y0
-        rad = t.rad[p]
-        reach = np.sqrt(dx * dx + dy * dy) * rad * (1.0 + 1e-9) + \
-            1e-9 * ((np.abs(dx) + np.abs(dy)) * (np.abs(gx) + np.abs(gy) + rad) + 1.0)
-        near = np.flatnonzero(np.abs(dx * gy - dy * gx) <= reach)
-        k, p = k[near], p[near]
-        dx, dy = dx[near, None], dy[near, None]
-        c = dx * (t.vy[p] - y0) - dy * (t.vx[p] - x0)
+            near &= (lox <= t.hi[:, 0]) & (hix >= t.lo[:, 0]) & (loy <= t.hi[:, 1]) & (hiy >= t.lo[:, 1])
+        k, p = np.nonzero(near)
+        dxk, dyk = dxc[k], dyc[k]
+        c = dxk * (t.vy[p] - y0) - dyk * (t.vx[p] - x0)
         sign = (c > _EPS).view(np.int8) - (c < -_EPS).view(np.int8)
         s12 = sign[:, :-1] * sign[:, 1:]
         s34 = side[p] * t.side[nodes[k], p]
