@@ -445,18 +445,19 @@ class Heuristic:
             sel = np.flatnonzero((at_row & at_row.T).ravel()[iu * n + ju])
         # the full matrix's weights |n_i - n_j| (np.hypot, even in the difference) where needed; a
         # lower bound elsewhere
-        length = np.full(len(iu), np.nan)
         approx = np.sqrt(dx * dx + dy * dy)
         tested = np.zeros(len(iu), dtype=bool)
-        seen = np.zeros(len(iu), dtype=bool)
+        seen: list[NDArray[np.intp]] = []   # the visible pairs found so far, and their lengths
+        lengths: list[FloatArray] = []
         C = np.zeros(0)
         while True:
             vis = sel[self._pairs_visible(iu[sel], ju[sel])]
             tested[sel] = True
             if len(vis) or len(C) == 0:  # else the distances stay, and every pair that could lower one is tested
-                seen[vis] = True
-                length[vis] = np.hypot(dx[vis], dy[vis])
-                C = self._graph_distances(iu[seen], ju[seen], length[seen], n)
+                seen.append(vis)
+                lengths.append(np.hypot(dx[vis], dy[vis]))
+                found = np.concatenate(seen)
+                C = self._graph_distances(iu[found], ju[found], np.concatenate(lengths), n)
             sel = self._lowering(C[iu], C[ju], approx, tested)
             if len(sel):
                 w = np.hypot(dx[sel], dy[sel])
