@@ -355,10 +355,32 @@ class Heuristic:
             return ok
         a, b = self.nodes[i], self.nodes[j]
         d = b - a
+        # a pair of neighbours on its polygon runs along the edge between them (its padded column): a sample
+        # point _strictly_inside finds on that edge is not strictly inside (whatever the other edges)
+        own = self._owner()[i]
+        size = np.array([len(p) for p in self.polys])[own]
+        first = np.array([0] + [len(p) for p in self.polys]).cumsum()[own] + 1
+        ci, cj = i - first, j - first
+        col = np.where((ci + 1) % size == cj, ci, np.where((cj + 1) % size == ci, cj, -1))
+        eax, eay, ebx, eby, _, _ = self._pad
+        lox, hix, loy, hiy = self.lo[:, 0], self.hi[:, 0], self.lo[:, 1], self.hi[:, 1]
         for s in (0.5, 0.25, 0.75):
             k = np.flatnonzero(ok)
             m = a[k] + s * d[k]
-            pt, poly = np.nonzero(np.all((self.lo[None] <= m[:, None]) & (m[:, None] <= self.hi[None]), axis=2))
+            mx, my = m[:, 0:1], m[:, 1:2]
+            pt, poly = np.nonzero((lox <= mx) & (mx <= hix) & (loy <= my) & (my <= hiy))
+            e = col[k[pt]]
+            along = np.flatnonzero((poly == own[k[pt]]) & (e >= 0))
+            if len(along):
+                q, e = poly[along], e[along]
+                x0, y0, x1, y1 = eax[q, e], eay[q, e], ebx[q, e], eby[q, e]
+                x, y = m[pt[along], 0], m[pt[along], 1]
+                cross = (x1 - x0) * (y - y0) - (y1 - y0) * (x - x0)
+                on_edge = (np.abs(cross) < 1e-12) & (np.minimum(x0, x1) - 1e-12 <= x) & (x <= np.maximum(x0, x1) + 1e-12) & \
+                          (np.minimum(y0, y1) - 1e-12 <= y) & (y <= np.maximum(y0, y1) + 1e-12)
+                rest = np.ones(len(pt), dtype=bool)
+                rest[along[on_edge]] = False
+                pt, poly = pt[rest], poly[rest]
             inside = self._strictly_inside_many(m[pt], poly)
             ok[k[pt[inside]]] = False
         k = np.flatnonzero(ok & ~every_edge)
@@ -423,18 +445,19 @@ class Heuristic:
             sel = np.flatnonzero((at_row & at_row.T).ravel()[iu * n + ju])
         # the full matrix's weights |n_i - n_j| (np.hypot, even in the difference) where needed; a
         # lower bound elsewhere
-        length = np.full(len(iu), np.nan)
         approx = np.sqrt(dx * dx + dy * dy)
         tested = np.zeros(len(iu), dtype=bool)
-        seen = np.zeros(len(iu), dtype=bool)
+        seen: list[NDArray[np.intp]] = []   # the visible pairs found so far, and their lengths
+        lengths: list[FloatArray] = []
         C = np.zeros(0)
         while True:
             vis = sel[self._pairs_visible(iu[sel], ju[sel])]
             tested[sel] = True
             if len(vis) or len(C) == 0:  # else the distances stay, and every pair that could lower one is tested
-                seen[vis] = True
-                length[vis] = np.hypot(dx[vis], dy[vis])
-                C = self._graph_distances(iu[seen], ju[seen], length[seen], n)
+                seen.append(vis)
+                lengths.append(np.hypot(dx[vis], dy[vis]))
+                found = np.concatenate(seen)
+                C = self._graph_distances(iu[found], ju[found], np.concatenate(lengths), n)
             sel = self._lowering(C[iu], C[ju], approx, tested)
             if len(sel):
                 w = np.hypot(dx[sel], dy[sel])
@@ -485,17 +508,21 @@ class Heuristic:
             return math.inf
         if len(self.ea) == 0:
             return max(0.0, float(total[order[0]]) - self.goal_radius)
-        # the batches of 8, 32, 128, ... of segments_clear(x, nodes) (_clear_from: the same answers)
+        # the batches of 8, 32, 128, ... of segments_clear(x, nodes), each with its pruning (every edge for
+        # a batch of c with c * edges <= 4096): _clear_from, the same answers
         x0, y0 = float(x[0]), float(x[1])
         t = self._table()
         eax, eay, _, _, ex, ey = self._pad
         c3 = ex * (y0 - eay) - ey * (x0 - eax)  # x's side of every padded edge's line (segments_clear's c3)
         side = (c3 > _EPS).view(np.int8) - (c3 < -_EPS).view(np.int8)
+        gx, gy = t.centre[:, 0] - x0, t.centre[:, 1] - y0
+        query = (x0, y0, side, gx, gy, np.abs(gx) + np.abs(gy) + t.rad)
+        n_edges = len(self.ea)
         start = 0
         batch = 8
         while start < len(order):
             idx = order[start:start + batch]
-            ok = self._clear_from(x0, y0, side, self._finite_index[idx], len(idx) * len(self.ea) <= 4096, t)
+            ok = self._clear_from(query, self._finite_index[idx], len(idx) * n_edges <= 4096, t)
             hit = np.flatnonzero(ok)
             if hit.size:
                 return max(0.0, float(total[idx[hit[0]]]) - self.goal_radius)
@@ -503,29 +530,27 @@ class Heuristic:
             batch *= 4
         return math.inf
 
-    def _clear_from(self, x0: float, y0: float, side: NDArray[np.int8], nodes: NDArray[np.intp], every_edge: bool,
-                    t: _PairTables) -> NDArray[np.bool_]:
-        """segments_clear((x0, y0) broadcast, self.nodes[nodes]) for one call's segments: no proper crossing
-        with an edge of any polygon (every_edge: the unpruned path) or of a polygon whose box meets the
-        segment's (the pruned path); polygons the segment's line passes far from are left out (_near's
-        margin), the others tested per padded edge (_crosses' arithmetic, `side`: (x0, y0)'s sides)."""
+    def _clear_from(self, query: tuple[float, float, NDArray[np.int8], FloatArray, FloatArray, FloatArray],
+                    nodes: NDArray[np.intp], every_edge: bool, t: _PairTables) -> NDArray[np.bool_]:
+        """segments_clear from the query point (x0, y0) to self.nodes[nodes], each segment as its call
+        tests it: no proper crossing with an edge of any polygon (every_edge: the unpruned path) or of a
+        polygon whose box meets the segment's (the pruned path); polygons the segment's line passes far
+        from are left out (_near's margin), the others tested per padded edge (_crosses' arithmetic).
+        `query`: (x0, y0), its sides of the padded edges' lines, the box centres relative to it (gx, gy)
+        and |gx| + |gy| + radius."""
+        x0, y0, side, gx, gy, spread = query
         bx, by = t.x[nodes], t.y[nodes]
-        n_poly = len(t.rad)
-        if every_edge:
-            k, p = np.divmod(np.arange(len(nodes) * n_poly), n_poly)
-        else:
+        dx, dy = bx - x0, by - y0
+        dxc, dyc = dx[:, None], dy[:, None]
+        reach = np.sqrt(dxc * dxc + dyc * dyc) * t.rad * (1.0 + 1e-9) + 1e-9 * ((np.abs(dxc) + np.abs(dyc)) * spread + 1.0)
+        near = np.abs(dxc * gy - dyc * gx) <= reach
+        if not every_edge:
             lox, hix = np.minimum(x0, bx)[:, None], np.maximum(x0, bx)[:, None]
             loy, hiy = np.minimum(y0, by)[:, None], np.maximum(y0, by)[:, None]
-            k, p = np.nonzero((lox <= t.hi[:, 0]) & (hix >= t.lo[:, 0]) & (loy <= t.hi[:, 1]) & (hiy >= t.lo[:, 1]))
-        dx, dy = bx[k] - x0, by[k] - y0
-        gx, gy = t.centre[p, 0] - x0, t.centre[p, 1] - y0
-        rad = t.rad[p]
-        reach = np.sqrt(dx * dx + dy * dy) * rad * (1.0 + 1e-9) + \
-            1e-9 * ((np.abs(dx) + np.abs(dy)) * (np.abs(gx) + np.abs(gy) + rad) + 1.0)
-        near = np.flatnonzero(np.abs(dx * gy - dy * gx) <= reach)
-        k, p = k[near], p[near]
-        dx, dy = dx[near, None], dy[near, None]
-        c = dx * (t.vy[p] - y0) - dy * (t.vx[p] - x0)
+            near &= (lox <= t.hi[:, 0]) & (hix >= t.lo[:, 0]) & (loy <= t.hi[:, 1]) & (hiy >= t.lo[:, 1])
+        k, p = np.nonzero(near)
+        dxk, dyk = dxc[k], dyc[k]
+        c = dxk * (t.vy[p] - y0) - dyk * (t.vx[p] - x0)
         sign = (c > _EPS).view(np.int8) - (c < -_EPS).view(np.int8)
         s12 = sign[:, :-1] * sign[:, 1:]
         s34 = side[p] * t.side[nodes[k], p]
