@@ -44,7 +44,9 @@ def advance(pose: Pose, nu: FloatArray | tuple[float, float, float], tau: float)
     return Pose(pose.x_m + cp * bx - sp * by, pose.y_m + sp * bx + cp * by, pose.psi_rad + dpsi)
 
 
-def _advance_arrays(pose: Pose, nu: FloatArray, tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+def displacement_arrays(nu: FloatArray | tuple[float, float, float],
+                        tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """displacement at many times tau: the motion (bx, by, heading change) in the start body frame."""
     u, v, r = float(nu[0]), float(nu[1]), float(nu[2])
     if abs(r) < 1e-12:
         bx, by = u * tau, v * tau
@@ -53,8 +55,13 @@ def _advance_arrays(pose: Pose, nu: FloatArray, tau: FloatArray) -> tuple[FloatA
         s, c = np.sin(th), np.cos(th)
         bx = (s * u + (c - 1.0) * v) / r
         by = ((1.0 - c) * u + s * v) / r
+    return bx, by, r * tau
+
+
+def _advance_arrays(pose: Pose, nu: FloatArray, tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    bx, by, dpsi = displacement_arrays(nu, tau)
     cp, sp = math.cos(pose.psi_rad), math.sin(pose.psi_rad)
-    return pose.x_m + cp * bx - sp * by, pose.y_m + sp * bx + cp * by, pose.psi_rad + r * tau
+    return pose.x_m + cp * bx - sp * by, pose.y_m + sp * bx + cp * by, pose.psi_rad + dpsi
 
 
 @dataclass(frozen=True)

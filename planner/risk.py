@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.collision import ALPHA_SKIP, SIGMA_EPS, beyond_reach, bvn_cdf, condition_on_obstacles, truncate_gaussian
-from planner.maneuvers import HEADING, TIME, Maneuver
+from planner.maneuvers import HEADING, TIME, Maneuver, displacement_arrays
 from planner.trims import TrimDesign, TrimLibrary, error_jacobian, error_rhs
 from planner.world import World
 
@@ -164,16 +164,8 @@ def _layout(nu: tuple[float, float, float], T: float, dt_obs: float) -> _Layout:
     grid = np.arange(1, n_grid + 1, dtype=np.float64) * CLOSEST_STEP_S
     if n_grid == 0 or T - float(grid[-1]) > 1e-9:
         grid = np.append(grid, T)
-    tau = np.concatenate([np.cumsum(steps), grid])
-    u, v, r = float(nu[0]), float(nu[1]), float(nu[2])
-    if abs(r) < 1e-12:
-        bx, by = u * tau, v * tau
-    else:
-        th = r * tau
-        s, c = np.sin(th), np.cos(th)
-        bx = (s * u + (c - 1.0) * v) / r
-        by = ((1.0 - c) * u + s * v) / r
-    return _Layout(steps, grid, grid.tolist(), bx, by, r * tau)
+    bx, by, dpsi = displacement_arrays(nu, np.concatenate([np.cumsum(steps), grid]))
+    return _Layout(steps, grid, grid.tolist(), bx, by, dpsi)
 
 
 def _advance(trims: TrimLibrary, trim: TrimDesign, ebar: FloatArray, Sigma: FloatArray,
