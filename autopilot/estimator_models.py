@@ -28,8 +28,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.model import VesselModel
 from planner.schema import Field, parse_table
-from planner.vessel import VesselConfig, VesselModel
+from planner.vessel import VesselConfig
 
 FloatArray = NDArray[np.float64]
 

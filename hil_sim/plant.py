@@ -1,6 +1,6 @@
 """The nonlinear 3-DOF plant, vectorised over many vessels, and the azimuthing thruster actuator.
 
-The same equations as planner.vessel.VesselModel (paper eqs 1-2), integrated at a fixed step:
+The same equations as planner.model.VesselModel (paper eqs 1-2), integrated at a fixed step:
 the deterministic part by the midpoint rule (RK2), the velocity noise by Euler-Maruyama with the
 repo's spectral-density convention (N(0, W h) per step, analytic-risk.md 1.4).  Its parameters may
 differ from the planner's so that model mismatch can be tested.  Heading is kept unwrapped.
@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.vessel import ModelParams, ThrusterParams, VesselModel
+from planner.model import VesselModel
+from planner.vessel import ModelParams, ThrusterParams
 
 FloatArray = NDArray[np.float64]
 

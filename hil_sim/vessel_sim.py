@@ -221,7 +221,7 @@ class VesselSim:
             X, Y, N = float(X), float(Y), float(N)
             self._cur = tuple(float(c) for c in self.disturbance.current_ne_mps(t_ns))
         gx, gy, gn = thrust * math.cos(az) + X, fy + Y, -self._lt * fy + N
-        # RK2 midpoint (as Plant.step), the model of planner.vessel.VesselModel.forces at nu - nu_current
+        # RK2 midpoint (as Plant.step), the model of planner.model.VesselModel.forces at nu - nu_current
         m11, m22, m33 = self._m
         xu, yv, yr, nv, nr = self._dl
         xuu, yvv, nrr = self._dq

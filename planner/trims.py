@@ -25,7 +25,8 @@ from scipy.optimize import brentq
 
 from planner.errors import ModelError
 from planner.lqr import LqrDesign, design_lqr
-from planner.vessel import TRIM_LETTERS, VesselConfig, VesselModel
+from planner.model import VesselModel
+from planner.vessel import TRIM_LETTERS, VesselConfig
 
 try:  # scipy.linalg.expm's own Pade steps: its bandwidth test and input checks are half its cost at 13x13
     from scipy.linalg._matfuncs_expm import pade_UV_calc as _pade_uv

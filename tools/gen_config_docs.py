@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.config import builtin_text
+from planner.model import VesselModel
 from planner.schema import reference_table
 from planner.trims import steady_sway
-from planner.vessel import SECTIONS, VesselModel, vessel_from_dict
+from planner.vessel import SECTIONS, vessel_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "vessel-config.md"
@@ -79,7 +80,7 @@ def render() -> str:
         "",
     ]
     lines += ["> " + line if line else ">" for line in _header_comment(text)]
-    lines += ["", "Derived from those numbers with the planner's model (`planner.vessel.VesselModel`):", ""]
+    lines += ["", "Derived from those numbers with the planner's model (`planner.model.VesselModel`):", ""]
     lines += _basis(builtin)
     lines += [
         "",

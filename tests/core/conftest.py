@@ -5,8 +5,9 @@ from __future__ import annotations
 import pytest
 
 from autopilot.config import load_vessel
+from planner.model import VesselModel
 from planner.trims import TrimLibrary
-from planner.vessel import VesselConfig, VesselModel
+from planner.vessel import VesselConfig
 
 
 @pytest.fixture(scope="session")

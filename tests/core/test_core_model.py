@@ -10,8 +10,9 @@ import pytest
 from _core_helpers import central_diff
 from scipy import integrate, stats
 
+from planner.model import VesselModel, expected_abs_slope, expected_abs_square
 from planner.trims import GRID, TrimLibrary, error_jacobian, error_rhs, stat_linearize, steady_sway
-from planner.vessel import VesselConfig, VesselModel, expected_abs_slope, expected_abs_square
+from planner.vessel import VesselConfig
 
 LETTERS = list(GRID)
 RNG_SEED = 20091216

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
+from planner.model import VesselModel, expected_abs_moments, expected_abs_slope, expected_abs_square
 from planner.trims import GRID, TrimDesign, TrimLibrary, stat_linearize, stat_linearize_point, van_loan
-from planner.vessel import VesselModel, expected_abs_moments, expected_abs_slope, expected_abs_square
 
 LETTERS = list(GRID)
 RTOL = 1e-12

@@ -36,7 +36,7 @@ from autopilot.config import load_vessel
 from hil_sim.sim_config import parse_sim
 from hil_sim.vessel_sim import VesselSim
 from hil_sim.waves import WaveDisturbance, force_coefficients
-from planner.vessel import VesselModel
+from planner.model import VesselModel
 
 VESSEL = load_vessel(None)
 PAPER_WAVE = {"kind": "regular", "freq_hz": 2.4, "height_m": 0.02, "wavelength_m": 0.27,

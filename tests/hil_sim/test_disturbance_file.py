@@ -23,7 +23,7 @@ from hil_sim.disturbance_file import (
 )
 from hil_sim.waves import BoxHull, Current, WaveDisturbance, irregular_sea, regular_wave
 from hil_sim.waves_cli import main, paper_record
-from planner.vessel import VesselModel
+from planner.model import VesselModel
 
 VESSEL = load_vessel(None)
 HULL = BoxHull.from_vessel(VESSEL, 0.05)

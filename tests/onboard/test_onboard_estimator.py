@@ -15,7 +15,8 @@ from autopilot.estimator import StateEstimator
 from autopilot.estimator_models import VesselDynamics, wrap_pi
 from autopilot.messages import GnssFix, HeadingMeasurement, NavState, YawRateMeasurement
 from hil_sim.plant import Plant
-from planner.vessel import VesselConfig, VesselModel
+from planner.model import VesselModel
+from planner.vessel import VesselConfig
 
 MS = 1_000_000
 GNSS_SD, HEADING_SD, GYRO_SD = 0.02, math.radians(1.0), math.radians(0.2)
