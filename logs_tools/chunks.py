@@ -18,6 +18,7 @@ from typing import IO, Any
 
 from planner.errors import RiskpilotError
 
+_loads: Callable[[bytes], Any]
 try:  # msgspec decodes JSON about twice as fast; optional
     import msgspec
 
@@ -52,7 +53,8 @@ def _decompress(comp: str, data: bytes, size: int, path: Path) -> bytes:
     if comp == "lz4":
         import lz4.frame
 
-        return lz4.frame.decompress(data)
+        out: bytes = lz4.frame.decompress(data)
+        return out
     raise ChunkError(f"{path}: uses the compression {comp!r}, which riskpilot log cannot read")
 
 

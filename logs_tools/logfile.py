@@ -23,6 +23,7 @@ from typing import Any
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.summary import Summary
 
 from autopilot.loop_config import LoopConfig, loop_config_from_dict
 from logs_tools.recover import MCAP_MAGIC, check_mcap_start
@@ -64,14 +65,15 @@ class LogFile:
         self._f = self.path.open("rb")
         try:
             self._reader = make_reader(self._f)
-            self.summary = self._reader.get_summary()
+            summary = self._reader.get_summary()
         except (McapError, ValueError, EOFError, KeyError) as exc:
             self._f.close()
             raise LogError(f"{self.path}: is damaged (its summary cannot be read: {type(exc).__name__}); "
                            f"{_recover_hint(self.path)}") from None
-        if self.summary is None:
+        if summary is None:
             self._f.close()
             raise LogError(f"{self.path}: has no summary section; {_recover_hint(self.path)}")
+        self.summary: Summary = summary
         self._meta: dict[str, dict[str, str]] | None = None
 
     def close(self) -> None:
@@ -103,7 +105,8 @@ class LogFile:
                 sch = s.schemas.get(ch.schema_id)
                 if sch is not None and sch.encoding == "jsonschema":
                     try:
-                        return json.loads(sch.data)
+                        out: dict[str, Any] | None = json.loads(sch.data)
+                        return out
                     except ValueError:
                         return None
         return None

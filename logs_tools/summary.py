@@ -55,7 +55,8 @@ class Summariser:
         self._rows: list[tuple[Any, ...]] = []
         self._ints: list[tuple[int, int, int, int]] = []
         self.n = 0
-        self.first_t = self.last_t = None
+        self.first_t: int | None = None
+        self.last_t: int | None = None
         self.prev_cycle: int | None = None
         self.prev_xy: tuple[float, float] | None = None
         self.prev_t: int | None = None
@@ -158,9 +159,9 @@ class Summariser:
         if self.clear is not None and ok.any():
             c = np.full(len(a), math.inf)
             c[ok] = self.clear.of(x[ok], y[ok])
-            k = int(np.argmin(c))
-            if c[k] < self.min_clear:
-                self.min_clear, self.min_clear_t = float(c[k]), int(t[k])
+            kmin = int(np.argmin(c))
+            if c[kmin] < self.min_clear:
+                self.min_clear, self.min_clear_t = float(c[kmin]), int(t[kmin])
             hit, near = c < 0.0, c < self.near_miss_m
             self.collision_cycles += int(hit.sum())
             self.collision_episodes += int((hit & ~np.concatenate([[self.in_collision], hit[:-1]])).sum())
@@ -290,7 +291,8 @@ class Summariser:
     def _loop(self, span: float) -> dict[str, Any]:
         rate = (self.n - 1) / span if span > 0 and self.n > 1 else None
         nominal = 1e9 / self.period_ns if self.period_ns else None
-        out = {"nominal_rate_hz": _r(nominal, 3) if nominal else None, "achieved_rate_hz": _r(rate, 3) if rate else None,
+        out: dict[str, Any] = {
+               "nominal_rate_hz": _r(nominal, 3) if nominal else None, "achieved_rate_hz": _r(rate, 3) if rate else None,
                "jitter_p50_ms": _r(self.late.percentile(50) * 1e3, 3),
                "jitter_p99_ms": _r(self.late.percentile(99) * 1e3, 3),
                "jitter_max_ms": _r(self.late.max * 1e3, 3), "compute_p99_ms": _r(self.compute.percentile(99) * 1e3, 3),

@@ -9,7 +9,7 @@ from typing import Any
 try:
     import msgspec
 except ImportError:  # pragma: no cover - depends on the environment
-    msgspec = None
+    msgspec = None  # type: ignore[assignment]
 
 if msgspec is not None:
     F = float | None

@@ -7,6 +7,8 @@ import json
 import math
 from typing import Any
 
+import numpy as np
+
 from autopilot.clock import MonotonicClock
 from autopilot.scenario import load_scenario
 from planner.errors import RiskpilotError
@@ -52,7 +54,7 @@ def run_planner(scenario_ref: str, no_risk: bool, record_tree: bool = False,
     limit = cfg.deadline_s if deadline_s is None else deadline_s
     t0 = clock.now_ns()
     budget = Budget(cfg.max_expansions, t0 + int(limit * 1e9) if limit > 0 else None, clock.now_ns)
-    start = initial_state(scenario.start_nu)
+    start = initial_state(np.asarray(scenario.start_nu, dtype=float))
     result = Planner(trims).plan(scenario.world, start, no_risk=no_risk, budget=budget, record_tree=record_tree)
     return scenario, trims, result, (clock.now_ns() - t0) / 1e9
 
