@@ -36,6 +36,30 @@ except ImportError:  # pragma: no cover - a scipy without them: the public expm
 
 FloatArray = NDArray[np.float64]
 
+
+def _fast_expm_works() -> bool:
+    """The private Pade steps, called as _van_loan_exp calls them, give this scipy's expm on a general
+    13x13 test matrix.  Checked once at import: a scipy whose private functions changed their signature
+    or behaviour falls back to the public expm instead of failing or drifting."""
+    if _pade_pick is None or _pade_uv is None:
+        return False
+    M = 0.5 * np.sin(np.arange(169.0)).reshape(13, 13)
+    try:
+        Am = np.empty((5, 13, 13))
+        Am[0] = M
+        m, s = _pade_pick(Am)
+        if not (m >= 0 and _pade_uv(Am, m) == 0):
+            return False
+        F = Am[0].copy()
+        for _ in range(s):
+            F = F @ F
+        return bool(np.allclose(F, sla.expm(M), rtol=1e-12, atol=1e-14))
+    except Exception:  # noqa: BLE001 - any failure of a private API means: do not use it
+        return False
+
+
+FAST_EXPM = _fast_expm_works()
+
 # per trim: cached cell models (13x13 Van Loan matrices, ~1.5 kB) and pieces (~2 kB: Phi keeps its 13x13
 # exponential alive); when full a cache is emptied rather than frozen, so that a long mission's replans, which
 # keep visiting new cells, neither grow memory nor stop caching (<= ~28 MB a trim)
@@ -96,7 +120,7 @@ def _van_loan_exp(M1: FloatArray, h: float) -> Discrete:
     diagonal and A' h holds cos(psi_e) h, sin(psi_e) h above it."""
     n = 6
     F: FloatArray | None = None
-    if _pade_pick is not None:
+    if FAST_EXPM:
         Am = np.empty((5, 2 * n + 1, 2 * n + 1))   # expm's scratch: Am[0] = M in, expm(M) out (s = 0)
         np.multiply(M1, h, out=Am[0])
         m, s = _pade_pick(Am)

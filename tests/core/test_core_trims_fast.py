@@ -147,3 +147,22 @@ def test_the_piece_caches_are_bounded_and_keep_caching_when_full(lib: TrimLibrar
     assert again is not first[0]
     np.testing.assert_array_equal(again.Phi, first[0].Phi)
     np.testing.assert_array_equal(again.Q, first[0].Q)
+
+
+def test_the_private_pade_path_is_checked_at_import_and_the_public_expm_stands_in(
+        lib: TrimLibrary, monkeypatch: pytest.MonkeyPatch) -> None:
+    """On this scipy the import-time check accepts the private Pade steps; without them (FAST_EXPM off, as
+    after a scipy whose private functions changed) a piece comes from scipy.linalg.expm, equal to rounding."""
+    import planner.trims as trims_mod
+
+    assert trims_mod.FAST_EXPM and trims_mod._fast_expm_works()
+    trim = lib["c"]
+    key = _cells(trim, 3, seed=11)[2]
+    M1 = trim._models.get(key)
+    if M1 is None:
+        trim.piece(lib.model, key, 0.5)
+        M1 = trim._models[key]
+    fast = trims_mod._van_loan_exp(M1, 0.75)
+    monkeypatch.setattr(trims_mod, "FAST_EXPM", False)
+    slow = trims_mod._van_loan_exp(M1, 0.75)
+    assert rel_err(slow.Phi, fast.Phi) < RTOL and rel_err(slow.g, fast.g) < RTOL and rel_err(slow.Q, fast.Q) < RTOL
