@@ -100,13 +100,23 @@ def van_loan(A: FloatArray, c: FloatArray, GWG: FloatArray, h: float) -> Discret
 
     with Phi = F22' (transition), Q = Phi F12 (Van Loan) and g' = c' int_0^h e^{A's} ds, i.e.
     g = int_0^h e^{As} ds c (the affine term; exact also for singular A)."""
+    return _discrete_from(np.asarray(sla.expm(van_loan_matrix(A, c, GWG) * h), dtype=float), h)
+
+
+def van_loan_matrix(A: FloatArray, c: FloatArray, GWG: FloatArray) -> FloatArray:
+    """van_loan's M over h = 1 (M h is van_loan's M bit for bit: each block scaled by h)."""
     n = A.shape[0]
     M = np.zeros((2 * n + 1, 2 * n + 1))
-    M[:n, :n] = -A * h
-    M[:n, n:2 * n] = GWG * h
-    M[n:2 * n, n:2 * n] = A.T * h
-    M[2 * n, n:2 * n] = c * h
-    F = sla.expm(M)
+    M[:n, :n] = -A
+    M[:n, n:2 * n] = GWG
+    M[n:2 * n, n:2 * n] = A.T
+    M[2 * n, n:2 * n] = c
+    return M
+
+
+def _discrete_from(F: FloatArray, h: float) -> Discrete:
+    """(Phi, g, Q) over h from the exponential F of van_loan's M: Phi = F22', Q = Phi F12, g' = F[2n, n:2n]."""
+    n = (F.shape[0] - 1) // 2
     Phi = F[n:2 * n, n:2 * n].T
     Q = Phi @ F[:n, n:2 * n]
     return Discrete(h, Phi, F[2 * n, n:2 * n].copy(), 0.5 * (Q + Q.T))
@@ -130,9 +140,7 @@ def _van_loan_exp(M1: FloatArray, h: float) -> Discrete:
                 F = F @ F
     if F is None:  # pragma: no cover - no such scipy, or an allocation/LAPACK failure that expm reports
         F = np.asarray(sla.expm(M1 * h), dtype=float)
-    Phi = F[n:2 * n, n:2 * n].T
-    Q = Phi @ F[:n, n:2 * n]
-    return Discrete(h, Phi, F[2 * n, n:2 * n].copy(), 0.5 * (Q + Q.T))
+    return _discrete_from(F, h)
 
 
 @dataclass(frozen=True)
@@ -147,7 +155,6 @@ class PointConstants:
     bK: list[list[float]]           # b K, as error_jacobian computes it
     m: tuple[float, ...]            # model.m
     arm: float                      # B_t[2, 1] = -l_t
-    M1_noise: FloatArray            # van_loan's M over h = 1 with only its noise block G W G'
 
 
 @dataclass
@@ -224,7 +231,7 @@ class TrimDesign:
             k0, k1, k2, k3, k4, k5, k6 = key
             A, c = stat_linearize_point(model, self, (k0 / 1e3, k1 / 1e3, k2 / 500.0, 0.0, 0.0, k3 / 500.0),
                                         (k4 / 500.0, k5 / 500.0, k6 / 200.0))
-            M1 = self._van_loan_m1(model, A, c)
+            M1 = van_loan_matrix(np.array(A), np.array(c), self.GWG)
             if len(self._models) >= MAX_CELL_MODELS:
                 self._models.clear()     # bounded memory; the cells in use come back at ~25 us each
             self._models[key] = M1
@@ -238,22 +245,11 @@ class TrimDesign:
         """The trim's constants as floats for stat_linearize_point with `model` (cached)."""
         k = self._point
         if k is None or k.model is not model:
-            M1 = np.zeros((13, 13))
-            M1[0:6, 6:12] = self.GWG
             k = PointConstants(model, tuple(self.nu_r.tolist()), tuple(self.tau_ss.tolist()),
                                tuple(self.e_off.tolist()), self.K.tolist(), (model.b @ self.K).tolist(),
-                               tuple(model.m.tolist()), float(model.B_t[2, 1]), M1)
+                               tuple(model.m.tolist()), float(model.B_t[2, 1]))
             self._point = k
         return k
-
-    def _van_loan_m1(self, model: VesselModel, A: list[list[float]], c: list[float]) -> FloatArray:
-        """van_loan's M over h = 1 for the affine model (A, c) and this trim's noise."""
-        M1 = self.point_constants(model).M1_noise.copy()
-        Aa = np.array(A)
-        M1[0:6, 0:6] = -Aa
-        M1[6:12, 6:12] = Aa.T
-        M1[12, 6:12] = c
-        return M1
 
     def tau(self, e: FloatArray) -> FloatArray:
         """Control law tau = tau_ss - K (e - e_off), vectorised over leading axes of e (..., 6)."""
