@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from planner.collision import ALPHA_SKIP, SIGMA_EPS, beyond_reach, bvn_cdf, condition_on_obstacles, truncate_gaussian
 from planner.maneuvers import HEADING, TIME, Maneuver, displacement_arrays
-from planner.trims import TrimDesign, TrimLibrary, error_jacobian, error_rhs
+from planner.trims import TrimDesign, TrimLibrary, point_velocity_rows
 from planner.world import World
 
 FloatArray = NDArray[np.float64]
@@ -275,46 +275,14 @@ def _event_rates(trims: TrimLibrary, trim: TrimDesign, m: Maneuver, idx: int,
 
     F is error_rhs at ebar less the reference's own motion and the frame rotation; J is error_jacobian
     with r_r = 0 (the fixed end frame).  Scalar arithmetic (one point; numpy on 3-vectors costs more than
-    the sums), the operations of those functions up to the rounding of numpy's dot products."""
-    model = trims.model
-    k = trim.point_constants(model)
-    e0, e1, e2, e3, e4, e5 = ebar.tolist()
-    u_r, v_r, r_r = k.nu_r
-    u, v, r = u_r + e0, v_r + e1, r_r + e2
-    forces, jac = model.expected_point(u, v, r, 0.0, 0.0, 0.0)     # zero spread: the plain drag
-    o = k.e_off
-    d = (e0 - o[0], e1 - o[1], e2 - o[2], e3 - o[3], e4 - o[4], e5 - o[5])
-    K0, K1 = k.K
-    t0 = k.tau_ss[0] - sum(K0[i] * d[i] for i in range(6))
-    t1 = k.tau_ss[1] - sum(K1[i] * d[i] for i in range(6))
-    cs, sn = math.cos(e5), math.sin(e5)
-    mm = k.m
-    F = np.array([(t0 - forces[0]) / mm[0], (t1 - forces[1]) / mm[1], (k.arm * t1 - forces[2]) / mm[2],
-                  cs * u - sn * v, sn * u + cs * v, e2 + r_r])
-    b0, b1, b2 = k.bK
-    J = np.array([[jac[0][0] - b0[0], jac[0][1] - b0[1], jac[0][2] - b0[2], -b0[3], -b0[4], -b0[5]],
-                  [jac[1][0] - b1[0], jac[1][1] - b1[1], jac[1][2] - b1[2], -b1[3], -b1[4], -b1[5]],
-                  [jac[2][0] - b2[0], jac[2][1] - b2[1], jac[2][2] - b2[2], -b2[3], -b2[4], -b2[5]],
-                  [cs, -sn, 0.0, 0.0, 0.0, -sn * u - cs * v],
-                  [sn, cs, 0.0, 0.0, 0.0, cs * u - sn * v],
-                  [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
-    a_s = float(F[idx])
-    nominal = m.nu_r[2] if idx == 5 else m.nu_r[0]
-    if abs(a_s) < 0.2 * abs(nominal) or a_s * nominal <= 0:
-        a_s = float(nominal)
-    return F, J, a_s
-
-
-def _event_rates_reference(trims: TrimLibrary, trim: TrimDesign, m: Maneuver, idx: int,
-                           ebar: FloatArray) -> tuple[FloatArray, FloatArray, float]:
-    """_event_rates with the vectorised error_rhs and error_jacobian (the definition; tests compare)."""
-    model = trims.model
-    F = error_rhs(model, trim, ebar)
-    # relative to the fixed end pose: drop the reference's own motion and the frame rotation
-    F[3] += trim.u_r - trim.r_r * ebar[4]
-    F[4] += trim.v_r + trim.r_r * ebar[3]
-    F[5] += trim.r_r
-    J = error_jacobian(model, trim.nu_r, 0.0, ebar, trim.K)  # r_r = 0: fixed end frame
+    the sums): the velocity rows of trims.point_velocity_rows at zero spread, the kinematic rows here."""
+    e = tuple(ebar.tolist())
+    rows, f_nu, u, v = point_velocity_rows(trims.model, trim, e, (0.0, 0.0, 0.0))
+    cs, sn = math.cos(e[5]), math.sin(e[5])
+    F = np.array([*f_nu, cs * u - sn * v, sn * u + cs * v, e[2] + trim.r_r])
+    J = np.array(rows + [[cs, -sn, 0.0, 0.0, 0.0, -sn * u - cs * v],
+                         [sn, cs, 0.0, 0.0, 0.0, cs * u - sn * v],
+                         [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
     a_s = float(F[idx])
     nominal = m.nu_r[2] if idx == 5 else m.nu_r[0]
     if abs(a_s) < 0.2 * abs(nominal) or a_s * nominal <= 0:

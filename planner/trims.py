@@ -287,6 +287,29 @@ def error_jacobian(model: VesselModel, nu_r: FloatArray, r_r: float, e_lin: Floa
     return A
 
 
+def point_velocity_rows(model: VesselModel, trim: TrimDesign, e: tuple[float, ...], sd_nu: tuple[float, ...]
+                        ) -> tuple[list[list[float]], tuple[float, float, float], float, float]:
+    """The velocity rows of the closed-loop error model at one error e, in scalar arithmetic: the rows of
+    A_nu (the drag statistically linearised over sd_nu; zero spread: the plain drag) less b K, the rates
+    f_nu = (B_t tau - E[forces]) / m with tau = tau_ss - K (e - e_off), and the velocity (u, v) = nu_r + e."""
+    e0, e1, e2, e3, e4, e5 = e
+    k = trim.point_constants(model)
+    u_r, v_r, r_r = k.nu_r
+    u, v, r = u_r + e0, v_r + e1, r_r + e2
+    F, J = model.expected_point(u, v, r, *sd_nu)
+    b0, b1, b2 = k.bK
+    rows = [[J[0][0] - b0[0], J[0][1] - b0[1], J[0][2] - b0[2], -b0[3], -b0[4], -b0[5]],
+            [J[1][0] - b1[0], J[1][1] - b1[1], J[1][2] - b1[2], -b1[3], -b1[4], -b1[5]],
+            [J[2][0] - b2[0], J[2][1] - b2[1], J[2][2] - b2[2], -b2[3], -b2[4], -b2[5]]]
+    o = k.e_off
+    d0, d1, d2, d3, d4, d5 = e0 - o[0], e1 - o[1], e2 - o[2], e3 - o[3], e4 - o[4], e5 - o[5]
+    K0, K1 = k.K
+    t0 = k.tau_ss[0] - (K0[0] * d0 + K0[1] * d1 + K0[2] * d2 + K0[3] * d3 + K0[4] * d4 + K0[5] * d5)
+    t1 = k.tau_ss[1] - (K1[0] * d0 + K1[1] * d1 + K1[2] * d2 + K1[3] * d3 + K1[4] * d4 + K1[5] * d5)
+    m = k.m
+    return rows, ((t0 - F[0]) / m[0], (t1 - F[1]) / m[1], (k.arm * t1 - F[2]) / m[2]), u, v
+
+
 def stat_linearize_point(model: VesselModel, trim: TrimDesign, e_lin: tuple[float, ...],
                          sd_nu: tuple[float, ...]) -> tuple[list[list[float]], list[float]]:
     """stat_linearize in scalar arithmetic, as the rows of A and the list c: the per-cell path of
@@ -294,27 +317,14 @@ def stat_linearize_point(model: VesselModel, trim: TrimDesign, e_lin: tuple[floa
     in the same order as stat_linearize (error_jacobian, error_rhs), up to the rounding of erf, exp and of
     numpy's dot products (a few ulp)."""
     e0, e1, e2, e3, e4, e5 = e_lin
-    k = trim.point_constants(model)
-    u_r, v_r, r_r = k.nu_r
-    u, v, r = u_r + e0, v_r + e1, r_r + e2
-    F, J = model.expected_point(u, v, r, *sd_nu)
+    rows, f_nu, u, v = point_velocity_rows(model, trim, e_lin, sd_nu)
+    u_r, v_r, r_r = trim.point_constants(model).nu_r
     cs, sn = math.cos(e5), math.sin(e5)
-    b0, b1, b2 = k.bK
-    A = [[J[0][0] - b0[0], J[0][1] - b0[1], J[0][2] - b0[2], -b0[3], -b0[4], -b0[5]],
-         [J[1][0] - b1[0], J[1][1] - b1[1], J[1][2] - b1[2], -b1[3], -b1[4], -b1[5]],
-         [J[2][0] - b2[0], J[2][1] - b2[1], J[2][2] - b2[2], -b2[3], -b2[4], -b2[5]],
-         [cs, -sn, 0.0, 0.0, r_r, -sn * u - cs * v],
-         [sn, cs, 0.0, -r_r, 0.0, cs * u - sn * v],
-         [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]
-    # tau = tau_ss - K (e - e_off), f_nu = (B_t tau - E[forces]) / m; the kinematic rows of error_rhs
-    o = k.e_off
-    d0, d1, d2, d3, d4, d5 = e0 - o[0], e1 - o[1], e2 - o[2], e3 - o[3], e4 - o[4], e5 - o[5]
-    K0, K1 = k.K
-    t0 = k.tau_ss[0] - (K0[0] * d0 + K0[1] * d1 + K0[2] * d2 + K0[3] * d3 + K0[4] * d4 + K0[5] * d5)
-    t1 = k.tau_ss[1] - (K1[0] * d0 + K1[1] * d1 + K1[2] * d2 + K1[3] * d3 + K1[4] * d4 + K1[5] * d5)
-    m = k.m
-    f = ((t0 - F[0]) / m[0], (t1 - F[1]) / m[1], (k.arm * t1 - F[2]) / m[2],
-         r_r * e4 + cs * u - sn * v - u_r, -r_r * e3 + sn * u + cs * v - v_r, e2)
+    A = rows + [[cs, -sn, 0.0, 0.0, r_r, -sn * u - cs * v],
+                [sn, cs, 0.0, -r_r, 0.0, cs * u - sn * v],
+                [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]
+    # the kinematic rows of error_rhs
+    f = f_nu + (r_r * e4 + cs * u - sn * v - u_r, -r_r * e3 + sn * u + cs * v - v_r, e2)
     c = [fi - (a[0] * e0 + a[1] * e1 + a[2] * e2 + a[3] * e3 + a[4] * e4 + a[5] * e5) for fi, a in zip(f, A)]
     return A, c
 

@@ -12,7 +12,7 @@ from scipy import stats
 
 from planner.maneuvers import CROSSING, HEADING, Maneuver, make_trim
 from planner.risk import condition_on_obstacles, terminate, truncate_gaussian
-from planner.trims import TrimLibrary, error_jacobian
+from planner.trims import TrimLibrary, error_jacobian, error_rhs
 from planner.world import Goal, MovingObstacle, Pose, World
 
 # ----------------------------------------------------------------------------------------------
@@ -364,13 +364,7 @@ def test_the_termination_transform_matches_monte_carlo_of_its_own_map(lib: TrimL
     ebar = np.array([0.002, -0.003, 0.004, 0.01, -0.02, 0.03])
     e_an, S_an = terminate(lib, m, ebar, Sigma)
 
-    from planner.trims import error_rhs
-
-    F = error_rhs(lib.model, trim, ebar)
-    F[3] += trim.u_r - trim.r_r * ebar[4]
-    F[4] += trim.v_r + trim.r_r * ebar[3]
-    F[5] += trim.r_r
-    J = error_jacobian(lib.model, trim.nu_r, 0.0, ebar, trim.K)
+    F, J, _ = _event_rates_reference(lib, trim, m, 5, ebar)   # the rates from error_rhs / error_jacobian
     a = float(F[5])
     assert a == pytest.approx(trim.r_r, rel=0.2)              # the mean rate is the reliable one here
     rng = np.random.default_rng(9)
@@ -450,10 +444,26 @@ def test_a_corner_is_less_likely_to_be_hit_than_its_tangent_half_plane(lib: Trim
     assert 0.0 < 1.0 - s_corner < 1.0 - s_flat
 
 
+def _event_rates_reference(trims: TrimLibrary, trim, m, idx: int, ebar: np.ndarray):  # type: ignore[no-untyped-def]
+    """Reference copy of terminate's former rates, from the vectorised error_rhs and error_jacobian."""
+    model = trims.model
+    F = error_rhs(model, trim, ebar)
+    # relative to the fixed end pose: drop the reference's own motion and the frame rotation
+    F[3] += trim.u_r - trim.r_r * ebar[4]
+    F[4] += trim.v_r + trim.r_r * ebar[3]
+    F[5] += trim.r_r
+    J = error_jacobian(model, trim.nu_r, 0.0, ebar, trim.K)  # r_r = 0: fixed end frame
+    a_s = float(F[idx])
+    nominal = m.nu_r[2] if idx == 5 else m.nu_r[0]
+    if abs(a_s) < 0.2 * abs(nominal) or a_s * nominal <= 0:
+        a_s = float(nominal)
+    return F, J, a_s
+
+
 def test_the_scalar_event_rates_equal_the_vectorised_definition(lib: TrimLibrary) -> None:
     """terminate's rates in scalar arithmetic agree with error_rhs / error_jacobian (to rounding) for every
     trim, both termination coordinates and errors far from the trim's steady state."""
-    from planner.risk import _event_rates, _event_rates_reference
+    from planner.risk import _event_rates
 
     rng = np.random.default_rng(5)
     for letter in "abcdefghi":
