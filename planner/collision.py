@@ -170,14 +170,20 @@ def _corner_at(corners: list[_Corner | None], n: int, edge: int, t: float) -> _C
     return None if k is None else corners[k]
 
 
+def _skip_distance(Sxx: float, Sxy: float, Syy: float) -> float:
+    """ALPHA_SKIP sd of the position in its widest direction (the 2x2 block's top eigenvalue): every
+    per-obstacle test skips at margin >= ALPHA_SKIP sqrt(n' S n) <= this, so no test beyond it counts."""
+    half_tr, half_df = 0.5 * (Sxx + Syy), 0.5 * (Sxx - Syy)
+    lam_max = half_tr + math.sqrt(half_df * half_df + Sxy * Sxy)
+    return ALPHA_SKIP * math.sqrt(max(lam_max, 0.0))
+
+
 def beyond_reach(clear_ref: float, ebar: FloatArray, Sigma: FloatArray) -> bool:
     """condition_on_obstacles' broad phase from a lower bound `clear_ref` on the static clearance at the
     *reference* position: the mean lies within |p_e| of it (clearance is 1-Lipschitz), so if even then
     nothing is within ALPHA_SKIP sd of the mean, every test would skip (survival 1, statistics unchanged)."""
-    Sxx, Sxy, Syy = float(Sigma[3, 3]), float(Sigma[3, 4]), float(Sigma[4, 4])
-    half_tr, half_df = 0.5 * (Sxx + Syy), 0.5 * (Sxx - Syy)
-    lam_max = half_tr + math.sqrt(half_df * half_df + Sxy * Sxy)
-    return clear_ref - math.hypot(float(ebar[3]), float(ebar[4])) > ALPHA_SKIP * math.sqrt(max(lam_max, 0.0))
+    skip = _skip_distance(float(Sigma[3, 3]), float(Sigma[3, 4]), float(Sigma[4, 4]))
+    return clear_ref - math.hypot(float(ebar[3]), float(ebar[4])) > skip
 
 
 def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: FloatArray,
@@ -194,11 +200,7 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: Fl
     p_hat = np.array([hx, hy])
     radius = world.footprint_radius_m
     Sxx, Sxy, Syy = float(Sigma[3, 3]), float(Sigma[3, 4]), float(Sigma[4, 4])
-    # the largest position variance over directions (the 2x2 block's top eigenvalue): every per-obstacle
-    # test below skips at margin >= ALPHA_SKIP sqrt(n' S n) <= ALPHA_SKIP sqrt(lam_max), so this reach loses none
-    half_tr, half_df = 0.5 * (Sxx + Syy), 0.5 * (Sxx - Syy)
-    lam_max = half_tr + math.sqrt(half_df * half_df + Sxy * Sxy)
-    reach = radius + ALPHA_SKIP * math.sqrt(max(lam_max, 0.0))  # >= 8 sd in any direction
+    reach = radius + _skip_distance(Sxx, Sxy, Syy)  # >= 8 sd in any direction: farther, no test counts
     if not world.moving_edges.n_poly and world.clearance_field().lower_bound(hx, hy) > reach - radius:
         return ebar, Sigma, 1.0  # broad phase: nothing within 8 sd of the mean (static clearance grid)
     tests: list[tuple[float, float, float, float]] = []  # (margin, n_ref_x, n_ref_y, d)
