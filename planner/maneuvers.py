@@ -149,7 +149,7 @@ def waypoint_fan(turns: list[TurnCircle], start: Pose, targets: FloatArray,
     """
     x0, y0, psi0 = start.x_m, start.y_m, start.psi_rad
     c0, s0 = math.cos(psi0), math.sin(psi0)
-    cos, sin, atan2, asin, hypot, pi = math.cos, math.sin, math.atan2, math.asin, math.hypot, math.pi
+    cos, atan2, asin, hypot, pi = math.cos, math.atan2, math.asin, math.hypot, math.pi
     # per turn: its index, circle centre and constants (unpacked once per call)
     circles = [(j, x0 + c0 * t.bx - s0 * t.by, y0 + s0 * t.bx + c0 * t.by, t.rho_sin, t.rho_cos + 1e-9, t.nu[0], t.nu[1],
                 t.nu[2], t.period, t.period - 1e-9) for j, t in enumerate(turns)]
@@ -173,13 +173,9 @@ def waypoint_fan(turns: list[TurnCircle], start: Pose, targets: FloatArray,
             delta = atan2(dy, dx)
             a = asin(ratio)
             best: float | None = None
-            # the two headings that point the vessel's line at the target; one ahead of it is kept
-            psi = delta - a
-            if not dist * cos(delta - psi) <= ahead:
-                tau = ((psi - psi0) / r) % period
-                best = 0.0 if tau > wrap else tau
-            psi = delta - pi + a
-            if not dist * cos(delta - psi) <= ahead:
+            for psi in (delta - a, delta - pi + a):      # the two headings pointing the vessel's line at it
+                if dist * cos(delta - psi) <= ahead:
+                    continue  # the target would be behind the vessel
                 tau = ((psi - psi0) / r) % period
                 if tau > wrap:
                     tau = 0.0
@@ -187,13 +183,7 @@ def waypoint_fan(turns: list[TurnCircle], start: Pose, targets: FloatArray,
                     best = tau
             if best is None:
                 continue
-            # the turn's end pose, as advance(start, nu, best) (displacement written out)
-            if abs(r) < 1e-12:
-                bx, by, dpsi = u * best, v * best, r * best
-            else:
-                th = r * best
-                sn, cs = sin(th), cos(th)
-                bx, by, dpsi = (sn * u + (cs - 1.0) * v) / r, ((1.0 - cs) * u + sn * v) / r, r * best
+            bx, by, dpsi = displacement((u, v, r), best)  # the turn's end pose, as advance(start, nu, best)
             out_k.append(k)
             out_j.append(j)
             out_tau.append(best)

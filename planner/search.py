@@ -169,8 +169,8 @@ class Planner:
         cfg = self.cfg.planner
         # the fixed trims' motion over trim_duration_s in the start body frame (make_trim's end pose)
         fixed = [displacement(trims[ch].nu_r, cfg.trim_duration_s) for ch in cfg.trims]
-        self._fixed_bx = np.array([d[0] for d in fixed])
-        self._fixed_by = np.array([d[1] for d in fixed])
+        self._fixed_bx = [d[0] for d in fixed]
+        self._fixed_by = [d[1] for d in fixed]
         circles = [(trims[ch], TurnCircle.of(trims[ch])) for ch in cfg.turn_trims]
         self._turns = [t for t, c in circles if c is not None]
         self._circles = [c for _, c in circles if c is not None]
@@ -353,7 +353,7 @@ class Planner:
         # the fixed trims' end points, as make_trim (advance) computes them, and their straight-line bounds
         # (scalar arithmetic, np.hypot on the lot)
         gx, gy, gr, u_max = world.goal.x_m, world.goal.y_m, world.goal.radius_m, self.u_max
-        bx, by = self._fixed_bx.tolist(), self._fixed_by.tolist()
+        bx, by = self._fixed_bx, self._fixed_by
         dist = np.hypot([(x + c * p - s * q) - gx for p, q in zip(bx, by, strict=True)],
                         [(y + s * p + c * q) - gy for p, q in zip(bx, by, strict=True)]).tolist()
         out = [(T_trim, max(d - gr, 0.0) / u_max, _Child(ch)) for d, ch in zip(dist, self.cfg.planner.trims, strict=True)]

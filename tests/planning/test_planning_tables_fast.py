@@ -539,7 +539,7 @@ def _fan_key(f: WaypointFan) -> tuple[object, ...]:
 def _ref_fixed_bounds(p: Planner, pose: Pose, world: World) -> list[float]:
     x, y, psi = pose.x_m, pose.y_m, pose.psi_rad
     c, s = math.cos(psi), math.sin(psi)
-    bx, by = p._fixed_bx, p._fixed_by
+    bx, by = np.asarray(p._fixed_bx), np.asarray(p._fixed_by)   # the former arrays
     goal = world.goal
     dist = np.hypot((x + c * bx - s * by) - goal.x_m, (y + s * bx + c * by) - goal.y_m)
     out: list[float] = (np.maximum(dist - goal.radius_m, 0.0) / p.u_max).tolist()
