@@ -22,6 +22,21 @@ def polygon_area(v: FloatArray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
+def stack_rings(polys: list[FloatArray] | tuple[FloatArray, ...]
+                ) -> tuple[FloatArray, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """Polygons' vertices in one array (n, 2), with per polygon its size and first row, and per vertex the
+    rows of its predecessor and successor on its own polygon (np.roll by +1 / -1 of each polygon)."""
+    sizes = np.array([len(p) for p in polys], dtype=np.int64)
+    starts = np.cumsum(sizes) - sizes
+    verts = np.concatenate(polys) if len(polys) else np.zeros((0, 2))
+    idx = np.arange(len(verts))
+    prv, nxt = idx - 1, idx + 1
+    if len(sizes):
+        prv[starts] = starts + sizes - 1
+        nxt[starts + sizes - 1] = starts
+    return verts, sizes, starts, prv, nxt
+
+
 def vertex_at(n_edges: int, edge: int, t: float) -> int | None:
     """The vertex a boundary point (edge, parameter t in [0, 1]) of an n-edge polygon sits on, if any."""
     if t <= 1e-9:

@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.geometry import stack_rings
 from planner.world import World
 
 FloatArray = NDArray[np.float64]
@@ -68,13 +69,7 @@ class VisibilityGraph:
     def __init__(self, world: World) -> None:
         r = world.footprint_radius_m
         self.polys = [inner_cspace_polygon(p, r) for p in world.obstacles]
-        sizes = np.array([len(p) for p in self.polys], dtype=np.int64)
-        starts = np.cumsum(sizes) - sizes
-        verts = np.concatenate(self.polys) if self.polys else np.zeros((0, 2))
-        # each vertex's successor on its polygon (np.roll(p, -1) of each polygon)
-        nxt = np.arange(len(verts)) + 1
-        if len(sizes):
-            nxt[starts + sizes - 1] = starts
+        verts, sizes, starts, _, nxt = stack_rings(self.polys)   # each vertex's successor on its polygon
         self.lo = np.minimum.reduceat(verts, starts, axis=0) if len(sizes) else np.zeros((0, 2))
         self.hi = np.maximum.reduceat(verts, starts, axis=0) if len(sizes) else np.zeros((0, 2))
         self.ea = verts

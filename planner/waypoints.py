@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.geometry import stack_rings
 from planner.world import World
 
 FloatArray = NDArray[np.float64]
@@ -12,15 +13,9 @@ FloatArray = NDArray[np.float64]
 
 def convex_corners(poly: FloatArray) -> list[tuple[FloatArray, FloatArray]]:
     """(vertex, outward unit bisector) of every convex corner of a counter-clockwise polygon."""
-    v, bis = convex_corner_arrays(poly)
-    return list(zip(v, bis, strict=True))
-
-
-def convex_corner_arrays(poly: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """convex_corners as arrays: the convex vertices (k, 2) and their outward unit bisectors (k, 2)."""
-    n = len(poly)
-    k, bis = _corners(poly, (np.arange(n) - 1) % n, (np.arange(n) + 1) % n)
-    return poly[k], bis
+    _, _, _, prv, nxt = stack_rings([poly])
+    k, bis = _corners(poly, prv, nxt)
+    return list(zip(poly[k], bis, strict=True))
 
 
 def _corners(v: FloatArray, prv: NDArray[np.intp], nxt: NDArray[np.intp]) -> tuple[NDArray[np.intp], FloatArray]:
@@ -58,14 +53,7 @@ def waypoint_library(world: World, buffer_m: float) -> FloatArray:
     obs = world.obstacles
     if not obs:
         return world.goal.xy()[None, :].copy()
-    # every obstacle's vertices in one array, with their ring neighbours (np.roll of each polygon)
-    a = np.concatenate(obs)
-    sizes = np.array([len(o) for o in obs])
-    starts = np.cumsum(sizes) - sizes
-    idx = np.arange(len(a))
-    prv, nxt = idx - 1, idx + 1
-    prv[starts] = starts + sizes - 1
-    nxt[starts + sizes - 1] = starts
+    a, sizes, starts, prv, nxt = stack_rings(obs)   # every obstacle's vertices, with their ring neighbours
     k, bis = _corners(a, prv, nxt)
     if len(k) == 0:
         return world.goal.xy()[None, :].copy()
