@@ -8,7 +8,8 @@ import pytest
 from _core_helpers import psd_floor
 from scipy.integrate import solve_ivp
 
-from planner.trims import GRID, Discrete, TrimDesign, TrimLibrary, van_loan
+from planner.discretize import Discrete, van_loan
+from planner.trims import GRID, TrimDesign, TrimLibrary
 
 LETTERS = list(GRID)
 

@@ -9,8 +9,9 @@ import math
 import numpy as np
 import pytest
 
+from planner.discretize import van_loan
 from planner.model import VesselModel, expected_abs_moments, expected_abs_slope, expected_abs_square
-from planner.trims import GRID, TrimDesign, TrimLibrary, stat_linearize, stat_linearize_point, van_loan
+from planner.trims import GRID, TrimDesign, TrimLibrary, stat_linearize, stat_linearize_point
 
 LETTERS = list(GRID)
 RTOL = 1e-12
@@ -153,16 +154,16 @@ def test_the_private_pade_path_is_checked_at_import_and_the_public_expm_stands_i
         lib: TrimLibrary, monkeypatch: pytest.MonkeyPatch) -> None:
     """On this scipy the import-time check accepts the private Pade steps; without them (FAST_EXPM off, as
     after a scipy whose private functions changed) a piece comes from scipy.linalg.expm, equal to rounding."""
-    import planner.trims as trims_mod
+    import planner.discretize as disc
 
-    assert trims_mod.FAST_EXPM and trims_mod._fast_expm_works()
+    assert disc.FAST_EXPM and disc._fast_expm_works()
     trim = lib["c"]
     key = _cells(trim, 3, seed=11)[2]
     M1 = trim._models.get(key)
     if M1 is None:
         trim.piece(lib.model, key, 0.5)
         M1 = trim._models[key]
-    fast = trims_mod._van_loan_exp(M1, 0.75)
-    monkeypatch.setattr(trims_mod, "FAST_EXPM", False)
-    slow = trims_mod._van_loan_exp(M1, 0.75)
+    fast = disc.van_loan_exp(M1, 0.75)
+    monkeypatch.setattr(disc, "FAST_EXPM", False)
+    slow = disc.van_loan_exp(M1, 0.75)
     assert rel_err(slow.Phi, fast.Phi) < RTOL and rel_err(slow.g, fast.g) < RTOL and rel_err(slow.Q, fast.Q) < RTOL
