@@ -110,6 +110,11 @@ def section_optimality() -> None:
                   f" | equal: {'yes' if eq else 'no'}")
 
 
+def _fresh_world(w0: World) -> World:
+    """The same map, start and goal as a new World: no clearance grid yet (a first plan on the map)."""
+    return World(w0.name, w0.start, w0.goal, w0.obstacles, w0.bounds, w0.moving, w0.footprint_radius_m)
+
+
 def _time_plans(name: str, repeats: int) -> None:
     """Three figures: cold (fresh scenario, TrimLibrary and Planner: the first plan after boot, every cache
     empty), first plan (a fresh Planner and World on a TrimLibrary that has planned before: a new map or goal
@@ -130,8 +135,7 @@ def _time_plans(name: str, repeats: int) -> None:
     Planner(trims).plan(sc.world, initial_state(sc.start_nu))
     first: list[float] = []
     for _ in range(repeats):
-        w0 = sc.world
-        w = World(w0.name, w0.start, w0.goal, w0.obstacles, w0.bounds, w0.moving, w0.footprint_radius_m)  # no grid yet
+        w = _fresh_world(sc.world)
         t0 = time.perf_counter()
         Planner(trims).plan(w, initial_state(sc.start_nu))
         first.append(time.perf_counter() - t0)
@@ -192,8 +196,7 @@ def _where_the_time_goes(name: str, repeats: int) -> None:
     rows: dict[str, list[float]] = {}
     try:
         for _ in range(repeats):
-            w0 = sc.world
-            w = World(w0.name, w0.start, w0.goal, w0.obstacles, w0.bounds, w0.moving, w0.footprint_radius_m)
+            w = _fresh_world(sc.world)
             parts.clear()
             t0 = time.perf_counter()
             res = Planner(trims).plan(w, initial_state(sc.start_nu))
