@@ -7,6 +7,10 @@ offset by the footprint radius with its convex corners bevelled (chords of the r
 which lies inside the true C-space obstacle, so any path the vessel can fly is a path around these
 polygons and h never overestimates (admissible).  U_max is the fastest reference speed over
 ground of any trim (sideslip included).  Bounds and moving obstacles are ignored (still admissible).
+
+Given a planner.progress.ProgressBound, h is also at least the time any plan needs to close on the
+goal in a straight line (T >= (d - r_g - slack) / U, obstacles ignored: U = 0.15 m/s, the forward
+speed, where U_max is 0.1566 m/s), and the larger of the two (both admissible) is returned.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra as csgraph_dijkstra
 
+from planner.progress import ProgressBound
 from planner.visibility import _EPS, VisibilityGraph, _PairTables, inner_cspace_polygon
 from planner.world import World
 
@@ -31,9 +36,11 @@ __all__ = ["Heuristic", "VisibilityGraph", "inner_cspace_polygon"]
 class Heuristic(VisibilityGraph):
     """Visibility graph and Dijkstra distances for one (map, goal); `__call__` gives h in seconds."""
 
-    def __init__(self, world: World, u_max: float) -> None:
+    def __init__(self, world: World, u_max: float, progress: ProgressBound | None = None) -> None:
         super().__init__(world)
         self.u_max = u_max
+        self.progress = progress
+        self._goal_xy = (world.goal.x_m, world.goal.y_m)
         e = self.eb - self.ea
         self.C = self._dijkstra()
         finite = np.isfinite(self.C)
@@ -244,4 +251,8 @@ class Heuristic(VisibilityGraph):
         return np.asarray(~proper.any(axis=1), dtype=bool)
 
     def __call__(self, x: FloatArray) -> float:
-        return self.distance(x) / self.u_max
+        h = self.distance(x) / self.u_max
+        if self.progress is None:
+            return h
+        return max(h, self.progress.time_s(math.hypot(float(x[0]) - self._goal_xy[0], float(x[1]) - self._goal_xy[1])
+                                           - self.goal_radius))

@@ -1,7 +1,8 @@
 """Risk-aware A* over partial plans (paper Algorithm 1), with lazy evaluation and typed results. Pure.
 
 Children are queued first, unbuilt, with a cheap admissible bound (duration so far over the
-parent's survival, plus the heuristic at a waypoint or the straight-line time to the goal); only
+parent's survival, plus the heuristic at a waypoint or the straight-line time to the goal, at U_max
+and by the progress bound of planner.progress); only
 when a child reaches the front of the queue are its maneuvers made, its nominal reference checked
 against the obstacles (with the footprint), its error statistics and P(hit) propagated
 (planner.risk), and its visibility-graph heuristic computed; it is then queued again with its true
@@ -25,6 +26,7 @@ from numpy.typing import NDArray
 from planner.heuristic import Heuristic
 from planner.maneuvers import Maneuver, TurnCircle, WaypointFan, displacement, make_trim, waypoint_fan, waypoint_pair
 from planner.plan import Plan
+from planner.progress import progress_bound
 from planner.reference_check import reference_clear
 from planner.risk import PlanRisk, StatState, evaluate_plan, initial_state, propagate_maneuver
 from planner.trims import TrimDesign, TrimLibrary
@@ -166,6 +168,8 @@ class Planner:
         self._goals: dict[tuple[object, ...], bool] = {}
         self._fields: dict[tuple[object, ...], ClearanceField] = {}
         self.u_max = max(float(np.hypot(t.nu_r[0], t.nu_r[1])) for t in trims.trims.values())
+        # no plan closes on the goal faster than this for long (planner.progress): h's straight-line part
+        self.progress = progress_bound((t.u_r, t.v_r, t.r_r) for t in trims.trims.values())
         cfg = self.cfg.planner
         # the fixed trims' motion over trim_duration_s in the start body frame (make_trim's end pose)
         fixed = [displacement(trims[ch].nu_r, cfg.trim_duration_s) for ch in cfg.trims]
@@ -199,7 +203,7 @@ class Planner:
     def _tables(self, world: World, key: tuple[object, ...]) -> _Tables:
         hit = self._maps.get(key)
         if hit is None:
-            heur = Heuristic(world, self.u_max)
+            heur = Heuristic(world, self.u_max, self.progress)
             wps = waypoint_library(world, self.cfg.planner.waypoint_buffer_m)
             hit = _Tables(heur, wps, wps[:, 0].tolist(), wps[:, 1].tolist(), [heur(w) for w in wps])
             if len(self._maps) > 16:
@@ -353,10 +357,13 @@ class Planner:
         # the fixed trims' end points, as make_trim (advance) computes them, and their straight-line bounds
         # (scalar arithmetic, np.hypot on the lot)
         gx, gy, gr, u_max = world.goal.x_m, world.goal.y_m, world.goal.radius_m, self.u_max
+        u_prog, slack = self.progress.speed_mps, self.progress.slack_m
         bx, by = self._fixed_bx, self._fixed_by
         dist = np.hypot([(x + c * p - s * q) - gx for p, q in zip(bx, by, strict=True)],
                         [(y + s * p + c * q) - gy for p, q in zip(bx, by, strict=True)]).tolist()
-        out = [(T_trim, max(d - gr, 0.0) / u_max, _Child(ch)) for d, ch in zip(dist, self.cfg.planner.trims, strict=True)]
+        # the straight-line parts of the heuristic (Heuristic.__call__): over U_max, and the progress bound
+        out = [(T_trim, max(max(d - gr, 0.0) / u_max, max((d - gr) - slack, 0.0) / u_prog), _Child(ch))
+               for d, ch in zip(dist, self.cfg.planner.trims, strict=True)]
         fan = waypoint_fan(self._circles, pose, tables.wps, skip_within_m=1e-6)
         if fan.target:
             ok = tables.heur.segments_clear(fan.starts, fan.ends).tolist()

@@ -542,7 +542,10 @@ def _ref_fixed_bounds(p: Planner, pose: Pose, world: World) -> list[float]:
     bx, by = np.asarray(p._fixed_bx), np.asarray(p._fixed_by)   # the former arrays
     goal = world.goal
     dist = np.hypot((x + c * bx - s * by) - goal.x_m, (y + s * bx + c * by) - goal.y_m)
-    out: list[float] = (np.maximum(dist - goal.radius_m, 0.0) / p.u_max).tolist()
+    # the straight-line parts of the heuristic: over U_max, and the progress bound (planner.progress)
+    pb = p.progress
+    out: list[float] = np.maximum(np.maximum(dist - goal.radius_m, 0.0) / p.u_max,
+                                  np.maximum((dist - goal.radius_m) - pb.slack_m, 0.0) / pb.speed_mps).tolist()
     return out
 
 
