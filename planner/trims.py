@@ -129,6 +129,23 @@ class TrimDesign:
         hit = self._pieces.get(full)
         if hit is not None:
             return hit
+        if h > self.h_max + 1e-9:
+            # past h_max the exponential loses accuracy (Q to ~1e-10 relative): compose equal pieces, as
+            # discrete() does
+            n_pieces = int(math.ceil(h / self.h_max - 1e-9))
+            one = self.piece(model, key, h / n_pieces)
+            out = one
+            for _ in range(n_pieces - 1):
+                out = out.then(one)
+        else:
+            out = van_loan_exp(self._cell_model(model, key), h)
+        if len(self._pieces) >= MAX_PIECES:
+            self._pieces.clear()
+        self._pieces[full] = out
+        return out
+
+    def _cell_model(self, model: VesselModel, key: tuple[int, ...]) -> FloatArray:
+        """van_loan's M over h = 1 of the affine model of cell `key` (cached)."""
         M1 = self._models.get(key)
         if M1 is None:
             # one affine model per cell, shared by its pieces of every length (the midpoint rule asks for
@@ -140,11 +157,7 @@ class TrimDesign:
             if len(self._models) >= MAX_CELL_MODELS:
                 self._models.clear()     # bounded memory; the cells in use come back at ~25 us each
             self._models[key] = M1
-        out = van_loan_exp(M1, h)
-        if len(self._pieces) >= MAX_PIECES:
-            self._pieces.clear()
-        self._pieces[full] = out
-        return out
+        return M1
 
     def point_constants(self, model: VesselModel) -> PointConstants:
         """The trim's constants as floats for stat_linearize_point with `model` (cached)."""

@@ -322,16 +322,16 @@ class ClearanceField:
         i = np.rint((pts[:, 0] - self.x0) / self.step).astype(np.int64)
         j = np.rint((pts[:, 1] - self.y0) / self.step).astype(np.int64)
         ok = (i >= 0) & (j >= 0) & (i < self.nx) & (j < self.ny)
-        half_diag = 0.7072 * self.step
-        if ok.all():
-            self._fill_tiles(i, j)
-            v = self._grid[i, j]
-            return v - half_diag, np.where(v < FIELD_CAP_M, v + half_diag, math.inf)
-        lo = np.full(len(pts), -math.inf)
-        hi = np.full(len(pts), math.inf)
-        i, j = i[ok], j[ok]
+        every = bool(ok.all())
+        if not every:
+            i, j = i[ok], j[ok]
         self._fill_tiles(i, j)
         v = self._grid[i, j]
-        lo[ok] = v - half_diag
-        hi[ok] = np.where(v < FIELD_CAP_M, v + half_diag, math.inf)
+        half_diag = 0.7072 * self.step
+        v_lo, v_hi = v - half_diag, np.where(v < FIELD_CAP_M, v + half_diag, math.inf)
+        if every:
+            return v_lo, v_hi
+        lo = np.full(len(pts), -math.inf)
+        hi = np.full(len(pts), math.inf)
+        lo[ok], hi[ok] = v_lo, v_hi
         return lo, hi

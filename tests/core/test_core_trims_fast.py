@@ -130,6 +130,26 @@ def test_a_cell_keeps_one_model_for_pieces_of_every_length(lib: TrimLibrary) -> 
     assert math.isclose(float(np.abs(half.then(half).Q - whole.Q).max()), 0.0, abs_tol=1e-13 * np.abs(whole.Q).max())
 
 
+def test_a_piece_longer_than_h_max_is_composed_of_equal_pieces(lib: TrimLibrary) -> None:
+    """Past h_max one exponential loses accuracy (Van Loan's Q cancels e^{-A h} against e^{A h}); the
+    piece is then composed of ceil(h / h_max) equal pieces, as discrete() composes the trim's own."""
+    fresh = TrimLibrary(lib.cfg)
+    trim = fresh["c"]
+    key = _cells(trim, 2, 5)[1]
+    h = 2.5 * trim.h_max
+    long = trim.piece(fresh.model, key, h)
+    third = trim.piece(fresh.model, key, h / 3)
+    ref = third.then(third).then(third)
+    assert long.h == pytest.approx(h)
+    for x, y in ((long.Phi, ref.Phi), (long.g, ref.g), (long.Q, ref.Q)):
+        np.testing.assert_array_equal(x, y)
+    # and it is the same model's transition over the whole time (one exponential of the cell's M)
+    e_lin, sd = _cell_point(key)
+    A, c = stat_linearize_point(fresh.model, trim, tuple(e_lin.tolist()), tuple(sd.tolist()))
+    assert rel_err(long.Phi, van_loan(np.array(A), np.array(c), trim.GWG, h).Phi) < 1e-9
+    assert trim.piece(fresh.model, key, h) is long
+
+
 def test_the_piece_caches_are_bounded_and_keep_caching_when_full(lib: TrimLibrary, monkeypatch: pytest.MonkeyPatch) -> None:
     """A long mission keeps visiting new cells: the caches empty when full (memory bounded) instead of
     freezing (every later miss recomputed), and an emptied cache serves the same pieces again."""
