@@ -156,6 +156,14 @@ def _time_plans(name: str, repeats: int) -> None:
         wres = planner.plan(w, initial_state(nu))
         warm.append(time.perf_counter() - t0)
     assert wres is not None
+    # the same request again on the warm Planner (e.g. replans while the vessel waits at the start): the
+    # children of the poses it expands come with their maneuvers and collision verdicts built
+    same: list[float] = []
+    for _ in range(repeats):
+        w = _fresh_world(sc.world)
+        t0 = time.perf_counter()
+        planner.plan(w, initial_state(sc.start_nu))
+        same.append(time.perf_counter() - t0)
     mc, mf, mw = statistics.median(cold), statistics.median(first), statistics.median(warm)
     print(f"{name} cold: median {mc * 1e3:.1f} ms, p90 {pct(cold, 0.9) * 1e3:.1f} ms over {repeats} "
           f"(fresh scenario + TrimLibrary + Planner); {res.iterations} iterations, {res.evaluations} evaluations, "
@@ -166,6 +174,9 @@ def _time_plans(name: str, repeats: int) -> None:
           f"(one Planner, new start pose along the plan and new velocity); last {wres.iterations} iterations, "
           f"{wres.evaluations} evaluations; target <= {target * 1e3:.0f} ms {verdict(mw <= target)}; "
           f"faster than the first plan {verdict(mw < mf)}")
+    print(f"{name} replan from the start itself: median {statistics.median(same) * 1e3:.1f} ms, p90 "
+          f"{pct(same, 0.9) * 1e3:.1f} ms over {repeats} (one Planner, the first plan's request again: every "
+          f"cache warm, the risk propagated anew)")
 
 
 def _where_the_time_goes(name: str, repeats: int) -> None:
