@@ -17,24 +17,24 @@ from __future__ import annotations
 import heapq
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.frontier import MAX_CACHED_CHILDREN, Child, Node, Tables
 from planner.heuristic import Heuristic
-from planner.maneuvers import Maneuver, TurnCircle, WaypointFan, displacement, make_trim, waypoint_fan, waypoint_pair
+from planner.maneuvers import Maneuver, TurnCircle, displacement, waypoint_fan
 from planner.plan import Plan
 from planner.progress import progress_bound
 from planner.reference_check import reference_clear
 from planner.risk import PlanRisk, StatState, evaluate_plan, initial_state, propagate_maneuver
-from planner.trims import TrimDesign, TrimLibrary
+from planner.trims import TrimLibrary
 from planner.waypoints import waypoint_library
 from planner.world import ClearanceField, Pose, World
 
 FloatArray = NDArray[np.float64]
-
 
 
 class Status(Enum):
@@ -73,98 +73,14 @@ class PlanResult:
     risk: PlanRisk | None = None
 
 
-class _Node:
-    """An evaluated partial plan: its last extension's maneuvers, end pose, duration, error statistics
-    and cost.  (Children wait in the queue unbuilt, as their parent and a _Child.)"""
-
-    __slots__ = ("parent", "maneuvers", "end", "T", "stats", "g", "depth")
-
-    def __init__(self, parent: _Node | None, maneuvers: tuple[Maneuver, ...], end: Pose, T: float,
-                 stats: StatState, g: float = 0.0, depth: int = 0) -> None:
-        self.parent = parent
-        self.maneuvers = maneuvers
-        self.end = end
-        self.T = T
-        self.stats = stats
-        self.g = g
-        self.depth = depth
-
-    def plan_maneuvers(self) -> list[Maneuver]:
-        out: list[Maneuver] = []
-        node: _Node | None = self
-        while node is not None:
-            out[:0] = node.maneuvers
-            node = node.parent
-        return out
-
-
-class _Child:
-    """An extension of a pose, queued unbuilt: a fixed trim (`letter`), or entry `i` of the pose's
-    waypoint fan (waypoint `wp` at (wx, wy), aligning turn `turn`).  Once popped it keeps its maneuvers
-    and whether their reference is clear of the static map, so that a replan reaching the same pose
-    (children are cached per pose, _Tables.children) does not redo them."""
-
-    __slots__ = ("letter", "fan", "i", "wp", "wx", "wy", "turn", "ms", "clear")
-
-    def __init__(self, letter: str | None, fan: WaypointFan | None = None, i: int = 0, wp: int = -1,
-                 wx: float = 0.0, wy: float = 0.0, turn: TrimDesign | None = None) -> None:
-        self.letter = letter
-        self.fan = fan
-        self.i = i
-        self.wp = wp
-        self.wx = wx
-        self.wy = wy
-        self.turn = turn
-        self.ms: tuple[Maneuver, ...] | None = None
-        self.clear: bool | None = None
-
-    def maneuvers(self, trims: TrimLibrary, start: Pose, T_trim: float) -> tuple[Maneuver, ...]:
-        if self.ms is None:
-            if self.letter is not None:
-                self.ms = (make_trim(trims[self.letter], start, T_trim),)
-            else:
-                assert self.fan is not None and self.turn is not None
-                self.ms = waypoint_pair(self.turn, trims["b"], start, self.fan, self.i, (self.wx, self.wy), self.wp)
-        return self.ms
-
-
-_MAX_CACHED_CHILDREN = 10000  # per map: several replans' worth (under 1 kB each once built)
-
-
-@dataclass
-class _Tables:
-    """Per (map, goal), kept across replans: heuristic, waypoints (also as lists), the heuristic at
-    every waypoint and at other points asked for (trim ends, starts), and the children of the poses
-    expanded (Planner._extensions)."""
-
-    heur: Heuristic
-    wps: FloatArray
-    wx: list[float]
-    wy: list[float]
-    h_wp: list[float]
-    h_at: dict[tuple[float, float], float] = field(default_factory=dict)
-    children: dict[tuple[float, float, float], list[tuple[float, float, _Child]]] = field(default_factory=dict)
-    n_children: int = 0
-
-    def h(self, p: Pose) -> float:
-        """heur(p.xy()), cached."""
-        key = (p.x_m, p.y_m)
-        hit = self.h_at.get(key)
-        if hit is None:
-            if len(self.h_at) > 50000:
-                self.h_at.clear()
-            hit = self.h_at[key] = self.heur(p.xy())
-        return hit
-
-
 class Planner:
     """A* planner holding caches across replans: trim library (per vessel); per (map, goal) waypoints,
-    visibility-graph heuristic, goal checks and the children of expanded poses (_Tables)."""
+    visibility-graph heuristic, goal checks and the children of expanded poses (Tables)."""
 
     def __init__(self, trims: TrimLibrary) -> None:
         self.trims = trims
         self.cfg = trims.cfg
-        self._maps: dict[tuple[object, ...], _Tables] = {}
+        self._maps: dict[tuple[object, ...], Tables] = {}
         self._goals: dict[tuple[object, ...], bool] = {}
         self._fields: dict[tuple[object, ...], ClearanceField] = {}
         self.u_max = max(float(np.hypot(t.nu_r[0], t.nu_r[1])) for t in trims.trims.values())
@@ -200,12 +116,12 @@ class Planner:
             self._goals[key] = hit
         return hit
 
-    def _tables(self, world: World, key: tuple[object, ...]) -> _Tables:
+    def _tables(self, world: World, key: tuple[object, ...]) -> Tables:
         hit = self._maps.get(key)
         if hit is None:
             heur = Heuristic(world, self.u_max, self.progress)
             wps = waypoint_library(world, self.cfg.planner.waypoint_buffer_m)
-            hit = _Tables(heur, wps, wps[:, 0].tolist(), wps[:, 1].tolist(), [heur(w) for w in wps])
+            hit = Tables(heur, wps, wps[:, 0].tolist(), wps[:, 1].tolist(), [heur(w) for w in wps])
             if len(self._maps) > 16:
                 self._maps.clear()
             self._maps[key] = hit
@@ -240,7 +156,6 @@ class Planner:
     def _plan(self, world: World, key: tuple[object, ...], start: StatState | None, t0_abs: float, no_risk: bool,
               budget: Budget | None, record_tree: bool) -> PlanResult:
         cfg = self.cfg.planner
-        trims = self.trims
         weight = 0.0 if no_risk else cfg.risk_weight
         budget = budget or Budget(cfg.max_expansions)
         st0 = start if start is not None else initial_state()
@@ -250,100 +165,14 @@ class Planner:
         if not self._goal_valid(world, key):
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
         tables = self._tables(world, key)
-        wps, h_wp = tables.wps, tables.h_wp  # exact heuristic at every waypoint, for the children's bounds
         h_start = tables.h(world.start)
         if math.isinf(h_start) and tables.heur.goal_free:
             # no path at all around the (inner) C-space obstacles joins the start to the goal: no plan can
             # exist, whatever the dynamics; say so now instead of exhausting the budget
             return PlanResult(Status.INFEASIBLE, None, 0.0, 1.0, math.inf, 0, 0, 0)
-        root = _Node(None, (), world.start, 0.0, stats=st0, g=0.0)
-        counter = 0
-        # (f, -T, counter, node, None) for an evaluated node; (bound, -T, counter, parent, child) for a child
-        queue: list[tuple[float, float, int, _Node, _Child | None]] = []
-        heapq.heappush(queue, (h_start, 0.0, counter, root, None))
-        expansions = evaluations = generated = 0
-        tree: list[tuple[Maneuver, ...]] = []
-        max_sd = cfg.max_heading_sd_rad
-        eps_h = cfg.heuristic_weight  # 1: admissible A* (optimal); > 1: weighted A*, cost within that factor
-        closed: dict[tuple[int, ...], list[tuple[float, float]]] = {}
-        pruned = 0
-        merge = None if cfg.merge_heading_deg <= 0.0 else (cfg.merge_position_m, math.radians(cfg.merge_heading_deg))
+        return _Search(self, world, tables, st0, t0_abs, weight, record_tree).run(h_start, budget)
 
-        def merge_key(n: _Node) -> tuple[int, ...]:
-            """End state cell: waypoint (legs) or position cell, heading cell, last reference velocity."""
-            assert merge is not None
-            last = n.maneuvers[-1]
-            psi = round(n.end.psi_rad / merge[1]) % round(2 * math.pi / merge[1])
-            if last.kind == "leg":
-                return (-1, int(last.waypoint or 0), 0, psi)
-            return (ord(last.letter), round(n.end.x_m / merge[0]), round(n.end.y_m / merge[0]), psi)
-        dt_obs = cfg.dt_obs_s
-        T_trim = cfg.trim_duration_s
-        static = not world.moving_edges.n_poly
-        while queue:
-            if budget.expired(expansions):
-                return PlanResult(Status.TIMEOUT, None, 0.0, 1.0, math.inf, expansions, evaluations, generated,
-                                  tuple(tree))
-            f, neg_T, _, node, child = heapq.heappop(queue)
-            if child is not None:
-                # lazy evaluation of a child: its maneuvers, collision check, risk propagation, true heuristic
-                parent = node
-                ms = child.maneuvers(trims, parent.end, T_trim)
-                if static:  # the outcome depends on the maneuvers and the static map only: kept
-                    if child.clear is None:
-                        child.clear = self.reference_clear(world, ms, t0_abs + parent.T)
-                    if not child.clear:
-                        continue
-                elif not self.reference_clear(world, ms, t0_abs + parent.T):
-                    continue
-                state = parent.stats
-                if weight > 0.0:
-                    for m in ms:
-                        state = propagate_maneuver(trims, world, state, m, dt_obs, t0_abs)
-                    evaluations += 1
-                    if math.sqrt(max(float(state.Sigma[5, 5]), 0.0)) > max_sd:
-                        continue  # heading spread beyond the linearisation's reach (analytic-risk.md 6.18)
-                    if state.surv <= 0.0:
-                        continue
-                # duration only (--no-risk): no statistics are needed during the search
-                T = -neg_T
-                node = _Node(parent, ms, ms[-1].end, T, state,
-                             T / (state.surv ** weight) if weight > 0.0 else T, parent.depth + 1)
-                if record_tree:
-                    tree.append(ms)
-                counter += 1
-                # a leg ends on its waypoint, where the heuristic is known
-                h = h_wp[child.wp] if child.letter is None else tables.h(node.end)
-                # f = (T + h) / surv^w: the final cost is T_final / surv_final^w with T_final >= T + h and
-                # surv_final <= surv, so this bound is admissible and tighter than g + h
-                f_true = (T + eps_h * h) / state.surv ** weight if weight > 0.0 else T + eps_h * h
-                heapq.heappush(queue, (max(f_true, f), neg_T, counter, node, None))
-                continue
-            if node.parent is not None and _in_goal(node.end, world):
-                plan_ms = node.plan_maneuvers()
-                plan = Plan(tuple(plan_ms), len(wps) - 1)
-                risk = evaluate_plan(trims, world, plan_ms, dt_obs, start=st0)
-                return PlanResult(Status.EXACT, plan, node.T, risk.p_hit, node.g if weight > 0 else node.T,
-                                  expansions, evaluations, generated, tuple(tree), risk)
-            if merge is not None and node.parent is not None:
-                key = merge_key(node)
-                best = closed.get(key)
-                if best is not None and any(T0 <= node.T + 1e-9 and s0 >= node.stats.surv - 1e-12 for T0, s0 in best):
-                    pruned += 1
-                    continue  # an expanded plan reached the same state sooner and safer (dominance)
-                closed.setdefault(key, []).append((node.T, node.stats.surv))
-            expansions += 1
-            surv_w = node.stats.surv ** weight if weight > 0.0 else 1.0
-            T_node = node.T
-            for T_ext, h0, child in self._extensions(node.end, tables, T_trim, world):
-                T = T_node + T_ext
-                bound = (T + eps_h * h0) / surv_w
-                counter += 1
-                generated += 1
-                heapq.heappush(queue, (max(bound, f), -T, counter, node, child))
-        return PlanResult(Status.INFEASIBLE, None, 0.0, 1.0, math.inf, expansions, evaluations, generated, tuple(tree))
-
-    def _extensions(self, pose: Pose, tables: _Tables, T_trim: float, world: World) -> list[tuple[float, float, _Child]]:
+    def _extensions(self, pose: Pose, tables: Tables, T_trim: float, world: World) -> list[tuple[float, float, Child]]:
         """Every fixed trim of the library and every waypoint maneuver (each allowed aligning turn)
         whose straight leg does not certainly cross an obstacle (Heuristic.segments_clear), unbuilt:
         (duration, heuristic lower bound at the end, child).  The bound is the exact heuristic at a
@@ -362,7 +191,7 @@ class Planner:
         dist = np.hypot([(x + c * p - s * q) - gx for p, q in zip(bx, by, strict=True)],
                         [(y + s * p + c * q) - gy for p, q in zip(bx, by, strict=True)]).tolist()
         # the straight-line parts of the heuristic (Heuristic.__call__): over U_max, and the progress bound
-        out = [(T_trim, max(max(d - gr, 0.0) / u_max, max((d - gr) - slack, 0.0) / u_prog), _Child(ch))
+        out = [(T_trim, max(max(d - gr, 0.0) / u_max, max((d - gr) - slack, 0.0) / u_prog), Child(ch))
                for d, ch in zip(dist, self.cfg.planner.trims, strict=True)]
         fan = waypoint_fan(self._circles, pose, tables.wps, skip_within_m=1e-6)
         if fan.target:
@@ -373,14 +202,135 @@ class Planner:
                 # a turn ending on its waypoint leaves no leg
                 if ok[i] and leg_m >= 1e-6:
                     k = fan.target[i]
-                    child = _Child(None, fan, i, k, wx[k], wy[k], turns[fan.turn[i]])
+                    child = Child(None, fan, i, k, wx[k], wy[k], turns[fan.turn[i]])
                     out.append((fan.tau[i] + leg_m / u_leg, h_wp[k], child))
-        if tables.n_children > _MAX_CACHED_CHILDREN:
+        if tables.n_children > MAX_CACHED_CHILDREN:
             tables.children.clear()
             tables.n_children = 0
         tables.children[key] = out
         tables.n_children += len(out)
         return out
+
+
+class _Search:
+    """One A* run (Planner.plan): the queue, the counters and the dominance table of one request."""
+
+    def __init__(self, planner: Planner, world: World, tables: Tables, st0: StatState, t0_abs: float,
+                 weight: float, record_tree: bool) -> None:
+        cfg = planner.cfg.planner
+        self.planner, self.world, self.tables, self.st0, self.t0_abs = planner, world, tables, st0, t0_abs
+        self.weight = weight
+        self.eps_h = cfg.heuristic_weight  # 1: admissible A* (optimal); > 1: weighted A*, cost within that factor
+        self.max_sd = cfg.max_heading_sd_rad
+        self.dt_obs = cfg.dt_obs_s
+        self.T_trim = cfg.trim_duration_s
+        self.static = not world.moving_edges.n_poly
+        self.merge = None if cfg.merge_heading_deg <= 0.0 else (cfg.merge_position_m, math.radians(cfg.merge_heading_deg))
+        self.closed: dict[tuple[int, ...], list[tuple[float, float]]] = {}
+        self.tree: list[tuple[Maneuver, ...]] | None = [] if record_tree else None
+        # (f, -T, counter, node, None) for an evaluated node; (bound, -T, counter, parent, child) for a child
+        self.queue: list[tuple[float, float, int, Node, Child | None]] = []
+        self.counter = self.expansions = self.evaluations = self.generated = 0
+
+    def result(self, status: Status) -> PlanResult:
+        return PlanResult(status, None, 0.0, 1.0, math.inf, self.expansions, self.evaluations, self.generated,
+                          tuple(self.tree or ()))
+
+    def run(self, h_start: float, budget: Budget) -> PlanResult:
+        world, queue = self.world, self.queue
+        heapq.heappush(queue, (h_start, 0.0, 0, Node(None, (), world.start, 0.0, stats=self.st0, g=0.0), None))
+        while queue:
+            if budget.expired(self.expansions):
+                return self.result(Status.TIMEOUT)
+            f, neg_T, _, node, child = heapq.heappop(queue)
+            if child is not None:
+                self._evaluate(node, child, f, neg_T)
+                continue
+            if node.parent is not None and _in_goal(node.end, world):
+                return self._done(node)
+            if self.merge is not None and node.parent is not None and self._dominated(node):
+                continue
+            self._expand(node, f)
+        return self.result(Status.INFEASIBLE)
+
+    def _evaluate(self, parent: Node, child: Child, f: float, neg_T: float) -> None:
+        """Lazy evaluation of a child: its maneuvers, collision check, risk propagation and true heuristic;
+        queued again with f = (T + h) / surv^w if it survives them."""
+        planner, world, weight = self.planner, self.world, self.weight
+        trims = planner.trims
+        ms = child.maneuvers(trims, parent.end, self.T_trim)
+        t_start = self.t0_abs + parent.T
+        if self.static:  # the outcome depends on the maneuvers and the static map only: kept
+            if child.clear is None:
+                child.clear = planner.reference_clear(world, ms, t_start)
+            if not child.clear:
+                return
+        elif not planner.reference_clear(world, ms, t_start):
+            return
+        state = parent.stats
+        if weight > 0.0:
+            for m in ms:
+                state = propagate_maneuver(trims, world, state, m, self.dt_obs, self.t0_abs)
+            self.evaluations += 1
+            if math.sqrt(max(float(state.Sigma[5, 5]), 0.0)) > self.max_sd:
+                return  # heading spread beyond the linearisation's reach (analytic-risk.md 6.18)
+            if state.surv <= 0.0:
+                return
+        # duration only (--no-risk): no statistics are needed during the search
+        T = -neg_T
+        node = Node(parent, ms, ms[-1].end, T, state, T / (state.surv ** weight) if weight > 0.0 else T,
+                    parent.depth + 1)
+        if self.tree is not None:
+            self.tree.append(ms)
+        self.counter += 1
+        # a leg ends on its waypoint, where the heuristic is known
+        h = self.tables.h_wp[child.wp] if child.letter is None else self.tables.h(node.end)
+        # f = (T + h) / surv^w: the final cost is T_final / surv_final^w with T_final >= T + h and
+        # surv_final <= surv, so this bound is admissible and tighter than g + h
+        eps_h = self.eps_h
+        f_true = (T + eps_h * h) / state.surv ** weight if weight > 0.0 else T + eps_h * h
+        heapq.heappush(self.queue, (max(f_true, f), neg_T, self.counter, node, None))
+
+    def _done(self, node: Node) -> PlanResult:
+        """The first evaluated plan popped in the goal region: the optimum (within the framework)."""
+        plan_ms = node.plan_maneuvers()
+        plan = Plan(tuple(plan_ms), len(self.tables.wps) - 1)
+        risk = evaluate_plan(self.planner.trims, self.world, plan_ms, self.dt_obs, start=self.st0)
+        return PlanResult(Status.EXACT, plan, node.T, risk.p_hit, node.g if self.weight > 0 else node.T,
+                          self.expansions, self.evaluations, self.generated, tuple(self.tree or ()), risk)
+
+    def _dominated(self, node: Node) -> bool:
+        """An expanded plan reached the same end cell (waypoint, or position cell, heading cell and last
+        reference velocity) sooner and safer; else the node is recorded in that cell."""
+        assert self.merge is not None
+        step, dpsi = self.merge
+        last = node.maneuvers[-1]
+        psi = round(node.end.psi_rad / dpsi) % round(2 * math.pi / dpsi)
+        if last.kind == "leg":
+            key: tuple[int, ...] = (-1, int(last.waypoint or 0), 0, psi)
+        else:
+            key = (ord(last.letter), round(node.end.x_m / step), round(node.end.y_m / step), psi)
+        best = self.closed.get(key)
+        if best is not None and any(T0 <= node.T + 1e-9 and s0 >= node.stats.surv - 1e-12 for T0, s0 in best):
+            return True
+        self.closed.setdefault(key, []).append((node.T, node.stats.surv))
+        return False
+
+    def _expand(self, node: Node, f: float) -> None:
+        """Queue every extension of the node unbuilt, keyed by its cheap admissible bound."""
+        self.expansions += 1
+        weight, eps_h = self.weight, self.eps_h
+        surv_w = node.stats.surv ** weight if weight > 0.0 else 1.0
+        T_node = node.T
+        queue = self.queue
+        counter = self.counter
+        exts = self.planner._extensions(node.end, self.tables, self.T_trim, self.world)
+        for T_ext, h0, child in exts:
+            T = T_node + T_ext
+            counter += 1
+            heapq.heappush(queue, (max((T + eps_h * h0) / surv_w, f), -T, counter, node, child))
+        self.counter = counter
+        self.generated += len(exts)
 
 
 def _in_goal(p: Pose, world: World) -> bool:
