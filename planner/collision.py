@@ -186,9 +186,10 @@ def beyond_reach(clear_ref: float, ebar: FloatArray, Sigma: FloatArray) -> bool:
     return clear_ref - math.hypot(float(ebar[3]), float(ebar[4])) > skip
 
 
-def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray, ebar: FloatArray,
+def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray | tuple[float, float, float], ebar: FloatArray,
                            Sigma: FloatArray) -> tuple[FloatArray, FloatArray, float]:
-    """Test every obstacle (and the bounds) at one sample; return updated (ebar, Sigma) and survival.
+    """Test every obstacle (and the bounds) at one sample (reference pose `ref` = [x, y, psi]); return
+    updated (ebar, Sigma) and survival.
 
     Obstacles are conditioned on one after another, nearest first (analytic-risk.md 4.6, 6.13).
     """

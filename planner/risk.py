@@ -28,6 +28,7 @@ __all__ = ["ALPHA_SKIP", "SIGMA_EPS", "bvn_cdf", "condition_on_obstacles", "trun
 MEAN_DELAY_S = 0.05     # a termination lagging more than this on average is flown on first (terminate)
 DELAY_STEP_S = 0.01     # ... for its mean delay rounded to this (the transform takes the rest; pieces repeat)
 CLOSEST_STEP_S = 0.25   # resolution of the search for an interval's closest approach (sample_at = "closest")
+_SCALAR_BOUNDS = 60     # up to this many search-grid points their clearance bounds are read in scalar code
 
 
 @dataclass(frozen=True)
@@ -85,20 +86,25 @@ def propagate_maneuver(
     last_sample = -math.inf
     # the reference at the interval ends and on the whole closest-approach search grid (_layout), placed
     # on the maneuver's start pose (Maneuver.reference's arithmetic)
+    # (as (x, y, psi) tuples of floats; the grid's static lower bounds are ClearanceField.value_bounds')
     st = m.start
     cp, sp = math.cos(st.psi_rad), math.sin(st.psi_rad)
-    both = np.stack([st.x_m + cp * lay.bx - sp * lay.by, st.y_m + sp * lay.bx + cp * lay.by,
-                     st.psi_rad + lay.dpsi], axis=-1)
-    refs = both[:len(steps)]
+    xs = st.x_m + cp * lay.bx - sp * lay.by
+    ys = st.y_m + sp * lay.bx + cp * lay.by
+    n = len(steps)
+    poses = list(zip(xs.tolist(), ys.tolist(), (st.psi_rad + lay.dpsi).tolist()))
+    refs = poses[:n]
     static = not world.moving_edges.n_poly
     if worst_point and steps:
-        grid_ref = both[len(steps):]
-        if not static:
-            grid_clear = world.clearance(grid_ref[:, 0:2], t0_abs + state.t_s + lay.grid)
-        else:
-            grid_clear = world.clearance_field().lower_bounds(grid_ref[:, 0:2])
+        grid_ref = poses[n:]
         g_list = lay.g_list
-        c_list: list[float] = grid_clear.tolist()
+        c_list: list[float]
+        if not static:
+            c_list = world.clearance(np.stack([xs[n:], ys[n:]], axis=-1), t0_abs + state.t_s + lay.grid).tolist()
+        elif len(g_list) <= _SCALAR_BOUNDS:
+            c_list = world.clearance_field().value_bounds_lists(xs[n:].tolist(), ys[n:].tolist())[0]
+        else:
+            c_list = world.clearance_field().lower_bounds(np.stack([xs[n:], ys[n:]], axis=-1)).tolist()
     t_at = 0.0          # local time the statistics (ebar, Sigma) are at
     settled: tuple[int, ...] | None = None   # cell the linearisation point has settled in (_advance_keyed)
     for k, h in enumerate(steps):
@@ -131,7 +137,7 @@ def propagate_maneuver(
             ebar, Sigma, settled = _advance_keyed(trims, trim, ebar, Sigma, T - t_at, settled)  # on to the end
             t_at, t_sample, ref_s = T, T, refs[k]
         if samples is not None:
-            samples.append(Sample(state.t_s + t_sample, ref_s, ebar.copy(), Sigma.copy()))
+            samples.append(Sample(state.t_s + t_sample, np.array(ref_s), ebar.copy(), Sigma.copy()))
     if m.termination != TIME:
         ebar, Sigma = terminate(trims, m, ebar, Sigma)
     return StatState(state.t_s + T, ebar, 0.5 * (Sigma + Sigma.T), trim.nu_r.copy(), surv)

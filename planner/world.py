@@ -335,3 +335,32 @@ class ClearanceField:
         hi = np.full(len(pts), math.inf)
         lo[ok], hi[ok] = v_lo, v_hi
         return lo, hi
+
+    def value_bounds_lists(self, xs: list[float], ys: list[float]) -> tuple[list[float], list[float]]:
+        """value_bounds at the points (xs[k], ys[k]) as lists, in scalar arithmetic with the same operations
+        (the nearest node by round-half-even, as np.rint; its value -/+ the same half diagonal; the same
+        tiles filled; off the grid, NaN included, -inf, inf): the same numbers.  Faster than numpy's
+        per-call overhead for up to some 60 points (propagate_maneuver's search grids, short maneuvers'
+        collision samples)."""
+        x0, y0, step, nx, ny, nty, tiles = self.x0, self.y0, self.step, self.nx, self.ny, self._nty, self._rows
+        half_diag = 0.7072 * self.step
+        lo: list[float] = []
+        hi: list[float] = []
+        for x, y in zip(xs, ys, strict=True):
+            fi, fj = (x - x0) / step, (y - y0) / step
+            if not (-1.0 < fi < nx and -1.0 < fj < ny):     # (False for NaN) round() below stays finite
+                lo.append(-math.inf)
+                hi.append(math.inf)
+                continue
+            i, j = round(fi), round(fj)
+            if i < 0 or j < 0 or i >= nx or j >= ny:
+                lo.append(-math.inf)
+                hi.append(math.inf)
+                continue
+            rows = tiles[(i >> FIELD_TILE_SHIFT) * nty + (j >> FIELD_TILE_SHIFT)]
+            if rows is None:
+                rows = self._fill(i >> FIELD_TILE_SHIFT, j >> FIELD_TILE_SHIFT)
+            v = rows[i & _TILE_MASK][j & _TILE_MASK]
+            lo.append(v - half_diag)
+            hi.append(v + half_diag if v < FIELD_CAP_M else math.inf)
+        return lo, hi

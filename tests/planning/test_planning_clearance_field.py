@@ -118,6 +118,8 @@ def test_a_lazily_filled_grid_is_the_eager_grid_node_for_node_whatever_the_query
         assert _bit_equal(lo, np.where(ok, v - half_diag, -math.inf))
         assert _bit_equal(hi, np.where(ok & (v < FIELD_CAP_M), v + half_diag, math.inf))
         assert _bit_equal(f.lower_bounds(pts), lo)
+        lo_l, hi_l = f.value_bounds_lists(pts[:, 0].tolist(), pts[:, 1].tolist())
+        assert _bit_equal(np.array(lo_l), lo) and _bit_equal(np.array(hi_l), hi)
         for (x, y), ik, jk, okk in zip(pts.tolist(), i.tolist(), j.tolist(), ok.tolist(), strict=True):
             expect = (want[ik, jk] - math.hypot(x - (f.x0 + ik * f.step), y - (f.y0 + jk * f.step)) - 1e-12
                       if okk else -math.inf)
@@ -125,6 +127,21 @@ def test_a_lazily_filled_grid_is_the_eager_grid_node_for_node_whatever_the_query
     assert _bit_equal(np.asarray(f.values), want)
     # another field of the map, filled in another order (the whole grid at once): the same bits
     assert _bit_equal(np.asarray(ClearanceField.build(world).values), want)
+
+
+def test_the_scalar_bounds_are_value_bounds_at_cell_edges_and_off_the_grid() -> None:
+    """value_bounds_lists: value_bounds' numbers at points half-way between nodes (round half to even, as
+    np.rint), just off each side of the grid, far off, at +/-inf and NaN (all off the grid: -inf, inf)."""
+    f = ClearanceField.build(load_scenario("two-islands").world)
+    xs = [f.x0 + (k + 0.5) * f.step for k in range(-2, 6)] + [f.x0 - 0.6 * f.step, f.x0 + (f.nx - 0.4) * f.step,
+                                                              -1e300, 1e300, math.inf, -math.inf, math.nan]
+    ys = [f.y0 + (f.ny // 2 + k * 0.5) * f.step for k in range(8)] + [f.y0 + f.step] * 7
+    pts = np.array([xs, ys]).T
+    with np.errstate(invalid="ignore"):
+        lo, hi = f.value_bounds(pts)
+    lo_l, hi_l = f.value_bounds_lists(xs, ys)
+    assert _bit_equal(np.array(lo_l), lo) and _bit_equal(np.array(hi_l), hi)
+    assert np.isfinite(lo[:8]).sum() >= 4 and np.isneginf(lo[8:]).all()
 
 
 def test_the_grid_is_read_only_and_shared_with_the_tiles_computed_so_far() -> None:
