@@ -186,6 +186,23 @@ def beyond_reach(clear_ref: float, ebar: FloatArray, Sigma: FloatArray) -> bool:
     return clear_ref - math.hypot(float(ebar[3]), float(ebar[4])) > skip
 
 
+def _inside_halfplanes_by(world: World, x: float, y: float, reach: float) -> bool:
+    """The point's distances to the convex bounds' edge lines (World.bound_halfplanes: N p - c), in scalar
+    arithmetic, all exceed `reach` by more than any rounding of hp[0] @ p - hp[1] could differ from them
+    (1e-9 relative; unit normals): then every numpy distance is >= reach too.  A broad phase that only
+    spares condition_on_obstacles' numpy calls: where it says False the exact test runs."""
+    rows = world.__dict__.get("_halfplane_rows")
+    if rows is None:
+        hp = world.bound_halfplanes
+        assert hp is not None
+        rows = ([(a, b, cc) for (a, b), cc in zip(hp[0].tolist(), hp[1].tolist(), strict=True)],
+                float(np.max(np.abs(hp[1]))) if len(hp[1]) else 0.0)
+        object.__setattr__(world, "_halfplane_rows", rows)
+    lines, c_max = rows
+    need = reach + 1e-9 * (1.0 + abs(x) + abs(y) + c_max)
+    return all(a * x + b * y - cc > need for a, b, cc in lines)
+
+
 def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray | tuple[float, float, float], ebar: FloatArray,
                            Sigma: FloatArray) -> tuple[FloatArray, FloatArray, float]:
     """Test every obstacle (and the bounds) at one sample (reference pose `ref` = [x, y, psi]); return
@@ -196,11 +213,10 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray | tuple[f
     psi = float(ref[2])
     c, s = math.cos(psi), math.sin(psi)
     px, py = float(ref[0]), float(ref[1])
-    ex, ey = float(ebar[3]), float(ebar[4])
+    ex, ey = ebar.item(3), ebar.item(4)
     hx, hy = px + c * ex - s * ey, py + s * ex + c * ey
-    p_hat = np.array([hx, hy])
     radius = world.footprint_radius_m
-    Sxx, Sxy, Syy = float(Sigma[3, 3]), float(Sigma[3, 4]), float(Sigma[4, 4])
+    Sxx, Sxy, Syy = Sigma.item(3, 3), Sigma.item(3, 4), Sigma.item(4, 4)
     reach = radius + _skip_distance(Sxx, Sxy, Syy)  # >= 8 sd in any direction: farther, no test counts
     if not world.moving_edges.n_poly and world.clearance_field().lower_bound(hx, hy) > reach - radius:
         return ebar, Sigma, 1.0  # broad phase: nothing within 8 sd of the mean (static clearance grid)
@@ -242,8 +258,8 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray | tuple[f
                 nx, ny = -float(ux[k]), -float(uy[k])
                 rx, ry = c * nx + s * ny, -s * nx + c * ny
                 Sy = rx * rx * Sxx + 2.0 * rx * ry * Sxy + ry * ry * Syy
-                d = float(ebar[3] * rx + ebar[4] * ry) + float(m_u[k])   # d - ybar = the margin along n
-            P_hp = float(ndtr(-(d - float(ebar[3] * rx + ebar[4] * ry)) / math.sqrt(Sy)))
+                d = (ex * rx + ey * ry) + float(m_u[k])   # d - ybar = the margin along n
+            P_hp = float(ndtr(-(d - (ex * rx + ey * ry)) / math.sqrt(Sy)))
             if P_hp < 1e-15:
                 return True
             # (2) the mitred wedge between the two offset edges also contains the rounded corner: its
@@ -258,7 +274,7 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray | tuple[f
                 if P_w < 1e-15:
                     return True
                 if P_w < P_hp:
-                    ybar_now = float(ebar[3] * rx + ebar[4] * ry)
+                    ybar_now = ex * rx + ey * ry
                     d = ybar_now - math.sqrt(Sy) * float(ndtri(P_w))  # 1 - Phi((d - ybar)/sd) = P_w
         tests.append((margin, rx, ry, d))
         return True
@@ -283,26 +299,26 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray | tuple[f
                 return ebar, Sigma, 0.0
     if world.bound_edges.n_poly:
         hp = world.bound_halfplanes
-        if hp is not None:
-            sd = hp[0] @ p_hat - hp[1]
+        if hp is None:
+            bq, bdist, binside, _, _ = world.bound_edges.nearest(np.array([hx, hy]))
+            if not bool(binside[0]) or not add(float(bq[0, 0]), float(bq[0, 1]), float(bdist[0])):
+                return ebar, Sigma, 0.0
+        elif not _inside_halfplanes_by(world, hx, hy, reach):   # (else nothing below would act: dk >= reach)
+            sd = hp[0] @ np.array([hx, hy]) - hp[1]
             k = int(np.argmin(sd))
             dk = float(sd[k])
             if dk <= radius:
                 return ebar, Sigma, 0.0  # outside the operating area (or the footprint is)
             if dk < reach:
                 add(hx - dk * float(hp[0][k, 0]), hy - dk * float(hp[0][k, 1]), dk)
-        else:
-            bq, bdist, binside, _, _ = world.bound_edges.nearest(p_hat)
-            if not bool(binside[0]) or not add(float(bq[0, 0]), float(bq[0, 1]), float(bdist[0])):
-                return ebar, Sigma, 0.0
     surv = 1.0
     if not tests:
         return ebar, Sigma, surv
     tests.sort()
     for _, rx, ry, d in tests:
         Sh = Sigma[:, 3] * rx + Sigma[:, 4] * ry           # Sigma h, h = [0, 0, 0, n_ref, 0]
-        Sy_j = float(Sh[3] * rx + Sh[4] * ry)
-        ybar = float(ebar[3] * rx + ebar[4] * ry)
+        Sy_j = Sh.item(3) * rx + Sh.item(4) * ry      # (Python floats: the same products and sum)
+        ybar = ebar.item(3) * rx + ebar.item(4) * ry
         P, y_new, S_new = truncate_gaussian(ybar, Sy_j, d)
         surv *= 1.0 - P
         if surv <= 0.0:

@@ -8,7 +8,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.collision import _corner_at, _edge_tables, _nearest_one
+from autopilot.scenario import load_scenario
+from planner.collision import _corner_at, _edge_tables, _inside_halfplanes_by, _nearest_one
 from planner.geometry import EdgeSet
 
 SQUARE = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
@@ -42,3 +43,18 @@ def test_the_tables_know_convex_and_reflex_vertices() -> None:
     assert all(c is not None for c in corners[0])            # a square: four convex corners
     assert [c is None for c in corners[1]] == [False, False, False, True, False, False]  # the L's notch
     assert _edge_tables(ES)[0] is _edge_tables(ES)[0]         # built once
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-60.0, 60.0), st.floats(-60.0, 60.0), st.floats(0.0, 30.0))
+def test_the_scalar_bounds_broad_phase_implies_the_numpy_distances(px, py, reach) -> None:
+    """_inside_halfplanes_by says True only where every numpy half-plane distance (hp[0] @ p - hp[1], as
+    condition_on_obstacles computes it) is >= reach, so condition_on_obstacles may skip that test."""
+    world = load_scenario("harbour").world
+    hp = world.bound_halfplanes
+    assert hp is not None
+    sd = hp[0] @ np.array([px, py]) - hp[1]
+    if _inside_halfplanes_by(world, px, py, reach):
+        assert float(sd.min()) >= reach
+    else:
+        assert float(sd.min()) <= reach + 1e-6 * (1.0 + abs(px) + abs(py) + float(np.abs(hp[1]).max()))
