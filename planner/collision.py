@@ -123,13 +123,9 @@ def _candidates(edges: EdgeSet, px: float, py: float, reach: float, offset: Floa
     for a few polygons, numpy for many."""
     if edges.n_poly > _SCALAR_CANDIDATES:
         return edges.candidates(np.array([px, py]), reach, offset).tolist()  # type: ignore[no-any-return]
-    boxes = edges.__dict__.get("_scalar_boxes")
-    if boxes is None:
-        boxes = [(a[0], a[1], b[0], b[1]) for a, b in zip(edges.lo.tolist(), edges.hi.tolist(), strict=True)]
-        object.__setattr__(edges, "_scalar_boxes", boxes)
     r2 = reach * reach
     out: list[int] = []
-    for row, (lx, ly, ux, uy) in enumerate(boxes):
+    for row, (lx, ly, ux, uy) in enumerate(edges.box_list()):
         if offset is not None:
             ox, oy = float(offset[row, 0]), float(offset[row, 1])
             lx, ly, ux, uy = lx + ox, ly + oy, ux + ox, uy + oy
@@ -184,23 +180,6 @@ def beyond_reach(clear_ref: float, ebar: FloatArray, Sigma: FloatArray) -> bool:
     nothing is within ALPHA_SKIP sd of the mean, every test would skip (survival 1, statistics unchanged)."""
     skip = _skip_distance(float(Sigma[3, 3]), float(Sigma[3, 4]), float(Sigma[4, 4]))
     return clear_ref - math.hypot(float(ebar[3]), float(ebar[4])) > skip
-
-
-def _inside_halfplanes_by(world: World, x: float, y: float, reach: float) -> bool:
-    """The point's distances to the convex bounds' edge lines (World.bound_halfplanes: N p - c), in scalar
-    arithmetic, all exceed `reach` by more than any rounding of hp[0] @ p - hp[1] could differ from them
-    (1e-9 relative; unit normals): then every numpy distance is >= reach too.  A broad phase that only
-    spares condition_on_obstacles' numpy calls: where it says False the exact test runs."""
-    rows = world.__dict__.get("_halfplane_rows")
-    if rows is None:
-        hp = world.bound_halfplanes
-        assert hp is not None
-        rows = ([(a, b, cc) for (a, b), cc in zip(hp[0].tolist(), hp[1].tolist(), strict=True)],
-                float(np.max(np.abs(hp[1]))) if len(hp[1]) else 0.0)
-        object.__setattr__(world, "_halfplane_rows", rows)
-    lines, c_max = rows
-    need = reach + 1e-9 * (1.0 + abs(x) + abs(y) + c_max)
-    return all(a * x + b * y - cc > need for a, b, cc in lines)
 
 
 def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray | tuple[float, float, float], ebar: FloatArray,
@@ -303,7 +282,7 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray | tuple[f
             bq, bdist, binside, _, _ = world.bound_edges.nearest(np.array([hx, hy]))
             if not bool(binside[0]) or not add(float(bq[0, 0]), float(bq[0, 1]), float(bdist[0])):
                 return ebar, Sigma, 0.0
-        elif not _inside_halfplanes_by(world, hx, hy, reach):   # (else nothing below would act: dk >= reach)
+        elif not world.inside_bounds_by(hx, hy, reach):   # (else nothing below would act: dk > reach)
             sd = hp[0] @ np.array([hx, hy]) - hp[1]
             k = int(np.argmin(sd))
             dk = float(sd[k])

@@ -82,6 +82,14 @@ class EdgeSet:
         len2 = np.maximum(np.einsum("nek,nek->ne", vec, vec), 1e-300)
         return EdgeSet(start, vec, len2, 1.0 / len2, n, lo, hi, np.array([len(v) for v in polys], dtype=np.int64))
 
+    def box_list(self) -> list[tuple[float, float, float, float]]:
+        """The bounding boxes as (lo_x, lo_y, hi_x, hi_y) Python floats, for scalar broad phases (cached)."""
+        boxes = self.__dict__.get("_box_list")
+        if boxes is None:
+            boxes = [(a[0], a[1], b[0], b[1]) for a, b in zip(self.lo.tolist(), self.hi.tolist(), strict=True)]
+            object.__setattr__(self, "_box_list", boxes)
+        return boxes
+
     def candidates(self, p: FloatArray, reach: float, offset: FloatArray | None = None) -> NDArray[np.int64]:
         """Polygons whose bounding box lies within `reach` of p (broad phase)."""
         lo = self.lo if offset is None else self.lo + offset

@@ -86,6 +86,11 @@ class Maneuver:
         x, y, psi = _advance_arrays(self.start, np.asarray(self.nu_r), np.asarray(tau, dtype=float))
         return np.stack([x, y, psi], axis=-1)
 
+    def reference_xy(self, tau: FloatArray) -> FloatArray:
+        """The reference positions [x, y] at local times tau (k,) -> (k, 2): reference's first two columns."""
+        x, y, _ = _advance_arrays(self.start, np.asarray(self.nu_r), np.asarray(tau, dtype=float))
+        return np.stack([x, y], axis=-1)
+
 
 def make_trim(trim: TrimDesign, start: Pose, duration_s: float, kind: str = "trim") -> Maneuver:
     """A trim maneuver; turns in place (u_r = 0, r_r != 0) end on heading (paper III-C)."""

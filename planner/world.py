@@ -71,6 +71,23 @@ class World:
         object.__setattr__(self, "bound_edges", EdgeSet.from_polygons(b))
         object.__setattr__(self, "bound_halfplanes", convex_halfplanes(b[0]) if b else None)
 
+    def inside_bounds_by(self, x: float, y: float, reach: float) -> bool:
+        """A broad phase for the convex bounds' half-plane test (bound_halfplanes: N p - c, unit normals N):
+        True if every distance N p - c, in scalar arithmetic, exceeds `reach` by more than any rounding
+        of the numpy form hp[0] @ p - hp[1] could differ from it (a 1e-9 relative margin), so that every
+        numpy distance is > reach too.  False (also without convex bounds): the exact test must run."""
+        hp = self.bound_halfplanes
+        if hp is None:
+            return False
+        rows: tuple[list[tuple[float, float, float]], float] | None = self.__dict__.get("_halfplane_rows")
+        if rows is None:
+            rows = ([(a, b, c) for (a, b), c in zip(hp[0].tolist(), hp[1].tolist(), strict=True)],
+                    float(np.max(np.abs(hp[1]))) if len(hp[1]) else 0.0)
+            object.__setattr__(self, "_halfplane_rows", rows)
+        lines, c_max = rows
+        need = reach + 1e-9 * (1.0 + abs(x) + abs(y) + c_max)
+        return all(a * x + b * y - c > need for a, b, c in lines)
+
     def clearance_field(self) -> ClearanceField:
         """Grid of the static clearance (obstacles and bounds), laid out on first use and computed tile by tile
         as queries reach it; see ClearanceField."""

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from autopilot.scenario import load_scenario
-from planner.collision import _corner_at, _edge_tables, _inside_halfplanes_by, _nearest_one
+from planner.collision import _corner_at, _edge_tables, _nearest_one
 from planner.geometry import EdgeSet
 
 SQUARE = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
@@ -48,13 +48,13 @@ def test_the_tables_know_convex_and_reflex_vertices() -> None:
 @settings(max_examples=300, deadline=None)
 @given(st.floats(-60.0, 60.0), st.floats(-60.0, 60.0), st.floats(0.0, 30.0))
 def test_the_scalar_bounds_broad_phase_implies_the_numpy_distances(px, py, reach) -> None:
-    """_inside_halfplanes_by says True only where every numpy half-plane distance (hp[0] @ p - hp[1], as
-    condition_on_obstacles computes it) is >= reach, so condition_on_obstacles may skip that test."""
+    """World.inside_bounds_by says True only where every numpy half-plane distance (hp[0] @ p - hp[1], as
+    condition_on_obstacles and far_from_everything compute it) is > reach, so they may skip that test."""
     world = load_scenario("harbour").world
     hp = world.bound_halfplanes
     assert hp is not None
     sd = hp[0] @ np.array([px, py]) - hp[1]
-    if _inside_halfplanes_by(world, px, py, reach):
-        assert float(sd.min()) >= reach
+    if world.inside_bounds_by(px, py, reach):
+        assert float(sd.min()) > reach
     else:
         assert float(sd.min()) <= reach + 1e-6 * (1.0 + abs(px) + abs(py) + float(np.abs(hp[1]).max()))

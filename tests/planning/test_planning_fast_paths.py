@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from autopilot.scenario import Scenario
+from planner import reference_check
 from planner.heuristic import Heuristic
 from planner.maneuvers import Maneuver, TurnCircle, align_duration, make_trim, make_waypoint_maneuver, waypoint_fan
-from planner.reference_check import COLLISION_STEP_M, COLLISION_STEP_S
+from planner.reference_check import COLLISION_STEP_M, COLLISION_STEP_S, samples
 from planner.risk import initial_state
 from planner.search import Budget, Planner, PlanResult
 from planner.trims import TrimDesign, TrimLibrary
@@ -174,6 +175,40 @@ def test_reference_clear_broad_phases_give_the_exact_answer(which: str, request:
             assert planner.reference_clear(world, (m,), 0.0) == exact, m
             outcomes.append(exact)
     assert 0.1 * len(outcomes) < sum(outcomes) < 0.9 * len(outcomes)
+
+
+@pytest.mark.parametrize("which", ["two_islands", "harbour"])
+def test_far_from_everything_scalar_boxes_are_the_numpy_test(which: str, request: pytest.FixtureRequest,
+                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    """far_from_everything's box test in scalar code (few obstacles) answers as its numpy form (many)."""
+    sc: Scenario = request.getfixturevalue(which)
+    lib = TrimLibrary(sc.vessel)
+    world = sc.world
+    rng = np.random.default_rng(3)
+    lo = np.min([o.min(axis=0) for o in world.obstacles], axis=0) - 3.0
+    hi = np.max([o.max(axis=0) for o in world.obstacles], axis=0) + 3.0
+    ms = [make_trim(lib[str(rng.choice(list("abcdefghi")))], Pose(*rng.uniform(lo, hi).tolist(), float(rng.uniform(-4, 4))),
+                    float(rng.choice([0.0, 2.0, 5.0, 30.0]))) for _ in range(400)]
+    monkeypatch.setattr(reference_check, "SCALAR_BOXES", 10_000)
+    scalar = [reference_check.far_from_everything(world, m) for m in ms]
+    monkeypatch.setattr(reference_check, "SCALAR_BOXES", -1)
+    assert scalar == [reference_check.far_from_everything(world, m) for m in ms]
+    assert 0 < sum(scalar) < len(scalar)
+
+
+def test_reference_check_samples_are_linspace_and_reference_bit_for_bit(two_islands_trims: TrimLibrary) -> None:
+    """samples(): the local times of np.linspace(0, T, n + 1) and the positions of Maneuver.reference there."""
+    rng = np.random.default_rng(5)
+    for k in range(300):
+        start = Pose(float(rng.uniform(-5, 5)), float(rng.uniform(-5, 5)), float(rng.uniform(-4, 4)))
+        T = [0.0, 1e-300, 5e-324][k] if k < 3 else float(rng.choice([rng.uniform(0.0, 40.0), rng.uniform(0.0, 1e-3)]))
+        m = make_trim(two_islands_trims[str(rng.choice(list("abcdefghi")))], start, T)
+        taus, pts = samples(m)
+        speed = math.hypot(m.nu_r[0], m.nu_r[1])
+        n = max(1, int(math.ceil(max(T * speed / COLLISION_STEP_M, T / COLLISION_STEP_S))))
+        want = np.linspace(0.0, T, n + 1)
+        assert taus.tobytes() == want.tobytes()
+        assert pts.tobytes() == np.ascontiguousarray(m.reference(want)[:, 0:2]).tobytes()
 
 
 @pytest.mark.parametrize("which", ["two_islands", "harbour"])
