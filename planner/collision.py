@@ -178,8 +178,8 @@ def beyond_reach(clear_ref: float, ebar: FloatArray, Sigma: FloatArray) -> bool:
     """condition_on_obstacles' broad phase from a lower bound `clear_ref` on the static clearance at the
     *reference* position: the mean lies within |p_e| of it (clearance is 1-Lipschitz), so if even then
     nothing is within ALPHA_SKIP sd of the mean, every test would skip (survival 1, statistics unchanged)."""
-    skip = _skip_distance(float(Sigma[3, 3]), float(Sigma[3, 4]), float(Sigma[4, 4]))
-    return clear_ref - math.hypot(float(ebar[3]), float(ebar[4])) > skip
+    skip = _skip_distance(Sigma.item(3, 3), Sigma.item(3, 4), Sigma.item(4, 4))
+    return clear_ref - math.hypot(ebar.item(3), ebar.item(4)) > skip
 
 
 def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray | tuple[float, float, float], ebar: FloatArray,

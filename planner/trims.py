@@ -116,7 +116,7 @@ class TrimDesign:
         velocity spread, since f is linear in p_e: cells of 1 mm/s, 2 mrad/s, 2 mrad for the mean and
         2 mm/s, 5 mrad/s for the sd.  (Scalar arithmetic: this runs every propagation step.)"""
         e0, e1, e2, _, _, e5 = ebar.tolist()
-        s0, s1, s2 = Sigma.diagonal()[0:3].tolist()
+        s0, s1, s2 = Sigma.item(0, 0), Sigma.item(1, 1), Sigma.item(2, 2)
         return (round(e0 * 1e3), round(e1 * 1e3), round(e2 * 500.0), round(e5 * 500.0),
                 round(math.sqrt(s0 if s0 > 0.0 else 0.0) * 500.0), round(math.sqrt(s1 if s1 > 0.0 else 0.0) * 500.0),
                 round(math.sqrt(s2 if s2 > 0.0 else 0.0) * 200.0))
