@@ -128,7 +128,7 @@ class EdgeSet:
         crosses = above0 != (sy + vy > py)
         with np.errstate(divide="ignore", invalid="ignore"):
             xint = sx + (py - sy) * vx / np.where(vy == 0, 1e-300, vy)
-        inside = (np.count_nonzero(crosses & (px < xint), axis=1) % 2) == 1
+        inside = odd_along(crosses & (px < xint), 1)
         return q, np.sqrt(d2[idx, best]), inside, best, tb
 
     def corner_normals(self, row: int, edge: int, t: float) -> tuple[FloatArray, FloatArray, FloatArray] | None:
@@ -154,8 +154,8 @@ class EdgeSet:
         vec = self.vec.reshape(-1, 2)
         d2, hit = _edge_tests(pts[:, 0:1], pts[:, 1:2], start[:, 0], start[:, 1], vec[:, 0], vec[:, 1],
                               self.len2.reshape(-1))
-        inside_poly = (np.count_nonzero(hit.reshape(len(pts), self.n_poly, -1), axis=2) % 2) == 1
-        return np.sqrt(d2.min(axis=1)), inside_poly.any(axis=1)
+        inside_poly = odd_along(hit.reshape(len(pts), self.n_poly, -1), 2)
+        return np.sqrt(d2.min(axis=1)), np.logical_or.reduce(inside_poly, axis=1)
 
     def polygon_distance_grid(self, xs: FloatArray, ys: FloatArray, rows: NDArray[np.int64]
                               ) -> tuple[FloatArray, NDArray[np.bool_]]:
@@ -175,8 +175,14 @@ class EdgeSet:
         pad = np.arange(E)[None, :] >= ne[:, None]
         if pad.any():
             d2 = np.where(pad[:, :, None, None], np.inf, d2)   # (a padding edge never crosses a ray: hit is False)
-        inside = (np.count_nonzero(hit.reshape(shape), axis=1) % 2) == 1
+        inside = odd_along(hit.reshape(shape), 1)
         return np.sqrt(d2.min(axis=1)), inside
+
+
+def odd_along(hit: NDArray[np.bool_], axis: int) -> NDArray[np.bool_]:
+    """An odd number of True along `axis` (crossing-number parity): np.count_nonzero(hit, axis) % 2 == 1, as
+    an exclusive-or reduction (the same booleans; count_nonzero with an axis sums a copy, several times slower)."""
+    return np.logical_xor.reduce(hit, axis=axis)  # type: ignore[no-any-return]
 
 
 def _edge_tests(px: FloatArray, py: FloatArray, sx: FloatArray, sy: FloatArray, vx: FloatArray, vy: FloatArray,

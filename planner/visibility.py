@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.geometry import stack_rings
+from planner.geometry import odd_along, stack_rings
 from planner.world import World
 
 FloatArray = NDArray[np.float64]
@@ -376,7 +376,7 @@ class VisibilityGraph:
         with np.errstate(divide="ignore", invalid="ignore"):
             left = x < x0 + (y - y0) * (x1 - x0) / (y1 - y0)
         flips = ((y0 > y) != (y1 > y)) & left & real
-        return np.asarray(~(on_edge & real).any(axis=1) & (np.count_nonzero(flips, axis=1) % 2 == 1), dtype=bool)
+        return np.asarray(~(on_edge & real).any(axis=1) & odd_along(flips, 1), dtype=bool)
 
     def _table(self) -> _PairTables:
         if self._tables is None:
