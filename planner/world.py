@@ -206,6 +206,7 @@ class ClearanceField:
     _filled: NDArray[np.bool_] = field(init=False, repr=False)       # (tiles along x, tiles along y)
     _rows: list[list[list[float]] | None] = field(init=False, repr=False)   # per tile its nodes as lists
     _nty: int = field(init=False, repr=False)
+    _boxes: list[list[int]] = field(init=False, repr=False)                # source.boxes as lists
 
     def __post_init__(self) -> None:
         ntx = (self.nx + _TILE - 1) >> FIELD_TILE_SHIFT
@@ -214,6 +215,7 @@ class ClearanceField:
         object.__setattr__(self, "_filled", np.zeros((ntx, nty), dtype=bool))
         object.__setattr__(self, "_rows", [None] * (ntx * nty))
         object.__setattr__(self, "_nty", nty)
+        object.__setattr__(self, "_boxes", self.source.boxes.tolist())
 
     @staticmethod
     def build(world: World, step: float = 0.05) -> ClearanceField:
@@ -257,15 +259,16 @@ class ClearanceField:
         gx, gy, r = s.gx, s.gy, s.radius
         vals = np.full((a1 - a0, b1 - b0), s.base)
         tx, ty = gx[a0:a1], gy[b0:b1]
-        bx = s.boxes
-        near = np.flatnonzero((bx[:, 0] < a1) & (bx[:, 1] > a0) & (bx[:, 2] < b1) & (bx[:, 3] > b0))
-        if len(near):
+        boxes = self._boxes
+        near = [k for k, (i0, i1, j0, j1) in enumerate(boxes) if i0 < a1 and i1 > a0 and j0 < b1 and j1 > b0]
+        if near:
             # every obstacle whose range meets the tile, at every node of the tile in one call (per node and
             # obstacle the numbers of that obstacle's own min_distance_points), applied in the map's order
             # on its range only
-            d, inside = s.edges.polygon_distance_grid(tx, ty, near)
+            d, inside = s.edges.polygon_distance_grid(tx, ty, np.array(near, dtype=np.int64))
             cs = np.where(inside, -d, d) - r
-            for c, (i0, i1, j0, j1) in zip(cs, bx[near].tolist(), strict=True):
+            for c, k in zip(cs, near, strict=True):
+                i0, i1, j0, j1 = boxes[k]
                 p0, p1, q0, q1 = max(i0, a0) - a0, min(i1, a1) - a0, max(j0, b0) - b0, min(j1, b1) - b0
                 np.minimum(vals[p0:p1, q0:q1], c[p0:p1, q0:q1], out=vals[p0:p1, q0:q1])
         if s.bound_edges is not None:
