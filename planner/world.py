@@ -360,8 +360,8 @@ class ClearanceField:
         """value_bounds at the points (xs[k], ys[k]) as lists, in scalar arithmetic with the same operations
         (the nearest node by round-half-even, as np.rint; its value -/+ the same half diagonal; the same
         tiles filled; off the grid, NaN included, -inf, inf): the same numbers.  Faster than numpy's
-        per-call overhead for up to some 60 points (propagate_maneuver's search grids, short maneuvers'
-        collision samples)."""
+        per-call overhead for up to some 60 points (propagate_maneuver's search grids; not the reference
+        check's samples, whose callers need arrays again)."""
         x0, y0, step, nx, ny, nty, tiles = self.x0, self.y0, self.step, self.nx, self.ny, self._nty, self._rows
         half_diag = 0.7072 * self.step
         lo: list[float] = []
