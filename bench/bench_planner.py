@@ -142,8 +142,12 @@ def _time_plans(name: str, repeats: int) -> None:
     planner = Planner(trims)
     base = planner.plan(sc.world, initial_state(sc.start_nu))
     assert base.plan is not None
+    trims_b = TrimLibrary(sc.vessel)
+    for _ in range(1 + repeats):   # the history of `trims` above: one plan, then the first-plan timings
+        Planner(trims_b).plan(_fresh_world(sc.world), initial_state(sc.start_nu))
     ref = base.plan.reference(0.5)
     warm: list[float] = []
+    unwarmed: list[float] = []
     wres: PlanResult | None = None
     rng = np.random.default_rng(7)
     for k in range(repeats):
@@ -155,6 +159,13 @@ def _time_plans(name: str, repeats: int) -> None:
         t0 = time.perf_counter()
         wres = planner.plan(w, initial_state(nu))
         warm.append(time.perf_counter() - t0)
+        # the same request on a fresh Planner and World (nothing of this map cached): what the warm cache saves.
+        # Its own TrimLibrary, with the same history, so that each side meets the new linearisation cells of
+        # this request itself (a shared library would hand one side the other's)
+        w_cold = _fresh_world(w)
+        t0 = time.perf_counter()
+        Planner(trims_b).plan(w_cold, initial_state(nu))
+        unwarmed.append(time.perf_counter() - t0)
     assert wres is not None
     # the same request again on the warm Planner (e.g. replans while the vessel waits at the start): the
     # children of the poses it expands come with their maneuvers and collision verdicts built
@@ -174,6 +185,9 @@ def _time_plans(name: str, repeats: int) -> None:
           f"(one Planner, new start pose along the plan and new velocity); last {wres.iterations} iterations, "
           f"{wres.evaluations} evaluations; target <= {target * 1e3:.0f} ms {verdict(mw <= target)}; "
           f"faster than the first plan {verdict(mw < mf)}")
+    ratio = statistics.median([a / b for a, b in zip(warm, unwarmed, strict=True)])
+    print(f"{name} replan vs the same requests on a fresh Planner and World: median {mw * 1e3:.1f} ms against "
+          f"{statistics.median(unwarmed) * 1e3:.1f} ms, median ratio {ratio:.2f} (warm cache faster {verdict(ratio < 1.0)})")
     print(f"{name} replan from the start itself: median {statistics.median(same) * 1e3:.1f} ms, p90 "
           f"{pct(same, 0.9) * 1e3:.1f} ms over {repeats} (one Planner, the first plan's request again: every "
           f"cache warm, the risk propagated anew)")
