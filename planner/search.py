@@ -186,12 +186,12 @@ class Planner:
         # the fixed trims' end points, as make_trim (advance) computes them, and their straight-line bounds
         # (scalar arithmetic, np.hypot on the lot)
         gx, gy, gr, u_max = world.goal.x_m, world.goal.y_m, world.goal.radius_m, self.u_max
-        u_prog, slack = self.progress.speed_mps, self.progress.slack_m
+        progress = self.progress.time_s
         bx, by = self._fixed_bx, self._fixed_by
         dist = np.hypot([(x + c * p - s * q) - gx for p, q in zip(bx, by, strict=True)],
                         [(y + s * p + c * q) - gy for p, q in zip(bx, by, strict=True)]).tolist()
         # the straight-line parts of the heuristic (Heuristic.__call__): over U_max, and the progress bound
-        out = [(T_trim, max(max(d - gr, 0.0) / u_max, max((d - gr) - slack, 0.0) / u_prog), Child(ch))
+        out = [(T_trim, max(max(d - gr, 0.0) / u_max, progress(d - gr)), Child(ch))
                for d, ch in zip(dist, self.cfg.planner.trims, strict=True)]
         fan = waypoint_fan(self._circles, pose, tables.wps, skip_within_m=1e-6)
         if fan.target:
