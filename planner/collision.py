@@ -115,27 +115,6 @@ def _cone_tables(edges: EdgeSet) -> list[list[_Cone | None]]:
     return out
 
 
-_SCALAR_CANDIDATES = 12   # up to this many polygons the bounding-box broad phase runs in scalar code
-
-
-def _candidates(edges: EdgeSet, px: float, py: float, reach: float, offset: FloatArray | None) -> list[int]:
-    """EdgeSet.candidates for the point (px, py), as a list; scalar arithmetic (the same operations)
-    for a few polygons, numpy for many."""
-    if edges.n_poly > _SCALAR_CANDIDATES:
-        return edges.candidates(np.array([px, py]), reach, offset).tolist()  # type: ignore[no-any-return]
-    r2 = reach * reach
-    out: list[int] = []
-    for row, (lx, ly, ux, uy) in enumerate(edges.box_list()):
-        if offset is not None:
-            ox, oy = float(offset[row, 0]), float(offset[row, 1])
-            lx, ly, ux, uy = lx + ox, ly + oy, ux + ox, uy + oy
-        gx = max(max(lx - px, px - ux), 0.0)
-        gy = max(max(ly - py, py - uy), 0.0)
-        if gx * gx + gy * gy <= r2:
-            out.append(row)
-    return out
-
-
 def _nearest_one(tab: list[_Edge], px: float, py: float, ox: float, oy: float
                  ) -> tuple[float, float, float, bool, int, float]:
     """EdgeSet.nearest for one point and one polygon (translated by (ox, oy)), in scalar arithmetic with
@@ -264,7 +243,7 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray | tuple[f
             continue
         tab, corners = _edge_tables(edges)
         cones = _cone_tables(edges)
-        for row in _candidates(edges, hx, hy, reach, offset):
+        for row in edges.candidate_list(hx, hy, reach, offset):
             ox, oy = (0.0, 0.0) if offset is None else (float(offset[row, 0]), float(offset[row, 1]))
             qx, qy, dist, inside, edge, tpar = _nearest_one(tab[row], hx, hy, ox, oy)
             if inside:

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+SCALAR_BOXES = 12   # up to this many polygons the bounding-box broad phase (candidate_list) runs in scalar code
+
 FloatArray = NDArray[np.float64]
 
 
@@ -89,6 +91,23 @@ class EdgeSet:
             boxes = [(a[0], a[1], b[0], b[1]) for a, b in zip(self.lo.tolist(), self.hi.tolist(), strict=True)]
             object.__setattr__(self, "_box_list", boxes)
         return boxes
+
+    def candidate_list(self, px: float, py: float, reach: float, offset: FloatArray | None = None) -> list[int]:
+        """candidates for the point (px, py), as a list: in scalar arithmetic (the same operations) for up to
+        SCALAR_BOXES polygons, numpy for more."""
+        if self.n_poly > SCALAR_BOXES:
+            return self.candidates(np.array([px, py]), reach, offset).tolist()  # type: ignore[no-any-return]
+        r2 = reach * reach
+        out: list[int] = []
+        for row, (lx, ly, ux, uy) in enumerate(self.box_list()):
+            if offset is not None:
+                ox, oy = float(offset[row, 0]), float(offset[row, 1])
+                lx, ly, ux, uy = lx + ox, ly + oy, ux + ox, uy + oy
+            gx = max(max(lx - px, px - ux), 0.0)
+            gy = max(max(ly - py, py - uy), 0.0)
+            if gx * gx + gy * gy <= r2:
+                out.append(row)
+        return out
 
     def candidates(self, p: FloatArray, reach: float, offset: FloatArray | None = None) -> NDArray[np.int64]:
         """Polygons whose bounding box lies within `reach` of p (broad phase)."""

@@ -15,7 +15,6 @@ FloatArray = NDArray[np.float64]
 
 COLLISION_STEP_M = 0.02      # spacing of the nominal-reference collision check along the path
 COLLISION_STEP_S = 0.25      # ... and in time (turns in place barely move)
-SCALAR_BOXES = 12            # up to this many obstacles far_from_everything tests their boxes in scalar code
 
 
 def reference_clear(world: World, ms: tuple[Maneuver, ...], t0: float) -> bool:
@@ -61,19 +60,8 @@ def far_from_everything(world: World, m: Maneuver) -> bool:
     cx, cy = 0.5 * (m.start.x_m + m.end.x_m), 0.5 * (m.start.y_m + m.end.y_m)
     speed = math.hypot(m.nu_r[0], m.nu_r[1])
     reach = 0.5 * speed * m.duration_s + r + 1e-6  # the path lies within half its length of the chord's middle
-    if world.edges.n_poly > SCALAR_BOXES:
-        lo, hi = world.edges.lo, world.edges.hi
-        gx = np.maximum(np.maximum(lo[:, 0] - cx, cx - hi[:, 0]), 0.0)
-        gy = np.maximum(np.maximum(lo[:, 1] - cy, cy - hi[:, 1]), 0.0)
-        if float(np.min(gx * gx + gy * gy)) <= reach * reach:
-            return False
-    elif world.edges.n_poly:
-        r2 = reach * reach
-        for lx, ly, ux, uy in world.edges.box_list():   # the same arithmetic per box, in scalar code
-            ex = max(max(lx - cx, cx - ux), 0.0)
-            ey = max(max(ly - cy, cy - uy), 0.0)
-            if ex * ex + ey * ey <= r2:
-                return False
+    if world.edges.n_poly and world.edges.candidate_list(cx, cy, reach):
+        return False
     if world.bound_edges.n_poly:
         hp = world.bound_halfplanes
         if hp is None:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from autopilot.scenario import Scenario
-from planner import reference_check
+from planner import geometry, reference_check
 from planner.heuristic import Heuristic
 from planner.maneuvers import Maneuver, TurnCircle, align_duration, make_trim, make_waypoint_maneuver, waypoint_fan
 from planner.reference_check import COLLISION_STEP_M, COLLISION_STEP_S, samples
@@ -180,7 +180,8 @@ def test_reference_clear_broad_phases_give_the_exact_answer(which: str, request:
 @pytest.mark.parametrize("which", ["two_islands", "harbour"])
 def test_far_from_everything_scalar_boxes_are_the_numpy_test(which: str, request: pytest.FixtureRequest,
                                                              monkeypatch: pytest.MonkeyPatch) -> None:
-    """far_from_everything's box test in scalar code (few obstacles) answers as its numpy form (many)."""
+    """far_from_everything's box test (EdgeSet.candidate_list) in scalar code (few obstacles) answers as its
+    numpy form (many)."""
     sc: Scenario = request.getfixturevalue(which)
     lib = TrimLibrary(sc.vessel)
     world = sc.world
@@ -189,9 +190,9 @@ def test_far_from_everything_scalar_boxes_are_the_numpy_test(which: str, request
     hi = np.max([o.max(axis=0) for o in world.obstacles], axis=0) + 3.0
     ms = [make_trim(lib[str(rng.choice(list("abcdefghi")))], Pose(*rng.uniform(lo, hi).tolist(), float(rng.uniform(-4, 4))),
                     float(rng.choice([0.0, 2.0, 5.0, 30.0]))) for _ in range(400)]
-    monkeypatch.setattr(reference_check, "SCALAR_BOXES", 10_000)
+    monkeypatch.setattr(geometry, "SCALAR_BOXES", 10_000)
     scalar = [reference_check.far_from_everything(world, m) for m in ms]
-    monkeypatch.setattr(reference_check, "SCALAR_BOXES", -1)
+    monkeypatch.setattr(geometry, "SCALAR_BOXES", -1)
     assert scalar == [reference_check.far_from_everything(world, m) for m in ms]
     assert 0 < sum(scalar) < len(scalar)
 
