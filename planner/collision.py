@@ -161,6 +161,134 @@ def beyond_reach(clear_ref: float, ebar: FloatArray, Sigma: FloatArray) -> bool:
     return clear_ref - math.hypot(ebar.item(3), ebar.item(4)) > skip
 
 
+class _Probe:
+    """One sample's obstacle tests (condition_on_obstacles): the mean position p_hat = (hx, hy) placed by
+    the reference pose (px, py, heading cos c / sin s) and the mean error (ex, ey), the position block of
+    Sigma in the reference frame, and the queue of half-plane tests (margin, n_ref_x, n_ref_y, d)."""
+
+    __slots__ = ("c", "s", "px", "py", "ex", "ey", "hx", "hy", "radius", "Sxx", "Sxy", "Syy", "tests")
+
+    def __init__(self, ref: FloatArray | tuple[float, float, float], ebar: FloatArray, Sigma: FloatArray,
+                 radius: float) -> None:
+        psi = float(ref[2])
+        self.c, self.s = c, s = math.cos(psi), math.sin(psi)
+        self.px, self.py = px, py = float(ref[0]), float(ref[1])
+        self.ex, self.ey = ex, ey = ebar.item(3), ebar.item(4)
+        self.hx, self.hy = px + c * ex - s * ey, py + s * ex + c * ey
+        self.radius = radius
+        self.Sxx, self.Sxy, self.Syy = Sigma.item(3, 3), Sigma.item(3, 4), Sigma.item(4, 4)
+        self.tests: list[tuple[float, float, float, float]] = []
+
+    def add(self, qx: float, qy: float, dist: float, corner: _Corner | None = None, cone: _Cone | None = None) -> bool:
+        """Queue the test towards boundary point q at `dist` from p_hat; False: the mean is inside.
+
+        Half-plane (eq 6) through q.  If q is a convex corner, the half-plane is the least likely of the
+        corner's supporting half-planes (in the Mahalanobis sense), and its probability is replaced by
+        that of the wedge between the two offset edges (a bivariate normal orthant) when smaller - all
+        contain the rounded corner - carried by an equivalent half-plane distance so that the
+        truncation (eqs 8-10) stays one-dimensional (_corner_test).
+        """
+        margin = dist - self.radius
+        if margin <= 0.0:
+            return False
+        c, s, hx, hy = self.c, self.s, self.hx, self.hy
+        Sxx, Sxy, Syy = self.Sxx, self.Sxy, self.Syy
+        nx, ny = (qx - hx) / dist, (qy - hy) / dist
+        rx, ry = c * nx + s * ny, -s * nx + c * ny       # n in the reference frame
+        Sy = rx * rx * Sxx + 2.0 * rx * ry * Sxy + ry * ry * Syy
+        if margin >= ALPHA_SKIP * math.sqrt(max(Sy, 0.0)):
+            return True
+        d = nx * (qx - self.px) + ny * (qy - self.py) - self.radius
+        # the corner refinements only ever lower P: not worth their cost where the half-plane P is negligible
+        if corner is not None and cone is not None and Sy > SIGMA_EPS and margin < CORNER_ALPHA * math.sqrt(Sy):
+            refined = self._corner_test(margin, Sy, rx, ry, d, corner, cone)
+            if refined is None:
+                return True
+            rx, ry, d = refined
+        self.tests.append((margin, rx, ry, d))
+        return True
+
+    def _corner_test(self, margin: float, Sy: float, rx: float, ry: float, d: float, corner: _Corner,
+                     cone: _Cone) -> tuple[float, float, float] | None:
+        """The corner refinements of add's half-plane (rx, ry, d): the test's (n_ref_x, n_ref_y, d), or None
+        when its probability is below 1e-15 (no test)."""
+        c, s, hx, hy, ex, ey, radius = self.c, self.s, self.hx, self.hy, self.ex, self.ey, self.radius
+        Sxx, Sxy, Syy = self.Sxx, self.Sxy, self.Syy
+        vx_, vy_, n1x, n1y, n2x, n2y = corner
+        # world-frame covariance of the position error
+        wxx = c * c * Sxx - 2 * c * s * Sxy + s * s * Syy
+        wyy = s * s * Sxx + 2 * c * s * Sxy + c * c * Syy
+        wxy = c * s * (Sxx - Syy) + (c * c - s * s) * Sxy
+        # (1) every outward normal u of the corner's normal cone gives a half-plane containing the whole
+        # (convex) C-obstacle, touching it at v + r u: take the least likely one (largest margin / sd)
+        # instead of the tangent at the Euclidean nearest point
+        ux, uy, uxx, uxy2, uyy = cone     # the cone's directions (_cone_tables)
+        m_u = ux * (hx - vx_) + uy * (hy - vy_) - radius
+        sd_u = np.sqrt(np.maximum(uxx * wxx + uxy2 * wxy + uyy * wyy, 1e-300))
+        k = int(np.argmax(m_u / sd_u))
+        if m_u[k] / sd_u[k] > margin / math.sqrt(Sy):
+            nx, ny = -float(ux[k]), -float(uy[k])
+            rx, ry = c * nx + s * ny, -s * nx + c * ny
+            Sy = rx * rx * Sxx + 2.0 * rx * ry * Sxy + ry * ry * Syy
+            d = (ex * rx + ey * ry) + float(m_u[k])   # d - ybar = the margin along n
+        P_hp = float(ndtr(-(d - (ex * rx + ey * ry)) / math.sqrt(Sy)))
+        if P_hp < 1e-15:
+            return None
+        # (2) the mitred wedge between the two offset edges also contains the rounded corner: its
+        # probability (a bivariate normal orthant) is used when it is the smaller bound
+        s1 = math.sqrt(max(n1x ** 2 * wxx + 2 * n1x * n1y * wxy + n1y ** 2 * wyy, 0.0))
+        s2 = math.sqrt(max(n2x ** 2 * wxx + 2 * n2x * n2y * wxy + n2y ** 2 * wyy, 0.0))
+        if s1 > 1e-12 and s2 > 1e-12:
+            rho = (n1x * n2x * wxx + (n1x * n2y + n1y * n2x) * wxy + n1y * n2y * wyy) / (s1 * s2)
+            a1 = radius - (n1x * (hx - vx_) + n1y * (hy - vy_))
+            a2 = radius - (n2x * (hx - vx_) + n2y * (hy - vy_))
+            P_w = bvn_cdf(a1 / s1, a2 / s2, rho)
+            if P_w < 1e-15:
+                return None
+            if P_w < P_hp:
+                ybar_now = ex * rx + ey * ry
+                d = ybar_now - math.sqrt(Sy) * float(ndtri(P_w))  # 1 - Phi((d - ybar)/sd) = P_w
+        return rx, ry, d
+
+    def add_polygons(self, edges: EdgeSet, offset: FloatArray | None, reach: float) -> bool:
+        """Queue the tests of the polygons of `edges` (translated by `offset`'s rows) within `reach` of
+        p_hat; False: the mean is inside one (6.11)."""
+        hx, hy = self.hx, self.hy
+        tab, corners = _edge_tables(edges)
+        cones = _cone_tables(edges)
+        for row in edges.candidate_list(hx, hy, reach, offset):
+            ox, oy = (0.0, 0.0) if offset is None else (float(offset[row, 0]), float(offset[row, 1]))
+            qx, qy, dist, inside, edge, tpar = _nearest_one(tab[row], hx, hy, ox, oy)
+            if inside:
+                return False
+            n_row = len(tab[row])
+            k_v = vertex_at(n_row, edge, tpar)
+            corner = None if k_v is None else corners[row][k_v]
+            if corner is not None and offset is not None:
+                corner = (corner[0] + ox, corner[1] + oy) + corner[2:]
+            if not self.add(qx, qy, dist, corner, None if k_v is None else cones[row][k_v]):
+                return False
+        return True
+
+    def add_bounds(self, world: World, reach: float) -> bool:
+        """Queue the test of the operating area's boundary; False: p_hat (or the footprint) is outside."""
+        hx, hy = self.hx, self.hy
+        hp = world.bound_halfplanes
+        if hp is None:
+            bq, bdist, binside, _, _ = world.bound_edges.nearest(np.array([hx, hy]))
+            return bool(binside[0]) and self.add(float(bq[0, 0]), float(bq[0, 1]), float(bdist[0]))
+        if world.inside_bounds_by(hx, hy, reach):   # (else nothing below would act: dk > reach)
+            return True
+        sd = hp[0] @ np.array([hx, hy]) - hp[1]
+        k = int(np.argmin(sd))
+        dk = float(sd[k])
+        if dk <= self.radius:
+            return False
+        if dk < reach:
+            self.add(hx - dk * float(hp[0][k, 0]), hy - dk * float(hp[0][k, 1]), dk)
+        return True
+
+
 def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray | tuple[float, float, float], ebar: FloatArray,
                            Sigma: FloatArray) -> tuple[FloatArray, FloatArray, float]:
     """Test every obstacle (and the bounds) at one sample (reference pose `ref` = [x, y, psi]); return
@@ -168,110 +296,27 @@ def condition_on_obstacles(world: World, t_abs: float, ref: FloatArray | tuple[f
 
     Obstacles are conditioned on one after another, nearest first (analytic-risk.md 4.6, 6.13).
     """
-    psi = float(ref[2])
-    c, s = math.cos(psi), math.sin(psi)
-    px, py = float(ref[0]), float(ref[1])
-    ex, ey = ebar.item(3), ebar.item(4)
-    hx, hy = px + c * ex - s * ey, py + s * ex + c * ey
-    radius = world.footprint_radius_m
-    Sxx, Sxy, Syy = Sigma.item(3, 3), Sigma.item(3, 4), Sigma.item(4, 4)
-    reach = radius + _skip_distance(Sxx, Sxy, Syy)  # >= 8 sd in any direction: farther, no test counts
-    if not world.moving_edges.n_poly and world.clearance_field().lower_bound(hx, hy) > reach - radius:
+    probe = _Probe(ref, ebar, Sigma, world.footprint_radius_m)
+    # >= 8 sd in any direction: farther, no test counts
+    reach = probe.radius + _skip_distance(probe.Sxx, probe.Sxy, probe.Syy)
+    if not world.moving_edges.n_poly and world.clearance_field().lower_bound(probe.hx, probe.hy) > reach - probe.radius:
         return ebar, Sigma, 1.0  # broad phase: nothing within 8 sd of the mean (static clearance grid)
-    tests: list[tuple[float, float, float, float]] = []  # (margin, n_ref_x, n_ref_y, d)
+    if world.edges.n_poly and not probe.add_polygons(world.edges, None, reach):
+        return ebar, Sigma, 0.0  # the mean is inside a C-space obstacle: P = 1 (6.11)
+    if world.moving_edges.n_poly and not probe.add_polygons(world.moving_edges, world.moving_offset(t_abs), reach):
+        return ebar, Sigma, 0.0
+    if world.bound_edges.n_poly and not probe.add_bounds(world, reach):
+        return ebar, Sigma, 0.0  # outside the operating area (or the footprint is)
+    if not probe.tests:
+        return ebar, Sigma, 1.0
+    return _condition_in_order(probe.tests, ebar, Sigma)
 
-    def add(qx: float, qy: float, dist: float, corner: _Corner | None = None, cone: _Cone | None = None) -> bool:
-        """Queue the test towards boundary point q at `dist` from p_hat; False: the mean is inside.
 
-        Half-plane (eq 6) through q.  If q is a convex corner, the half-plane is the least likely of the
-        corner's supporting half-planes (in the Mahalanobis sense), and its probability is replaced by
-        that of the wedge between the two offset edges (a bivariate normal orthant) when smaller - all
-        contain the rounded corner - carried by an equivalent half-plane distance so that the
-        truncation (eqs 8-10) stays one-dimensional.
-        """
-        margin = dist - radius
-        if margin <= 0.0:
-            return False
-        nx, ny = (qx - hx) / dist, (qy - hy) / dist
-        rx, ry = c * nx + s * ny, -s * nx + c * ny       # n in the reference frame
-        Sy = rx * rx * Sxx + 2.0 * rx * ry * Sxy + ry * ry * Syy
-        if margin >= ALPHA_SKIP * math.sqrt(max(Sy, 0.0)):
-            return True
-        d = nx * (qx - px) + ny * (qy - py) - radius
-        # the corner refinements only ever lower P: not worth their cost where the half-plane P is negligible
-        if corner is not None and cone is not None and Sy > SIGMA_EPS and margin < CORNER_ALPHA * math.sqrt(Sy):
-            vx_, vy_, n1x, n1y, n2x, n2y = corner
-            # world-frame covariance of the position error
-            wxx = c * c * Sxx - 2 * c * s * Sxy + s * s * Syy
-            wyy = s * s * Sxx + 2 * c * s * Sxy + c * c * Syy
-            wxy = c * s * (Sxx - Syy) + (c * c - s * s) * Sxy
-            # (1) every outward normal u of the corner's normal cone gives a half-plane containing the whole
-            # (convex) C-obstacle, touching it at v + r u: take the least likely one (largest margin / sd)
-            # instead of the tangent at the Euclidean nearest point
-            ux, uy, uxx, uxy2, uyy = cone     # the cone's directions (_cone_tables)
-            m_u = ux * (hx - vx_) + uy * (hy - vy_) - radius
-            sd_u = np.sqrt(np.maximum(uxx * wxx + uxy2 * wxy + uyy * wyy, 1e-300))
-            k = int(np.argmax(m_u / sd_u))
-            if m_u[k] / sd_u[k] > margin / math.sqrt(Sy):
-                nx, ny = -float(ux[k]), -float(uy[k])
-                rx, ry = c * nx + s * ny, -s * nx + c * ny
-                Sy = rx * rx * Sxx + 2.0 * rx * ry * Sxy + ry * ry * Syy
-                d = (ex * rx + ey * ry) + float(m_u[k])   # d - ybar = the margin along n
-            P_hp = float(ndtr(-(d - (ex * rx + ey * ry)) / math.sqrt(Sy)))
-            if P_hp < 1e-15:
-                return True
-            # (2) the mitred wedge between the two offset edges also contains the rounded corner: its
-            # probability (a bivariate normal orthant) is used when it is the smaller bound
-            s1 = math.sqrt(max(n1x ** 2 * wxx + 2 * n1x * n1y * wxy + n1y ** 2 * wyy, 0.0))
-            s2 = math.sqrt(max(n2x ** 2 * wxx + 2 * n2x * n2y * wxy + n2y ** 2 * wyy, 0.0))
-            if s1 > 1e-12 and s2 > 1e-12:
-                rho = (n1x * n2x * wxx + (n1x * n2y + n1y * n2x) * wxy + n1y * n2y * wyy) / (s1 * s2)
-                a1 = radius - (n1x * (hx - vx_) + n1y * (hy - vy_))
-                a2 = radius - (n2x * (hx - vx_) + n2y * (hy - vy_))
-                P_w = bvn_cdf(a1 / s1, a2 / s2, rho)
-                if P_w < 1e-15:
-                    return True
-                if P_w < P_hp:
-                    ybar_now = ex * rx + ey * ry
-                    d = ybar_now - math.sqrt(Sy) * float(ndtri(P_w))  # 1 - Phi((d - ybar)/sd) = P_w
-        tests.append((margin, rx, ry, d))
-        return True
-
-    for edges, offset in ((world.edges, None),
-                          (world.moving_edges, world.moving_offset(t_abs) if world.moving_edges.n_poly else None)):
-        if edges.n_poly == 0:
-            continue
-        tab, corners = _edge_tables(edges)
-        cones = _cone_tables(edges)
-        for row in edges.candidate_list(hx, hy, reach, offset):
-            ox, oy = (0.0, 0.0) if offset is None else (float(offset[row, 0]), float(offset[row, 1]))
-            qx, qy, dist, inside, edge, tpar = _nearest_one(tab[row], hx, hy, ox, oy)
-            if inside:
-                return ebar, Sigma, 0.0  # the mean is inside a C-space obstacle: P = 1 (6.11)
-            n_row = len(tab[row])
-            k_v = vertex_at(n_row, edge, tpar)
-            corner = None if k_v is None else corners[row][k_v]
-            if corner is not None and offset is not None:
-                corner = (corner[0] + ox, corner[1] + oy) + corner[2:]
-            if not add(qx, qy, dist, corner, None if k_v is None else cones[row][k_v]):
-                return ebar, Sigma, 0.0
-    if world.bound_edges.n_poly:
-        hp = world.bound_halfplanes
-        if hp is None:
-            bq, bdist, binside, _, _ = world.bound_edges.nearest(np.array([hx, hy]))
-            if not bool(binside[0]) or not add(float(bq[0, 0]), float(bq[0, 1]), float(bdist[0])):
-                return ebar, Sigma, 0.0
-        elif not world.inside_bounds_by(hx, hy, reach):   # (else nothing below would act: dk > reach)
-            sd = hp[0] @ np.array([hx, hy]) - hp[1]
-            k = int(np.argmin(sd))
-            dk = float(sd[k])
-            if dk <= radius:
-                return ebar, Sigma, 0.0  # outside the operating area (or the footprint is)
-            if dk < reach:
-                add(hx - dk * float(hp[0][k, 0]), hy - dk * float(hp[0][k, 1]), dk)
+def _condition_in_order(tests: list[tuple[float, float, float, float]], ebar: FloatArray, Sigma: FloatArray
+                        ) -> tuple[FloatArray, FloatArray, float]:
+    """Condition (ebar, Sigma) on surviving each half-plane test (margin, n_ref_x, n_ref_y, d), nearest
+    first (eqs 8-10); return them and the product of the survivals."""
     surv = 1.0
-    if not tests:
-        return ebar, Sigma, surv
     tests.sort()
     for _, rx, ry, d in tests:
         Sh = Sigma[:, 3] * rx + Sigma[:, 4] * ry           # Sigma h, h = [0, 0, 0, n_ref, 0]
