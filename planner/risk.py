@@ -84,27 +84,9 @@ def propagate_maneuver(
         samples.append(Sample(state.t_s, m.reference(np.array([0.0]))[0], ebar.copy(), Sigma.copy()))
     worst_point = with_risk and trims.cfg.planner.sample_at == "closest"
     last_sample = -math.inf
-    # the reference at the interval ends and on the whole closest-approach search grid (_layout), placed
-    # on the maneuver's start pose (Maneuver.reference's arithmetic)
-    # (as (x, y, psi) tuples of floats; the grid's static lower bounds are ClearanceField.value_bounds')
-    st = m.start
-    cp, sp = math.cos(st.psi_rad), math.sin(st.psi_rad)
-    xs = st.x_m + cp * lay.bx - sp * lay.by
-    ys = st.y_m + sp * lay.bx + cp * lay.by
-    n = len(steps)
-    poses = list(zip(xs.tolist(), ys.tolist(), (st.psi_rad + lay.dpsi).tolist()))
-    refs = poses[:n]
+    refs, grid_ref, c_list = _reference_points(world, m, lay, t0_abs + state.t_s, worst_point)
     static = not world.moving_edges.n_poly
-    if worst_point and steps:
-        grid_ref = poses[n:]
-        g_list = lay.g_list
-        c_list: list[float]
-        if not static:
-            c_list = world.clearance(np.stack([xs[n:], ys[n:]], axis=-1), t0_abs + state.t_s + lay.grid).tolist()
-        elif len(g_list) <= _SCALAR_BOUNDS:
-            c_list = world.clearance_field().value_bounds_lists(xs[n:].tolist(), ys[n:].tolist())[0]
-        else:
-            c_list = world.clearance_field().lower_bounds(np.stack([xs[n:], ys[n:]], axis=-1)).tolist()
+    g_list = lay.g_list
     t_at = 0.0          # local time the statistics (ebar, Sigma) are at
     settled: tuple[int, ...] | None = None   # cell the linearisation point has settled in (_advance_keyed)
     for k, h in enumerate(steps):
@@ -116,13 +98,8 @@ def propagate_maneuver(
         if worst_point and surv > 0.0:
             # sample this interval where the reference comes closest to an obstacle (not at its end),
             # so that a brief close pass between two grid points is not missed (analytic-risk.md 4.7)
-            # candidates: grid points in (tau_a, tau], at least dt_obs / 2 after the previous sample (two
-            # tests of one close pass would count it twice); the grid is sorted, the first minimum wins
-            lo = max(bisect.bisect_right(g_list, tau_a + 1e-9),
-                     bisect.bisect_left(g_list, last_sample + 0.5 * dt_obs - 1e-9))
-            hi = bisect.bisect_right(g_list, tau + 1e-9)
-            if lo < hi:
-                j = min(range(lo, hi), key=c_list.__getitem__)
+            j = _closest_point(g_list, c_list, tau_a, tau, last_sample, dt_obs)
+            if j is not None:
                 t_sample = g_list[j]
                 ref_s = grid_ref[j]
                 clear_s = c_list[j] if static else -math.inf
@@ -172,6 +149,45 @@ def _layout(nu: tuple[float, float, float], T: float, dt_obs: float) -> _Layout:
         grid = np.append(grid, T)
     bx, by, dpsi = displacement_arrays(nu, np.concatenate([np.cumsum(steps), grid]))
     return _Layout(steps, grid, grid.tolist(), bx, by, dpsi)
+
+
+Pose = tuple[float, float, float]
+
+
+def _reference_points(world: World, m: Maneuver, lay: _Layout, t0_abs: float, worst_point: bool
+                      ) -> tuple[list[Pose], list[Pose], list[float]]:
+    """The reference at the interval ends and on the whole closest-approach search grid (_layout), placed
+    on the maneuver's start pose (Maneuver.reference's arithmetic), as (x, y, psi) tuples of floats, and
+    (with `worst_point`) lower bounds on the clearance at the grid points (ClearanceField.value_bounds';
+    with moving obstacles the exact clearance at each grid time, from `t0_abs` on their clock)."""
+    st = m.start
+    cp, sp = math.cos(st.psi_rad), math.sin(st.psi_rad)
+    xs = st.x_m + cp * lay.bx - sp * lay.by
+    ys = st.y_m + sp * lay.bx + cp * lay.by
+    n = len(lay.steps)
+    poses = list(zip(xs.tolist(), ys.tolist(), (st.psi_rad + lay.dpsi).tolist()))
+    c_list: list[float] = []
+    if worst_point and n:
+        if world.moving_edges.n_poly:
+            c_list = world.clearance(np.stack([xs[n:], ys[n:]], axis=-1), t0_abs + lay.grid).tolist()
+        elif len(lay.g_list) <= _SCALAR_BOUNDS:
+            c_list = world.clearance_field().value_bounds_lists(xs[n:].tolist(), ys[n:].tolist())[0]
+        else:
+            c_list = world.clearance_field().lower_bounds(np.stack([xs[n:], ys[n:]], axis=-1)).tolist()
+    return poses[:n], poses[n:], c_list
+
+
+def _closest_point(g_list: list[float], c_list: list[float], tau_a: float, tau: float, last_sample: float,
+                   dt_obs: float) -> int | None:
+    """Index of the grid point where interval (tau_a, tau] is tested, or None (test at its end): the least
+    clearance among the grid points in (tau_a, tau] at least dt_obs / 2 after the previous sample (two
+    tests of one close pass would count it twice); the grid is sorted, the first minimum wins."""
+    lo = max(bisect.bisect_right(g_list, tau_a + 1e-9),
+             bisect.bisect_left(g_list, last_sample + 0.5 * dt_obs - 1e-9))
+    hi = bisect.bisect_right(g_list, tau + 1e-9)
+    if lo >= hi:
+        return None
+    return min(range(lo, hi), key=c_list.__getitem__)
 
 
 def _advance(trims: TrimLibrary, trim: TrimDesign, ebar: FloatArray, Sigma: FloatArray,
