@@ -98,6 +98,20 @@ class VesselSim:
         self.h = h_ns * 1e-9
         self.t_ns = int(t0_ns)
         self.steps = 0
+        self._plant_constants()
+        # state
+        self.x, self.y, self.psi = (float(v) for v in start)
+        self.u, self.v, self.r = (float(v) for v in nu0)
+        self.thrust_n = 0.0
+        self.azimuth_rad = 0.0
+        self.temperature_c = self.thermal.ambient_c
+        self.overheated = False
+        self._cmd = (0.0, 0.0, False)
+        self._build_disturbance(process_noise)
+        self._build_outputs()
+
+    def _plant_constants(self) -> None:
+        """The plant's and thruster's constants as floats for _step."""
         p = self.plant_cfg.model
         self._m = (p.m_u_kg, p.m_v_kg, p.m_r_kgm2)
         self._dl = (p.x_u, p.y_v, p.y_r, p.n_v, p.n_r)
@@ -111,15 +125,9 @@ class VesselSim:
         self._az_limited = tp.azimuth_limit_deg < 180.0
         self._az_step = math.radians(tp.azimuth_rate_deg_s) * self.h
         self._a_temp = 1.0 - math.exp(-self.h / self.thermal.time_constant_s)
-        # state
-        self.x, self.y, self.psi = (float(v) for v in start)
-        self.u, self.v, self.r = (float(v) for v in nu0)
-        self.thrust_n = 0.0
-        self.azimuth_rad = 0.0
-        self.temperature_c = self.thermal.ambient_c
-        self.overheated = False
-        self._cmd = (0.0, 0.0, False)
-        # disturbance and current
+
+    def _build_disturbance(self, process_noise: bool) -> None:
+        """The disturbance (with its float fast paths), the current and the process noise stream."""
         self.disturbance = build_disturbance(self.sim_cfg, self.plant_cfg)
         self._replay = isinstance(self.disturbance, ReplayDisturbance)
         self._forces: Callable[[int, float, float, float], tuple[float, float, float]] = self.disturbance.forces  # type: ignore[assignment]
@@ -136,7 +144,9 @@ class VesselSim:
         self._noise_rng = np.random.default_rng(np.random.SeedSequence([self.seed, PLANT_STREAM]))
         self._noise: list[float] = []
         self._noise_i = 0
-        # sensors and outputs
+
+    def _build_outputs(self) -> None:
+        """The sensors, the odometry output and the delivery queue, with their random streams."""
         self.sensors = build_sensors(self.sim_cfg, self.seed)
         odo_ss, loss_ss = np.random.SeedSequence([self.seed, OUTPUT_STREAM]).spawn(2)
         self._odo_rng = np.random.default_rng(odo_ss)
@@ -189,11 +199,9 @@ class VesselSim:
     def _calm_forces(t_ns: int, x: float, y: float, psi: float) -> tuple[float, float, float]:
         return 0.0, 0.0, 0.0
 
-    def _step(self) -> None:
-        """One plant step of h (hot path: locals only, the two RK2 stages written out)."""
-        h = self.h
+    def _thruster_step(self) -> tuple[float, float]:
+        """The thruster over one step (as AzimuthThruster.step, on floats): (thrust, azimuth)."""
         f = self.faults
-        # thruster (as AzimuthThruster.step, on floats)
         tc, ac, en = self._cmd
         if not en or f.thruster_failed or self.overheated:
             cmd = 0.0
@@ -212,6 +220,24 @@ class VesselSim:
                 err = (ac - az + math.pi) % TWO_PI - math.pi
                 az = (az + (-st if err < -st else (st if err > st else err)) + math.pi) % TWO_PI - math.pi
             self.azimuth_rad = az
+        return thrust, az
+
+    def _thermal_step(self, thrust: float) -> None:
+        """Motor temperature (first-order towards ambient + rise at this load) and the thermal cutout."""
+        th = self.thermal
+        load = abs(thrust) / self._max_t
+        temp = self.temperature_c + self._a_temp * (th.ambient_c + th.rise_full_c * load * math.sqrt(load)
+                                                    - self.temperature_c)
+        self.temperature_c = temp
+        if temp >= th.overtemp_c:
+            self.overheated = True
+        elif temp < th.overtemp_c - th.hysteresis_c:
+            self.overheated = False
+
+    def _step(self) -> None:
+        """One plant step of h (hot path: locals only, the two RK2 stages written out)."""
+        h = self.h
+        thrust, az = self._thruster_step()
         fy = thrust * math.sin(az)
         # disturbance, held over the step
         t_ns = self.t_ns
@@ -264,16 +290,7 @@ class VesselSim:
             r += sq[2] * z[i + 2]
             self._noise_i = i + 3
         self.u, self.v, self.r = u, v, r
-        # motor temperature and thermal cutout
-        th = self.thermal
-        load = abs(thrust) / self._max_t
-        temp = self.temperature_c + self._a_temp * (th.ambient_c + th.rise_full_c * load * math.sqrt(load)
-                                                    - self.temperature_c)
-        self.temperature_c = temp
-        if temp >= th.overtemp_c:
-            self.overheated = True
-        elif temp < th.overtemp_c - th.hysteresis_c:
-            self.overheated = False
+        self._thermal_step(thrust)
         self.t_ns = t = t_ns + self.h_ns
         self.steps += 1
         if t >= self._sens_due or (self._odo_period_ns and t >= self._odo_next_ns):
