@@ -1,4 +1,5 @@
-"""Helpers of the core tests (worlds, finite differences); a uniquely named module, importable from tests/core."""
+"""Helpers of the core tests (worlds, finite differences, random covariances); a uniquely named module,
+importable from tests/core."""
 
 from __future__ import annotations
 
@@ -38,3 +39,12 @@ def central_diff(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, h: float 
 def psd_floor(S: np.ndarray) -> float:
     """The tolerance for 'positive semidefinite': -1e-12 times the scale of S."""
     return -1e-12 * max(1.0, float(np.abs(S).max()))
+
+
+def random_cov(rng: np.random.Generator, sd: np.ndarray) -> np.ndarray:
+    """A random 6x6 covariance with standard deviations sd (a random correlation matrix, kept away from singular)."""
+    L = rng.normal(size=(6, 6))
+    C = L @ L.T + 0.5 * np.eye(6)
+    D = np.sqrt(np.diag(C))
+    corr = C / np.outer(D, D)
+    return corr * np.outer(sd, sd)
