@@ -22,8 +22,10 @@ from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra as csgraph_dijkstra
 
+from planner.inner_cspace import _EPS, inner_cspace_polygon
 from planner.progress import ProgressBound
-from planner.visibility import _EPS, VisibilityGraph, _PairTables, inner_cspace_polygon
+from planner.visibility import VisibilityGraph
+from planner.visibility_pairs import _PairTables
 from planner.world import World
 
 FloatArray = NDArray[np.float64]
