@@ -1,5 +1,6 @@
 """Plan execution: the active plan, the maneuver sequencer with the paper's termination rules, the
-reference, the tracking error, the per-trim LQR, hold, safe-point adoption and the predicted band.
+reference, the tracking error, the per-trim LQR, hold, safe-point adoption, and which maneuver's
+predicted band applies (its samples and interpolation: autopilot.predicted_band).
 
 Rules (paper III-C, the same as hil_sim.montecarlo.fly_plan, which a test holds us to):
   * timed trims end at their duration; turns in place end when the heading reaches the
@@ -15,26 +16,10 @@ Rules (paper III-C, the same as hil_sim.montecarlo.fly_plan, which a test holds 
     (autopilot.station_keeping: a push towards the hold point latched on entry, from outside a
     radius); without one the vessel stops and drifts.
 
-Slowed flight (failsafe SLOW, `step(..., slow=True)`): the same plan flown at s = SlowFlight.scale of
-its speed, by *time dilation* of the reference.  Each maneuver's reference is a function of its
-local time tau (p(tau), psi(tau) above); the executor keeps a plan clock that advances at rate s
-instead of 1, so the reference pose moves along exactly the same path at s times the speed, and its
-velocity is s nu_r.  Straight legs keep their line; a turn of (U, R) becomes (sU, sR), whose radius
-|(u, v)| / r is unchanged, so the geometry the planner checked against the obstacles is the
-geometry flown.  The tracking setpoint is s nu_r; the feed-forward tau_ss, the steady state nu_ss and
-the LQR gain K come from a second trim library designed once for the scaled grid (trims.speed_mps
-and yaw_rate_deg_s times s, SlowFlight.build), so the controller is linearised where the vessel
-actually is; e_off is taken against s nu_r, so the velocity term drives nu to the slow trim's own
-steady state (its sideslip differs from s v_ss(U, R) by a few mm/s; the position feedback absorbs the
-< 1 cm difference in turning radius).  Termination rules are geometric (crossing line, end heading)
-and keep working; timed trims end on the plan clock, so they last T / s; the give-up time likewise.
-Entering or leaving SLOW changes only the clock's rate, never its value, so the reference pose is
-continuous (its velocity steps between nu_r and s nu_r and the LQR absorbs the step).  Why not simply
-scale the speed setpoint: with the reference still advancing at full speed the vessel would fall
-behind it, the along-track error would grow without bound and the LQR would fight the slow-down.
-The planner's predicted band is for full-speed flight, so `band()` is None while slowed (no band
-replans, no band in the record); the start state of a replan requested while slowed carries the
-actual velocity (e against s nu_r), which the planner re-expresses against its own trims.
+Slowed flight (failsafe SLOW, `step(..., slow=True)`): the same plan flown at s = SlowFlight.scale of its
+speed by *time dilation* of the reference: the plan clock advances at rate s, the reference pose moves
+along the same path at s times the speed, and the tracking uses the trims SlowFlight designed for the
+scaled grid (autopilot.slow_flight says how and why).  `band()` is None while slowed.
 
 A new plan is adopted only at a safe point: an AdoptionPoint on the active plan (a maneuver
 boundary, or a point inside a maneuver, where the reference pose is the new plan's start pose,
@@ -44,25 +29,28 @@ passed without reaching it (the maneuver terminated early) is dropped.  Pure: no
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from autopilot.predicted_band import BAND_FLOOR, Band, _Band, _group_samples, band_at, outside_band
+from autopilot.slow_flight import SlowFlight, scaled_vessel
 from autopilot.station_keeping import StationKeeper
 from planner.maneuvers import CROSSING, HEADING, LEG_TRIM, Maneuver
 from planner.plan import Plan
 from planner.risk import Sample
 from planner.trims import TrimDesign, TrimLibrary
-from planner.vessel import VesselConfig
 from planner.world import Pose
 
 FloatArray = NDArray[np.float64]
 
+# SlowFlight, the band and their helpers lived here before autopilot.slow_flight and autopilot.predicted_band
+__all__ = ["AdoptionPoint", "BAND_FLOOR", "Band", "FloatArray", "HOLD_TRIM", "PendingPlan", "PlanExecutor",
+           "SlowFlight", "Tracking", "scaled_vessel", "trim_of", "wrap_pi", "_Band", "_group_samples"]
+
 HOLD_TRIM = "e"
-BAND_FLOOR = np.array([0.01, 0.01, 0.01, 0.02, 0.02, 0.02])   # m/s, m/s, rad/s, m, m, rad: sd floor for off_band
 
 
 def wrap_pi(a: float) -> float:
@@ -71,28 +59,6 @@ def wrap_pi(a: float) -> float:
 
 def trim_of(trims: TrimLibrary, m: Maneuver) -> TrimDesign:
     return trims[m.letter if m.kind != "leg" else LEG_TRIM]
-
-
-def scaled_vessel(cfg: VesselConfig, scale: float) -> VesselConfig:
-    """The vessel config with its trim grid scaled: speed_mps and yaw_rate_deg_s times `scale` (same radii)."""
-    trims = dataclasses.replace(cfg.trims, speed_mps=cfg.trims.speed_mps * scale,
-                                yaw_rate_deg_s=cfg.trims.yaw_rate_deg_s * scale)
-    return dataclasses.replace(cfg, trims=trims)
-
-
-@dataclass(frozen=True)
-class SlowFlight:
-    """Failsafe SLOW: the plan's reference clock runs at `scale`; `trims` are designed for the scaled grid."""
-
-    scale: float
-    trims: TrimLibrary
-
-    @staticmethod
-    def build(trims: TrimLibrary, scale: float) -> SlowFlight:
-        """Design the scaled library once (about 0.15 s); scale 1 reuses `trims`."""
-        if not 0.0 < scale <= 1.0:
-            raise ValueError(f"slow speed fraction must be in (0, 1], got {scale!r}")
-        return SlowFlight(scale, trims if scale == 1.0 else TrimLibrary(scaled_vessel(trims.cfg, scale)))
 
 
 @dataclass(frozen=True)
@@ -120,14 +86,6 @@ class PendingPlan:
 
 
 @dataclass(frozen=True)
-class Band:
-    """Predicted mean and standard deviation of e at the current point of the plan."""
-
-    mean: FloatArray
-    sd: FloatArray
-
-
-@dataclass(frozen=True)
 class Tracking:
     """One step of the executor."""
 
@@ -145,28 +103,6 @@ class Tracking:
     adopted: int                 # id of a plan adopted at this step (-1: none)
     dropped: int                 # id of a pending plan dropped at this step (-1: none)
     speed_scale: float = 1.0     # rate of the plan clock at this step (SlowFlight.scale while slowed)
-
-
-_Band = tuple[FloatArray, FloatArray, FloatArray]
-
-
-def _group_samples(plan: Plan, samples: tuple[Sample, ...], dt_obs: float) -> list[_Band]:
-    """Per maneuver: local sample times, means (k, 6), variances (k, 6), as planner.risk emits them
-    (one sample at the start, one per dt_obs interval at its obstacle test, the last one at the end)."""
-    out: list[_Band] = []
-    i = 0
-    for m in plan.maneuvers:
-        n_full = int(math.floor(m.duration_s / dt_obs + 1e-9))
-        n = 1 + n_full + (1 if m.duration_s - n_full * dt_obs > 1e-9 else 0)
-        group = samples[i:i + n]
-        i += n
-        if not group:
-            out.append((np.zeros(0), np.zeros((0, 6)), np.zeros((0, 6))))
-            continue
-        t0 = group[0].t_s
-        out.append((np.array([s.t_s - t0 for s in group]), np.array([s.ebar for s in group]),
-                    np.array([np.maximum(np.diag(s.Sigma), 0.0) for s in group])))
-    return out
 
 
 class PlanExecutor:
@@ -379,24 +315,10 @@ class PlanExecutor:
         samples, and while slowed (the prediction is for full-speed flight)."""
         if self.holding or not self._bands or self.slowed:
             return None
-        ts, mean, var = self._bands[self.index]
-        if ts.size == 0:
-            return None
-        tau = self._last_local if local_s is None else local_s
-        tau = min(max(tau, 0.0), float(ts[-1]))
-        k = int(np.searchsorted(ts, tau, side="right"))
-        if k <= 0:
-            return Band(mean[0].copy(), np.sqrt(var[0]))
-        if k >= ts.size:
-            return Band(mean[-1].copy(), np.sqrt(var[-1]))
-        w = (tau - ts[k - 1]) / max(ts[k] - ts[k - 1], 1e-12)
-        return Band((1 - w) * mean[k - 1] + w * mean[k], np.sqrt((1 - w) * var[k - 1] + w * var[k]))
+        return band_at(self._bands[self.index], self._last_local if local_s is None else local_s)
 
     def off_band(self, e: FloatArray, k: float, axes: tuple[int, ...] = (3, 4)) -> bool:
         """True when an error coordinate in `axes` (default along/cross track) lies outside the
         predicted mean +- k sd (sd floored by BAND_FLOOR, since terminations zero some variances)."""
         b = self.band()
-        if b is None:
-            return False
-        sd = np.maximum(b.sd, BAND_FLOOR)
-        return any(abs(float(e[i]) - float(b.mean[i])) > k * float(sd[i]) for i in axes)
+        return b is not None and outside_band(b, e, k, axes)

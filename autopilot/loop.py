@@ -25,7 +25,7 @@ import numpy as np
 from autopilot.allocation import Allocator, produced_force
 from autopilot.clock import Clock
 from autopilot.estimator import StateEstimator
-from autopilot.executor import PlanExecutor, SlowFlight, Tracking
+from autopilot.executor import PlanExecutor, Tracking
 from autopilot.failsafe import Action, FailsafeConfig, FailsafeDecision, FailsafeMonitor, MissWindow, link_conditions
 from autopilot.loop_config import LoopConfig
 from autopilot.messages import (
@@ -60,6 +60,7 @@ from autopilot.records import (
 from autopilot.replan import Replanner
 from autopilot.replan_manager import ReplanManager, ReplanSettings
 from autopilot.scheduler import LoopHealth, Scheduler, Task
+from autopilot.slow_flight import SlowFlight
 from autopilot.station_keeping import StationKeeper
 from autopilot.watchdog import Watchdog
 from planner.trims import TrimLibrary

@@ -11,10 +11,11 @@ import pytest
 from _water import open_water
 
 from autopilot.config import load_vessel
-from autopilot.executor import PendingPlan, PlanExecutor, SlowFlight
+from autopilot.executor import PendingPlan, PlanExecutor
 from autopilot.failsafe import Action
 from autopilot.records import TOPIC_FAILSAFE, TOPIC_PLAN, ControlCycle, PlanEventKind, PlanReason
 from autopilot.scenario import Scenario, load_scenario
+from autopilot.slow_flight import SlowFlight
 from hil_sim.lockstep import Mission, run_mission, sil_config, waves_config
 from planner.plan import parse_plan
 from planner.search import Planner, Status
