@@ -18,19 +18,19 @@ highest index already there, so a restarted service never overwrites the file of
 run); a ``.mcap`` path gives exactly that file, or ``<stem>_0000.mcap`` ... when rotation is on.
 Each rotated file gets every registered schema and channel and all metadata again, so each file
 stands alone.
+
+This module is the control thread's side (setup, write(), health(), start/close); what runs on the
+writer thread is autopilot.recorder_thread (WriterThread, which Recorder inherits), the state and
+health types are autopilot.recorder_status, and the file series is autopilot.mcap_files.
 """
 
 from __future__ import annotations
 
 import collections
-import enum
-import errno
 import json
-import logging
 import os
 import threading
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
@@ -39,74 +39,24 @@ from mcap.writer import CompressionType
 from autopilot import foxglove
 from autopilot.clock import Clock
 from autopilot.mcap_files import LogTopic, McapFileSeries
+from autopilot.recorder_status import RecorderError, RecorderHealth, RecorderState, RecorderStatus
+from autopilot.recorder_thread import WriterThread, _describe, log
 from autopilot.schemas import Encoder, encode_data, schema_bytes, schema_name
-from planner.errors import RiskpilotError
-
-log = logging.getLogger(__name__)
 
 THREAD_NAME = "riskpilot-recorder"
 STATUS_TOPIC = "/riskpilot/recorder"
 LIBRARY = "riskpilot-recorder"
 
-
-class RecorderError(RiskpilotError):
-    """The recorder cannot be set up as asked (a log file exists and overwrite was not requested)."""
-
-
-class RecorderState(enum.StrEnum):
-    IDLE = "idle"
-    RECORDING = "recording"
-    FAILED = "failed"
-    CLOSED = "closed"
-
-
-@dataclass(frozen=True)
-class RecorderStatus:
-    """Recorder health, logged by the writer thread at each flush so drops are visible in the file itself."""
-
-    t_ns: int
-    written_count: int = field(metadata={"unit": "1", "doc": "messages handed to the MCAP writer so far"})
-    dropped_full_count: int = field(metadata={"unit": "1", "doc": "write() calls refused: queue full"})
-    dropped_failed_count: int = field(metadata={"unit": "1", "doc": "write() calls refused: logging stopped"})
-    encode_error_count: int = field(metadata={"unit": "1", "doc": "messages that could not be encoded"})
-    queue_depth_count: int = field(metadata={"unit": "1", "doc": "messages waiting in the queue"})
-    file_index_count: int = field(metadata={"unit": "1", "doc": "index of the current file in the rotation"})
-    bytes_written_bytes: int = field(metadata={"doc": "bytes written to all files so far"})
-
-
-@dataclass(frozen=True)
-class RecorderHealth:
-    """A snapshot the loop can read at any time (cheap; no locks)."""
-
-    state: RecorderState
-    written: int
-    dropped_full: int
-    dropped_failed: int
-    encode_errors: int
-    write_errors: int
-    queued: int
-    flushes: int
-    bytes_written: int
-    files: tuple[str, ...]
-    error: str
-
-    @property
-    def dropped(self) -> int:
-        return self.dropped_full + self.dropped_failed
+# the names this module held before recorder_status and recorder_thread were split off stay importable here
+__all__ = ["LIBRARY", "STATUS_TOPIC", "THREAD_NAME", "Recorder", "RecorderError", "RecorderHealth", "RecorderState",
+           "RecorderStatus", "WriterThread", "_describe", "_metadata_strings", "log"]
 
 
 def _metadata_strings(data: Mapping[str, Any]) -> dict[str, str]:
     return {str(k): v if isinstance(v, str) else json.dumps(v, sort_keys=True, default=str) for k, v in data.items()}
 
 
-def _describe(exc: BaseException, path: str) -> str:
-    if isinstance(exc, OSError) and exc.errno is not None:
-        name = errno.errorcode.get(exc.errno, str(exc.errno))
-        return f"{name}: {exc.strerror} while writing {path}"
-    return f"{type(exc).__name__}: {exc} while writing {path}"
-
-
-class Recorder:
+class Recorder(WriterThread):
     """Records registered topics to MCAP without ever blocking or raising into the caller's thread.
 
     ``lossless=True`` is for lockstep simulation only, where the loop outruns the disk and there is
@@ -139,9 +89,6 @@ class Recorder:
     ) -> None:
         self._target = Path(path_or_dir)
         self._clock = clock
-        self._flush_period_ns = int(flush_period_ns)
-        self._rotate_bytes = rotate_bytes
-        self._rotate_ns = rotate_ns
         self._overwrite = overwrite
         self._lossless = lossless
         self._files = McapFileSeries(
@@ -154,13 +101,21 @@ class Recorder:
             library=library,
             opener=opener,
         )
+        self._init_queue(queue_size, poll_period_ns)
+        self._init_writer(flush_period_ns, rotate_bytes, rotate_ns)
+        self._topics = {}
+        self._status_topic = status_topic
+        if status_topic is not None:
+            self.register(status_topic, RecorderStatus)
+
+    def _init_queue(self, queue_size: int, poll_period_ns: int) -> None:
+        """The queue, the thread's events, the state and the control-side counters."""
         # A deque, not queue.Queue: append/popleft need no lock and wake nobody, so write() costs
         # about a microsecond and the writer (which polls every poll_period_ns) never contends for
         # the GIL right after each write.  The bound is checked before the append.
-        self._q: collections.deque[tuple[Any, ...]] = collections.deque()
+        self._q = collections.deque()
         self._queue_size = int(queue_size)
         self._poll_s = poll_period_ns / 1e9
-        self._topics: dict[str, LogTopic] = {}
         self._stop = threading.Event()
         self._nap = threading.Event()  # never set: a GIL-releasing 1 ms pause for lossless mode
         self._wake = threading.Event()
@@ -170,18 +125,6 @@ class Recorder:
         # control-side counters (written only by producers)
         self._dropped_full = 0
         self._dropped_failed = 0
-        # writer-side state (touched only by the writer thread once started)
-        self._written = 0
-        self._discarded = 0  # queued before logging stopped, thrown away after
-        self._encode_errors = 0
-        self._write_errors = 0
-        self._flushes = 0
-        self._metadata: list[tuple[str, dict[str, str]]] = []
-        self._unflushed = 0
-        self._last_flush_ns = 0
-        self._status_topic = status_topic
-        if status_topic is not None:
-            self.register(status_topic, RecorderStatus)
 
     # --- setup (control thread, before or after start) ------------------------------------------
 
@@ -314,118 +257,3 @@ class Recorder:
             self._dropped_full += 1
         else:
             self._q.append(item)
-
-    # --- the writer thread --------------------------------------------------------------------------
-
-    def _run(self) -> None:
-        try:
-            self._files.open_next(self._topics.values(), self._metadata)
-            q = self._q
-            while True:
-                stopping = self._stop.is_set()
-                for _ in range(256):  # drain what is there, bounded so flushes stay on time
-                    try:
-                        item = q.popleft()
-                    except IndexError:
-                        break
-                    self._handle(item)
-                if (
-                    self._state is RecorderState.RECORDING
-                    and self._unflushed
-                    and self._clock.now_ns() - self._last_flush_ns >= self._flush_period_ns
-                ):
-                    self._guarded(self._flush)
-                if stopping and not q:
-                    break
-                if not q:
-                    self._wake.wait(self._poll_s)  # close() (and lossless writers) wake it at once
-                    self._wake.clear()
-            if self._state is RecorderState.RECORDING:
-                self._guarded(self._finish)
-        except BaseException as exc:  # the writer must never die silently
-            self._io_error(exc)
-
-    def _guarded(self, step: Callable[[], None]) -> None:
-        try:
-            step()
-        except OSError as exc:
-            self._io_error(exc)
-
-    def _io_error(self, exc: BaseException) -> None:
-        self._write_errors += 1
-        self._fail(_describe(exc, self._files.current))
-        self._files.abandon()
-
-    def _handle(self, item: tuple[Any, ...]) -> None:
-        if self._state is not RecorderState.RECORDING:
-            self._discarded += 1
-            return
-        kind = item[0]
-        if kind == "msg":
-            self._guarded(lambda: self._write_message(item[1], item[2], item[3]))
-        elif kind == "meta":
-            self._metadata.append((item[1], item[2]))
-            self._guarded(lambda: self._files.add_metadata(item[1], item[2]))
-        elif kind == "att":
-            self._guarded(lambda: self._files.add_attachment(item[1], item[2], item[3], item[4]))
-
-    def _write_message(self, topic: LogTopic, log_time_ns: int, msg: Any) -> None:
-        try:
-            data = topic.encode(msg)
-        except (TypeError, ValueError, AttributeError) as exc:
-            self._encode_errors += 1
-            self._error = f"cannot encode a message on {topic.name}: {exc}"
-            return
-        files = self._files
-        if (
-            self._rotate_ns is not None
-            and files.file_start_ns is not None
-            and log_time_ns - files.file_start_ns >= self._rotate_ns
-        ):
-            self._rotate()
-        pub = getattr(msg, "t_ns", log_time_ns)
-        if not isinstance(pub, int) or pub < 0:
-            pub = log_time_ns
-        files.add_message(topic, log_time_ns, pub, data)
-        self._written += 1
-        self._unflushed += 1
-        if self._rotate_bytes is not None and files.current_bytes >= self._rotate_bytes:
-            self._rotate()
-
-    def _rotate(self) -> None:
-        self._finish()
-        self._files.open_next(self._topics.values(), self._metadata)
-
-    def _finish(self) -> None:
-        self._files.finish()
-        self._flushes += 1
-        self._unflushed = 0
-
-    def _flush(self) -> None:
-        if self._status_topic is not None:
-            self._write_message(self._topics[self._status_topic], self._clock.now_ns(), self._status())
-        self._files.flush_and_sync()
-        self._flushes += 1
-        self._unflushed = 0
-        self._last_flush_ns = self._clock.now_ns()
-        if self._dropped_full:
-            log.warning("recorder: %d messages dropped so far (queue full)", self._dropped_full)
-
-    def _status(self) -> RecorderStatus:
-        h = self.health()
-        return RecorderStatus(
-            t_ns=max(self._clock.now_ns(), 0),
-            written_count=h.written,
-            dropped_full_count=h.dropped_full,
-            dropped_failed_count=h.dropped_failed,
-            encode_error_count=h.encode_errors,
-            queue_depth_count=h.queued,
-            file_index_count=len(h.files) - 1,
-            bytes_written_bytes=h.bytes_written,
-        )
-
-    def _fail(self, reason: str) -> None:
-        if self._state is not RecorderState.FAILED:
-            log.error("recorder: logging stopped: %s", reason)
-        self._error = reason
-        self._state = RecorderState.FAILED
