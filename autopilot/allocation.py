@@ -16,14 +16,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from planner.geometry import wrap_pi
 from planner.vessel import ThrusterParams
 
 DEADBAND_N = 1e-3   # below this request the azimuth is left where it is (no slewing for nothing)
-
-
-def wrap_pi(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)

@@ -51,10 +51,10 @@ from autopilot.estimator_models import (
     covariance_or_none,
     default_sd,
     estimator_config_from_dict,
-    wrap_pi,
     wrap_residual_at,
 )
 from autopilot.messages import GnssFix, HeadingMeasurement, NavState, YawRateMeasurement
+from planner.geometry import wrap_pi
 from planner.vessel import VesselConfig
 
 # the models and the [estimator] config stay importable from here (autopilot.estimator_models holds them)

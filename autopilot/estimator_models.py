@@ -28,18 +28,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.geometry import wrap_pi
 from planner.model import VesselModel
 from planner.schema import Field, parse_table
 from planner.vessel import VesselConfig
 
 FloatArray = NDArray[np.float64]
 
-_TWO_PI = 2.0 * math.pi
-
-
-def wrap_pi(a: float) -> float:
-    """An angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % _TWO_PI - math.pi
 
 
 def wrap_residual_at(index: int | None) -> Any:  # noqa: ANN401 - a filterpy residual callable

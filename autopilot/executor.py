@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 from autopilot.predicted_band import BAND_FLOOR, Band, _Band, _group_samples, band_at, outside_band
 from autopilot.slow_flight import SlowFlight, scaled_vessel
 from autopilot.station_keeping import StationKeeper
+from planner.geometry import wrap_pi
 from planner.maneuvers import CROSSING, HEADING, LEG_TRIM, Maneuver
 from planner.plan import Plan
 from planner.risk import Sample
@@ -51,10 +52,6 @@ __all__ = ["AdoptionPoint", "BAND_FLOOR", "Band", "FloatArray", "HOLD_TRIM", "Pe
            "SlowFlight", "Tracking", "scaled_vessel", "trim_of", "wrap_pi", "_Band", "_group_samples"]
 
 HOLD_TRIM = "e"
-
-
-def wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def trim_of(trims: TrimLibrary, m: Maneuver) -> TrimDesign:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from autopilot.messages import ThrusterLimits
+from planner.geometry import wrap_pi
 from planner.vessel import ThrusterParams
 
 
@@ -14,11 +15,6 @@ def limits_from_vessel(p: ThrusterParams) -> ThrusterLimits:
         azimuth_limit_rad=math.radians(p.azimuth_limit_deg),
         reverse_thrust=p.reverse_thrust,
     )
-
-
-def wrap_pi(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def clamp_setpoint(

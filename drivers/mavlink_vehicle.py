@@ -29,13 +29,13 @@ from autopilot.messages import (
     Telemetry,
     VehicleMode,
 )
-from drivers.limits import wrap_pi
 from drivers.mavlink_core import MavEndpoint
 from drivers.mavlink_mission import MissionServer
 from drivers.mavlink_nav import (
     GeoOrigin,
 )
 from drivers.mavlink_state import MavlinkStateSource  # re-exported: it usually shares this endpoint
+from planner.geometry import wrap_pi
 
 FORCE_ARM_MAGIC = 21196
 SECURITY_REJECTS = frozenset({"unsigned", "bad_signature", "replay", "stale_stream"})

@@ -29,12 +29,9 @@ from drivers.limits import clamp_setpoint, limits_from_vessel
 from hil_sim import sensors as hs
 from hil_sim.vessel_io import NavOutput
 from hil_sim.vessel_sim import VesselSim
+from planner.geometry import wrap_pi
 
 NAV_MODES = ("sensors", "odometry", "both")
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class LockstepThruster:
@@ -105,7 +102,7 @@ class LockstepState:
         for o in outs:
             if isinstance(o, NavOutput):
                 if self.nav != "sensors":
-                    self._latest = NavState(now, o.x_m, o.y_m, _wrap(o.psi_rad), o.u_mps, o.v_mps, o.r_rad_s,
+                    self._latest = NavState(now, o.x_m, o.y_m, wrap_pi(o.psi_rad), o.u_mps, o.v_mps, o.r_rad_s,
                                             self._cov, o.t_ns // 1000)
                     self._got(now)
             elif self.nav != "odometry":

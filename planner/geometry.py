@@ -18,6 +18,11 @@ SCALAR_BOXES = 12   # up to this many polygons the bounding-box broad phase (can
 FloatArray = NDArray[np.float64]
 
 
+def wrap_pi(a: float) -> float:
+    """An angle wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
 def polygon_area(v: FloatArray) -> float:
     """Signed area (positive counter-clockwise in the x-y axes)."""
     x, y = v[:, 0], v[:, 1]

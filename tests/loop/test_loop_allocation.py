@@ -9,8 +9,9 @@ import math
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from autopilot.allocation import DEADBAND_N, Allocator, produced_force, wrap_pi
+from autopilot.allocation import DEADBAND_N, Allocator, produced_force
 from autopilot.config import load_vessel
+from planner.geometry import wrap_pi
 
 BASE = load_vessel(None).thruster
 forces = st.floats(-50.0, 50.0, allow_nan=False)

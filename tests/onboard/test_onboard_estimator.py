@@ -12,9 +12,10 @@ from hypothesis import strategies as st
 from scipy.stats import chi2
 
 from autopilot.estimator import StateEstimator
-from autopilot.estimator_models import VesselDynamics, wrap_pi
+from autopilot.estimator_models import VesselDynamics
 from autopilot.messages import GnssFix, HeadingMeasurement, NavState, YawRateMeasurement
 from hil_sim.plant import Plant
+from planner.geometry import wrap_pi
 from planner.model import VesselModel
 from planner.vessel import VesselConfig
 
