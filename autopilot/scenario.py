@@ -63,7 +63,8 @@ def _polygon(value: Any, source: str, where: str) -> np.ndarray:
     return arr
 
 
-def scenario_from_dict(data: dict[str, Any], source: str, base_dir: Path | None = None) -> Scenario:
+def _top_level_name(data: dict[str, Any], source: str) -> str:
+    """Check the top-level keys and the required sections; the scenario's name (default: the file stem)."""
     for key in data:
         if key not in TOP_KEYS:
             raise ConfigError(f"{source}: unknown key '{key}' (expected one of: {', '.join(TOP_KEYS)})")
@@ -73,51 +74,84 @@ def scenario_from_dict(data: dict[str, Any], source: str, base_dir: Path | None 
     for sec in ("start", "goal"):
         if sec not in data:
             raise ConfigError(f"{source}: section '[{sec}]' is missing")
-    st = parse_table(data["start"], START_FIELDS, source, "start")
-    gl = parse_table(data["goal"], GOAL_FIELDS, source, "goal")
-    obstacles = []
-    raw_obs = data.get("obstacles", [])
+    return name
+
+
+def _obstacles(raw_obs: Any, source: str) -> list[np.ndarray]:
+    """The static obstacles ([[obstacles]]) as vertex arrays."""
     if not isinstance(raw_obs, list):
         raise ConfigError(f"{source}: 'obstacles' must be an array of tables ([[obstacles]])")
+    obstacles = []
     for k, ob in enumerate(raw_obs):
         if not isinstance(ob, dict) or set(ob) - {"vertices_m", "name"} or "vertices_m" not in ob:
             raise ConfigError(f"{source}: 'obstacles[{k}]' must be a table with 'vertices_m' (and optional 'name')")
         obstacles.append(_polygon(ob["vertices_m"], source, f"obstacles[{k}].vertices_m"))
-    moving = []
-    raw_mov = data.get("moving_obstacles", [])
+    return obstacles
+
+
+def _velocity(vel: Any, source: str, where: str) -> tuple[float, float]:
+    """A moving obstacle's [north_mps, east_mps]."""
+    if (not isinstance(vel, list) or len(vel) != 2
+            or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in vel)):
+        raise ConfigError(f"{source}: '{where}.velocity_mps' must be [north_mps, east_mps]")
+    if not all(math.isfinite(float(c)) for c in vel):
+        raise ConfigError(f"{source}: '{where}.velocity_mps' must be finite, got {vel!r}")
+    return float(vel[0]), float(vel[1])
+
+
+def _moving_obstacles(raw_mov: Any, source: str) -> list[MovingObstacle]:
+    """The moving obstacles ([[moving_obstacles]]): a polygon at t = 0 and a constant velocity."""
     if not isinstance(raw_mov, list):
         raise ConfigError(f"{source}: 'moving_obstacles' must be an array of tables ([[moving_obstacles]])")
+    moving = []
     for k, ob in enumerate(raw_mov):
         where = f"moving_obstacles[{k}]"
         if not isinstance(ob, dict) or set(ob) - {"vertices_m", "velocity_mps", "name"} or "vertices_m" not in ob:
             raise ConfigError(f"{source}: '{where}' must be a table with 'vertices_m' and 'velocity_mps'")
-        vel = ob.get("velocity_mps")
-        if (not isinstance(vel, list) or len(vel) != 2
-                or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in vel)):
-            raise ConfigError(f"{source}: '{where}.velocity_mps' must be [north_mps, east_mps]")
-        if not all(math.isfinite(float(c)) for c in vel):
-            raise ConfigError(f"{source}: '{where}.velocity_mps' must be finite, got {vel!r}")
-        moving.append(MovingObstacle(_polygon(ob["vertices_m"], source, f"{where}.vertices_m"),
-                                     (float(vel[0]), float(vel[1]))))
-    bounds = None
-    if "bounds" in data:
-        b = data["bounds"]
-        if not isinstance(b, dict) or set(b) != {"vertices_m"}:
-            raise ConfigError(f"{source}: '[bounds]' must be a table with only 'vertices_m'")
-        bounds = _polygon(b["vertices_m"], source, "bounds.vertices_m")
-    vessel_ref = data.get("vessel")
+        vel = _velocity(ob.get("velocity_mps"), source, where)
+        moving.append(MovingObstacle(_polygon(ob["vertices_m"], source, f"{where}.vertices_m"), vel))
+    return moving
+
+
+def _bounds(data: dict[str, Any], source: str) -> np.ndarray | None:
+    """The [bounds] polygon, or None when the scenario has none."""
+    if "bounds" not in data:
+        return None
+    b = data["bounds"]
+    if not isinstance(b, dict) or set(b) != {"vertices_m"}:
+        raise ConfigError(f"{source}: '[bounds]' must be a table with only 'vertices_m'")
+    return _polygon(b["vertices_m"], source, "bounds.vertices_m")
+
+
+def _vessel(vessel_ref: Any, source: str, base_dir: Path | None) -> VesselConfig:
+    """The vessel file named by 'vessel' (relative to `base_dir`), or the built-in vessel without one."""
     if vessel_ref is None:
-        vessel = load_vessel(None)
-    else:
-        if not isinstance(vessel_ref, str):
-            raise ConfigError(f"{source}: 'vessel' must be a path string")
-        vp = Path(vessel_ref)
-        if not vp.is_absolute() and base_dir is not None:
-            vp = base_dir / vp
-        try:
-            vessel = load_vessel(vp)
-        except ConfigError as exc:
-            raise ConfigError(f"{source}: 'vessel' = {vessel_ref!r}: {exc}") from None
+        return load_vessel(None)
+    if not isinstance(vessel_ref, str):
+        raise ConfigError(f"{source}: 'vessel' must be a path string")
+    vp = Path(vessel_ref)
+    if not vp.is_absolute() and base_dir is not None:
+        vp = base_dir / vp
+    try:
+        return load_vessel(vp)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: 'vessel' = {vessel_ref!r}: {exc}") from None
+
+
+def scenario_from_dict(data: dict[str, Any], source: str, base_dir: Path | None = None) -> Scenario:
+    """A Scenario from a parsed scenario table; `source` names it in errors, `base_dir` resolves 'vessel'.
+
+    Every problem is one ConfigError naming `source` and the key; the first found is reported, checking
+    in this order: top-level keys and sections, [start], [goal], obstacles, moving obstacles, bounds,
+    vessel, [planner].
+    """
+    name = _top_level_name(data, source)
+    st = parse_table(data["start"], START_FIELDS, source, "start")
+    gl = parse_table(data["goal"], GOAL_FIELDS, source, "goal")
+    obstacles = _obstacles(data.get("obstacles", []), source)
+    moving = _moving_obstacles(data.get("moving_obstacles", []), source)
+    bounds = _bounds(data, source)
+    vessel = _vessel(data.get("vessel"), source, base_dir)
     if "planner" in data:
         vessel = vessel.with_planner(**planner_overrides(data["planner"], source))
     world = World(
