@@ -17,8 +17,8 @@ def _p_hit(v: Any) -> str:
     return "n/a" if v is None else f"{100 * v:.3g} %"
 
 
-def format_summary(s: dict[str, Any], max_list: int = 20) -> str:
-    m, sf, pl, lp = s["mission"], s["safety"], s["plans"], s["loop"]
+def _mission(s: dict[str, Any]) -> list[str]:
+    m = s["mission"]
     out = [f"log {s['file']} ({s['bytes']} B, software {s['software_version'] or 'unknown'})", "", "mission"]
     if m["cycles"] == 0:
         out.append("  no control cycles recorded on /riskpilot/cycle")
@@ -30,7 +30,11 @@ def format_summary(s: dict[str, Any], max_list: int = 20) -> str:
                    f"{'reached' if m['goal_reached'] else 'NOT reached'}, final distance {_n(g['final_distance_m'])} m")
     else:
         out.append("  goal: not recorded" + ("; a mode change reports 'goal reached'" if m["goal_reached"] else ""))
-    out += ["", "safety"]
+    return out
+
+
+def _safety(sf: dict[str, Any]) -> list[str]:
+    out = ["", "safety"]
     if sf["world_known"]:
         out.append(f"  minimum hull clearance {_n(sf['min_clearance_m'])} m at t = "
                    f"{_n(sf['min_clearance_t_s'], '{:.2f}')} s")
@@ -38,15 +42,23 @@ def format_summary(s: dict[str, Any], max_list: int = 20) -> str:
                    f"{sf['near_misses']} (clearance < {sf['near_miss_threshold_m']:g} m)")
     else:
         out.append("  " + sf["note"])
-    out += ["", f"plans: {pl['requests']} requests ({pl['replans']} replans), {pl['adopted']} adopted, "
-                f"{pl['refused']} refused, {pl['dropped']} dropped, {pl['failed']} failed"]
+    return out
+
+
+def _plans(pl: dict[str, Any], max_list: int) -> list[str]:
+    out = ["", f"plans: {pl['requests']} requests ({pl['replans']} replans), {pl['adopted']} adopted, "
+               f"{pl['refused']} refused, {pl['dropped']} dropped, {pl['failed']} failed"]
     for r in pl["list"][:max_list]:
         out.append(f"  #{r['id']:<3} t {_n(r['t_request_s'], '{:7.2f}')} s  {r['reason']:<17} {r['status'] or '-':<10} "
                    f"{r['code'] or '-':<14} P(hit) {_p_hit(r['p_hit']):<9} cost {_n(r['cost_s'], '{:.2f}')} s  "
                    f"-> {r['outcome']}")
     if len(pl["list"]) > max_list:
         out.append(f"  ... {len(pl['list']) - max_list} more (see --json)")
-    out += ["", "tracking error while flying a plan (RMS / 95th percentile / max)"]
+    return out
+
+
+def _tracking_and_bands(s: dict[str, Any]) -> list[str]:
+    out = ["", "tracking error while flying a plan (RMS / 95th percentile / max)"]
     for name, unit in (("along_m", "m"), ("cross_m", "m"), ("heading_rad", "rad")):
         t = s["tracking"][name]
         out.append(f"  {name.split('_')[0]:<8} {_n(t['rms'], '{:.4f}')} / {_n(t['p95'], '{:.4f}')} / "
@@ -55,7 +67,11 @@ def format_summary(s: dict[str, Any], max_list: int = 20) -> str:
     for axis, b in s["bands"].items():
         out.append(f"  {axis:<8} 1 sd {_pct(b['within_1sigma']):>8}   2 sd {_pct(b['within_2sigma']):>8}   "
                    f"({b['cycles']} cycles)")
-    out += ["", "modes: " + ", ".join(f"{k} {v} cycles" for k, v in s["modes"]["cycles_by_mode"].items())]
+    return out
+
+
+def _modes_and_failsafes(s: dict[str, Any], max_list: int) -> list[str]:
+    out = ["", "modes: " + ", ".join(f"{k} {v} cycles" for k, v in s["modes"]["cycles_by_mode"].items())]
     for c in s["modes"]["changes"][:max_list]:
         out.append(f"  t {_n(c['t_s'], '{:7.2f}')} s  {c['old']} -> {c['new']}{' (armed)' if c['armed'] else ''}: "
                    f"{c['reason']}")
@@ -66,7 +82,11 @@ def format_summary(s: dict[str, Any], max_list: int = 20) -> str:
                (("cleared " + ",".join(f["cleared"]) + " ") if f["cleared"] else "")
         out.append(f"  t {_n(f['t_s'], '{:7.2f}')} s  {what}-> action {f['action']}"
                    + (f" ({f['reasons']})" if f["reasons"] else ""))
-    out += ["", "loop health"]
+    return out
+
+
+def _loop(lp: dict[str, Any], max_list: int) -> list[str]:
+    out = ["", "loop health"]
     out.append(f"  rate {_n(lp['achieved_rate_hz'], '{:.2f}')} Hz achieved "
                f"(nominal {_n(lp['nominal_rate_hz'], '{:.2f}')} Hz); "
                f"start lateness p50 {_n(lp['jitter_p50_ms'])} ms, p99 {_n(lp['jitter_p99_ms'])} ms, "
@@ -80,10 +100,14 @@ def format_summary(s: dict[str, Any], max_list: int = 20) -> str:
     if "scheduler" in lp:
         sc = lp["scheduler"]
         out.append(f"  scheduler: {sc['misses']} misses, {sc['overruns']} overruns, {sc['skipped']} skipped")
+    return out
+
+
+def _thruster_links_recorder(s: dict[str, Any]) -> list[str]:
     th = s["thruster"]
-    out += ["", f"thruster: mean |thrust| {_n(th['mean_abs_thrust_n'], '{:.2f}')} N, "
-                f"max {_n(th['max_abs_thrust_n'], '{:.2f}')} N, "
-                f"limited {th['limited_cycles']} cycles, not sent {th['unsent_cycles']} cycles"]
+    out = ["", f"thruster: mean |thrust| {_n(th['mean_abs_thrust_n'], '{:.2f}')} N, "
+               f"max {_n(th['max_abs_thrust_n'], '{:.2f}')} N, "
+               f"limited {th['limited_cycles']} cycles, not sent {th['unsent_cycles']} cycles"]
     lk = s["links"]
     if not lk["topics"]:
         out.append("links: " + lk["note"])
@@ -97,4 +121,17 @@ def format_summary(s: dict[str, Any], max_list: int = 20) -> str:
     if rec:
         out.append(f"recorder: {rec.get('written_count')} written, {rec.get('dropped_full_count')} dropped (queue full), "
                    f"{rec.get('encode_error_count')} encode errors")
-    return "\n".join(out)
+    return out
+
+
+def format_summary(s: dict[str, Any], max_list: int = 20) -> str:
+    """The summary as text: a section per part of the mission; each event list shows at most `max_list` entries."""
+    return "\n".join([
+        *_mission(s),
+        *_safety(s["safety"]),
+        *_plans(s["plans"], max_list),
+        *_tracking_and_bands(s),
+        *_modes_and_failsafes(s, max_list),
+        *_loop(s["loop"], max_list),
+        *_thruster_links_recorder(s),
+    ])
