@@ -120,6 +120,7 @@ class Summariser:
             self.flush()
 
     def flush(self) -> None:
+        """Reduce the gathered cycles into the accumulators (every BATCH cycles, and from result())."""
         if not self._rows:
             return
         a = np.array(self._rows, dtype=float)
@@ -132,7 +133,18 @@ class Summariser:
             if self.period_ns is None and len(t) > 1:
                 self.period_ns = int(np.median(np.diff(t)))
         self.last_t = int(t[-1])
-        # cycle counter and time gaps
+        self._flush_gaps(t, cyc)
+        x, y = a[:, 0], a[:, 1]
+        ok = np.isfinite(x) & np.isfinite(y)
+        self._flush_distance(x[ok], y[ok])
+        if self.clear is not None and ok.any():
+            self._flush_clearance(self.clear, t, x, y, ok)
+        self._flush_tracking(a)
+        self._flush_timing(late, comp)
+        self._flush_thruster(a)
+
+    def _flush_gaps(self, t: np.ndarray, cyc: np.ndarray) -> None:
+        """Cycle counter gaps (continuing from the previous batch) and time gaps over 1.5 periods."""
         prev_c = np.concatenate([[self.prev_cycle if self.prev_cycle is not None else cyc[0] - 1], cyc[:-1]])
         jump = cyc - prev_c
         for k in np.nonzero(jump != 1)[0]:
@@ -146,41 +158,48 @@ class Summariser:
             prev_t = np.concatenate([[self.prev_t if self.prev_t is not None else t[0]], t[:-1]])
             self.time_gaps += int(((t - prev_t) > 1.5 * self.period_ns).sum())
         self.prev_t = int(t[-1])
-        # distance travelled
-        x, y = a[:, 0], a[:, 1]
-        ok = np.isfinite(x) & np.isfinite(y)
-        xs, ys = x[ok], y[ok]
+
+    def _flush_distance(self, xs: np.ndarray, ys: np.ndarray) -> None:
+        """Distance travelled over the finite positions, joined to the previous batch's last one."""
         if xs.size:
             if self.prev_xy is not None:
                 xs, ys = np.concatenate([[self.prev_xy[0]], xs]), np.concatenate([[self.prev_xy[1]], ys])
             self.distance += float(np.hypot(np.diff(xs), np.diff(ys)).sum())
             self.prev_xy = self.last_xy = (float(xs[-1]), float(ys[-1]))
-        # clearance
-        if self.clear is not None and ok.any():
-            c = np.full(len(a), math.inf)
-            c[ok] = self.clear.of(x[ok], y[ok])
-            kmin = int(np.argmin(c))
-            if c[kmin] < self.min_clear:
-                self.min_clear, self.min_clear_t = float(c[kmin]), int(t[kmin])
-            hit, near = c < 0.0, c < self.near_miss_m
-            self.collision_cycles += int(hit.sum())
-            self.collision_episodes += int((hit & ~np.concatenate([[self.in_collision], hit[:-1]])).sum())
-            self.near_episodes += int((near & ~np.concatenate([[self.in_near], near[:-1]])).sum())
-            self.in_collision, self.in_near = bool(hit[-1]), bool(near[-1])
-        # tracking error and bands (only while flying a plan)
+
+    def _flush_clearance(self, clear: Clearance, t: np.ndarray, x: np.ndarray, y: np.ndarray,
+                         ok: np.ndarray) -> None:
+        """Minimum clearance (at the finite positions `ok`), collision and near-miss cycles and episodes."""
+        c = np.full(len(x), math.inf)
+        c[ok] = clear.of(x[ok], y[ok])
+        kmin = int(np.argmin(c))
+        if c[kmin] < self.min_clear:
+            self.min_clear, self.min_clear_t = float(c[kmin]), int(t[kmin])
+        hit, near = c < 0.0, c < self.near_miss_m
+        self.collision_cycles += int(hit.sum())
+        self.collision_episodes += int((hit & ~np.concatenate([[self.in_collision], hit[:-1]])).sum())
+        self.near_episodes += int((near & ~np.concatenate([[self.in_near], near[:-1]])).sum())
+        self.in_collision, self.in_near = bool(hit[-1]), bool(near[-1])
+
+    def _flush_tracking(self, a: np.ndarray) -> None:
+        """Tracking error and band statistics, only on cycles flying a plan."""
         active = (a[:, 2] >= 0) & (a[:, 3] >= 0)
         e, m, s = a[:, 8:14], a[:, 14:20], a[:, 20:26]
         for name, ax in TRACK_AXES.items():
             self.track[name].add(e[active, ax])
         for ax in range(6):
             self.z[ax].add(e[active, ax], m[active, ax], s[active, ax])
-        # loop timing
+
+    def _flush_timing(self, late: np.ndarray, comp: np.ndarray) -> None:
+        """Start lateness, compute time and budget overruns."""
         self.early += int((late < 0).sum())
         self.late.add(np.maximum(late, 0) * 1e-9)
         self.compute.add(comp * 1e-9)
         if self.budget_ns:
             self.overruns += int((comp > self.budget_ns).sum())
-        # thruster
+
+    def _flush_thruster(self, a: np.ndarray) -> None:
+        """Thrust magnitudes and the limited / unsent / enabled cycle counts."""
         self.thrust.add(a[:, 4])
         self.limited += int((a[:, 5] > 0).sum())
         self.unsent += int((a[:, 6] == 0).sum())
