@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from hil_sim.plant import Plant, saturate
+from hil_sim.plant import Plant, PlantState, saturate
 from planner.maneuvers import CROSSING, HEADING, TIME, Maneuver
 from planner.trims import TrimLibrary
 from planner.world import World
@@ -68,42 +68,62 @@ def _advance_many(start: FloatArray, nu: FloatArray, tau: FloatArray) -> FloatAr
     return np.stack([start[:, 0] + cp * bx - sp * by, start[:, 1] + sp * bx + cp * by, start[:, 2] + th], axis=1)
 
 
-def fly_plan(
-    trims: TrimLibrary, world: World, maneuvers: list[Maneuver], runs: int, seed: int,
-    dt: float = 0.01, nu0: FloatArray | None = None, sample_dt: float | None = None,
-    plant_trims: TrimLibrary | None = None, saturation: bool = True, stop_on_collision: bool = True,
-) -> McResult:
-    """Fly `maneuvers` from the world's start `runs` times with independent noise (seeded).
+@dataclass(frozen=True)
+class _PlanArrays:
+    """A plan as per-maneuver arrays (row k: maneuver k) for vectorised lookups by maneuver index."""
 
-    `plant_trims` (default: `trims`) supplies the plant's model and noise, for model-mismatch tests.
-    With `sample_dt`, errors are recorded at maneuver-local times k * sample_dt and at each
-    maneuver's termination, matching planner.risk's sample grid.
-    """
-    t_wall = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    cfg = trims.cfg
-    ptrims = plant_trims or trims
-    plant = Plant(ptrims.cfg.model, ptrims.cfg.noise.W(), runs, rng)
-    start = world.start
-    plant.reset(np.zeros(3) if nu0 is None else nu0, np.array([start.x_m, start.y_m]), np.array(start.psi_rad))
+    K: FloatArray                      # (M, 2, 6) LQR gains of the maneuvers' trims
+    tau_ss: FloatArray                 # (M, 2) steady-state thrust
+    e_off: FloatArray                  # (M, 6) error offsets
+    nu_r: FloatArray                   # (M, 3) reference body velocities
+    start: FloatArray                  # (M, 3) planned start poses (x, y, psi)
+    dur: FloatArray                    # (M,) nominal durations
+    term: NDArray[np.int64]            # (M,) termination codes (_TERM_CODE)
+    end_psi: FloatArray                # (M,) planned end headings
+    end_xy: FloatArray                 # (M, 2) planned end positions
+    leg_dir: FloatArray                # (M, 2) unit direction of each maneuver's start heading
+    turn_sign: FloatArray              # (M,) sign of the reference yaw rate
+    t_limit: float                     # the whole flight gives up after this time
 
-    M = len(maneuvers)
+    @property
+    def M(self) -> int:
+        return len(self.dur)
+
+
+def _plan_arrays(trims: TrimLibrary, maneuvers: list[Maneuver]) -> _PlanArrays:
+    """The plan's arrays; a waypoint leg is controlled with trim b's gains."""
     letters = [m.letter if m.kind != "leg" else "b" for m in maneuvers]
-    K = np.stack([trims[ch].K for ch in letters])              # (M, 2, 6)
-    tau_ss = np.stack([trims[ch].tau_ss for ch in letters])    # (M, 2)
-    e_off = np.stack([trims[ch].e_off for ch in letters])      # (M, 6)
-    nu_r = np.array([m.nu_r for m in maneuvers])               # (M, 3)
     m_start = np.array([[m.start.x_m, m.start.y_m, m.start.psi_rad] for m in maneuvers])
+    nu_r = np.array([m.nu_r for m in maneuvers])
     dur = np.array([m.duration_s for m in maneuvers])
-    term = np.array([_TERM_CODE[m.termination] for m in maneuvers])
-    end_psi = np.array([m.end.psi_rad for m in maneuvers])
-    end_xy = np.array([[m.end.x_m, m.end.y_m] for m in maneuvers])
-    leg_dir = np.stack([np.cos(m_start[:, 2]), np.sin(m_start[:, 2])], axis=1)
-    turn_sign = np.sign(nu_r[:, 2])
-    t_total = float(dur.sum())
-    t_limit = 3.0 * t_total + 20.0
+    return _PlanArrays(
+        K=np.stack([trims[ch].K for ch in letters]),
+        tau_ss=np.stack([trims[ch].tau_ss for ch in letters]),
+        e_off=np.stack([trims[ch].e_off for ch in letters]),
+        nu_r=nu_r,
+        start=m_start,
+        dur=dur,
+        term=np.array([_TERM_CODE[m.termination] for m in maneuvers]),
+        end_psi=np.array([m.end.psi_rad for m in maneuvers]),
+        end_xy=np.array([[m.end.x_m, m.end.y_m] for m in maneuvers]),
+        leg_dir=np.stack([np.cos(m_start[:, 2]), np.sin(m_start[:, 2])], axis=1),
+        turn_sign=np.sign(nu_r[:, 2]),
+        t_limit=3.0 * float(dur.sum()) + 20.0,
+    )
 
-    # validation sample grid (maneuver-local times), global sample index per maneuver
+
+@dataclass(frozen=True)
+class _SampleGrid:
+    """Validation samples: per maneuver its interior samples, then its termination sample."""
+
+    taus: list[FloatArray]             # per maneuver: the interior samples' maneuver-local times
+    base: list[int]                    # per maneuver: global index of its first sample
+    t: list[float]                     # nominal plan time of every sample
+    n_interior: NDArray[np.int64]      # per maneuver: len(taus[k])
+
+
+def _sample_grid(maneuvers: list[Maneuver], sample_dt: float | None) -> _SampleGrid:
+    """The grid at maneuver-local times k * sample_dt (planner.risk's); empty without `sample_dt`."""
     sample_taus: list[FloatArray] = []
     sample_base: list[int] = []
     sample_t: list[float] = []
@@ -117,115 +137,166 @@ def fly_plan(
             sample_t.extend(t_acc + np.array(taus))
             sample_t.append(t_acc + m.duration_s)  # the termination sample
             t_acc += m.duration_s
-    n_samp = len(sample_t)
-    rec = np.full((runs, n_samp, 6), np.nan) if sample_dt is not None else None
-    ptr = np.zeros(runs, dtype=np.int64)
+    return _SampleGrid(sample_taus, sample_base, sample_t, np.array([len(x) for x in sample_taus], dtype=np.int64))
 
-    midx = np.zeros(runs, dtype=np.int64)
-    tstart = np.zeros(runs)
-    done = np.zeros(runs, dtype=bool)
-    collided = np.zeros(runs, dtype=bool)
-    t_col = np.full(runs, np.nan)
-    t_done = np.full(runs, np.nan)
-    st = plant.state
 
-    def errors(idx: NDArray[np.int64], t: float) -> tuple[FloatArray, FloatArray]:
-        mi = midx[idx]
-        ref = _advance_many(m_start[mi], nu_r[mi], t - tstart[idx])
+class _Flight:
+    """The runs' progress through the plan: current maneuver and its start time, outcomes, samples."""
+
+    def __init__(self, plan: _PlanArrays, grid: _SampleGrid, st: PlantState, record: bool) -> None:
+        runs = len(st.psi)
+        self.plan, self.grid, self.st = plan, grid, st
+        self.rec = np.full((runs, len(grid.t), 6), np.nan) if record else None
+        self.ptr = np.zeros(runs, dtype=np.int64)          # next interior sample of the current maneuver
+        self.midx = np.zeros(runs, dtype=np.int64)
+        self.tstart = np.zeros(runs)
+        self.done = np.zeros(runs, dtype=bool)
+        self.collided = np.zeros(runs, dtype=bool)
+        self.t_col = np.full(runs, np.nan)
+        self.t_done = np.full(runs, np.nan)
+
+    def errors(self, idx: NDArray[np.int64], t: float) -> FloatArray:
+        """Errors of runs `idx` at t in their current maneuver's reference frame."""
+        p, st = self.plan, self.st
+        mi = self.midx[idx]
+        ref = _advance_many(p.start[mi], p.nu_r[mi], t - self.tstart[idx])
         c, s = np.cos(ref[:, 2]), np.sin(ref[:, 2])
         dp = st.pos[idx] - ref[:, 0:2]
         e = np.empty((len(idx), 6))
-        e[:, 0:3] = st.nu[idx] - nu_r[mi]
+        e[:, 0:3] = st.nu[idx] - p.nu_r[mi]
         e[:, 3] = c * dp[:, 0] + s * dp[:, 1]
         e[:, 4] = -s * dp[:, 0] + c * dp[:, 1]
         e[:, 5] = st.psi[idx] - ref[:, 2]
-        return e, ref
-
-    def end_errors(idx: NDArray[np.int64]) -> FloatArray:
-        # error in the frame of the planned end pose: the frame the next maneuver is anchored in
-        mi = midx[idx]
-        c, s = np.cos(end_psi[mi]), np.sin(end_psi[mi])
-        dp = st.pos[idx] - end_xy[mi]
-        e = np.empty((len(idx), 6))
-        e[:, 0:3] = st.nu[idx] - nu_r[mi]
-        e[:, 3] = c * dp[:, 0] + s * dp[:, 1]
-        e[:, 4] = -s * dp[:, 0] + c * dp[:, 1]
-        e[:, 5] = st.psi[idx] - end_psi[mi]
         return e
 
-    t = 0.0
-    step = 0
-    while not done.all() and t < t_limit:
-        # termination rules (possibly several maneuvers at once, e.g. zero-length turns)
-        for _ in range(M):
-            act = np.flatnonzero(~done)
+    def end_errors(self, idx: NDArray[np.int64]) -> FloatArray:
+        """Errors in the frame of the planned end pose: the frame the next maneuver is anchored in."""
+        p, st = self.plan, self.st
+        mi = self.midx[idx]
+        c, s = np.cos(p.end_psi[mi]), np.sin(p.end_psi[mi])
+        dp = st.pos[idx] - p.end_xy[mi]
+        e = np.empty((len(idx), 6))
+        e[:, 0:3] = st.nu[idx] - p.nu_r[mi]
+        e[:, 3] = c * dp[:, 0] + s * dp[:, 1]
+        e[:, 4] = -s * dp[:, 0] + c * dp[:, 1]
+        e[:, 5] = st.psi[idx] - p.end_psi[mi]
+        return e
+
+    def _finished(self, act: NDArray[np.int64], t: float) -> NDArray[np.bool_]:
+        """Which of the active runs `act` end their current maneuver at t (the termination rules)."""
+        p, st = self.plan, self.st
+        mi = self.midx[act]
+        local = t - self.tstart[act]
+        tc = p.term[mi]
+        fin = local >= p.dur[mi] - 1e-9
+        hd = tc == _TERM_CODE[HEADING]
+        if hd.any():
+            fin[hd] = p.turn_sign[mi[hd]] * (st.psi[act[hd]] - p.end_psi[mi[hd]]) >= 0.0
+        cr = tc == _TERM_CODE[CROSSING]
+        if cr.any():
+            fin[cr] = np.einsum("ij,ij->i", st.pos[act[cr]] - p.end_xy[mi[cr]], p.leg_dir[mi[cr]]) >= 0.0
+        fin |= local >= 3.0 * p.dur[mi] + 10.0          # a maneuver that never terminates gives up
+        return fin
+
+    def _next_maneuver(self, idx: NDArray[np.int64], t: float) -> None:
+        """Runs `idx` end their maneuver at t: record the termination sample, start the next or complete."""
+        if self.rec is not None:
+            e = self.end_errors(idx)
+            gi = np.array([self.grid.base[k] + len(self.grid.taus[k]) for k in self.midx[idx]])
+            self.rec[idx, gi] = e
+        self.midx[idx] += 1
+        self.tstart[idx] = t
+        self.ptr[idx] = 0
+        fin_plan = self.midx[idx] >= self.plan.M
+        if fin_plan.any():
+            j = idx[fin_plan]
+            self.done[j] = True
+            self.t_done[j] = t
+            self.midx[j] = self.plan.M - 1
+
+    def terminate(self, t: float) -> None:
+        """Apply the termination rules at t, possibly several maneuvers at once (e.g. zero-length turns)."""
+        for _ in range(self.plan.M):
+            act = np.flatnonzero(~self.done)
             if act.size == 0:
                 break
-            mi = midx[act]
-            local = t - tstart[act]
-            tc = term[mi]
-            fin = local >= dur[mi] - 1e-9
-            hd = tc == 1
-            if hd.any():
-                fin[hd] = turn_sign[mi[hd]] * (st.psi[act[hd]] - end_psi[mi[hd]]) >= 0.0
-            cr = tc == 2
-            if cr.any():
-                fin[cr] = np.einsum("ij,ij->i", st.pos[act[cr]] - end_xy[mi[cr]], leg_dir[mi[cr]]) >= 0.0
-            fin |= local >= 3.0 * dur[mi] + 10.0          # a maneuver that never terminates gives up
+            fin = self._finished(act, t)
             if not fin.any():
                 break
-            idx = act[fin]
-            if rec is not None:
-                e = end_errors(idx)
-                gi = np.array([sample_base[k] + len(sample_taus[k]) for k in midx[idx]])
-                rec[idx, gi] = e
-            midx[idx] += 1
-            tstart[idx] = t
-            ptr[idx] = 0
-            fin_plan = midx[idx] >= M
-            if fin_plan.any():
-                j = idx[fin_plan]
-                done[j] = True
-                t_done[j] = t
-                midx[j] = M - 1
-        act = np.flatnonzero(~done)
-        if act.size == 0:
-            break
-        e, _ = errors(act, t)
-        if rec is not None:
-            mi = midx[act]
-            local = t - tstart[act]
-            nt = np.array([len(sample_taus[k]) for k in range(M)])[mi]
-            has = ptr[act] < nt
-            if has.any():
-                a2 = act[has]
-                target = np.array([sample_taus[k][p] for k, p in zip(midx[a2], ptr[a2], strict=True)])
-                hit = (t - tstart[a2]) >= target - 1e-9
-                if hit.any():
-                    a3 = a2[hit]
-                    gi = np.array([sample_base[k] for k in midx[a3]]) + ptr[a3]
-                    rec[a3, gi] = e[has][hit]
-                    ptr[a3] += 1
-            del local
-        mi = midx[act]
+            self._next_maneuver(act[fin], t)
+
+    def record_samples(self, act: NDArray[np.int64], e: FloatArray, t: float) -> None:
+        """Record the errors `e` of the active runs `act` that have reached their next interior sample."""
+        if self.rec is None:
+            return
+        has = self.ptr[act] < self.grid.n_interior[self.midx[act]]
+        if has.any():
+            a2 = act[has]
+            target = np.array([self.grid.taus[k][p] for k, p in zip(self.midx[a2], self.ptr[a2], strict=True)])
+            hit = (t - self.tstart[a2]) >= target - 1e-9
+            if hit.any():
+                a3 = a2[hit]
+                gi = np.array([self.grid.base[k] for k in self.midx[a3]]) + self.ptr[a3]
+                self.rec[a3, gi] = e[has][hit]
+                self.ptr[a3] += 1
+
+    def force(self, act: NDArray[np.int64], e: FloatArray, max_thrust_n: float | None) -> FloatArray:
+        """The per-trim LQR body force for every run (zero for runs no longer flying); wraps e's heading."""
+        p = self.plan
+        mi = self.midx[act]
         e[:, 5] = (e[:, 5] + np.pi) % (2 * np.pi) - np.pi        # wrap heading error in the controller only
-        tau = tau_ss[mi] - np.einsum("nij,nj->ni", K[mi], e - e_off[mi])
-        if saturation:
-            tau = saturate(tau, cfg.thruster.max_thrust_n)
-        force = np.zeros((runs, 2))
+        tau = p.tau_ss[mi] - np.einsum("nij,nj->ni", p.K[mi], e - p.e_off[mi])
+        if max_thrust_n is not None:
+            tau = saturate(tau, max_thrust_n)
+        force = np.zeros((len(self.done), 2))
         force[act] = tau
-        plant.step(force, dt)
-        t = (step + 1) * dt
-        step += 1
-        clear = world.clearance(st.pos[act], t)
+        return force
+
+    def check_collisions(self, act: NDArray[np.int64], clear: FloatArray, t: float, stop: bool) -> None:
+        """Mark runs `act` with clearance `clear` <= 0 as collided (first time only); with `stop`, done."""
         hit_now = clear <= 0.0
         if hit_now.any():
             j = act[hit_now]
-            new = ~collided[j]
-            collided[j[new]] = True
-            t_col[j[new]] = t
-            if stop_on_collision:
-                done[j] = True
-    samples = rec
-    return McResult(runs, collided, t_col, t_done, samples,
-                    np.array(sample_t) if sample_dt is not None else None, time.perf_counter() - t_wall)
+            new = ~self.collided[j]
+            self.collided[j[new]] = True
+            self.t_col[j[new]] = t
+            if stop:
+                self.done[j] = True
+
+
+def fly_plan(
+    trims: TrimLibrary, world: World, maneuvers: list[Maneuver], runs: int, seed: int,
+    dt: float = 0.01, nu0: FloatArray | None = None, sample_dt: float | None = None,
+    plant_trims: TrimLibrary | None = None, saturation: bool = True, stop_on_collision: bool = True,
+) -> McResult:
+    """Fly `maneuvers` from the world's start `runs` times with independent noise (seeded).
+
+    `plant_trims` (default: `trims`) supplies the plant's model and noise, for model-mismatch tests.
+    With `sample_dt`, errors are recorded at maneuver-local times k * sample_dt and at each
+    maneuver's termination, matching planner.risk's sample grid.
+    """
+    t_wall = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    ptrims = plant_trims or trims
+    plant = Plant(ptrims.cfg.model, ptrims.cfg.noise.W(), runs, rng)
+    start = world.start
+    plant.reset(np.zeros(3) if nu0 is None else nu0, np.array([start.x_m, start.y_m]), np.array(start.psi_rad))
+    plan = _plan_arrays(trims, maneuvers)
+    fl = _Flight(plan, _sample_grid(maneuvers, sample_dt), plant.state, record=sample_dt is not None)
+    max_thrust_n = trims.cfg.thruster.max_thrust_n if saturation else None
+    st = plant.state
+    t = 0.0
+    step = 0
+    while not fl.done.all() and t < plan.t_limit:
+        fl.terminate(t)
+        act = np.flatnonzero(~fl.done)
+        if act.size == 0:
+            break
+        e = fl.errors(act, t)
+        fl.record_samples(act, e, t)
+        plant.step(fl.force(act, e, max_thrust_n), dt)
+        step += 1
+        t = step * dt
+        fl.check_collisions(act, world.clearance(st.pos[act], t), t, stop_on_collision)
+    return McResult(runs, fl.collided, fl.t_col, fl.t_done, fl.rec,
+                    np.array(fl.grid.t) if sample_dt is not None else None, time.perf_counter() - t_wall)
