@@ -275,6 +275,10 @@ def fly_plan(
     With `sample_dt`, errors are recorded at maneuver-local times k * sample_dt and at each
     maneuver's termination, matching planner.risk's sample grid.
     """
+    if not maneuvers:
+        raise ValueError("fly_plan needs at least one maneuver (the plan is empty)")
+    if runs < 1:
+        raise ValueError(f"fly_plan needs at least one run, got {runs}")
     t_wall = time.perf_counter()
     rng = np.random.default_rng(seed)
     ptrims = plant_trims or trims

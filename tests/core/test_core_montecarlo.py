@@ -56,6 +56,14 @@ def test_the_same_seed_gives_bit_identical_results(lib: TrimLibrary) -> None:
     assert np.all(a.t_collision_s[hit] <= 10.0 + 1e-9)
 
 
+def test_an_empty_plan_or_no_runs_is_refused_with_one_sentence(lib: TrimLibrary) -> None:
+    world = open_world()
+    with pytest.raises(ValueError, match="at least one maneuver"):
+        fly_plan(lib, world, [], runs=10, seed=1)
+    with pytest.raises(ValueError, match="at least one run, got 0"):
+        fly_plan(lib, world, _plan(lib, world.start, "b"), runs=0, seed=1)
+
+
 def test_open_water_never_collides(lib: TrimLibrary) -> None:
     world = open_world()
     ms = _plan(lib, world.start, "adb")
