@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "plann
 from _planning_helpers import exhaustive, plan_depth  # noqa: E402
 
 from autopilot.config import load_vessel  # noqa: E402
-from autopilot.scenario import load_scenario  # noqa: E402
+from autopilot.scenario import Scenario, load_scenario  # noqa: E402
 from hil_sim.montecarlo import fly_plan  # noqa: E402
 from planner.risk import evaluate_plan, initial_state  # noqa: E402
 from planner.search import Planner, PlanResult  # noqa: E402
@@ -120,7 +120,26 @@ def _time_plans(name: str, repeats: int) -> None:
     empty), first plan (a fresh Planner and World on a TrimLibrary that has planned before: a new map or goal
     for a running vessel) and replans (one Planner, a new World per request, as the loop's worker gets them,
     started from points along the first plan with a measured velocity off the reference)."""
-    target = 0.010 if name == "two-islands" else 0.100
+    cold, res = _time_cold(name, repeats)
+    sc = load_scenario(name)
+    trims = TrimLibrary(sc.vessel)
+    Planner(trims).plan(sc.world, initial_state(sc.start_nu))
+    first = _time_first(sc, trims, repeats)
+    planner = Planner(trims)
+    base = planner.plan(sc.world, initial_state(sc.start_nu))
+    assert base.plan is not None
+    trims_b = TrimLibrary(sc.vessel)
+    for _ in range(1 + repeats):   # the history of `trims` above: one plan, then the first-plan timings
+        Planner(trims_b).plan(_fresh_world(sc.world), initial_state(sc.start_nu))
+    warm, unwarmed, wres = _time_replans(sc, planner, trims_b, base, repeats)
+    # the same request again on the warm Planner (e.g. replans while the vessel waits at the start): the
+    # children of the poses it expands come with their maneuvers and collision verdicts built
+    same = _time_first(sc, planner, repeats)
+    _print_times(name, repeats, res, wres, cold=cold, first=first, warm=warm, unwarmed=unwarmed, same=same)
+
+
+def _time_cold(name: str, repeats: int) -> tuple[list[float], PlanResult]:
+    """Plans from nothing: fresh scenario, TrimLibrary and Planner each time; the times and the last result."""
     cold: list[float] = []
     res: PlanResult | None = None
     for _ in range(repeats):
@@ -130,21 +149,26 @@ def _time_plans(name: str, repeats: int) -> None:
         res = Planner(trims).plan(sc.world, initial_state(sc.start_nu))
         cold.append(time.perf_counter() - t0)
     assert res is not None and res.plan is not None
-    sc = load_scenario(name)
-    trims = TrimLibrary(sc.vessel)
-    Planner(trims).plan(sc.world, initial_state(sc.start_nu))
-    first: list[float] = []
+    return cold, res
+
+
+def _time_first(sc: Scenario, with_: TrimLibrary | Planner, repeats: int) -> list[float]:
+    """The scenario's own request on a fresh World each time: on a fresh Planner of the TrimLibrary
+    `with_` (a first plan on the map), or on the Planner `with_` itself (the same request again)."""
+    times: list[float] = []
     for _ in range(repeats):
         w = _fresh_world(sc.world)
         t0 = time.perf_counter()
-        Planner(trims).plan(w, initial_state(sc.start_nu))
-        first.append(time.perf_counter() - t0)
-    planner = Planner(trims)
-    base = planner.plan(sc.world, initial_state(sc.start_nu))
+        (Planner(with_) if isinstance(with_, TrimLibrary) else with_).plan(w, initial_state(sc.start_nu))
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def _time_replans(sc: Scenario, planner: Planner, trims_b: TrimLibrary, base: PlanResult, repeats: int
+                  ) -> tuple[list[float], list[float], PlanResult]:
+    """Replans on `planner` from points along `base`'s plan with measured velocities, each also timed on a
+    fresh Planner and World of `trims_b` (a TrimLibrary with the same history): both time lists, last result."""
     assert base.plan is not None
-    trims_b = TrimLibrary(sc.vessel)
-    for _ in range(1 + repeats):   # the history of `trims` above: one plan, then the first-plan timings
-        Planner(trims_b).plan(_fresh_world(sc.world), initial_state(sc.start_nu))
     ref = base.plan.reference(0.5)
     warm: list[float] = []
     unwarmed: list[float] = []
@@ -167,14 +191,12 @@ def _time_plans(name: str, repeats: int) -> None:
         Planner(trims_b).plan(w_cold, initial_state(nu))
         unwarmed.append(time.perf_counter() - t0)
     assert wres is not None
-    # the same request again on the warm Planner (e.g. replans while the vessel waits at the start): the
-    # children of the poses it expands come with their maneuvers and collision verdicts built
-    same: list[float] = []
-    for _ in range(repeats):
-        w = _fresh_world(sc.world)
-        t0 = time.perf_counter()
-        planner.plan(w, initial_state(sc.start_nu))
-        same.append(time.perf_counter() - t0)
+    return warm, unwarmed, wres
+
+
+def _print_times(name: str, repeats: int, res: PlanResult, wres: PlanResult, *, cold: list[float],
+                 first: list[float], warm: list[float], unwarmed: list[float], same: list[float]) -> None:
+    target = 0.010 if name == "two-islands" else 0.100
     mc, mf, mw = statistics.median(cold), statistics.median(first), statistics.median(warm)
     print(f"{name} cold: median {mc * 1e3:.1f} ms, p90 {pct(cold, 0.9) * 1e3:.1f} ms over {repeats} "
           f"(fresh scenario + TrimLibrary + Planner); {res.iterations} iterations, {res.evaluations} evaluations, "
