@@ -49,6 +49,7 @@ from planner.errors import RiskpilotError
 from planner.search import Planner
 from planner.trims import TrimLibrary
 from planner.vessel import VesselConfig
+from planner.world import World
 
 SLICE_NS = 100_000_000
 ARM_S, GOAL_S = 2.5, 3.0      # the scripted operator arms, sends the goal and AUTO once the EKF has settled
@@ -231,37 +232,62 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
                 planning_latency_s: float = 0.5, script: list[tuple[float, GcsCommand]] | None = None,
                 record_path: Path | None = None, trims: TrimLibrary | None = None,
                 planner: Planner | None = None, plant_vessel: VesselConfig | None = None) -> MissionResult:
-    """Fly one lockstep mission (see the module docstring)."""
+    """Fly one lockstep mission (see the module docstring): build it, observe every control cycle
+    (`_Observer`), fly it in slices (`_fly`) until the goal, a collision or `max_time_s` (default three times
+    the nominal straight-line time plus 60 s), stop the autopilot and close the log, and collect the result."""
     limit_blas_threads(1)   # in-line planning: small matrices, BLAS threads only contend (autopilot.blas_threads)
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     cfg = sim_cfg if sim_cfg is not None else waves_config("paper", seed)
     m = build_mission(sc, cfg, seed, config=config, nav=nav, planning_latency_s=planning_latency_s,
                       record_path=record_path, script=script, trims=trims, planner=planner,
                       plant_vessel=plant_vessel)
-    ap, sim, world = m.autopilot, m.sim, sc.world
-    h = hashlib.sha256()
-    rows: list[tuple[float, ...]] = []
-    est_rows: list[tuple[float, ...]] = []
-    min_clear = [math.inf]
+    obs = _Observer(m.sim)
+    m.autopilot.observers.append(obs)
+    todo = sorted(injections or [], key=lambda p: p[0])
+    limit_s = max_time_s if max_time_s is not None else 3.0 * _nominal_s(sc) + 60.0
+    t_wall = time.perf_counter()
+    collided, min_clear = _fly(m, sc.world, todo, limit_s, stop_at_goal)
+    wall = time.perf_counter() - t_wall
+    m.autopilot.stop()
+    if m.recorder is not None:
+        m.recorder.close()
+    return _result(m, obs, collided, min_clear, wall)
 
-    def observe(c: ControlCycle, tr: Tracking) -> None:
-        h.update(struct.pack("<q7d", c.t_ns, sim.x, sim.y, sim.psi, sim.u, sim.v, c.cmd_thrust_n, c.cmd_azimuth_rad))
+
+class _Observer:
+    """The autopilot observer of a lockstep run: the digest over the per-cycle truth and commands, and, per AUTO
+    cycle with a predicted band, the band row (true error, predicted mean and sd, the loop's own error; along,
+    cross) and the estimation-error row (truth - estimate in the reference frame, then the reference heading)."""
+
+    def __init__(self, sim: VesselSim) -> None:
+        self.sim = sim
+        self.h = hashlib.sha256()
+        self.rows: list[tuple[float, ...]] = []
+        self.est_rows: list[tuple[float, ...]] = []
+
+    def __call__(self, c: ControlCycle, tr: Tracking) -> None:
+        sim = self.sim
+        self.h.update(struct.pack("<q7d", c.t_ns, sim.x, sim.y, sim.psi, sim.u, sim.v, c.cmd_thrust_n,
+                                  c.cmd_azimuth_rad))
         if c.mode == "AUTO" and tr.maneuver is not None and math.isfinite(c.predicted_sd.y_m):
             cs, sn = math.cos(tr.ref[2]), math.sin(tr.ref[2])
             dx, dy = sim.x - tr.ref[0], sim.y - tr.ref[1]
-            rows.append((cs * dx + sn * dy, -sn * dx + cs * dy, c.predicted_mean.x_m, c.predicted_mean.y_m,
-                         c.predicted_sd.x_m, c.predicted_sd.y_m, c.error.x_m, c.error.y_m))
+            self.rows.append((cs * dx + sn * dy, -sn * dx + cs * dy, c.predicted_mean.x_m, c.predicted_mean.y_m,
+                              c.predicted_sd.x_m, c.predicted_sd.y_m, c.error.x_m, c.error.y_m))
             st = c.state
             ex, ey = sim.x - st.x_m, sim.y - st.y_m
-            est_rows.append((sim.u - st.u_mps, sim.v - st.v_mps, sim.r - st.r_radps, cs * ex + sn * ey,
-                             -sn * ex + cs * ey, (sim.psi - st.heading_rad + math.pi) % (2.0 * math.pi) - math.pi,
-                             float(tr.ref[2])))
+            self.est_rows.append((sim.u - st.u_mps, sim.v - st.v_mps, sim.r - st.r_radps, cs * ex + sn * ey,
+                                  -sn * ex + cs * ey,
+                                  (sim.psi - st.heading_rad + math.pi) % (2.0 * math.pi) - math.pi,
+                                  float(tr.ref[2])))
 
-    ap.observers.append(observe)
-    todo = sorted(injections or [], key=lambda p: p[0])
-    limit_s = max_time_s if max_time_s is not None else 3.0 * _nominal_s(sc) + 60.0
-    collided = False
-    t_wall = time.perf_counter()
+
+def _fly(m: Mission, world: World, todo: list[Injection], limit_s: float, stop_at_goal: bool) -> tuple[bool, float]:
+    """Run the autopilot's scheduler in SLICE_NS slices up to `limit_s` of sim time, firing the due injections
+    (sorted by time; popped from `todo`) before each slice and checking the true clearance after it.
+    (collided, minimum clearance): stops at the first slice ending in contact, or at the goal if `stop_at_goal`."""
+    ap, sim = m.autopilot, m.sim
+    min_clear = math.inf
     t = 0
     while t < round(limit_s * 1e9):
         while todo and todo[0][0] * 1e9 <= t:
@@ -269,25 +295,26 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
         t += SLICE_NS
         ap.run(until_ns=t)
         clear = float(world.clearance(np.array([[sim.x, sim.y]]))[0])
-        min_clear[0] = min(min_clear[0], clear)
+        min_clear = min(min_clear, clear)
         if clear <= 0.0:
-            collided = True
-            break
+            return True, min_clear
         if stop_at_goal and ap.goal_reached:
             break
-    wall = time.perf_counter() - t_wall
-    ap.stop()
-    if m.recorder is not None:
-        m.recorder.close()
-    arr = np.array(rows) if rows else np.zeros((0, 8))
-    est = np.array(est_rows) if est_rows else np.zeros((0, 7))
+    return False, min_clear
+
+
+def _result(m: Mission, obs: _Observer, collided: bool, min_clear: float, wall: float) -> MissionResult:
+    """The MissionResult of a flown (and stopped) mission from the autopilot's state and the observer's rows."""
+    ap = m.autopilot
+    arr = np.array(obs.rows) if obs.rows else np.zeros((0, 8))
+    est = np.array(obs.est_rows) if obs.est_rows else np.zeros((0, 7))
     hist = ap.modes.history
     ev = ap.manager
     return MissionResult(
-        reached_goal=ap.goal_reached, collided=collided, min_clearance_m=min_clear[0], time_s=m.clock.now_ns() * 1e-9,
+        reached_goal=ap.goal_reached, collided=collided, min_clearance_m=min_clear, time_s=m.clock.now_ns() * 1e-9,
         cycles=ap.cycle, plans_adopted=ap.plans_adopted, plans_refused=ev.refused, plan_codes=list(ap.plan_codes),
         failsafes=sorted(ap.raised), modes=[f"{c.old.name}->{c.new.name}: {c.reason}" for c in hist[1:]],
-        digest=h.hexdigest(), wall_s=wall, sim_s=m.clock.now_ns() * 1e-9,
+        digest=obs.h.hexdigest(), wall_s=wall, sim_s=m.clock.now_ns() * 1e-9,
         err_along_m=arr[:, 0], err_cross_m=arr[:, 1], mean_along_m=arr[:, 2], mean_cross_m=arr[:, 3],
         sd_along_m=arr[:, 4], sd_cross_m=arr[:, 5], meas_along_m=arr[:, 6], meas_cross_m=arr[:, 7],
         est_err=est[:, 0:6], ref_heading_rad=est[:, 6])
