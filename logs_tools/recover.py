@@ -123,15 +123,13 @@ class _Copier:
 
 
 def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[str]) -> RecoverReport:
-    """Copy every complete record of `broken_path` into a valid indexed MCAP at `fixed_path`."""
+    """Copy every complete record of `broken_path` into a valid indexed MCAP at `fixed_path` (`_salvage`), and
+    report what was salvaged and lost.  RecoverError when the input is not an MCAP file, when `fixed_path` is
+    `broken_path`, or when either cannot be opened."""
     src, dst = Path(broken_path), Path(fixed_path)
     size = check_mcap_start(src, RecoverError, "MCAP file")
     if dst.exists() and dst.resolve() == src.resolve():
         raise RecoverError(f"{dst}: the recovered file must not overwrite the broken one")
-    chunks = bad_chunks = bad_chunk_bytes = 0
-    salvaged = len(MCAP_MAGIC)
-    complete = False
-    stopped = ""
     compression = CompressionType.ZSTD
     try:
         fin = src.open("rb")
@@ -140,50 +138,81 @@ def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[s
         raise RecoverError(f"{exc.filename}: cannot be opened ({exc.strerror})") from None
     with fin, fout:
         copier = _Copier(fout, compression)
-        reader = StreamReader(fin, emit_chunks=True, record_size_limit=size)
-        records = reader.records
-        while True:
-            try:
-                rec = next(records)
-            except StopIteration:
-                break
-            except (McapError, ValueError, EOFError, OSError, MemoryError) as exc:
-                stopped = f"{type(exc).__name__} {exc}".strip()
-                break
-            if isinstance(rec, Chunk):
-                try:
-                    inner = breakup_chunk(rec, validate_crc=True)
-                except Exception:  # noqa: BLE001 - any decoding failure means this one chunk is damaged
-                    bad_chunks += 1
-                    bad_chunk_bytes += len(rec.data)
-                else:
-                    chunks += 1
-                    for r in inner:
-                        copier.record(r)
-            elif isinstance(rec, Footer):
-                complete = True
-            elif not isinstance(rec, DataEnd):
-                copier.record(rec)
-            salvaged = fin.tell()
+        scan = _salvage(fin, copier, size)
         copier.start()
         copier.w.finish()  # type: ignore[no-untyped-call]
-    if complete:
-        salvaged = size
+    if scan.complete:
+        scan.salvaged = size
+    return _report(src, dst, size, copier, scan)
+
+
+@dataclass
+class _Scan:
+    """How far the stream read of the broken file got."""
+
+    salvaged: int  # input bytes up to the end of the last complete record
+    chunks: int = 0
+    bad_chunks: int = 0
+    bad_chunk_bytes: int = 0
+    complete: bool = False  # the footer was reached
+    stopped: str = ""  # why reading stopped early ("" at the end of the stream)
+
+
+def _salvage(fin: IO[bytes], copier: _Copier, size: int) -> _Scan:
+    """Read `fin` record by record (chunks whole) into `copier` until the end of the stream or the first record
+    that cannot be framed; each chunk is decoded on its own (`_copy_chunk`)."""
+    scan = _Scan(salvaged=len(MCAP_MAGIC))
+    reader = StreamReader(fin, emit_chunks=True, record_size_limit=size)
+    records = reader.records
+    while True:
+        try:
+            rec = next(records)
+        except StopIteration:
+            break
+        except (McapError, ValueError, EOFError, OSError, MemoryError) as exc:
+            scan.stopped = f"{type(exc).__name__} {exc}".strip()
+            break
+        if isinstance(rec, Chunk):
+            _copy_chunk(rec, copier, scan)
+        elif isinstance(rec, Footer):
+            scan.complete = True
+        elif not isinstance(rec, DataEnd):
+            copier.record(rec)
+        scan.salvaged = fin.tell()
+    return scan
+
+
+def _copy_chunk(rec: Chunk, copier: _Copier, scan: _Scan) -> None:
+    """The records of one chunk into `copier`; a chunk that does not decode (CRC, compression) is counted in
+    `scan` as damaged and skipped."""
+    try:
+        inner = breakup_chunk(rec, validate_crc=True)
+    except Exception:  # noqa: BLE001 - any decoding failure means this one chunk is damaged
+        scan.bad_chunks += 1
+        scan.bad_chunk_bytes += len(rec.data)
+    else:
+        scan.chunks += 1
+        for r in inner:
+            copier.record(r)
+
+
+def _report(src: Path, dst: Path, size: int, copier: _Copier, scan: _Scan) -> RecoverReport:
+    """The report of a finished salvage from the copier's counts and the scan."""
     return RecoverReport(
         source=str(src),
         target=str(dst),
         messages=copier.messages,
-        chunks=chunks,
-        bad_chunks=bad_chunks,
-        bad_chunk_bytes=bad_chunk_bytes,
+        chunks=scan.chunks,
+        bad_chunks=scan.bad_chunks,
+        bad_chunk_bytes=scan.bad_chunk_bytes,
         schemas=len(copier.schemas),
         channels=len(copier.channels),
         metadata=copier.metadata,
         attachments=copier.attachments,
         input_bytes=size,
-        salvaged_bytes=salvaged,
-        lost_bytes=size - salvaged,
+        salvaged_bytes=scan.salvaged,
+        lost_bytes=size - scan.salvaged,
         orphan_messages=copier.orphans,
-        complete=complete,
-        stopped_because=stopped,
+        complete=scan.complete,
+        stopped_because=scan.stopped,
     )
