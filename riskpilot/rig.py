@@ -22,6 +22,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -222,7 +223,8 @@ class ScriptedGcs:
 
     def fly_to(self, x_m: float, y_m: float, radius_m: float, timeout_s: float = 120.0,
                log: Any = None) -> Flight:
-        """Upload the goal as a one-waypoint mission (LOCAL_NED), arm, AUTO; wait for HOLD at the goal."""
+        """Upload the goal as a one-waypoint mission (LOCAL_NED), arm, AUTO; wait for HOLD at the goal, resuming
+        after a failsafe away from it (`_watch`), for at most `timeout_s` in all.  `log` gets one line per step."""
         from pymavlink.dialects.v20 import common as mavlink2
 
         f = Flight()
@@ -234,19 +236,39 @@ class ScriptedGcs:
                                                  acceptance_radius_m=radius_m, timeout_s=10.0)
         say(f"mission uploaded (ack {f.mission_ack}): goal ({x_m:g}, {y_m:g}) m, radius {radius_m:g} m")
         end = t0 + timeout_s
+        self._arm(f, end)
+        say(f"armed after {time.monotonic() - t0:.1f} s")
+        self._engage_auto(f, end)
+        say(f"AUTO after {time.monotonic() - t0:.1f} s")
+        since = self.peer.mark()
+        self._watch(f, x_m, y_m, radius_m, end, since, say)
+        self._collect(f, since)
+        f.elapsed_s = time.monotonic() - t0
+        say(f"{'goal reached' if f.reached else 'goal NOT reached'} after {f.elapsed_s:.1f} s at "
+            f"({f.x_m:.2f}, {f.y_m:.2f}) m, {f.distance_m:.3f} m from the goal")
+        return f
+
+    def _arm(self, f: Flight, end: float) -> None:
+        """Request arming until the vehicle reports armed (f.armed) or `end`."""
         while time.monotonic() < end and not f.armed:       # arming is refused until the failsafes clear
             self.peer.arm(True)
             st = self._vehicle_state()
             f.armed = bool(st and st[1])
             if not f.armed:
                 time.sleep(0.5)
-        say(f"armed after {time.monotonic() - t0:.1f} s")
+
+    def _engage_auto(self, f: Flight, end: float) -> None:
+        """Request AUTO until the vehicle reports it (f.auto) or `end`."""
         while time.monotonic() < end and not f.auto:
             self.peer.set_mode(VehicleMode.AUTO)
             st = self._vehicle_state()
             f.auto = bool(st and st[0] == VehicleMode.AUTO)
-        say(f"AUTO after {time.monotonic() - t0:.1f} s")
-        since = self.peer.mark()
+
+    def _watch(self, f: Flight, x_m: float, y_m: float, radius_m: float, end: float, since: int,
+               say: Callable[[str], Any]) -> None:
+        """Until `end`: record mode changes (f.modes) and the last position since `since` (f.x_m, f.y_m,
+        f.distance_m); f.reached and return at HOLD within radius + 0.1 m of the goal.  A failsafe (not AUTO,
+        or disarmed) more than radius + 0.3 m from the goal is resumed (`_resume`), at most every 3 s."""
         last_mode = int(VehicleMode.AUTO)
         next_retry = 0.0
         while time.monotonic() < end:
@@ -254,7 +276,7 @@ class ScriptedGcs:
             if st is None:
                 continue
             if st[0] != last_mode:
-                f.modes.append(VehicleMode(st[0]).name if st[0] in VehicleMode._value2member_map_ else str(st[0]))
+                f.modes.append(_mode_name(st[0]))
                 last_mode = st[0]
             pos = self.peer.received("LOCAL_POSITION_NED", since)
             if pos:
@@ -265,21 +287,27 @@ class ScriptedGcs:
                 break
             if (st[0] != VehicleMode.AUTO or not st[1]) and not f.distance_m <= radius_m + 0.3 \
                     and time.monotonic() >= next_retry:
-                # a failsafe took over (HOLD, or disarmed): an operator re-arms and resumes once it clears
-                f.recoveries += 1
-                say(f"{VehicleMode(st[0]).name if st[0] in VehicleMode._value2member_map_ else st[0]}"
-                    f"{'' if st[1] else ' disarmed'} away from the goal: re-arming and resuming AUTO")
-                if not st[1]:
-                    self.peer.arm(True)
-                self.peer.set_mode(VehicleMode.AUTO)
+                self._resume(f, st, say)
                 next_retry = time.monotonic() + 3.0
+
+    def _resume(self, f: Flight, st: tuple[int, bool], say: Callable[[str], Any]) -> None:
+        """A failsafe took over (HOLD, or disarmed): an operator re-arms and resumes AUTO once it clears."""
+        f.recoveries += 1
+        say(f"{_mode_name(st[0])}{'' if st[1] else ' disarmed'} away from the goal: re-arming and resuming AUTO")
+        if not st[1]:
+            self.peer.arm(True)
+        self.peer.set_mode(VehicleMode.AUTO)
+
+    def _collect(self, f: Flight, since: int) -> None:
+        """The last finite P_HIT (f.p_hit), the status texts (f.texts) and the last plan (f.plan) since `since`."""
         for m in self.peer.received("NAMED_VALUE_FLOAT", since):
             if m.name.rstrip("\0") == "P_HIT" and math.isfinite(m.value):
                 f.p_hit = float(m.value)
         f.texts = [m.text.rstrip("\0") for m in self.peer.received("STATUSTEXT", since)]
         plans = [t for t in f.texts if t.startswith("PLAN ")]
         f.plan = plans[-1][5:] if plans else ""
-        f.elapsed_s = time.monotonic() - t0
-        say(f"{'goal reached' if f.reached else 'goal NOT reached'} after {f.elapsed_s:.1f} s at "
-            f"({f.x_m:.2f}, {f.y_m:.2f}) m, {f.distance_m:.3f} m from the goal")
-        return f
+
+
+def _mode_name(mode: int) -> str:
+    """A custom_mode as its VehicleMode name, or the number when it is not one."""
+    return VehicleMode(mode).name if mode in VehicleMode._value2member_map_ else str(mode)
