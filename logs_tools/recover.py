@@ -11,6 +11,7 @@ indexes.  A chunk cut in the middle is lost whole: it is compressed as one unit.
 from __future__ import annotations
 
 import os
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
@@ -169,7 +170,8 @@ def _salvage(fin: IO[bytes], copier: _Copier, size: int) -> _Scan:
             rec = next(records)
         except StopIteration:
             break
-        except (McapError, ValueError, EOFError, OSError, MemoryError) as exc:
+        except (McapError, ValueError, EOFError, OSError, MemoryError, struct.error) as exc:
+            # (struct.error: a record header cut short near the end of the file, from the stream reader)
             scan.stopped = f"{type(exc).__name__} {exc}".strip()
             break
         if isinstance(rec, Chunk):

@@ -53,6 +53,22 @@ def test_cut_log_is_refused_then_recovered_and_read_by_both_readers(mission: syn
     assert js["topics"]["/riskpilot/cycle"] == n_cycles and js["json_errors"] == 0
 
 
+@pytest.mark.parametrize("cut_from_end", [1, 30, 60])
+def test_a_log_cut_inside_its_summary_section_is_recovered_whole(mission: synth.Truth, tmp_path: Path, capsys,
+                                                                  cut_from_end: int) -> None:
+    """Cut within the last few dozen bytes (the summary section, a record header cut short): the stream
+    reader's struct.error ends the salvage like any other framing error, and every message is kept."""
+    with mission.path.open("rb") as f:
+        n_msgs = make_reader(f).get_summary().statistics.message_count
+    data = mission.path.read_bytes()
+    broken, fixed = tmp_path / "broken.mcap", tmp_path / "fixed.mcap"
+    broken.write_bytes(data[:-cut_from_end])
+    assert main(["recover", str(broken), str(fixed)]) == 0
+    assert "recovered" in capsys.readouterr().out
+    with fixed.open("rb") as f:
+        assert make_reader(f).get_summary().statistics.message_count == n_msgs
+
+
 def _bad_files(tmp: Path, mission: Path) -> dict[str, tuple[Path, str]]:
     empty = tmp / "empty.mcap"
     empty.write_bytes(b"")
