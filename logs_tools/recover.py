@@ -134,8 +134,12 @@ def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[s
     compression = CompressionType.ZSTD
     try:
         fin = src.open("rb")
+    except OSError as exc:
+        raise RecoverError(f"{exc.filename}: cannot be opened ({exc.strerror})") from None
+    try:
         fout = dst.open("wb")
     except OSError as exc:
+        fin.close()
         raise RecoverError(f"{exc.filename}: cannot be opened ({exc.strerror})") from None
     with fin, fout:
         copier = _Copier(fout, compression)

@@ -69,6 +69,20 @@ def test_a_log_cut_inside_its_summary_section_is_recovered_whole(mission: synth.
         assert make_reader(f).get_summary().statistics.message_count == n_msgs
 
 
+def test_an_output_that_cannot_be_opened_is_one_sentence_and_leaves_no_file_open(mission: synth.Truth,
+                                                                                  tmp_path: Path) -> None:
+    import gc
+    import warnings
+
+    from logs_tools.recover import RecoverError, recover
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(RecoverError, match="cannot be opened"):
+            recover(mission.path, tmp_path / "no" / "such" / "dir" / "fixed.mcap")
+        gc.collect()
+    assert not [w for w in caught if issubclass(w.category, ResourceWarning)]
+
+
 def _bad_files(tmp: Path, mission: Path) -> dict[str, tuple[Path, str]]:
     empty = tmp / "empty.mcap"
     empty.write_bytes(b"")
