@@ -17,20 +17,22 @@ from planner.schema import Field, parse_table
 from planner.vessel import VesselConfig, planner_overrides
 from planner.world import Goal, MovingObstacle, Pose, World
 
+MAX_COORD_M = 1e6            # positions and vertices (m)
 START_FIELDS = (
-    Field("x_m", "m", "start position north", lo=-1e6, hi=1e6),
-    Field("y_m", "m", "start position east", lo=-1e6, hi=1e6),
+    Field("x_m", "m", "start position north", lo=-MAX_COORD_M, hi=MAX_COORD_M),
+    Field("y_m", "m", "start position east", lo=-MAX_COORD_M, hi=MAX_COORD_M),
     Field("heading_deg", "deg", "start heading, clockwise from north", lo=-720.0, hi=720.0),
     Field("u_mps", "m/s", "start surge speed", lo=-10.0, hi=10.0, default=0.0),
     Field("v_mps", "m/s", "start sway speed", lo=-10.0, hi=10.0, default=0.0),
     Field("r_deg_s", "deg/s", "start yaw rate", lo=-360.0, hi=360.0, default=0.0),
 )
 GOAL_FIELDS = (
-    Field("x_m", "m", "goal position north", lo=-1e6, hi=1e6),
-    Field("y_m", "m", "goal position east", lo=-1e6, hi=1e6),
+    Field("x_m", "m", "goal position north", lo=-MAX_COORD_M, hi=MAX_COORD_M),
+    Field("y_m", "m", "goal position east", lo=-MAX_COORD_M, hi=MAX_COORD_M),
     Field("radius_m", "m", "goal region radius", lo=1e-3, hi=1e6),
 )
 TOP_KEYS = ("name", "vessel", "start", "goal", "obstacles", "bounds", "planner", "moving_obstacles", "description")
+MAX_MOVING_SPEED_MPS = 100.0  # a moving obstacle faster than this is a typo (ships do under 20 m/s)
 
 BUILTIN_SCENARIOS = ("two-islands", "harbour")
 
@@ -54,6 +56,8 @@ def _polygon(value: Any, source: str, where: str) -> np.ndarray:
             raise ConfigError(f"{source}: '{where}[{k}]' must be a pair of numbers [x_m, y_m], got {v!r}")
         if not all(math.isfinite(float(c)) for c in v):
             raise ConfigError(f"{source}: '{where}[{k}]' must be finite, got {v!r}")
+        if not all(abs(float(c)) <= MAX_COORD_M for c in v):
+            raise ConfigError(f"{source}: '{where}[{k}]' = {v!r} is out of range [-{MAX_COORD_M:g}, {MAX_COORD_M:g}] m")
         pts.append([float(v[0]), float(v[1])])
     arr = np.array(pts)
     x, y = arr[:, 0], arr[:, 1]
@@ -96,6 +100,8 @@ def _velocity(vel: Any, source: str, where: str) -> tuple[float, float]:
         raise ConfigError(f"{source}: '{where}.velocity_mps' must be [north_mps, east_mps]")
     if not all(math.isfinite(float(c)) for c in vel):
         raise ConfigError(f"{source}: '{where}.velocity_mps' must be finite, got {vel!r}")
+    if math.hypot(float(vel[0]), float(vel[1])) > MAX_MOVING_SPEED_MPS:
+        raise ConfigError(f"{source}: '{where}.velocity_mps' = {vel!r} is faster than {MAX_MOVING_SPEED_MPS:g} m/s")
     return float(vel[0]), float(vel[1])
 
 

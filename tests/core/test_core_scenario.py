@@ -148,6 +148,13 @@ def test_a_relative_vessel_path_is_resolved_next_to_the_scenario(tmp_path: Path)
     ("velocity_mps = [0.0, -0.05]", "velocity_mps = 0.5", ["'moving_obstacles[0].velocity_mps'"]),
     ("velocity_mps = [0.0, -0.05]", "velocity_mps = [true, 0.0]", ["'moving_obstacles[0].velocity_mps'"]),
     ("velocity_mps = [0.0, -0.05]\n", "", ["'moving_obstacles[0].velocity_mps'"]),
+    ("velocity_mps = [0.0, -0.05]", "velocity_mps = [1e200, 0.0]",
+     ["'moving_obstacles[0].velocity_mps'", "faster than 100"]),
+    ("velocity_mps = [0.0, -0.05]", "velocity_mps = [80.0, 80.0]",
+     ["'moving_obstacles[0].velocity_mps'", "faster than 100"]),
+    ("[2.0, -0.5], [2.0, 0.5]", "[1e300, -0.5], [2.0, 0.5]", ["'obstacles[0].vertices_m[1]'", "out of range"]),
+    ("[[-1, -2], [6, -2], [6, 2], [-1, 2]]", "[[-1, -2], [6, -2], [6, 2e6], [-1, 2]]",
+     ["'bounds.vertices_m[2]'", "out of range"]),
     # vessel reference
     ('name = "test-basin"', 'name = "test-basin"\nvessel = 3', ["'vessel'", "path"]),
 ])
