@@ -15,6 +15,7 @@ from planner.errors import RiskpilotError
 from planner.plan import Plan, parse_plan
 from planner.risk import evaluate_plan, initial_state
 from planner.trims import TrimLibrary
+from planner.vessel import planner_overrides
 from planner.waypoints import waypoint_library
 
 
@@ -59,8 +60,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     cfg = scenario.vessel
-    if args.dt_obs is not None:
-        cfg = cfg.with_planner(dt_obs_s=args.dt_obs)
+    if args.dt_obs is not None:   # checked against the [planner] field's range, as in a vessel file
+        cfg = cfg.with_planner(**planner_overrides({"dt_obs_s": args.dt_obs}, "--dt-obs"))
     trims = TrimLibrary(cfg)
     plan, extra = plan_for(scenario, trims, args.plan, args.no_risk)
     nu0 = scenario.start_nu

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -64,13 +65,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise RiskpilotError(f"--deadline {args.deadline:g}: the planning deadline must be a positive number of seconds")
     if args.plot is not None and not str(args.plot).lower().endswith(".png"):
         raise RiskpilotError(f"--plot {args.plot}: the plot is written as PNG, give a file name ending in .png")
+    if args.plot is not None and not Path(args.plot).resolve().parent.is_dir():
+        raise RiskpilotError(f"--plot {args.plot}: no such directory {str(Path(args.plot).resolve().parent)!r}")
     scenario, trims, result, dt = run_planner(args.scenario, args.no_risk, record_tree=args.plot is not None,
                                               deadline_s=args.deadline)
     out = result_dict(result, dt)
     if args.plot is not None and result.plan is not None:
         from logs_tools.plan_plot import plot_plan
 
-        plot_plan(args.plot, scenario.world, result, trims, title=f"{scenario.name}: {out['plan_paper']}")
+        try:
+            plot_plan(args.plot, scenario.world, result, trims, title=f"{scenario.name}: {out['plan_paper']}")
+        except OSError as exc:
+            raise RiskpilotError(f"--plot {args.plot}: cannot write the plot ({exc.strerror or exc})") from None
         out["plot"] = str(args.plot)
     if args.json:
         print(json.dumps(out))

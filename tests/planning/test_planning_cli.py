@@ -74,7 +74,11 @@ def test_plot_writes_a_png(tmp_path: Path) -> None:
 @pytest.mark.parametrize("args", [("plan", "no/such/scenario.toml"),
                                   ("plan", "not-a-builtin"),
                                   ("plan", "two-islands", "--plot", "out.jpg"),
-                                  ("plan", "two-islands", "--plot", "out")])
+                                  ("plan", "two-islands", "--plot", "out"),
+                                  ("plan", "two-islands", "--plot", "no/such/dir/out.png"),
+                                  ("plan", "two-islands", "--plot", "/proc/out.png"),    # a directory no file goes in
+                                  ("montecarlo", "two-islands", "--runs", "10", "--seed", "1", "--dt-obs", "-1"),
+                                  ("montecarlo", "two-islands", "--runs", "10", "--seed", "1", "--dt-obs", "nan")])
 def test_user_errors_exit_2_with_one_line(args: tuple[str, ...], tmp_path: Path) -> None:
     p = run(*args, cwd=tmp_path)
     assert p.returncode == 2, (p.returncode, p.stderr)
