@@ -135,3 +135,21 @@ def test_other_user_errors(mission: synth.Truth, runs: list[Path], tmp_path: Pat
     assert "records no world" in capsys.readouterr().err
     assert main(["summary", str(mission.path), "--scenario", str(tmp_path / "none.toml")]) == 2
     assert "none.toml" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("args", "fragment"), [
+    (["summary", "--near-miss-m", "-1"], "--near-miss-m: must be a finite distance >= 0 m"),
+    (["summary", "--near-miss-m", "nan"], "--near-miss-m: must be a finite distance >= 0 m"),
+    (["report", "-o", "r.html", "--near-miss-m", "inf"], "--near-miss-m: must be a finite distance >= 0 m"),
+    (["replay", "--max-expansions", "0"], "--max-expansions: must be at least 1, got 0"),
+    (["replay", "--limit", "-1"], "--limit: must be at least 0, got -1"),
+])
+def test_a_meaningless_option_value_is_a_usage_error(mission: synth.Truth, tmp_path: Path, capsys,
+                                                     args: list[str], fragment: str) -> None:
+    args = [str(tmp_path / a) if a == "r.html" else a for a in args]
+    with pytest.raises(SystemExit) as info:
+        main([*args, str(mission.path)])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert fragment in err and "Traceback" not in err
+    assert not list(tmp_path.iterdir())     # nothing written (the report's -o is in tmp_path)
