@@ -41,6 +41,7 @@ from autopilot.recorder import Recorder
 from autopilot.records import ControlCycle
 from autopilot.replan import InlineReplanner
 from autopilot.scenario import Scenario, load_scenario
+from hil_sim.cli_types import positive_seconds
 from hil_sim.lockstep_ports import LockstepState, LockstepThruster, ScriptedGcs
 from hil_sim.sim_config import SimConfig, parse_sim
 from hil_sim.vessel_io import OdometryParams
@@ -353,7 +354,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("scenario", help="scenario TOML file, or a built-in name (two-islands, harbour)")
     p.add_argument("--seed", type=int, default=1, help="seed of waves, sensors and plant noise (default 1)")
     p.add_argument("--waves", default="paper", help="'paper' (regular 2.4 Hz, 2 cm), 'none', or a disturbance file")
-    p.add_argument("--max-time", type=float, default=None, help="stop after this much simulated time (s)")
+    p.add_argument("--max-time", type=positive_seconds, default=None, help="stop after this much simulated time (s)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_lockstep)
 

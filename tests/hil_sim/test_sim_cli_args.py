@@ -1,0 +1,29 @@
+"""The simulator commands' option values: a value that makes no sense is a usage error (exit 2, one sentence
+naming the option), before anything runs."""
+
+from __future__ import annotations
+
+import pytest
+
+from riskpilot.cli import main
+
+
+@pytest.mark.parametrize(("args", "fragment"), [
+    (["sim", "lockstep", "two-islands", "--max-time", "-1"], "--max-time: must be a finite number of seconds > 0"),
+    (["sim", "lockstep", "two-islands", "--max-time", "nan"], "--max-time: must be a finite number of seconds > 0"),
+    (["sim", "lockstep", "two-islands", "--max-time", "soon"], "--max-time: expected a number of seconds"),
+    (["montecarlo", "two-islands", "--runs", "0", "--seed", "1"], "--runs: must be at least 1, got 0"),
+    (["montecarlo", "two-islands", "--runs", "5", "--seed", "-1"], "--seed: must be >= 0, got -1"),
+    (["calibrate", "--runs", "x"], "--runs: expected a whole number, got 'x'"),
+])
+def test_a_meaningless_option_value_is_a_usage_error(args: list[str], fragment: str, capsys) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(args)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert fragment in err and "Traceback" not in err
+
+
+def test_a_short_lockstep_run_with_a_valid_max_time_stops_there(capsys) -> None:
+    assert main(["sim", "lockstep", "two-islands", "--max-time", "3", "--json"]) == 1   # not at the goal yet
+    assert '"cycles": 60' in capsys.readouterr().out
