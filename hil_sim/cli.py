@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 
 from autopilot.scenario import load_scenario
-from hil_sim.cli_types import positive_int, seed
+from hil_sim.cli_types import positive_int
+from hil_sim.cli_types import seed as seed_arg
 from planner.errors import RiskpilotError
 from planner.plan import Plan, parse_plan
 from planner.risk import evaluate_plan, initial_state
@@ -136,7 +137,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     mc.add_argument("--plan", help="plan code to fly, e.g. 'bbab' or 'c(cw)c(aw)' (default: the planner's plan)")
     mc.add_argument("--no-risk", action="store_true", help="with no --plan: fly the shortest plan instead")
     mc.add_argument("--runs", type=positive_int, required=True, help="number of Monte Carlo runs")
-    mc.add_argument("--seed", type=seed, required=True, help="random seed (same seed, same result)")
+    mc.add_argument("--seed", type=seed_arg, required=True, help="random seed (same seed, same result)")
     mc.add_argument("--dt-obs", type=float, default=None, help="override the obstacle sample interval (s)")
     mc.add_argument("--json", action="store_true", help="print one JSON object")
     mc.set_defaults(func=cmd_montecarlo)
@@ -146,7 +147,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                                      "dt_obs whose analytic P(hit) agrees best (paper IV-B).")
     cal.add_argument("--vessel", default=None, help="vessel config TOML (default: the built-in vessel)")
     cal.add_argument("--runs", type=positive_int, default=2000, help="Monte Carlo runs per case (default 2000)")
-    cal.add_argument("--seed", type=seed, default=1, help="random seed (default 1)")
+    cal.add_argument("--seed", type=seed_arg, default=1, help="random seed (default 1)")
     cal.add_argument("--out", default="riskpilot-calibration", help="directory for dt_obs.toml and the report")
     cal.add_argument("--json", action="store_true", help="print one JSON object")
     cal.set_defaults(func=cmd_calibrate)

@@ -37,3 +37,14 @@ def positive_seconds(text: str) -> float:
     if not (math.isfinite(v) and v > 0.0):
         raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0, got {text}")
     return v
+
+
+def nonnegative_seconds(text: str) -> float:
+    """A finite duration >= 0 s (0 means: until stopped, where a command says so)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0.0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds >= 0, got {text}")
+    return v

@@ -36,6 +36,8 @@ from drivers.mavlink_core import open_endpoint
 from drivers.mavlink_gcs import MavlinkPeer
 from drivers.mavlink_link import open_mavlink_thruster_device
 from drivers.mavlink_nav import GeoOrigin
+from hil_sim.cli_types import nonnegative_seconds
+from hil_sim.cli_types import seed as seed_arg
 from hil_sim.hil_config import FAULT_CODES, TRUTH_COLUMNS, HilConfig, build_sim, load_hil_config
 from hil_sim.sensors import GnssFix, GyroReading, HeadingReading
 from hil_sim.vessel_io import Faults, NavOutput
@@ -346,9 +348,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                        description="Run the simulated vessel in real time against a running service, over the "
                                    "wires the boat uses (see docs/hil.md).  SIGTERM/SIGINT stop it.")
     p.add_argument("--config", required=True, help="vessel config with [sim], [sim.hil], [drivers], [mavlink], [can]")
-    p.add_argument("--duration", type=float, default=None, help="seconds to run (default: sim.hil.duration_s; "
+    p.add_argument("--duration", type=nonnegative_seconds, default=None, help="seconds to run (default: sim.hil.duration_s; "
                                                                 "0: until stopped)")
-    p.add_argument("--seed", type=int, default=None, help="seed of waves, sensors and noise (default: sim.seed)")
+    p.add_argument("--seed", type=seed_arg, default=None, help="seed of waves, sensors and noise (default: sim.seed)")
     p.add_argument("--truth-log", default=None, metavar="FILE",
                    help="write the true state as CSV (default: sim.hil.truth_log)")
     p.add_argument("--control-stdin", action="store_true",

@@ -24,6 +24,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from hil_sim.cli_types import positive_seconds
+from hil_sim.cli_types import seed as seed_arg
 from planner.errors import RiskpilotError
 
 SCENARIO = "two-islands"
@@ -240,7 +242,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--out", default="riskpilot-demo", metavar="DIR", help="output directory (default ./riskpilot-demo)")
     p.add_argument("--realtime", action="store_true",
                    help="separate processes in real time: riskpilot sim hil, riskpilot run, a scripted ground station")
-    p.add_argument("--seed", type=int, default=1, metavar="S", help="seed of waves and sensors (default 1)")
-    p.add_argument("--timeout", type=float, default=120.0, metavar="S",
+    p.add_argument("--seed", type=seed_arg, default=1, metavar="S", help="seed of waves and sensors (default 1)")
+    p.add_argument("--timeout", type=positive_seconds, default=120.0, metavar="S",
                    help="--realtime: give up on the goal after this many seconds (default 120)")
     p.set_defaults(func=cmd_demo)
