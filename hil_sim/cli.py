@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.arg_types import positive_int
+from autopilot.arg_types import seed as seed_arg
 from autopilot.scenario import load_scenario
-from hil_sim.cli_types import positive_int
-from hil_sim.cli_types import seed as seed_arg
 from planner.errors import RiskpilotError
 from planner.plan import Plan, parse_plan
 from planner.risk import evaluate_plan, initial_state

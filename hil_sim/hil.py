@@ -29,6 +29,8 @@ import threading
 from dataclasses import replace
 from typing import Any
 
+from autopilot.arg_types import nonnegative_seconds
+from autopilot.arg_types import seed as seed_arg
 from autopilot.clock import Clock, MonotonicClock
 from autopilot.messages import ThrusterFault
 from drivers.can_thruster import CanThrusterDevice
@@ -36,8 +38,6 @@ from drivers.mavlink_core import open_endpoint
 from drivers.mavlink_gcs import MavlinkPeer
 from drivers.mavlink_link import open_mavlink_thruster_device
 from drivers.mavlink_nav import GeoOrigin
-from hil_sim.cli_types import nonnegative_seconds
-from hil_sim.cli_types import seed as seed_arg
 from hil_sim.hil_config import FAULT_CODES, TRUTH_COLUMNS, HilConfig, build_sim, load_hil_config
 from hil_sim.sensors import GnssFix, GyroReading, HeadingReading
 from hil_sim.vessel_io import Faults, NavOutput

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.arg_types import positive_seconds
 from autopilot.blas_threads import limit_blas_threads
 from autopilot.clock import SimClock
 from autopilot.executor import Tracking
@@ -41,7 +42,6 @@ from autopilot.recorder import Recorder
 from autopilot.records import ControlCycle
 from autopilot.replan import InlineReplanner
 from autopilot.scenario import Scenario, load_scenario
-from hil_sim.cli_types import positive_seconds
 from hil_sim.lockstep_ports import LockstepState, LockstepThruster, ScriptedGcs
 from hil_sim.sim_config import SimConfig, parse_sim
 from hil_sim.vessel_io import OdometryParams

@@ -10,38 +10,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from autopilot.arg_types import metres, positive_int, whole
 from logs_tools.recover_cli import add_recover_parser
 from planner.errors import RiskpilotError
-
-
-def _whole(minimum: int) -> Any:
-    """An argparse type: a whole number >= `minimum`."""
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-        if v < minimum:
-            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {v}")
-        return v
-    return parse
-
-
-def _metres(text: str) -> float:
-    """An argparse type: a finite distance >= 0 m."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a distance in metres, got {text!r}") from None
-    if not (math.isfinite(v) and v >= 0.0):
-        raise argparse.ArgumentTypeError(f"must be a finite distance >= 0 m, got {text}")
-    return v
 
 
 def _progress_flag(p: argparse.ArgumentParser) -> None:
@@ -133,7 +109,7 @@ def add_log_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p.add_argument("file", metavar="FILE.mcap")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--scenario", help="scenario (file or built-in name) when the log records no world")
-    p.add_argument("--near-miss-m", type=_metres, default=0.1, help="hull clearance below which a pass is a near miss")
+    p.add_argument("--near-miss-m", type=metres, default=0.1, help="hull clearance below which a pass is a near miss")
     _progress_flag(p)
     p.set_defaults(func=run_summary)
 
@@ -148,7 +124,7 @@ def add_log_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p.add_argument("file", metavar="FILE.mcap")
     p.add_argument("-o", "--out", required=True, metavar="REPORT.html")
     p.add_argument("--scenario", help="scenario when the log records no world")
-    p.add_argument("--near-miss-m", type=_metres, default=0.1, help="hull clearance below which a pass is a near miss")
+    p.add_argument("--near-miss-m", type=metres, default=0.1, help="hull clearance below which a pass is a near miss")
     _progress_flag(p)
     p.set_defaults(func=run_report)
 
@@ -163,8 +139,8 @@ def add_log_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p = sub.add_parser("replay", help="re-run the planner on each logged plan request; same decision or why not")
     p.add_argument("file", metavar="FILE.mcap")
     p.add_argument("--scenario", help="scenario (world and vessel) when the log records no world")
-    p.add_argument("--max-expansions", type=_whole(1), default=20000, help="expansion budget of each replayed search")
-    p.add_argument("--limit", type=_whole(0), default=0, help="replay at most this many requests (0: all)")
+    p.add_argument("--max-expansions", type=positive_int, default=20000, help="expansion budget of each replayed search")
+    p.add_argument("--limit", type=whole(0), default=0, help="replay at most this many requests (0: all)")
     p.add_argument("--strict", action="store_true", help="exit 1 when any replayed plan differs (status or code)")
     p.add_argument("--json", action="store_true")
     _progress_flag(p)

@@ -24,8 +24,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from hil_sim.cli_types import positive_seconds
-from hil_sim.cli_types import seed as seed_arg
+from autopilot.arg_types import positive_seconds
+from autopilot.arg_types import seed as seed_arg
 from planner.errors import RiskpilotError
 
 SCENARIO = "two-islands"

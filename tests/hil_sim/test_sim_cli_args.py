@@ -9,16 +9,16 @@ from riskpilot.cli import main
 
 
 @pytest.mark.parametrize(("args", "fragment"), [
-    (["sim", "lockstep", "two-islands", "--max-time", "-1"], "--max-time: must be a finite number of seconds > 0"),
-    (["sim", "lockstep", "two-islands", "--max-time", "nan"], "--max-time: must be a finite number of seconds > 0"),
-    (["sim", "lockstep", "two-islands", "--max-time", "soon"], "--max-time: expected a number of seconds"),
+    (["sim", "lockstep", "two-islands", "--max-time", "-1"], "--max-time: must be a finite duration > 0 s"),
+    (["sim", "lockstep", "two-islands", "--max-time", "nan"], "--max-time: must be a finite duration > 0 s"),
+    (["sim", "lockstep", "two-islands", "--max-time", "soon"], "--max-time: expected a duration in s"),
     (["montecarlo", "two-islands", "--runs", "0", "--seed", "1"], "--runs: must be at least 1, got 0"),
-    (["montecarlo", "two-islands", "--runs", "5", "--seed", "-1"], "--seed: must be >= 0, got -1"),
+    (["montecarlo", "two-islands", "--runs", "5", "--seed", "-1"], "--seed: must be at least 0, got -1"),
     (["calibrate", "--runs", "x"], "--runs: expected a whole number, got 'x'"),
-    (["sim", "hil", "--config", "hil.toml", "--duration", "nan"], "--duration: must be a finite number of seconds >= 0"),
-    (["sim", "hil", "--config", "hil.toml", "--seed", "-3"], "--seed: must be >= 0, got -3"),
-    (["demo", "--realtime", "--timeout", "-5"], "--timeout: must be a finite number of seconds > 0"),
-    (["demo", "--seed", "-1"], "--seed: must be >= 0, got -1"),
+    (["sim", "hil", "--config", "hil.toml", "--duration", "nan"], "--duration: must be a finite duration >= 0 s"),
+    (["sim", "hil", "--config", "hil.toml", "--seed", "-3"], "--seed: must be at least 0, got -3"),
+    (["demo", "--realtime", "--timeout", "-5"], "--timeout: must be a finite duration > 0 s"),
+    (["demo", "--seed", "-1"], "--seed: must be at least 0, got -1"),
 ])
 def test_a_meaningless_option_value_is_a_usage_error(args: list[str], fragment: str, capsys) -> None:
     with pytest.raises(SystemExit) as info:

@@ -1,0 +1,44 @@
+"""argparse value types of the command lines (simulator, log tools, demo): a value that makes no sense is a
+usage error naming the option, before anything runs.  Here because every command package may import
+autopilot (ARCHITECTURE.md's dependency rule); no I/O."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+
+def whole(minimum: int) -> Callable[[str], int]:
+    """A whole number >= `minimum`."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {v}")
+        return v
+    return parse
+
+
+def finite(what: str, unit: str, minimum: float, strict: bool) -> Callable[[str], float]:
+    """A finite number > `minimum` (`strict`) or >= `minimum`: a `what` (noun) in `unit`."""
+    relation = ">" if strict else ">="
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a {what} in {unit}, got {text!r}") from None
+        if not (math.isfinite(v) and (v > minimum if strict else v >= minimum)):
+            raise argparse.ArgumentTypeError(f"must be a finite {what} {relation} {minimum:g} {unit}, got {text}")
+        return v
+    return parse
+
+
+positive_int = whole(1)
+seed = whole(0)                                           # random seeds: 0 and up
+positive_seconds = finite("duration", "s", 0.0, strict=True)
+nonnegative_seconds = finite("duration", "s", 0.0, strict=False)
+metres = finite("distance", "m", 0.0, strict=False)
