@@ -40,5 +40,4 @@ def finite(what: str, unit: str, minimum: float, strict: bool) -> Callable[[str]
 positive_int = whole(1)
 seed = whole(0)                                           # random seeds: 0 and up
 positive_seconds = finite("duration", "s", 0.0, strict=True)
-nonnegative_seconds = finite("duration", "s", 0.0, strict=False)
 metres = finite("distance", "m", 0.0, strict=False)

@@ -29,8 +29,6 @@ import threading
 from dataclasses import replace
 from typing import Any
 
-from autopilot.arg_types import nonnegative_seconds
-from autopilot.arg_types import seed as seed_arg
 from autopilot.clock import Clock, MonotonicClock
 from autopilot.messages import ThrusterFault
 from drivers.can_thruster import CanThrusterDevice
@@ -348,9 +346,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                        description="Run the simulated vessel in real time against a running service, over the "
                                    "wires the boat uses (see docs/hil.md).  SIGTERM/SIGINT stop it.")
     p.add_argument("--config", required=True, help="vessel config with [sim], [sim.hil], [drivers], [mavlink], [can]")
-    p.add_argument("--duration", type=nonnegative_seconds, default=None, help="seconds to run (default: sim.hil.duration_s; "
+    p.add_argument("--duration", type=float, default=None, help="seconds to run (default: sim.hil.duration_s; "
                                                                 "0: until stopped)")
-    p.add_argument("--seed", type=seed_arg, default=None, help="seed of waves, sensors and noise (default: sim.seed)")
+    p.add_argument("--seed", type=int, default=None, help="seed of waves, sensors and noise (default: sim.seed)")
     p.add_argument("--truth-log", default=None, metavar="FILE",
                    help="write the true state as CSV (default: sim.hil.truth_log)")
     p.add_argument("--control-stdin", action="store_true",

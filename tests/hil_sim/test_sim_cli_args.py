@@ -3,9 +3,13 @@ naming the option), before anything runs."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from riskpilot.cli import main
+
+HIL_CONFIG = Path(__file__).resolve().parents[2] / "deploy" / "hil.toml"
 
 
 @pytest.mark.parametrize(("args", "fragment"), [
@@ -15,8 +19,6 @@ from riskpilot.cli import main
     (["montecarlo", "two-islands", "--runs", "0", "--seed", "1"], "--runs: must be at least 1, got 0"),
     (["montecarlo", "two-islands", "--runs", "5", "--seed", "-1"], "--seed: must be at least 0, got -1"),
     (["calibrate", "--runs", "x"], "--runs: expected a whole number, got 'x'"),
-    (["sim", "hil", "--config", "hil.toml", "--duration", "nan"], "--duration: must be a finite duration >= 0 s"),
-    (["sim", "hil", "--config", "hil.toml", "--seed", "-3"], "--seed: must be at least 0, got -3"),
     (["demo", "--realtime", "--timeout", "-5"], "--timeout: must be a finite duration > 0 s"),
     (["demo", "--seed", "-1"], "--seed: must be at least 0, got -1"),
 ])
@@ -26,6 +28,17 @@ def test_a_meaningless_option_value_is_a_usage_error(args: list[str], fragment: 
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert fragment in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(("args", "fragment"), [
+    (["--duration", "nan"], "--duration must be a number of seconds >= 0, got nan"),
+    (["--seed", "-3"], "--seed must be in [0, 2^32), got -3"),
+])
+def test_sim_hil_refuses_a_meaningless_duration_or_seed_in_one_line(args: list[str], fragment: str, capsys) -> None:
+    """(sim hil checks them after reading its config, before anything starts.)"""
+    assert main(["sim", "hil", "--config", str(HIL_CONFIG), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and fragment in err[0], err
 
 
 def test_a_short_lockstep_run_with_a_valid_max_time_stops_there(capsys) -> None:
