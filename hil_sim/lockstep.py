@@ -47,6 +47,7 @@ from hil_sim.sim_config import SimConfig, parse_sim
 from hil_sim.vessel_io import OdometryParams
 from hil_sim.vessel_sim import VesselSim
 from planner.errors import RiskpilotError
+from planner.geometry import wrap_pi
 from planner.search import Planner
 from planner.trims import TrimLibrary
 from planner.vessel import VesselConfig
@@ -279,7 +280,7 @@ class _Observer:
             ex, ey = sim.x - st.x_m, sim.y - st.y_m
             self.est_rows.append((sim.u - st.u_mps, sim.v - st.v_mps, sim.r - st.r_radps, cs * ex + sn * ey,
                                   -sn * ex + cs * ey,
-                                  (sim.psi - st.heading_rad + math.pi) % (2.0 * math.pi) - math.pi,
+                                  wrap_pi(sim.psi - st.heading_rad),
                                   float(tr.ref[2])))
 
 

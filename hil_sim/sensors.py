@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from planner.errors import ConfigError
+from planner.geometry import wrap_pi
 
 
 @dataclass(frozen=True)
@@ -198,7 +199,7 @@ class Heading(Sensor):
     def _measure(self, truth: Truth, t_ns: int) -> HeadingReading:
         psi = (truth.psi_rad + self._bias + self._dev * math.sin(truth.psi_rad)
                + self._sd * self._noise.standard_normal())
-        return HeadingReading(t_ns, (psi + math.pi) % (2.0 * math.pi) - math.pi)
+        return HeadingReading(t_ns, wrap_pi(psi))
 
 
 class Gyro(Sensor):
