@@ -151,11 +151,11 @@ def _layout(nu: tuple[float, float, float], T: float, dt_obs: float) -> _Layout:
     return _Layout(steps, grid, grid.tolist(), bx, by, dpsi)
 
 
-Pose = tuple[float, float, float]
+_RefPose = tuple[float, float, float]   # (x_m, y_m, psi_rad) as floats (planner.world.Pose is the class)
 
 
 def _reference_points(world: World, m: Maneuver, lay: _Layout, t0_abs: float, worst_point: bool
-                      ) -> tuple[list[Pose], list[Pose], list[float]]:
+                      ) -> tuple[list[_RefPose], list[_RefPose], list[float]]:
     """The reference at the interval ends and on the whole closest-approach search grid (_layout), placed
     on the maneuver's start pose (Maneuver.reference's arithmetic), as (x, y, psi) tuples of floats, and
     (with `worst_point`) lower bounds on the clearance at the grid points (ClearanceField.value_bounds';
