@@ -1,6 +1,7 @@
 """MCAP recorder for the control loop: non-blocking write(), one named writer thread, fsync, rotation.
 
-Threads: exactly one, ``riskpilot-recorder``, created by ``start()`` and joined by ``close()``.
+Threads: exactly one, ``riskpilot-recorder``, created by ``start()`` and joined by ``close()``
+(none with ``inline=True``, lockstep simulation's mode: see Recorder).
 It owns the ``mcap.writer.Writer`` and the file and polls the queue every ``poll_period_ns``; the
 control thread only appends ``(topic, log_time_ns, message)`` to a bounded deque (no lock, no
 wake-up; a full queue is a counted drop, never a wait).  Encoding (JSON, see
@@ -63,6 +64,13 @@ class Recorder(WriterThread):
     no deadline to miss: write() then waits (up to 5 s) for queue space instead of dropping.
     Never set it on the vessel.
 
+    ``inline=True`` is for lockstep simulation too: no writer thread at all; each write() (and
+    add_metadata(), add_attachment()) is encoded and written on the caller's thread at once, and
+    the flush with its status message happens in the write() that finds a flush period of the
+    injected clock elapsed.  The file is then a function of the calls and the clock alone, byte
+    for byte the same run to run (with a thread, the status messages fall wherever the thread
+    happens to wake).  It implies lossless; the caller waits for the disk.  Never on the vessel.
+
     Use: ``rec = Recorder(dir, clock)``; ``rec.register("/cycle", ControlCycle)``;
     ``rec.add_metadata(...)``; ``rec.start()``; each cycle ``rec.write("/cycle", msg)``;
     read ``rec.health()`` for the loop's health checks; ``rec.close()`` at shutdown.
@@ -86,11 +94,13 @@ class Recorder(WriterThread):
         library: str = LIBRARY,
         lossless: bool = False,
         poll_period_ns: int = 20_000_000,
+        inline: bool = False,
     ) -> None:
         self._target = Path(path_or_dir)
         self._clock = clock
         self._overwrite = overwrite
         self._lossless = lossless
+        self._inline = inline
         self._files = McapFileSeries(
             self._target,
             prefix=prefix,
@@ -180,13 +190,33 @@ class Recorder(WriterThread):
             raise RecorderError(f"log file {self._target} already exists (pass overwrite=True or choose another path)")
         self._state = RecorderState.RECORDING
         self._last_flush_ns = self._clock.now_ns()
+        if self._inline:
+            self._inline_step(lambda: self._files.open_next(self._topics.values(), self._metadata))
+            self._inline_step(self._drain_all)   # what was queued before start()
+            return
         self._thread = threading.Thread(target=self._run, name=THREAD_NAME, daemon=True)
         self._thread.start()
+
+    def _inline_step(self, step: Callable[[], None]) -> None:
+        """inline mode: one writer step on the caller's thread; an error stops logging as on the thread."""
+        if self._state is not RecorderState.RECORDING:
+            return
+        try:
+            step()
+        except Exception as exc:  # nothing but programming errors reaches the caller, as with the thread
+            self._io_error(exc)
+
+    def _drain_all(self) -> None:
+        while self._q and self._state is RecorderState.RECORDING:
+            self._drain()
 
     def close(self, timeout_s: float = 10.0) -> RecorderHealth:
         """Drain the queue, finish the file (indexes, summary), fsync and join the writer thread."""
         self._stop.set()
         self._wake.set()
+        if self._inline and self._state is RecorderState.RECORDING:
+            self._inline_step(self._drain_all)
+            self._inline_step(self._finish)
         if self._thread is not None:
             self._thread.join(timeout_s)
             if self._thread.is_alive():
@@ -219,6 +249,8 @@ class Recorder(WriterThread):
             self._dropped_full += 1
             return False
         q.append(("msg", t, log_time_ns, msg))
+        if self._inline:
+            self._inline_step(self._drain)
         return True
 
     def _wait_for_room(self) -> bool:
@@ -257,3 +289,5 @@ class Recorder(WriterThread):
             self._dropped_full += 1
         else:
             self._q.append(item)
+            if self._inline:
+                self._inline_step(self._drain)

@@ -68,18 +68,7 @@ class WriterThread:
             q = self._q
             while True:
                 stopping = self._stop.is_set()
-                for _ in range(256):  # drain what is there, bounded so flushes stay on time
-                    try:
-                        item = q.popleft()
-                    except IndexError:
-                        break
-                    self._handle(item)
-                if (
-                    self._state is RecorderState.RECORDING
-                    and self._unflushed
-                    and self._clock.now_ns() - self._last_flush_ns >= self._flush_period_ns
-                ):
-                    self._guarded(self._flush)
+                self._drain()
                 if stopping and not q:
                     break
                 if not q:
@@ -89,6 +78,23 @@ class WriterThread:
                 self._guarded(self._finish)
         except BaseException as exc:  # the writer must never die silently
             self._io_error(exc)
+
+    def _drain(self) -> None:
+        """One pass of the writer: handle what is queued (up to 256 items, so flushes stay on time), then
+        flush and log the status if a flush period of the clock has passed since the last flush."""
+        q = self._q
+        for _ in range(256):
+            try:
+                item = q.popleft()
+            except IndexError:
+                break
+            self._handle(item)
+        if (
+            self._state is RecorderState.RECORDING
+            and self._unflushed
+            and self._clock.now_ns() - self._last_flush_ns >= self._flush_period_ns
+        ):
+            self._guarded(self._flush)
 
     def _guarded(self, step: Callable[[], None]) -> None:
         try:

@@ -213,7 +213,7 @@ def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: 
         (ARM_S, ArmCommand(0, True)), (GOAL_S, GoalCommand(0, goal.x_m, goal.y_m)),
         (GOAL_S, SetModeCommand(0, VehicleMode.AUTO))])
     rp = InlineReplanner(trims, clock, round(planning_latency_s * 1e9), planner=planner)
-    rec = Recorder(record_path, clock, lossless=True, overwrite=True) if record_path is not None else None
+    rec = Recorder(record_path, clock, inline=True, overwrite=True) if record_path is not None else None
     ap = Autopilot(scenario.vessel, w, clock, thr, st, gcs, rp, rec, config or sil_config(), trims=trims)
     if rec is not None:
         rec.add_config({"scenario": scenario.name, "seed": seed, "sim": repr(sim_cfg)}, "lockstep")

@@ -5,6 +5,7 @@ same seed gives the same run (hash); the loop records every cycle to MCAP."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 
@@ -13,6 +14,7 @@ import pytest
 from mcap.reader import make_reader
 from scipy.stats import norm
 
+from autopilot.recorder import STATUS_TOPIC
 from autopilot.records import TOPIC_CYCLE, TOPIC_MODE, TOPIC_PLAN
 from autopilot.scenario import load_scenario
 from hil_sim.lockstep import SIL_ESTIMATION, estimation_error_stats, run_mission, sil_vessel, waves_config
@@ -199,6 +201,21 @@ def test_every_cycle_plan_event_and_mode_change_is_recorded(tmp_path, two_island
     assert counts[TOPIC_CYCLE] == r.cycles
     assert counts[TOPIC_MODE] >= 2 and counts[TOPIC_PLAN] >= 2
     assert first_cycle is not None and first_cycle["mode"] == "HOLD"
+
+
+def test_a_lockstep_log_is_the_same_bytes_run_to_run(tmp_path, two_islands):
+    """The lockstep Recorder writes inline (no writer thread), so the recorder's own status messages fall at
+    the same places each time: the whole file, not only the flight messages, repeats for the same seed."""
+    sc, trims, planner = two_islands
+    paths = [tmp_path / f"run{i}.mcap" for i in range(2)]
+    for p in paths:
+        run_mission(sc, waves_config("paper", 4), 4, max_time_s=12.0, record_path=p, trims=trims, planner=planner)
+    first, second = (p.read_bytes() for p in paths)
+    assert len(first) > 10_000 and hashlib.sha256(first).hexdigest() == hashlib.sha256(second).hexdigest()
+    with open(paths[0], "rb") as f:
+        status = [json.loads(m.data) for _, ch, m in make_reader(f).iter_messages() if ch.topic == STATUS_TOPIC]
+    # one status per second of sim time, none of them with anything left queued (there is no queue to fill)
+    assert len(status) >= 11 and all(s["queue_depth_count"] == 0 and s["dropped_full_count"] == 0 for s in status)
 
 
 @pytest.mark.slow
