@@ -158,7 +158,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     from hil_sim.waves_cli import add_waves_parser
 
     add_waves_parser(sim_sub)
-    for name in ("hil_sim.hil", "hil_sim.lockstep"):
+    for name in ("hil_sim.hil", "hil_sim.lockstep_cli"):
         try:
             mod = __import__(name, fromlist=["register"])
         except ModuleNotFoundError as exc:

@@ -6,7 +6,8 @@ after a simulated latency, so runs are deterministic), and the Autopilot, then s
 ground station (arm, goal, AUTO) and runs the autopilot's own scheduler in 0.1 s slices,
 checking the truth for collision and the goal between slices.  Same scenario, config and seed
 give the same MissionResult, including `digest` (a SHA-256 over the per-cycle truth and the
-commands sent).  `riskpilot sim lockstep SCENARIO [--seed S] [--waves paper|none|FILE] [--json]`.
+commands sent).  With `record_path` the mission is logged by an inline Recorder (no writer thread), so
+the MCAP file repeats byte for byte too.  The command line is hil_sim.lockstep_cli (`riskpilot sim lockstep`).
 
 The loop's planner and executor predict with `sil_vessel(scenario.vessel)`: the scenario's vessel with the
 estimation error of the SIL's EKF on its default sensors (SIL_ESTIMATION, the [noise] est_* fields; the
@@ -17,9 +18,7 @@ statistics in the same fields, which tests/loop/test_loop_sil.py holds SIL_ESTIM
 
 from __future__ import annotations
 
-import argparse
 import hashlib
-import json
 import math
 import struct
 import time
@@ -30,7 +29,6 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.arg_types import positive_seconds
 from autopilot.blas_threads import limit_blas_threads
 from autopilot.clock import SimClock
 from autopilot.executor import Tracking
@@ -135,6 +133,9 @@ class MissionResult:
     # per AUTO cycle: the estimate's error truth - estimate, [u, v, r, x_e, y_e, psi_e] in the reference frame
     est_err: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
     ref_heading_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))   # reference heading per cycle
+    # with record_path: the MCAP files written, and why logging stopped if it did ("" when it did not)
+    log_files: tuple[str, ...] = ()
+    log_error: str = ""
 
     @property
     def speed_factor(self) -> float:
@@ -170,6 +171,7 @@ class MissionResult:
             "measured_within_2sigma_along": self.share_within(2, "along", True),
             "band_samples": int(self.err_cross_m.size), "digest": self.digest,
             "sim_s": round(self.sim_s, 3), "wall_s": round(self.wall_s, 3), "speed_factor": round(self.speed_factor, 1),
+            "log_files": list(self.log_files), "log_error": self.log_error,
         }
 
 
@@ -251,9 +253,11 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
     collided, min_clear = _fly(m, sc.world, todo, limit_s, stop_at_goal)
     wall = time.perf_counter() - t_wall
     m.autopilot.stop()
-    if m.recorder is not None:
-        m.recorder.close()
-    return _result(m, obs, collided, min_clear, wall)
+    res = _result(m, obs, collided, min_clear, wall)
+    if m.recorder is None:
+        return res
+    log = m.recorder.close()
+    return replace(res, log_files=log.files, log_error=log.error)
 
 
 class _Observer:
@@ -327,38 +331,5 @@ def _nominal_s(sc: Scenario) -> float:
     return math.hypot(g.x_m - s.x_m, g.y_m - s.y_m) / max(sc.vessel.trims.speed_mps, 1e-3)
 
 
-# --- CLI ------------------------------------------------------------------------------------------------
-
-
-def cmd_lockstep(args: argparse.Namespace) -> int:
-    sc = load_scenario(args.scenario)
-    res = run_mission(sc, waves_config(args.waves, args.seed), args.seed, max_time_s=args.max_time)
-    out = res.summary()
-    if args.json:
-        print(json.dumps(out))
-    else:
-        verdict = "reached the goal" if res.reached_goal else ("COLLIDED" if res.collided else "did not reach the goal")
-        print(f"{sc.name}: {verdict} at t = {res.time_s:.1f} s, min clearance {res.min_clearance_m:.3f} m, "
-              f"plans {', '.join(res.plan_codes) or '-'}")
-        print(f"tracking error within predicted 1 sigma / 2 sigma: cross {out['within_1sigma_cross']:.0%} / "
-              f"{out['within_2sigma_cross']:.0%}, along {out['within_1sigma_along']:.0%} / "
-              f"{out['within_2sigma_along']:.0%} ({out['band_samples']} cycles)")
-        print(f"{res.cycles} cycles, {res.sim_s:.1f} s simulated in {res.wall_s:.2f} s ({res.speed_factor:.0f}x), "
-              f"digest {res.digest[:16]}")
-    return 0 if res.reached_goal and not res.collided else 1
-
-
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("lockstep", help="fly a scenario with the onboard loop in lockstep with the simulator",
-                       description="Software in the loop: the unchanged autopilot on a simulated clock flies the "
-                                   "scenario in the nonlinear simulator with waves and sensors; deterministic.")
-    p.add_argument("scenario", help="scenario TOML file, or a built-in name (two-islands, harbour)")
-    p.add_argument("--seed", type=int, default=1, help="seed of waves, sensors and plant noise (default 1)")
-    p.add_argument("--waves", default="paper", help="'paper' (regular 2.4 Hz, 2 cm), 'none', or a disturbance file")
-    p.add_argument("--max-time", type=positive_seconds, default=None, help="stop after this much simulated time (s)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=cmd_lockstep)
-
-
 __all__ = ["MissionResult", "Mission", "build_mission", "run_mission", "sil_config", "sil_vessel", "SIL_ESTIMATION",
-           "estimation_error_stats", "waves_config", "register"]
+           "estimation_error_stats", "waves_config"]

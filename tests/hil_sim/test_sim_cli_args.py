@@ -3,6 +3,7 @@ naming the option), before anything runs."""
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import pytest
@@ -44,3 +45,29 @@ def test_sim_hil_refuses_a_meaningless_duration_or_seed_in_one_line(args: list[s
 def test_a_short_lockstep_run_with_a_valid_max_time_stops_there(capsys) -> None:
     assert main(["sim", "lockstep", "two-islands", "--max-time", "3", "--json"]) == 1   # not at the goal yet
     assert '"cycles": 60' in capsys.readouterr().out
+
+
+def test_lockstep_log_records_the_mission_and_the_same_seed_gives_the_same_file(tmp_path: Path, capsys) -> None:
+    digests = []
+    for _ in range(2):
+        assert main(["sim", "lockstep", "two-islands", "--max-time", "4", "--seed", "5", "--log",
+                     str(tmp_path / "run.mcap")]) == 1                       # 4 s: not at the goal yet
+        digests.append(hashlib.sha256((tmp_path / "run.mcap").read_bytes()).hexdigest())
+    assert f"log: {tmp_path / 'run.mcap'}" in capsys.readouterr().out
+    assert digests[0] == digests[1]
+    assert main(["log", "summary", str(tmp_path / "run.mcap")]) == 0
+    assert "80 cycles" in capsys.readouterr().out
+    # a directory gets a new numbered file each run
+    assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--log", str(tmp_path / "logs")]) == 1
+    assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--log", str(tmp_path / "logs")]) == 1
+    assert sorted(p.name for p in (tmp_path / "logs").iterdir()) == ["riskpilot_0000.mcap", "riskpilot_0001.mcap"]
+
+
+def test_a_lockstep_log_path_that_cannot_be_written_is_one_sentence(tmp_path: Path, capsys) -> None:
+    (tmp_path / "plain").write_text("x")
+    (tmp_path / "dir.mcap").mkdir()
+    for target, fragment in ((tmp_path / "plain" / "run.mcap", "is not a directory"),
+                             (tmp_path / "dir.mcap", "is a directory")):
+        assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--log", str(target)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"--log {target}" in err[0] and fragment in err[0], err
