@@ -40,3 +40,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         return 0
     return int(rc or 0)
+
+
+if __name__ == "__main__":   # python -m riskpilot.cli, as python -m riskpilot
+    sys.exit(main())

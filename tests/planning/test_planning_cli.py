@@ -136,3 +136,9 @@ def test_montecarlo_flies_a_given_plan_with_waypoint_maneuvers(plan_json: dict[s
     assert math.isclose(out["duration_s"], round(float(plan_json["duration_s"]), 4), abs_tol=1e-9)  # type: ignore[arg-type]
     bad = run("montecarlo", "two-islands", "--plan", "a(bw)", "--runs", "5", "--seed", "1")
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "Traceback" not in bad.stderr
+
+
+@pytest.mark.parametrize("module", ["riskpilot", "riskpilot.cli"])
+def test_python_dash_m_runs_the_command_line(module: str) -> None:
+    p = subprocess.run([sys.executable, "-m", module, "--version"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and p.stdout.startswith("riskpilot "), (p.stdout, p.stderr)
