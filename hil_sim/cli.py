@@ -12,7 +12,7 @@ import numpy as np
 
 from autopilot.arg_types import positive_int
 from autopilot.arg_types import seed as seed_arg
-from autopilot.scenario import load_scenario
+from autopilot.scenario_args import add_start_goal_options, load_scenario_for
 from planner.errors import RiskpilotError
 from planner.plan import Plan, parse_plan
 from planner.risk import evaluate_plan, initial_state
@@ -33,14 +33,15 @@ def plan_for(scenario: Any, trims: TrimLibrary, code: str | None, no_risk: bool)
         raise RiskpilotError("no --plan given and the planner is not available in this build") from None
     result = plan_scenario(world, trims, no_risk=no_risk, nu0=scenario.start_nu)
     if result.plan is None:
-        raise RiskpilotError(f"the planner found no plan ({result.status.value}): give one with --plan")
+        hint = "" if result.status.value in ("invalid_start", "invalid_goal") else ": give one with --plan"
+        raise RiskpilotError(f"the planner found no plan ({result.status.value}: {result.status.reason}){hint}")
     return result.plan, {"status": result.status.value, "iterations": result.iterations}
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
     from hil_sim.montecarlo import fly_plan
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario_for(args)
     cfg = scenario.vessel
     if args.dt_obs is not None:   # checked against the [planner] field's range, as in a vessel file
         cfg = cfg.with_planner(**planner_overrides({"dt_obs_s": args.dt_obs}, "--dt-obs"))
@@ -134,12 +135,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         description="Plan (or take --plan), then fly the plan N times with the model's noise, "
                                     "counting footprint collisions; compare with the analytic P(hit).")
     mc.add_argument("scenario", help="scenario TOML file, or a built-in name (two-islands, harbour)")
-    mc.add_argument("--plan", help="plan code to fly, e.g. 'bbab' or 'c(cw)c(aw)' (default: the planner's plan)")
+    mc.add_argument("--plan", help="plan code to fly, e.g. 'a(cw2)(cw)' (two-islands' risk-aware plan) or 'bbab' "
+                    "(default: the planner's plan)")
     mc.add_argument("--no-risk", action="store_true", help="with no --plan: fly the shortest plan instead")
     mc.add_argument("--runs", type=positive_int, required=True, help="number of Monte Carlo runs")
     mc.add_argument("--seed", type=seed_arg, required=True, help="random seed (same seed, same result)")
     mc.add_argument("--dt-obs", type=float, default=None, help="override the obstacle sample interval (s)")
     mc.add_argument("--json", action="store_true", help="print one JSON object")
+    add_start_goal_options(mc)
     mc.set_defaults(func=cmd_montecarlo)
 
     cal = sub.add_parser("calibrate", help="choose the obstacle sample interval dt_obs by Monte Carlo",

@@ -1,6 +1,6 @@
-"""`riskpilot sim lockstep SCENARIO [--seed N] [--waves W] [--max-time S] [--json] [--log PATH]`: one lockstep
-mission (hil_sim.lockstep.run_mission) from the command line, its verdict and tracking figures, optionally
-recorded to MCAP."""
+"""`riskpilot sim lockstep SCENARIO [--seed N] [--waves W] [--max-time S] [--json] [--log PATH] [--start ...]
+[--goal ...]`: one lockstep mission (hil_sim.lockstep.run_mission) from the command line, its verdict and
+tracking figures, optionally recorded to MCAP."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ import json
 from pathlib import Path
 
 from autopilot.arg_types import positive_seconds
-from autopilot.scenario import load_scenario
+from autopilot.scenario_args import add_start_goal_options, load_scenario_for
 from hil_sim.lockstep import run_mission, waves_config
 from planner.errors import RiskpilotError
 
 
 def cmd_lockstep(args: argparse.Namespace) -> int:
-    sc = load_scenario(args.scenario)
+    sc = load_scenario_for(args)
     log_path = _log_target(args.log) if args.log is not None else None
     res = run_mission(sc, waves_config(args.waves, args.seed), args.seed, max_time_s=args.max_time,
                       record_path=log_path)
@@ -64,6 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--log", default=None, metavar="PATH",
                    help="record the mission to MCAP: a FILE.mcap (overwritten) or a directory; the same seed gives "
                         "the same bytes")
+    add_start_goal_options(p)
     p.set_defaults(func=cmd_lockstep)
 
 

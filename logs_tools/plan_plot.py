@@ -72,6 +72,8 @@ def plot_plan(path: str | Path, world: World, result: PlanResult, trims: TrimLib
     subtitle = ""
     if result.plan is not None:
         subtitle = f"T = {result.duration_s:.2f} s, P(hit) = {100 * result.p_hit:.1f} %, {result.iterations} iterations"
+    else:
+        subtitle = f"no plan: {result.status.value} after {result.iterations} iterations (the tree searched, in grey)"
     ax.set_title(f"{title}\n{subtitle}", fontsize=10)
     ax.legend(loc="best", fontsize=7)
     fig.tight_layout()

@@ -44,6 +44,20 @@ class Status(Enum):
     INVALID_START = "invalid_start"
     INVALID_GOAL = "invalid_goal"
 
+    @property
+    def reason(self) -> str:
+        """What the status means, in a sentence fragment for the command lines ('' for exact)."""
+        return _REASONS.get(self.value, "")
+
+
+_REASONS = {
+    "invalid_start": "the start is inside an obstacle (with the hull's footprint) or outside the bounds",
+    "invalid_goal": "no point of the goal region is clear of the obstacles (with the hull's footprint) and "
+                    "inside the bounds",
+    "infeasible": "no plan of trims and waypoint maneuvers reaches the goal",
+    "timeout": "the planning budget (deadline or max_expansions) ran out first",
+}
+
 
 @dataclass(frozen=True)
 class Budget:

@@ -1,4 +1,5 @@
-"""`riskpilot plan SCENARIO [--no-risk] [--json] [--plot FILE.png]`: wiring of scenario, planner and output."""
+"""`riskpilot plan SCENARIO [--no-risk] [--json] [--plot FILE.png] [--deadline S] [--start ...] [--goal ...]`:
+wiring of scenario, planner and output."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ from typing import Any
 import numpy as np
 
 from autopilot.clock import MonotonicClock
-from autopilot.scenario import load_scenario
+from autopilot.scenario import Scenario, load_scenario
+from autopilot.scenario_args import add_start_goal_options, load_scenario_for
 from planner.errors import RiskpilotError
 from planner.maneuvers import Maneuver
 from planner.risk import initial_state
@@ -46,9 +48,9 @@ def result_dict(result: PlanResult, planning_time_s: float) -> dict[str, Any]:
     return out
 
 
-def run_planner(scenario_ref: str, no_risk: bool, record_tree: bool = False,
+def run_planner(scenario_ref: str | Scenario, no_risk: bool, record_tree: bool = False,
                 deadline_s: float | None = None) -> tuple[Any, TrimLibrary, PlanResult, float]:
-    scenario = load_scenario(scenario_ref)
+    scenario = load_scenario(scenario_ref) if isinstance(scenario_ref, str) else scenario_ref
     trims = TrimLibrary(scenario.vessel)
     clock = MonotonicClock()
     cfg = scenario.vessel.planner
@@ -67,14 +69,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise RiskpilotError(f"--plot {args.plot}: the plot is written as PNG, give a file name ending in .png")
     if args.plot is not None and not Path(args.plot).resolve().parent.is_dir():
         raise RiskpilotError(f"--plot {args.plot}: no such directory {str(Path(args.plot).resolve().parent)!r}")
-    scenario, trims, result, dt = run_planner(args.scenario, args.no_risk, record_tree=args.plot is not None,
-                                              deadline_s=args.deadline)
+    scenario, trims, result, dt = run_planner(load_scenario_for(args), args.no_risk,
+                                              record_tree=args.plot is not None, deadline_s=args.deadline)
     out = result_dict(result, dt)
-    if args.plot is not None and result.plan is not None:
+    if args.plot is not None:     # without a plan too: the tree shows where the search went
         from logs_tools.plan_plot import plot_plan
 
+        title = f"{scenario.name}: {out['plan_paper']}" if result.plan is not None else scenario.name
         try:
-            plot_plan(args.plot, scenario.world, result, trims, title=f"{scenario.name}: {out['plan_paper']}")
+            plot_plan(args.plot, scenario.world, result, trims, title=title)
         except OSError as exc:
             raise RiskpilotError(f"--plot {args.plot}: cannot write the plot ({exc.strerror or exc})") from None
         out["plot"] = str(args.plot)
@@ -82,7 +85,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print(json.dumps(out))
     else:
         if result.plan is None:
-            print(f"no plan: {result.status.value} after {result.iterations} iterations ({dt * 1e3:.1f} ms)")
+            print(f"no plan: {result.status.value} after {result.iterations} iterations ({dt * 1e3:.1f} ms): "
+                  f"{result.status.reason}")
+            if "plot" in out:
+                print(f"plot of the search written to {out['plot']}")
         else:
             print(f"plan {out['plan_paper']}   (code {out['plan']})")
             print(f"duration {result.duration_s:.2f} s   P(hit) {result.p_hit:.4f}   cost {out['cost_s']:.2f} s"
@@ -102,4 +108,5 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="draw obstacles, waypoints, search tree, plan and envelopes")
     p.add_argument("--deadline", type=float, default=None, metavar="S", help="planning deadline in seconds")
+    add_start_goal_options(p)
     p.set_defaults(func=cmd_plan)

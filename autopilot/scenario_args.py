@@ -1,0 +1,78 @@
+"""`--start` and `--goal` of the planning and simulation commands: plan or fly a scenario's map from another
+start pose or to another goal without writing a new scenario file.
+
+The values are checked against the scenario loader's own [start] / [goal] field tables (units and ranges of
+docs/scenario.md), so a value a scenario file would refuse is refused here too, in one sentence naming the
+option.  Whether the new start or goal is free of obstacles is the planner's answer (status invalid_start /
+invalid_goal), as for a scenario file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import replace
+
+from autopilot.scenario import GOAL_FIELDS, START_FIELDS, Scenario, load_scenario
+from planner.errors import ConfigError
+from planner.schema import parse_table
+from planner.world import Goal, Pose
+
+START_FORM = "X_M,Y_M,HEADING_DEG[,U_MPS,V_MPS,R_DEG_S]"
+GOAL_FORM = "X_M,Y_M[,RADIUS_M]"
+
+
+def add_start_goal_options(p: argparse.ArgumentParser) -> None:
+    """The numbers go with commas or spaces: `--start 1,2,90`, `--start 1 -2 90`; a comma list that begins
+    with a minus needs `=` (`--start=-1,2,90`), or argparse takes it for an option."""
+    p.add_argument("--start", default=None, nargs="+", metavar="V",
+                   help=f"start here instead of at the scenario's start: {START_FORM}, i.e. north and east (m), "
+                        "heading (deg clockwise from north), optionally surge and sway (m/s) and yaw rate (deg/s); "
+                        "default at rest. Commas or spaces; write --start=-1,2,90 when a comma list begins with a minus")
+    p.add_argument("--goal", default=None, nargs="+", metavar="V",
+                   help=f"go here instead of to the scenario's goal: {GOAL_FORM}, i.e. north and east (m), "
+                        "optionally the goal radius (m; default the scenario's)")
+
+
+def _numbers(option: str, given: str | list[str], form: str, sizes: tuple[int, ...]) -> list[float]:
+    words = given.split() if isinstance(given, str) else list(given)
+    text = " ".join(words)
+    parts: list[str] = []
+    for word in words:      # "1,2,90", "1 2 90" and "1, 2, 90" alike; an empty item ("1,,90") is an error
+        pieces = word.strip().split(",")
+        parts += pieces[:-1] if len(pieces) > 1 and pieces[-1] == "" else pieces
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) not in sizes:
+        raise ConfigError(f"{option} {text!r}: expected {form}, numbers separated by commas or spaces")
+    if not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"{option} {text!r}: every number must be finite")
+    return values
+
+
+def with_start_goal(sc: Scenario, start: str | list[str] | None, goal: str | list[str] | None) -> Scenario:
+    """`sc` with the start pose (and start velocity: at rest unless given) and/or the goal replaced; each given
+    as one comma-separated text or as the option's words (argparse nargs='+', joined with commas)."""
+    world, start_nu = sc.world, sc.start_nu
+    if start is not None:
+        keys = [f.key for f in START_FIELDS]
+        values = _numbers("--start", start, START_FORM, (3, 6))
+        st = parse_table(dict(zip(keys, values)), START_FIELDS, "--start", "start")
+        world = replace(world, start=Pose(st["x_m"], st["y_m"], math.radians(st["heading_deg"])))
+        start_nu = (st["u_mps"], st["v_mps"], math.radians(st["r_deg_s"]))
+    if goal is not None:
+        values = _numbers("--goal", goal, GOAL_FORM, (2, 3))
+        if len(values) == 2:
+            values.append(world.goal.radius_m)
+        gl = parse_table(dict(zip([f.key for f in GOAL_FIELDS], values)), GOAL_FIELDS, "--goal", "goal")
+        world = replace(world, goal=Goal(gl["x_m"], gl["y_m"], gl["radius_m"]))
+    if world is sc.world:
+        return sc
+    return replace(sc, world=world, start_nu=start_nu)
+
+
+def load_scenario_for(args: argparse.Namespace) -> Scenario:
+    """The command's scenario (args.scenario) with its --start / --goal applied."""
+    return with_start_goal(load_scenario(args.scenario), getattr(args, "start", None), getattr(args, "goal", None))
