@@ -27,6 +27,32 @@ rejected and counted in `rejected[sensor]`.  After `max_consecutive_rejections` 
 of one sensor the next one is accepted ungated (counted in `forced`), after scaling P by
 NIS / gate so that the innovation becomes plausible: a filter that drifted must not lock itself
 out of the sensor that would correct it.
+
+GNSS delay compensation.  A fix reaches the loop `gnss_latency_ns` after the receiver measured it (0.1 s
+in the simulator: hil_sim.sensors delivers each reading `latency_s` after its sample time; a real
+receiver's position epoch is typically 0.1-0.2 s old when its message has been computed and sent,
+ArduPilot assumes 0.12-0.22 s), and `GnssFix.t_ns` is its time of receipt: the drivers stamp what they
+receive (drivers.mavlink_nav, hil_sim.lockstep_ports) and no sensor timestamp travels with it.  Fused as if
+current, the estimate lags by u * latency (1.5 cm at 0.15 m/s, against 2 cm fix noise), and the
+speed, which only the positions observe, is estimated from positions that are always late.  So the
+fix is compared with the state at its measurement time t_m = t_ns - gnss_latency_ns, run back from
+the filter's time t (after predicting to t_ns when that is newer) over d = t - t_m with the model
+itself (`VesselDynamics.back`: the mean step with -h, the held thrust):
+
+    z_pred = p(t - d) ~ p(t) - R(psi) [u, v] d,   H = H_GNSS * prod Phi(-h)   (the x, y, psi, u, v, r columns),
+    R_eff  = R + H Q(d) H'                          (the process noise of the interval, ~ W d^3 / 3),
+
+i.e. z = H_GNSS Phi(d)^-1 (x(t) - w) + v, the standard one-step delayed-measurement model of a
+linear(ised) system.  Why this and not a delayed fusion horizon (ArduPilot EKF3) or a buffer of past
+states and covariances re-run after each late fix: the delay here is short (0.1 s, 2 control
+periods), the process over it is nearly linear, and the heading / gyro updates in between are what
+a buffer would re-apply; the back-extrapolated model recovers the unbiased fix (the lag) and the
+speed correction (the H velocity columns, d R(psi)) at the cost of one 2-step backward propagation,
+with no state history.  What it neglects: the correlation of w with x(t), which would reduce S by
+2 H Q(d) H' (~ 1e-7 m^2 next to R = 4e-4 m^2 for a 2 cm fix; neglecting it makes the update slightly
+conservative), and the re-linearisation of the heading and gyro updates fused inside the interval.
+With `gnss_latency_ns = 0` and a current fix the update is the plain one, bit for bit.  Heading and
+gyro readings are taken as current (the simulator delivers them without latency).
 """
 
 from __future__ import annotations
@@ -95,11 +121,14 @@ class StateEstimator:
         max_consecutive_rejections: int = 10,
         max_step_ns: int = 50_000_000,
         max_lag_ns: int = 500_000_000,
+        gnss_latency_ns: int = 100_000_000,
     ) -> None:
         if not (0.0 < gate_probability < 1.0):
             raise ValueError("gate_probability must be in (0, 1)")
         if max_step_ns <= 0:
             raise ValueError("max_step_ns must be > 0")
+        if gnss_latency_ns < 0:
+            raise ValueError("gnss_latency_ns must be >= 0")
         self.cfg = cfg
         self.dynamics = VesselDynamics(cfg, q_scale)
         self.gnss_sd_m = gnss_sd_m
@@ -111,6 +140,7 @@ class StateEstimator:
         self.max_consecutive_rejections = max_consecutive_rejections
         self.max_step_ns = int(max_step_ns)
         self.max_lag_ns = int(max_lag_ns)
+        self.gnss_latency_ns = int(gnss_latency_ns)
         self.ekf = _VesselEKF(self.dynamics)
         self.ekf.P = self.initial_P.copy()
         self.t_ns: int | None = None
@@ -137,7 +167,7 @@ class StateEstimator:
                    heading_sd_rad=math.radians(ec.heading_sd_deg), yaw_rate_sd_radps=math.radians(ec.yaw_rate_sd_deg_s),
                    nav_sd=(p, p, h, v, v, r), gate_probability=ec.gate_probability,
                    max_consecutive_rejections=ec.max_consecutive_rejections, max_step_ns=round(ec.max_step_s * 1e9),
-                   max_lag_ns=round(ec.max_lag_s * 1e9))
+                   max_lag_ns=round(ec.max_lag_s * 1e9), gnss_latency_ns=round(ec.gnss_latency_s * 1e9))
 
     # ------------------------------------------------------------------ state in and out
 
@@ -215,7 +245,9 @@ class StateEstimator:
     # ------------------------------------------------------------------ updates
 
     def _update(self, sensor: str, t_ns: int, z: FloatArray, H: FloatArray, R: FloatArray,
-                wrap_index: int | None) -> bool:
+                wrap_index: int | None, measured_ns: int | None = None) -> bool:
+        """Gate and fuse z = H X + v stamped `t_ns`; with `measured_ns` before the filter's time, z is compared
+        with the state run back to it (the module docstring: GNSS delay compensation)."""
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(R))):
             self.rejected[sensor] += 1
             return False
@@ -225,8 +257,16 @@ class StateEstimator:
         if self.t_ns is None or t_ns > self.t_ns:
             self.predict(t_ns)
         ekf = self.ekf
+        hx = H @ ekf.x
+        if measured_ns is not None and self.t_ns is not None and measured_ns < self.t_ns:
+            d = (self.t_ns - measured_ns) / 1e9
+            x_then, J = self.dynamics.back(np.asarray(ekf.x, dtype=float), self.force_body_n, d,
+                                           self.max_step_ns / 1e9)
+            hx, H = H @ x_then, H @ J
+            _phi, Q = self.dynamics.discrete(np.asarray(ekf.x, dtype=float), d)
+            R = R + H @ Q @ H.T
         residual = wrap_residual_at(wrap_index)
-        y = residual(z, H @ ekf.x)
+        y = residual(z, hx)
         S = H @ ekf.P @ H.T + R
         try:
             nis = float(y @ np.linalg.solve(S, y))
@@ -243,7 +283,7 @@ class StateEstimator:
             self.forced[sensor] += 1
             ekf.P = ekf.P * (nis / self.gate[len(z)])
         self._consecutive[sensor] = 0
-        ekf.update(z, HJacobian=lambda _x: H, Hx=lambda x: H @ x, R=R, residual=residual)
+        ekf.update(z, HJacobian=lambda _x: H, Hx=lambda _x: hx, R=R, residual=residual)
         ekf.x[2] = wrap_pi(float(ekf.x[2]))
         ekf.P = 0.5 * (ekf.P + ekf.P.T)
         self.accepted[sensor] += 1
@@ -252,10 +292,11 @@ class StateEstimator:
         return True
 
     def update_gnss(self, fix: GnssFix) -> bool:
-        """Fuse a position fix (`horizontal_sd_m`: 1-sigma per axis; NaN: `gnss_sd_m`). True if accepted."""
+        """Fuse a position fix stamped on receipt (`horizontal_sd_m`: 1-sigma per axis; NaN: `gnss_sd_m`) at its
+        measurement time `t_ns - gnss_latency_ns` (the module docstring: GNSS delay compensation). True if accepted."""
         sd = default_sd(fix.horizontal_sd_m, self.gnss_sd_m)
         return self._update("gnss", fix.t_ns, np.array([fix.x_m, fix.y_m], dtype=float), H_GNSS,
-                            np.eye(2) * sd * sd, None)
+                            np.eye(2) * sd * sd, None, fix.t_ns - self.gnss_latency_ns)
 
     def update_heading(self, m: HeadingMeasurement) -> bool:
         """Fuse a heading (residual wrapped to [-pi, pi)). True if accepted."""

@@ -14,6 +14,9 @@ model's noise for what the model does not know (waves, thruster lag, current).
 Measurement models: every sensor is linear in the state, z = H X + v (`H_GNSS`, `H_HEADING`,
 `H_YAW_RATE`, `H_NAV`), with the heading component of the residual wrapped to [-pi, pi)
 (`wrap_residual_at`); `default_sd` and `covariance_or_none` turn a message's own uncertainty into R.
+A GNSS fix measured `d` before the filter's time is compared with the state run back over d
+(`VesselDynamics.back`: the mean step with -h, H_GNSS times the product of the backward Phi), see
+`autopilot.estimator` (delay compensation).
 
 Tuning: `ESTIMATOR_FIELDS` declares the [estimator] keys (unit, range, default, doc) and
 `estimator_config_from_dict` validates a table into an `EstimatorConfig` (no filter needed to check a config).
@@ -93,6 +96,18 @@ class VesselDynamics:
         out[3:] = nu + h * self.accel(nu_mid, tau)
         return out
 
+    def back(self, X: FloatArray, tau: FloatArray, dt: float, max_step: float) -> tuple[FloatArray, FloatArray]:
+        """The state dt (s, >= 0) before X by the model run backwards (mean step with -h, sub-steps of at most
+        `max_step`) and its Jacobian d X(t - dt) / d X(t) (the product of the backward Phi)."""
+        n = max(1, math.ceil(dt / max_step - 1e-9))
+        h = dt / n
+        J = np.eye(6)
+        for _ in range(n):
+            Phi, _q = self.discrete(X, -h)
+            X = self.step_mean(X, tau, -h)
+            J = Phi @ J
+        return X, J
+
     def jacobian(self, X: FloatArray) -> FloatArray:
         """F = df/dX (6x6) at X."""
         psi = X[2]
@@ -142,6 +157,8 @@ ESTIMATOR_FIELDS = (
     Field("max_step_s", "s", "longest prediction sub-step", lo=0.001, hi=1.0, default=0.05),
     Field("max_lag_s", "s", "measurements older than the filter by more than this are dropped", lo=0.0, hi=10.0,
           default=0.5),
+    Field("gnss_latency_s", "s", "age of a GNSS fix when it arrives (stamped on receipt): fused at its measurement time",
+          lo=0.0, hi=1.0, default=0.1),
 )
 
 
@@ -161,6 +178,7 @@ class EstimatorConfig:
     max_consecutive_rejections: int = 10
     max_step_s: float = 0.05
     max_lag_s: float = 0.5
+    gnss_latency_s: float = 0.1
 
 
 def estimator_config_from_dict(section: Any, source: str = "<config>") -> EstimatorConfig:

@@ -54,14 +54,15 @@ SLICE_NS = 100_000_000
 ARM_S, GOAL_S = 2.5, 3.0      # the scripted operator arms, sends the goal and AUTO once the EKF has settled
 PAPER_WAVES = {"kind": "regular", "height_m": 0.02, "freq_hz": 2.4, "wavelength_m": 0.27, "direction_from_deg": 270.0}
 # Estimation error (truth - estimate, reference frame) of the onboard EKF with the simulator's default sensors
-# (GNSS 5 Hz, 2 cm, 0.1 s latency; compass 10 Hz, 1 deg; gyro 50 Hz, 0.1 deg/s), measured over the AUTO cycles
-# of 40 two-islands missions in the paper's waves (MissionResult.estimation_error; calm water gives the same
-# within 5 %).  The surge-speed error is as large as the closed loop's own speed spread: GNSS positions alone
-# pin the speed down only slowly.
+# (GNSS 5 Hz, 2 cm, 0.1 s latency, compensated: [estimator] gnss_latency_s; compass 10 Hz, 1 deg; gyro 50 Hz,
+# 0.1 deg/s), measured over the AUTO cycles of 40 two-islands missions (seeds 1-40) in the paper's waves
+# (MissionResult.estimation_error).  The surge-speed error is as large as the closed loop's own speed spread:
+# GNSS positions alone pin the speed down only slowly (the latency compensation removed the 1.35 cm along-track
+# lag, along sd 1.36 -> 1.26 cm, but left the surge error at 1.7 cm/s: it is the 2 cm fix noise, not their age).
 SIL_ESTIMATION = {
-    "est_surge_sd_mps": 0.017, "est_sway_sd_mps": 0.013, "est_yaw_rate_sd_deg_s": 0.69,
-    "est_along_sd_m": 0.0135, "est_cross_sd_m": 0.0113, "est_heading_sd_deg": 0.23,
-    "est_surge_along_corr": 0.64, "est_sway_cross_corr": 0.49,
+    "est_surge_sd_mps": 0.017, "est_sway_sd_mps": 0.0128, "est_yaw_rate_sd_deg_s": 0.69,
+    "est_along_sd_m": 0.0126, "est_cross_sd_m": 0.0105, "est_heading_sd_deg": 0.235,
+    "est_surge_along_corr": 0.68, "est_sway_cross_corr": 0.53,
 }
 EST_FIELDS = tuple(SIL_ESTIMATION)
 

@@ -171,8 +171,9 @@ def test_the_sil_estimation_error_is_what_its_planner_is_told(band_missions):
             assert abs(got[key] - want) <= 0.15, key
         else:
             assert got[key] == pytest.approx(want, rel=0.25), key
-    # the GNSS fixes' 0.1 s latency, which the EKF treats as current, lags the estimate by u * 0.1 s
-    assert 0.005 < got["along_mean_m"] < 0.025
+    # the GNSS fixes arrive 0.1 s after they were measured; fused as if current they lagged the estimate by
+    # u * 0.1 s = 1.35 cm along track, fused at their measurement time ([estimator] gnss_latency_s) there is no lag
+    assert abs(got["along_mean_m"]) < 0.004
 
 
 def test_same_seed_same_run_and_a_different_seed_differs(two_islands):

@@ -33,9 +33,12 @@ def error(x_true: np.ndarray, nav: NavState) -> np.ndarray:
 
 
 def fly(cfg: VesselConfig, est: StateEstimator, seed: int, duration_s: float, psi0: float = 0.0,
-        r0: float = 0.0, fy_n: float = 0.15, sample_every: int = 20) -> tuple[list[np.ndarray], list[NavState]]:
-    """Fly the simulated plant with a steady turn-inducing force; feed the filter GNSS 5 Hz, heading 10 Hz,
-    gyro 20 Hz and its commanded force at 20 Hz.  Returns sampled (truth, estimate) pairs."""
+        r0: float = 0.0, fy_n: float = 0.15, sample_every: int = 20,
+        gnss_latency_ms: int = 100) -> tuple[list[np.ndarray], list[NavState]]:
+    """Fly the simulated plant with a steady turn-inducing force; feed the filter GNSS 5 Hz (delivered
+    `gnss_latency_ms` after it was measured and stamped on receipt, as the simulator's sensors and the drivers do),
+    heading 10 Hz, gyro 20 Hz and its commanded force at 20 Hz.  Returns sampled (truth, estimate) pairs."""
+    pending: list[GnssFix] = []
     rng = np.random.default_rng(seed)
     plant = Plant(cfg.model, cfg.noise.W(), 1, rng)
     plant.reset(np.array([0.1, 0.0, r0]), np.zeros(2), np.array([psi0]))
@@ -52,8 +55,10 @@ def fly(cfg: VesselConfig, est: StateEstimator, seed: int, duration_s: float, ps
         est.predict(t, force_body_n=force[0])
         x = truth_vector(plant)
         if k % 20 == 0:
-            est.update_gnss(GnssFix(t, x[0] + GNSS_SD * meas.standard_normal(), x[1] + GNSS_SD * meas.standard_normal(),
-                                    0.0, 0.0, GNSS_SD))
+            pending.append(GnssFix(t + gnss_latency_ms * MS, x[0] + GNSS_SD * meas.standard_normal(),
+                                   x[1] + GNSS_SD * meas.standard_normal(), 0.0, 0.0, GNSS_SD))
+        while pending and pending[0].t_ns <= t:
+            est.update_gnss(pending.pop(0))
         if k % 10 == 0:
             est.update_heading(HeadingMeasurement(t, wrap_pi(x[2] + HEADING_SD * meas.standard_normal()), HEADING_SD))
         est.update_yaw_rate(YawRateMeasurement(t, x[5] + GYRO_SD * meas.standard_normal(), GYRO_SD))
@@ -150,6 +155,49 @@ def test_nees_is_consistent_with_chi_square(cfg: VesselConfig, runs: int, durati
           f"{inside:.0%} of times within the 99% band [{lo:.2f}, {hi:.2f}]")
     assert 0.8 * dim <= anees <= 1.25 * dim
     assert inside >= 0.85
+
+
+def test_late_gnss_fixes_are_fused_at_their_measurement_time(cfg: VesselConfig) -> None:
+    """Fixes arriving 0.1 s after they were measured: fused as if current (gnss_latency_ns = 0) the estimate lags by
+    about u * 0.1 s along track; compensated (the default 0.1 s) the lag is gone and the errors are no larger."""
+    along: dict[int, float] = {}
+    rms: dict[int, float] = {}
+    for latency_ns in (0, 100 * MS):
+        errs = []
+        for seed in range(4):
+            est = StateEstimator(cfg, initial=start_state((GNSS_SD, GNSS_SD, HEADING_SD, 0.01, 0.01, GYRO_SD), u=0.1),
+                                 gnss_latency_ns=latency_ns)
+            truths, navs = fly(cfg, est, seed=200 + seed, duration_s=20.0, fy_n=0.0, sample_every=5)
+            for x, n in list(zip(truths, navs))[40:]:        # after 5 s
+                e = error(x, n)
+                c, s = math.cos(x[2]), math.sin(x[2])
+                errs.append((c * e[0] + s * e[1], x[3]))
+        a = np.array(errs)
+        along[latency_ns] = float(a[:, 0].mean() / a[:, 1].mean())  # lag in seconds of the true surge speed
+        rms[latency_ns] = float(np.sqrt(np.mean(a[:, 0] ** 2)))
+    assert 0.07 < along[0] < 0.13        # uncompensated: lags by ~ u * latency
+    assert abs(along[100 * MS]) < 0.02   # compensated
+    assert rms[100 * MS] < rms[0]
+
+
+def test_gnss_update_without_latency_is_the_plain_update_and_a_late_fix_is_compared_with_the_past(
+        cfg: VesselConfig) -> None:
+    a = StateEstimator(cfg, initial=start_state((0.1,) * 6, u=0.15), gnss_latency_ns=0)
+    b = StateEstimator(cfg, initial=start_state((0.1,) * 6, u=0.15), gnss_latency_ns=100 * MS)
+    for est in (a, b):
+        est.predict(200 * MS, (1.0, 0.0))
+    x0, P0 = a.x.copy(), a.P.copy()
+    for est in (a, b):
+        assert est.update_gnss(GnssFix(200 * MS, 0.05, 0.0, 0.0, 0.0, 0.02))
+    H = np.eye(6)[0:2]
+    K = P0 @ H.T @ np.linalg.inv(H @ P0 @ H.T + np.eye(2) * 0.02 ** 2)
+    np.testing.assert_allclose(a.x, x0 + K @ (np.array([0.05, 0.0]) - H @ x0), atol=1e-12)  # z_pred = p(now)
+    # 0.1 s old: the fix is where the vessel was, ~ u * 0.1 s = 1.5 cm behind it now, so the estimate moves further
+    # ahead, and the velocity moves with it (the H velocity columns)
+    assert b.x[0] > a.x[0] + 0.005
+    assert b.x[3] != a.x[3]
+    with pytest.raises(ValueError, match="gnss_latency_ns"):
+        StateEstimator(cfg, gnss_latency_ns=-1)
 
 
 def test_state_lookahead_equals_predict_and_does_not_change_the_filter(cfg: VesselConfig) -> None:
@@ -264,7 +312,9 @@ def test_estimator_section_defaults_match_the_constructor_and_errors_name_the_ke
     assert estimator_config_from_dict(None) == EstimatorConfig()
     assert [f.key for f in ESTIMATOR_FIELDS] == list(EstimatorConfig.__dataclass_fields__)
     a, b = StateEstimator(cfg), StateEstimator.from_config(cfg)
-    assert (a.gnss_sd_m, a.gate, a.max_step_ns, a.max_lag_ns) == (b.gnss_sd_m, b.gate, b.max_step_ns, b.max_lag_ns)
+    assert (a.gnss_sd_m, a.gate, a.max_step_ns, a.max_lag_ns, a.gnss_latency_ns) == \
+        (b.gnss_sd_m, b.gate, b.max_step_ns, b.max_lag_ns, b.gnss_latency_ns) == \
+        (a.gnss_sd_m, a.gate, a.max_step_ns, a.max_lag_ns, 100 * MS)
     np.testing.assert_allclose(a.nav_R, b.nav_R)
     tuned = StateEstimator.from_config(cfg, estimator_config_from_dict({"q_scale": 4.0, "gnss_sd_m": 0.5}, "b.toml"))
     np.testing.assert_allclose(tuned.dynamics.Qc[3:, 3:], 4.0 * cfg.noise.W())
