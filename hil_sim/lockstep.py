@@ -31,6 +31,7 @@ import numpy as np
 
 from autopilot.blas_threads import limit_blas_threads
 from autopilot.clock import SimClock
+from autopilot.estimator import EstimatorConfig, StateEstimator
 from autopilot.executor import Tracking
 from autopilot.failsafe import FailsafeConfig
 from autopilot.loop import Autopilot, AutopilotConfig
@@ -196,7 +197,7 @@ def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: 
                   nav: str = "sensors", planning_latency_s: float = 0.5, record_path: Path | None = None,
                   script: list[tuple[float, GcsCommand]] | None = None, trims: TrimLibrary | None = None,
                   odometry: OdometryParams | None = None, planner: Planner | None = None,
-                  plant_vessel: VesselConfig | None = None) -> Mission:
+                  plant_vessel: VesselConfig | None = None, estimator: EstimatorConfig | None = None) -> Mission:
     clock = SimClock(0)
     w = scenario.world
     sim = VesselSim(scenario.vessel, sim_cfg, seed, plant_vessel, start=(w.start.x_m, w.start.y_m, w.start.psi_rad),
@@ -216,7 +217,8 @@ def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: 
         (GOAL_S, SetModeCommand(0, VehicleMode.AUTO))])
     rp = InlineReplanner(trims, clock, round(planning_latency_s * 1e9), planner=planner)
     rec = Recorder(record_path, clock, inline=True, overwrite=True) if record_path is not None else None
-    ap = Autopilot(scenario.vessel, w, clock, thr, st, gcs, rp, rec, config or sil_config(), trims=trims)
+    ekf = StateEstimator.from_config(scenario.vessel, estimator) if estimator is not None else None
+    ap = Autopilot(scenario.vessel, w, clock, thr, st, gcs, rp, rec, config or sil_config(), trims=trims, estimator=ekf)
     if rec is not None:
         rec.add_config({"scenario": scenario.name, "seed": seed, "sim": repr(sim_cfg)}, "lockstep")
         rec.start()
@@ -235,7 +237,8 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
                 injections: list[Injection] | None = None, stop_at_goal: bool = True,
                 planning_latency_s: float = 0.5, script: list[tuple[float, GcsCommand]] | None = None,
                 record_path: Path | None = None, trims: TrimLibrary | None = None,
-                planner: Planner | None = None, plant_vessel: VesselConfig | None = None) -> MissionResult:
+                planner: Planner | None = None, plant_vessel: VesselConfig | None = None,
+                estimator: EstimatorConfig | None = None) -> MissionResult:
     """Fly one lockstep mission (see the module docstring): build it, observe every control cycle
     (`_Observer`), fly it in slices (`_fly`) until the goal, a collision or `max_time_s` (default three times
     the nominal straight-line time plus 60 s), stop the autopilot and close the log, and collect the result."""
@@ -244,7 +247,7 @@ def run_mission(scenario: Scenario | str, sim_cfg: SimConfig | None = None, seed
     cfg = sim_cfg if sim_cfg is not None else waves_config("paper", seed)
     m = build_mission(sc, cfg, seed, config=config, nav=nav, planning_latency_s=planning_latency_s,
                       record_path=record_path, script=script, trims=trims, planner=planner,
-                      plant_vessel=plant_vessel)
+                      plant_vessel=plant_vessel, estimator=estimator)
     obs = _Observer(m.sim)
     m.autopilot.observers.append(obs)
     todo = sorted(injections or [], key=lambda p: p[0])

@@ -14,6 +14,7 @@ import pytest
 from mcap.reader import make_reader
 from scipy.stats import norm
 
+from autopilot.estimator import EstimatorConfig
 from autopilot.recorder import STATUS_TOPIC
 from autopilot.records import TOPIC_CYCLE, TOPIC_MODE, TOPIC_PLAN
 from autopilot.scenario import load_scenario
@@ -175,6 +176,18 @@ def test_the_sil_estimation_error_is_what_its_planner_is_told(band_missions):
             assert got[key] == pytest.approx(want, rel=0.25), key
     # the GNSS fixes' 0.1 s latency, which the EKF treats as current, lags the estimate by u * 0.1 s
     assert 0.005 < got["along_mean_m"] < 0.025
+
+
+def test_gnss_latency_compensation_removes_the_sil_estimates_along_track_lag(two_islands):
+    """The SIL's fixes arrive 0.1 s late; fused at their measurement time ([estimator] gnss_latency_s = 0.1) the
+    estimate no longer lags by u * 0.1 s along track (bench/bench_gnss_latency.py: +1.35 -> -0.09 cm, 40 missions)."""
+    sc, trims, planner = two_islands
+    lag = {}
+    for latency in (0.0, 0.1):
+        rs = [run_mission(sc, waves_config("paper", s), s, max_time_s=25.0, trims=trims, planner=planner,
+                          estimator=EstimatorConfig(gnss_latency_s=latency)) for s in (2, 3)]
+        lag[latency] = estimation_error_stats(np.concatenate([r.est_err for r in rs]))["along_mean_m"]
+    assert 0.008 < lag[0.0] < 0.02 and abs(lag[0.1]) < 0.004, lag
 
 
 def test_same_seed_same_run_and_a_different_seed_differs(two_islands):
