@@ -214,9 +214,12 @@ class Recorder(WriterThread):
         """Drain the queue, finish the file (indexes, summary), fsync and join the writer thread."""
         self._stop.set()
         self._wake.set()
-        if self._inline and self._state is RecorderState.RECORDING:
-            self._inline_step(self._drain_all)
-            self._inline_step(self._finish)
+        if self._inline:
+            if self._state is RecorderState.RECORDING:
+                self._inline_step(self._drain_all)
+                self._inline_step(self._finish)
+            while self._q:   # left after a failure: counted as discarded (dropped_failed), as the thread does
+                self._handle(self._q.popleft())
         if self._thread is not None:
             self._thread.join(timeout_s)
             if self._thread.is_alive():

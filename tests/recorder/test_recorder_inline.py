@@ -93,8 +93,9 @@ def test_an_unwritable_directory_fails_in_start_without_raising(tmp_path: Path):
     (tmp_path / "plain-file").write_text("not a directory")
     rec = Recorder(tmp_path / "plain-file" / "logs", SimClock(), inline=True)
     rec.register("/cycle", SampleCycle)
+    rec.add_metadata("queued before start", {"k": 1})       # never written: counted when the log is closed
     rec.start()
     assert rec.state is RecorderState.FAILED      # at once: there is no thread to wait for
     assert rec.write("/cycle", sample_cycle(0, 0)) is False
     h = rec.close()
-    assert h.error.startswith("ENOTDIR") and h.write_errors == 1 and h.dropped_failed == 1
+    assert h.error.startswith("ENOTDIR") and h.write_errors == 1 and h.dropped_failed == 2 and h.queued == 0
