@@ -54,7 +54,7 @@ def _numbers(option: str, given: str | list[str], form: str, sizes: tuple[int, .
 
 def with_start_goal(sc: Scenario, start: str | list[str] | None, goal: str | list[str] | None) -> Scenario:
     """`sc` with the start pose (and start velocity: at rest unless given) and/or the goal replaced; each given
-    as one comma-separated text or as the option's words (argparse nargs='+', joined with commas)."""
+    as one text or as the option's words (argparse nargs='+'), the numbers separated by commas or spaces."""
     world, start_nu = sc.world, sc.start_nu
     if start is not None:
         keys = [f.key for f in START_FIELDS]
