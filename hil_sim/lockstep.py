@@ -41,6 +41,7 @@ from autopilot.recorder import Recorder
 from autopilot.records import ControlCycle
 from autopilot.replan import InlineReplanner
 from autopilot.scenario import Scenario, load_scenario
+from autopilot.world_meta import WORLD_METADATA, world_metadata
 from hil_sim.lockstep_ports import LockstepState, LockstepThruster, ScriptedGcs
 from hil_sim.sim_config import SimConfig, parse_sim
 from hil_sim.vessel_io import OdometryParams
@@ -221,6 +222,7 @@ def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: 
     ap = Autopilot(scenario.vessel, w, clock, thr, st, gcs, rp, rec, config or sil_config(), trims=trims, estimator=ekf)
     if rec is not None:
         rec.add_config({"scenario": scenario.name, "seed": seed, "sim": repr(sim_cfg)}, "lockstep")
+        rec.add_metadata(WORLD_METADATA, world_metadata(w))   # the log stands alone for the log tools
         rec.start()
     return Mission(clock, sim, thr, st, gcs, rp, ap, rec)
 

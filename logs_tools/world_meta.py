@@ -4,9 +4,9 @@ Metadata record `riskpilot.world`, one key `world_json`: canonical JSON
 ``{"name", "start": {"x_m", "y_m", "heading_rad"}, "goal": {"x_m", "y_m", "radius_m"},
 "obstacles": [[[x_m, y_m], ...], ...], "bounds": [[x_m, y_m], ...] | null,
 "moving": [{"vertices_m": [...], "velocity_mps": [n, e]}], "footprint_radius_m"}``.
-The onboard program writes it with ``recorder.add_metadata("riskpilot.world", {"world_json": ...})``
-(the same text `world_metadata()` builds); without it the tools fall back to a scenario TOML
-attachment, then to `--scenario`.
+The onboard service and the lockstep simulator write it with
+``recorder.add_metadata(WORLD_METADATA, world_metadata(world))`` (autopilot.world_meta, re-exported here);
+without it the tools fall back to a scenario TOML attachment, then to `--scenario`.
 """
 
 from __future__ import annotations
@@ -16,28 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.world_meta import WORLD_METADATA, world_dict, world_metadata
 from planner.errors import RiskpilotError
 from planner.world import Goal, MovingObstacle, Pose, World
 
-WORLD_METADATA = "riskpilot.world"
-
-
-def world_dict(world: World) -> dict[str, Any]:
-    return {
-        "name": world.name,
-        "start": {"x_m": world.start.x_m, "y_m": world.start.y_m, "heading_rad": world.start.psi_rad},
-        "goal": {"x_m": world.goal.x_m, "y_m": world.goal.y_m, "radius_m": world.goal.radius_m},
-        "obstacles": [np.asarray(p, dtype=float).tolist() for p in world.obstacles],
-        "bounds": None if world.bounds is None else np.asarray(world.bounds, dtype=float).tolist(),
-        "moving": [{"vertices_m": np.asarray(m.vertices_m, dtype=float).tolist(),
-                    "velocity_mps": [float(m.velocity_mps[0]), float(m.velocity_mps[1])]} for m in world.moving],
-        "footprint_radius_m": world.footprint_radius_m,
-    }
-
-
-def world_metadata(world: World) -> dict[str, str]:
-    """The `riskpilot.world` metadata record for `world`."""
-    return {"world_json": json.dumps(world_dict(world), sort_keys=True, separators=(",", ":"))}
+__all__ = ["WORLD_METADATA", "world_dict", "world_metadata", "world_from_dict", "world_from_metadata", "Clearance"]
 
 
 def _poly(v: Any, where: str) -> np.ndarray:

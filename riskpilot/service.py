@@ -165,7 +165,7 @@ class Service:
             "started_utc_ns": WallClock().now_ns(), "drivers": drivers_summary(cfg), "log_dir_from": cfg.log_dir_from,
             "config_sha256": digest})
         if cfg.world.obstacles or cfg.world.bounds is not None:
-            from logs_tools.world_meta import WORLD_METADATA, world_metadata
+            from autopilot.world_meta import WORLD_METADATA, world_metadata
 
             rec.add_metadata(WORLD_METADATA, world_metadata(cfg.world))
         rec.add_attachment(Path(cfg.source).name, "application/toml", cfg.text.encode("utf-8"))

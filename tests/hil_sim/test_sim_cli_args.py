@@ -56,7 +56,10 @@ def test_lockstep_log_records_the_mission_and_the_same_seed_gives_the_same_file(
     assert f"log: {tmp_path / 'run.mcap'}" in capsys.readouterr().out
     assert digests[0] == digests[1]
     assert main(["log", "summary", str(tmp_path / "run.mcap")]) == 0
-    assert "80 cycles" in capsys.readouterr().out
+    summary = capsys.readouterr().out
+    assert "80 cycles" in summary
+    # the log records its world (metadata riskpilot.world): goal and clearance without --scenario
+    assert "goal (4.5, 0) r 0.2 m: NOT reached" in summary and "minimum hull clearance" in summary
     # a directory gets a new numbered file each run
     assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--log", str(tmp_path / "logs")]) == 1
     assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--log", str(tmp_path / "logs")]) == 1
