@@ -190,17 +190,38 @@ class LogFile:
         return self.metadata().get(CONFIG_METADATA, {}).get("software_version", "")
 
     def vessel(self) -> VesselConfig | None:
-        """The vessel model from the recorded config (None when the log has no config)."""
+        """The vessel model from the recorded config (None when the log has no config): vessel_with_source."""
+        return self.vessel_with_source()[0]
+
+    def vessel_with_source(self) -> tuple[VesselConfig | None, str]:
+        """(vessel model, where it came from).  The recorded config is either a vessel config itself (sections
+        hull, model, ...) or the service's resolved config (ServiceConfig.resolved: the vessel as plain data under
+        'vessel'), whose vessel is rebuilt from the config file the service attaches, with the recorded [planner]
+        (which holds the scenario's planner overrides) laid over it.  (None, "") without a config."""
         from autopilot.config import SERVICE_SECTIONS
-        from planner.vessel import vessel_from_dict
+        from planner.vessel import planner_overrides, vessel_from_dict
 
         cfg = self.config()
         if cfg is None:
-            return None
+            return None, ""
+        where = f"{self.path}:{CONFIG_METADATA}"
         try:
-            return vessel_from_dict(cfg, f"{self.path}:{CONFIG_METADATA}", SERVICE_SECTIONS)
+            return vessel_from_dict(cfg, where, SERVICE_SECTIONS), f"metadata {CONFIG_METADATA}"
         except ConfigError as exc:
-            raise LogError(f"{self.path}: the recorded vessel config is not usable ({exc})") from None
+            resolved = cfg.get("vessel")
+            if not isinstance(resolved, dict) or not isinstance(resolved.get("planner"), dict):
+                raise LogError(f"{self.path}: the recorded vessel config is not usable ({exc})") from None
+        for name, media, data in self.attachments():
+            if not (name.endswith(".toml") or "toml" in media):
+                continue
+            try:
+                base = vessel_from_dict(tomllib.loads(data.decode("utf-8")), f"{self.path}:{name}", SERVICE_SECTIONS)
+                vessel = base.with_planner(**planner_overrides(resolved["planner"], where))
+            except (ConfigError, ValueError, UnicodeDecodeError):
+                continue  # another TOML (a scenario, ...)
+            return vessel, f"attachment {name} with the recorded [planner]"
+        raise LogError(f"{self.path}: the recorded vessel config is not usable (the service's resolved config, "
+                       "and no vessel config file attached)")
 
     def loop_config(self) -> LoopConfig | None:
         cfg = self.config()

@@ -54,13 +54,13 @@ def _setup(log: LogFile, scenario: str | None) -> tuple[Any, Any, list[str]]:
         world, src = sc.world, f"--scenario {scenario}"
     notes.append(f"world from {src}")
     try:
-        vessel = log.vessel()
+        vessel, vessel_src = log.vessel_with_source()
     except LogError as exc:
         vessel = None
         notes.append(f"the recorded config is not a vessel config ({str(exc).split('(', 1)[-1].rstrip(')')})")
     if vessel is not None:
         sha = log.metadata().get("riskpilot.config", {}).get("config_sha256", "")
-        notes.append(f"vessel config from the log (sha256 {sha[:12]})")
+        notes.append(f"vessel config from the log: {vessel_src} (config sha256 {sha[:12]})")
     elif sc is not None:
         vessel = sc.vessel
         notes.append(f"vessel from --scenario {scenario} (none usable in the log)")
