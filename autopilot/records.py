@@ -196,6 +196,12 @@ class PlanEvent:
     start_r_radps: float = float("nan")
     sigma0_diag: tuple[float, ...] = field(
         default=(), metadata={"unit": "SI^2 over error axes (u, v, r, x, y, psi)", "doc": "initial error covariance"})
+    sigma0: tuple[float, ...] = field(
+        default=(), metadata={"unit": "SI^2 over error axes (u, v, r, x, y, psi)",
+                              "doc": "initial error covariance, all 36 entries row by row (replay)"})
+    start_pose_error: tuple[float, ...] = field(
+        default=(), metadata={"unit": "m, m, rad (x, y, psi in the first reference frame)",
+                              "doc": "initial mean pose error (replay)"})
     maneuvers: tuple[ManeuverRecord, ...] = ()
     reference: tuple[ReferencePoint, ...] = ()
     envelope: tuple[EnvelopePoint, ...] = ()

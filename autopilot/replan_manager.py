@@ -90,6 +90,8 @@ def plan_event(t_ns: int, req: PlanRequest, kind: PlanEventKind, result: PlanRes
         start_x_m=w.x_m, start_y_m=w.y_m, start_heading_rad=w.psi_rad,
         start_u_mps=float(nu[0]), start_v_mps=float(nu[1]), start_r_radps=float(nu[2]),
         sigma0_diag=tuple(float(v) for v in np.diag(st.Sigma)),
+        sigma0=tuple(float(v) for v in np.asarray(st.Sigma, dtype=float).ravel()),
+        start_pose_error=tuple(float(v) for v in st.ebar[3:6]),
     )
     if result is None:
         return PlanEvent(**base)  # type: ignore[arg-type]

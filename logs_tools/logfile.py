@@ -195,33 +195,23 @@ class LogFile:
 
     def vessel_with_source(self) -> tuple[VesselConfig | None, str]:
         """(vessel model, where it came from).  The recorded config is either a vessel config itself (sections
-        hull, model, ...) or the service's resolved config (ServiceConfig.resolved: the vessel as plain data under
-        'vessel'), whose vessel is rebuilt from the config file the service attaches, with the recorded [planner]
-        (which holds the scenario's planner overrides) laid over it.  (None, "") without a config."""
+        hull, model, ...) or holds one under 'vessel' as plain data (dataclasses.asdict of the VesselConfig: the
+        service's resolved config, ServiceConfig.resolved, and the lockstep simulator's record), which is the
+        vessel config's own tables.  (None, "") without a config."""
         from autopilot.config import SERVICE_SECTIONS
-        from planner.vessel import planner_overrides, vessel_from_dict
+        from planner.vessel import vessel_from_dict
 
         cfg = self.config()
         if cfg is None:
             return None, ""
         where = f"{self.path}:{CONFIG_METADATA}"
+        nested = cfg.get("vessel")
         try:
+            if isinstance(nested, dict):
+                return vessel_from_dict(nested, f"{where} vessel"), f"metadata {CONFIG_METADATA} (vessel)"
             return vessel_from_dict(cfg, where, SERVICE_SECTIONS), f"metadata {CONFIG_METADATA}"
         except ConfigError as exc:
-            resolved = cfg.get("vessel")
-            if not isinstance(resolved, dict) or not isinstance(resolved.get("planner"), dict):
-                raise LogError(f"{self.path}: the recorded vessel config is not usable ({exc})") from None
-        for name, media, data in self.attachments():
-            if not (name.endswith(".toml") or "toml" in media):
-                continue
-            try:
-                base = vessel_from_dict(tomllib.loads(data.decode("utf-8")), f"{self.path}:{name}", SERVICE_SECTIONS)
-                vessel = base.with_planner(**planner_overrides(resolved["planner"], where))
-            except (ConfigError, ValueError, UnicodeDecodeError):
-                continue  # another TOML (a scenario, ...)
-            return vessel, f"attachment {name} with the recorded [planner]"
-        raise LogError(f"{self.path}: the recorded vessel config is not usable (the service's resolved config, "
-                       "and no vessel config file attached)")
+            raise LogError(f"{self.path}: the recorded vessel config is not usable ({exc})") from None
 
     def loop_config(self) -> LoopConfig | None:
         cfg = self.config()

@@ -8,9 +8,10 @@ diag(sigma0_diag), mission time of the adoption point (adopt_at_ns, or the reque
 holding).  Same decision = same status, same plan code, cost and P(hit) equal to 1e-6 relative; "same plan"
 = same status and code with different numbers; anything else is a different plan.
 
-What the log does not hold, and so can explain a difference: the start's mean pose error (taken
-as zero), the off-diagonal terms of Sigma0, a goal changed in flight (the world's goal is used),
-and the onboard wall-clock deadline (the replay has only the expansion budget).
+The start's mean pose error and the whole of Sigma0 come from start_pose_error and sigma0 (logs from
+before they were recorded: zero and diag(sigma0_diag)).  What the log does not hold, and so can explain a
+difference: a goal changed in flight (the world's goal is used) and the onboard wall-clock deadline (the
+replay has only the expansion budget).
 """
 
 from __future__ import annotations
@@ -112,10 +113,27 @@ def _explain(logged: dict[str, Any], status: str, code: str, cost: float, p_hit:
         else:
             why.append(f"{first}: equal cost, a tie broken differently")
     elif not (_close(_num(logged["cost_s"]), cost) and _close(_num(logged["p_hit"]), p_hit)):
+        full = len(logged.get("sigma0") or ()) == 36 and len(logged.get("start_pose_error") or ()) == 3
+        cause = ("the planner differs (software version or a cache-dependent cell of the linearisation)" if full else
+                 "the start error statistics differ (this log keeps only the diagonal of Sigma0 and not the mean "
+                 "pose error at the start; logs from this version keep both)")
         why.append(f"same maneuvers, different cost/P(hit) ({_num(logged['cost_s']):.6f} s / {_num(logged['p_hit']):.3g} "
-                   f"logged, {cost:.6f} s / {p_hit:.3g} replayed): the start error statistics differ (the log keeps "
-                   "only the diagonal of Sigma0 and not the mean pose error at the start)")
+                   f"logged, {cost:.6f} s / {p_hit:.3g} replayed): {cause}")
     return why
+
+
+def _start_statistics(d: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Sigma0 and the mean pose error at the start of a logged request: the full covariance and pose error
+    when the log has them (sigma0, start_pose_error), else diag(sigma0_diag) and zero (older logs)."""
+    full = [_num(v) for v in d.get("sigma0") or []]
+    if len(full) == 36 and all(math.isfinite(v) for v in full):
+        sigma0 = np.array(full).reshape(6, 6)
+    else:
+        diag = [_num(v) for v in d.get("sigma0_diag") or []]
+        sigma0 = np.diag(diag) if len(diag) == 6 and all(math.isfinite(v) for v in diag) else np.zeros((6, 6))
+    pose = [_num(v) for v in d.get("start_pose_error") or []]
+    ebar_pose0 = np.array(pose) if len(pose) == 3 and all(math.isfinite(v) for v in pose) else np.zeros(3)
+    return sigma0, ebar_pose0
 
 
 def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 20000, progress: bool = False,
@@ -142,8 +160,7 @@ def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 2000
         d = item["result"]
         pose = Pose(_num(d["start_x_m"]), _num(d["start_y_m"]), _num(d["start_heading_rad"]))
         nu0 = np.array([_num(d["start_u_mps"]), _num(d["start_v_mps"]), _num(d["start_r_radps"])])
-        diag = [_num(v) for v in d.get("sigma0_diag") or []]
-        sigma0 = np.diag(diag) if len(diag) == 6 and all(math.isfinite(v) for v in diag) else np.zeros((6, 6))
+        sigma0, ebar_pose0 = _start_statistics(d)
         row: dict[str, Any] = {"request_id": int(d["request_id"]), "reason": d["reason"],
                                "logged": {"status": d["status"] or "failed", "code": d["code"],
                                           "cost_s": d["cost_s"], "p_hit": d["p_hit"], "iterations": d["iterations"]}}
@@ -153,7 +170,7 @@ def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 2000
             rows.append(row)
             continue
         t0_abs = (d["adopt_at_ns"] if d["adopt_at_ns"] >= 0 else item["t_request_ns"]) * 1e-9
-        res = planner.plan(world.with_start(pose), initial_state(nu0, np.zeros(3), sigma0), t0_abs=t0_abs,
+        res = planner.plan(world.with_start(pose), initial_state(nu0, ebar_pose0, sigma0), t0_abs=t0_abs,
                            budget=Budget(max_expansions))
         code = res.plan.code() if res.plan is not None else ""
         letters = [m.letter for m in res.plan.maneuvers] if res.plan is not None else []
