@@ -5,7 +5,9 @@ Run: python bench/bench_loop.py [--sim-s 3600] [--rt-s 60] [--skip-lockstep] [--
 1. Lockstep: the unchanged Autopilot (20 Hz, EKF on GNSS/compass/gyro, executor, allocation, failsafes,
    in-line planner) flies a patrol of four goals in open water with the paper's regular waves on a
    SimClock against VesselSim (200 Hz plant) for `--sim-s` simulated seconds (default: one hour).
-   Prints simulated seconds per wall second and per CPU second of this process (target >= 300x).
+   Prints simulated seconds per wall second and per CPU second of this process (target >= 300x); then the
+   same patrol recorded to MCAP with the lockstep's inline Recorder (every cycle, plan and status, as
+   `sim lockstep --log` writes), and the log's size.
 2. Real time: the same loop at 50 Hz on MonotonicClock, the planner in its worker process
    (ProcessReplanner) asked to replan every second, for `--rt-s` seconds.  Prints the p99 and max of the
    control cycle's compute time over every cycle and the share of deadline misses (targets: p99 <= 5 ms,
@@ -15,7 +17,9 @@ Run: python bench/bench_loop.py [--sim-s 3600] [--rt-s 60] [--skip-lockstep] [--
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -45,9 +49,9 @@ def open_water() -> Scenario:
     return Scenario("patrol", "<bench>", world, v, (0.0, 0.0, 0.0))
 
 
-def bench_lockstep(sim_s: float) -> None:
+def bench_lockstep(sim_s: float, record: Path | None = None) -> float:
     sc = open_water()
-    m = build_mission(sc, waves_config("paper", 1), 1, config=sil_config(risk_budget=0.5))
+    m = build_mission(sc, waves_config("paper", 1), 1, config=sil_config(risk_budget=0.5), record_path=record)
     ap, gcs = m.autopilot, m.gcs
     leg = 0
     t_wall, t_cpu = time.perf_counter(), time.process_time()
@@ -62,11 +66,15 @@ def bench_lockstep(sim_s: float) -> None:
             now_s = t * 1e-9
             gcs.script.extend([(now_s, GoalCommand(0, x, y)), (now_s, SetModeCommand(0, VehicleMode.AUTO))])
             ap._goal_reached = False
-    wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
     ap.stop()
-    print(f"lockstep: {sim_s:.0f} s simulated ({ap.cycle} cycles at "
+    if m.recorder is not None:
+        m.recorder.close()
+    wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
+    what = "lockstep" if record is None else f"lockstep recorded ({record.stat().st_size / 2**20:.1f} MiB of MCAP)"
+    print(f"{what}: {sim_s:.0f} s simulated ({ap.cycle} cycles at "
           f"{ap.cfg.loop.rate_hz:g} Hz, {leg} goals reached, {ap.plans_adopted} plans adopted) in {wall:.1f} s wall "
           f"= {sim_s / wall:.0f}x real time [CPU {cpu:.1f} s: {sim_s / cpu:.0f}x] (target >= 300x)")
+    return wall
 
 
 class _SinceStart:
@@ -124,7 +132,10 @@ def main() -> None:
     args = ap.parse_args()
     limit_blas_threads(1)
     if not args.skip_lockstep:
-        bench_lockstep(args.sim_s)
+        bare = bench_lockstep(args.sim_s)
+        with tempfile.TemporaryDirectory() as tmp:
+            recorded = bench_lockstep(args.sim_s, Path(tmp) / "patrol.mcap")
+        print(f"recording costs {100 * (recorded / bare - 1):+.0f} % wall time in lockstep")
     if not args.skip_realtime:
         bench_realtime(args.rt_s)
 
