@@ -222,8 +222,9 @@ def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: 
     ekf = StateEstimator.from_config(scenario.vessel, estimator) if estimator is not None else None
     ap = Autopilot(scenario.vessel, w, clock, thr, st, gcs, rp, rec, config or sil_config(), trims=trims, estimator=ekf)
     if rec is not None:
-        rec.add_config({"scenario": scenario.name, "seed": seed, "sim": repr(sim_cfg),   # the planner's vessel, for replay
-                        "vessel": dataclasses.asdict(trims.cfg)}, "lockstep")
+        # the planner's vessel (for replay) and the loop's [loop] table (rate and budget for the summary)
+        rec.add_config({"scenario": scenario.name, "seed": seed, "sim": repr(sim_cfg),
+                        "vessel": dataclasses.asdict(trims.cfg), "loop": dataclasses.asdict(ap.cfg.loop)}, "lockstep")
         rec.add_metadata(WORLD_METADATA, world_metadata(w))   # the log stands alone for the log tools
         rec.start()
     return Mission(clock, sim, thr, st, gcs, rp, ap, rec)

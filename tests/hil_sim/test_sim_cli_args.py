@@ -60,6 +60,7 @@ def test_lockstep_log_records_the_mission_and_the_same_seed_gives_the_same_file(
     assert "80 cycles" in summary
     # the log records its world (metadata riskpilot.world): goal and clearance without --scenario
     assert "goal (4.5, 0) r 0.2 m: NOT reached" in summary and "minimum hull clearance" in summary
+    assert "overruns 0 (budget 25 ms)" in summary          # and its [loop] table: the 20 Hz loop's budget
     # a directory gets a new numbered file each run
     assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--log", str(tmp_path / "logs")]) == 1
     assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--log", str(tmp_path / "logs")]) == 1
