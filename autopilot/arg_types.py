@@ -1,4 +1,4 @@
-"""argparse value types of the command lines (simulator, log tools, demo): a value that makes no sense is a
+"""argparse value types of every command line (planner, service, simulator, log tools, demo): a meaningless value is a
 usage error naming the option, before anything runs.  Here because every command package may import
 autopilot (ARCHITECTURE.md's dependency rule); no I/O."""
 
@@ -9,8 +9,8 @@ import math
 from collections.abc import Callable
 
 
-def whole(minimum: int) -> Callable[[str], int]:
-    """A whole number >= `minimum`."""
+def whole(minimum: int, maximum: int | None = None) -> Callable[[str], int]:
+    """A whole number >= `minimum` (and <= `maximum` when given)."""
     def parse(text: str) -> int:
         try:
             v = int(text)
@@ -18,6 +18,8 @@ def whole(minimum: int) -> Callable[[str], int]:
             raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
         if v < minimum:
             raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {v}")
+        if maximum is not None and v > maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum}, got {v}")
         return v
     return parse
 
@@ -39,5 +41,7 @@ def finite(what: str, unit: str, minimum: float, strict: bool) -> Callable[[str]
 
 positive_int = whole(1)
 seed = whole(0)                                           # random seeds: 0 and up
+seed32 = whole(0, 2**32 - 1)                              # seeds the simulator's config also takes (sim.seed)
 positive_seconds = finite("duration", "s", 0.0, strict=True)
+seconds = finite("duration", "s", 0.0, strict=False)     # 0 allowed (e.g. 'until stopped')
 metres = finite("distance", "m", 0.0, strict=False)

@@ -22,13 +22,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import signal
 import sys
 import threading
 from dataclasses import replace
 from typing import Any
 
+from autopilot.arg_types import seconds, seed32
 from autopilot.clock import Clock, MonotonicClock
 from autopilot.messages import ThrusterFault
 from drivers.can_thruster import CanThrusterDevice
@@ -301,10 +301,6 @@ class HilRunner:
 
 def cmd_hil(args: argparse.Namespace) -> int:
     cfg = load_hil_config(args.config)
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= 0):
-        raise ConfigError(f"--duration must be a number of seconds >= 0, got {args.duration!r}")
-    if args.seed is not None and not (0 <= args.seed < 2**32):
-        raise ConfigError(f"--seed must be in [0, 2^32), got {args.seed}")
     runner = HilRunner(cfg, duration_s=args.duration, seed=args.seed, truth_log=args.truth_log)
 
     def on_signal(signum: int, frame: Any) -> None:
@@ -346,9 +342,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                        description="Run the simulated vessel in real time against a running service, over the "
                                    "wires the boat uses (see docs/hil.md).  SIGTERM/SIGINT stop it.")
     p.add_argument("--config", required=True, help="vessel config with [sim], [sim.hil], [drivers], [mavlink], [can]")
-    p.add_argument("--duration", type=float, default=None, help="seconds to run (default: sim.hil.duration_s; "
-                                                                "0: until stopped)")
-    p.add_argument("--seed", type=int, default=None, help="seed of waves, sensors and noise (default: sim.seed)")
+    p.add_argument("--duration", type=seconds, default=None, help="seconds to run (default: sim.hil.duration_s; "
+                                                                  "0: until stopped)")
+    p.add_argument("--seed", type=seed32, default=None, help="seed of waves, sensors and noise (default: sim.seed)")
     p.add_argument("--truth-log", default=None, metavar="FILE",
                    help="write the true state as CSV (default: sim.hil.truth_log)")
     p.add_argument("--control-stdin", action="store_true",

@@ -8,7 +8,7 @@ import argparse
 import json
 from pathlib import Path
 
-from autopilot.arg_types import positive_seconds
+from autopilot.arg_types import positive_seconds, seed32
 from autopilot.scenario_args import add_start_goal_options, load_scenario_for
 from hil_sim.lockstep import run_mission, waves_config
 from planner.errors import RiskpilotError
@@ -57,7 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                        description="Software in the loop: the unchanged autopilot on a simulated clock flies the "
                                    "scenario in the nonlinear simulator with waves and sensors; deterministic.")
     p.add_argument("scenario", help="scenario TOML file, or a built-in name (two-islands, harbour)")
-    p.add_argument("--seed", type=int, default=1, help="seed of waves, sensors and plant noise (default 1)")
+    p.add_argument("--seed", type=seed32, default=1, help="seed of waves, sensors and plant noise (default 1)")
     p.add_argument("--waves", default="paper", help="'paper' (regular 2.4 Hz, 2 cm), 'none', or a disturbance file")
     p.add_argument("--max-time", type=positive_seconds, default=None, help="stop after this much simulated time (s)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

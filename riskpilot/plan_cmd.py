@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.arg_types import positive_seconds
 from autopilot.clock import MonotonicClock
 from autopilot.scenario import Scenario, load_scenario
 from autopilot.scenario_args import add_start_goal_options, load_scenario_for
@@ -63,8 +64,6 @@ def run_planner(scenario_ref: str | Scenario, no_risk: bool, record_tree: bool =
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    if args.deadline is not None and not args.deadline > 0.0:
-        raise RiskpilotError(f"--deadline {args.deadline:g}: the planning deadline must be a positive number of seconds")
     if args.plot is not None and not str(args.plot).lower().endswith(".png"):
         raise RiskpilotError(f"--plot {args.plot}: the plot is written as PNG, give a file name ending in .png")
     if args.plot is not None and not Path(args.plot).resolve().parent.is_dir():
@@ -107,6 +106,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--no-risk", action="store_true", help="plan for duration alone")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="draw obstacles, waypoints, search tree, plan and envelopes")
-    p.add_argument("--deadline", type=float, default=None, metavar="S", help="planning deadline in seconds")
+    p.add_argument("--deadline", type=positive_seconds, default=None, metavar="S", help="planning deadline in seconds")
     add_start_goal_options(p)
     p.set_defaults(func=cmd_plan)

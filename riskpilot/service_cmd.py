@@ -8,17 +8,14 @@ exit status 2 (riskpilot.cli); SIGTERM / SIGINT stop it cleanly with exit status
 from __future__ import annotations
 
 import argparse
-import math
 
-from planner.errors import ConfigError
+from autopilot.arg_types import positive_seconds
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     from riskpilot.service import Service
     from riskpilot.service_config import load_service_config
 
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise ConfigError(f"--duration must be a number of seconds > 0, got {args.duration!r}")
     cfg = load_service_config(args.config, scenario=args.scenario, log_dir=args.log_dir)
     return Service(cfg, duration_s=args.duration).run()
 
@@ -35,6 +32,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "overrides [mission] scenario")
     p.add_argument("--log-dir", default=None, metavar="DIR",
                    help="MCAP log directory (default: $LOGS_DIRECTORY, else [logging] dir)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
+    p.add_argument("--duration", type=positive_seconds, default=None, metavar="S",
                    help="stop cleanly after this many seconds (default: run until SIGTERM/SIGINT)")
     p.set_defaults(func=cmd_run)

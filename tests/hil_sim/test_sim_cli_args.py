@@ -22,6 +22,12 @@ HIL_CONFIG = Path(__file__).resolve().parents[2] / "deploy" / "hil.toml"
     (["calibrate", "--runs", "x"], "--runs: expected a whole number, got 'x'"),
     (["demo", "--realtime", "--timeout", "-5"], "--timeout: must be a finite duration > 0 s"),
     (["demo", "--seed", "-1"], "--seed: must be at least 0, got -1"),
+    (["plan", "two-islands", "--deadline", "0"], "--deadline: must be a finite duration > 0 s, got 0"),
+    (["plan", "two-islands", "--deadline", "nan"], "--deadline: must be a finite duration > 0 s, got nan"),
+    (["sim", "lockstep", "two-islands", "--seed", "-1"], "--seed: must be at least 0, got -1"),
+    (["sim", "hil", "--config", str(HIL_CONFIG), "--duration", "nan"], "--duration: must be a finite duration >= 0 s"),
+    (["sim", "hil", "--config", str(HIL_CONFIG), "--seed", "-3"], "--seed: must be at least 0, got -3"),
+    (["sim", "hil", "--config", str(HIL_CONFIG), "--seed", "4294967296"], "--seed: must be at most 4294967295"),
 ])
 def test_a_meaningless_option_value_is_a_usage_error(args: list[str], fragment: str, capsys) -> None:
     with pytest.raises(SystemExit) as info:
@@ -29,17 +35,6 @@ def test_a_meaningless_option_value_is_a_usage_error(args: list[str], fragment: 
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert fragment in err and "Traceback" not in err
-
-
-@pytest.mark.parametrize(("args", "fragment"), [
-    (["--duration", "nan"], "--duration must be a number of seconds >= 0, got nan"),
-    (["--seed", "-3"], "--seed must be in [0, 2^32), got -3"),
-])
-def test_sim_hil_refuses_a_meaningless_duration_or_seed_in_one_line(args: list[str], fragment: str, capsys) -> None:
-    """(sim hil checks them after reading its config, before anything starts.)"""
-    assert main(["sim", "hil", "--config", str(HIL_CONFIG), *args]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and fragment in err[0], err
 
 
 def test_a_short_lockstep_run_with_a_valid_max_time_stops_there(capsys) -> None:

@@ -112,12 +112,19 @@ def test_bad_config_via_main_is_exit_2_and_one_line(tmp_path: Path, capsys: pyte
     (tmp_path / "unknown.toml").write_text(VESSEL_EXAMPLE.read_text(encoding="utf-8") + "\n[bogus]\nx = 1\n")
     (tmp_path / "logdir").write_text("a file, not a directory")
     cases = [["--config", str(tmp_path / "missing.toml")], ["--config", str(tmp_path / "unknown.toml")],
-             ["--config", str(VESSEL_EXAMPLE), "--log-dir", str(tmp_path / "logdir")],
-             ["--config", str(VESSEL_EXAMPLE), "--duration", "-1"]]
+             ["--config", str(VESSEL_EXAMPLE), "--log-dir", str(tmp_path / "logdir")]]
     for args in cases:
         assert main(["run", *args]) == 2, args
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("riskpilot: error: "), (args, err)
+
+
+def test_a_meaningless_duration_is_a_usage_error(capsys: pytest.CaptureFixture[str]):
+    for value in ("-1", "0", "nan", "soon"):
+        with pytest.raises(SystemExit) as info:
+            main(["run", "--config", str(VESSEL_EXAMPLE), "--duration", value])
+        err = capsys.readouterr().err
+        assert info.value.code == 2 and "argument --duration:" in err and "Traceback" not in err, (value, err)
 
 
 def test_bad_config_process_exit_2_one_line_no_traceback(tmp_path: Path):
