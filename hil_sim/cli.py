@@ -26,7 +26,7 @@ def plan_for(scenario: Any, trims: TrimLibrary, code: str | None, no_risk: bool)
     world = scenario.world
     wps = waypoint_library(world, trims.cfg.planner.waypoint_buffer_m)
     if code is not None:
-        return parse_plan(code, trims, world.start, wps), {}
+        return parse_plan(code, trims, world.start, wps, goal_heading_rad=world.goal.heading_rad), {}
     try:
         from planner.search import plan_scenario
     except ModuleNotFoundError:

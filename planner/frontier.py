@@ -45,15 +45,17 @@ class Node:
 
 
 class Child:
-    """An extension of a pose, queued unbuilt: a fixed trim (`letter`), or entry `i` of the pose's
+    """An extension of a pose, queued unbuilt: a fixed trim (`letter`), the arrival alignment with the
+    turn in place `letter` for `align_s` seconds onto the goal heading, or entry `i` of the pose's
     waypoint fan (waypoint `wp` at (wx, wy), aligning turn `turn`).  Once popped it keeps its maneuvers
     and whether their reference is clear of the static map, so that a replan reaching the same pose
     (children are cached per pose, Tables.children) does not redo them."""
 
-    __slots__ = ("letter", "fan", "i", "wp", "wx", "wy", "turn", "ms", "clear")
+    __slots__ = ("letter", "fan", "i", "wp", "wx", "wy", "turn", "ms", "clear", "align_s")
 
     def __init__(self, letter: str | None, fan: WaypointFan | None = None, i: int = 0, wp: int = -1,
-                 wx: float = 0.0, wy: float = 0.0, turn: TrimDesign | None = None) -> None:
+                 wx: float = 0.0, wy: float = 0.0, turn: TrimDesign | None = None,
+                 align_s: float | None = None) -> None:
         self.letter = letter
         self.fan = fan
         self.i = i
@@ -61,12 +63,16 @@ class Child:
         self.wx = wx
         self.wy = wy
         self.turn = turn
+        self.align_s = align_s
         self.ms: tuple[Maneuver, ...] | None = None
         self.clear: bool | None = None
 
     def maneuvers(self, trims: TrimLibrary, start: Pose, T_trim: float) -> tuple[Maneuver, ...]:
         if self.ms is None:
-            if self.letter is not None:
+            if self.letter is not None and self.align_s is not None:
+                # the arrival alignment: make_alignment's maneuver, its duration computed when it was queued
+                self.ms = (make_trim(trims[self.letter], start, self.align_s, kind="align"),)
+            elif self.letter is not None:
                 self.ms = (make_trim(trims[self.letter], start, T_trim),)
             else:
                 assert self.fan is not None and self.turn is not None

@@ -1,4 +1,5 @@
-"""Maneuvers of the maneuver automaton (paper III): fixed trims, aligning turns, waypoint legs. Pure.
+"""Maneuvers of the maneuver automaton (paper III): fixed trims, aligning turns, waypoint legs, and the
+arrival alignment onto a goal heading. Pure.
 
 Reference kinematics inside a trim with constant body velocity (u, v, r), from pose (p, psi):
     theta = r tau,  p(tau) = p + R(psi) (1/r) [[sin th, cos th - 1], [1 - cos th, sin th]] [u, v]
@@ -69,7 +70,8 @@ class Maneuver:
     """One maneuver of a plan: a trim flown for `duration_s` from `start`, ending by `termination`.
 
     kind: 'trim' (fixed duration from the library), 'turn' (aligning turn of computed duration
-    before a waypoint leg), 'leg' (straight at U to a waypoint's crossing line).
+    before a waypoint leg), 'leg' (straight at U to a waypoint's crossing line), 'align' (turn in
+    place of computed duration onto the goal heading on arrival, make_alignment).
     """
 
     kind: str
@@ -98,6 +100,29 @@ def make_trim(trim: TrimDesign, start: Pose, duration_s: float, kind: str = "tri
     end = advance(start, nu, duration_s)
     term = HEADING if nu[0] == 0.0 and nu[2] != 0.0 else TIME
     return Maneuver(kind, trim.letter, duration_s, start, end, term, nu)
+
+
+ALIGN_TRIMS = ("d", "f")   # the turns in place that align on the goal heading on arrival
+MIN_ALIGN_S = 1e-6         # an alignment shorter than this is not made (the heading is already there)
+
+
+def alignment_duration(trim: TrimDesign, psi0_rad: float, heading_rad: float) -> float:
+    """Time for the turn in place `trim` (r_r != 0) to turn from psi0 onto `heading` (mod 2 pi), in
+    [0, 2 pi / |r_r|)."""
+    r = float(trim.nu_r[2])
+    period = 2.0 * math.pi / abs(r)
+    tau = ((heading_rad - psi0_rad) / r) % period
+    return 0.0 if tau >= period - MIN_ALIGN_S else tau
+
+
+def make_alignment(trim: TrimDesign, start: Pose, heading_rad: float) -> Maneuver | None:
+    """The arrival alignment: the turn in place `trim` ('d' or 'f') from `start` for the time that ends
+    it on `heading_rad`, as make_trim builds it (kind 'align', HEADING termination); None when that
+    time is below MIN_ALIGN_S."""
+    tau = alignment_duration(trim, start.psi_rad, heading_rad)
+    if tau < MIN_ALIGN_S:
+        return None
+    return make_trim(trim, start, tau, kind="align")
 
 
 @dataclass(frozen=True)

@@ -1,13 +1,23 @@
 """Plan representation (paper III): maneuver list plus the code string, e.g. 'c(cw)c(aw)'. Pure.
 
-Grammar: a letter a-i is a fixed trim of the library's duration; '(' T 'w' [N] ')' is a waypoint
-maneuver: an aligning turn with trim T, then a straight leg at U to waypoint N of the waypoint
-library (N omitted: the goal).  `Plan.code()` writes indices except for the goal, so that the
-string parses back to the same plan; `Plan.paper_code()` drops them, as the paper prints plans.
+Grammar:
+
+    plan      = { trim | waypoint } [ alignment ]
+    trim      = 'a' .. 'i'                    a fixed trim of the library's duration
+    waypoint  = '(' T 'w' [ N ] ')'           an aligning turn with trim T (a, c, d, f, g or i), then a
+                                              straight leg at U to waypoint N of the waypoint library
+                                              (N omitted: the goal)
+    alignment = '[' ( 'd' | 'f' ) ']'         the arrival alignment: a turn in place with d or f onto the
+                                              goal heading (its duration follows from the pose and the
+                                              heading, so parsing it needs the goal heading)
+
+`Plan.code()` writes indices except for the goal, so that the string parses back to the same plan;
+`Plan.paper_code()` drops them, as the paper prints plans (an alignment prints as in the code).
 """
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 
@@ -15,14 +25,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.errors import PlanParseError
-from planner.maneuvers import Maneuver, make_trim, make_waypoint_maneuver
+from planner.maneuvers import ALIGN_TRIMS, Maneuver, make_alignment, make_trim, make_waypoint_maneuver
 from planner.trims import TrimLibrary
 from planner.vessel import TRIM_LETTERS
 from planner.world import Pose
 
 FloatArray = NDArray[np.float64]
 
-_TOKEN = re.compile(r"\s*(?:(?P<trim>[a-i])|\((?P<turn>[a-i])w(?P<idx>\d*)\))")
+_TOKEN = re.compile(r"\s*(?:(?P<trim>[a-i])|\((?P<turn>[a-i])w(?P<idx>\d*)\)|\[(?P<align>[a-i])\])")
 
 
 @dataclass(frozen=True)
@@ -39,6 +49,8 @@ class Plan:
         for m in self.maneuvers:
             if m.kind == "trim":
                 out.append(m.letter)
+            elif m.kind == "align":
+                out.append("[" + m.letter + "]")
             elif m.kind == "turn":
                 out.append("(" + m.letter)
             else:
@@ -71,8 +83,10 @@ class Plan:
 
 
 def parse_plan(code: str, trims: TrimLibrary, start: Pose, waypoints: FloatArray | None = None,
-               goal_index: int | None = None, trim_duration_s: float | None = None) -> Plan:
-    """Build the maneuvers of `code` from `start`; raise PlanParseError naming what is wrong."""
+               goal_index: int | None = None, trim_duration_s: float | None = None,
+               goal_heading_rad: float = math.nan) -> Plan:
+    """Build the maneuvers of `code` from `start`; raise PlanParseError naming what is wrong.
+    `goal_heading_rad` (NaN: the goal has none) is what an arrival alignment '[d]' / '[f]' turns onto."""
     text = code.strip()
     if not text:
         raise PlanParseError("the plan code is empty (expected letters a-i and waypoint maneuvers like '(cw)')")
@@ -88,8 +102,26 @@ def parse_plan(code: str, trims: TrimLibrary, start: Pose, waypoints: FloatArray
             bad = text[pos:].strip()[:12]
             raise PlanParseError(
                 f"plan code {code!r}: cannot read {bad!r} at position {pos} "
-                f"(expected a trim letter from '{TRIM_LETTERS}' or a waypoint maneuver like '(cw)' or '(aw3)')")
+                f"(expected a trim letter from '{TRIM_LETTERS}', a waypoint maneuver like '(cw)' or '(aw3)', "
+                f"or an arrival alignment '[d]' or '[f]')")
         pos = match.end()
+        if match.group("align"):
+            letter = match.group("align")
+            if letter not in ALIGN_TRIMS:
+                raise PlanParseError(f"plan code {code!r}: '[{letter}]' is not an arrival alignment "
+                                     f"(only the turns in place '[d]' and '[f]' are)")
+            if math.isnan(goal_heading_rad):
+                raise PlanParseError(f"plan code {code!r}: '[{letter}]' turns onto the goal heading, "
+                                     "and this goal has no heading")
+            if pos < len(text.rstrip()):
+                raise PlanParseError(f"plan code {code!r}: the arrival alignment '[{letter}]' must end the plan")
+            al = make_alignment(trims[letter], pose, goal_heading_rad)
+            if al is None:
+                raise PlanParseError(f"plan code {code!r}: '[{letter}]' has nothing to turn, the heading "
+                                     f"{math.degrees(pose.psi_rad):.1f} deg is already the goal's")
+            ms.append(al)
+            pose = al.end
+            continue
         if match.group("trim"):
             m = make_trim(trims[match.group("trim")], pose, T)
             ms.append(m)

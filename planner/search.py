@@ -10,6 +10,12 @@ f = g + h.  Since every bound is below the true f, the first
 evaluated plan popped that ends in the goal region is optimal within the maneuver framework, as
 in the paper.  Ties in f break towards more plan duration (deeper, more progress), then on the
 insertion counter, so the search is deterministic.
+
+A goal with a heading (Goal.heading_rad) is reached on that heading within its tolerance: a node
+that ends in the goal circle off heading is expanded as any other and also gets the arrival
+alignments, turns in place with 'd' and 'f' onto the heading (planner.maneuvers.make_alignment),
+queued with the bound h = 0 and evaluated like every child.  The heuristic ignores the heading, so
+it stays admissible and the first plan popped in the goal is still the optimum of the framework.
 """
 
 from __future__ import annotations
@@ -24,15 +30,24 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.frontier import MAX_CACHED_CHILDREN, Child, Node, Tables
+from planner.geometry import wrap_pi
 from planner.heuristic import Heuristic
-from planner.maneuvers import Maneuver, TurnCircle, displacement, waypoint_fan
+from planner.maneuvers import (
+    ALIGN_TRIMS,
+    MIN_ALIGN_S,
+    Maneuver,
+    TurnCircle,
+    alignment_duration,
+    displacement,
+    waypoint_fan,
+)
 from planner.plan import Plan
 from planner.progress import progress_bound
 from planner.reference_check import reference_clear
 from planner.risk import PlanRisk, StatState, evaluate_plan, initial_state, propagate_maneuver
 from planner.trims import TrimLibrary
 from planner.waypoints import waypoint_library
-from planner.world import ClearanceField, Pose, World
+from planner.world import ClearanceField, Goal, Pose, World
 
 FloatArray = NDArray[np.float64]
 
@@ -218,6 +233,13 @@ class Planner:
                     k = fan.target[i]
                     child = Child(None, fan, i, k, wx[k], wy[k], turns[fan.turn[i]])
                     out.append((fan.tau[i] + leg_m / u_leg, h_wp[k], child))
+        goal = world.goal
+        if goal.has_heading and _in_circle(pose, goal) and not _on_heading(psi, goal):
+            # in the goal circle but off its heading: the arrival alignments too, which end in the goal (h = 0)
+            for ch in ALIGN_TRIMS:
+                tau = alignment_duration(self.trims[ch], psi, goal.heading_rad)
+                if tau >= MIN_ALIGN_S:
+                    out.append((tau, 0.0, Child(ch, align_s=tau)))
         if tables.n_children > MAX_CACHED_CHILDREN:
             tables.children.clear()
             tables.n_children = 0
@@ -298,7 +320,9 @@ class _Search:
             self.tree.append(ms)
         self.counter += 1
         # a leg ends on its waypoint, where the heuristic is known
-        h = self.tables.h_wp[child.wp] if child.letter is None else self.tables.h(node.end)
+        # (an arrival alignment ends in the goal: h = 0)
+        h = self.tables.h_wp[child.wp] if child.letter is None else 0.0 if child.align_s is not None \
+            else self.tables.h(node.end)
         # f = (T + h) / surv^w: the final cost is T_final / surv_final^w with T_final >= T + h and
         # surv_final <= surv, so this bound is admissible and tighter than g + h
         eps_h = self.eps_h
@@ -347,8 +371,18 @@ class _Search:
         self.generated += len(exts)
 
 
+def _in_circle(p: Pose, goal: Goal) -> bool:
+    return math.hypot(p.x_m - goal.x_m, p.y_m - goal.y_m) <= goal.radius_m + 1e-9
+
+
+def _on_heading(psi: float, goal: Goal) -> bool:
+    """Within the goal's heading tolerance (a goal without a heading: always)."""
+    return not goal.has_heading or abs(wrap_pi(psi - goal.heading_rad)) <= goal.heading_tol_rad
+
+
 def _in_goal(p: Pose, world: World) -> bool:
-    return math.hypot(p.x_m - world.goal.x_m, p.y_m - world.goal.y_m) <= world.goal.radius_m + 1e-9
+    """The goal test: in the goal circle, and on the goal heading within its tolerance when it has one."""
+    return _in_circle(p, world.goal) and _on_heading(p.psi_rad, world.goal)
 
 
 def _goal_reachable(world: World) -> bool:

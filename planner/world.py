@@ -27,9 +27,25 @@ class Pose:
 
 @dataclass(frozen=True)
 class Goal:
+    """The goal region: a circle (m), and optionally the heading to arrive on (rad, clockwise from north)
+    within `heading_tol_rad`; NaN heading: any.
+
+    A NaN heading is stored as the one object `math.nan`, so that two goals without a heading compare
+    (and hash) equal whatever NaN they were given."""
+
     x_m: float
     y_m: float
     radius_m: float
+    heading_rad: float = math.nan
+    heading_tol_rad: float = math.radians(10.0)
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.heading_rad) and self.heading_rad is not math.nan:
+            object.__setattr__(self, "heading_rad", math.nan)
+
+    @property
+    def has_heading(self) -> bool:
+        return not math.isnan(self.heading_rad)
 
     def xy(self) -> FloatArray:
         return np.array([self.x_m, self.y_m])
