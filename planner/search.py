@@ -13,8 +13,9 @@ insertion counter, so the search is deterministic.
 
 A goal with a heading (Goal.heading_rad) is reached on that heading within its tolerance: a node
 that ends in the goal circle off heading is expanded as any other and also gets the arrival
-alignments, turns in place with 'd' and 'f' onto the heading (planner.maneuvers.make_alignment),
-queued with the bound h = 0 and evaluated like every child.  The heuristic ignores the heading, so
+alignments, turns in place with 'd' and 'f' onto the heading (planner.maneuvers.make_alignment)
+whose reference stays in the goal circle, queued with the bound h = 0 and evaluated like every
+child; an alignment ends its plan.  The heuristic ignores the heading, so
 it stays admissible and the first plan popped in the goal is still the optimum of the framework.
 """
 
@@ -37,6 +38,7 @@ from planner.maneuvers import (
     MIN_ALIGN_S,
     Maneuver,
     TurnCircle,
+    advance,
     alignment_duration,
     displacement,
     waypoint_fan,
@@ -235,10 +237,13 @@ class Planner:
                     out.append((fan.tau[i] + leg_m / u_leg, h_wp[k], child))
         goal = world.goal
         if goal.has_heading and _in_circle(pose, goal) and not _on_heading(psi, goal):
-            # in the goal circle but off its heading: the arrival alignments too, which end in the goal (h = 0)
+            # in the goal circle but off its heading: the arrival alignments too.  A turn in place still
+            # moves the reference (its sway: a small circle), so one that would leave the goal circle is
+            # not made; the others end in the goal (h = 0) and so end the plan
             for ch in ALIGN_TRIMS:
-                tau = alignment_duration(self.trims[ch], psi, goal.heading_rad)
-                if tau >= MIN_ALIGN_S:
+                trim = self.trims[ch]
+                tau = alignment_duration(trim, psi, goal.heading_rad)
+                if tau >= MIN_ALIGN_S and _in_circle(advance(pose, trim.nu_r, tau), goal):
                     out.append((tau, 0.0, Child(ch, align_s=tau)))
         if tables.n_children > MAX_CACHED_CHILDREN:
             tables.children.clear()

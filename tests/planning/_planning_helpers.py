@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.maneuvers import Maneuver, make_trim, make_waypoint_maneuver
+from planner.maneuvers import Maneuver, make_alignment, make_trim, make_waypoint_maneuver
 from planner.risk import StatState, initial_state, propagate_maneuver
 from planner.search import Planner
 from planner.waypoints import waypoint_library
@@ -18,9 +18,20 @@ from planner.world import Pose, World
 GOAL_EPS = 1e-9
 
 
-def in_goal(p: Pose, world: World) -> bool:
-    """The planner's goal test (planner.search._in_goal), restated."""
+def in_circle(p: Pose, world: World) -> bool:
     return math.hypot(p.x_m - world.goal.x_m, p.y_m - world.goal.y_m) <= world.goal.radius_m + GOAL_EPS
+
+
+def in_goal(p: Pose, world: World) -> bool:
+    """The planner's goal test (planner.search._in_goal), restated: in the circle, and on the goal heading
+    within its tolerance when the goal has one."""
+    g = world.goal
+    if not in_circle(p, world):
+        return False
+    if math.isnan(g.heading_rad):
+        return True
+    off = (p.psi_rad - g.heading_rad + math.pi) % (2.0 * math.pi) - math.pi
+    return abs(off) <= g.heading_tol_rad
 
 
 @dataclass
@@ -35,8 +46,9 @@ class Best:
 def exhaustive(planner: Planner, world: World, depth: int, no_risk: bool = False,
                start: StatState | None = None, t0_abs: float = 0.0) -> Best:
     """Minimum cost over every maneuver sequence of at most `depth` extensions (each a fixed trim of
-    cfg.trims or a waypoint maneuver with an aligning turn of cfg.turn_trims) whose nominal reference
-    is clear and that ends in the goal region.  Cost T / surv^w (risk) or T (no_risk).
+    cfg.trims or a waypoint maneuver with an aligning turn of cfg.turn_trims, and with a goal heading,
+    in the goal circle off heading, the arrival alignments 'd' and 'f' that end in the circle) whose
+    nominal reference is clear and that ends in the goal region.  Cost T / surv^w (risk) or T (no_risk).
 
     Branches are cut only when their duration alone already exceeds the best cost found (every
     cost is >= T, so this loses nothing); the same feasibility rules as the planner apply (nominal
@@ -57,6 +69,11 @@ def exhaustive(planner: Planner, world: World, depth: int, no_risk: bool = False
                 pair = make_waypoint_maneuver(trims[ch], trims["b"], pose, w, i)
                 if pair is not None:
                     out.append(pair)
+        if not math.isnan(world.goal.heading_rad) and in_circle(pose, world) and not in_goal(pose, world):
+            for ch in ("d", "f"):
+                al = make_alignment(trims[ch], pose, world.goal.heading_rad)
+                if al is not None and in_circle(al.end, world):      # an alignment ends its plan
+                    out.append((al,))
         return out
 
     def rec(seq: tuple[Maneuver, ...], pose: Pose, T: float, state: StatState, d: int) -> None:
@@ -87,8 +104,9 @@ def exhaustive(planner: Planner, world: World, depth: int, no_risk: bool = False
 
 
 def plan_depth(maneuvers: tuple[Maneuver, ...]) -> int:
-    """Number of search extensions in a plan: fixed trims plus waypoint maneuvers (turn + leg = one)."""
-    return sum(1 for m in maneuvers if m.kind in ("trim", "leg"))
+    """Number of search extensions in a plan: fixed trims, waypoint maneuvers (turn + leg = one) and the
+    arrival alignment."""
+    return sum(1 for m in maneuvers if m.kind in ("trim", "leg", "align"))
 
 
 # --- geometry for the heuristic upper bound ---------------------------------------------------
