@@ -30,6 +30,10 @@ GOAL_FIELDS = (
     Field("x_m", "m", "goal position north", lo=-MAX_COORD_M, hi=MAX_COORD_M),
     Field("y_m", "m", "goal position east", lo=-MAX_COORD_M, hi=MAX_COORD_M),
     Field("radius_m", "m", "goal region radius", lo=1e-3, hi=1e6),
+    Field("heading_deg", "deg", "heading to arrive on, clockwise from north (absent: any heading)", lo=-720.0,
+          hi=720.0, default=math.nan),
+    Field("heading_tol_deg", "deg", "how far off heading_deg the arrival may be (> 0)", lo=0.0, hi=180.0,
+          default=10.0),
 )
 TOP_KEYS = ("name", "vessel", "start", "goal", "obstacles", "bounds", "planner", "moving_obstacles", "description")
 MAX_MOVING_SPEED_MPS = 100.0  # a moving obstacle faster than this is a typo (ships do under 20 m/s)
@@ -154,6 +158,8 @@ def scenario_from_dict(data: dict[str, Any], source: str, base_dir: Path | None 
     name = _top_level_name(data, source)
     st = parse_table(data["start"], START_FIELDS, source, "start")
     gl = parse_table(data["goal"], GOAL_FIELDS, source, "goal")
+    if gl["heading_tol_deg"] <= 0.0:
+        raise ConfigError(f"{source}: 'goal.heading_tol_deg' must be above 0 deg, got {gl['heading_tol_deg']:g}")
     obstacles = _obstacles(data.get("obstacles", []), source)
     moving = _moving_obstacles(data.get("moving_obstacles", []), source)
     bounds = _bounds(data, source)
@@ -163,11 +169,17 @@ def scenario_from_dict(data: dict[str, Any], source: str, base_dir: Path | None 
     world = World(
         name=name,
         start=Pose(st["x_m"], st["y_m"], math.radians(st["heading_deg"])),
-        goal=Goal(gl["x_m"], gl["y_m"], gl["radius_m"]),
+        goal=goal_of(gl),
         obstacles=tuple(obstacles), bounds=bounds, moving=tuple(moving),
         footprint_radius_m=vessel.hull.footprint_radius_m,
     )
     return Scenario(name, source, world, vessel, (st["u_mps"], st["v_mps"], math.radians(st["r_deg_s"])))
+
+
+def goal_of(gl: dict[str, Any]) -> Goal:
+    """The Goal of a parsed [goal] table (GOAL_FIELDS; heading_deg NaN: any heading)."""
+    return Goal(gl["x_m"], gl["y_m"], gl["radius_m"], math.radians(gl["heading_deg"]),
+                math.radians(gl["heading_tol_deg"]))
 
 
 def load_scenario(ref: str | Path) -> Scenario:

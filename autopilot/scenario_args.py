@@ -13,13 +13,13 @@ import argparse
 import math
 from dataclasses import replace
 
-from autopilot.scenario import GOAL_FIELDS, START_FIELDS, Scenario, load_scenario
+from autopilot.scenario import GOAL_FIELDS, START_FIELDS, Scenario, goal_of, load_scenario
 from planner.errors import ConfigError
 from planner.schema import parse_table
-from planner.world import Goal, Pose
+from planner.world import Pose
 
 START_FORM = "X_M,Y_M,HEADING_DEG[,U_MPS,V_MPS,R_DEG_S]"
-GOAL_FORM = "X_M,Y_M[,RADIUS_M]"
+GOAL_FORM = "X_M,Y_M[,RADIUS_M[,HEADING_DEG]]"
 
 
 def add_start_goal_options(p: argparse.ArgumentParser) -> None:
@@ -31,7 +31,8 @@ def add_start_goal_options(p: argparse.ArgumentParser) -> None:
                         "default at rest. Commas or spaces; write --start=-1,2,90 when a comma list begins with a minus")
     p.add_argument("--goal", default=None, nargs="+", metavar="V",
                    help=f"go here instead of to the scenario's goal: {GOAL_FORM}, i.e. north and east (m), "
-                        "optionally the goal radius (m; default the scenario's)")
+                        "optionally the goal radius (m; default the scenario's) and the heading to arrive on "
+                        "(deg clockwise from north, within the scenario's heading_tol_deg; default any heading)")
 
 
 def _numbers(option: str, given: str | list[str], form: str, sizes: tuple[int, ...]) -> list[float]:
@@ -63,11 +64,12 @@ def with_start_goal(sc: Scenario, start: str | list[str] | None, goal: str | lis
         world = replace(world, start=Pose(st["x_m"], st["y_m"], math.radians(st["heading_deg"])))
         start_nu = (st["u_mps"], st["v_mps"], math.radians(st["r_deg_s"]))
     if goal is not None:
-        values = _numbers("--goal", goal, GOAL_FORM, (2, 3))
+        values = _numbers("--goal", goal, GOAL_FORM, (2, 3, 4))
         if len(values) == 2:
             values.append(world.goal.radius_m)
         gl = parse_table(dict(zip([f.key for f in GOAL_FIELDS], values)), GOAL_FIELDS, "--goal", "goal")
-        world = replace(world, goal=Goal(gl["x_m"], gl["y_m"], gl["radius_m"]))
+        # no heading given: any; the heading tolerance stays the scenario's
+        world = replace(world, goal=replace(goal_of(gl), heading_tol_rad=world.goal.heading_tol_rad))
     if world is sc.world:
         return sc
     return replace(sc, world=world, start_nu=start_nu)

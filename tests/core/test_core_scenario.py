@@ -123,6 +123,11 @@ def test_a_relative_vessel_path_is_resolved_next_to_the_scenario(tmp_path: Path)
     ("heading_deg = 90.0", 'heading_deg = "north"', ["'start.heading_deg'", "number"]),
     ("heading_deg = 90.0", "heading_deg = 900.0", ["'start.heading_deg'", "out of range"]),
     ("radius_m = 0.25", "radius_m = 0.0", ["'goal.radius_m'", "out of range"]),
+    ("radius_m = 0.25", "radius_m = 0.25\nheading_deg = 800.0", ["'goal.heading_deg'", "out of range [-720, 720]"]),
+    ("radius_m = 0.25", 'radius_m = 0.25\nheading_deg = "east"', ["'goal.heading_deg'", "number"]),
+    ("radius_m = 0.25", "radius_m = 0.25\nheading_deg = nan", ["'goal.heading_deg'", "out of range"]),
+    ("radius_m = 0.25", "radius_m = 0.25\nheading_tol_deg = 0.0", ["'goal.heading_tol_deg'", "above 0"]),
+    ("radius_m = 0.25", "radius_m = 0.25\nheading_tol_deg = 190.0", ["'goal.heading_tol_deg'", "out of range"]),
     ("dt_obs_s = 1.5", "dt_obs_s = 0.0", ["'planner.dt_obs_s'", "out of range"]),
     ('name = "test-basin"', "name = 5", ["'name'", "string"]),
     # bad vertices
@@ -284,3 +289,14 @@ def test_bad_numbers_on_the_command_line_are_usage_errors(args: list[str], capsy
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and "riskpilot montecarlo: error:" in err
+
+
+def test_the_goal_heading_is_optional(tmp_path: Path) -> None:
+    """[goal] heading_deg (clockwise from north; absent: any heading) and heading_tol_deg (default 10)."""
+    g = load_scenario(write(tmp_path, GOOD)).world.goal
+    assert math.isnan(g.heading_rad) and not g.has_heading and g.heading_tol_rad == math.radians(10.0)
+    g = load_scenario(write(tmp_path, GOOD.replace("radius_m = 0.25", "radius_m = 0.25\nheading_deg = -90"))).world.goal
+    assert g.heading_rad == math.radians(-90.0) and g.has_heading and g.heading_tol_rad == math.radians(10.0)
+    text = GOOD.replace("radius_m = 0.25", "radius_m = 0.25\nheading_deg = 45\nheading_tol_deg = 180")
+    g = load_scenario(write(tmp_path, text)).world.goal
+    assert g.heading_rad == math.radians(45.0) and g.heading_tol_rad == math.pi

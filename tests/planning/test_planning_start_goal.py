@@ -29,6 +29,12 @@ def test_the_overrides_replace_start_velocity_and_goal_and_keep_the_rest() -> No
     assert with_start_goal(sc, None, "1, -1, 0.4").world.goal == Goal(1.0, -1.0, 0.4)
     assert with_start_goal(sc, None, "1, -1, 0.4").world.start == sc.world.start
     assert with_start_goal(sc, None, None) is sc
+    # a fourth number is the heading to arrive on (deg); without it any heading, the tolerance the scenario's
+    headed = with_start_goal(sc, None, "1,-1,0.4,90").world.goal
+    assert headed == Goal(1.0, -1.0, 0.4, math.radians(90.0), sc.world.goal.heading_tol_rad)
+    tight = replace(sc, world=replace(sc.world, goal=replace(sc.world.goal, heading_rad=1.0, heading_tol_rad=0.1)))
+    moved = with_start_goal(tight, None, "1,-1").world.goal
+    assert math.isnan(moved.heading_rad) and moved.heading_tol_rad == 0.1 and moved.radius_m == sc.world.goal.radius_m
     # a new start without a velocity starts at rest
     assert with_start_goal(sc, "0 0 0", None).start_nu == (0.0, 0.0, 0.0)
 
@@ -84,7 +90,10 @@ def test_montecarlo_without_a_plan_from_an_invalid_start_is_one_sentence(capsys)
     (["--start", "1,nan,3"], "--start '1,nan,3': every number must be finite"),
     (["--start", "1e7,0,0"], "--start: 'start.x_m' = 1e+07 is out of range [-1e+06, 1e+06] m"),
     (["--start", "0,0,800"], "--start: 'start.heading_deg' = 800 is out of range [-720, 720] deg"),
-    (["--goal", "1"], "--goal '1': expected X_M,Y_M[,RADIUS_M]"),
+    (["--goal", "1"], "--goal '1': expected X_M,Y_M[,RADIUS_M[,HEADING_DEG]]"),
+    (["--goal", "1,1,0.2,90,5"], "--goal '1,1,0.2,90,5': expected X_M,Y_M[,RADIUS_M[,HEADING_DEG]]"),
+    (["--goal", "1,1,0.2,800"], "--goal: 'goal.heading_deg' = 800 is out of range [-720, 720] deg"),
+    (["--goal", "1,1,0.2,nan"], "--goal '1,1,0.2,nan': every number must be finite"),
     (["--goal", "1,1,0"], "--goal: 'goal.radius_m' = 0 is out of range [0.001, 1e+06] m"),
     (["--goal", "1,1,inf"], "--goal '1,1,inf': every number must be finite"),
 ])
