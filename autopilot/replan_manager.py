@@ -140,9 +140,12 @@ class ReplanManager:
         self.refused = 0
 
     # --- inputs ------------------------------------------------------------------------------
-    def set_goal(self, x_m: float, y_m: float, radius_m: float | None = None) -> None:
-        r = self.world.goal.radius_m if radius_m is None else radius_m
-        self.world = _with_goal(self.world, Goal(x_m, y_m, r))
+    def set_goal(self, x_m: float, y_m: float, radius_m: float | None = None, heading_rad: float = math.nan) -> None:
+        """A new goal: the circle (radius: the current goal's unless given) and the heading to arrive on
+        (NaN: any), within the current goal's heading tolerance."""
+        g = self.world.goal
+        r = g.radius_m if radius_m is None else radius_m
+        self.world = _with_goal(self.world, Goal(x_m, y_m, r, heading_rad, g.heading_tol_rad))
         self.goal_set = True
         self.want(PlanReason.NEW_GOAL)
 
@@ -198,9 +201,11 @@ class ReplanManager:
                 self._wanted = None      # the plan ends in the goal region before a new one could start
                 return
             if ex.plan is not None and self._wanted != PlanReason.NEW_GOAL:
-                last = ex.plan.maneuvers[-1]
+                ms = ex.plan.maneuvers
+                k_last = len(ms) - 1 if ms[-1].kind != "align" or len(ms) < 2 else len(ms) - 2
+                last = ms[k_last]       # (the final leg comes before an arrival alignment)
                 end_in_goal = math.hypot(last.end.x_m - g.x_m, last.end.y_m - g.y_m) <= g.radius_m
-                if point.index == len(ex.plan.maneuvers) - 1 and last.kind == "leg" and end_in_goal:
+                if point.index == k_last and last.kind == "leg" and end_in_goal:
                     # on the final waypoint leg into the goal the crossing-line rule ends the plan in the goal
                     # region; a replan from a few decimetres away can only offer short trims that miss it
                     self._wanted = None

@@ -139,6 +139,7 @@ class MissionResult:
     # with record_path: the MCAP files written, and why logging stopped if it did ("" when it did not)
     log_files: tuple[str, ...] = ()
     log_error: str = ""
+    end_pose: tuple[float, float, float] = (math.nan, math.nan, math.nan)   # the true x, y (m), psi (rad) at the end
 
     @property
     def speed_factor(self) -> float:
@@ -215,7 +216,7 @@ def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: 
     st = LockstepState(sim, clock, nav, g_sd, h_sd, r_sd)
     goal = w.goal
     gcs = ScriptedGcs(clock, script if script is not None else [
-        (ARM_S, ArmCommand(0, True)), (GOAL_S, GoalCommand(0, goal.x_m, goal.y_m)),
+        (ARM_S, ArmCommand(0, True)), (GOAL_S, GoalCommand(0, goal.x_m, goal.y_m, goal.heading_rad)),
         (GOAL_S, SetModeCommand(0, VehicleMode.AUTO))])
     rp = InlineReplanner(trims, clock, round(planning_latency_s * 1e9), planner=planner)
     rec = Recorder(record_path, clock, inline=True, overwrite=True) if record_path is not None else None
@@ -331,7 +332,7 @@ def _result(m: Mission, obs: _Observer, collided: bool, min_clear: float, wall: 
         digest=obs.h.hexdigest(), wall_s=wall, sim_s=m.clock.now_ns() * 1e-9,
         err_along_m=arr[:, 0], err_cross_m=arr[:, 1], mean_along_m=arr[:, 2], mean_cross_m=arr[:, 3],
         sd_along_m=arr[:, 4], sd_cross_m=arr[:, 5], meas_along_m=arr[:, 6], meas_cross_m=arr[:, 7],
-        est_err=est[:, 0:6], ref_heading_rad=est[:, 6])
+        est_err=est[:, 0:6], ref_heading_rad=est[:, 6], end_pose=(m.sim.x, m.sim.y, m.sim.psi))
 
 
 def _nominal_s(sc: Scenario) -> float:

@@ -1,8 +1,8 @@
 """The world (obstacles, bounds, goal, footprint) as MCAP metadata, so a log can be analysed on its own.
 
 Metadata record `riskpilot.world`, one key `world_json`: canonical JSON
-``{"name", "start": {"x_m", "y_m", "heading_rad"}, "goal": {"x_m", "y_m", "radius_m"},
-"obstacles": [[[x_m, y_m], ...], ...], "bounds": [[x_m, y_m], ...] | null,
+``{"name", "start": {"x_m", "y_m", "heading_rad"}, "goal": {"x_m", "y_m", "radius_m"[, "heading_rad",
+"heading_tol_rad"]}, "obstacles": [[[x_m, y_m], ...], ...], "bounds": [[x_m, y_m], ...] | null,
 "moving": [{"vertices_m": [...], "velocity_mps": [n, e]}], "footprint_radius_m"}``.
 The onboard service and the lockstep simulator write it with
 ``recorder.add_metadata(WORLD_METADATA, world_metadata(world))`` (autopilot.world_meta, re-exported here);
@@ -12,6 +12,7 @@ without it the tools fall back to a scenario TOML attachment, then to `--scenari
 from __future__ import annotations
 
 import json
+import math
 from typing import Any
 
 import numpy as np
@@ -36,7 +37,9 @@ def world_from_dict(d: dict[str, Any], source: str) -> World:
         return World(
             name=str(d.get("name", "logged")),
             start=Pose(float(st["x_m"]), float(st["y_m"]), float(st["heading_rad"])),
-            goal=Goal(float(gl["x_m"]), float(gl["y_m"]), float(gl["radius_m"])),
+            # (a goal without "heading_rad", as every log before goal headings: any heading)
+            goal=Goal(float(gl["x_m"]), float(gl["y_m"]), float(gl["radius_m"]), float(gl.get("heading_rad", math.nan)),
+                      float(gl.get("heading_tol_rad", Goal.heading_tol_rad))),
             obstacles=tuple(_poly(p, f"obstacles[{k}]") for k, p in enumerate(d.get("obstacles", []))),
             bounds=None if d.get("bounds") is None else _poly(d["bounds"], "bounds"),
             moving=tuple(MovingObstacle(_poly(m["vertices_m"], f"moving[{k}]"),
