@@ -63,7 +63,6 @@ from autopilot.scheduler import LoopHealth, Scheduler, Task
 from autopilot.slow_flight import SlowFlight
 from autopilot.station_keeping import StationKeeper
 from autopilot.watchdog import Watchdog
-from planner.geometry import wrap_pi
 from planner.trims import TrimLibrary
 from planner.vessel import VesselConfig
 from planner.world import World
@@ -198,7 +197,7 @@ class Autopilot:
         elif isinstance(cmd, SetModeCommand):
             self.modes.request(cmd.mode, "ground station", t_ns, source="gcs")
         elif isinstance(cmd, GoalCommand):
-            self.manager.set_goal(cmd.x_m, cmd.y_m, heading_rad=cmd.heading_rad)    # (yaw NaN: any heading)
+            self.manager.set_goal(cmd.x_m, cmd.y_m)
             self._goal_reached = False
             self.executor.hold()
         elif isinstance(cmd, MissionCommand) and cmd.items:
@@ -302,10 +301,7 @@ class Autopilot:
             self.manager.dropped(t_ns, tr.dropped)
         if tr.finished:
             g = self.manager.world.goal
-            # in the circle, and on the goal heading within its tolerance if it has one; else the hold that
-            # follows asks for a new plan from here (an arrival alignment)
-            self._goal_reached = math.hypot(nav.x_m - g.x_m, nav.y_m - g.y_m) <= g.radius_m and (
-                not g.has_heading or abs(wrap_pi(nav.heading_rad - g.heading_rad)) <= g.heading_tol_rad)
+            self._goal_reached = math.hypot(nav.x_m - g.x_m, nav.y_m - g.y_m) <= g.radius_m
             if self._goal_reached:
                 self.manager.goal_set = False
                 self.modes.request(VehicleMode.HOLD, "plan complete: goal reached", t_ns, source="mission")

@@ -122,7 +122,7 @@ class ReplanManager:
     """Owns the goal, the world and the replanning state of the loop."""
 
     def __init__(self, world: World, replanner: Replanner, settings: ReplanSettings) -> None:
-        self.world = world
+        self.world = position_goal(world)
         self.replanner = replanner
         self.s = settings
         self.goal_set = False
@@ -140,12 +140,11 @@ class ReplanManager:
         self.refused = 0
 
     # --- inputs ------------------------------------------------------------------------------
-    def set_goal(self, x_m: float, y_m: float, radius_m: float | None = None, heading_rad: float = math.nan) -> None:
-        """A new goal: the circle (radius: the current goal's unless given) and the heading to arrive on
-        (NaN: any), within the current goal's heading tolerance."""
-        g = self.world.goal
-        r = g.radius_m if radius_m is None else radius_m
-        self.world = _with_goal(self.world, Goal(x_m, y_m, r, heading_rad, g.heading_tol_rad))
+    def set_goal(self, x_m: float, y_m: float, radius_m: float | None = None) -> None:
+        """A new goal: the circle (radius: the current goal's unless given).  The loop flies position goals
+        only (position_goal): a ground station's yaw is not passed on."""
+        r = self.world.goal.radius_m if radius_m is None else radius_m
+        self.world = _with_goal(self.world, Goal(x_m, y_m, r))
         self.goal_set = True
         self.want(PlanReason.NEW_GOAL)
 
@@ -201,11 +200,9 @@ class ReplanManager:
                 self._wanted = None      # the plan ends in the goal region before a new one could start
                 return
             if ex.plan is not None and self._wanted != PlanReason.NEW_GOAL:
-                ms = ex.plan.maneuvers
-                k_last = len(ms) - 1 if ms[-1].kind != "align" or len(ms) < 2 else len(ms) - 2
-                last = ms[k_last]       # (the final leg comes before an arrival alignment)
+                last = ex.plan.maneuvers[-1]
                 end_in_goal = math.hypot(last.end.x_m - g.x_m, last.end.y_m - g.y_m) <= g.radius_m
-                if point.index == k_last and last.kind == "leg" and end_in_goal:
+                if point.index == len(ex.plan.maneuvers) - 1 and last.kind == "leg" and end_in_goal:
                     # on the final waypoint leg into the goal the crossing-line rule ends the plan in the goal
                     # region; a replan from a few decimetres away can only offer short trims that miss it
                     self._wanted = None
@@ -302,3 +299,11 @@ def _prefix(ex: PlanExecutor, tr: Tracking, point: AdoptionPoint) -> tuple[Maneu
 
 def _with_goal(world: World, goal: Goal) -> World:
     return replace(world, goal=goal)
+
+
+def position_goal(world: World) -> World:
+    """`world` with its goal's arrival heading dropped (the circle kept).  The onboard loop flies position goals
+    only: an arrival alignment is a turn in place ('d', 'f'), a velocity-only trim without position feedback,
+    and in waves the vessel drifts off the goal circle while it turns (docs/planner.md, "Arrival heading")."""
+    g = world.goal
+    return world if not g.has_heading else replace(world, goal=Goal(g.x_m, g.y_m, g.radius_m))

@@ -41,6 +41,7 @@ from autopilot.messages import ArmCommand, GcsCommand, GoalCommand, SetModeComma
 from autopilot.recorder import Recorder
 from autopilot.records import ControlCycle
 from autopilot.replan import InlineReplanner
+from autopilot.replan_manager import position_goal
 from autopilot.scenario import Scenario, load_scenario
 from autopilot.world_meta import WORLD_METADATA, world_metadata
 from hil_sim.lockstep_ports import LockstepState, LockstepThruster, ScriptedGcs
@@ -202,7 +203,7 @@ def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: 
                   odometry: OdometryParams | None = None, planner: Planner | None = None,
                   plant_vessel: VesselConfig | None = None, estimator: EstimatorConfig | None = None) -> Mission:
     clock = SimClock(0)
-    w = scenario.world
+    w = position_goal(scenario.world)   # the loop flies position goals only (its arrival heading dropped)
     sim = VesselSim(scenario.vessel, sim_cfg, seed, plant_vessel, start=(w.start.x_m, w.start.y_m, w.start.psi_rad),
                     nu0=scenario.start_nu, odometry=odometry or OdometryParams(rate_hz=50.0, pos_sd_m=0.005,
                                                                               heading_sd_rad=0.005,
@@ -216,7 +217,7 @@ def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: 
     st = LockstepState(sim, clock, nav, g_sd, h_sd, r_sd)
     goal = w.goal
     gcs = ScriptedGcs(clock, script if script is not None else [
-        (ARM_S, ArmCommand(0, True)), (GOAL_S, GoalCommand(0, goal.x_m, goal.y_m, goal.heading_rad)),
+        (ARM_S, ArmCommand(0, True)), (GOAL_S, GoalCommand(0, goal.x_m, goal.y_m)),
         (GOAL_S, SetModeCommand(0, VehicleMode.AUTO))])
     rp = InlineReplanner(trims, clock, round(planning_latency_s * 1e9), planner=planner)
     rec = Recorder(record_path, clock, inline=True, overwrite=True) if record_path is not None else None

@@ -16,6 +16,10 @@ from planner.errors import RiskpilotError
 
 def cmd_lockstep(args: argparse.Namespace) -> int:
     sc = load_scenario_for(args)
+    if sc.world.goal.has_heading:
+        raise RiskpilotError("the goal has an arrival heading, but the onboard loop flies position goals only (an "
+                             "arrival alignment turns in place without position feedback and drifts off the goal "
+                             "in waves); plan it with 'riskpilot plan' or 'montecarlo' (docs/planner.md)")
     log_path = _log_target(args.log) if args.log is not None else None
     res = run_mission(sc, waves_config(args.waves, args.seed), args.seed, max_time_s=args.max_time,
                       record_path=log_path)

@@ -1,6 +1,7 @@
-"""A goal's heading in the loop: a GoalCommand's yaw becomes the world goal's heading (NaN: any), the loop
-declares the goal reached only on that heading, a lockstep mission to a scenario goal with heading_deg arrives
-on it, and the recorded world carries it so that `log replay` replans the logged requests the same."""
+"""A goal's heading and the onboard loop: the loop flies position goals only (ReplanManager.position_goal drops an
+arrival heading; a ground station's yaw is not passed on), a lockstep mission to a scenario goal with heading_deg
+flies its circle and replays the same, `sim lockstep` refuses such a goal in one sentence, and the recorded world
+carries a heading when a world has one, so that older logs still load."""
 
 from __future__ import annotations
 
@@ -16,7 +17,6 @@ from hil_sim.lockstep import run_mission
 from logs_tools.logfile import LogFile
 from logs_tools.replay import replay
 from logs_tools.world_meta import world_from_dict
-from planner.geometry import wrap_pi
 from planner.world import Goal, Pose, World
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -30,13 +30,14 @@ class _Idle:
     def submit(self, request: object) -> None: ...
 
 
-def test_set_goal_carries_the_heading_and_keeps_the_tolerance() -> None:
-    world = World("w", Pose(0, 0, 0), Goal(1.0, 1.0, 0.3, math.nan, math.radians(4.0)), ())
+def test_the_loop_flies_position_goals_only() -> None:
+    world = World("w", Pose(0, 0, 0), Goal(1.0, 1.0, 0.3, 0.7, math.radians(4.0)), ())
     mgr = ReplanManager(world, _Idle(), ReplanSettings())    # type: ignore[arg-type]
-    mgr.set_goal(2.0, 3.0, heading_rad=1.25)
-    assert mgr.world.goal == Goal(2.0, 3.0, 0.3, 1.25, math.radians(4.0))
-    mgr.set_goal(4.0, 5.0, 0.5)                 # a mission item: no heading
-    assert math.isnan(mgr.world.goal.heading_rad) and mgr.world.goal.radius_m == 0.5
+    assert mgr.world.goal == Goal(1.0, 1.0, 0.3) and not mgr.world.goal.has_heading
+    mgr.set_goal(2.0, 3.0)
+    assert mgr.world.goal == Goal(2.0, 3.0, 0.3)
+    mgr.set_goal(4.0, 5.0, 0.5)                 # a mission item's acceptance radius
+    assert mgr.world.goal == Goal(4.0, 5.0, 0.5)
 
 
 def test_the_recorded_world_carries_the_goal_heading_and_older_logs_load() -> None:
@@ -49,24 +50,35 @@ def test_the_recorded_world_carries_the_goal_heading_and_older_logs_load() -> No
     assert world_from_dict(world_dict(headed), "log").goal == headed.goal
 
 
-def test_lockstep_mission_arrives_on_the_goal_heading(tmp_path: Path) -> None:
+def _heading_scenario(tmp_path: Path) -> Path:
     text = TWO_ISLANDS.replace("radius_m = 0.2", f"radius_m = 0.2\nheading_deg = {HEADING_DEG}\n"
                                                   f"heading_tol_deg = {TOL_DEG}")
     assert text != TWO_ISLANDS
     path = tmp_path / "two-islands-heading.toml"
     path.write_text(text, encoding="utf-8")
-    sc = load_scenario(path)
+    return path
+
+
+def test_a_lockstep_mission_to_a_goal_with_a_heading_flies_its_circle(tmp_path: Path) -> None:
+    sc = load_scenario(_heading_scenario(tmp_path))
     assert sc.world.goal.heading_rad == math.radians(HEADING_DEG)
     log = tmp_path / "heading.mcap"
     res = run_mission(sc, seed=1, max_time_s=60.0, record_path=log)
     assert res.reached_goal and not res.collided, res.summary()
     x, y, psi = res.end_pose
     g = sc.world.goal
-    assert math.hypot(x - g.x_m, y - g.y_m) <= g.radius_m + 0.05
-    assert abs(wrap_pi(psi - g.heading_rad)) <= math.radians(TOL_DEG + 3.0), math.degrees(psi)
-    assert any(code.endswith(("[d]", "[f]")) for code in res.plan_codes), res.plan_codes
-    assert not res.log_error and res.log_files
+    assert math.hypot(x - g.x_m, y - g.y_m) <= g.radius_m + 0.05 and np.isfinite(psi)
+    assert not any("[" in code for code in res.plan_codes), res.plan_codes      # no arrival alignment
     with LogFile(Path(res.log_files[0])) as lf:
+        assert not lf.world()[0].goal.has_heading          # the world the loop flew
         r = replay(lf)
     assert r["replayed"] >= 1 and r["all_same_plan"], [row.get("why") for row in r["list"]]
-    assert np.isfinite(psi)
+
+
+def test_sim_lockstep_refuses_a_goal_with_a_heading_in_one_sentence(tmp_path: Path, capsys) -> None:
+    from riskpilot.cli import main
+
+    for args in ([str(_heading_scenario(tmp_path))], ["two-islands", "--goal", "4.5,0,0.2,90"]):
+        assert main(["sim", "lockstep", *args]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "flies position goals only" in err[0], err
