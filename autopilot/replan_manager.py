@@ -122,7 +122,7 @@ class ReplanManager:
     """Owns the goal, the world and the replanning state of the loop."""
 
     def __init__(self, world: World, replanner: Replanner, settings: ReplanSettings) -> None:
-        self.world = world
+        self.world = position_goal(world)
         self.replanner = replanner
         self.s = settings
         self.goal_set = False
@@ -141,6 +141,8 @@ class ReplanManager:
 
     # --- inputs ------------------------------------------------------------------------------
     def set_goal(self, x_m: float, y_m: float, radius_m: float | None = None) -> None:
+        """A new goal: the circle (radius: the current goal's unless given).  The loop flies position goals
+        only (position_goal): a ground station's yaw is not passed on."""
         r = self.world.goal.radius_m if radius_m is None else radius_m
         self.world = _with_goal(self.world, Goal(x_m, y_m, r))
         self.goal_set = True
@@ -297,3 +299,11 @@ def _prefix(ex: PlanExecutor, tr: Tracking, point: AdoptionPoint) -> tuple[Maneu
 
 def _with_goal(world: World, goal: Goal) -> World:
     return replace(world, goal=goal)
+
+
+def position_goal(world: World) -> World:
+    """`world` with its goal's arrival heading dropped (the circle kept).  The onboard loop flies position goals
+    only: an arrival alignment is a turn in place ('d', 'f'), a velocity-only trim without position feedback,
+    and in waves the vessel drifts off the goal circle while it turns (docs/planner.md, "Arrival heading")."""
+    g = world.goal
+    return world if not g.has_heading else replace(world, goal=Goal(g.x_m, g.y_m, g.radius_m))

@@ -41,6 +41,7 @@ from autopilot.messages import ArmCommand, GcsCommand, GoalCommand, SetModeComma
 from autopilot.recorder import Recorder
 from autopilot.records import ControlCycle
 from autopilot.replan import InlineReplanner
+from autopilot.replan_manager import position_goal
 from autopilot.scenario import Scenario, load_scenario
 from autopilot.world_meta import WORLD_METADATA, world_metadata
 from hil_sim.lockstep_ports import LockstepState, LockstepThruster, ScriptedGcs
@@ -139,6 +140,7 @@ class MissionResult:
     # with record_path: the MCAP files written, and why logging stopped if it did ("" when it did not)
     log_files: tuple[str, ...] = ()
     log_error: str = ""
+    end_pose: tuple[float, float, float] = (math.nan, math.nan, math.nan)   # the true x, y (m), psi (rad) at the end
 
     @property
     def speed_factor(self) -> float:
@@ -201,7 +203,7 @@ def build_mission(scenario: Scenario, sim_cfg: SimConfig, seed: int, *, config: 
                   odometry: OdometryParams | None = None, planner: Planner | None = None,
                   plant_vessel: VesselConfig | None = None, estimator: EstimatorConfig | None = None) -> Mission:
     clock = SimClock(0)
-    w = scenario.world
+    w = position_goal(scenario.world)   # the loop flies position goals only (its arrival heading dropped)
     sim = VesselSim(scenario.vessel, sim_cfg, seed, plant_vessel, start=(w.start.x_m, w.start.y_m, w.start.psi_rad),
                     nu0=scenario.start_nu, odometry=odometry or OdometryParams(rate_hz=50.0, pos_sd_m=0.005,
                                                                               heading_sd_rad=0.005,
@@ -331,7 +333,7 @@ def _result(m: Mission, obs: _Observer, collided: bool, min_clear: float, wall: 
         digest=obs.h.hexdigest(), wall_s=wall, sim_s=m.clock.now_ns() * 1e-9,
         err_along_m=arr[:, 0], err_cross_m=arr[:, 1], mean_along_m=arr[:, 2], mean_cross_m=arr[:, 3],
         sd_along_m=arr[:, 4], sd_cross_m=arr[:, 5], meas_along_m=arr[:, 6], meas_cross_m=arr[:, 7],
-        est_err=est[:, 0:6], ref_heading_rad=est[:, 6])
+        est_err=est[:, 0:6], ref_heading_rad=est[:, 6], end_pose=(m.sim.x, m.sim.y, m.sim.psi))
 
 
 def _nominal_s(sc: Scenario) -> float:
