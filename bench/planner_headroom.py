@@ -104,7 +104,7 @@ def main() -> int:
     for f, node in pops:
         surv, T = node.stats.surv, node.T
         h = f * surv - T
-        if node.parent is None or search._in_goal(node.end, w0):
+        if node.parent is None or w0.goal.reached_by(node.end):
             rest = 0.0 if node.parent is not None else h
         else:
             w = World(w0.name, node.end, w0.goal, w0.obstacles, w0.bounds, w0.moving, w0.footprint_radius_m)

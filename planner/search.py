@@ -31,7 +31,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.frontier import MAX_CACHED_CHILDREN, Child, Node, Tables
-from planner.geometry import wrap_pi
 from planner.heuristic import Heuristic
 from planner.maneuvers import (
     ALIGN_TRIMS,
@@ -49,7 +48,7 @@ from planner.reference_check import reference_clear
 from planner.risk import PlanRisk, StatState, evaluate_plan, initial_state, propagate_maneuver
 from planner.trims import TrimLibrary
 from planner.waypoints import waypoint_library
-from planner.world import ClearanceField, Goal, Pose, World
+from planner.world import ClearanceField, Pose, World
 
 FloatArray = NDArray[np.float64]
 
@@ -236,14 +235,14 @@ class Planner:
                     child = Child(None, fan, i, k, wx[k], wy[k], turns[fan.turn[i]])
                     out.append((fan.tau[i] + leg_m / u_leg, h_wp[k], child))
         goal = world.goal
-        if goal.has_heading and _in_circle(pose, goal) and not _on_heading(psi, goal):
+        if goal.has_heading and goal.encloses(pose) and not goal.on_heading(psi):
             # in the goal circle but off its heading: the arrival alignments too.  A turn in place still
             # moves the reference (its sway: a small circle), so one that would leave the goal circle is
             # not made; the others end in the goal (h = 0) and so end the plan
             for ch in ALIGN_TRIMS:
                 trim = self.trims[ch]
                 tau = alignment_duration(trim, psi, goal.heading_rad)
-                if tau >= MIN_ALIGN_S and _in_circle(advance(pose, trim.nu_r, tau), goal):
+                if tau >= MIN_ALIGN_S and goal.encloses(advance(pose, trim.nu_r, tau)):
                     out.append((tau, 0.0, Child(ch, align_s=tau)))
         if tables.n_children > MAX_CACHED_CHILDREN:
             tables.children.clear()
@@ -287,7 +286,7 @@ class _Search:
             if child is not None:
                 self._evaluate(node, child, f, neg_T)
                 continue
-            if node.parent is not None and _in_goal(node.end, world):
+            if node.parent is not None and world.goal.reached_by(node.end):
                 return self._done(node)
             if self.merge is not None and node.parent is not None and self._dominated(node):
                 continue
@@ -374,20 +373,6 @@ class _Search:
             heapq.heappush(queue, (max((T + eps_h * h0) / surv_w, f), -T, counter, node, child))
         self.counter = counter
         self.generated += len(exts)
-
-
-def _in_circle(p: Pose, goal: Goal) -> bool:
-    return math.hypot(p.x_m - goal.x_m, p.y_m - goal.y_m) <= goal.radius_m + 1e-9
-
-
-def _on_heading(psi: float, goal: Goal) -> bool:
-    """Within the goal's heading tolerance (a goal without a heading: always)."""
-    return not goal.has_heading or abs(wrap_pi(psi - goal.heading_rad)) <= goal.heading_tol_rad
-
-
-def _in_goal(p: Pose, world: World) -> bool:
-    """The goal test: in the goal circle, and on the goal heading within its tolerance when it has one."""
-    return _in_circle(p, world.goal) and _on_heading(p.psi_rad, world.goal)
 
 
 def _goal_reachable(world: World) -> bool:

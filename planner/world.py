@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.clearance_field import FIELD_CAP_M, FIELD_TILE_SHIFT, ClearanceField
-from planner.geometry import EdgeSet, convex_halfplanes, polygon_area
+from planner.geometry import EdgeSet, convex_halfplanes, polygon_area, wrap_pi
 
 FloatArray = NDArray[np.float64]
 
@@ -49,6 +49,18 @@ class Goal:
     @property
     def has_heading(self) -> bool:
         return not math.isnan(self.heading_rad)
+
+    def encloses(self, p: Pose) -> bool:
+        """p's position in the circle (1e-9 m of slack for rounding)."""
+        return math.hypot(p.x_m - self.x_m, p.y_m - self.y_m) <= self.radius_m + 1e-9
+
+    def on_heading(self, psi_rad: float) -> bool:
+        """Within the heading tolerance (a goal without a heading: always)."""
+        return not self.has_heading or abs(wrap_pi(psi_rad - self.heading_rad)) <= self.heading_tol_rad
+
+    def reached_by(self, p: Pose) -> bool:
+        """The planner's goal test: in the circle, and on the heading within its tolerance when there is one."""
+        return self.encloses(p) and self.on_heading(p.psi_rad)
 
     def xy(self) -> FloatArray:
         return np.array([self.x_m, self.y_m])

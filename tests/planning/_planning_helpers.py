@@ -23,7 +23,7 @@ def in_circle(p: Pose, world: World) -> bool:
 
 
 def in_goal(p: Pose, world: World) -> bool:
-    """The planner's goal test (planner.search._in_goal), restated: in the circle, and on the goal heading
+    """The planner's goal test (planner.world.Goal.reached_by), restated: in the circle, and on the goal heading
     within its tolerance when the goal has one."""
     g = world.goal
     if not in_circle(p, world):
