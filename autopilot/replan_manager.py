@@ -304,6 +304,7 @@ def _with_goal(world: World, goal: Goal) -> World:
 def position_goal(world: World) -> World:
     """`world` with its goal's arrival heading dropped (the circle kept).  The onboard loop flies position goals
     only: an arrival alignment is a turn in place ('d', 'f'), a velocity-only trim without position feedback,
-    and in waves the vessel drifts off the goal circle while it turns (docs/planner.md, "Arrival heading")."""
+    and in waves the vessel drifts off the goal circle while it turns (docs/planner.md, "Onboard: position
+    goals only")."""
     g = world.goal
     return world if not g.has_heading else replace(world, goal=Goal(g.x_m, g.y_m, g.radius_m))

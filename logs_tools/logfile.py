@@ -189,10 +189,6 @@ class LogFile:
     def software_version(self) -> str:
         return self.metadata().get(CONFIG_METADATA, {}).get("software_version", "")
 
-    def vessel(self) -> VesselConfig | None:
-        """The vessel model from the recorded config (None when the log has no config): vessel_with_source."""
-        return self.vessel_with_source()[0]
-
     def vessel_with_source(self) -> tuple[VesselConfig | None, str]:
         """(vessel model, where it came from).  The recorded config is either a vessel config itself (sections
         hull, model, ...) or holds one under 'vessel' as plain data (dataclasses.asdict of the VesselConfig: the

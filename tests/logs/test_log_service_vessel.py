@@ -47,7 +47,7 @@ def test_a_recorded_vessel_that_is_not_valid_is_a_log_error_naming_it(tmp_path: 
     rec.start()
     rec.close()
     with pytest.raises(LogError, match=r"the recorded vessel config is not usable .*riskpilot.config vessel"):
-        open_log(tmp_path / "bad.mcap").vessel()
+        open_log(tmp_path / "bad.mcap").vessel_with_source()
 
 
 def test_a_lockstep_log_records_the_planners_vessel(tmp_path: Path) -> None:
