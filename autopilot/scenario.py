@@ -168,12 +168,18 @@ def scenario_from_dict(data: dict[str, Any], source: str, base_dir: Path | None 
         vessel = vessel.with_planner(**planner_overrides(data["planner"], source))
     world = World(
         name=name,
-        start=Pose(st["x_m"], st["y_m"], math.radians(st["heading_deg"])),
+        start=start_of(st)[0],
         goal=goal_of(gl),
         obstacles=tuple(obstacles), bounds=bounds, moving=tuple(moving),
         footprint_radius_m=vessel.hull.footprint_radius_m,
     )
-    return Scenario(name, source, world, vessel, (st["u_mps"], st["v_mps"], math.radians(st["r_deg_s"])))
+    return Scenario(name, source, world, vessel, start_of(st)[1])
+
+
+def start_of(st: dict[str, Any]) -> tuple[Pose, tuple[float, float, float]]:
+    """The start pose and body velocity (u, v, r in SI) of a parsed [start] table (START_FIELDS)."""
+    return (Pose(st["x_m"], st["y_m"], math.radians(st["heading_deg"])),
+            (st["u_mps"], st["v_mps"], math.radians(st["r_deg_s"])))
 
 
 def goal_of(gl: dict[str, Any]) -> Goal:

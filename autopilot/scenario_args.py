@@ -13,10 +13,9 @@ import argparse
 import math
 from dataclasses import replace
 
-from autopilot.scenario import GOAL_FIELDS, START_FIELDS, Scenario, goal_of, load_scenario
+from autopilot.scenario import GOAL_FIELDS, START_FIELDS, Scenario, goal_of, load_scenario, start_of
 from planner.errors import ConfigError
 from planner.schema import parse_table
-from planner.world import Pose
 
 START_FORM = "X_M,Y_M,HEADING_DEG[,U_MPS,V_MPS,R_DEG_S]"
 GOAL_FORM = "X_M,Y_M[,RADIUS_M[,HEADING_DEG]]"
@@ -61,8 +60,8 @@ def with_start_goal(sc: Scenario, start: str | list[str] | None, goal: str | lis
         keys = [f.key for f in START_FIELDS]
         values = _numbers("--start", start, START_FORM, (3, 6))
         st = parse_table(dict(zip(keys, values)), START_FIELDS, "--start", "start")
-        world = replace(world, start=Pose(st["x_m"], st["y_m"], math.radians(st["heading_deg"])))
-        start_nu = (st["u_mps"], st["v_mps"], math.radians(st["r_deg_s"]))
+        pose, start_nu = start_of(st)
+        world = replace(world, start=pose)
     if goal is not None:
         values = _numbers("--goal", goal, GOAL_FORM, (2, 3, 4))
         if len(values) == 2:
