@@ -42,7 +42,8 @@ class Heuristic(VisibilityGraph):
         super().__init__(world)
         self.u_max = u_max
         self.progress = progress
-        self._goal_xy = (world.goal.x_m, world.goal.y_m)
+        self._goal_xy = (world.goal.x_m, world.goal.y_m)   # the goal circle, for the straight-line bound
+        self._region_radius = world.goal.radius_m
         e = self.eb - self.ea
         self.C = self._dijkstra()
         finite = np.isfinite(self.C)
@@ -257,4 +258,4 @@ class Heuristic(VisibilityGraph):
         if self.progress is None:
             return h
         return max(h, self.progress.time_s(math.hypot(float(x[0]) - self._goal_xy[0], float(x[1]) - self._goal_xy[1])
-                                           - self.goal_radius))
+                                           - self._region_radius))

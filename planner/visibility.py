@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from planner.geometry import stack_rings
 from planner.inner_cspace import _EPS, _strictly_inside, inner_cspace_polygon
 from planner.visibility_pairs import _PAIR_CHUNK, PairVisibility, _PairTables
+from planner.waypoints import goal_waypoint
 from planner.world import World
 
 FloatArray = NDArray[np.float64]
@@ -57,14 +58,18 @@ class VisibilityGraph(PairVisibility):
         pad_e = pad_b - pad_a
         self._pad = tuple(np.ascontiguousarray(x) for x in (pad_a[..., 0], pad_a[..., 1], pad_b[..., 0], pad_b[..., 1],
                                                               pad_e[..., 0], pad_e[..., 1]))
-        goal = world.goal.xy()
-        # the goal centre is a proper graph node only outside every polygon; otherwise nothing "sees" it and
-        # an infinite h says nothing about reachability (the goal region may still be partly free)
+        # the goal node: the goal's waypoint (planner.waypoints.goal_waypoint), its centre unless that lies in
+        # a C-space obstacle, else the freest point of the goal circle; the circle lies within goal_radius
+        # of it (a path into the circle reaches the node at most that much later, as a path to the centre
+        # enters the circle a radius earlier, where the circle is free)
+        goal = goal_waypoint(world)
+        self.goal_radius = world.goal.radius_m + float(np.hypot(goal[0] - world.goal.x_m, goal[1] - world.goal.y_m))
+        # the goal node is a proper graph node only outside every polygon; otherwise nothing "sees" it and
+        # an infinite h says nothing about reachability (no point of the goal circle is free: invalid goal)
         # (a polygon whose y-range does not hold the goal has no crossing of its ray: not inside)
         self.goal_free = not any(_strictly_inside(goal, p) for p, lo, hi in zip(self.polys, self.lo[:, 1], self.hi[:, 1],
                                                                                  strict=True) if lo <= goal[1] < hi)
         self.nodes = np.vstack([goal[None, :], verts])
-        self.goal_radius = world.goal.radius_m
         self._owner_of = None           # PairVisibility's caches, built on first use
         self._tables = None
 

@@ -36,9 +36,38 @@ def _corners(v: FloatArray, prv: NDArray[np.intp], nxt: NDArray[np.intp]) -> tup
     return k[keep], bis[keep] / norm[keep, None]
 
 
+GOAL_RINGS = (0.25, 0.5, 0.75, 0.95)   # goal_waypoint's candidate rings, fractions of the goal radius
+GOAL_RAYS = 32                         # ... and points per ring
+
+
+def goal_waypoint(world: World) -> FloatArray:
+    """The goal's waypoint (and the heuristic's goal node): its centre where the hull fits (static
+    clearance > 0, the paper's case).
+
+    A goal drawn on a quay or a breakwater has its centre in the C-space obstacle: a waypoint
+    maneuver onto it could never be flown, and no path would reach the visibility graph's goal node.
+    The waypoint is then the point of the goal circle with the most clearance for the hull (rings at
+    GOAL_RINGS of the radius, GOAL_RAYS points each from north clockwise; the first, nearest the
+    centre, of equals): the risk of the last leg is the obstacle's, so it keeps away from it, even if
+    the tracking error may then end the leg just outside the circle (the loop replans a short hop).
+    The centre itself when no point is free (the planner then reports an invalid goal).
+    """
+    world = world.static()
+    g = world.goal
+    centre = g.xy()
+    if g.radius_m <= 0.0 or float(world.clearance(centre[None, :])[0]) > 0.0:
+        return centre
+    ang = np.tile(np.arange(GOAL_RAYS) * (2.0 * np.pi / GOAL_RAYS), len(GOAL_RINGS))
+    rad = np.repeat(np.array(GOAL_RINGS) * g.radius_m, GOAL_RAYS)
+    cand = np.stack([g.x_m + rad * np.cos(ang), g.y_m + rad * np.sin(ang)], axis=1)
+    clear = world.clearance(cand)
+    k = int(np.argmax(clear))
+    return cand[k] if clear[k] > 0.0 else centre
+
+
 def waypoint_library(world: World, buffer_m: float) -> FloatArray:
     """Waypoints `buffer_m` beyond the C-space boundary off each convex corner (on its outward
-    bisector); the goal is the last row.
+    bisector); the goal's (goal_waypoint) is the last row.
 
     A waypoint is a point known to be safe (paper III-B): it is kept only if every *other*
     obstacle's C-space (and the bounds) is at least `buffer_m` away, so none sits in a gap
@@ -52,11 +81,11 @@ def waypoint_library(world: World, buffer_m: float) -> FloatArray:
     r = world.footprint_radius_m
     obs = world.obstacles
     if not obs:
-        return world.goal.xy()[None, :].copy()
+        return goal_waypoint(world)[None, :]
     a, sizes, starts, prv, nxt = stack_rings(obs)   # every obstacle's vertices, with their ring neighbours
     k, bis = _corners(a, prv, nxt)
     if len(k) == 0:
-        return world.goal.xy()[None, :].copy()
+        return goal_waypoint(world)[None, :]
     w = a[k] + dist * bis
     own = np.repeat(np.arange(len(obs)), sizes)[k]
     ok = np.ones(len(w), dtype=bool)
@@ -86,7 +115,7 @@ def waypoint_library(world: World, buffer_m: float) -> FloatArray:
         clear_b = d.reshape(len(k), len(bnd)).min(axis=1) - r >= buffer_m - 1e-9
         ok[k[~clear_b]] = False
     cand = w[ok].reshape(-1, 2)
-    return np.vstack([cand, world.goal.xy()[None, :]])
+    return np.vstack([cand, goal_waypoint(world)[None, :]])
 
 
 def _edge_distances(p: FloatArray, poly: FloatArray) -> FloatArray:

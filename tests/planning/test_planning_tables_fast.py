@@ -15,7 +15,7 @@ from _planning_tables_ref import _query_points, _random_world, _ref_strictly_ins
 from autopilot.scenario import Scenario
 from planner.geometry import point_in_polygon
 from planner.heuristic import Heuristic, inner_cspace_polygon
-from planner.waypoints import convex_corners, waypoint_library
+from planner.waypoints import convex_corners, goal_waypoint, waypoint_library
 from planner.world import Goal, Pose, World
 
 
@@ -102,7 +102,7 @@ def _assert_edge_arrays_match(world: World, h: Heuristic) -> None:
         got = getattr(h, name)
         for g, w in zip(got, want, strict=True) if name == "_pad" else [(got, want)]:
             assert g.shape == w.shape and g.dtype == w.dtype and np.array_equal(g, w), name
-    goal = world.goal.xy()
+    goal = goal_waypoint(world)   # the goal centre unless it lies in a C-space obstacle (test_planning_goal_blocked)
     assert h.goal_free == (not any(_ref_strictly_inside(goal, p) for p in polys))
     assert np.array_equal(h.nodes, np.array([goal] + [v for p in polys for v in p]))
 
@@ -155,7 +155,7 @@ def _ref_waypoint_library(world: World, buffer_m: float) -> np.ndarray:
             if ok:
                 keep.append(w)
     cand = np.array(keep).reshape(-1, 2)
-    return np.vstack([cand, world.goal.xy()[None, :]])
+    return np.vstack([cand, goal_waypoint(world)[None, :]])
 
 
 def _ref_edge_distances(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
