@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
+from collections.abc import Sequence
 from dataclasses import replace
 
 from autopilot.scenario import GOAL_FIELDS, START_FIELDS, Scenario, goal_of, load_scenario, start_of
@@ -21,13 +23,46 @@ START_FORM = "X_M,Y_M,HEADING_DEG[,U_MPS,V_MPS,R_DEG_S]"
 GOAL_FORM = "X_M,Y_M[,RADIUS_M[,HEADING_DEG]]"
 
 
+NUMBER_LIST_OPTIONS = ("--start", "--goal")
+_NUMBER_WORD = re.compile(r"^[-+]?(\d|\.\d)[0-9eE.,+-]*$")   # "-1,2,90", "-1,", "2", "1e-3" (checked later)
+
+
+def number_lists_joined(argv: Sequence[str]) -> list[str]:
+    """argv with each --start / --goal and the words after it up to the next option joined into one
+    `--start=...` word.
+
+    argparse takes a word that begins with a minus for an option unless it is a plain negative number
+    ("-1" is a value, "-1,2,90" an unknown option), so `--start -1,2,90` would fail with a message about
+    missing values; joined, every spelling of docs/scenario.md works: `--start -1,2,90`,
+    `--start -1, 2, 90`, `--start -1 2 90`, `--start=-1,2,90`.  Words after `--` are left alone."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        word = argv[i]
+        i += 1
+        if word == "--":
+            out += argv[i - 1:]
+            break
+        if word in NUMBER_LIST_OPTIONS:
+            nums = []
+            # the words argparse's nargs="+" would take (up to the next option), and number words beginning
+            # with a minus, which it would take for options
+            while i < len(argv) and (not argv[i].startswith("-") or _NUMBER_WORD.match(argv[i])):
+                nums.append(argv[i])
+                i += 1
+            if nums:
+                word = f"{word}={' '.join(nums)}"
+        out.append(word)
+    return out
+
+
 def add_start_goal_options(p: argparse.ArgumentParser) -> None:
-    """The numbers go with commas or spaces: `--start 1,2,90`, `--start 1 -2 90`; a comma list that begins
-    with a minus needs `=` (`--start=-1,2,90`), or argparse takes it for an option."""
+    """The numbers go with commas or spaces: `--start 1,2,90`, `--start 1 -2 90`, `--start -1,2,90` (the
+    command lines' main joins the words first: number_lists_joined)."""
     p.add_argument("--start", default=None, nargs="+", metavar="V",
                    help=f"start here instead of at the scenario's start: {START_FORM}, i.e. north and east (m), "
                         "heading (deg clockwise from north), optionally surge and sway (m/s) and yaw rate (deg/s); "
-                        "default at rest. Commas or spaces; write --start=-1,2,90 when a comma list begins with a minus")
+                        "default at rest. Commas or spaces")
     p.add_argument("--goal", default=None, nargs="+", metavar="V",
                    help=f"go here instead of to the scenario's goal: {GOAL_FORM}, i.e. north and east (m), "
                         "optionally the goal radius (m; default the scenario's) and the heading to arrive on "
@@ -35,7 +70,7 @@ def add_start_goal_options(p: argparse.ArgumentParser) -> None:
 
 
 def _numbers(option: str, given: str | list[str], form: str, sizes: tuple[int, ...]) -> list[float]:
-    words = given.split() if isinstance(given, str) else list(given)
+    words = [w for item in ([given] if isinstance(given, str) else given) for w in item.split()]
     text = " ".join(words)
     parts: list[str] = []
     for word in words:      # "1,2,90", "1 2 90" and "1, 2, 90" alike; an empty item ("1,,90") is an error

@@ -3,6 +3,7 @@
 import argparse
 import sys
 
+from autopilot.scenario_args import number_lists_joined
 from hil_sim.cli import register
 from planner.errors import RiskpilotError
 
@@ -12,7 +13,7 @@ def main() -> int:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     register(sub)
-    args = parser.parse_args()
+    args = parser.parse_args(number_lists_joined(sys.argv[1:]))
     try:
         return int(args.func(args) or 0)
     except RiskpilotError as exc:

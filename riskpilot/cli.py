@@ -27,8 +27,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from autopilot.blas_threads import limit_blas_threads
 
     limit_blas_threads(1)  # 6x6..13x13 linear algebra: BLAS threads only contend (autopilot/blas_threads.py)
+    from autopilot.scenario_args import number_lists_joined
+
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(number_lists_joined(sys.argv[1:] if argv is None else argv))
     try:
         rc = args.func(args)
     except RiskpilotError as exc:

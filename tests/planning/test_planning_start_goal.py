@@ -110,3 +110,23 @@ def test_lockstep_flies_to_the_given_goal(capsys) -> None:
     assert main(["sim", "lockstep", "two-islands", "--goal", "1.2,-1.0", "--seed", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["reached_goal"] and not out["collided"] and out["time_s"] < 30.0
+
+
+def test_number_lists_are_joined_so_a_leading_minus_is_not_an_option() -> None:
+    from autopilot.scenario_args import number_lists_joined
+    assert number_lists_joined(["plan", "x", "--start", "-1,2,90", "--json"]) == ["plan", "x", "--start=-1,2,90", "--json"]
+    assert number_lists_joined(["--start", "-1,", "2,", "90", "--goal", "1", "-2"]) == ["--start=-1, 2, 90", "--goal=1 -2"]
+    assert number_lists_joined(["--start", "1e-3,-2,90", "--json"]) == ["--start=1e-3,-2,90", "--json"]
+    # as argparse's nargs="+" does, every word up to the next option (a wrong one is then named in one sentence)
+    assert number_lists_joined(["--start", "-1", "x", "3", "-v"]) == ["--start=-1 x 3", "-v"]
+    # nothing numeric after the option: argparse says what is missing; after "--" nothing is touched
+    assert number_lists_joined(["--start", "--json"]) == ["--start", "--json"]
+    assert number_lists_joined(["--", "--start", "-1,2,3"]) == ["--", "--start", "-1,2,3"]
+
+
+@pytest.mark.parametrize("spelling", [["--start", "-0.5,1,0"], ["--start", "-0.5,", "1,", "0"],
+                                      ["--start", "-0.5", "1", "0"], ["--start=-0.5,1,0"], ["--start", "-0.5, 1, 0"]])
+def test_every_spelling_of_a_start_with_a_leading_minus_plans_the_same(spelling: list[str], capsys) -> None:
+    assert main(["plan", "two-islands", *spelling, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["maneuvers"][0]["start"] == [-0.5, 1.0, 0.0] and out["plan"] == "(cw2)(cw)"
