@@ -202,6 +202,9 @@ class PlanEvent:
     start_pose_error: tuple[float, ...] = field(
         default=(), metadata={"unit": "m, m, rad (x, y, psi in the first reference frame)",
                               "doc": "initial mean pose error (replay)"})
+    goal_x_m: float = field(default=float("nan"), metadata={"doc": "the goal the planner was given (NaN: not recorded)"})
+    goal_y_m: float = float("nan")
+    goal_radius_m: float = float("nan")
     maneuvers: tuple[ManeuverRecord, ...] = ()
     reference: tuple[ReferencePoint, ...] = ()
     envelope: tuple[EnvelopePoint, ...] = ()

@@ -92,6 +92,7 @@ def plan_event(t_ns: int, req: PlanRequest, kind: PlanEventKind, result: PlanRes
         sigma0_diag=tuple(float(v) for v in np.diag(st.Sigma)),
         sigma0=tuple(float(v) for v in np.asarray(st.Sigma, dtype=float).ravel()),
         start_pose_error=tuple(float(v) for v in st.ebar[3:6]),
+        goal_x_m=req.world.goal.x_m, goal_y_m=req.world.goal.y_m, goal_radius_m=req.world.goal.radius_m,
     )
     if result is None:
         return PlanEvent(**base)  # type: ignore[arg-type]

@@ -9,9 +9,10 @@ holding).  Same decision = same status, same plan code, cost and P(hit) equal to
 = same status and code with different numbers; anything else is a different plan.
 
 The start's mean pose error and the whole of Sigma0 come from start_pose_error and sigma0 (logs from
-before they were recorded: zero and diag(sigma0_diag)).  What the log does not hold, and so can explain a
-difference: a goal changed in flight (the world's goal is used) and the onboard wall-clock deadline (the
-replay has only the expansion budget).
+before they were recorded: zero and diag(sigma0_diag)), the goal from goal_x_m / goal_y_m / goal_radius_m
+(a goal changed in flight is replayed as it was flown; older logs: the recorded world's goal).  What the
+log does not hold, and so can explain a difference: the onboard wall-clock deadline (the replay has only
+the expansion budget).
 """
 
 from __future__ import annotations
@@ -106,7 +107,7 @@ def _explain(logged: dict[str, Any], status: str, code: str, cost: float, p_hit:
         first = f"plans part at maneuver {k + 1}"
         if cost < lcost - 1e-9:
             why.append(f"{first}: the replay found a cheaper plan ({cost:.3f} s vs {lcost:.3f} s), so the onboard "
-                       "search was cut short or solved a different problem (goal changed in flight?)")
+                       "search was cut short or solved a different problem")
         elif cost > lcost + 1e-9:
             why.append(f"{first}: the logged plan is cheaper ({lcost:.3f} s vs {cost:.3f} s), so the replay is not "
                        "solving the same problem (world, goal, vessel config or start error differ)")
@@ -134,6 +135,19 @@ def _start_statistics(d: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     pose = [_num(v) for v in d.get("start_pose_error") or []]
     ebar_pose0 = np.array(pose) if len(pose) == 3 and all(math.isfinite(v) for v in pose) else np.zeros(3)
     return sigma0, ebar_pose0
+
+
+def _goal_of(d: dict[str, Any], world: Any) -> Any:
+    """The world with the goal the logged request was planned to (goal_x_m, goal_y_m, goal_radius_m), or as
+    it is when the log does not have it (logs from before it was recorded)."""
+    from dataclasses import replace
+
+    from planner.world import Goal
+
+    g = (_num(d.get("goal_x_m")), _num(d.get("goal_y_m")), _num(d.get("goal_radius_m")))
+    if not all(math.isfinite(v) for v in g) or g[2] <= 0.0:
+        return world
+    return replace(world, goal=Goal(*g)) if (world.goal.x_m, world.goal.y_m, world.goal.radius_m) != g else world
 
 
 def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 20000, progress: bool = False,
@@ -170,8 +184,8 @@ def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 2000
             rows.append(row)
             continue
         t0_abs = (d["adopt_at_ns"] if d["adopt_at_ns"] >= 0 else item["t_request_ns"]) * 1e-9
-        res = planner.plan(world.with_start(pose), initial_state(nu0, ebar_pose0, sigma0), t0_abs=t0_abs,
-                           budget=Budget(max_expansions))
+        res = planner.plan(_goal_of(d, world).with_start(pose), initial_state(nu0, ebar_pose0, sigma0),
+                           t0_abs=t0_abs, budget=Budget(max_expansions))
         code = res.plan.code() if res.plan is not None else ""
         letters = [m.letter for m in res.plan.maneuvers] if res.plan is not None else []
         row["replayed"] = {"status": res.status.value, "code": code,

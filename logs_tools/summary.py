@@ -85,6 +85,7 @@ class Summariser:
         self.failsafe_events: list[dict[str, Any]] = []
         self.n_mode_changes = self.n_failsafe_events = 0
         self.goal_reached_reason = False
+        self.flown_goal: tuple[float, float, float] | None = None
         self.links: dict[str, dict[str, Any]] = {}
         self.health: dict[str, Any] | None = None
         self.recorder: dict[str, Any] | None = None
@@ -219,6 +220,9 @@ class Summariser:
             r = self.requests[rid] = {"id": rid, "reason": d["reason"], "t_request_s": _r(self._rel(d["t_ns"])),
                                       "status": "", "code": "", "p_hit": None, "cost_s": None, "duration_s": None,
                                       "planning_time_s": None, "outcome": "pending", "detail": ""}
+        goal = (_f(d.get("goal_x_m")), _f(d.get("goal_y_m")), _f(d.get("goal_radius_m")))
+        if kind == "requested" and all(math.isfinite(v) for v in goal):
+            self.flown_goal = goal       # the goal of the latest request (a goal changed in flight)
         if kind == "result":
             r.update(status=d["status"] or "failed", code=d["code"], p_hit=_full(_f(d["p_hit"])),
                      cost_s=_r(_f(d["cost_s"])), duration_s=_r(_f(d["duration_s"])),
@@ -274,11 +278,13 @@ class Summariser:
     def _mission(self, span: float) -> dict[str, Any]:
         out: dict[str, Any] = {"cycles": self.n, "duration_s": _r(span), "distance_m": _r(self.distance, 4),
                                "final_x_m": _r(self.last_xy[0]), "final_y_m": _r(self.last_xy[1])}
-        g = None if self.world is None else self.world.goal
+        # the goal of the last plan request (a goal changed in flight), else the recorded world's
+        g = self.flown_goal if self.flown_goal is not None else \
+            None if self.world is None else (self.world.goal.x_m, self.world.goal.y_m, self.world.goal.radius_m)
         if g is not None:
-            dist = math.hypot(self.last_xy[0] - g.x_m, self.last_xy[1] - g.y_m)
-            out["goal"] = {"x_m": g.x_m, "y_m": g.y_m, "radius_m": g.radius_m, "final_distance_m": _r(dist, 4)}
-            out["goal_reached"] = bool(math.isfinite(dist) and dist <= g.radius_m)
+            dist = math.hypot(self.last_xy[0] - g[0], self.last_xy[1] - g[1])
+            out["goal"] = {"x_m": g[0], "y_m": g[1], "radius_m": g[2], "final_distance_m": _r(dist, 4)}
+            out["goal_reached"] = bool(math.isfinite(dist) and dist <= g[2])
         else:
             out["goal"] = None
             out["goal_reached"] = True if self.goal_reached_reason else None

@@ -3,6 +3,7 @@ whose decision was not the planner's is reported with the reason."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -14,7 +15,9 @@ from autopilot.replan_manager import plan_event
 from logs_tools.cli import main
 from logs_tools.logfile import LogFile
 from logs_tools.replay import format_replay, replay
+from logs_tools.summary import summarise
 from planner.search import Status
+from planner.world import Goal
 
 
 def test_replay_of_the_mission_makes_the_same_decisions(mission: synth.Truth) -> None:
@@ -52,3 +55,44 @@ def test_replay_explains_differences(tmp_path: Path, capsys) -> None:
     assert "hit its deadline" in second["why"][0] and second["replayed"]["status"] == "exact"
     assert main(["replay", str(path), "--strict"]) == 1
     assert "DIFFERS" in capsys.readouterr().out
+
+
+def _goal_changed(path: Path, record_goal: bool) -> None:
+    """A log recorded with the start-up world whose second request was planned to a goal moved in flight;
+    `record_goal` False: the request's goal fields blanked, as in logs from before they were recorded."""
+    world = synth.small_world()
+    moved = replace(world, goal=Goal(1.0, 1.5, 0.3))
+    clock = SimClock(synth.T0_NS)
+    rec = synth._recorder(path, clock, world)
+    rec.start()
+    t = synth.T0_NS
+    for rid, w in ((1, world), (2, moved)):
+        req, res = synth._request(rid, PlanReason.NEW_GOAL, w, w.start, 0)
+        for kind, result in ((PlanEventKind.REQUESTED, None), (PlanEventKind.RESULT, res)):
+            ev = plan_event(t, req, kind, result, 0.1)
+            if not record_goal:
+                ev = replace(ev, goal_x_m=math.nan, goal_y_m=math.nan, goal_radius_m=math.nan)
+            rec.write("/riskpilot/plan", ev, t)
+            t += 1
+    rec.close()
+
+
+def test_replay_plans_to_the_goal_each_request_was_given(tmp_path: Path) -> None:
+    """A goal changed in flight is in the request's record (goal_x_m, goal_y_m, goal_radius_m): the replay
+    plans to it and makes the same decision; the mission summary judges arrival against it."""
+    path = tmp_path / "moved.mcap"
+    _goal_changed(path, record_goal=True)
+    with LogFile(path) as log:
+        r = replay(log)
+        summary = summarise(log)
+    assert (r["replayed"], r["same"], r["all_same"]) == (2, 2, True)
+    assert r["list"][0]["replayed"]["code"] != r["list"][1]["replayed"]["code"]
+    assert summary["mission"]["goal"]["x_m"] == 1.0 and summary["mission"]["goal"]["y_m"] == 1.5
+    # without the goal in the record (older logs) the replay has only the start-up world's goal: it differs
+    old = tmp_path / "old.mcap"
+    _goal_changed(old, record_goal=False)
+    with LogFile(old) as log:
+        r = replay(log)
+        summary = summarise(log)
+    assert (r["replayed"], r["same"]) == (2, 1) and not r["list"][1]["same"]
+    assert summary["mission"]["goal"]["x_m"] == 2.5
