@@ -185,6 +185,9 @@ class PlanEvent:
     cost_s: float = float("nan")
     iterations: int = field(default=0, metadata=_ONE)
     evaluations: int = field(default=0, metadata=_ONE)
+    heuristic_weight: float = field(default=float("nan"), metadata={
+        **_ONE, "doc": "weight of the search that ended the request: [planner] fallback_weight when the fallback "
+                       "found the plan (NaN: not recorded)"})
     planning_time_s: float = float("nan")
     deadline_s: float = float("nan")
     adopt_at_ns: int = field(default=-1, metadata={"doc": "planned start time of the new plan (-1: unknown)"})

@@ -97,7 +97,8 @@ def plan_event(t_ns: int, req: PlanRequest, kind: PlanEventKind, result: PlanRes
     if result is None:
         return PlanEvent(**base)  # type: ignore[arg-type]
     extra: dict[str, object] = dict(status=result.status.value, p_hit=result.p_hit, cost_s=result.cost_s,
-                                    iterations=result.iterations, evaluations=result.evaluations)
+                                    iterations=result.iterations, evaluations=result.evaluations,
+                                    heuristic_weight=result.heuristic_weight)
     plan = result.plan
     if plan is not None:
         extra["code"] = plan.code()

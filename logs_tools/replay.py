@@ -89,7 +89,8 @@ def _requests(log: LogFile) -> list[dict[str, Any]]:
     return out
 
 
-def _explain(logged: dict[str, Any], status: str, code: str, cost: float, p_hit: float, letters: list[str]) -> list[str]:
+def _explain(logged: dict[str, Any], status: str, code: str, cost: float, p_hit: float, letters: list[str],
+             weight: float = math.nan) -> list[str]:
     why = []
     ls, lc = logged["status"] or "failed", logged["code"]
     if ls != status:
@@ -99,7 +100,12 @@ def _explain(logged: dict[str, Any], status: str, code: str, cost: float, p_hit:
                        "the replay has no wall-clock deadline")
         else:
             why.append(f"status {ls} onboard, {status} in the replay")
-    if lc != code:
+    lw = _num(logged.get("heuristic_weight"))
+    if lc != code and math.isfinite(lw) and lw != weight:
+        why.append(f"onboard the plan came from the search at heuristic weight {lw:g}, the replay's from {weight:g} "
+                   "(the fallback search takes over when the first runs out of its share of the budget, and the "
+                   "replay has no wall-clock deadline)")
+    elif lc != code:
         logged_letters = [m["letter"] for m in logged.get("maneuvers") or []]
         k = next((i for i, (a, b) in enumerate(zip(logged_letters, letters)) if a != b),
                  min(len(logged_letters), len(letters)))
@@ -191,7 +197,7 @@ def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 2000
         row["replayed"] = {"status": res.status.value, "code": code,
                            "cost_s": res.cost_s if math.isfinite(res.cost_s) else None,
                            "p_hit": res.p_hit, "iterations": res.iterations}
-        why = _explain(d, res.status.value, code, float(res.cost_s), float(res.p_hit), letters)
+        why = _explain(d, res.status.value, code, float(res.cost_s), float(res.p_hit), letters, res.heuristic_weight)
         same_plan = res.status.value == (d["status"] or "failed") and code == d["code"]
         row.update(same=not why, same_plan=same_plan, why=why)
         rows.append(row)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 
 import numpy as np
@@ -88,6 +88,18 @@ class Budget:
             return True
         return self.deadline_ns is not None and self.clock_ns is not None and self.clock_ns() >= self.deadline_ns
 
+    def share(self, frac: float) -> Budget:
+        """The first `frac` of this budget: of its expansions, and of the time from now to its deadline."""
+        deadline = self.deadline_ns
+        if deadline is not None and self.clock_ns is not None:
+            now = self.clock_ns()
+            deadline = now + max(0, round(frac * (deadline - now)))
+        return Budget(max(1, math.floor(frac * self.max_expansions)), deadline, self.clock_ns)
+
+    def rest(self, used: int) -> Budget:
+        """What is left after `used` expansions (the same deadline)."""
+        return Budget(max(0, self.max_expansions - used), self.deadline_ns, self.clock_ns)
+
 
 @dataclass(frozen=True)
 class PlanResult:
@@ -101,6 +113,9 @@ class PlanResult:
     generated: int             # children queued
     tree: tuple[tuple[Maneuver, ...], ...] = ()
     risk: PlanRisk | None = None
+    # the heuristic weight of the search that ended it: an exact plan costs at most this times the optimum
+    # within the framework (1: the optimum); cfg.fallback_weight when the fallback search found it
+    heuristic_weight: float = 1.0
 
 
 class Planner:
@@ -200,7 +215,21 @@ class Planner:
             # no path at all around the (inner) C-space obstacles joins the start to the goal: no plan can
             # exist, whatever the dynamics; say so now instead of exhausting the budget
             return PlanResult(Status.INFEASIBLE, None, 0.0, 1.0, math.inf, 0, 0, 0)
-        return _Search(self, world, tables, st0, t0_abs, weight, record_tree).run(h_start, budget)
+        eps_h, fb = cfg.heuristic_weight, cfg.fallback_weight
+        if fb <= eps_h or cfg.fallback_share >= 1.0:
+            return _Search(self, world, tables, st0, t0_abs, weight, eps_h, record_tree).run(h_start, budget)
+        # the search at heuristic_weight with its share of the budget; when that runs out, a weighted A* at
+        # fallback_weight with the rest (a start hemmed in by obstacles, facing away: the geometric heuristic
+        # is far below the framework's cost there, and the search at a low weight fills the pocket)
+        first = _Search(self, world, tables, st0, t0_abs, weight, eps_h, record_tree).run(h_start,
+                                                                                          budget.share(cfg.fallback_share))
+        if first.status is not Status.TIMEOUT:
+            return first
+        second = _Search(self, world, tables, st0, t0_abs, weight, fb, record_tree).run(h_start,
+                                                                                        budget.rest(first.iterations))
+        return replace(second, iterations=first.iterations + second.iterations,
+                       evaluations=first.evaluations + second.evaluations,
+                       generated=first.generated + second.generated, tree=first.tree + second.tree)
 
     def _extensions(self, pose: Pose, tables: Tables, T_trim: float, world: World) -> list[tuple[float, float, Child]]:
         """Every fixed trim of the library and every waypoint maneuver (each allowed aligning turn)
@@ -256,11 +285,11 @@ class _Search:
     """One A* run (Planner.plan): the queue, the counters and the dominance table of one request."""
 
     def __init__(self, planner: Planner, world: World, tables: Tables, st0: StatState, t0_abs: float,
-                 weight: float, record_tree: bool) -> None:
+                 weight: float, eps_h: float, record_tree: bool) -> None:
         cfg = planner.cfg.planner
         self.planner, self.world, self.tables, self.st0, self.t0_abs = planner, world, tables, st0, t0_abs
         self.weight = weight
-        self.eps_h = cfg.heuristic_weight  # 1: admissible A* (optimal); > 1: weighted A*, cost within that factor
+        self.eps_h = eps_h  # 1: admissible A* (optimal); > 1: weighted A*, cost within that factor
         self.max_sd = cfg.max_heading_sd_rad
         self.dt_obs = cfg.dt_obs_s
         self.T_trim = cfg.trim_duration_s
@@ -274,7 +303,7 @@ class _Search:
 
     def result(self, status: Status) -> PlanResult:
         return PlanResult(status, None, 0.0, 1.0, math.inf, self.expansions, self.evaluations, self.generated,
-                          tuple(self.tree or ()))
+                          tuple(self.tree or ()), heuristic_weight=self.eps_h)
 
     def run(self, h_start: float, budget: Budget) -> PlanResult:
         world, queue = self.world, self.queue
@@ -339,7 +368,7 @@ class _Search:
         plan = Plan(tuple(plan_ms), len(self.tables.wps) - 1)
         risk = evaluate_plan(self.planner.trims, self.world, plan_ms, self.dt_obs, start=self.st0)
         return PlanResult(Status.EXACT, plan, node.T, risk.p_hit, node.g if self.weight > 0 else node.T,
-                          self.expansions, self.evaluations, self.generated, tuple(self.tree or ()), risk)
+                          self.expansions, self.evaluations, self.generated, tuple(self.tree or ()), risk, self.eps_h)
 
     def _dominated(self, node: Node) -> bool:
         """An expanded plan reached the same end cell (waypoint, or position cell, heading cell and last

@@ -121,6 +121,11 @@ PLANNER_FIELDS = (
           "linearised drag) or 'fixed' (one affine model per trim at its steady state)", kind=str,
           choices=("mean", "fixed")),
     Field("relinearize_dt_s", "s", "longest propagation step between relinearisations ('mean')", lo=0.01, hi=5.0),
+    Field("fallback_weight", "-", "when the search at heuristic_weight runs out of its share of the budget, a "
+          "weighted A* at this weight searches again with the rest; its plan costs at most this times the optimum "
+          "(<= heuristic_weight: no fallback)", lo=1.0, hi=10.0, default=3.0),
+    Field("fallback_share", "-", "share of the budget (expansions and deadline) of the search at heuristic_weight "
+          "before the fallback takes the rest (1: all of it, no fallback)", lo=0.01, hi=1.0, default=0.5),
 )
 
 SECTIONS: dict[str, tuple[Field, ...]] = {
@@ -234,6 +239,8 @@ class PlannerParams:
     sample_at: str
     linearization: str
     relinearize_dt_s: float
+    fallback_weight: float = 3.0
+    fallback_share: float = 0.5
 
 
 @dataclass(frozen=True)

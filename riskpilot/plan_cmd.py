@@ -40,6 +40,7 @@ def result_dict(result: PlanResult, planning_time_s: float) -> dict[str, Any]:
         "p_hit": result.p_hit if plan else None,
         "cost_s": result.cost_s if plan and math.isfinite(result.cost_s) else None,
         "iterations": result.iterations,
+        "heuristic_weight": result.heuristic_weight,
         "evaluations": result.evaluations,
         "generated": result.generated,
         "planning_time_s": planning_time_s,
@@ -93,6 +94,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
             print(f"duration {result.duration_s:.2f} s   P(hit) {result.p_hit:.4f}   cost {out['cost_s']:.2f} s"
                   if out["cost_s"] is not None else f"duration {result.duration_s:.2f} s   P(hit) {result.p_hit:.4f}")
             print(f"{result.iterations} iterations, {result.evaluations} evaluations, {dt * 1e3:.1f} ms")
+            cfg = scenario.vessel.planner
+            if result.heuristic_weight != cfg.heuristic_weight:
+                print(f"found by the fallback search at heuristic weight {result.heuristic_weight:g} (cost at most "
+                      f"{result.heuristic_weight:g}x the optimum) after the search at {cfg.heuristic_weight:g} "
+                      f"ran out of its {cfg.fallback_share:g} of the budget")
             if "plot" in out:
                 print(f"plot written to {out['plot']}")
     return 0 if result.plan is not None else 1

@@ -96,3 +96,21 @@ def test_replay_plans_to_the_goal_each_request_was_given(tmp_path: Path) -> None
         summary = summarise(log)
     assert (r["replayed"], r["same"]) == (2, 1) and not r["list"][1]["same"]
     assert summary["mission"]["goal"]["x_m"] == 2.5
+
+
+def test_a_plan_the_fallback_found_onboard_is_explained(tmp_path: Path) -> None:
+    """The logged result says the fallback search (heuristic weight 3) found its plan; the replay, without the
+    onboard deadline, plans with the first search: the difference is put down to that."""
+    world = synth.small_world()
+    path = tmp_path / "fallback.mcap"
+    rec = synth._recorder(path, SimClock(synth.T0_NS), world)
+    rec.start()
+    req, res = synth._request(1, PlanReason.NEW_GOAL, world, world.start, 0)
+    ev = plan_event(synth.T0_NS, req, PlanEventKind.RESULT, res, 0.1)
+    assert ev.heuristic_weight == res.heuristic_weight == 1.0
+    rec.write("/riskpilot/plan", replace(ev, code="b" + ev.code, heuristic_weight=3.0), synth.T0_NS)
+    rec.close()
+    with LogFile(path) as log:
+        r = replay(log)
+    (row,) = r["list"]
+    assert not row["same"] and "heuristic weight 3" in row["why"][0] and "from 1" in row["why"][0]
