@@ -23,9 +23,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, replace
-from enum import Enum
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,77 +43,15 @@ from planner.maneuvers import (
 from planner.plan import Plan
 from planner.progress import progress_bound
 from planner.reference_check import reference_clear
-from planner.risk import PlanRisk, StatState, evaluate_plan, initial_state, propagate_maneuver
+from planner.result import Budget, PlanResult, Status
+from planner.risk import StatState, evaluate_plan, initial_state, propagate_maneuver
 from planner.trims import TrimLibrary
 from planner.waypoints import waypoint_library
 from planner.world import ClearanceField, Pose, World
 
 FloatArray = NDArray[np.float64]
 
-
-class Status(Enum):
-    EXACT = "exact"
-    TIMEOUT = "timeout"
-    INFEASIBLE = "infeasible"
-    INVALID_START = "invalid_start"
-    INVALID_GOAL = "invalid_goal"
-
-    @property
-    def reason(self) -> str:
-        """What the status means, in a sentence fragment for the command lines ('' for exact)."""
-        return _REASONS.get(self.value, "")
-
-
-_REASONS = {
-    "invalid_start": "the start is inside an obstacle (with the hull's footprint) or outside the bounds",
-    "invalid_goal": "no point of the goal region is clear of the obstacles (with the hull's footprint) and "
-                    "inside the bounds",
-    "infeasible": "no plan of trims and waypoint maneuvers reaches the goal",
-    "timeout": "the planning budget (deadline or max_expansions) ran out first",
-}
-
-
-@dataclass(frozen=True)
-class Budget:
-    """Search budget: node expansions, and optionally a deadline on an injected clock (ns)."""
-
-    max_expansions: int = 20000
-    deadline_ns: int | None = None
-    clock_ns: Callable[[], int] | None = None
-
-    def expired(self, expansions: int) -> bool:
-        if expansions >= self.max_expansions:
-            return True
-        return self.deadline_ns is not None and self.clock_ns is not None and self.clock_ns() >= self.deadline_ns
-
-    def share(self, frac: float) -> Budget:
-        """The first `frac` of this budget: of its expansions, and of the time from now to its deadline."""
-        deadline = self.deadline_ns
-        if deadline is not None and self.clock_ns is not None:
-            now = self.clock_ns()
-            deadline = now + max(0, round(frac * (deadline - now)))
-        return Budget(max(1, math.floor(frac * self.max_expansions)), deadline, self.clock_ns)
-
-    def rest(self, used: int) -> Budget:
-        """What is left after `used` expansions (the same deadline)."""
-        return Budget(max(0, self.max_expansions - used), self.deadline_ns, self.clock_ns)
-
-
-@dataclass(frozen=True)
-class PlanResult:
-    status: Status
-    plan: Plan | None
-    duration_s: float
-    p_hit: float
-    cost_s: float
-    iterations: int            # expansions (paper: "iterations of the search algorithm")
-    evaluations: int           # children whose risk was propagated
-    generated: int             # children queued
-    tree: tuple[tuple[Maneuver, ...], ...] = ()
-    risk: PlanRisk | None = None
-    # the heuristic weight of the search that ended it: an exact plan costs at most this times the optimum
-    # within the framework (1: the optimum); cfg.fallback_weight when the fallback search found it
-    heuristic_weight: float = 1.0
+__all__ = ["Budget", "PlanResult", "Status", "Planner", "plan_scenario"]   # the first three from planner.result
 
 
 class Planner:
