@@ -34,7 +34,7 @@ def plot_plan(path: str | Path, world: World, result: PlanResult, trims: TrimLib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
+    from matplotlib.patches import Circle
 
     fig, ax = plt.subplots(figsize=(8, 6), dpi=110)
     # plot east on the horizontal axis, north up (x north, y east)
@@ -54,8 +54,7 @@ def plot_plan(path: str | Path, world: World, result: PlanResult, trims: TrimLib
     ax.scatter(wps[:-1, 1], wps[:-1, 0], s=60, facecolors="none", edgecolors="#d05fb0", lw=1.2, zorder=3,
                label="waypoints")
     g = world.goal
-    ax.add_patch(Rectangle((g.y_m - g.radius_m, g.x_m - g.radius_m), 2 * g.radius_m, 2 * g.radius_m,
-                               color="#3aa655", alpha=0.6, zorder=2, label="goal"))
+    ax.add_patch(Circle((g.y_m, g.x_m), g.radius_m, color="#3aa655", alpha=0.6, zorder=2, label="goal"))
     if result.plan is not None:
         ref = result.plan.reference(0.1)
         ax.plot(ref[:, 2], ref[:, 1], color="k", lw=1.6, zorder=4, label=f"plan {result.plan.paper_code()}")

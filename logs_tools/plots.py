@@ -99,6 +99,20 @@ def _envelope(plan: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return mean, mean + sd[:, None] * lat, mean - sd[:, None] * lat
 
 
+def _goals(ser: LogSeries) -> list[tuple[float, float, float]]:
+    """The recorded world's goal, then each other goal of the adopted plans (goal_x_m, goal_y_m, goal_radius_m;
+    absent in logs from before they were recorded), each once, in order."""
+    out: list[tuple[float, float, float]] = []
+    if ser.world is not None:
+        g = ser.world.goal
+        out.append((g.x_m, g.y_m, g.radius_m))
+    for p in ser.plans:
+        g3 = (_nan(p.get("goal_x_m")), _nan(p.get("goal_y_m")), _nan(p.get("goal_radius_m")))
+        if all(math.isfinite(v) for v in g3) and g3 not in out:
+            out.append(g3)
+    return out
+
+
 def plot_map(ser: LogSeries, path: Path, title: str) -> None:
     """Fig. 6 view: obstacles, goal, each adopted plan with its predicted mean +/- 1 sd, the actual track."""
     plt = _plt()
@@ -110,9 +124,9 @@ def plot_map(ser: LogSeries, path: Path, title: str) -> None:
             ax.plot(b[:, 1], b[:, 0], color="0.4", lw=1)
         for poly in w.obstacles:
             ax.fill(poly[:, 1], poly[:, 0], color="#8c6d46", alpha=0.85, lw=0)
-        g = w.goal
-        ax.add_patch(plt.Rectangle((g.y_m - g.radius_m, g.x_m - g.radius_m), 2 * g.radius_m, 2 * g.radius_m,
-                                   color="#3aa655", alpha=0.6, zorder=2, label="goal"))
+    for k, (gx, gy, gr) in enumerate(_goals(ser)):
+        # the goal circle of the recorded world, and any other goal an adopted plan was planned to (changed in flight)
+        ax.add_patch(plt.Circle((gy, gx), gr, color="#3aa655", alpha=0.6, zorder=2, label="goal" if k == 0 else None))
     for k, p in enumerate(ser.plans):
         ref = np.array([[r["x_m"], r["y_m"]] for r in p["reference"]], dtype=float)
         ax.plot(ref[:, 1], ref[:, 0], color="k", lw=1.6 if k == 0 else 0.9, zorder=4,

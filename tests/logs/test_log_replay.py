@@ -114,3 +114,14 @@ def test_a_plan_the_fallback_found_onboard_is_explained(tmp_path: Path) -> None:
         r = replay(log)
     (row,) = r["list"]
     assert not row["same"] and "heuristic weight 3" in row["why"][0] and "from 1" in row["why"][0]
+
+
+def test_the_mission_map_draws_every_goal_an_adopted_plan_was_planned_to() -> None:
+    from logs_tools.plots import LogSeries, _goals
+    world = synth.small_world()
+    moved = {"goal_x_m": 1.0, "goal_y_m": 1.5, "goal_radius_m": 0.3}
+    same = {"goal_x_m": 2.5, "goal_y_m": 0.0, "goal_radius_m": 0.3}
+    older = {}                                  # a log from before the goal was recorded
+    ser = LogSeries(plans=[same, moved, older, dict(moved)], world=world)
+    assert _goals(ser) == [(2.5, 0.0, 0.3), (1.0, 1.5, 0.3)]
+    assert _goals(LogSeries(plans=[moved])) == [(1.0, 1.5, 0.3)]
