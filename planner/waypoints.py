@@ -36,8 +36,9 @@ def _corners(v: FloatArray, prv: NDArray[np.intp], nxt: NDArray[np.intp]) -> tup
     return k[keep], bis[keep] / norm[keep, None]
 
 
-GOAL_RINGS = (0.25, 0.5, 0.75, 0.95)   # goal_waypoint's candidate rings, fractions of the goal radius
-GOAL_RAYS = 32                         # ... and points per ring
+GOAL_RINGS = tuple(k / 20.0 for k in range(1, 20))   # goal_waypoint's candidate rings: 5 %, 10 %, ... 95 % of the radius
+GOAL_RAYS = 32                                       # ... and points per ring
+CLEARANCE_OVER_MARGIN = 2.0   # goal_waypoint: a metre of clearance is worth this many metres of margin inside the circle
 
 
 def goal_waypoint(world: World) -> FloatArray:
@@ -46,11 +47,13 @@ def goal_waypoint(world: World) -> FloatArray:
 
     A goal drawn on a quay or a breakwater has its centre in the C-space obstacle: a waypoint
     maneuver onto it could never be flown, and no path would reach the visibility graph's goal node.
-    The waypoint is then the point of the goal circle with the most clearance for the hull (rings at
-    GOAL_RINGS of the radius, GOAL_RAYS points each from north clockwise; the first, nearest the
-    centre, of equals): the risk of the last leg is the obstacle's, so it keeps away from it, even if
-    the tracking error may then end the leg just outside the circle (the loop replans a short hop).
-    The centre itself when no point is free (the planner then reports an invalid goal).
+    The waypoint is then the free point of the goal circle (rings at GOAL_RINGS of the radius,
+    GOAL_RAYS points each from north clockwise; the first, nearest the centre, of equals) that
+    maximises min(clearance, CLEARANCE_OVER_MARGIN * (radius - |p - centre|)): away from the obstacle,
+    but far enough inside the circle that the vessel, arriving with its tracking error, is in it and
+    the loop does not replan hops along the obstacle (a collision costs more than a replan, so the
+    clearance counts double).  The centre itself when no point is free (the planner then reports an
+    invalid goal).
     """
     world = world.static()
     g = world.goal
@@ -61,7 +64,8 @@ def goal_waypoint(world: World) -> FloatArray:
     rad = np.repeat(np.array(GOAL_RINGS) * g.radius_m, GOAL_RAYS)
     cand = np.stack([g.x_m + rad * np.cos(ang), g.y_m + rad * np.sin(ang)], axis=1)
     clear = world.clearance(cand)
-    k = int(np.argmax(clear))
+    score = np.where(clear > 0.0, np.minimum(clear, CLEARANCE_OVER_MARGIN * (g.radius_m - rad)), -np.inf)
+    k = int(np.argmax(score))
     return cand[k] if clear[k] > 0.0 else centre
 
 

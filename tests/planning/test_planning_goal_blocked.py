@@ -19,7 +19,7 @@ from planner.reference_check import reference_clear
 from planner.risk import initial_state
 from planner.search import Planner, Status
 from planner.trims import TrimLibrary
-from planner.waypoints import GOAL_RAYS, GOAL_RINGS, goal_waypoint, waypoint_library
+from planner.waypoints import CLEARANCE_OVER_MARGIN, GOAL_RAYS, GOAL_RINGS, goal_waypoint, waypoint_library
 from planner.world import Goal, Pose, World
 
 WALL = np.array([[2.0, -10.0], [3.0, -10.0], [3.0, -2.0], [2.0, -2.0]])   # the harbour's west breakwater
@@ -40,22 +40,24 @@ def test_a_free_goal_centre_is_the_waypoint_bit_for_bit() -> None:
     assert h.nodes[0].tolist() == [5.0, 0.3] and h.goal_radius == 0.3 and h.goal_free
 
 
-def test_a_blocked_centre_moves_the_waypoint_to_the_freest_point_of_the_circle() -> None:
+def test_a_blocked_centre_moves_the_waypoint_into_the_free_part_of_the_circle() -> None:
     goal = Goal(2.0, -6.0, 0.3)       # on the breakwater's seaward face: 0.15 m of the circle is free of the hull
     world = World("w", Pose(10, 0, 0), goal, (WALL,), footprint_radius_m=0.15)
     assert float(world.clearance(goal.xy()[None, :])[0]) < 0.0
     wp = goal_waypoint(world)
     cand = _ring_points(goal)
     clear = [float(world.clearance(p[None, :])[0]) for p in cand]
-    best = max(clear)
-    assert wp.tolist() == cand[clear.index(best)].tolist()
-    # straight out to sea, on the outer ring: 13.5 cm of clearance for the hull, 1.5 cm inside the circle
-    assert wp.tolist() == [2.0 - 0.95 * 0.3, -6.0]
-    assert math.isclose(best, 0.95 * 0.3 - 0.15) and world.goal.encloses(Pose(wp[0], wp[1], 0.0))
+    score = [min(c, CLEARANCE_OVER_MARGIN * (0.3 - math.hypot(*(p - goal.xy())))) if c > 0 else -math.inf
+             for p, c in zip(cand, clear, strict=True)]
+    mine = min(float(world.clearance(wp[None, :])[0]), CLEARANCE_OVER_MARGIN * (0.3 - math.hypot(*(wp - goal.xy()))))
+    assert mine >= max(score) - 1e-12 and any(np.allclose(wp, p, atol=1e-12) for p in cand)
+    # straight out to sea, 24 cm from the centre: 9 cm clear of the wall (with the hull), 6 cm inside the circle
+    assert np.allclose(wp, [2.0 - 0.8 * 0.3, -6.0], atol=1e-12)
+    assert math.isclose(float(world.clearance(wp[None, :])[0]), 0.09, abs_tol=1e-9)
     assert waypoint_library(world, 0.3)[-1].tolist() == wp.tolist()
     h = Heuristic(world, 0.15)
     assert h.nodes[0].tolist() == wp.tolist() and h.goal_free
-    assert h.goal_radius == 0.3 + 0.95 * 0.3                            # the circle lies within this of the node
+    assert math.isclose(h.goal_radius, 0.3 + 0.24)                      # the circle lies within this of the node
     # finite behind the breakwater (the way round is through the gap), zero at the waypoint
     assert h(wp) == 0.0 and math.isfinite(h(np.array([5.0, -6.0])))
     assert h(np.array([5.0, -6.0])) * 0.15 > 3.0 + 0.3                  # not through the wall: round its end
@@ -80,7 +82,7 @@ def test_harbour_goal_on_the_breakwater_is_reached_through_the_gap(harbour: Scen
     _, wps = planner.map_tables(world)
     assert last.waypoint == len(wps) - 1 and (last.end.x_m, last.end.y_m) == tuple(goal_waypoint(world))
     assert world.goal.encloses(last.end) and reference_clear(world, tuple(res.plan.maneuvers), 0.0)
-    assert 0.0 < res.p_hit < 0.002          # 13.5 cm off the wall at the end (5.7 % at 7.5 cm)
+    assert 0.0 < res.p_hit < 0.02           # 9 cm off the wall at the end (0.04 % at 13.5 cm, 5.7 % at 7.5 cm)
     # the way out is through the gap in the breakwaters (|y| < 2 m where the plan crosses x = 2.5 m)
     ref = np.array([p for m in res.plan.maneuvers for p in m.reference(np.linspace(0.0, m.duration_s, 50))])
     k = int(np.argmax(ref[:, 0] < 2.5))
