@@ -20,6 +20,7 @@ from planner.maneuvers import Maneuver
 from planner.risk import initial_state
 from planner.search import Budget, Planner, PlanResult
 from planner.trims import TrimLibrary
+from planner.waypoints import goal_waypoint
 
 
 def maneuver_dict(m: Maneuver) -> dict[str, Any]:
@@ -72,6 +73,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     scenario, trims, result, dt = run_planner(load_scenario_for(args), args.no_risk,
                                               record_tree=args.plot is not None, deadline_s=args.deadline)
     out = result_dict(result, dt)
+    world = scenario.world
+    blocked = float(world.static().clearance(world.goal.xy()[None, :])[0]) <= 0.0 and world.goal.radius_m > 0.0
+    wp = goal_waypoint(world)
+    out["goal_waypoint"] = [float(wp[0]), float(wp[1])]
     if args.plot is not None:     # without a plan too: the tree shows where the search went
         from logs_tools.plan_plot import plot_plan
 
@@ -94,6 +99,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
             print(f"duration {result.duration_s:.2f} s   P(hit) {result.p_hit:.4f}   cost {out['cost_s']:.2f} s"
                   if out["cost_s"] is not None else f"duration {result.duration_s:.2f} s   P(hit) {result.p_hit:.4f}")
             print(f"{result.iterations} iterations, {result.evaluations} evaluations, {dt * 1e3:.1f} ms")
+            if blocked and not (wp == world.goal.xy()).all():
+                clear = float(world.static().clearance(wp[None, :])[0])
+                print(f"the goal's centre is inside an obstacle (with the hull's footprint): its waypoint is "
+                      f"({wp[0]:.3f}, {wp[1]:.3f}) in the circle, {clear * 100:.1f} cm clear of it")
             cfg = scenario.vessel.planner
             if result.heuristic_weight != cfg.heuristic_weight:
                 print(f"found by the fallback search at heuristic weight {result.heuristic_weight:g} (cost at most "

@@ -137,3 +137,20 @@ def test_the_heuristic_to_a_blocked_goal_is_admissible(wp: tuple[World, list[np.
         assert math.isfinite(h(x)) and h(x) * 0.15 <= ub + 1e-7, (x.tolist(), h(x) * 0.15, ub)
         checked += 1
     assume(checked > 0)
+
+
+def test_plan_says_where_a_blocked_goal_is_reached(capsys) -> None:
+    import json
+
+    from riskpilot.cli import main
+    assert main(["plan", "harbour", "--start", "10,0,90", "--goal", "2,-6"]) == 0
+    out = capsys.readouterr().out
+    assert "the goal's centre is inside an obstacle (with the hull's footprint): its waypoint is (1.760, -6.000) " \
+           "in the circle, 9.0 cm clear of it" in out
+    assert main(["plan", "harbour", "--start", "10,0,90", "--goal", "2,-6", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert np.allclose(d["goal_waypoint"], [1.76, -6.0]) and np.allclose(d["maneuvers"][-1]["end"][:2], [1.76, -6.0])
+    assert main(["plan", "two-islands", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["goal_waypoint"] == [4.5, 0.0]
+    assert main(["plan", "two-islands"]) == 0 and "inside an obstacle" not in capsys.readouterr().out
