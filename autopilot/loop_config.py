@@ -31,7 +31,8 @@ LOOP_FIELDS = (
           lo=0.5, hi=10.0, default=3.0),
     Field("band_debounce_s", "s", "the tracking error must stay outside the band this long to trigger a replan",
           lo=0.0, hi=60.0, default=1.0),
-    Field("planner_deadline_s", "s", "deadline given to the planner worker for one search",
+    Field("planner_deadline_s", "s", "deadline given to the planner worker for one search (the search at "
+          "[planner] heuristic_weight gets fallback_share of it, the weighted-A* fallback the rest)",
           lo=0.05, hi=600.0, default=2.0),
     Field("slow_speed_fraction", "-", "failsafe SLOW: the plan is flown on its path at this fraction of its speed "
           "(reference clock, speed and yaw-rate setpoints scaled)", lo=0.05, hi=1.0, default=0.5),
