@@ -14,6 +14,7 @@ import numpy as np
 
 from logs_tools.logfile import LogError, LogFile
 from logs_tools.progress import Progress
+from logs_tools.world_meta import plan_goal
 
 MAX_POINTS = 20000
 AXES = (("along", "x_m", "m"), ("cross", "y_m", "m"), ("heading", "psi_rad", "rad"))
@@ -107,8 +108,8 @@ def _goals(ser: LogSeries) -> list[tuple[float, float, float]]:
         g = ser.world.goal
         out.append((g.x_m, g.y_m, g.radius_m))
     for p in ser.plans:
-        g3 = (_nan(p.get("goal_x_m")), _nan(p.get("goal_y_m")), _nan(p.get("goal_radius_m")))
-        if all(math.isfinite(v) for v in g3) and g3 not in out:
+        g3 = plan_goal(p)
+        if g3 is not None and g3 not in out:
             out.append(g3)
     return out
 

@@ -148,10 +148,11 @@ def _goal_of(d: dict[str, Any], world: Any) -> Any:
     it is when the log does not have it (logs from before it was recorded)."""
     from dataclasses import replace
 
+    from logs_tools.world_meta import plan_goal
     from planner.world import Goal
 
-    g = (_num(d.get("goal_x_m")), _num(d.get("goal_y_m")), _num(d.get("goal_radius_m")))
-    if not all(math.isfinite(v) for v in g) or g[2] <= 0.0:
+    g = plan_goal(d)
+    if g is None or g[2] <= 0.0:
         return world
     return replace(world, goal=Goal(*g)) if (world.goal.x_m, world.goal.y_m, world.goal.radius_m) != g else world
 

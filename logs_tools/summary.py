@@ -18,7 +18,7 @@ from logs_tools.logfile import LogFile
 from logs_tools.progress import Progress
 from logs_tools.stats import LogHistogram, ZStats
 from logs_tools.typed import cycle_decoder
-from logs_tools.world_meta import Clearance
+from logs_tools.world_meta import Clearance, plan_goal
 
 BATCH = 4096
 ERR_KEYS = ("u_mps", "v_mps", "r_radps", "x_m", "y_m", "psi_rad")
@@ -220,8 +220,8 @@ class Summariser:
             r = self.requests[rid] = {"id": rid, "reason": d["reason"], "t_request_s": _r(self._rel(d["t_ns"])),
                                       "status": "", "code": "", "p_hit": None, "cost_s": None, "duration_s": None,
                                       "planning_time_s": None, "outcome": "pending", "detail": ""}
-        goal = (_f(d.get("goal_x_m")), _f(d.get("goal_y_m")), _f(d.get("goal_radius_m")))
-        if kind == "requested" and all(math.isfinite(v) for v in goal):
+        goal = plan_goal(d) if kind == "requested" else None
+        if goal is not None:
             self.flown_goal = goal       # the goal of the latest request (a goal changed in flight)
         if kind == "result":
             r.update(status=d["status"] or "failed", code=d["code"], p_hit=_full(_f(d["p_hit"])),

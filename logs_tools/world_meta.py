@@ -21,7 +21,8 @@ from autopilot.world_meta import WORLD_METADATA, world_dict, world_metadata
 from planner.errors import RiskpilotError
 from planner.world import Goal, MovingObstacle, Pose, World
 
-__all__ = ["WORLD_METADATA", "world_dict", "world_metadata", "world_from_dict", "world_from_metadata", "Clearance"]
+__all__ = ["WORLD_METADATA", "world_dict", "world_metadata", "world_from_dict", "world_from_metadata", "plan_goal",
+           "Clearance"]
 
 
 def _poly(v: Any, where: str) -> np.ndarray:
@@ -59,6 +60,13 @@ def world_from_metadata(meta: dict[str, str], source: str) -> World:
     if not isinstance(d, dict):
         raise RiskpilotError(f"{source}: 'world_json' must be a JSON object")
     return world_from_dict(d, source)
+
+
+def plan_goal(d: dict[str, Any]) -> tuple[float, float, float] | None:
+    """The goal (x_m, y_m, radius_m) a logged /riskpilot/plan event was planned to, or None where the event does
+    not hold it (logs from before goal_x_m, goal_y_m and goal_radius_m were recorded: NaN or absent)."""
+    g = tuple(math.nan if d.get(k) is None else float(d[k]) for k in ("goal_x_m", "goal_y_m", "goal_radius_m"))
+    return (g[0], g[1], g[2]) if all(math.isfinite(v) for v in g) else None
 
 
 # --- clearance used by the summary ------------------------------------------------------------------
