@@ -38,8 +38,9 @@ __all__ = ["Heuristic", "VisibilityGraph", "inner_cspace_polygon"]
 class Heuristic(VisibilityGraph):
     """Visibility graph and Dijkstra distances for one (map, goal); `__call__` gives h in seconds."""
 
-    def __init__(self, world: World, u_max: float, progress: ProgressBound | None = None) -> None:
-        super().__init__(world)
+    def __init__(self, world: World, u_max: float, progress: ProgressBound | None = None,
+                 goal_node: FloatArray | None = None) -> None:
+        super().__init__(world, goal_node)
         self.u_max = u_max
         self.progress = progress
         self._goal_xy = (world.goal.x_m, world.goal.y_m)   # the goal circle, for the straight-line bound

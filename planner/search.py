@@ -100,8 +100,8 @@ class Planner:
     def _tables(self, world: World, key: tuple[object, ...]) -> Tables:
         hit = self._maps.get(key)
         if hit is None:
-            heur = Heuristic(world, self.u_max, self.progress)
             wps = waypoint_library(world, self.cfg.planner.waypoint_buffer_m)
+            heur = Heuristic(world, self.u_max, self.progress, goal_node=wps[-1])   # the goal's waypoint, last row
             hit = Tables(heur, wps, wps[:, 0].tolist(), wps[:, 1].tolist(), [heur(w) for w in wps])
             if len(self._maps) > 16:
                 self._maps.clear()

@@ -33,7 +33,7 @@ class VisibilityGraph(PairVisibility):
     the graph nodes (goal centre first, then every polygon vertex) and the tests of which pairs see
     each other (Heuristic._dijkstra asks them for the pairs it needs)."""
 
-    def __init__(self, world: World) -> None:
+    def __init__(self, world: World, goal_node: FloatArray | None = None) -> None:
         r = world.footprint_radius_m
         self.polys = [inner_cspace_polygon(p, r) for p in world.obstacles]
         verts, sizes, starts, _, nxt = stack_rings(self.polys)   # each vertex's successor on its polygon
@@ -61,8 +61,8 @@ class VisibilityGraph(PairVisibility):
         # the goal node: the goal's waypoint (planner.waypoints.goal_waypoint), its centre unless that lies in
         # a C-space obstacle, else the freest point of the goal circle; the circle lies within goal_radius
         # of it (a path into the circle reaches the node at most that much later, as a path to the centre
-        # enters the circle a radius earlier, where the circle is free)
-        goal = goal_waypoint(world)
+        # enters the circle a radius earlier, where the circle is free); `goal_node` is it when the caller has it
+        goal = goal_waypoint(world) if goal_node is None else goal_node
         self.goal_radius = world.goal.radius_m + float(np.hypot(goal[0] - world.goal.x_m, goal[1] - world.goal.y_m))
         # the goal node is a proper graph node only outside every polygon; otherwise nothing "sees" it and
         # an infinite h says nothing about reachability (no point of the goal circle is free: invalid goal)

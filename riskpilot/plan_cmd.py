@@ -74,8 +74,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                                               record_tree=args.plot is not None, deadline_s=args.deadline)
     out = result_dict(result, dt)
     world = scenario.world
-    blocked = float(world.static().clearance(world.goal.xy()[None, :])[0]) <= 0.0 and world.goal.radius_m > 0.0
-    wp = goal_waypoint(world)
+    wp = goal_waypoint(world)     # the goal's centre unless the hull does not fit there (then moved into the circle)
     out["goal_waypoint"] = [float(wp[0]), float(wp[1])]
     if args.plot is not None:     # without a plan too: the tree shows where the search went
         from logs_tools.plan_plot import plot_plan
@@ -99,7 +98,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             print(f"duration {result.duration_s:.2f} s   P(hit) {result.p_hit:.4f}   cost {out['cost_s']:.2f} s"
                   if out["cost_s"] is not None else f"duration {result.duration_s:.2f} s   P(hit) {result.p_hit:.4f}")
             print(f"{result.iterations} iterations, {result.evaluations} evaluations, {dt * 1e3:.1f} ms")
-            if blocked and not (wp == world.goal.xy()).all():
+            if not np.array_equal(wp, world.goal.xy()):
                 clear = float(world.static().clearance(wp[None, :])[0])
                 print(f"the goal's centre is inside an obstacle (with the hull's footprint): its waypoint is "
                       f"({wp[0]:.3f}, {wp[1]:.3f}) in the circle, {clear * 100:.1f} cm clear of it")
