@@ -27,8 +27,8 @@ class Status(Enum):
 
 _REASONS = {
     "invalid_start": "the start is inside an obstacle (with the hull's footprint) or outside the bounds",
-    "invalid_goal": "no point of the goal region is clear of the obstacles (with the hull's footprint) and "
-                    "inside the bounds",
+    "invalid_goal": "no point of the goal region (its centre, or a point within 95 % of its radius) is clear of "
+                    "the obstacles (with the hull's footprint) and inside the bounds",
     "infeasible": "no plan of trims and waypoint maneuvers reaches the goal",
     "timeout": "the planning budget (deadline or max_expansions) ran out first",
 }

@@ -46,7 +46,7 @@ from planner.reference_check import reference_clear
 from planner.result import Budget, PlanResult, Status
 from planner.risk import StatState, evaluate_plan, initial_state, propagate_maneuver
 from planner.trims import TrimLibrary
-from planner.waypoints import waypoint_library
+from planner.waypoints import goal_waypoint, waypoint_library
 from planner.world import ClearanceField, Pose, World
 
 FloatArray = NDArray[np.float64]
@@ -85,13 +85,15 @@ class Planner:
                 world.goal, world.footprint_radius_m, self.cfg.planner.waypoint_buffer_m)
 
     def _goal_valid(self, world: World, key: tuple[object, ...]) -> bool:
-        """The goal is free on the static map (or a region) and some point of it is free; kept per map."""
+        """Some point of the goal circle is free for the hull on the static map (planner.waypoints.goal_waypoint:
+        its centre, or a point on its rings at 5-95 % of the radius); kept per map."""
         hit = self._goals.get(key)
         if hit is None:
             static = world.static()
-            # the goal is judged against the static map: a moving obstacle on it now may be gone on arrival
-            hit = not (float(static.clearance(world.goal.xy()[None, :])[0]) <= 0.0 and world.goal.radius_m < 1e-9) \
-                and _goal_reachable(static)
+            # the goal is judged against the static map (a moving obstacle on it now may be gone on arrival), by
+            # the search that places its waypoint: valid exactly when that waypoint is free, so a valid goal
+            # never keeps a blocked waypoint (the heuristic's goal node: h would be infinite everywhere)
+            hit = float(static.clearance(goal_waypoint(static)[None, :])[0]) > 0.0
             if len(self._goals) > 16:
                 self._goals.clear()
             self._goals[key] = hit
@@ -338,16 +340,6 @@ class _Search:
             heapq.heappush(queue, (max((T + eps_h * h0) / surv_w, f), -T, counter, node, child))
         self.counter = counter
         self.generated += len(exts)
-
-
-def _goal_reachable(world: World) -> bool:
-    """Some point of the goal region is free (centre, or a point on a ring inside it)."""
-    g = world.goal
-    ang = np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False)
-    pts = [np.array([[g.x_m, g.y_m]])]
-    for frac in (0.5, 1.0):
-        pts.append(np.stack([g.x_m + frac * g.radius_m * np.cos(ang), g.y_m + frac * g.radius_m * np.sin(ang)], axis=1))
-    return bool(np.any(world.clearance(np.vstack(pts)) > 0.0))
 
 
 def plan_scenario(world: World, trims: TrimLibrary, no_risk: bool = False,

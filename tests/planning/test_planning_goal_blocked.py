@@ -17,7 +17,7 @@ from autopilot.scenario import Scenario
 from planner.heuristic import Heuristic
 from planner.reference_check import reference_clear
 from planner.risk import initial_state
-from planner.search import Planner, Status
+from planner.search import Budget, Planner, Status
 from planner.trims import TrimLibrary
 from planner.waypoints import CLEARANCE_OVER_MARGIN, GOAL_RAYS, GOAL_RINGS, goal_waypoint, waypoint_library
 from planner.world import Goal, Pose, World
@@ -68,6 +68,27 @@ def test_a_circle_with_no_free_point_keeps_its_centre_and_the_goal_is_invalid(tr
     assert goal_waypoint(world).tolist() == [2.5, -6.0]
     res = Planner(trims).plan(world)
     assert res.status is Status.INVALID_GOAL and res.iterations == 0
+
+
+def test_a_circle_free_only_on_its_rim_is_an_invalid_goal(trims: TrimLibrary) -> None:
+    """The goal check is goal_waypoint's own search: a circle whose free part lies beyond 95 % of its radius
+    (here 3 % of it: the rim pokes 9 mm past the wall's C-space) has no waypoint to plan to, and is refused
+    at once.  Before, a separate check that also probed the rim passed it, and the search ran blind towards
+    the blocked centre (h infinite everywhere) until the budget was gone."""
+    r = 0.3
+    goal = Goal(3.0 + 0.15 - 0.97 * r, -6.0, r)    # the circle's east edge 0.03 r past the C-space face x = 3.15
+    world = World("w", Pose(10, 0, 0), goal, (WALL,), footprint_radius_m=0.15)
+    rim = np.array([[goal.x_m + r, goal.y_m]])
+    assert float(world.clearance(rim)[0]) > 0.0                          # a free point on the rim ...
+    assert all(float(world.clearance(p[None, :])[0]) <= 0.0 for p in _ring_points(goal))   # ... none inside 95 %
+    assert goal_waypoint(world).tolist() == goal.xy().tolist()
+    res = Planner(trims).plan(world)
+    assert res.status is Status.INVALID_GOAL and res.iterations == 0
+    # 2 cm further east the 95 % ring has free points: the goal is valid and its waypoint free
+    moved = World("w", Pose(10, 0, 0), replace(goal, x_m=goal.x_m + 0.02), (WALL,), footprint_radius_m=0.15)
+    wp = goal_waypoint(moved)
+    assert float(moved.clearance(wp[None, :])[0]) > 0.0
+    assert Planner(trims).plan(moved, budget=Budget(5)).status is not Status.INVALID_GOAL
 
 
 def test_harbour_goal_on_the_breakwater_is_reached_through_the_gap(harbour: Scenario, harbour_trims: TrimLibrary
