@@ -6,7 +6,7 @@ for the hull, any heading, at rest; a goal (radius 0.3 m) at least 5 m away, fre
 centred on an obstacle's edge ("on a quay": a pier, breakwater or boat face, its circle partly free).  Each is
 planned with the built-in harbour scenario's vessel and the onboard budget: 20000 expansions and a wall-clock
 deadline of `--deadline` seconds (default 2.0, `[loop] planner_deadline_s`), once as configured (fallback_weight 3
-after fallback_share 0.25 of the budget) and once with the fallback off (fallback_share = 1).
+after fallback_share 0.5 of the budget) and once with the fallback off (fallback_share = 1).
 
     python bench/bench_planner_harbour.py [--requests 40] [--seed 5] [--deadline 2.0]      (~2-4 min)
 
