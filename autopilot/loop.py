@@ -42,6 +42,7 @@ from autopilot.messages import (
     VehicleMode,
     YawRateMeasurement,
 )
+from autopilot.mission import Arrival, MissionSequencer
 from autopilot.modes import ModeManager
 from autopilot.ports import GroundStationLink, StateSource, ThrusterLink
 from autopilot.records import (
@@ -138,6 +139,8 @@ class Autopilot:
         self._expected_ns: int | None = None
         self._cmd_thrust = self._cmd_az = 0.0
         self._goal_reached = False
+        self.mission = MissionSequencer()           # a ground station's uploaded waypoints, flown in order
+        self._item_radius_m = world.goal.radius_m   # the goal circle of a mission item without an acceptance radius
         self._overrun = False
         self.errors = 0                 # control cycles that raised
         self.plans_adopted = 0
@@ -197,14 +200,25 @@ class Autopilot:
         elif isinstance(cmd, SetModeCommand):
             self.modes.request(cmd.mode, "ground station", t_ns, source="gcs")
         elif isinstance(cmd, GoalCommand):
+            self.mission.drop()       # a fly-to replaces the mission
             self.manager.set_goal(cmd.x_m, cmd.y_m)
             self._goal_reached = False
             self.executor.hold()
-        elif isinstance(cmd, MissionCommand) and cmd.items:
-            last = cmd.items[-1]
-            self.manager.set_goal(last.x_m, last.y_m, last.acceptance_radius_m or None)
-            self._goal_reached = False
-            self.executor.hold()
+        elif isinstance(cmd, MissionCommand):
+            was_flying = self.mission.active
+            first = self.mission.load(cmd.items)
+            if first is not None:
+                self._fly_to(first.x_m, first.y_m, first.acceptance_radius_m)
+                self._goal_reached = False
+                self.executor.hold()
+            elif was_flying:          # cleared while flying it: stop there
+                self.manager.goal_set = False
+                self.executor.hold()
+                self.modes.request(VehicleMode.HOLD, "mission cleared", t_ns, source="mission")
+
+    def _fly_to(self, x_m: float, y_m: float, acceptance_radius_m: float) -> None:
+        """A mission item as the goal: its acceptance radius, or the start-up goal's radius where it gives none."""
+        self.manager.set_goal(x_m, y_m, acceptance_radius_m if acceptance_radius_m > 0.0 else self._item_radius_m)
 
     def _estimate(self, t_ns: int) -> NavState | None:
         est = self.estimator
@@ -299,15 +313,32 @@ class Autopilot:
                 self.plan_codes.append(ex.plan.code())
         if tr.dropped >= 0:
             self.manager.dropped(t_ns, tr.dropped)
+        nxt = self.mission.tick(t_ns)
+        if nxt is not None:       # the hold at a mission item is over: on to the next
+            self._fly_to(nxt.x_m, nxt.y_m, nxt.acceptance_radius_m)
         if tr.finished:
             g = self.manager.world.goal
-            self._goal_reached = math.hypot(nav.x_m - g.x_m, nav.y_m - g.y_m) <= g.radius_m
-            if self._goal_reached:
-                self.manager.goal_set = False
-                self.modes.request(VehicleMode.HOLD, "plan complete: goal reached", t_ns, source="mission")
+            if math.hypot(nav.x_m - g.x_m, nav.y_m - g.y_m) <= g.radius_m:
+                self._arrived(t_ns)
         self.manager.triggers(t_ns, ex, tr, auto)
         self.manager.maybe_submit(t_ns, ex, tr, nav, auto)
         return tr
+
+    def _arrived(self, t_ns: int) -> None:
+        """The plan ended inside the goal circle: the next mission item, a hold at this one, or the end."""
+        arrival = self.mission.arrived(t_ns)
+        if arrival is Arrival.NEXT:
+            item = self.mission.current
+            assert item is not None
+            self._fly_to(item.x_m, item.y_m, item.acceptance_radius_m)
+            return
+        self.manager.goal_set = False    # hold here (station keeping), no replans
+        if arrival is Arrival.HOLDING:
+            return
+        self._goal_reached = True
+        reason = (f"mission complete: goal reached (item {self.mission.reached_seq})" if arrival is Arrival.COMPLETE
+                  else "plan complete: goal reached")
+        self.modes.request(VehicleMode.HOLD, reason, t_ns, source="mission")
 
     # --- records -------------------------------------------------------------------------------
     def _write(self, topic: str, msg: object) -> None:
@@ -371,6 +402,7 @@ class Autopilot:
             t_ns=t_ns, x_m=s.x_m, y_m=s.y_m, heading_rad=s.heading_rad, u_mps=s.u_mps, v_mps=s.v_mps,
             r_radps=s.r_radps, mode=self.modes.mode, armed=self.modes.armed, p_hit=self.manager.last_p_hit,
             plan=self.manager.last_code, thrust_n=self._cmd_thrust, azimuth_rad=self._cmd_az,
+            mission_seq=self.mission.current_seq, reached_seq=self.mission.reached_seq,
             status_text=self.decision.reason if self.decision is not None and self.decision.active else ""))
 
     def health(self, t_ns: int) -> None:

@@ -22,7 +22,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -187,6 +187,7 @@ class Flight:
     recoveries: int = 0                 # times it re-armed / resumed AUTO after a failsafe
     p_hit: float = math.nan
     plan: str = ""
+    items_reached: list[int] = field(default_factory=list)   # MISSION_ITEM_REACHED seqs, in order
     modes: list[str] = field(default_factory=list)
     texts: list[str] = field(default_factory=list)
 
@@ -222,9 +223,10 @@ class ScriptedGcs:
         return int(hb.custom_mode), bool(hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
 
     def fly_to(self, x_m: float, y_m: float, radius_m: float, timeout_s: float = 120.0,
-               log: Any = None) -> Flight:
-        """Upload the goal as a one-waypoint mission (LOCAL_NED), arm, AUTO; wait for HOLD at the goal, resuming
-        after a failsafe away from it (`_watch`), for at most `timeout_s` in all.  `log` gets one line per step."""
+               log: Any = None, via: Sequence[tuple[float, float]] = ()) -> Flight:
+        """Upload the goal as a mission (LOCAL_NED; after the waypoints `via`, if any), arm, AUTO; wait for HOLD
+        at the goal, resuming after a failsafe away from it (`_watch`), for at most `timeout_s` in all.  `log`
+        gets one line per step."""
         from pymavlink.dialects.v20 import common as mavlink2
 
         f = Flight()
@@ -232,9 +234,11 @@ class ScriptedGcs:
         say = log or (lambda s: None)
         if self.peer.wait_vehicle(30.0) is None:
             raise RiskpilotError("ground station: no heartbeat from the vehicle within 30 s")
-        f.mission_ack = self.peer.upload_mission([(x_m, y_m)], frame=mavlink2.MAV_FRAME_LOCAL_NED,
+        f.mission_ack = self.peer.upload_mission([*via, (x_m, y_m)], frame=mavlink2.MAV_FRAME_LOCAL_NED,
                                                  acceptance_radius_m=radius_m, timeout_s=10.0)
-        say(f"mission uploaded (ack {f.mission_ack}): goal ({x_m:g}, {y_m:g}) m, radius {radius_m:g} m")
+        path = "".join(f"({a:g}, {b:g}) m, " for a, b in via)
+        say(f"mission uploaded (ack {f.mission_ack}): {'waypoints ' + path if via else ''}goal ({x_m:g}, {y_m:g}) m, "
+            f"radius {radius_m:g} m")
         end = t0 + timeout_s
         self._arm(f, end)
         say(f"armed after {time.monotonic() - t0:.1f} s")
@@ -304,6 +308,7 @@ class ScriptedGcs:
             if m.name.rstrip("\0") == "P_HIT" and math.isfinite(m.value):
                 f.p_hit = float(m.value)
         f.texts = [m.text.rstrip("\0") for m in self.peer.received("STATUSTEXT", since)]
+        f.items_reached = [int(m.seq) for m in self.peer.received("MISSION_ITEM_REACHED", since)]
         plans = [t for t in f.texts if t.startswith("PLAN ")]
         f.plan = plans[-1][5:] if plans else ""
 

@@ -36,12 +36,13 @@ def _summary(path: Path) -> dict[str, Any]:
         return summarise(log)
 
 
-def _fly(hil_rig: Rig, goal: tuple[float, float], timeout_s: float, mcap_js: Any) -> dict[str, Any]:
+def _fly(hil_rig: Rig, goal: tuple[float, float], timeout_s: float, mcap_js: Any,
+         via: tuple[tuple[float, float], ...] = ()) -> dict[str, Any]:
     t0 = time.monotonic()
     svc = hil_rig.service()
     gcs = rig.ScriptedGcs(hil_rig.ports.gcs)
     try:
-        flight = gcs.fly_to(goal[0], goal[1], 0.2, timeout_s=timeout_s, log=print)
+        flight = gcs.fly_to(goal[0], goal[1], 0.2, timeout_s=timeout_s, log=print, via=via)
     finally:
         gcs.close()
         rc, out, err = rig.stop_process(svc)
@@ -49,6 +50,7 @@ def _fly(hil_rig: Rig, goal: tuple[float, float], timeout_s: float, mcap_js: Any
     assert rc == 0, err
     assert flight.mission_ack == 0 and flight.armed and flight.auto, flight
     assert flight.reached, flight
+    assert flight.items_reached == list(range(len(via) + 1)), flight    # MISSION_ITEM_REACHED, item by item
     logs = hil_rig.logs()
     assert len(logs) == 1
     counts = read_indexed(logs[0])
@@ -81,8 +83,10 @@ def _metadata(path: Path) -> dict[str, dict[str, str]]:
 
 
 def test_smoke_short_goal_over_mavlink_and_can(hil_rig: Rig, mcap_js: Any):
-    """Fast variant: a goal 1.2 m ahead, short of the islands (about 20 s with start-up)."""
-    _fly(hil_rig, (1.2, 0.0), 45.0, mcap_js)
+    """Fast variant: a two-item mission, a waypoint 0.6 m ahead and the goal 1.2 m ahead, short of the islands
+    (about 20 s with start-up); the service flies them in order and reports each as reached."""
+    s = _fly(hil_rig, (1.2, 0.0), 45.0, mcap_js, via=((0.6, 0.0),))
+    assert [p["reason"] for p in s["plans"]["list"]].count("new_goal") >= 2    # a plan to each item
 
 
 @pytest.mark.slow

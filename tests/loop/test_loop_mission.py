@@ -1,0 +1,93 @@
+"""Uploaded missions are flown item by item (autopilot.mission): each item's circle reached in order, its hold
+time kept, MISSION_CURRENT / MISSION_ITEM_REACHED reported through Telemetry, HOLD at the end; an empty upload
+clears a mission being flown, a fly-to goal replaces it.  Before, only the last item was flown and the two
+telemetry fields stayed -1."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from autopilot.messages import ArmCommand, GcsCommand, GoalCommand, MissionCommand, MissionItem, SetModeCommand, VehicleMode
+from autopilot.mission import Arrival, MissionSequencer
+from hil_sim.lockstep import ARM_S, GOAL_S, Mission, MissionResult, run_mission
+
+HOLD_S = 3.0
+# two-islands: past the north island, on along its side, then the scenario's goal
+ITEMS = (MissionItem(0, 1.9, 1.0, 0.0, HOLD_S), MissionItem(1, 3.4, 1.0), MissionItem(2, 4.5, 0.0))
+
+
+def test_the_sequencer_steps_through_the_items_and_holds() -> None:
+    s = MissionSequencer()
+    assert not s.active and s.current_seq == -1 and s.reached_seq == -1
+    assert s.arrived(0) is Arrival.NO_MISSION                       # a plain goal: nothing to sequence
+    assert s.load(ITEMS) == ITEMS[0] and s.current_seq == 0
+    assert s.arrived(10**9) is Arrival.HOLDING and s.reached_seq == 0 and s.current_seq == 0
+    assert s.tick(10**9 + round(HOLD_S * 1e9) - 1) is None and s.current_seq == 0
+    assert s.tick(10**9 + round(HOLD_S * 1e9)) == ITEMS[1] and s.current_seq == 1 and not s.holding
+    assert s.arrived(5 * 10**9) is Arrival.NEXT and s.reached_seq == 1 and s.current == ITEMS[2]
+    assert s.arrived(6 * 10**9) is Arrival.COMPLETE and s.reached_seq == 2 and s.current_seq == -1 and not s.active
+    assert s.arrived(7 * 10**9) is Arrival.NO_MISSION
+    # a new upload starts again from its first item; an empty one clears; a fly-to drops the mission
+    assert s.load(ITEMS[1:]) == ITEMS[1] and s.reached_seq == -1
+    s.drop()
+    assert not s.active and s.current_seq == -1
+    assert s.load(()) is None and not s.active
+
+
+def _fly(script: list[tuple[float, GcsCommand]], seed: int = 1) -> tuple[MissionResult, Mission]:
+    got: dict[str, Mission] = {}
+
+    def keep(m: Mission) -> None:
+        m.gcs.keep_telemetry = 10**6
+        got["m"] = m
+
+    res = run_mission("two-islands", seed=seed, script=script, injections=[(0.0, keep)], max_time_s=150.0)
+    return res, got["m"]
+
+
+def _start(*extra: tuple[float, GcsCommand]) -> list[tuple[float, GcsCommand]]:
+    return [(ARM_S, ArmCommand(0, True)), (GOAL_S, MissionCommand(0, ITEMS)),
+            (GOAL_S, SetModeCommand(0, VehicleMode.AUTO)), *extra]
+
+
+@pytest.mark.parametrize("seed", [1, 3])
+def test_a_three_item_mission_is_flown_in_order_with_its_hold(seed: int) -> None:
+    res, m = _fly(_start(), seed)
+    assert res.reached_goal and not res.collided
+    assert res.modes[-1] == "AUTO->HOLD: mission complete: goal reached (item 2)"
+    tel = m.gcs.telemetry
+    # each change of the reported (current, reached) pair, in order
+    steps = [(t.mission_seq, t.reached_seq) for k, t in enumerate(tel)
+             if k == 0 or (t.mission_seq, t.reached_seq) != (tel[k - 1].mission_seq, tel[k - 1].reached_seq)]
+    assert steps == [(-1, -1), (0, -1), (0, 0), (1, 0), (2, 1), (-1, 2)]
+    first = {}
+    for t in tel:
+        first.setdefault(t.reached_seq, t)
+    for item in ITEMS:         # reported on arrival, inside the item's circle (the start-up goal's 0.2 m)
+        at = first[item.seq]
+        assert math.hypot(at.x_m - item.x_m, at.y_m - item.y_m) <= 0.2 + 0.03
+    # held at item 0 for its hold time (to the telemetry period) before item 1 became current
+    t_reached = first[0].t_ns
+    t_next = next(t.t_ns for t in tel if t.mission_seq == 1)
+    assert HOLD_S <= (t_next - t_reached) * 1e-9 <= HOLD_S + 0.3
+    held = [t for t in tel if t_reached <= t.t_ns < t_next]
+    assert max(math.hypot(t.x_m - ITEMS[0].x_m, t.y_m - ITEMS[0].y_m) for t in held) <= 0.35
+    assert all(t.mode is VehicleMode.AUTO for t in held)
+
+
+def test_an_empty_upload_stops_the_mission_being_flown() -> None:
+    res, m = _fly(_start((8.0, MissionCommand(0, ()))))
+    assert not res.reached_goal and not res.collided
+    assert "AUTO->HOLD: mission cleared" in res.modes
+    assert m.gcs.telemetry[-1].mission_seq == -1 and m.gcs.telemetry[-1].mode is VehicleMode.HOLD
+    assert not m.autopilot.manager.goal_set
+
+
+def test_a_fly_to_goal_replaces_the_mission() -> None:
+    res, m = _fly(_start((8.0, GoalCommand(0, 4.5, 0.0))))
+    assert res.reached_goal and not res.collided
+    assert res.modes[-1] == "AUTO->HOLD: plan complete: goal reached"
+    after = [t for t in m.gcs.telemetry if t.t_ns >= 8.1e9]
+    assert after and all(t.mission_seq == -1 and t.reached_seq == -1 for t in after)
