@@ -35,6 +35,7 @@ from autopilot.messages import (
     GoalCommand,
     HeadingMeasurement,
     MissionCommand,
+    MissionSetCurrent,
     NavState,
     SetModeCommand,
     Telemetry,
@@ -215,6 +216,13 @@ class Autopilot:
                 self.manager.goal_set = False
                 self.executor.hold()
                 self.modes.request(VehicleMode.HOLD, "mission cleared", t_ns, source="mission")
+
+        elif isinstance(cmd, MissionSetCurrent):
+            item = self.mission.set_current(cmd.seq)
+            if item is not None:      # (an unknown item changes nothing; the link refused it already)
+                self._fly_to(item.x_m, item.y_m, item.acceptance_radius_m)
+                self._goal_reached = False
+                self.executor.hold()
 
     def _fly_to(self, x_m: float, y_m: float, acceptance_radius_m: float) -> None:
         """A mission item as the goal: its acceptance radius, or the start-up goal's radius where it gives none."""

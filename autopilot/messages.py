@@ -189,7 +189,15 @@ class MissionCommand:
     items: tuple[MissionItem, ...]
 
 
-GcsCommand = ArmCommand | SetModeCommand | GoalCommand | MissionCommand
+@dataclass(frozen=True)
+class MissionSetCurrent:
+    """Fly on from mission item `seq` (MISSION_SET_CURRENT, MAV_CMD_DO_SET_MISSION_CURRENT): "go to waypoint N"."""
+
+    t_ns: int
+    seq: int
+
+
+GcsCommand = ArmCommand | SetModeCommand | GoalCommand | MissionCommand | MissionSetCurrent
 
 
 class Severity(enum.IntEnum):

@@ -7,6 +7,7 @@ acceptance radius and a hold time (NAV_WAYPOINT param1).  The loop flies one ite
 - when the plan to the current item ends inside its circle, `arrived(t_ns)` marks the item reached and
   either starts the next one, holds there for the item's hold time first (`tick` then starts the next), or,
   after the last item, says the mission is complete (the loop then switches to HOLD, as for a single goal);
+- `set_current(seq)` (a ground station's "go to waypoint N") flies on from that item;
 - a `GoalCommand` (fly-to, guided) replaces the mission: `drop()`.
 
 `current_seq` / `reached_seq` are what the loop reports as MISSION_CURRENT / MISSION_ITEM_REACHED
@@ -63,6 +64,16 @@ class MissionSequencer:
         self.items = tuple(items)
         self.index = 0 if self.items else -1
         self.reached_seq = -1
+        self.hold_until_ns = None
+        return self.current
+
+    def set_current(self, seq: int) -> MissionItem | None:
+        """Fly on from the item numbered `seq` (also after the mission completed, or during a hold): that item, the
+        goal to fly to now; None (nothing changes) if the mission has no such item."""
+        k = next((i for i, it in enumerate(self.items) if it.seq == seq), None)
+        if k is None:
+            return None
+        self.index = k
         self.hold_until_ns = None
         return self.current
 

@@ -113,6 +113,10 @@ class MavlinkPeer:
             [float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(int(mode))],
         )
 
+    def set_mission_current(self, seq: int) -> int | None:
+        """MAV_CMD_DO_SET_MISSION_CURRENT: fly on from item `seq`.  The COMMAND_ACK result."""
+        return self.command_long(mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT, [float(seq)])
+
     def upload_mission(
         self,
         items: Sequence[tuple[float, float]],

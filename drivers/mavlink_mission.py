@@ -14,7 +14,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.messages import MissionCommand, MissionItem
+from autopilot.messages import MissionCommand, MissionItem, MissionSetCurrent
 from drivers.mavlink_core import MavEndpoint
 from drivers.mavlink_nav import GeoOrigin
 
@@ -114,10 +114,11 @@ def to_local_items(items: list[RawItem], origin: GeoOrigin) -> tuple[MissionItem
 
 
 class MissionServer:
-    """Holds the current mission; `on_mission` gets each completed upload (or a clear)."""
+    """Holds the current mission; `on_mission` gets each completed upload (or a clear) and each accepted
+    MISSION_SET_CURRENT."""
 
     def __init__(
-        self, ep: MavEndpoint, origin: GeoOrigin, on_mission: Callable[[MissionCommand], None]
+        self, ep: MavEndpoint, origin: GeoOrigin, on_mission: Callable[[MissionCommand | MissionSetCurrent], None]
     ) -> None:
         self.ep = ep
         self.origin = origin
@@ -192,10 +193,21 @@ class MissionServer:
                 self._commit([], t_ns, partner)
             else:
                 self._ack(partner, mavlink2.MAV_MISSION_ACCEPTED, m.mission_type)
+        elif kind == "MISSION_SET_CURRENT":
+            self.set_current(int(m.seq), t_ns)
         elif kind == "MISSION_ACK":
             pass  # the end of a download
         else:
             return False
+        return True
+
+    def set_current(self, seq: int, t_ns: int) -> bool:
+        """Fly on from item `seq` (MISSION_SET_CURRENT, MAV_CMD_DO_SET_MISSION_CURRENT); False (and counted as
+        'mission_seq') if the mission has no such item.  The loop answers with MISSION_CURRENT."""
+        if not 0 <= seq < len(self.items):
+            self.ep.counters.reject("mission_seq")
+            return False
+        self.on_mission(MissionSetCurrent(t_ns, seq))
         return True
 
     def _send_item(self, m: Any, partner: tuple[int, int]) -> None:

@@ -295,6 +295,8 @@ class MavlinkVehicleLink:
                 return
             self._commands.append(SetModeCommand(t_ns, VehicleMode(mode)))
             self._ack(m, accepted)
+        elif cmd == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
+            self._ack(m, accepted if self.mission.set_current(_as_int(p1), t_ns) else denied)
         elif cmd in (mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mavlink2.MAV_CMD_REQUEST_MESSAGE) and (
             cmd == mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
             or _as_int(p1) == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION

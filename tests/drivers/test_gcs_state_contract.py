@@ -15,6 +15,7 @@ from autopilot.messages import (
     GoalCommand,
     HeadingMeasurement,
     MissionCommand,
+    MissionSetCurrent,
     SetModeCommand,
     Telemetry,
     VehicleMode,
@@ -85,6 +86,26 @@ def test_mission_upload_then_download_round_trips(vehicle: VehicleRig) -> None:
     assert mission.items[0].acceptance_radius_m == 1.0
     items = vehicle.peer.download_mission()
     assert [(i.x, i.y) for i in items] == [(round(a * 1e7), round(b * 1e7)) for a, b in wps]
+
+
+def test_set_mission_current_is_queued_for_an_item_of_the_mission_and_denied_otherwise(vehicle: VehicleRig) -> None:
+    """MAV_CMD_DO_SET_MISSION_CURRENT (COMMAND_LONG) and the older MISSION_SET_CURRENT message: "go to waypoint N"
+    for an item of the uploaded mission; an item it does not have is denied (the command) or counted (the message)."""
+    peer = vehicle.peer
+    assert peer.set_mission_current(0) == mavlink2.MAV_RESULT_DENIED       # no mission yet
+    wps = [(ORIGIN.lat_deg + 1e-4, ORIGIN.lon_deg), (ORIGIN.lat_deg + 1e-4, ORIGIN.lon_deg + 2e-4)]
+    assert peer.upload_mission(wps) == mavlink2.MAV_MISSION_ACCEPTED
+    assert isinstance(_poll_until(vehicle, 1)[0], MissionCommand)
+    assert peer.set_mission_current(1) == mavlink2.MAV_RESULT_ACCEPTED
+    assert peer.set_mission_current(2) == mavlink2.MAV_RESULT_DENIED
+    assert peer.set_mission_current(-1) == mavlink2.MAV_RESULT_DENIED
+    peer.ep.send(peer.ep.mav.mission_set_current_encode(peer.target[0], peer.target[1], 0))
+    peer.ep.send(peer.ep.mav.mission_set_current_encode(peer.target[0], peer.target[1], 7))
+    got = _poll_until(vehicle, 2)
+    assert [type(c) for c in got] == [MissionSetCurrent, MissionSetCurrent] and [c.seq for c in got] == [1, 0]
+    # every refusal is counted: the three denied commands and the message for item 7
+    st = wait_until(lambda: (s := vehicle.vehicle.stats()).rejected.get("mission_seq", 0) >= 4 and s, 2.0)
+    assert st and st.rejected["mission_seq"] == 4
 
 
 def test_position_target_is_a_goal_and_is_echoed(vehicle: VehicleRig) -> None:

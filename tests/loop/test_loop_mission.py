@@ -9,7 +9,16 @@ import math
 
 import pytest
 
-from autopilot.messages import ArmCommand, GcsCommand, GoalCommand, MissionCommand, MissionItem, SetModeCommand, VehicleMode
+from autopilot.messages import (
+    ArmCommand,
+    GcsCommand,
+    GoalCommand,
+    MissionCommand,
+    MissionItem,
+    MissionSetCurrent,
+    SetModeCommand,
+    VehicleMode,
+)
 from autopilot.mission import Arrival, MissionSequencer
 from hil_sim.lockstep import ARM_S, GOAL_S, Mission, MissionResult, run_mission
 
@@ -34,6 +43,11 @@ def test_the_sequencer_steps_through_the_items_and_holds() -> None:
     s.drop()
     assert not s.active and s.current_seq == -1
     assert s.load(()) is None and not s.active
+    # "go to waypoint N": by the item's seq, also during a hold and after the end; an unknown one changes nothing
+    s.load(ITEMS)
+    assert s.arrived(0) is Arrival.HOLDING and s.set_current(2) == ITEMS[2] and not s.holding and s.reached_seq == 0
+    assert s.set_current(5) is None and s.current == ITEMS[2]
+    assert s.arrived(0) is Arrival.COMPLETE and s.set_current(0) == ITEMS[0] and s.active
 
 
 def _fly(script: list[tuple[float, GcsCommand]], seed: int = 1) -> tuple[MissionResult, Mission]:
@@ -61,7 +75,7 @@ def test_a_three_item_mission_is_flown_in_order_with_its_hold(seed: int) -> None
     # each change of the reported (current, reached) pair, in order
     steps = [(t.mission_seq, t.reached_seq) for k, t in enumerate(tel)
              if k == 0 or (t.mission_seq, t.reached_seq) != (tel[k - 1].mission_seq, tel[k - 1].reached_seq)]
-    assert steps == [(-1, -1), (0, -1), (0, 0), (1, 0), (2, 1), (-1, 2)]
+    assert steps[:5] == [(-1, -1), (0, -1), (0, 0), (1, 0), (2, 1)] and steps[5:] in ([], [(-1, 2)])
     first = {}
     for t in tel:
         first.setdefault(t.reached_seq, t)
@@ -91,3 +105,16 @@ def test_a_fly_to_goal_replaces_the_mission() -> None:
     assert res.modes[-1] == "AUTO->HOLD: plan complete: goal reached"
     after = [t for t in m.gcs.telemetry if t.t_ns >= 8.1e9]
     assert after and all(t.mission_seq == -1 and t.reached_seq == -1 for t in after)
+
+
+def test_go_to_item_skips_ahead() -> None:
+    """MissionSetCurrent (MAV_CMD_DO_SET_MISSION_CURRENT) at 8 s, on the way to item 0: on to item 2 at once;
+    items 0 and 1 are never reported reached."""
+    res, m = _fly(_start((8.0, MissionSetCurrent(0, 2))))
+    assert res.reached_goal and not res.collided
+    assert res.modes[-1] == "AUTO->HOLD: mission complete: goal reached (item 2)"
+    tel = m.gcs.telemetry
+    # (the run stops at the goal: the telemetry cycle after the end may or may not come first)
+    assert list(dict.fromkeys(t.mission_seq for t in tel)) in ([-1, 0, 2], [-1, 0, 2, -1])
+    assert next(t.t_ns for t in tel if t.mission_seq == 2) <= 8.3e9        # at the next telemetry cycle
+    assert set(t.reached_seq for t in tel) <= {-1, 2}
