@@ -35,6 +35,7 @@ from autopilot.messages import (
     GoalCommand,
     HeadingMeasurement,
     MissionCommand,
+    MissionItem,
     MissionSetCurrent,
     NavState,
     SetModeCommand,
@@ -49,6 +50,7 @@ from autopilot.ports import GroundStationLink, StateSource, ThrusterLink
 from autopilot.records import (
     TOPIC_CYCLE,
     TOPIC_FAILSAFE,
+    TOPIC_MISSION,
     TOPIC_MODE,
     TOPIC_PLAN,
     TOPICS,
@@ -56,6 +58,8 @@ from autopilot.records import (
     ErrorVector,
     EstimatedState,
     FailsafeEvent,
+    MissionEvent,
+    MissionEventKind,
     ModeChange,
     ReferenceState,
 )
@@ -201,32 +205,46 @@ class Autopilot:
         elif isinstance(cmd, SetModeCommand):
             self.modes.request(cmd.mode, "ground station", t_ns, source="gcs")
         elif isinstance(cmd, GoalCommand):
-            self.mission.drop()       # a fly-to replaces the mission
+            if self.mission.active:   # a fly-to replaces the mission
+                self._mission_event(t_ns, MissionEventKind.REPLACED)
+            self.mission.drop()
             self.manager.set_goal(cmd.x_m, cmd.y_m)
             self._goal_reached = False
             self.executor.hold()
         elif isinstance(cmd, MissionCommand):
-            was_flying = self.mission.active
+            was_flying, had = self.mission.active, bool(self.mission.items)
             first = self.mission.load(cmd.items)
             if first is not None:
-                self._fly_to(first.x_m, first.y_m, first.acceptance_radius_m)
+                self._mission_event(t_ns, MissionEventKind.LOADED)
+                self._fly_to(first, t_ns)
                 self._goal_reached = False
                 self.executor.hold()
-            elif was_flying:          # cleared while flying it: stop there
-                self.manager.goal_set = False
-                self.executor.hold()
-                self.modes.request(VehicleMode.HOLD, "mission cleared", t_ns, source="mission")
-
+            elif had:
+                self._mission_event(t_ns, MissionEventKind.CLEARED)
+                if was_flying:        # cleared while flying it: stop there
+                    self.manager.goal_set = False
+                    self.executor.hold()
+                    self.modes.request(VehicleMode.HOLD, "mission cleared", t_ns, source="mission")
         elif isinstance(cmd, MissionSetCurrent):
             item = self.mission.set_current(cmd.seq)
             if item is not None:      # (an unknown item changes nothing; the link refused it already)
-                self._fly_to(item.x_m, item.y_m, item.acceptance_radius_m)
+                self._fly_to(item, t_ns)
                 self._goal_reached = False
                 self.executor.hold()
 
-    def _fly_to(self, x_m: float, y_m: float, acceptance_radius_m: float) -> None:
+    def _fly_to(self, item: MissionItem, t_ns: int) -> None:
         """A mission item as the goal: its acceptance radius, or the start-up goal's radius where it gives none."""
-        self.manager.set_goal(x_m, y_m, acceptance_radius_m if acceptance_radius_m > 0.0 else self._item_radius_m)
+        r = item.acceptance_radius_m if item.acceptance_radius_m > 0.0 else self._item_radius_m
+        self.manager.set_goal(item.x_m, item.y_m, r)
+        self._mission_event(t_ns, MissionEventKind.CURRENT, item, r)
+
+    def _mission_event(self, t_ns: int, kind: MissionEventKind, item: MissionItem | None = None,
+                       radius_m: float = math.nan) -> None:
+        ms = self.mission
+        seq = item.seq if item is not None else ms.reached_seq if kind is MissionEventKind.COMPLETE else -1
+        self._write(TOPIC_MISSION, MissionEvent(
+            t_ns, kind, seq, len(ms.items), item.x_m if item else math.nan, item.y_m if item else math.nan, radius_m,
+            item.hold_s if item else math.nan))
 
     def _estimate(self, t_ns: int) -> NavState | None:
         est = self.estimator
@@ -323,7 +341,7 @@ class Autopilot:
             self.manager.dropped(t_ns, tr.dropped)
         nxt = self.mission.tick(t_ns)
         if nxt is not None:       # the hold at a mission item is over: on to the next
-            self._fly_to(nxt.x_m, nxt.y_m, nxt.acceptance_radius_m)
+            self._fly_to(nxt, t_ns)
         if tr.finished:
             g = self.manager.world.goal
             if math.hypot(nav.x_m - g.x_m, nav.y_m - g.y_m) <= g.radius_m:
@@ -334,16 +352,21 @@ class Autopilot:
 
     def _arrived(self, t_ns: int) -> None:
         """The plan ended inside the goal circle: the next mission item, a hold at this one, or the end."""
+        held = self.mission.current
         arrival = self.mission.arrived(t_ns)
+        if arrival is not Arrival.NO_MISSION:
+            self._mission_event(t_ns, MissionEventKind.REACHED, held, self.manager.world.goal.radius_m)
         if arrival is Arrival.NEXT:
             item = self.mission.current
             assert item is not None
-            self._fly_to(item.x_m, item.y_m, item.acceptance_radius_m)
+            self._fly_to(item, t_ns)
             return
         self.manager.goal_set = False    # hold here (station keeping), no replans
         if arrival is Arrival.HOLDING:
             return
         self._goal_reached = True
+        if arrival is Arrival.COMPLETE:
+            self._mission_event(t_ns, MissionEventKind.COMPLETE)
         reason = (f"mission complete: goal reached (item {self.mission.reached_seq})" if arrival is Arrival.COMPLETE
                   else "plan complete: goal reached")
         self.modes.request(VehicleMode.HOLD, reason, t_ns, source="mission")

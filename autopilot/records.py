@@ -7,7 +7,8 @@ e = [u - u_r, v - v_r, r - r_r, x_e (along track), y_e (cross track), wrap(psi -
 
 Topics (see `TOPICS`): `/riskpilot/cycle` ControlCycle at the control rate, `/riskpilot/plan`
 PlanEvent on every request, result, adoption or refusal, `/riskpilot/mode` ModeChange,
-`/riskpilot/failsafe` FailsafeEvent whenever the active set or the action changes.
+`/riskpilot/failsafe` FailsafeEvent whenever the active set or the action changes, `/riskpilot/mission`
+MissionEvent when an uploaded mission is loaded, an item becomes current or is reached, and at its end.
 """
 
 from __future__ import annotations
@@ -236,14 +237,39 @@ class FailsafeEvent:
     reasons: str = ""
 
 
+class MissionEventKind(enum.StrEnum):
+    LOADED = "loaded"          # a mission was uploaded (`items` of them); its first item follows as CURRENT
+    CURRENT = "current"        # item `seq` is the goal now (its position, acceptance radius and hold time)
+    REACHED = "reached"        # the plan to item `seq` ended inside its circle
+    COMPLETE = "complete"      # that was the last item
+    CLEARED = "cleared"        # an empty upload stopped the mission
+    REPLACED = "replaced"      # a fly-to goal replaced it
+
+
+@dataclass(frozen=True)
+class MissionEvent:
+    """A step of an uploaded mission (autopilot.mission); -1 / NaN where the event has no item."""
+
+    t_ns: int
+    event: MissionEventKind
+    seq: int = field(default=-1, metadata=_ONE)
+    items: int = field(default=0, metadata={"unit": "1", "doc": "items in the mission"})
+    x_m: float = float("nan")
+    y_m: float = float("nan")
+    radius_m: float = float("nan")
+    hold_s: float = float("nan")
+
+
 TOPIC_CYCLE = "/riskpilot/cycle"
 TOPIC_PLAN = "/riskpilot/plan"
 TOPIC_MODE = "/riskpilot/mode"
 TOPIC_FAILSAFE = "/riskpilot/failsafe"
+TOPIC_MISSION = "/riskpilot/mission"
 
 TOPICS: dict[str, type] = {
     TOPIC_CYCLE: ControlCycle,
     TOPIC_PLAN: PlanEvent,
     TOPIC_MODE: ModeChange,
     TOPIC_FAILSAFE: FailsafeEvent,
+    TOPIC_MISSION: MissionEvent,
 }

@@ -24,8 +24,8 @@ BATCH = 4096
 ERR_KEYS = ("u_mps", "v_mps", "r_radps", "x_m", "y_m", "psi_rad")
 TRACK_AXES = {"along_m": 3, "cross_m": 4, "heading_rad": 5}
 SECURITY_REJECTS = ("unsigned", "bad_signature", "replay", "stale_stream")
-CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC = (
-    "/riskpilot/cycle", "/riskpilot/plan", "/riskpilot/mode", "/riskpilot/failsafe")
+CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC, MISSION_TOPIC = (
+    "/riskpilot/cycle", "/riskpilot/plan", "/riskpilot/mode", "/riskpilot/failsafe", "/riskpilot/mission")
 
 
 def _f(v: Any) -> float:
@@ -83,7 +83,8 @@ class Summariser:
         self.plan_events = Counter[str]()
         self.mode_changes: list[dict[str, Any]] = []
         self.failsafe_events: list[dict[str, Any]] = []
-        self.n_mode_changes = self.n_failsafe_events = 0
+        self.mission_events: list[dict[str, Any]] = []
+        self.n_mode_changes = self.n_failsafe_events = self.n_mission_events = 0
         self.goal_reached_reason = False
         self.flown_goal: tuple[float, float, float] | None = None
         self.links: dict[str, dict[str, Any]] = {}
@@ -244,6 +245,18 @@ class Summariser:
             self.mode_changes.append({"t_s": _r(self._rel(d["t_ns"])), "old": d["old"], "new": d["new"],
                                       "armed": d.get("armed"), "reason": d.get("reason", "")})
 
+    def mission(self, d: dict[str, Any]) -> None:
+        """A step of an uploaded mission (autopilot.records.MissionEvent)."""
+        self.n_mission_events += 1
+        if len(self.mission_events) < self.max_events:
+            ev: dict[str, Any] = {"t_s": _r(self._rel(d["t_ns"])), "event": d["event"], "seq": d.get("seq", -1)}
+            for k in ("x_m", "y_m", "radius_m", "hold_s"):
+                if d.get(k) is not None:
+                    ev[k] = d[k]
+            if d["event"] == "loaded":
+                ev["items"] = d.get("items", 0)
+            self.mission_events.append(ev)
+
     def failsafe(self, d: dict[str, Any]) -> None:
         self.n_failsafe_events += 1
         if len(self.failsafe_events) < self.max_events:
@@ -289,6 +302,8 @@ class Summariser:
             out["goal"] = None
             out["goal_reached"] = True if self.goal_reached_reason else None
         out["goal_reached_mode_change"] = self.goal_reached_reason
+        out["mission_events"] = self.mission_events        # an uploaded mission's steps (/riskpilot/mission)
+        out["mission_events_total"] = self.n_mission_events
         return out
 
     def _safety(self) -> dict[str, Any]:
@@ -361,7 +376,8 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None,
     links = set(log.topics_with_schema("LinkStats"))
     health = set(log.topics_with_schema("LoopHealth"))
     rec = set(log.topics_with_schema("RecorderStatus"))
-    wanted = [t for t in topics if t in (CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC) or t in links | health | rec]
+    wanted = [t for t in topics if t in (CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC, MISSION_TOPIC)
+              or t in links | health | rec]
     tr = log.time_range_ns()
     if tr is not None:
         s.start_at(tr[0])
@@ -378,6 +394,8 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None,
             s.mode(d)
         elif topic == FAILSAFE_TOPIC:
             s.failsafe(d)
+        elif topic == MISSION_TOPIC:
+            s.mission(d)
         elif topic in links:
             s.link(topic, d)
         elif topic in health:

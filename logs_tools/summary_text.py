@@ -30,7 +30,30 @@ def _mission(s: dict[str, Any]) -> list[str]:
                    f"{'reached' if m['goal_reached'] else 'NOT reached'}, final distance {_n(g['final_distance_m'])} m")
     else:
         out.append("  goal: not recorded" + ("; a mode change reports 'goal reached'" if m["goal_reached"] else ""))
+    for ev in m.get("mission_events", []):
+        out.append("  " + _mission_event(ev))
+    if m.get("mission_events_total", 0) > len(m.get("mission_events", [])):
+        out.append(f"  ... {m['mission_events_total'] - len(m['mission_events'])} more mission events (see --json)")
     return out
+
+
+def _mission_event(ev: dict[str, Any]) -> str:
+    """One step of an uploaded mission, e.g. 't   17.75 s  item 0 (1.9, 1) reached'."""
+    t = f"t {_n(ev['t_s'], '{:7.2f}')} s  "
+    kind = ev["event"]
+    where = f" ({ev['x_m']:g}, {ev['y_m']:g})" if ev.get("x_m") is not None and ev.get("y_m") is not None else ""
+    if kind == "loaded":
+        return t + f"mission of {ev.get('items', 0)} items uploaded"
+    if kind == "current":
+        hold = f", hold {ev['hold_s']:g} s" if ev.get("hold_s") else ""
+        r = f" r {ev['radius_m']:g} m" if ev.get("radius_m") is not None else ""
+        return t + f"item {ev['seq']}{where}{r}{hold}: flying to it"
+    if kind == "reached":
+        return t + f"item {ev['seq']}{where} reached"
+    if kind == "complete":
+        return t + f"mission complete (last item {ev['seq']})"
+    said = {"cleared": "mission cleared (empty upload)", "replaced": "mission replaced by a fly-to goal"}
+    return t + said.get(str(kind), str(kind))
 
 
 def _safety(sf: dict[str, Any]) -> list[str]:

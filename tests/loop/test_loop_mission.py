@@ -5,7 +5,10 @@ telemetry fields stayed -1."""
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -21,6 +24,7 @@ from autopilot.messages import (
 )
 from autopilot.mission import Arrival, MissionSequencer
 from hil_sim.lockstep import ARM_S, GOAL_S, Mission, MissionResult, run_mission
+from riskpilot.cli import main
 
 HOLD_S = 3.0
 # two-islands: past the north island, on along its side, then the scenario's goal
@@ -50,15 +54,24 @@ def test_the_sequencer_steps_through_the_items_and_holds() -> None:
     assert s.arrived(0) is Arrival.COMPLETE and s.set_current(0) == ITEMS[0] and s.active
 
 
-def _fly(script: list[tuple[float, GcsCommand]], seed: int = 1) -> tuple[MissionResult, Mission]:
+def _fly(script: list[tuple[float, GcsCommand]], seed: int = 1, log: Path | None = None) -> tuple[MissionResult, Mission]:
     got: dict[str, Mission] = {}
 
     def keep(m: Mission) -> None:
         m.gcs.keep_telemetry = 10**6
         got["m"] = m
 
-    res = run_mission("two-islands", seed=seed, script=script, injections=[(0.0, keep)], max_time_s=150.0)
+    res = run_mission("two-islands", seed=seed, script=script, injections=[(0.0, keep)], max_time_s=150.0,
+                      record_path=log)
     return res, got["m"]
+
+
+def _logged_events(log: Path, capsys: pytest.CaptureFixture[str]) -> list[dict[str, Any]]:
+    """The mission's steps as `riskpilot log summary --json` reads them back from the MCAP file."""
+    capsys.readouterr()
+    assert main(["log", "summary", str(log), "--json"]) == 0
+    events: list[dict[str, Any]] = json.loads(capsys.readouterr().out)["mission"]["mission_events"]
+    return events
 
 
 def _start(*extra: tuple[float, GcsCommand]) -> list[tuple[float, GcsCommand]]:
@@ -67,8 +80,9 @@ def _start(*extra: tuple[float, GcsCommand]) -> list[tuple[float, GcsCommand]]:
 
 
 @pytest.mark.parametrize("seed", [1, 3])
-def test_a_three_item_mission_is_flown_in_order_with_its_hold(seed: int) -> None:
-    res, m = _fly(_start(), seed)
+def test_a_three_item_mission_is_flown_in_order_with_its_hold(seed: int, tmp_path: Path,
+                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    res, m = _fly(_start(), seed, tmp_path / "m.mcap")
     assert res.reached_goal and not res.collided
     assert res.modes[-1] == "AUTO->HOLD: mission complete: goal reached (item 2)"
     tel = m.gcs.telemetry
@@ -89,22 +103,36 @@ def test_a_three_item_mission_is_flown_in_order_with_its_hold(seed: int) -> None
     held = [t for t in tel if t_reached <= t.t_ns < t_next]
     assert max(math.hypot(t.x_m - ITEMS[0].x_m, t.y_m - ITEMS[0].y_m) for t in held) <= 0.35
     assert all(t.mode is VehicleMode.AUTO for t in held)
+    # the log has every step, with the loop's times (the telemetry reports them at its next cycle)
+    ev = _logged_events(tmp_path / "m.mcap", capsys)
+    assert [(e["event"], e["seq"]) for e in ev] == [("loaded", -1), ("current", 0), ("reached", 0), ("current", 1),
+                                                    ("reached", 1), ("current", 2), ("reached", 2), ("complete", 2)]
+    assert ev[0]["items"] == 3 and ev[1]["hold_s"] == HOLD_S and ev[1]["radius_m"] == 0.2
+    assert (ev[1]["x_m"], ev[1]["y_m"]) == (1.9, 1.0) and (ev[6]["x_m"], ev[6]["y_m"]) == (4.5, 0.0)
+    assert ev[3]["t_s"] - ev[2]["t_s"] == pytest.approx(HOLD_S, abs=0.06)        # the hold, to a control cycle
+    assert ev[5]["t_s"] == ev[4]["t_s"]                                          # no hold at item 1
+    assert main(["log", "summary", str(tmp_path / "m.mcap")]) == 0
+    text = capsys.readouterr().out
+    assert "item 0 (1.9, 1) r 0.2 m, hold 3 s: flying to it" in text and "mission complete (last item 2)" in text
 
 
-def test_an_empty_upload_stops_the_mission_being_flown() -> None:
-    res, m = _fly(_start((8.0, MissionCommand(0, ()))))
+def test_an_empty_upload_stops_the_mission_being_flown(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    res, m = _fly(_start((8.0, MissionCommand(0, ()))), log=tmp_path / "m.mcap")
     assert not res.reached_goal and not res.collided
     assert "AUTO->HOLD: mission cleared" in res.modes
     assert m.gcs.telemetry[-1].mission_seq == -1 and m.gcs.telemetry[-1].mode is VehicleMode.HOLD
     assert not m.autopilot.manager.goal_set
+    ev = _logged_events(tmp_path / "m.mcap", capsys)
+    assert [e["event"] for e in ev] == ["loaded", "current", "cleared"] and ev[2]["t_s"] == pytest.approx(8.0, abs=0.06)
 
 
-def test_a_fly_to_goal_replaces_the_mission() -> None:
-    res, m = _fly(_start((8.0, GoalCommand(0, 4.5, 0.0))))
+def test_a_fly_to_goal_replaces_the_mission(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    res, m = _fly(_start((8.0, GoalCommand(0, 4.5, 0.0))), log=tmp_path / "m.mcap")
     assert res.reached_goal and not res.collided
     assert res.modes[-1] == "AUTO->HOLD: plan complete: goal reached"
     after = [t for t in m.gcs.telemetry if t.t_ns >= 8.1e9]
     assert after and all(t.mission_seq == -1 and t.reached_seq == -1 for t in after)
+    assert [e["event"] for e in _logged_events(tmp_path / "m.mcap", capsys)] == ["loaded", "current", "replaced"]
 
 
 def test_go_to_item_skips_ahead() -> None:
