@@ -131,7 +131,8 @@ class Autopilot:
         self.modes = ModeManager(clock.now_ns())
         self.monitor = FailsafeMonitor(self.cfg.failsafe.policy())
         self.misses = MissWindow(self.cfg.failsafe)
-        self.manager = ReplanManager(world, replanner, self.cfg.replan_settings())
+        # the world's moving obstacles start moving now: their clock is the loop clock less this reading
+        self.manager = ReplanManager(world, replanner, self.cfg.replan_settings(), epoch_ns=clock.now_ns())
         self.scheduler: Scheduler | None = None
         self.observers: list[Callable[[ControlCycle, Tracking], None]] = []
         self.cycle = 0

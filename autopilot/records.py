@@ -209,6 +209,8 @@ class PlanEvent:
     goal_x_m: float = field(default=float("nan"), metadata={"doc": "the goal the planner was given (NaN: not recorded)"})
     goal_y_m: float = float("nan")
     goal_radius_m: float = float("nan")
+    t0_abs_s: float = field(default=float("nan"), metadata={
+        "doc": "the plan's start on the moving obstacles' clock (since the loop started; NaN: not recorded)"})
     maneuvers: tuple[ManeuverRecord, ...] = ()
     reference: tuple[ReferencePoint, ...] = ()
     envelope: tuple[EnvelopePoint, ...] = ()

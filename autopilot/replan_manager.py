@@ -93,6 +93,7 @@ def plan_event(t_ns: int, req: PlanRequest, kind: PlanEventKind, result: PlanRes
         sigma0=tuple(float(v) for v in np.asarray(st.Sigma, dtype=float).ravel()),
         start_pose_error=tuple(float(v) for v in st.ebar[3:6]),
         goal_x_m=req.world.goal.x_m, goal_y_m=req.world.goal.y_m, goal_radius_m=req.world.goal.radius_m,
+        t0_abs_s=req.t0_abs_s,
     )
     if result is None:
         return PlanEvent(**base)  # type: ignore[arg-type]
@@ -123,8 +124,11 @@ def plan_event(t_ns: int, req: PlanRequest, kind: PlanEventKind, result: PlanRes
 class ReplanManager:
     """Owns the goal, the world and the replanning state of the loop."""
 
-    def __init__(self, world: World, replanner: Replanner, settings: ReplanSettings) -> None:
+    def __init__(self, world: World, replanner: Replanner, settings: ReplanSettings, epoch_ns: int = 0) -> None:
+        """`epoch_ns`: the loop clock's reading at t = 0 of the world's moving obstacles (when the loop started with
+        this world); plan requests carry their start on that clock (`PlanRequest.t0_abs_s`)."""
         self.world = position_goal(world)
+        self.epoch_ns = epoch_ns
         self.replanner = replanner
         self.s = settings
         self.goal_set = False
@@ -217,7 +221,7 @@ class ReplanManager:
             # process carries them to the adoption point through `prefix`
             start = StatState(0.0, tr.e.copy(), error_covariance(nav, float(tr.ref[2])), tr.nu_r.copy(), 1.0)
             prefix = _prefix(ex, tr, point)
-        t0_abs = (t_ns * 1e-9) + (0.0 if point is None else point.eta_s)
+        t0_abs = ((t_ns - self.epoch_ns) * 1e-9) + (0.0 if point is None else point.eta_s)
         req = PlanRequest(self._next_id, self._wanted, self.world.with_start(pose), start, t0_abs,
                           self.s.deadline_ns, point, t_ns, self.s.max_expansions, prefix=prefix)
         self._next_id += 1

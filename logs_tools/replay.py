@@ -190,7 +190,10 @@ def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 2000
                        replayed=None)
             rows.append(row)
             continue
-        t0_abs = (d["adopt_at_ns"] if d["adopt_at_ns"] >= 0 else item["t_request_ns"]) * 1e-9
+        t0_rec = d.get("t0_abs_s")
+        # the moving obstacles' clock as the loop gave it to the planner; older logs: the loop clock itself
+        t0_abs = float(t0_rec) if t0_rec is not None and math.isfinite(float(t0_rec)) else \
+            (d["adopt_at_ns"] if d["adopt_at_ns"] >= 0 else item["t_request_ns"]) * 1e-9
         res = planner.plan(_goal_of(d, world).with_start(pose), initial_state(nu0, ebar_pose0, sigma0),
                            t0_abs=t0_abs, budget=Budget(max_expansions))
         code = res.plan.code() if res.plan is not None else ""

@@ -146,3 +146,4 @@ def test_go_to_item_skips_ahead() -> None:
     assert list(dict.fromkeys(t.mission_seq for t in tel)) in ([-1, 0, 2], [-1, 0, 2, -1])
     assert next(t.t_ns for t in tel if t.mission_seq == 2) <= 8.3e9        # at the next telemetry cycle
     assert set(t.reached_seq for t in tel) <= {-1, 2}
+

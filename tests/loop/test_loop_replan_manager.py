@@ -136,3 +136,34 @@ def test_error_covariance_is_the_rotated_estimator_covariance():
     S = error_covariance(NavState(0, 0, 0, 0, 0, 0, 0, tuple(map(tuple, P))), 0.0)
     np.testing.assert_allclose(np.diag(S), [4, 5, 6, 1, 2, 3])
     assert not error_covariance(_nav(), 0.3).any()
+
+
+def test_moving_obstacles_run_on_the_loops_own_clock_from_its_start(trims):
+    """The world's moving obstacles start moving when the loop starts with it: a request at loop-clock 10 s from
+    a loop that started at 7 s (CLOCK_MONOTONIC counts from boot) is planned at 3 s on their clock, and its
+    PlanEvent records that (log replay plans with it).  Before, the planner got 10 s: on the boat, the uptime."""
+    world = World("w", Pose(0, 0, 0), Goal(5.0, 0.0, 0.2), (), footprint_radius_m=0.15)
+    rp = FakeReplanner()
+    mgr, ex = ReplanManager(world, rp, ReplanSettings(), epoch_ns=7_000_000_000), PlanExecutor(trims)
+    mgr.set_goal(4.0, 1.0)
+    tr = ex.step(10_000_000_000, np.zeros(2), 0.0, np.zeros(3))
+    mgr.triggers(10_000_000_000, ex, tr, auto=True)
+    mgr.maybe_submit(10_000_000_000, ex, tr, _nav(), auto=True)
+    (req,) = rp.requests
+    assert req.t0_abs_s == 3.0 and mgr.events[-1].t0_abs_s == 3.0
+    # the default (lockstep: the sim clock starts at 0 with the loop) keeps the loop clock itself
+    assert ReplanManager(world, FakeReplanner(), ReplanSettings()).epoch_ns == 0
+
+
+def test_the_autopilot_starts_the_moving_obstacle_clock_at_its_own_start() -> None:
+    """An Autopilot built when its clock reads 1000 s (a boat up for a while) counts moving obstacles from there."""
+    from autopilot.clock import SimClock
+    from autopilot.loop import Autopilot
+    from autopilot.scenario import load_scenario
+    from hil_sim.lockstep import build_mission, waves_config
+
+    sc = load_scenario("two-islands")
+    m = build_mission(sc, waves_config("paper", 1), 1)
+    clock = SimClock(1_000_000_000_000)
+    ap = Autopilot(sc.vessel, sc.world, clock, m.thruster, m.state, m.gcs, m.replanner, trims=m.autopilot.trims)
+    assert ap.manager.epoch_ns == 1_000_000_000_000 and m.autopilot.manager.epoch_ns == 0
