@@ -24,8 +24,9 @@ def whole(minimum: int, maximum: int | None = None) -> Callable[[str], int]:
     return parse
 
 
-def finite(what: str, unit: str, minimum: float, strict: bool) -> Callable[[str], float]:
-    """A finite number > `minimum` (`strict`) or >= `minimum`: a `what` (noun) in `unit`."""
+def finite(what: str, unit: str, minimum: float, strict: bool, maximum: float | None = None) -> Callable[[str], float]:
+    """A finite number > `minimum` (`strict`) or >= `minimum` (and <= `maximum` when given): a `what` (noun) in
+    `unit`."""
     relation = ">" if strict else ">="
 
     def parse(text: str) -> float:
@@ -35,6 +36,8 @@ def finite(what: str, unit: str, minimum: float, strict: bool) -> Callable[[str]
             raise argparse.ArgumentTypeError(f"expected a {what} in {unit}, got {text!r}") from None
         if not (math.isfinite(v) and (v > minimum if strict else v >= minimum)):
             raise argparse.ArgumentTypeError(f"must be a finite {what} {relation} {minimum:g} {unit}, got {text}")
+        if maximum is not None and v > maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum:g} {unit}, got {text}")
         return v
     return parse
 
@@ -42,6 +45,9 @@ def finite(what: str, unit: str, minimum: float, strict: bool) -> Callable[[str]
 positive_int = whole(1)
 seed = whole(0)                                           # random seeds: 0 and up
 seed32 = whole(0, 2**32 - 1)                              # seeds the simulator's config also takes (sim.seed)
-positive_seconds = finite("duration", "s", 0.0, strict=True)
-seconds = finite("duration", "s", 0.0, strict=False)     # 0 allowed (e.g. 'until stopped')
+# Durations become nanosecond deadlines (int(s * 1e9) on int64 clocks): a finite float above ~1.8e299 s overflows
+# that conversion, and anything above ~9.2e9 s the int64; 1e9 s (about 31 years) is longer than any mission.
+MAX_SECONDS = 1e9
+positive_seconds = finite("duration", "s", 0.0, strict=True, maximum=MAX_SECONDS)
+seconds = finite("duration", "s", 0.0, strict=False, maximum=MAX_SECONDS)     # 0 allowed (e.g. 'until stopped')
 metres = finite("distance", "m", 0.0, strict=False)

@@ -28,6 +28,11 @@ HIL_CONFIG = Path(__file__).resolve().parents[2] / "deploy" / "hil.toml"
     (["sim", "hil", "--config", str(HIL_CONFIG), "--duration", "nan"], "--duration: must be a finite duration >= 0 s"),
     (["sim", "hil", "--config", str(HIL_CONFIG), "--seed", "-3"], "--seed: must be at least 0, got -3"),
     (["sim", "hil", "--config", str(HIL_CONFIG), "--seed", "4294967296"], "--seed: must be at most 4294967295"),
+    # finite, but too long for the nanosecond deadlines (an OverflowError traceback before)
+    (["plan", "two-islands", "--deadline", "1e308"], "--deadline: must be at most 1e+09 s, got 1e308"),
+    (["sim", "lockstep", "two-islands", "--max-time", "1e308"], "--max-time: must be at most 1e+09 s, got 1e308"),
+    (["sim", "hil", "--config", str(HIL_CONFIG), "--duration", "1e308"], "--duration: must be at most 1e+09 s"),
+    (["run", "--config", str(HIL_CONFIG), "--duration", "1e308"], "--duration: must be at most 1e+09 s"),
 ])
 def test_a_meaningless_option_value_is_a_usage_error(args: list[str], fragment: str, capsys) -> None:
     with pytest.raises(SystemExit) as info:
