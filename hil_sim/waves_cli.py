@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from autopilot.arg_types import seed as seed_arg
 from autopilot.config import load_vessel
 from hil_sim.disturbance_file import DisturbanceRecord, record_disturbance, write_disturbance
 from hil_sim.waves import (
@@ -62,7 +63,7 @@ def add_waves_parser(subparsers: Any) -> argparse.ArgumentParser:
     g = p.add_argument_group("record")
     g.add_argument("--duration", type=float, default=60.0, help="record length (s; 60)")
     g.add_argument("--dt", type=float, default=0.01, help="sample step (s; 0.01)")
-    g.add_argument("--seed", type=int, default=1, help="seed of the random phases (1)")
+    g.add_argument("--seed", type=seed_arg, default=1, help="seed of the random phases (1)")
     g.add_argument("-o", "--output", type=Path, required=True, help="output file (.npz)")
     p.set_defaults(func=run_waves)
     return p
@@ -75,8 +76,16 @@ def _positive(name: str, value: float | None, allow_zero: bool = False) -> float
     return float(value)
 
 
+def _finite(name: str, value: float) -> float:
+    if not math.isfinite(value):
+        raise WavesArgumentError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
+
 def components_from_args(args: argparse.Namespace) -> tuple[WaveComponents, dict[str, Any]]:
     """The wave components the arguments ask for, and their description for the file header."""
+    for name in ("direction_from_deg", "heading_deg", "current_to_deg"):   # angles: any finite number of degrees
+        _finite("--" + name.replace("_", "-"), getattr(args, name))
     if args.kind == "regular":
         if (args.freq_hz is None) == (args.period_s is None):
             raise WavesArgumentError("--kind regular needs exactly one of --freq-hz or --period-s")

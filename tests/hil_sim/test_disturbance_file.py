@@ -205,6 +205,15 @@ def test_cli_writes_the_paper_regular_wave(tmp_path: Path, capsys: pytest.Captur
     assert np.max(read_disturbance(out).zeta_m) == pytest.approx(0.01, abs=1e-6)
 
 
+def test_cli_a_negative_seed_is_a_usage_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """(a traceback from numpy's seeding before)"""
+    with pytest.raises(SystemExit) as info:
+        main(["waves", "--kind", "pm", "--hs", "0.03", "--tp", "0.6", "--seed", "-3", "-o", str(tmp_path / "x.npz")])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and "--seed: must be at least 0, got -3" in err and "Traceback" not in err
+    assert not (tmp_path / "x.npz").exists()
+
+
 @pytest.mark.parametrize("args,words", [
     (["--kind", "regular"], "exactly one of --freq-hz or --period-s"),
     (["--kind", "jonswap", "--hs", "0.03"], "needs both --hs"),
@@ -212,6 +221,11 @@ def test_cli_writes_the_paper_regular_wave(tmp_path: Path, capsys: pytest.Captur
     (["--kind", "pm", "--hs", "0.03", "--tp", "-1"], "--tp"),
     (["--kind", "jonswap", "--hs", "0.03", "--tp", "0.6", "--duration", "0.1"], "samples"),
     (["--kind", "regular", "--freq-hz", "2.4", "--vessel", "/nonexistent.toml"], "no such file"),
+    # non-finite angles wrote a file of NaN with numpy warnings (exit 0) that the reader then refused
+    (["--kind", "regular", "--freq-hz", "2.4", "--direction-from-deg", "inf"], "--direction-from-deg must be a finite"),
+    (["--kind", "pm", "--hs", "0.03", "--tp", "0.6", "--heading-deg", "nan"], "--heading-deg must be a finite"),
+    (["--kind", "regular", "--freq-hz", "2.4", "--current-mps", "0.1", "--current-to-deg", "inf"],
+     "--current-to-deg must be a finite"),
 ])
 def test_cli_bad_arguments_give_one_sentence_and_nonzero_exit(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                               args: list[str], words: str) -> None:
