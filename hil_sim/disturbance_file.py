@@ -147,10 +147,17 @@ def write_disturbance(path: str | Path, rec: DisturbanceRecord) -> Path:
     return p
 
 
+ZIP_MAGIC = b"PK\x03\x04"   # the first bytes of every .npz (a zip archive with at least one member)
+
+
 def read_disturbance(path: str | Path) -> DisturbanceRecord:
     """Read and validate a disturbance file; any problem is one DisturbanceFileError naming the file."""
     p = Path(path)
     try:
+        with p.open("rb") as fh:
+            magic = fh.read(4)
+        if magic != ZIP_MAGIC:   # np.load would read a .npy as one array, and anything else as a refused pickle
+            raise DisturbanceFileError(f"{p}: not a disturbance file (not an .npz archive)")
         with np.load(p, allow_pickle=False) as z:
             data = {name: z[name] for name in z.files}
     except FileNotFoundError:

@@ -75,3 +75,21 @@ def test_a_lockstep_log_path_that_cannot_be_written_is_one_sentence(tmp_path: Pa
         assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--log", str(target)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and f"--log {target}" in err[0] and fragment in err[0], err
+
+
+@pytest.mark.parametrize("name,body", [
+    ("series.npy", None),                               # a plain numpy array: a TypeError traceback before
+    ("photo.png", b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR"),  # numpy's advice to load it as an unsafe pickle before
+])
+def test_a_waves_file_that_is_not_an_npz_is_one_sentence(tmp_path: Path, name: str, body: bytes | None,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import numpy as np
+
+    path = tmp_path / name
+    if body is None:
+        np.save(path, np.zeros(3))
+    else:
+        path.write_bytes(body)
+    assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--waves", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{path}: not a disturbance file (not an .npz archive)" in err[0], err
