@@ -44,7 +44,8 @@ def cmd_lockstep(args: argparse.Namespace) -> int:
 
 def _log_target(text: str) -> Path:
     """--log: an .mcap file (overwritten) or a directory (riskpilot_NNNN.mcap inside, a new index each run);
-    a path under a plain file, or an existing directory given as FILE.mcap, is refused before flying."""
+    a path under a plain file, an existing directory given as FILE.mcap, or an existing plain file not named
+    .mcap (taken for a directory, it failed only after the flight), is refused before flying."""
     path = Path(text)
     for parent in path.parents:
         if parent.exists():
@@ -53,6 +54,9 @@ def _log_target(text: str) -> Path:
             break
     if path.suffix == ".mcap" and path.is_dir():
         raise RiskpilotError(f"--log {text}: is a directory; give a directory without the .mcap suffix or a file")
+    if path.suffix != ".mcap" and path.exists() and not path.is_dir():
+        raise RiskpilotError(f"--log {text}: is a file but not an .mcap file; give a FILE.mcap (overwritten) "
+                             "or a directory")
     return path
 
 

@@ -71,7 +71,10 @@ def test_a_lockstep_log_path_that_cannot_be_written_is_one_sentence(tmp_path: Pa
     (tmp_path / "plain").write_text("x")
     (tmp_path / "dir.mcap").mkdir()
     for target, fragment in ((tmp_path / "plain" / "run.mcap", "is not a directory"),
-                             (tmp_path / "dir.mcap", "is a directory")):
+                             (tmp_path / "dir.mcap", "is a directory"),
+                             # a plain file not named .mcap was taken for a directory: after the whole mission,
+                             # two lines ("recorder: logging stopped: EEXIST ..." and the error)
+                             (tmp_path / "plain", "is a file but not an .mcap file")):
         assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--log", str(target)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and f"--log {target}" in err[0] and fragment in err[0], err
