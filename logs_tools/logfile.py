@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 import tomllib
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -32,6 +33,10 @@ from planner.vessel import VesselConfig
 from planner.world import World
 
 CONFIG_METADATA = "riskpilot.config"
+
+# What python mcap's reader raises on damaged bytes: its own errors, and those of decoding the fields of a
+# corrupt record (UnicodeDecodeError is a ValueError; struct.error for a short field).
+READ_ERRORS = (McapError, ValueError, EOFError, KeyError, struct.error)
 
 
 class LogError(RiskpilotError):
@@ -66,7 +71,7 @@ class LogFile:
         try:
             self._reader = make_reader(self._f)
             summary = self._reader.get_summary()
-        except (McapError, ValueError, EOFError, KeyError) as exc:
+        except READ_ERRORS as exc:
             self._f.close()
             raise LogError(f"{self.path}: is damaged (its summary cannot be read: {type(exc).__name__}); "
                            f"{_recover_hint(self.path)}") from None
@@ -152,7 +157,7 @@ class LogFile:
                     raise LogError(f"{self.path}: a message on {channel.topic} is not valid JSON "
                                    f"(log time {msg.log_time} ns)") from None
                 yield channel.topic, msg.log_time, obj
-        except McapError as exc:
+        except READ_ERRORS as exc:
             raise LogError(f"{self.path}: is damaged ({type(exc).__name__} while reading messages); "
                            f"{_recover_hint(self.path)}") from None
 
@@ -163,8 +168,9 @@ class LogFile:
             try:
                 for m in self._reader.iter_metadata():
                     out[m.name] = dict(m.metadata)
-            except McapError:
-                raise LogError(f"{self.path}: its metadata cannot be read; {_recover_hint(self.path)}") from None
+            except READ_ERRORS as exc:
+                raise LogError(f"{self.path}: its metadata cannot be read ({type(exc).__name__}); "
+                               f"{_recover_hint(self.path)}") from None
             self._meta = out
         return self._meta
 
@@ -172,8 +178,9 @@ class LogFile:
         try:
             for a in self._reader.iter_attachments():
                 yield a.name, a.media_type, bytes(a.data)
-        except McapError:
-            raise LogError(f"{self.path}: its attachments cannot be read; {_recover_hint(self.path)}") from None
+        except READ_ERRORS as exc:
+            raise LogError(f"{self.path}: its attachments cannot be read ({type(exc).__name__}); "
+                           f"{_recover_hint(self.path)}") from None
 
     # --- what the analysis needs from the metadata ----------------------------------------------
     def config(self) -> dict[str, Any] | None:

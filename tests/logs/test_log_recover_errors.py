@@ -153,3 +153,20 @@ def test_a_meaningless_option_value_is_a_usage_error(mission: synth.Truth, tmp_p
     err = capsys.readouterr().err
     assert fragment in err and "Traceback" not in err
     assert not list(tmp_path.iterdir())     # nothing written (the report's -o is in tmp_path)
+
+
+@pytest.mark.parametrize("sub", ["summary", "plot", "report", "calibrate", "replay"])
+def test_a_log_with_a_damaged_metadata_record_is_one_line(sub: str, mission: synth.Truth, tmp_path: Path,
+                                                          capsys) -> None:
+    """A complete file (footer, summary, chunks intact) whose riskpilot.world metadata record holds bytes that
+    are not UTF-8: mcap's reader raises UnicodeDecodeError, which was a traceback."""
+    data = bytearray(mission.path.read_bytes())
+    at = data.find(b"riskpilot.world")          # the record itself (its index in the summary comes later)
+    assert at > 0
+    data[at] = 0xFF
+    bad = tmp_path / "badmeta.mcap"
+    bad.write_bytes(bytes(data))
+    rc = main(SUBCOMMANDS[sub](str(bad), str(tmp_path / "out")))
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert f"{bad}: its metadata cannot be read" in err and "riskpilot log recover" in err, err
