@@ -67,8 +67,54 @@ def _polygon(value: Any, source: str, where: str) -> np.ndarray:
     x, y = arr[:, 0], arr[:, 1]
     area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
     if area < 1e-9:
-        raise ConfigError(f"{source}: '{where}' has zero area (vertices are collinear or repeated)")
+        raise ConfigError(f"{source}: '{where}' has zero area (vertices are collinear or repeated, or the outline "
+                          "crosses itself)")
+    n = len(arr)
+    for k in range(1, n):
+        if pts[k] == pts[k - 1]:
+            raise ConfigError(f"{source}: '{where}[{k}]' = {value[k]!r} repeats the vertex before it; list each "
+                              "corner once")
+    if pts[-1] == pts[0]:
+        raise ConfigError(f"{source}: '{where}[{n - 1}]' = {value[-1]!r} repeats the first vertex; leave it out "
+                          "(the last vertex joins the first by itself)")
+    crossing = _self_crossing(arr)
+    if crossing is not None:
+        i, j = crossing
+        raise ConfigError(f"{source}: '{where}' crosses itself (the edge from vertex {i} to {(i + 1) % n} meets the "
+                          f"edge from vertex {j} to {(j + 1) % n}); list the vertices in order around the outline")
     return arr
+
+
+def _orient(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Twice the signed area of the triangles (p, q, r), row by row: > 0 counter-clockwise, 0 collinear."""
+    out: np.ndarray = (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+    return out
+
+
+def _self_crossing(v: np.ndarray) -> tuple[int, int] | None:
+    """The first pair (i, j) of edges of the closed polygon `v` (edge k from vertex k to k + 1) that cross or touch
+    although they are not neighbours, or neighbours that fold back onto each other; None for a simple polygon.
+    Exact orientation tests (a polygon the zero-area and repeated-vertex checks passed)."""
+    n = len(v)
+    a, b = v, np.roll(v, -1, axis=0)
+    d = b - a
+    nxt = np.roll(d, -1, axis=0)
+    fold = np.nonzero((d[:, 0] * nxt[:, 1] - d[:, 1] * nxt[:, 0] == 0.0) & (np.einsum("ij,ij->i", d, nxt) < 0.0))[0]
+    if len(fold):
+        return int(fold[0]), (int(fold[0]) + 1) % n
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    for i in range(n - 2):
+        js = np.arange(i + 2, n - 1 if i == 0 else n)     # not i's neighbours (edge n - 1 neighbours edge 0)
+        js = js[np.all(np.maximum(lo[i], lo[js]) <= np.minimum(hi[i], hi[js]), axis=1)]   # their boxes overlap
+        if not len(js):
+            continue
+        o1, o2 = _orient(a[i], b[i], a[js]), _orient(a[i], b[i], b[js])
+        o3, o4 = _orient(a[js], b[js], a[i]), _orient(a[js], b[js], b[i])
+        # (collinear edges with overlapping boxes overlap: the box test stands for the extents on their line)
+        hit = np.nonzero((o1 * o2 <= 0.0) & (o3 * o4 <= 0.0))[0]
+        if len(hit):
+            return i, int(js[hit[0]])
+    return None
 
 
 def _top_level_name(data: dict[str, Any], source: str) -> str:

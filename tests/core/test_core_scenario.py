@@ -147,6 +147,21 @@ def test_a_relative_vessel_path_is_resolved_next_to_the_scenario(tmp_path: Path)
     ("[[-1, -2], [6, -2], [6, 2], [-1, 2]]", "[[-1, -2], [6, -2], [13, -2]]", ["'bounds.vertices_m'", "zero area"]),
     ("[[3.0, 2.0], [3.5, 2.0], [3.5, 2.5]]", "[[3.0, 2.0], [3.5, 2.0], [4.0, 2.0]]",
      ["'moving_obstacles[0].vertices_m'", "zero area"]),
+    # repeated vertices (a zero-length edge: NaN half-planes of the bounds and numpy warnings before)
+    ("[[1.0, -0.5], [2.0, -0.5], [2.0, 0.5], [1.0, 0.5]]", "[[1.0, -0.5], [2.0, -0.5], [2.0, -0.5], [2.0, 0.5]]",
+     ["'obstacles[0].vertices_m[2]'", "repeats the vertex before it"]),
+    ("[[-1, -2], [6, -2], [6, 2], [-1, 2]]", "[[-1, -2], [6, -2], [6, 2], [-1, 2], [-1, -2]]",
+     ["'bounds.vertices_m[4]'", "repeats the first vertex"]),
+    # self-crossing outlines (accepted before)
+    ("[[1.0, -0.5], [2.0, -0.5], [2.0, 0.5], [1.0, 0.5]]", "[[1.0, -0.5], [2.0, 0.5], [2.0, -0.5], [1.0, 0.7]]",
+     ["'obstacles[0].vertices_m'", "crosses itself", "vertex 0 to 1", "vertex 2 to 3"]),
+    ("[[-1, -2], [6, -2], [6, 2], [-1, 2]]", "[[-1, -2], [6, -2], [-1, 2], [6, 3]]",
+     ["'bounds.vertices_m'", "crosses itself"]),
+    ("[[3.0, 2.0], [3.5, 2.0], [3.5, 2.5]]", "[[3.0, 2.0], [3.5, 2.0], [3.5, 2.5], [3.5, 1.5]]",
+     ["'moving_obstacles[0].vertices_m'", "crosses itself"]),        # folds back along x = 3.5
+    ("[[1.0, -0.5], [2.0, -0.5], [2.0, 0.5], [1.0, 0.5]]",             # two squares touching at a corner
+     "[[1.0, -0.5], [1.5, 0.0], [2.0, -0.5], [2.0, 0.5], [1.5, 0.0], [1.0, 0.5]]",
+     ["'obstacles[0].vertices_m'", "crosses itself"]),
     # moving obstacles
     ("velocity_mps = [0.0, -0.05]", "velocity_mps = [0.0]", ["'moving_obstacles[0].velocity_mps'"]),
     ("velocity_mps = [0.0, -0.05]", 'velocity_mps = ["0", 1]', ["'moving_obstacles[0].velocity_mps'"]),
@@ -228,6 +243,9 @@ def _riskpilot() -> list[str]:
 
 BAD_CLI = {
     "zero-area": GOOD.replace("[[1.0, -0.5], [2.0, -0.5], [2.0, 0.5], [1.0, 0.5]]", "[[0, 0], [1, 1], [2, 2]]"),
+    "self-crossing": GOOD.replace("[[1.0, -0.5], [2.0, -0.5], [2.0, 0.5], [1.0, 0.5]]",
+                                  "[[1.0, -0.5], [2.0, 0.5], [2.0, -0.5], [1.0, 0.7]]"),
+    "closed-ring": GOOD.replace("[[-1, -2], [6, -2], [6, 2], [-1, 2]]", "[[-1, -2], [6, -2], [6, 2], [-1, 2], [-1, -2]]"),
     "missing-goal": GOOD.replace("[goal]\nx_m = 4.0\ny_m = 0.0\nradius_m = 0.25\n", ""),
     "bad-toml": GOOD.replace("x_m = 4.0", "x_m = "),
     "bad-vessel": 'vessel = "none.toml"\n' + GOOD,
@@ -264,6 +282,22 @@ def test_the_cli_entry_point_turns_every_bad_scenario_into_exit_2(tmp_path: Path
     assert rc == 2 and out == ""
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("riskpilot: error: ") and str(tmp_path) in lines[0], err
+
+
+@pytest.mark.parametrize(("variant", "fragment"), [
+    ("self-crossing", "'obstacles[0].vertices_m' crosses itself (the edge from vertex 0 to 1 meets the edge from vertex 2"),
+    ("closed-ring", "'bounds.vertices_m[4]' = [-1, -2] repeats the first vertex"),
+])
+def test_plan_names_a_crossed_or_closed_outline(tmp_path: Path, variant: str, fragment: str,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """Both were accepted: the crossed outline planned around whatever its edges enclose, and the closed bounds
+    ring gave NaN half-planes (two lines of numpy RuntimeWarning, then a plan)."""
+    from riskpilot.cli import main
+
+    p = _scenario_file(tmp_path, variant)
+    assert main(["plan", str(p)]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.count("\n") == 1 and f"riskpilot: error: {p}: {fragment}" in err, err
 
 
 def test_montecarlo_runs_a_plan_on_a_good_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
