@@ -89,6 +89,13 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from hil_sim.calibrate import DT_GRID, canonical_cases, case_error, choose_dt, run_case
 
     cfg = load_vessel(args.vessel)
+    out = Path(args.out)
+    try:    # before the Monte Carlo runs (minutes at the default --runs), not after them
+        if out.exists() and not out.is_dir():
+            raise RiskpilotError(f"--out {out}: is a file; give a directory for dt_obs.toml and the report")
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RiskpilotError(f"--out {out}: cannot create the directory ({exc.strerror})") from None
     trims = TrimLibrary(cfg)
     results = []
     for case in canonical_cases(trims):
@@ -104,9 +111,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                    "p_analytic": {str(k): v for k, v in r.p_analytic.items()},
                    "error_band": case_error(r.p_analytic[best], r.p_mc)} for r in results],
     }
-    out = Path(args.out)
     try:
-        out.mkdir(parents=True, exist_ok=True)
         (out / "dt_obs.toml").write_text(f"# riskpilot calibrate: {cfg.hull.name}, {args.runs} runs, seed {args.seed}\n"
                                          f"[planner]\ndt_obs_s = {best}\n", encoding="utf-8")
         (out / "calibration.json").write_text(json.dumps(report, indent=1), encoding="utf-8")

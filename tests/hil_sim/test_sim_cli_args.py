@@ -96,3 +96,22 @@ def test_a_waves_file_that_is_not_an_npz_is_one_sentence(tmp_path: Path, name: s
     assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--waves", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{path}: not a disturbance file (not an .npz archive)" in err[0], err
+
+
+def test_calibrate_refuses_an_out_that_is_a_file_before_flying(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """--out was created only after every Monte Carlo case had run (minutes at the default --runs 2000), so a
+    file in its place threw the calibration away, with the message 'cannot write the calibration files (File
+    exists)'."""
+    import hil_sim.calibrate
+
+    def no_flying(*args: object, **kwargs: object) -> None:
+        raise AssertionError("ran the Monte Carlo cases before checking --out")
+
+    monkeypatch.setattr(hil_sim.calibrate, "run_case", no_flying)
+    (tmp_path / "report").write_text("x")
+    for out, fragment in ((tmp_path / "report", "is a file; give a directory"),
+                          (tmp_path / "report" / "sub", "cannot create the directory")):
+        assert main(["calibrate", "--runs", "1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"--out {out}: {fragment}" in err[0], err
