@@ -75,6 +75,12 @@ def run_report(args: argparse.Namespace) -> int:
 def run_calibrate(args: argparse.Namespace) -> int:
     from logs_tools.calibrate import calibrate, format_calibration
 
+    seen: dict[Path, tuple[int, str]] = {}
+    for k, f in enumerate(args.files, 1):   # (a shell glob and a name, or two spellings of one path: counted twice)
+        j, g = seen.setdefault(Path(f).resolve(), (k, f))
+        if j != k:
+            raise RiskpilotError(f"{f}: this log is given twice, as {g!r} (file {j}) and as {f!r} (file {k}); each "
+                                 "log counts once")
     res = calibrate([Path(f) for f in args.files], world=_scenario_world(args.scenario), progress=args.progress)
     print(_dump(res) if args.json else format_calibration(res))
     return 0

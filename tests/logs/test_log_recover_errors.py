@@ -170,3 +170,13 @@ def test_a_log_with_a_damaged_metadata_record_is_one_line(sub: str, mission: syn
     err = capsys.readouterr().err
     assert rc == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
     assert f"{bad}: its metadata cannot be read" in err and "riskpilot log recover" in err, err
+
+
+def test_calibrate_refuses_a_log_given_twice(runs: list[Path], capsys) -> None:
+    """Given twice (a glob and a name, or ./ and a plain name), a log's runs were counted twice, silently."""
+    again = f"{runs[0].parent}/./{runs[0].name}"
+    assert main(["calibrate", str(runs[0]), str(runs[1]), again]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.strip().splitlines()) == 1, err
+    assert f"{again}: this log is given twice, as '{runs[0]}' (file 1) and as '{again}' (file 3)" in err, err
+    assert main(["calibrate", str(runs[0]), str(runs[1])]) == 0     # each once: fine
