@@ -237,6 +237,9 @@ def goal_of(gl: dict[str, Any]) -> Goal:
 def load_scenario(ref: str | Path) -> Scenario:
     """A scenario file, or a built-in scenario by name ('two-islands', 'harbour')."""
     text = str(ref)
+    if not text.strip():    # (Path("") is ".": "is a directory" named nothing the user typed)
+        raise ConfigError("the scenario name is empty; give a scenario TOML file or a built-in name "
+                          f"({', '.join(BUILTIN_SCENARIOS)})")
     if text in BUILTIN_SCENARIOS or text.startswith("builtin:"):
         name = text.removeprefix("builtin:")
         if name not in BUILTIN_SCENARIOS:

@@ -300,6 +300,21 @@ def test_plan_names_a_crossed_or_closed_outline(tmp_path: Path, variant: str, fr
     assert out == "" and err.count("\n") == 1 and f"riskpilot: error: {p}: {fragment}" in err, err
 
 
+@pytest.mark.parametrize("args", [["plan", ""], ["sim", "lockstep", " "], ["log", "summary", "x.mcap", "--scenario", ""]])
+def test_an_empty_scenario_name_says_so(args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """An empty name was the path '.': '.: is a directory, expected a TOML file'."""
+    from riskpilot.cli import main
+
+    if args[0] == "log":    # a real log, so that the scenario is what is refused
+        assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--log", str(tmp_path / "x.mcap")]) == 1
+        capsys.readouterr()
+        args = [str(tmp_path / a) if a == "x.mcap" else a for a in args]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err == "riskpilot: error: the scenario name is empty; give a scenario TOML file or a built-in name " \
+                  "(two-islands, harbour)\n", err
+
+
 def test_montecarlo_runs_a_plan_on_a_good_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import json
 
