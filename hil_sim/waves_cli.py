@@ -11,6 +11,7 @@ from typing import Any
 from autopilot.arg_types import seed as seed_arg
 from autopilot.config import load_vessel
 from hil_sim.disturbance_file import DisturbanceRecord, record_disturbance, write_disturbance
+from hil_sim.sim_config import CURRENT_FIELDS, FORCE_FIELDS, WAVE_FIELDS
 from hil_sim.waves import (
     BoxHull,
     Current,
@@ -22,6 +23,7 @@ from hil_sim.waves import (
     regular_wave,
 )
 from planner.errors import RiskpilotError
+from planner.schema import Field, parse_table
 
 MAX_SAMPLES = 20_000_000
 
@@ -82,6 +84,12 @@ def _finite(name: str, value: float) -> float:
     return float(value)
 
 
+def _in_sim_range(option: str, value: float, section: str, fields: tuple[Field, ...], key: str) -> None:
+    """`value` within the range the [sim] config's own field takes (ConfigError naming the option and the key):
+    the series is what a [sim.waves] table would generate, so it is held to that table's limits."""
+    parse_table({key: value}, fields, option, f"sim.{section}", partial=True)
+
+
 def components_from_args(args: argparse.Namespace) -> tuple[WaveComponents, dict[str, Any]]:
     """The wave components the arguments ask for, and their description for the file header."""
     for name in ("direction_from_deg", "heading_deg", "current_to_deg"):   # angles: any finite number of degrees
@@ -95,6 +103,11 @@ def components_from_args(args: argparse.Namespace) -> tuple[WaveComponents, dict
             "--period-s", args.period_s)
         h = _positive("--height-m", args.height_m, allow_zero=True)
         lam = _positive("--wavelength-m", args.wavelength_m) if args.wavelength_m is not None else None
+        _in_sim_range("--freq-hz" if args.freq_hz is not None else "--period-s", f, "waves", WAVE_FIELDS, "freq_hz")
+        _in_sim_range("--height-m", h, "waves", WAVE_FIELDS, "height_m")
+        if lam is not None:
+            _in_sim_range("--wavelength-m", lam, "waves", WAVE_FIELDS, "wavelength_m")
+        _in_sim_range("--direction-from-deg", args.direction_from_deg, "waves", WAVE_FIELDS, "direction_from_deg")
         comp = regular_wave(h, freq_hz=f, wavelength_m=lam, direction_from_deg=args.direction_from_deg)
         return comp, {"kind": "regular", "freq_hz": f, "height_m": h,
                       "wavelength_m": 2 * math.pi / float(comp.k_rad_m[0]),
@@ -110,6 +123,10 @@ def components_from_args(args: argparse.Namespace) -> tuple[WaveComponents, dict
     if not (1 <= args.components <= 2000):
         raise WavesArgumentError(f"--components must be in [1, 2000], got {args.components}")
     _positive("--spreading-s", args.spreading_s, allow_zero=True)
+    for option, value, key in (("--hs", hs, "hs_m"), ("--tp", tp, "tp_s"),
+                               ("--spreading-s", args.spreading_s, "spreading_s"),
+                               ("--direction-from-deg", args.direction_from_deg, "direction_from_deg")):
+        _in_sim_range(option, value, "waves", WAVE_FIELDS, key)
     comp = irregular_sea(hs, tp, gamma, args.direction_from_deg, args.spreading_s, args.components, args.seed)
     return comp, {"kind": args.kind, "hs_m": hs, "tp_s": tp, "gamma": gamma, "spreading_s": args.spreading_s,
                   "n_components": args.components, "seed": args.seed,
@@ -130,6 +147,11 @@ def record_from_args(args: argparse.Namespace) -> tuple[DisturbanceRecord, WaveC
         _positive("--" + name.replace("_", "-"), getattr(args, name), allow_zero=name not in ("draft_m", "rho"))
     if args.drift_coeff > 1.0:
         raise WavesArgumentError(f"--drift-coeff must be in [0, 1], got {args.drift_coeff!r}")
+    for option, value, key in (("--draft-m", args.draft_m, "draft_m"), ("--rho", args.rho, "rho_kg_m3"),
+                               ("--inertia-coeff", args.inertia_coeff, "inertia_coeff")):
+        _in_sim_range(option, value, "wave_forces", FORCE_FIELDS, key)
+    _in_sim_range("--current-mps", args.current_mps, "current", CURRENT_FIELDS, "speed_mps")
+    _in_sim_range("--current-to-deg", args.current_to_deg, "current", CURRENT_FIELDS, "direction_to_deg")
     vessel = load_vessel(args.vessel)
     hull = BoxHull.from_vessel(vessel, args.draft_m)
     params = ForceParams(args.rho, args.inertia_coeff, args.drift_coeff)

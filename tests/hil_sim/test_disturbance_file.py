@@ -226,6 +226,13 @@ def test_cli_a_negative_seed_is_a_usage_error(tmp_path: Path, capsys: pytest.Cap
     (["--kind", "pm", "--hs", "0.03", "--tp", "0.6", "--heading-deg", "nan"], "--heading-deg must be a finite"),
     (["--kind", "regular", "--freq-hz", "2.4", "--current-mps", "0.1", "--current-to-deg", "inf"],
      "--current-to-deg must be a finite"),
+    # the [sim] tables' own limits (accepted before: a 1 MHz wave sampled at 100 Hz, 1 km high, in air)
+    (["--kind", "regular", "--freq-hz", "1e6"], "--freq-hz: 'sim.waves.freq_hz' = 1e+06 is out of range [0.01, 20] Hz"),
+    (["--kind", "regular", "--period-s", "1e-4"], "--period-s: 'sim.waves.freq_hz' = 10000 is out of range"),
+    (["--kind", "regular", "--freq-hz", "2.4", "--height-m", "1000"], "--height-m: 'sim.waves.height_m' = 1000"),
+    (["--kind", "jonswap", "--hs", "0.03", "--tp", "100"], "--tp: 'sim.waves.tp_s' = 100 is out of range [0.05, 30] s"),
+    (["--kind", "regular", "--freq-hz", "2.4", "--rho", "1.2"], "--rho: 'sim.wave_forces.rho_kg_m3' = 1.2 is out of"),
+    (["--kind", "regular", "--freq-hz", "2.4", "--current-mps", "50"], "--current-mps: 'sim.current.speed_mps' = 50"),
 ])
 def test_cli_bad_arguments_give_one_sentence_and_nonzero_exit(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                               args: list[str], words: str) -> None:
