@@ -8,10 +8,15 @@ import argparse
 import json
 from pathlib import Path
 
+import numpy as np
+
 from autopilot.arg_types import positive_seconds, seed32
 from autopilot.scenario_args import add_start_goal_options, load_scenario_for
 from hil_sim.lockstep import run_mission, waves_config
 from planner.errors import RiskpilotError
+from planner.result import Status
+from planner.waypoints import goal_waypoint
+from planner.world import World
 
 
 def cmd_lockstep(args: argparse.Namespace) -> int:
@@ -20,6 +25,10 @@ def cmd_lockstep(args: argparse.Namespace) -> int:
         raise RiskpilotError("the goal has an arrival heading, but the onboard loop flies position goals only (an "
                              "arrival alignment turns in place without position feedback and drifts off the goal "
                              "in waves); plan it with 'riskpilot plan' or 'montecarlo' (docs/planner.md)")
+    refused = _refused_by_the_planner(sc.world)
+    if refused is not None:
+        raise RiskpilotError(f"the planner would find no plan ({refused.value}: {refused.reason}); move it with "
+                             f"{'--start' if refused is Status.INVALID_START else '--goal'} or in the scenario")
     log_path = _log_target(args.log) if args.log is not None else None
     res = run_mission(sc, waves_config(args.waves, args.seed), args.seed, max_time_s=args.max_time,
                       record_path=log_path)
@@ -40,6 +49,19 @@ def cmd_lockstep(args: argparse.Namespace) -> int:
     if res.log_error:
         raise RiskpilotError(f"--log {args.log}: logging stopped: {res.log_error}")
     return 0 if res.reached_goal and not res.collided else 1
+
+
+def _refused_by_the_planner(world: World) -> Status | None:
+    """INVALID_START or INVALID_GOAL when the planner would answer so (its own tests, planner.search: the start's
+    clearance at t = 0, the goal's waypoint on the static map), else None.  The loop would fly nothing: a start in
+    an obstacle 'COLLIDED' at once, a goal outside the bounds held until the time limit ('did not reach the goal',
+    30 s of simulation for two-islands), neither naming the start or the goal."""
+    if float(world.clearance(np.array([[world.start.x_m, world.start.y_m]]), 0.0)[0]) <= 0.0:
+        return Status.INVALID_START
+    static = world.static()
+    if float(static.clearance(goal_waypoint(static)[None, :])[0]) <= 0.0:
+        return Status.INVALID_GOAL
+    return None
 
 
 def _log_target(text: str) -> Path:

@@ -115,3 +115,15 @@ def test_calibrate_refuses_an_out_that_is_a_file_before_flying(tmp_path: Path, c
         assert main(["calibrate", "--runs", "1", "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and f"--out {out}: {fragment}" in err[0], err
+
+
+@pytest.mark.parametrize(("where", "status", "option"), [
+    (["--start", "1.9,0.3,0"], "invalid_start", "--start"),   # on the north island: 'COLLIDED at t = 0.1 s' before
+    (["--goal", "100,100"], "invalid_goal", "--goal"),         # outside the bounds: 30 s held, 'did not reach the goal'
+])
+def test_lockstep_names_a_start_or_goal_the_planner_refuses(where: list[str], status: str, option: str,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sim", "lockstep", "two-islands", *where]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.strip().splitlines()) == 1, err
+    assert f"riskpilot: error: the planner would find no plan ({status}: " in err and f"move it with {option}" in err
