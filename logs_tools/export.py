@@ -87,6 +87,8 @@ def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = Fals
     missing = [t for t in wanted if t not in have]
     if missing:
         raise LogError(f"{log.path}: has no topic {', '.join(missing)} (topics: {', '.join(sorted(have))})")
+    if out.exists() and not out.is_dir():   # (mkdir's EEXIST said only 'File exists')
+        raise LogError(f"{out}: exists and is not a directory (one CSV file per topic is written into it)")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -233,6 +233,8 @@ PLOTS = (("map.png", "map"), ("tracking_error.png", "tracking"), ("thruster.png"
 
 def plot_all(log: LogFile, out: Path, world: Any = None, progress: bool = False) -> list[Path]:
     """Write the four PNGs into `out` (created if needed); returns their paths."""
+    if out.exists() and not out.is_dir():   # (mkdir's EEXIST said only 'File exists')
+        raise LogError(f"{out}: exists and is not a directory (the plots are written into it)")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

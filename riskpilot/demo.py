@@ -201,6 +201,8 @@ def run_realtime(out: Path, seed: int, timeout_s: float, say: Any) -> tuple[Path
 
 def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
+    if out.exists() and not out.is_dir():   # (mkdir's EEXIST said only 'File exists')
+        raise RiskpilotError(f"--out {out}: exists and is not a directory (the demo writes its log and report there)")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -78,12 +78,12 @@ def drivers_summary(cfg: ServiceConfig) -> str:
 
 def check_log_dir(path: Path) -> Path:
     """Create the log directory if needed; one ConfigError if it cannot be used."""
+    if path.exists() and not path.is_dir():   # (before mkdir, whose EEXIST said only 'File exists')
+        raise ConfigError(f"log directory {path}: exists and is not a directory")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"log directory {path}: cannot create it ({exc.strerror})") from None
-    if not path.is_dir():
-        raise ConfigError(f"log directory {path}: exists and is not a directory")
     if not os.access(path, os.W_OK | os.X_OK):
         raise ConfigError(f"log directory {path}: not writable by this user")
     return path

@@ -180,3 +180,13 @@ def test_calibrate_refuses_a_log_given_twice(runs: list[Path], capsys) -> None:
     assert out == "" and len(err.strip().splitlines()) == 1, err
     assert f"{again}: this log is given twice, as '{runs[0]}' (file 1) and as '{again}' (file 3)" in err, err
     assert main(["calibrate", str(runs[0]), str(runs[1])]) == 0     # each once: fine
+
+
+@pytest.mark.parametrize("sub", ["plot", "export"])
+def test_an_output_directory_that_is_a_file_says_so(sub: str, mission: synth.Truth, tmp_path: Path, capsys) -> None:
+    """mkdir's EEXIST was the whole reason: 'cannot create the output directory (File exists)'."""
+    plain = tmp_path / "plain"
+    plain.write_text("a file, not a directory")
+    assert main(SUBCOMMANDS[sub](str(mission.path), str(plain))) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"riskpilot: error: {plain}: exists and is not a directory" in err[0], err

@@ -119,6 +119,18 @@ def test_bad_config_via_main_is_exit_2_and_one_line(tmp_path: Path, capsys: pyte
         assert len(err) == 1 and err[0].startswith("riskpilot: error: "), (args, err)
 
 
+def test_an_output_directory_that_is_a_file_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    """mkdir's EEXIST was the whole reason: 'cannot create it (File exists)'."""
+    (tmp_path / "plain").write_text("a file, not a directory")
+    for args, fragment in ((["run", "--config", str(VESSEL_EXAMPLE), "--log-dir", str(tmp_path / "plain")],
+                            f"log directory {tmp_path / 'plain'}: exists and is not a directory"),
+                           (["demo", "--out", str(tmp_path / "plain")],
+                            f"--out {tmp_path / 'plain'}: exists and is not a directory")):
+        assert main(args) == 2, args
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"riskpilot: error: {fragment}" in err[0], (args, err)
+
+
 def test_a_meaningless_duration_is_a_usage_error(capsys: pytest.CaptureFixture[str]):
     for value in ("-1", "0", "nan", "soon"):
         with pytest.raises(SystemExit) as info:
