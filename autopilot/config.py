@@ -21,7 +21,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     p = Path(path)
     try:
         with p.open("rb") as fh:
-            return tomllib.load(fh)
+            data = fh.read()
+        if data.startswith(b"\xef\xbb\xbf"):   # (tomllib: 'Invalid statement (at line 1, column 1)')
+            raise ConfigError(f"{p}: starts with a byte-order mark (BOM); save it as UTF-8 without one")
+        return tomllib.loads(data.decode("utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"{p}: no such file") from None
     except IsADirectoryError:

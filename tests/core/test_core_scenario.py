@@ -315,6 +315,17 @@ def test_an_empty_scenario_name_says_so(args: list[str], tmp_path: Path, capsys:
                   "(two-islands, harbour)\n", err
 
 
+def test_a_file_with_a_byte_order_mark_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A BOM (Windows editors' 'UTF-8') was 'not valid TOML (Invalid statement (at line 1, column 1))'."""
+    from riskpilot.cli import main
+
+    p = tmp_path / "scen.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + GOOD.encode())
+    assert main(["plan", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"riskpilot: error: {p}: starts with a byte-order mark (BOM); save it as UTF-8 without one\n", err
+
+
 def test_montecarlo_runs_a_plan_on_a_good_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import json
 
