@@ -28,6 +28,11 @@ HIL_CONFIG = Path(__file__).resolve().parents[2] / "deploy" / "hil.toml"
     (["sim", "hil", "--config", str(HIL_CONFIG), "--duration", "nan"], "--duration: must be a finite duration >= 0 s"),
     (["sim", "hil", "--config", str(HIL_CONFIG), "--seed", "-3"], "--seed: must be at least 0, got -3"),
     (["sim", "hil", "--config", str(HIL_CONFIG), "--seed", "4294967296"], "--seed: must be at most 4294967295"),
+    # finite, but too long for the nanosecond deadlines (an OverflowError traceback before)
+    (["plan", "two-islands", "--deadline", "1e308"], "--deadline: must be at most 1e+09 s, got 1e308"),
+    (["sim", "lockstep", "two-islands", "--max-time", "1e308"], "--max-time: must be at most 1e+09 s, got 1e308"),
+    (["sim", "hil", "--config", str(HIL_CONFIG), "--duration", "1e308"], "--duration: must be at most 1e+09 s"),
+    (["run", "--config", str(HIL_CONFIG), "--duration", "1e308"], "--duration: must be at most 1e+09 s"),
 ])
 def test_a_meaningless_option_value_is_a_usage_error(args: list[str], fragment: str, capsys) -> None:
     with pytest.raises(SystemExit) as info:
@@ -66,7 +71,59 @@ def test_a_lockstep_log_path_that_cannot_be_written_is_one_sentence(tmp_path: Pa
     (tmp_path / "plain").write_text("x")
     (tmp_path / "dir.mcap").mkdir()
     for target, fragment in ((tmp_path / "plain" / "run.mcap", "is not a directory"),
-                             (tmp_path / "dir.mcap", "is a directory")):
+                             (tmp_path / "dir.mcap", "is a directory"),
+                             # a plain file not named .mcap was taken for a directory: after the whole mission,
+                             # two lines ("recorder: logging stopped: EEXIST ..." and the error)
+                             (tmp_path / "plain", "is a file but not an .mcap file")):
         assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--log", str(target)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and f"--log {target}" in err[0] and fragment in err[0], err
+
+
+@pytest.mark.parametrize("name,body", [
+    ("series.npy", None),                               # a plain numpy array: a TypeError traceback before
+    ("photo.png", b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR"),  # numpy's advice to load it as an unsafe pickle before
+])
+def test_a_waves_file_that_is_not_an_npz_is_one_sentence(tmp_path: Path, name: str, body: bytes | None,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import numpy as np
+
+    path = tmp_path / name
+    if body is None:
+        np.save(path, np.zeros(3))
+    else:
+        path.write_bytes(body)
+    assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--waves", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{path}: not a disturbance file (not an .npz archive)" in err[0], err
+
+
+def test_calibrate_refuses_an_out_that_is_a_file_before_flying(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """--out was created only after every Monte Carlo case had run (minutes at the default --runs 2000), so a
+    file in its place threw the calibration away, with the message 'cannot write the calibration files (File
+    exists)'."""
+    import hil_sim.calibrate
+
+    def no_flying(*args: object, **kwargs: object) -> None:
+        raise AssertionError("ran the Monte Carlo cases before checking --out")
+
+    monkeypatch.setattr(hil_sim.calibrate, "run_case", no_flying)
+    (tmp_path / "report").write_text("x")
+    for out, fragment in ((tmp_path / "report", "is a file; give a directory"),
+                          (tmp_path / "report" / "sub", "cannot create the directory")):
+        assert main(["calibrate", "--runs", "1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"--out {out}: {fragment}" in err[0], err
+
+
+@pytest.mark.parametrize(("where", "status", "option"), [
+    (["--start", "1.9,0.3,0"], "invalid_start", "--start"),   # on the north island: 'COLLIDED at t = 0.1 s' before
+    (["--goal", "100,100"], "invalid_goal", "--goal"),         # outside the bounds: 30 s held, 'did not reach the goal'
+])
+def test_lockstep_names_a_start_or_goal_the_planner_refuses(where: list[str], status: str, option: str,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sim", "lockstep", "two-islands", *where]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.strip().splitlines()) == 1, err
+    assert f"riskpilot: error: the planner would find no plan ({status}: " in err and f"move it with {option}" in err

@@ -153,3 +153,40 @@ def test_a_meaningless_option_value_is_a_usage_error(mission: synth.Truth, tmp_p
     err = capsys.readouterr().err
     assert fragment in err and "Traceback" not in err
     assert not list(tmp_path.iterdir())     # nothing written (the report's -o is in tmp_path)
+
+
+@pytest.mark.parametrize("sub", ["summary", "plot", "report", "calibrate", "replay"])
+def test_a_log_with_a_damaged_metadata_record_is_one_line(sub: str, mission: synth.Truth, tmp_path: Path,
+                                                          capsys) -> None:
+    """A complete file (footer, summary, chunks intact) whose riskpilot.world metadata record holds bytes that
+    are not UTF-8: mcap's reader raises UnicodeDecodeError, which was a traceback."""
+    data = bytearray(mission.path.read_bytes())
+    at = data.find(b"riskpilot.world")          # the record itself (its index in the summary comes later)
+    assert at > 0
+    data[at] = 0xFF
+    bad = tmp_path / "badmeta.mcap"
+    bad.write_bytes(bytes(data))
+    rc = main(SUBCOMMANDS[sub](str(bad), str(tmp_path / "out")))
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert f"{bad}: its metadata cannot be read" in err and "riskpilot log recover" in err, err
+
+
+def test_calibrate_refuses_a_log_given_twice(runs: list[Path], capsys) -> None:
+    """Given twice (a glob and a name, or ./ and a plain name), a log's runs were counted twice, silently."""
+    again = f"{runs[0].parent}/./{runs[0].name}"
+    assert main(["calibrate", str(runs[0]), str(runs[1]), again]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.strip().splitlines()) == 1, err
+    assert f"{again}: this log is given twice, as '{runs[0]}' (file 1) and as '{again}' (file 3)" in err, err
+    assert main(["calibrate", str(runs[0]), str(runs[1])]) == 0     # each once: fine
+
+
+@pytest.mark.parametrize("sub", ["plot", "export"])
+def test_an_output_directory_that_is_a_file_says_so(sub: str, mission: synth.Truth, tmp_path: Path, capsys) -> None:
+    """mkdir's EEXIST was the whole reason: 'cannot create the output directory (File exists)'."""
+    plain = tmp_path / "plain"
+    plain.write_text("a file, not a directory")
+    assert main(SUBCOMMANDS[sub](str(mission.path), str(plain))) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"riskpilot: error: {plain}: exists and is not a directory" in err[0], err
