@@ -123,14 +123,19 @@ class _Copier:
             self.attachments += 1
 
 
-def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[str]) -> RecoverReport:
+def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[str],
+            overwrite: bool = False) -> RecoverReport:
     """Copy every complete record of `broken_path` into a valid indexed MCAP at `fixed_path` (`_salvage`), and
     report what was salvaged and lost.  RecoverError when the input is not an MCAP file, when `fixed_path` is
-    `broken_path`, or when either cannot be opened."""
+    `broken_path`, when `fixed_path` exists and `overwrite` is not given (it may be a good log, or the original
+    with the arguments swapped), or when either cannot be opened."""
     src, dst = Path(broken_path), Path(fixed_path)
     size = check_mcap_start(src, RecoverError, "MCAP file")
     if dst.exists() and dst.resolve() == src.resolve():
         raise RecoverError(f"{dst}: the recovered file must not overwrite the broken one")
+    if dst.exists() and not overwrite:
+        raise RecoverError(f"{dst}: already exists; give a new file name for the recovered log, or --force to "
+                           "overwrite it")
     compression = CompressionType.ZSTD
     try:
         fin = src.open("rb")

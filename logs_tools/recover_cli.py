@@ -11,7 +11,7 @@ from logs_tools.recover import recover
 
 
 def add_recover_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:  # type: ignore[type-arg]
-    """Register `recover BROKEN FIXED [--json]` on a subparsers object; sets `func` to run_recover."""
+    """Register `recover BROKEN FIXED [--json] [--force]` on a subparsers object; sets `func` to run_recover."""
     p: argparse.ArgumentParser = subparsers.add_parser(
         "recover",
         help="salvage a truncated MCAP file (power loss, kill -9) into a valid indexed file",
@@ -24,13 +24,14 @@ def add_recover_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
     p.add_argument("broken", metavar="BROKEN", help="the truncated .mcap file")
     p.add_argument("fixed", metavar="FIXED", help="where to write the recovered .mcap file")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--force", action="store_true", help="overwrite FIXED if it exists (refused otherwise)")
     p.set_defaults(func=run_recover)
     return p
 
 
 def run_recover(args: argparse.Namespace) -> int:
     """Run the recovery; RecoverError (a RiskpilotError) propagates to the CLI's one-line error handler."""
-    report = recover(args.broken, args.fixed)
+    report = recover(args.broken, args.fixed, overwrite=args.force)
     if args.json:
         print(json.dumps(asdict(report), indent=2))
     else:

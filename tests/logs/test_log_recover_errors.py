@@ -69,6 +69,22 @@ def test_a_log_cut_inside_its_summary_section_is_recovered_whole(mission: synth.
         assert make_reader(f).get_summary().statistics.message_count == n_msgs
 
 
+def test_recover_does_not_overwrite_an_existing_file_unless_forced(mission: synth.Truth, tmp_path: Path,
+                                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """FIXED already there (a good log, or the original with the arguments swapped) is refused in one sentence
+    and left as it was; --force overwrites it."""
+    data = mission.path.read_bytes()
+    broken, fixed = tmp_path / "broken.mcap", tmp_path / "good.mcap"
+    broken.write_bytes(data[: len(data) // 2])
+    fixed.write_bytes(data)
+    assert main(["recover", str(broken), str(fixed)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "good.mcap: already exists" in err and "--force" in err
+    assert fixed.read_bytes() == data
+    assert main(["recover", str(broken), str(fixed), "--force"]) == 0
+    assert "recovered" in capsys.readouterr().out and fixed.read_bytes() != data
+
+
 def test_an_output_that_cannot_be_opened_is_one_sentence_and_leaves_no_file_open(mission: synth.Truth,
                                                                                   tmp_path: Path) -> None:
     import gc
