@@ -6,17 +6,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
-
-import numpy as np
+from typing import Any
 
 from autopilot.arg_types import positive_seconds, seed32
 from autopilot.scenario_args import add_start_goal_options, load_scenario_for
 from hil_sim.lockstep import run_mission, waves_config
 from planner.errors import RiskpilotError
 from planner.result import Status
-from planner.waypoints import goal_waypoint
-from planner.world import World
+from planner.search import refusal
 
 
 def cmd_lockstep(args: argparse.Namespace) -> int:
@@ -25,7 +24,9 @@ def cmd_lockstep(args: argparse.Namespace) -> int:
         raise RiskpilotError("the goal has an arrival heading, but the onboard loop flies position goals only (an "
                              "arrival alignment turns in place without position feedback and drifts off the goal "
                              "in waves); plan it with 'riskpilot plan' or 'montecarlo' (docs/planner.md)")
-    refused = _refused_by_the_planner(sc.world)
+    # a start or goal the planner refuses (its own tests): the loop would fly nothing, and a start in an obstacle
+    # 'COLLIDED' at once, a goal outside the bounds held until the time limit, neither naming the start or goal
+    refused = refusal(sc.world)
     if refused is not None:
         raise RiskpilotError(f"the planner would find no plan ({refused.value}: {refused.reason}); move it with "
                              f"{'--start' if refused is Status.INVALID_START else '--goal'} or in the scenario")
@@ -34,7 +35,7 @@ def cmd_lockstep(args: argparse.Namespace) -> int:
                       record_path=log_path)
     out = res.summary()
     if args.json:
-        print(json.dumps(out))
+        print(json.dumps(_json_safe(out), allow_nan=False))   # (a share of no cycles is NaN: null)
     else:
         verdict = "reached the goal" if res.reached_goal else ("COLLIDED" if res.collided else "did not reach the goal")
         print(f"{sc.name}: {verdict} at t = {res.time_s:.1f} s, min clearance {res.min_clearance_m:.3f} m, "
@@ -51,17 +52,15 @@ def cmd_lockstep(args: argparse.Namespace) -> int:
     return 0 if res.reached_goal and not res.collided else 1
 
 
-def _refused_by_the_planner(world: World) -> Status | None:
-    """INVALID_START or INVALID_GOAL when the planner would answer so (its own tests, planner.search: the start's
-    clearance at t = 0, the goal's waypoint on the static map), else None.  The loop would fly nothing: a start in
-    an obstacle 'COLLIDED' at once, a goal outside the bounds held until the time limit ('did not reach the goal',
-    30 s of simulation for two-islands), neither naming the start or the goal."""
-    if float(world.clearance(np.array([[world.start.x_m, world.start.y_m]]), 0.0)[0]) <= 0.0:
-        return Status.INVALID_START
-    static = world.static()
-    if float(static.clearance(goal_waypoint(static)[None, :])[0]) <= 0.0:
-        return Status.INVALID_GOAL
-    return None
+def _json_safe(obj: Any) -> Any:
+    """`obj` with every non-finite float as None (JSON has no NaN or infinity)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
 
 
 def _log_target(text: str) -> Path:

@@ -51,7 +51,8 @@ from planner.world import ClearanceField, Pose, World
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["Budget", "PlanResult", "Status", "Planner", "plan_scenario"]   # the first three from planner.result
+# (the first three from planner.result)
+__all__ = ["Budget", "PlanResult", "Status", "Planner", "plan_scenario", "refusal", "start_free", "goal_free"]
 
 
 class Planner:
@@ -85,15 +86,10 @@ class Planner:
                 world.goal, world.footprint_radius_m, self.cfg.planner.waypoint_buffer_m)
 
     def _goal_valid(self, world: World, key: tuple[object, ...]) -> bool:
-        """Some point of the goal circle is free for the hull on the static map (planner.waypoints.goal_waypoint:
-        its centre, or a point on its rings at 5-95 % of the radius); kept per map."""
+        """goal_free(world), kept per map."""
         hit = self._goals.get(key)
         if hit is None:
-            static = world.static()
-            # the goal is judged against the static map (a moving obstacle on it now may be gone on arrival), by
-            # the search that places its waypoint: valid exactly when that waypoint is free, so a valid goal
-            # never keeps a blocked waypoint (the heuristic's goal node: h would be infinite everywhere)
-            hit = float(static.clearance(goal_waypoint(static)[None, :])[0]) > 0.0
+            hit = goal_free(world)
             if len(self._goals) > 16:
                 self._goals.clear()
             self._goals[key] = hit
@@ -142,8 +138,7 @@ class Planner:
         weight = 0.0 if no_risk else cfg.risk_weight
         budget = budget or Budget(cfg.max_expansions)
         st0 = start if start is not None else initial_state()
-        pts0 = np.array([[world.start.x_m, world.start.y_m]])
-        if float(world.clearance(pts0, t0_abs)[0]) <= 0.0:
+        if not start_free(world, t0_abs):
             return PlanResult(Status.INVALID_START, None, 0.0, 1.0, math.inf, 0, 0, 0)
         if not self._goal_valid(world, key):
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
@@ -340,6 +335,29 @@ class _Search:
             heapq.heappush(queue, (max((T + eps_h * h0) / surv_w, f), -T, counter, node, child))
         self.counter = counter
         self.generated += len(exts)
+
+
+def start_free(world: World, t0_abs: float = 0.0) -> bool:
+    """The hull fits at the start (obstacles, moving ones at `t0_abs`, and the bounds): else INVALID_START."""
+    return float(world.clearance(np.array([[world.start.x_m, world.start.y_m]]), t0_abs)[0]) > 0.0
+
+
+def goal_free(world: World) -> bool:
+    """Some point of the goal circle is free for the hull on the static map (planner.waypoints.goal_waypoint: its
+    centre, or a point on its rings at 5-95 % of the radius): else INVALID_GOAL.  Judged against the static map (a
+    moving obstacle on it now may be gone on arrival), by the search that places the goal's waypoint, so a valid
+    goal never keeps a blocked waypoint (the heuristic's goal node: h would be infinite everywhere)."""
+    static = world.static()
+    return float(static.clearance(goal_waypoint(static)[None, :])[0]) > 0.0
+
+
+def refusal(world: World, t0_abs: float = 0.0) -> Status | None:
+    """INVALID_START or INVALID_GOAL as Planner.plan answers them before any search, else None."""
+    if not start_free(world, t0_abs):
+        return Status.INVALID_START
+    if not goal_free(world):
+        return Status.INVALID_GOAL
+    return None
 
 
 def plan_scenario(world: World, trims: TrimLibrary, no_risk: bool = False,

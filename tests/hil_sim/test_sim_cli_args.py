@@ -127,3 +127,15 @@ def test_lockstep_names_a_start_or_goal_the_planner_refuses(where: list[str], st
     out, err = capsys.readouterr()
     assert out == "" and len(err.strip().splitlines()) == 1, err
     assert f"riskpilot: error: the planner would find no plan ({status}: " in err and f"move it with {option}" in err
+
+
+def test_lockstep_json_is_valid_json_when_no_cycle_was_flown_on_a_plan(capsys) -> None:
+    """Stopped before the first plan is adopted, the band shares are of no cycles: null, not NaN (not JSON)."""
+    import json
+
+    def no_constants(name: str) -> None:
+        raise AssertionError(f"{name} is not JSON")
+
+    assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--json"]) == 1
+    out = json.loads(capsys.readouterr().out, parse_constant=no_constants)
+    assert out["band_samples"] == 0 and out["within_1sigma_cross"] is None and out["reached_goal"] is False
