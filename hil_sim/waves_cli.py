@@ -140,6 +140,11 @@ def record_from_args(args: argparse.Namespace) -> tuple[DisturbanceRecord, WaveC
     dt_ns = round(dt * 1e9)
     if abs(dt_ns - dt * 1e9) > 1e-3 or dt_ns < 1000:
         raise WavesArgumentError(f"--dt must be a whole number of nanoseconds >= 1 us, got {args.dt!r} s")
+    f_max = float(comp.omega_rad_s.max()) / (2.0 * math.pi) if len(comp.omega_rad_s) else 0.0
+    if f_max >= 0.5 / dt:   # sampled at 1/dt, such a wave aliases to a slow one that is not in the sea
+        raise WavesArgumentError(f"--dt {args.dt:g} s samples at {1.0 / dt:g} Hz, too slow for the sea's highest "
+                                 f"wave frequency {f_max:.3g} Hz (it must be below half the sampling rate): use "
+                                 f"--dt below {0.5 / f_max:.3g} s")
     n = round(_positive("--duration", args.duration) / dt)
     if not (64 <= n <= MAX_SAMPLES):
         raise WavesArgumentError(f"--duration / --dt gives {n} samples; use between 64 and {MAX_SAMPLES}")

@@ -233,6 +233,10 @@ def test_cli_a_negative_seed_is_a_usage_error(tmp_path: Path, capsys: pytest.Cap
     (["--kind", "jonswap", "--hs", "0.03", "--tp", "100"], "--tp: 'sim.waves.tp_s' = 100 is out of range [0.05, 30] s"),
     (["--kind", "regular", "--freq-hz", "2.4", "--rho", "1.2"], "--rho: 'sim.wave_forces.rho_kg_m3' = 1.2 is out of"),
     (["--kind", "regular", "--freq-hz", "2.4", "--current-mps", "50"], "--current-mps: 'sim.current.speed_mps' = 50"),
+    # a wave at or above half the sampling rate aliases to a slow one (20 Hz sampled at 10 Hz: a standing value)
+    (["--kind", "regular", "--freq-hz", "20", "--dt", "0.1", "--duration", "60"],
+     "--dt 0.1 s samples at 10 Hz, too slow for the sea's highest wave frequency 20 Hz"),
+    (["--kind", "pm", "--hs", "0.03", "--tp", "0.6", "--dt", "0.1", "--duration", "60"], "use --dt below"),
 ])
 def test_cli_bad_arguments_give_one_sentence_and_nonzero_exit(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                               args: list[str], words: str) -> None:
