@@ -200,6 +200,9 @@ def run_realtime(out: Path, seed: int, timeout_s: float, say: Any) -> tuple[Path
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    if args.timeout is not None and not args.realtime:   # (it was ignored silently)
+        raise RiskpilotError("--timeout is for --realtime only: the lockstep demo runs on a simulated clock and "
+                             "ends at the goal or at its own time limit (three times the straight-line time plus 60 s)")
     out = Path(args.out)
     if out.exists() and not out.is_dir():   # (mkdir's EEXIST said only 'File exists')
         raise RiskpilotError(f"--out {out}: exists and is not a directory (the demo writes its log and report there)")
@@ -213,7 +216,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print(msg, flush=True)
 
     if args.realtime:
-        mcap, world, extra = run_realtime(out, args.seed, args.timeout, say)
+        mcap, world, extra = run_realtime(out, args.seed, 120.0 if args.timeout is None else args.timeout, say)
         mode = "real time: riskpilot sim hil + riskpilot run over MAVLink and CAN on loopback"
     else:
         say(f"demo: {SCENARIO} in the paper's waves, lockstep (the onboard loop on a simulated clock) ...")
@@ -245,6 +248,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--realtime", action="store_true",
                    help="separate processes in real time: riskpilot sim hil, riskpilot run, a scripted ground station")
     p.add_argument("--seed", type=seed_arg, default=1, metavar="S", help="seed of waves and sensors (default 1)")
-    p.add_argument("--timeout", type=positive_seconds, default=120.0, metavar="S",
+    p.add_argument("--timeout", type=positive_seconds, default=None, metavar="S",
                    help="--realtime: give up on the goal after this many seconds (default 120)")
     p.set_defaults(func=cmd_demo)

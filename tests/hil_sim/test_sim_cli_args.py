@@ -139,3 +139,11 @@ def test_lockstep_json_is_valid_json_when_no_cycle_was_flown_on_a_plan(capsys) -
     assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--json"]) == 1
     out = json.loads(capsys.readouterr().out, parse_constant=no_constants)
     assert out["band_samples"] == 0 and out["within_1sigma_cross"] is None and out["reached_goal"] is False
+
+
+def test_demo_timeout_without_realtime_is_refused(tmp_path: Path, capsys) -> None:
+    """(it was ignored silently: the lockstep demo has no wall-clock timeout)"""
+    assert main(["demo", "--timeout", "5", "--out", str(tmp_path / "d")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--timeout is for --realtime only" in err
+    assert not (tmp_path / "d").exists()
