@@ -315,7 +315,7 @@ def design_trim(cfg: VesselConfig, model: VesselModel, letter: str) -> TrimDesig
     nu_r = np.array([u_r, v_r, r_r])
     nu_ss = np.array([u_r, v_ss, r_r])
     e_off = np.concatenate([nu_ss - nu_r, np.zeros(3)])
-    position_feedback = u_r > 0.0
+    position_feedback = letter in cfg.lqr.position_feedback and u_r != 0.0
     q = cfg.lqr
     R = np.diag([q.r_fx, q.r_fy])
     A_open = error_jacobian(model, nu_r, r_r, e_off, np.zeros((2, 6)))

@@ -91,11 +91,14 @@ LQR_FIELDS = (
     Field("q_u", "1/(m/s)^2", "LQR weight on surge-speed error", lo=0.0, hi=1e9),
     Field("q_v", "1/(m/s)^2", "LQR weight on sway-speed error", lo=0.0, hi=1e9),
     Field("q_r", "1/(rad/s)^2", "LQR weight on yaw-rate error", lo=0.0, hi=1e9),
-    Field("q_x", "1/m^2", "LQR weight on along-track error (position-feedback trims a, b, c)", lo=0.0, hi=1e9),
-    Field("q_y", "1/m^2", "LQR weight on cross-track error (position-feedback trims a, b, c)", lo=0.0, hi=1e9),
-    Field("q_psi", "1/rad^2", "LQR weight on heading error (position-feedback trims a, b, c)", lo=0.0, hi=1e9),
+    Field("q_x", "1/m^2", "LQR weight on along-track error (the position_feedback setpoints)", lo=0.0, hi=1e9),
+    Field("q_y", "1/m^2", "LQR weight on cross-track error (the position_feedback setpoints)", lo=0.0, hi=1e9),
+    Field("q_psi", "1/rad^2", "LQR weight on heading error (the position_feedback setpoints)", lo=0.0, hi=1e9),
     Field("r_fx", "1/N^2", "LQR weight on surge thrust", lo=1e-9, hi=1e9),
     Field("r_fy", "1/N^2", "LQR weight on lateral thrust", lo=1e-9, hi=1e9),
+    Field("position_feedback", "-", "letters of the setpoints whose LQR also feeds back the position and heading "
+          "error: any of the moving ones a b c g h i ('' for none; the paper: 'abc'; d e f have no surge and cannot, "
+          "paper II-C); the others control the velocity only", kind=str, default="abcghi"),
 )
 PLANNER_FIELDS = (
     Field("trim_duration_s", "s", "duration of every fixed trim maneuver (paper: 5 s)", lo=0.5, hi=120.0),
@@ -220,6 +223,7 @@ class LqrParams:
     q_psi: float
     r_fx: float
     r_fy: float
+    position_feedback: str = "abcghi"
 
 
 @dataclass(frozen=True)
@@ -300,6 +304,10 @@ def vessel_from_dict(data: Any, source: str, extra_sections: tuple[str, ...] = (
     bad_turns = [ch for ch in planner.turn_trims if ch in "beh"]
     if bad_turns:
         raise ConfigError(f"{source}: 'planner.turn_trims' may only hold turning trims (a c d f g i), got {bad_turns[0]!r}")
+    pf = parts["lqr"].position_feedback
+    if any(ch not in "abcghi" for ch in pf) or len(set(pf)) != len(pf):
+        raise ConfigError(f"{source}: 'lqr.position_feedback' must be distinct letters from 'abcghi' (the setpoints "
+                          f"that move: d e f have no surge, so their position cannot be regulated), got {pf!r}")
     if parts["hull"].footprint_radius_m > 0.5 * parts["hull"].length_m + 1e-9:
         raise ConfigError(f"{source}: 'hull.footprint_radius_m' must not exceed half of 'hull.length_m'")
     return VesselConfig(**parts)

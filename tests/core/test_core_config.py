@@ -157,13 +157,14 @@ def test_a_missing_key_with_a_default_takes_it(tmp_path: Path, section: str, f: 
     assert getattr(getattr(load_vessel(write_vessel(tmp_path, doc)), section), f.key) == f.default
 
 
-def test_only_the_estimation_error_and_fallback_keys_are_optional() -> None:
-    """The [noise] est_* keys default to 0 (perfect state knowledge) and the [planner] fallback_* keys to the
-    fallback of docs/planner.md, so configs written before them still load."""
+def test_only_the_estimation_error_fallback_and_position_feedback_keys_are_optional() -> None:
+    """The [noise] est_* keys default to 0 (perfect state knowledge), the [planner] fallback_* keys to the
+    fallback of docs/planner.md and [lqr] position_feedback to every moving trim, so configs written before
+    them still load."""
     assert {f"{s}.{f.key}" for s, f in OPTIONAL} == {
         f"noise.est_{k}" for k in ("surge_sd_mps", "sway_sd_mps", "yaw_rate_sd_deg_s", "along_sd_m", "cross_sd_m",
                                    "heading_sd_deg", "surge_along_corr", "sway_cross_corr")} | \
-        {"planner.fallback_weight", "planner.fallback_share"}
+        {"planner.fallback_weight", "planner.fallback_share", "lqr.position_feedback"}
 
 
 @pytest.mark.parametrize("section", list(SECTIONS))

@@ -3,12 +3,16 @@ solver (an independent Riccati code), position feedback only on the forward trim
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from planner.errors import ModelError
+from autopilot.config import builtin_vessel_dict
+from planner.errors import ConfigError, ModelError
 from planner.lqr import design_lqr
 from planner.trims import GRID, TrimLibrary, error_jacobian
+from planner.vessel import VesselConfig, vessel_from_dict
 
 LETTERS = list(GRID)
 
@@ -56,18 +60,39 @@ def test_gains_match_python_control_slycot(lib: TrimLibrary, letter: str) -> Non
     np.testing.assert_allclose(np.sort_complex(trim.lqr.eigs), np.sort_complex(np.asarray(E)), atol=1e-8)
 
 
-def test_position_feedback_only_on_the_forward_trims(lib: TrimLibrary) -> None:
+def _check_feedback(lib: TrimLibrary, with_position: str) -> None:
     for letter in LETTERS:
         trim = lib[letter]
-        forward = GRID[letter][0] > 0
-        assert trim.position_feedback is forward, letter
+        fed = letter in with_position
+        assert trim.position_feedback is fed, letter
         assert trim.K.shape == (2, 6)
-        if forward:
+        if fed:
             assert np.abs(trim.K[:, 3:6]).max() > 0.1, letter
             # the along-track error is fed to the surge force, the cross-track/heading errors to F_y
             assert abs(trim.K[0, 3]) > 0.1 and abs(trim.K[1, 4]) > 0.1 and abs(trim.K[1, 5]) > 0.1
+            assert np.linalg.eigvals(trim.A).real.max() < -0.1, letter     # the whole error is regulated
         else:
             np.testing.assert_array_equal(trim.K[:, 3:6], np.zeros((2, 3)), err_msg=letter)
+
+
+def test_position_feedback_on_every_moving_trim_by_default(lib: TrimLibrary) -> None:
+    """[lqr] position_feedback = 'abcghi': forward and reverse (the paper fed back position on a b c only;
+    docs/risk-model.md says why the reverse trims have it here)."""
+    assert lib.cfg.lqr.position_feedback == "abcghi"
+    _check_feedback(lib, "abcghi")
+
+
+def test_the_papers_choice_is_position_feedback_on_the_forward_trims_only(cfg: VesselConfig) -> None:
+    paper = TrimLibrary(replace(cfg, lqr=replace(cfg.lqr, position_feedback="abc")))
+    _check_feedback(paper, "abc")
+
+
+@pytest.mark.parametrize("bad", ["abd", "ef", "aab", "x"])
+def test_position_feedback_on_a_trim_without_surge_is_refused(bad: str) -> None:
+    data = builtin_vessel_dict()
+    data["lqr"]["position_feedback"] = bad
+    with pytest.raises(ConfigError, match="'lqr.position_feedback' must be distinct letters from 'abcghi'"):
+        vessel_from_dict(data, "v.toml")
 
 
 @pytest.mark.parametrize("letter", ["a", "b", "c"])

@@ -4,6 +4,7 @@ linearised drag against quadrature and Monte Carlo, and the steady sideslip of e
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -209,10 +210,11 @@ def test_with_zero_reference_sway_the_cross_track_drifts_at_v_ss(cfg: VesselConf
     assert paper["a"].nu_ss[1] == pytest.approx(-0.0451, abs=1e-4)
 
 
-def test_velocity_only_turning_trims_have_the_rotating_position_modes(lib: TrimLibrary) -> None:
-    """analytic-risk.md 2.3: eigenvalues 0 (heading integrator) and +/- i r_r."""
-    for letter in "dfgi":
-        trim = lib[letter]
+def test_velocity_only_turning_trims_have_the_rotating_position_modes(lib: TrimLibrary, cfg: VesselConfig) -> None:
+    """analytic-risk.md 2.3: eigenvalues 0 (heading integrator) and +/- i r_r; the turns in place d, f, and
+    the reverse turns g, i with the paper's controllers (no position feedback on them)."""
+    paper = TrimLibrary(replace(cfg, lqr=replace(cfg.lqr, position_feedback="abc")))
+    for letter, trim in [(ch, lib[ch]) for ch in "df"] + [(ch, paper[ch]) for ch in "gi"]:
         eig = np.linalg.eigvals(trim.A)
         r = abs(trim.r_r)
         for target in (0.0, 1j * r, -1j * r):

@@ -147,3 +147,16 @@ def test_go_to_item_skips_ahead() -> None:
     assert next(t.t_ns for t in tel if t.mission_seq == 2) <= 8.3e9        # at the next telemetry cycle
     assert set(t.reached_seq for t in tel) <= {-1, 2}
 
+
+
+def test_an_item_behind_the_vessel_is_reached_without_drifting_off_reverse_trims() -> None:
+    """After the hold at item 0 the planner backs up towards item 1 (back across the islands) with the reverse
+    trims; with their position feedback ([lqr] position_feedback 'abcghi') the mission takes 67 s on seed 1.
+    With the paper's velocity-only reverse trims ('abc') the vessel drifted off them and replanned: 171 s."""
+    items = (ITEMS[0], MissionItem(1, 3.4, -1.0), ITEMS[2])
+    script = [(ARM_S, ArmCommand(0, True)), (GOAL_S, MissionCommand(0, items)),
+              (GOAL_S, SetModeCommand(0, VehicleMode.AUTO))]
+    res = run_mission("two-islands", seed=1, script=script, max_time_s=200.0)
+    assert res.reached_goal and not res.collided
+    assert any(ch in code for code in res.plan_codes for ch in "ghi")       # it did back up
+    assert res.time_s < 90.0, (res.time_s, res.plan_codes)
