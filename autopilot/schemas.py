@@ -296,14 +296,15 @@ def _to_data_fn(cls: type) -> Callable[[Any], dict[str, Any]]:
     return to_data
 
 
-def _finite(v: Any) -> Any:
-    """Replace non-finite floats by None, recursively (the slow path, taken only when one is present)."""
+def json_safe(v: Any) -> Any:
+    """Replace non-finite floats by None, recursively (JSON has no NaN or infinity; the encoder's slow path, taken
+    only when one is present; also the command lines' --json output)."""
     if isinstance(v, float):
         return v if math.isfinite(v) else None
     if isinstance(v, dict):
-        return {k: _finite(x) for k, x in v.items()}
+        return {k: json_safe(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_finite(x) for x in v]
+        return [json_safe(x) for x in v]
     return v
 
 
@@ -323,7 +324,7 @@ def encode_data(data: Any) -> bytes:
     try:
         return _STRICT.encode(data).encode("utf-8")
     except ValueError:
-        return _STRICT.encode(_finite(_default_deep(data))).encode("utf-8")
+        return _STRICT.encode(json_safe(_default_deep(data))).encode("utf-8")
 
 
 def _default_deep(v: Any) -> Any:

@@ -6,12 +6,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
-from typing import Any
 
 from autopilot.arg_types import positive_seconds, seed32
 from autopilot.scenario_args import add_start_goal_options, load_scenario_for
+from autopilot.schemas import json_safe
 from hil_sim.lockstep import run_mission, waves_config
 from planner.errors import RiskpilotError
 from planner.result import Status
@@ -35,7 +34,7 @@ def cmd_lockstep(args: argparse.Namespace) -> int:
                       record_path=log_path)
     out = res.summary()
     if args.json:
-        print(json.dumps(_json_safe(out), allow_nan=False))   # (a share of no cycles is NaN: null)
+        print(json.dumps(json_safe(out), allow_nan=False))   # (a share of no cycles is NaN: null)
     else:
         verdict = "reached the goal" if res.reached_goal else ("COLLIDED" if res.collided else "did not reach the goal")
         print(f"{sc.name}: {verdict} at t = {res.time_s:.1f} s, min clearance {res.min_clearance_m:.3f} m, "
@@ -50,17 +49,6 @@ def cmd_lockstep(args: argparse.Namespace) -> int:
     if res.log_error:
         raise RiskpilotError(f"--log {args.log}: logging stopped: {res.log_error}")
     return 0 if res.reached_goal and not res.collided else 1
-
-
-def _json_safe(obj: Any) -> Any:
-    """`obj` with every non-finite float as None (JSON has no NaN or infinity)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    return obj
 
 
 def _log_target(text: str) -> Path:

@@ -26,6 +26,7 @@ from typing import Any
 
 from autopilot.arg_types import positive_seconds
 from autopilot.arg_types import seed as seed_arg
+from autopilot.schemas import json_safe
 from planner.errors import RiskpilotError
 
 SCENARIO = "two-islands"
@@ -40,17 +41,6 @@ def _pct(v: Any) -> str:
 
 def _num(v: Any, fmt: str) -> str:
     return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
-
-
-def _clean(obj: Any) -> Any:
-    """JSON-safe: non-finite floats become None."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    return obj
 
 
 def log_facts(mcap: Path, world: Any) -> dict[str, Any]:
@@ -95,7 +85,7 @@ def write_reports(out: Path, mode: str, seed: int, mcap: Path, world: Any, facts
             **facts, **extra, "files": {k: str(v) for k, v in files.items()}}
     if html_error:
         data["report_html_error"] = html_error
-    files["report_json"].write_text(json.dumps(_clean(data), indent=1) + "\n", encoding="utf-8")
+    files["report_json"].write_text(json.dumps(json_safe(data), indent=1) + "\n", encoding="utf-8")
     files["report_md"].write_text(markdown(data), encoding="utf-8")
     return files
 
