@@ -348,6 +348,16 @@ class TrimLibrary:
         self.cfg = cfg
         self.model = VesselModel(cfg.model)
         self.trims: dict[str, TrimDesign] = {ch: design_trim(cfg, self.model, ch) for ch in TRIM_LETTERS}
+        # the setpoints the planner uses (its trims, its aligning turns, the waypoint legs' b) must be within the
+        # thruster's reach in the steady state, before any feedback: else every plan would be unflyable
+        f_max = cfg.thruster.max_thrust_n
+        for ch in dict.fromkeys(cfg.planner.trims + cfg.planner.turn_trims + "b"):
+            need = math.hypot(*self.trims[ch].tau_ss.tolist())
+            if need > f_max:
+                raise ModelError(
+                    f"trim {ch!r} needs {need:.3g} N of steady thrust at [trims] speed_mps {cfg.trims.speed_mps:g}, "
+                    f"yaw_rate_deg_s {cfg.trims.yaw_rate_deg_s:g}, more than thruster.max_thrust_n {f_max:g} N: "
+                    f"lower the speed or yaw rate, or check the thruster and damping values")
 
     def __getitem__(self, letter: str) -> TrimDesign:
         return self.trims[letter]

@@ -51,7 +51,8 @@ MODEL_FIELDS = (
     Field("thruster_arm_m", "m", "distance of the thruster aft of the centre of gravity (l_t)", lo=0.0, hi=100.0),
 )
 THRUSTER_FIELDS = (
-    Field("max_thrust_n", "N", "largest thrust magnitude the thruster can produce", lo=0.01, hi=1e6),
+    Field("max_thrust_n", "N", "largest thrust magnitude the thruster can produce; it must cover the steady thrust "
+          "of every trim the planner uses (refused otherwise; the built-in's turns a and c need 1.55 N)", lo=0.01, hi=1e6),
     Field("thrust_time_constant_s", "s", "first-order lag of the thrust magnitude", lo=0.0, hi=10.0),
     Field("azimuth_rate_deg_s", "deg/s", "azimuth slew-rate limit", lo=1.0, hi=3600.0),
     Field("azimuth_limit_deg", "deg", "azimuth range is +/- this angle from straight aft-pushing (180: unlimited)",

@@ -134,3 +134,28 @@ def test_a_double_integrator_design_is_the_textbook_gain() -> None:
     np.testing.assert_allclose(d.K, [[1.0, np.sqrt(3.0)]], rtol=1e-12)
     np.testing.assert_allclose(np.sort_complex(d.eigs), np.sort_complex(np.roots([1.0, np.sqrt(3.0), 1.0])), atol=1e-12)
     assert d.residual < 1e-14
+
+
+def test_a_thruster_too_weak_for_the_trims_is_one_sentence(tmp_path, capsys) -> None:
+    """max_thrust_n below a used trim's steady thrust (turn trim 'a' needs 1.55 N at 0.15 m/s, 9 deg/s): refused
+    naming the trim, its need and the field, through the CLI too (it planned normally before)."""
+    import tomllib
+
+    from autopilot.config import builtin_text
+    from planner.schema import toml_literal
+    from riskpilot.cli import main
+
+    data = tomllib.loads(builtin_text("vessel.toml"))
+    data["thruster"]["max_thrust_n"] = 1.2
+    with pytest.raises(ModelError, match=r"trim 'a' needs 1.55 N of steady thrust .* thruster.max_thrust_n 1.2 N"):
+        TrimLibrary(vessel_from_dict(data, "v.toml"))
+    data["planner"]["trims"], data["planner"]["turn_trims"] = "bdefh", "df"   # what it uses: b 1.05 N, d f 1.04 N
+    assert TrimLibrary(vessel_from_dict(data, "v.toml"))["b"].tau_ss[0] == pytest.approx(1.05, abs=1e-3)
+    text = "\n".join(f"[{sec}]\n" + "\n".join(f"{k} = {toml_literal(v)}" for k, v in tab.items())
+                     for sec, tab in data.items())
+    (tmp_path / "weak.toml").write_text(text.replace("max_thrust_n = 1.2", "max_thrust_n = 0.5"))
+    (tmp_path / "s.toml").write_text('name = "s"\nvessel = "weak.toml"\n[start]\nx_m = 0.0\ny_m = 0.0\nheading_deg = 0.0\n'
+                                     '[goal]\nx_m = 3.0\ny_m = 0.0\nradius_m = 0.3\n')
+    assert main(["plan", str(tmp_path / "s.toml")]) != 0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "trim 'b' needs 1.05 N" in err and "max_thrust_n 0.5 N" in err
