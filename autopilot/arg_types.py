@@ -51,3 +51,11 @@ MAX_SECONDS = 1e9
 positive_seconds = finite("duration", "s", 0.0, strict=True, maximum=MAX_SECONDS)
 seconds = finite("duration", "s", 0.0, strict=False, maximum=MAX_SECONDS)     # 0 allowed (e.g. 'until stopped')
 metres = finite("distance", "m", 0.0, strict=False)
+
+
+def path_text(text: str) -> str:
+    """A file or directory path: not empty (an empty one would quietly mean the working directory, or be taken
+    as not given)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must not be empty (give a path)")
+    return text

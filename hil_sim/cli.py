@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.arg_types import positive_int
+from autopilot.arg_types import path_text, positive_int
 from autopilot.arg_types import seed as seed_arg
 from autopilot.scenario_args import add_start_goal_options, load_scenario_for
 from planner.errors import RiskpilotError
@@ -156,7 +156,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     cal.add_argument("--vessel", default=None, help="vessel config TOML (default: the built-in vessel)")
     cal.add_argument("--runs", type=positive_int, default=2000, help="Monte Carlo runs per case (default 2000)")
     cal.add_argument("--seed", type=seed_arg, default=1, help="random seed (default 1)")
-    cal.add_argument("--out", default="riskpilot-calibration", help="directory for dt_obs.toml and the report")
+    cal.add_argument("--out", type=path_text, default="riskpilot-calibration",
+                     help="directory for dt_obs.toml and the report")
     cal.add_argument("--json", action="store_true", help="print one JSON object")
     cal.set_defaults(func=cmd_calibrate)
 

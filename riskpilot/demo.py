@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from autopilot.arg_types import positive_seconds
+from autopilot.arg_types import path_text, positive_seconds
 from autopilot.arg_types import seed as seed_arg
 from autopilot.schemas import json_safe
 from planner.errors import RiskpilotError
@@ -234,7 +234,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                                    "against the simulated vessel, to the goal; write the MCAP log and a short report "
                                    "and print where they are.  Lockstep by default (seconds); --realtime runs the "
                                    "service and the simulator as separate processes over MAVLink and CAN.")
-    p.add_argument("--out", default="riskpilot-demo", metavar="DIR", help="output directory (default ./riskpilot-demo)")
+    p.add_argument("--out", type=path_text, default="riskpilot-demo", metavar="DIR",
+                   help="output directory (default ./riskpilot-demo)")
     p.add_argument("--realtime", action="store_true",
                    help="separate processes in real time: riskpilot sim hil, riskpilot run, a scripted ground station")
     p.add_argument("--seed", type=seed_arg, default=1, metavar="S", help="seed of waves and sensors (default 1)")

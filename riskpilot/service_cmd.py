@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from autopilot.arg_types import positive_seconds
+from autopilot.arg_types import path_text, positive_seconds
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--scenario", default=None, metavar="S",
                    help="operating world (obstacles, bounds): scenario file or built-in name; "
                         "overrides [mission] scenario")
-    p.add_argument("--log-dir", default=None, metavar="DIR",
+    p.add_argument("--log-dir", type=path_text, default=None, metavar="DIR",
                    help="MCAP log directory (default: $LOGS_DIRECTORY, else [logging] dir)")
     p.add_argument("--duration", type=positive_seconds, default=None, metavar="S",
                    help="stop cleanly after this many seconds (default: run until SIGTERM/SIGINT)")

@@ -33,6 +33,10 @@ HIL_CONFIG = Path(__file__).resolve().parents[2] / "deploy" / "hil.toml"
     (["sim", "lockstep", "two-islands", "--max-time", "1e308"], "--max-time: must be at most 1e+09 s, got 1e308"),
     (["sim", "hil", "--config", str(HIL_CONFIG), "--duration", "1e308"], "--duration: must be at most 1e+09 s"),
     (["run", "--config", str(HIL_CONFIG), "--duration", "1e308"], "--duration: must be at most 1e+09 s"),
+    # an empty path was taken as not given (run: [logging] dir) or as the working directory (calibrate, demo)
+    (["run", "--config", str(HIL_CONFIG), "--log-dir", ""], "--log-dir: must not be empty"),
+    (["calibrate", "--out", " "], "--out: must not be empty"),
+    (["demo", "--out", ""], "--out: must not be empty"),
 ])
 def test_a_meaningless_option_value_is_a_usage_error(args: list[str], fragment: str, capsys) -> None:
     with pytest.raises(SystemExit) as info:
