@@ -5,6 +5,7 @@ band, thruster command, loop timing.  Long logs are decimated to at most `MAX_PO
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -235,11 +236,18 @@ def plot_all(log: LogFile, out: Path, world: Any = None, progress: bool = False)
     """Write the four PNGs into `out` (created if needed); returns their paths."""
     if out.exists() and not out.is_dir():   # (mkdir's EEXIST said only 'File exists')
         raise LogError(f"{out}: exists and is not a directory (the plots are written into it)")
+    created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise LogError(f"{out}: cannot create the output directory ({exc.strerror})") from None
-    ser = load_series(log, world, progress)
+    try:
+        ser = load_series(log, world, progress)
+    except BaseException:
+        if created:      # nothing to plot (e.g. no control cycles): leave no empty directory behind
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
     paths = [out / name for name, _ in PLOTS]
     try:
         plot_map(ser, paths[0], f"{log.path.name}: plan and track")

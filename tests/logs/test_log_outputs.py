@@ -26,6 +26,18 @@ def test_plot_writes_four_pngs(mission: synth.Truth, tmp_path: Path, capsys) -> 
     assert len(capsys.readouterr().out.splitlines()) == 4
 
 
+def test_plot_of_a_log_without_cycles_is_one_line_and_leaves_no_directory(tmp_path: Path, capsys) -> None:
+    from autopilot.clock import SimClock
+
+    rec = synth._recorder(tmp_path / "empty.mcap", SimClock(0), None)
+    rec.start()
+    rec.close()
+    assert main(["plot", str(tmp_path / "empty.mcap"), "-o", str(tmp_path / "png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "has no control cycles" in err
+    assert not (tmp_path / "png").exists()
+
+
 def test_report_is_one_self_contained_page(mission: synth.Truth, tmp_path: Path) -> None:
     out = tmp_path / "report.html"
     assert main(["report", str(mission.path), "-o", str(out)]) == 0
