@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 
 from planner.maneuvers import Maneuver
@@ -53,11 +53,12 @@ class Budget:
         if deadline is not None and self.clock_ns is not None:
             now = self.clock_ns()
             deadline = now + max(0, round(frac * (deadline - now)))
-        return Budget(max(1, math.floor(frac * self.max_expansions)), deadline, self.clock_ns)
+        # (dataclasses.replace: a caller's subclass, e.g. one that reports progress, carries over)
+        return replace(self, max_expansions=max(1, math.floor(frac * self.max_expansions)), deadline_ns=deadline)
 
     def rest(self, used: int) -> Budget:
         """What is left after `used` expansions (the same deadline)."""
-        return Budget(max(0, self.max_expansions - used), self.deadline_ns, self.clock_ns)
+        return replace(self, max_expansions=max(0, self.max_expansions - used))
 
 
 @dataclass(frozen=True)

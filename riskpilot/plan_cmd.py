@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,7 @@ from autopilot.arg_types import positive_seconds
 from autopilot.clock import MonotonicClock
 from autopilot.scenario import Scenario, load_scenario
 from autopilot.scenario_args import add_start_goal_options, load_scenario_for
+from logs_tools.progress import Progress
 from planner.errors import RiskpilotError
 from planner.maneuvers import Maneuver
 from planner.risk import initial_state
@@ -51,17 +53,37 @@ def result_dict(result: PlanResult, planning_time_s: float) -> dict[str, Any]:
     return out
 
 
+@dataclass(frozen=True)
+class _ReportingBudget(Budget):
+    """The CLI's budget: the same limits, and each expansion count shown on the progress line (the planner itself
+    does no I/O; the fallback search's share and rest keep this class)."""
+
+    progress: Progress | None = None
+
+    def expired(self, expansions: int) -> bool:
+        if self.progress is not None:
+            self.progress.total = self.max_expansions
+            self.progress.update(expansions, "expansions")
+        return super().expired(expansions)
+
+
 def run_planner(scenario_ref: str | Scenario, no_risk: bool, record_tree: bool = False,
-                deadline_s: float | None = None) -> tuple[Any, TrimLibrary, PlanResult, float]:
+                deadline_s: float | None = None, progress: Progress | None = None
+                ) -> tuple[Any, TrimLibrary, PlanResult, float]:
     scenario = load_scenario(scenario_ref) if isinstance(scenario_ref, str) else scenario_ref
     trims = TrimLibrary(scenario.vessel)
     clock = MonotonicClock()
     cfg = scenario.vessel.planner
     limit = cfg.deadline_s if deadline_s is None else deadline_s
     t0 = clock.now_ns()
-    budget = Budget(cfg.max_expansions, t0 + int(limit * 1e9) if limit > 0 else None, clock.now_ns)
+    budget = _ReportingBudget(cfg.max_expansions, t0 + int(limit * 1e9) if limit > 0 else None, clock.now_ns,
+                              progress=progress)
     start = initial_state(np.asarray(scenario.start_nu, dtype=float))
-    result = Planner(trims).plan(scenario.world, start, no_risk=no_risk, budget=budget, record_tree=record_tree)
+    try:
+        result = Planner(trims).plan(scenario.world, start, no_risk=no_risk, budget=budget, record_tree=record_tree)
+    finally:
+        if progress is not None:
+            progress.done()
     return scenario, trims, result, (clock.now_ns() - t0) / 1e9
 
 
@@ -70,8 +92,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise RiskpilotError(f"--plot {args.plot}: the plot is written as PNG, give a file name ending in .png")
     if args.plot is not None and not Path(args.plot).resolve().parent.is_dir():
         raise RiskpilotError(f"--plot {args.plot}: no such directory {str(Path(args.plot).resolve().parent)!r}")
+    progress = Progress(0, "planning", Progress.wanted(args.progress))
     scenario, trims, result, dt = run_planner(load_scenario_for(args), args.no_risk,
-                                              record_tree=args.plot is not None, deadline_s=args.deadline)
+                                              record_tree=args.plot is not None, deadline_s=args.deadline,
+                                              progress=progress)
     out = result_dict(result, dt)
     world = scenario.world
     wp = goal_waypoint(world)     # the goal's centre unless the hull does not fit there (then moved into the circle)
@@ -121,5 +145,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="draw obstacles, waypoints, search tree, plan and envelopes")
     p.add_argument("--deadline", type=positive_seconds, default=None, metavar="S", help="planning deadline in seconds")
+    p.add_argument("--progress", action="store_true",
+                   help="show the search's expansions on stderr even when it is not a terminal (always when it is)")
     add_start_goal_options(p)
     p.set_defaults(func=cmd_plan)

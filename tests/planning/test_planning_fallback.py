@@ -46,6 +46,39 @@ def test_a_start_in_a_pocket_is_planned_by_the_fallback(harbour: Scenario, harbo
     assert off.status is Status.TIMEOUT and off.iterations == 200 and off.heuristic_weight == 1.5
 
 
+def test_a_budget_subclass_carries_over_to_the_fallback(harbour: Scenario, harbour_trims: TrimLibrary) -> None:
+    """share() and rest() keep the caller's Budget class (riskpilot plan's progress line sees both searches)."""
+    from dataclasses import dataclass, field
+
+    @dataclass(frozen=True)
+    class Counting(Budget):
+        seen: list[tuple[int, int]] = field(default_factory=list)
+
+        def expired(self, expansions: int) -> bool:
+            self.seen.append((self.max_expansions, expansions))
+            return super().expired(expansions)
+
+    b = Counting(301)
+    assert type(b.share(0.5)) is Counting and type(b.rest(10)) is Counting and b.rest(10).seen is b.seen
+    res = Planner(harbour_trims).plan(replace(harbour.world, start=POCKET[0], goal=POCKET[1]), budget=b)
+    assert res.heuristic_weight == 3.0
+    # the first search's half (150 expansions, all used), then the fallback's rest (151)
+    assert list(dict.fromkeys(m for m, _ in b.seen)) == [150, 151]
+    assert max(n for m, n in b.seen if m == 150) == 150 and max(n for m, n in b.seen if m == 151) >= 1
+
+
+def test_plan_shows_its_progress_on_stderr_when_asked(capsys: pytest.CaptureFixture[str]) -> None:
+    from riskpilot.cli import main
+
+    where = ["--start", "5.3,-8.6,310", "--goal", "-0.6,-4.8", "--deadline", "1"]
+    assert main(["plan", "harbour", *where, "--progress"]) == 0
+    cap = capsys.readouterr()
+    assert "planning:" in cap.err and "expansions" in cap.err and cap.err.endswith("\n")
+    assert "plan " in cap.out
+    assert main(["plan", "harbour", *where]) == 0     # stderr is not a terminal here: no progress line
+    assert capsys.readouterr().err == ""
+
+
 def test_a_request_the_first_search_solves_is_planned_as_without_the_fallback(two_islands: Scenario,
                                                                            two_islands_trims: TrimLibrary) -> None:
     with_fb = Planner(two_islands_trims).plan(two_islands.world)
