@@ -63,7 +63,7 @@ class Planner:
         self.trims = trims
         self.cfg = trims.cfg
         self._maps: dict[tuple[object, ...], Tables] = {}
-        self._goals: dict[tuple[object, ...], bool] = {}
+        self._goals: dict[tuple[object, ...], tuple[bool, FloatArray]] = {}
         self._fields: dict[tuple[object, ...], ClearanceField] = {}
         self.u_max = max(float(np.hypot(t.nu_r[0], t.nu_r[1])) for t in trims.trims.values())
         # no plan closes on the goal faster than this for long (planner.progress): h's straight-line part
@@ -85,11 +85,11 @@ class Planner:
         return (tuple(o.tobytes() for o in world.obstacles), None if world.bounds is None else world.bounds.tobytes(),
                 world.goal, world.footprint_radius_m, self.cfg.planner.waypoint_buffer_m)
 
-    def _goal_valid(self, world: World, key: tuple[object, ...]) -> bool:
-        """goal_free(world), kept per map."""
+    def _goal_point(self, world: World, key: tuple[object, ...]) -> tuple[bool, FloatArray]:
+        """goal_point(world), kept per map: the validity test and the waypoint library share its search."""
         hit = self._goals.get(key)
         if hit is None:
-            hit = goal_free(world)
+            hit = goal_point(world)
             if len(self._goals) > 16:
                 self._goals.clear()
             self._goals[key] = hit
@@ -98,7 +98,7 @@ class Planner:
     def _tables(self, world: World, key: tuple[object, ...]) -> Tables:
         hit = self._maps.get(key)
         if hit is None:
-            wps = waypoint_library(world, self.cfg.planner.waypoint_buffer_m)
+            wps = waypoint_library(world, self.cfg.planner.waypoint_buffer_m, self._goal_point(world, key)[1])
             heur = Heuristic(world, self.u_max, self.progress, goal_node=wps[-1])   # the goal's waypoint, last row
             hit = Tables(heur, wps, wps[:, 0].tolist(), wps[:, 1].tolist(), [heur(w) for w in wps])
             if len(self._maps) > 16:
@@ -140,7 +140,7 @@ class Planner:
         st0 = start if start is not None else initial_state()
         if not start_free(world, t0_abs):
             return PlanResult(Status.INVALID_START, None, 0.0, 1.0, math.inf, 0, 0, 0)
-        if not self._goal_valid(world, key):
+        if not self._goal_point(world, key)[0]:
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
         tables = self._tables(world, key)
         h_start = tables.h(world.start)
@@ -342,13 +342,19 @@ def start_free(world: World, t0_abs: float = 0.0) -> bool:
     return float(world.clearance(np.array([[world.start.x_m, world.start.y_m]]), t0_abs)[0]) > 0.0
 
 
+def goal_point(world: World) -> tuple[bool, FloatArray]:
+    """(goal_free(world), the goal's waypoint planner.waypoints.goal_waypoint), from one search of the circle."""
+    static = world.static()
+    wp = goal_waypoint(static)
+    return float(static.clearance(wp[None, :])[0]) > 0.0, wp
+
+
 def goal_free(world: World) -> bool:
     """Some point of the goal circle is free for the hull on the static map (planner.waypoints.goal_waypoint: its
     centre, or a point on its rings at 5-95 % of the radius): else INVALID_GOAL.  Judged against the static map (a
     moving obstacle on it now may be gone on arrival), by the search that places the goal's waypoint, so a valid
     goal never keeps a blocked waypoint (the heuristic's goal node: h would be infinite everywhere)."""
-    static = world.static()
-    return float(static.clearance(goal_waypoint(static)[None, :])[0]) > 0.0
+    return goal_point(world)[0]
 
 
 def refusal(world: World, t0_abs: float = 0.0) -> Status | None:

@@ -69,9 +69,9 @@ def goal_waypoint(world: World) -> FloatArray:
     return cand[k] if clear[k] > 0.0 else centre
 
 
-def waypoint_library(world: World, buffer_m: float) -> FloatArray:
+def waypoint_library(world: World, buffer_m: float, goal_xy: FloatArray | None = None) -> FloatArray:
     """Waypoints `buffer_m` beyond the C-space boundary off each convex corner (on its outward
-    bisector); the goal's (goal_waypoint) is the last row.
+    bisector); the goal's (goal_waypoint, or `goal_xy` when the caller has it) is the last row.
 
     A waypoint is a point known to be safe (paper III-B): it is kept only if every *other*
     obstacle's C-space (and the bounds) is at least `buffer_m` away, so none sits in a gap
@@ -81,15 +81,16 @@ def waypoint_library(world: World, buffer_m: float) -> FloatArray:
     candidate's own obstacle is left out).
     """
     world = world.static()  # waypoints belong to the map: moving obstacles do not remove them
+    goal = (goal_waypoint(world) if goal_xy is None else np.array(goal_xy, dtype=float))[None, :]
     dist = world.footprint_radius_m + buffer_m
     r = world.footprint_radius_m
     obs = world.obstacles
     if not obs:
-        return goal_waypoint(world)[None, :]
+        return goal
     a, sizes, starts, prv, nxt = stack_rings(obs)   # every obstacle's vertices, with their ring neighbours
     k, bis = _corners(a, prv, nxt)
     if len(k) == 0:
-        return goal_waypoint(world)[None, :]
+        return goal
     w = a[k] + dist * bis
     own = np.repeat(np.arange(len(obs)), sizes)[k]
     ok = np.ones(len(w), dtype=bool)
@@ -119,7 +120,7 @@ def waypoint_library(world: World, buffer_m: float) -> FloatArray:
         clear_b = d.reshape(len(k), len(bnd)).min(axis=1) - r >= buffer_m - 1e-9
         ok[k[~clear_b]] = False
     cand = w[ok].reshape(-1, 2)
-    return np.vstack([cand, goal_waypoint(world)[None, :]])
+    return np.vstack([cand, goal])
 
 
 def _edge_distances(p: FloatArray, poly: FloatArray) -> FloatArray:
