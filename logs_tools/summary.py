@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.records import TOPIC_CYCLE, TOPIC_FAILSAFE, TOPIC_MISSION, TOPIC_MODE, TOPIC_PLAN
 from logs_tools.logfile import LogFile
 from logs_tools.progress import Progress
 from logs_tools.stats import LogHistogram, ZStats
@@ -24,8 +25,9 @@ BATCH = 4096
 ERR_KEYS = ("u_mps", "v_mps", "r_radps", "x_m", "y_m", "psi_rad")
 TRACK_AXES = {"along_m": 3, "cross_m": 4, "heading_rad": 5}
 SECURITY_REJECTS = ("unsigned", "bad_signature", "replay", "stale_stream")
+# the onboard loop's topics (autopilot.records)
 CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC, MISSION_TOPIC = (
-    "/riskpilot/cycle", "/riskpilot/plan", "/riskpilot/mode", "/riskpilot/failsafe", "/riskpilot/mission")
+    TOPIC_CYCLE, TOPIC_PLAN, TOPIC_MODE, TOPIC_FAILSAFE, TOPIC_MISSION)
 
 
 def _f(v: Any) -> float:
