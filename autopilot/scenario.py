@@ -212,14 +212,15 @@ def scenario_from_dict(data: dict[str, Any], source: str, base_dir: Path | None 
     vessel = _vessel(data.get("vessel"), source, base_dir)
     if "planner" in data:
         vessel = vessel.with_planner(**planner_overrides(data["planner"], source))
+    start, start_nu = start_of(st)
     world = World(
         name=name,
-        start=start_of(st)[0],
+        start=start,
         goal=goal_of(gl),
         obstacles=tuple(obstacles), bounds=bounds, moving=tuple(moving),
         footprint_radius_m=vessel.hull.footprint_radius_m,
     )
-    return Scenario(name, source, world, vessel, start_of(st)[1])
+    return Scenario(name, source, world, vessel, start_nu)
 
 
 def start_of(st: dict[str, Any]) -> tuple[Pose, tuple[float, float, float]]:
