@@ -49,6 +49,10 @@ class RawItem:
     x: int
     y: int
     z: float
+    # False when a float MISSION_ITEM's x or y (NaN, infinite, beyond the int32 encoding) cannot be
+    # carried in x, y: check_item then refuses the item, whatever the frame
+    x_ok: bool = True
+    y_ok: bool = True
 
 
 @dataclass
@@ -62,14 +66,13 @@ class _Upload:
 
 def raw_from_msg(m: Any) -> RawItem:
     """RawItem from MISSION_ITEM_INT, or from the float MISSION_ITEM (converted to the int encoding)."""
+    x_ok = y_ok = True
     if m.get_type() == "MISSION_ITEM_INT":
         x, y = int(m.x), int(m.y)
     else:
         scale = 1e7 if m.frame in GLOBAL_FRAMES else 1e4
-        if not (math.isfinite(m.x) and math.isfinite(m.y)) or max(abs(m.x), abs(m.y)) * scale >= 2**31:
-            x = y = 2**31 - 1  # out of range: refused by check_item
-        else:
-            x, y = round(m.x * scale), round(m.y * scale)
+        x, x_ok = _encoded(m.x, scale)
+        y, y_ok = _encoded(m.y, scale)
     return RawItem(
         int(m.seq),
         int(m.frame),
@@ -83,13 +86,26 @@ def raw_from_msg(m: Any) -> RawItem:
         x,
         y,
         float(m.z),
+        x_ok,
+        y_ok,
     )
+
+
+def _encoded(v: float, scale: float) -> tuple[int, bool]:
+    """A float coordinate in the int encoding of MISSION_ITEM_INT, and whether it fits (0 when it does not)."""
+    if not math.isfinite(v) or abs(v) * scale >= 2**31 - 0.5:
+        return 0, False
+    return round(v * scale), True
 
 
 def check_item(it: RawItem) -> int:
     """MAV_MISSION_ACCEPTED or the reason to refuse the item."""
     if it.command != mavlink2.MAV_CMD_NAV_WAYPOINT:
         return int(mavlink2.MAV_MISSION_UNSUPPORTED)
+    if not it.x_ok:
+        return int(mavlink2.MAV_MISSION_INVALID_PARAM5_X)
+    if not it.y_ok:
+        return int(mavlink2.MAV_MISSION_INVALID_PARAM6_Y)
     if it.frame in GLOBAL_FRAMES:
         if not -90e7 <= it.x <= 90e7:
             return int(mavlink2.MAV_MISSION_INVALID_PARAM5_X)

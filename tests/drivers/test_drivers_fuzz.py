@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot.clock import SimClock
 from drivers.can_thruster import CanThrusterDevice, CanThrusterLink, FrameError, ThrusterCodec
 from drivers.mavlink_core import MavEndpoint, SafeMAVLink, Signing
-from drivers.mavlink_mission import check_item, raw_from_msg
+from drivers.mavlink_mission import GLOBAL_FRAMES, check_item, raw_from_msg
 from drivers.mavlink_nav import NavReject, odometry_to_nav
 from drivers.mavlink_thruster import MavlinkThrusterDevice, MavlinkThrusterLink
 from drivers.mavlink_vehicle import MavlinkStateSource, MavlinkVehicleLink, VehicleOptions
@@ -203,7 +203,31 @@ def test_mission_items_are_accepted_or_refused_with_a_result(seq, frame, cmd, pa
     assert result in (mavlink2.MAV_MISSION_ACCEPTED, mavlink2.MAV_MISSION_UNSUPPORTED_FRAME,
                       mavlink2.MAV_MISSION_UNSUPPORTED, mavlink2.MAV_MISSION_INVALID_PARAM1,
                       mavlink2.MAV_MISSION_INVALID_PARAM5_X, mavlink2.MAV_MISSION_INVALID_PARAM6_Y)
-    assert struct.pack("<i", raw_from_msg(m).x)  # fits the int32 wire field
+    raw = raw_from_msg(m)
+    assert struct.pack("<ii", raw.x, raw.y)  # fits the int32 wire fields
+    if result == mavlink2.MAV_MISSION_ACCEPTED and as_float:
+        # an accepted float item is where it says: no NaN or overflow turned into a far-away number
+        scale = 1e7 if frame in GLOBAL_FRAMES else 1e4
+        assert math.isfinite(m.x) and math.isfinite(m.y)
+        assert abs(raw.x - m.x * scale) <= 0.5 and abs(raw.y - m.y * scale) <= 0.5
+
+
+@pytest.mark.parametrize("fx, fy, result", [
+    (math.nan, 1.0, mavlink2.MAV_MISSION_INVALID_PARAM5_X),
+    (1.0, math.inf, mavlink2.MAV_MISSION_INVALID_PARAM6_Y),
+    (-math.inf, math.nan, mavlink2.MAV_MISSION_INVALID_PARAM5_X),
+    (3e5, 0.0, mavlink2.MAV_MISSION_INVALID_PARAM5_X),     # 3e9 in units of 0.1 mm: beyond int32
+    (12.5, -3.25, mavlink2.MAV_MISSION_ACCEPTED),
+])
+def test_float_mission_item_in_a_local_frame_is_refused_when_its_position_cannot_be_carried(fx, fy, result) -> None:
+    """A float MISSION_ITEM at x = NaN in LOCAL_NED used to be accepted as a waypoint 214.7 km away."""
+    g = SafeMAVLink(None, 255, 190)
+    m = g.mission_item_encode(1, 1, 0, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_CMD_NAV_WAYPOINT, 0, 1,
+                              0.0, 0.5, 0.0, math.nan, fx, fy, 0.0, 0)
+    raw = raw_from_msg(g.decode(bytearray(m.pack(g))))
+    assert check_item(raw) == result
+    if result == mavlink2.MAV_MISSION_ACCEPTED:
+        assert (raw.x, raw.y) == (125000, -32500)
 
 
 COMMANDS = st.sampled_from([400, 176, 192, 520, 512, 511, 16, 0]) | st.integers(0, 65535)
