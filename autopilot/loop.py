@@ -34,6 +34,7 @@ from autopilot.messages import (
     GnssFix,
     GoalCommand,
     HeadingMeasurement,
+    LinkStats,
     MissionCommand,
     MissionItem,
     MissionSetCurrent,
@@ -50,6 +51,7 @@ from autopilot.ports import GroundStationLink, StateSource, ThrusterLink
 from autopilot.records import (
     TOPIC_CYCLE,
     TOPIC_FAILSAFE,
+    TOPIC_LINKS,
     TOPIC_MISSION,
     TOPIC_MODE,
     TOPIC_PLAN,
@@ -156,6 +158,8 @@ class Autopilot:
             for topic, cls in TOPICS.items():
                 recorder.register(topic, cls)  # type: ignore[attr-defined]
             recorder.register(TOPIC_HEALTH, LoopHealth)  # type: ignore[attr-defined]
+            for topic in TOPIC_LINKS.values():
+                recorder.register(topic, LinkStats)  # type: ignore[attr-defined]
 
     # --- task table ----------------------------------------------------------------------------
     def tasks(self) -> list[Task]:
@@ -174,10 +178,12 @@ class Autopilot:
             self.scheduler = Scheduler(self.clock, self.tasks(), self.cfg.loop.stats_window)
 
     def stop(self) -> None:
-        """Stop the scheduler and the replanner (the worker process is joined here)."""
+        """Stop the scheduler and the replanner (the worker process is joined here); record the links'
+        counters once more, so that what arrived after the last health tick is in the log."""
         if self.scheduler is not None:
             self.scheduler.stop()
         self.replanner.stop()
+        self._record_links()
 
     def make_watchdog(self) -> Watchdog:
         """The loop watchdog (real clock, own thread): zero thrust, disabled, if the scheduler's tick counter
@@ -443,6 +449,14 @@ class Autopilot:
             h = self.scheduler.health()
             self._overrun = self.misses.update(t_ns, h.misses)
             self._write(TOPIC_HEALTH, h)
+        self._record_links()
+
+    def _record_links(self) -> None:
+        """Each port's LinkStats (tx, rx, rejections by reason, bus errors) on its /riskpilot/link/* topic."""
+        if self.recorder is None:
+            return
+        for name, port in (("gcs", self.gcs), ("thruster", self.thruster), ("state", self.state_source)):
+            self._write(TOPIC_LINKS[name], port.stats())
 
     @property
     def goal_reached(self) -> bool:

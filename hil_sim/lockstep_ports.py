@@ -147,6 +147,7 @@ class ScriptedGcs:
     keep_telemetry: int = 0
     _i: int = 0
     _rx: int = 0
+    _tx: int = 0
     _last_rx: int | None = None
 
     def __post_init__(self) -> None:
@@ -166,12 +167,13 @@ class ScriptedGcs:
         return out
 
     def send_telemetry(self, telemetry: Telemetry) -> None:
+        self._tx += 1
         if self.keep_telemetry:
             self.telemetry.append(telemetry)
             del self.telemetry[:-self.keep_telemetry]
 
     def stats(self) -> LinkStats:
-        return LinkStats(self.clock.now_ns(), len(self.telemetry), self._rx, {}, 0, self._last_rx)
+        return LinkStats(self.clock.now_ns(), self._tx, self._rx, {}, 0, self._last_rx)
 
     def close(self) -> None:
         self.lost_from_s = -math.inf

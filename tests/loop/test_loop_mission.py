@@ -124,6 +124,15 @@ def test_an_empty_upload_stops_the_mission_being_flown(tmp_path: Path, capsys: p
     assert not m.autopilot.manager.goal_set
     ev = _logged_events(tmp_path / "m.mcap", capsys)
     assert [e["event"] for e in ev] == ["loaded", "current", "cleared"] and ev[2]["t_s"] == pytest.approx(8.0, abs=0.06)
+    # each port's counters are in the log (/riskpilot/link/*, the last message of each is the whole run's)
+    capsys.readouterr()
+    assert main(["log", "summary", str(tmp_path / "m.mcap"), "--json"]) == 0
+    links = json.loads(capsys.readouterr().out)["links"]["topics"]
+    assert links["/riskpilot/link/gcs"]["rx"] == 4                             # arm, mission, AUTO, empty mission
+    assert links["/riskpilot/link/gcs"]["tx"] == len(m.gcs.telemetry)
+    assert links["/riskpilot/link/thruster"]["tx"] == m.autopilot.cycle       # one setpoint per control cycle
+    assert links["/riskpilot/link/state"]["rx"] > m.autopilot.cycle           # GNSS, heading and gyro readings
+    assert all(v["rejected_total"] == 0 and v["bus_errors"] == 0 for v in links.values())
 
 
 def test_a_fly_to_goal_replaces_the_mission(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
