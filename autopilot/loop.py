@@ -50,6 +50,7 @@ from autopilot.modes import ModeManager
 from autopilot.ports import GroundStationLink, StateSource, ThrusterLink
 from autopilot.records import (
     TOPIC_CYCLE,
+    TOPIC_ESTIMATOR,
     TOPIC_FAILSAFE,
     TOPIC_LINKS,
     TOPIC_MISSION,
@@ -59,6 +60,7 @@ from autopilot.records import (
     ControlCycle,
     ErrorVector,
     EstimatedState,
+    EstimatorStats,
     FailsafeEvent,
     MissionEvent,
     MissionEventKind,
@@ -160,6 +162,7 @@ class Autopilot:
             recorder.register(TOPIC_HEALTH, LoopHealth)  # type: ignore[attr-defined]
             for topic in TOPIC_LINKS.values():
                 recorder.register(topic, LinkStats)  # type: ignore[attr-defined]
+            recorder.register(TOPIC_ESTIMATOR, EstimatorStats)  # type: ignore[attr-defined]
 
     # --- task table ----------------------------------------------------------------------------
     def tasks(self) -> list[Task]:
@@ -179,7 +182,7 @@ class Autopilot:
 
     def stop(self) -> None:
         """Stop the scheduler and the replanner (the worker process is joined here); record the links'
-        counters once more, so that what arrived after the last health tick is in the log."""
+        and the estimator's counters once more, so that what arrived after the last health tick is in the log."""
         if self.scheduler is not None:
             self.scheduler.stop()
         self.replanner.stop()
@@ -255,14 +258,17 @@ class Autopilot:
 
     def _estimate(self, t_ns: int) -> NavState | None:
         est = self.estimator
-        est.predict(t_ns, self._force)
-        for r in self.state_source.sensors():
+        # the readings since the last cycle, each fused at its own time (the filter predicted up to it first;
+        # one stamped before the filter's time is fused at the filter's time), then on to this cycle
+        for r in sorted(self.state_source.sensors(), key=lambda r: r.t_ns):
+            est.predict(r.t_ns, self._force)
             if isinstance(r, GnssFix):
                 est.update_gnss(r)
             elif isinstance(r, HeadingMeasurement):
                 est.update_heading(r)
             elif isinstance(r, YawRateMeasurement):
                 est.update_yaw_rate(r)
+        est.predict(t_ns, self._force)
         nav = self.state_source.latest()
         if nav is not None and nav.t_ns != self._last_nav_t:
             self._last_nav_t = nav.t_ns
@@ -452,11 +458,15 @@ class Autopilot:
         self._record_links()
 
     def _record_links(self) -> None:
-        """Each port's LinkStats (tx, rx, rejections by reason, bus errors) on its /riskpilot/link/* topic."""
+        """Each port's LinkStats (tx, rx, rejections by reason, bus errors) on its /riskpilot/link/* topic, and
+        the estimator's measurement counters on /riskpilot/estimator."""
         if self.recorder is None:
             return
         for name, port in (("gcs", self.gcs), ("thruster", self.thruster), ("state", self.state_source)):
             self._write(TOPIC_LINKS[name], port.stats())
+        e = self.estimator
+        self._write(TOPIC_ESTIMATOR, EstimatorStats(self.clock.now_ns(), dict(e.accepted), dict(e.rejected),
+                                                    dict(e.forced), dict(e.too_old)))
 
     @property
     def goal_reached(self) -> bool:

@@ -14,6 +14,7 @@ MissionEvent when an uploaded mission is loaded, an item becomes current or is r
 from __future__ import annotations
 
 import enum
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 # Covariance / mixed-unit vectors are over NAV_STATE_AXES (x_m, y_m, heading_rad, u_mps, v_mps, r_radps).
@@ -262,6 +263,19 @@ class MissionEvent:
     hold_s: float = float("nan")
 
 
+@dataclass(frozen=True)
+class EstimatorStats:
+    """The state estimator's measurement counters since the loop started, by sensor (gnss, heading, yaw_rate,
+    nav): updates taken, rejected by the innovation gate, taken anyway after too many rejections in a row
+    (`forced`, with P inflated), and dropped as older than the filter can run back (`too_old`)."""
+
+    t_ns: int
+    accepted: Mapping[str, int] = field(default_factory=dict, metadata=_ONE)
+    rejected: Mapping[str, int] = field(default_factory=dict, metadata=_ONE)
+    forced: Mapping[str, int] = field(default_factory=dict, metadata=_ONE)
+    too_old: Mapping[str, int] = field(default_factory=dict, metadata=_ONE)
+
+
 TOPIC_CYCLE = "/riskpilot/cycle"
 TOPIC_PLAN = "/riskpilot/plan"
 TOPIC_MODE = "/riskpilot/mode"
@@ -269,6 +283,7 @@ TOPIC_FAILSAFE = "/riskpilot/failsafe"
 TOPIC_MISSION = "/riskpilot/mission"
 # one LinkStats topic per port (autopilot.ports), written with the loop health and once more at stop: the
 # counters run from when the link opened, so the last message of each topic is the whole run's
+TOPIC_ESTIMATOR = "/riskpilot/estimator"    # EstimatorStats, written with the link counters
 TOPIC_LINKS = {"gcs": "/riskpilot/link/gcs", "thruster": "/riskpilot/link/thruster", "state": "/riskpilot/link/state"}
 
 TOPICS: dict[str, type] = {

@@ -63,10 +63,13 @@ PAPER_WAVES = {"kind": "regular", "height_m": 0.02, "freq_hz": 2.4, "wavelength_
 # of 40 two-islands missions in the paper's waves (MissionResult.estimation_error; calm water gives the same
 # within 5 %).  The surge-speed error is as large as the closed loop's own speed spread: GNSS positions alone
 # pin the speed down only slowly.
+# Each reading is fused at the time it arrived (autopilot.loop._estimate); when the 50-Hz gyro's two or three
+# readings per 20-Hz cycle were all fused at the cycle's time, the gate refused 22 % of them and the yaw-rate and
+# heading errors were 0.69 deg/s and 0.23 deg.
 SIL_ESTIMATION = {
-    "est_surge_sd_mps": 0.017, "est_sway_sd_mps": 0.013, "est_yaw_rate_sd_deg_s": 0.69,
-    "est_along_sd_m": 0.0135, "est_cross_sd_m": 0.0113, "est_heading_sd_deg": 0.23,
-    "est_surge_along_corr": 0.64, "est_sway_cross_corr": 0.49,
+    "est_surge_sd_mps": 0.017, "est_sway_sd_mps": 0.013, "est_yaw_rate_sd_deg_s": 0.27,
+    "est_along_sd_m": 0.0133, "est_cross_sd_m": 0.0113, "est_heading_sd_deg": 0.10,
+    "est_surge_along_corr": 0.66, "est_sway_cross_corr": 0.48,
 }
 EST_FIELDS = tuple(SIL_ESTIMATION)
 

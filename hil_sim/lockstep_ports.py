@@ -95,30 +95,32 @@ class LockstepState:
         if now == self._polled_ns:
             return
         self._polled_ns = now
-        outs = self.sim.poll_outputs(now)
+        outs = self.sim.poll_outputs_timed(now)
         if not self.link_up:
             return
         g_sd, h_sd, r_sd = self._sd
-        for o in outs:
+        # each message is stamped when it was delivered, as a driver's receive thread stamps it: the readings of
+        # one control period (50 Hz gyro, 20 Hz loop) keep their own times
+        for at, o in outs:
             if isinstance(o, NavOutput):
                 if self.nav != "sensors":
-                    self._latest = NavState(now, o.x_m, o.y_m, wrap_pi(o.psi_rad), o.u_mps, o.v_mps, o.r_rad_s,
+                    self._latest = NavState(at, o.x_m, o.y_m, wrap_pi(o.psi_rad), o.u_mps, o.v_mps, o.r_rad_s,
                                             self._cov, o.t_ns // 1000)
-                    self._got(now)
+                    self._got(at)
             elif self.nav != "odometry":
                 if isinstance(o, hs.GnssFix):
-                    self._readings.append(GnssFix(now, o.x_m, o.y_m, math.nan, math.nan, g_sd))
+                    self._readings.append(GnssFix(at, o.x_m, o.y_m, math.nan, math.nan, g_sd))
                 elif isinstance(o, hs.HeadingReading):
-                    self._readings.append(HeadingMeasurement(now, o.heading_rad, h_sd))
+                    self._readings.append(HeadingMeasurement(at, o.heading_rad, h_sd))
                 elif isinstance(o, hs.GyroReading):
-                    self._readings.append(YawRateMeasurement(now, o.yaw_rate_rad_s, r_sd))
+                    self._readings.append(YawRateMeasurement(at, o.yaw_rate_rad_s, r_sd))
                 else:
                     continue
-                self._got(now)
+                self._got(at)
 
-    def _got(self, now: int) -> None:
+    def _got(self, at: int) -> None:
         self.rx += 1
-        self._last_rx = now
+        self._last_rx = at
 
     def latest(self) -> NavState | None:
         self._pump()

@@ -188,8 +188,13 @@ class OutputQueue:
 
     def pop_due(self, t_ns: int) -> list[Output]:
         """Every message delivered by t_ns, in delivery order (removed from the queue)."""
-        out: list[Output] = []
+        return [item for _t, item in self.pop_due_timed(t_ns)]
+
+    def pop_due_timed(self, t_ns: int) -> list[tuple[int, Output]]:
+        """(delivery time, message) of every message delivered by t_ns, in delivery order (removed from the queue)."""
+        out: list[tuple[int, Output]] = []
         q = self._heap
         while q and q[0][0] <= t_ns:
-            out.append(heapq.heappop(q)[2])
+            deliver, _seq, item = heapq.heappop(q)
+            out.append((deliver, item))
         return out

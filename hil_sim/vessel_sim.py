@@ -333,6 +333,11 @@ class VesselSim:
         self.advance_to(t_ns)
         return self.outbox.pop_due(t_ns)
 
+    def poll_outputs_timed(self, t_ns: int) -> list[tuple[int, Output]]:
+        """poll_outputs with each message's delivery time (when a driver would have received it)."""
+        self.advance_to(t_ns)
+        return self.outbox.pop_due_timed(t_ns)
+
     def thruster_fault(self) -> ThrusterFault:
         """The fault the thruster controller reports now (thruster fault > overtemp > stuck azimuth > OK)."""
         return reported_fault(self.faults, self.overheated)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.records import TOPIC_CYCLE, TOPIC_FAILSAFE, TOPIC_MISSION, TOPIC_MODE, TOPIC_PLAN
+from autopilot.records import TOPIC_CYCLE, TOPIC_ESTIMATOR, TOPIC_FAILSAFE, TOPIC_MISSION, TOPIC_MODE, TOPIC_PLAN
 from logs_tools.logfile import LogFile
 from logs_tools.progress import Progress
 from logs_tools.stats import LogHistogram, ZStats
@@ -26,8 +26,9 @@ ERR_KEYS = ("u_mps", "v_mps", "r_radps", "x_m", "y_m", "psi_rad")
 TRACK_AXES = {"along_m": 3, "cross_m": 4, "heading_rad": 5}
 SECURITY_REJECTS = ("unsigned", "bad_signature", "replay", "stale_stream")
 # the onboard loop's topics (autopilot.records)
-CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC, MISSION_TOPIC = (
-    TOPIC_CYCLE, TOPIC_PLAN, TOPIC_MODE, TOPIC_FAILSAFE, TOPIC_MISSION)
+CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC, MISSION_TOPIC, ESTIMATOR_TOPIC = (
+    TOPIC_CYCLE, TOPIC_PLAN, TOPIC_MODE, TOPIC_FAILSAFE, TOPIC_MISSION, TOPIC_ESTIMATOR)
+ESTIMATOR_COUNTS = ("accepted", "rejected", "forced", "too_old")
 
 
 def _f(v: Any) -> float:
@@ -92,6 +93,7 @@ class Summariser:
         self.links: dict[str, dict[str, Any]] = {}
         self.health: dict[str, Any] | None = None
         self.recorder: dict[str, Any] | None = None
+        self.estimator: dict[str, Any] | None = None     # the last EstimatorStats (its counters run from the start)
 
     def _rel(self, t_ns: int) -> float:
         return (t_ns - (self.t0 or 0)) * 1e-9
@@ -287,6 +289,7 @@ class Summariser:
             "thruster": {"mean_abs_thrust_n": _r(self.thrust.mean), "max_abs_thrust_n": _r(self.thrust.max),
                          "limited_cycles": self.limited, "unsent_cycles": self.unsent, "enabled_cycles": self.enabled},
             "links": self._links(),
+            "estimator": self._estimator(),
             "recorder": self.recorder,
         }
 
@@ -346,6 +349,15 @@ class Summariser:
             out["scheduler"] = {k: self.health.get(k) for k in ("cycles", "misses", "overruns", "skipped")}
         return out
 
+    def _estimator(self) -> dict[str, Any]:
+        """Per sensor: measurements taken, gated out, forced in and too old (the last EstimatorStats)."""
+        if self.estimator is None:
+            return {"sensors": {}, "note": "no estimator statistics recorded"}
+        d = self.estimator
+        names = sorted({k for c in ESTIMATOR_COUNTS for k in (d.get(c) or {})})
+        return {"sensors": {n: {c: int((d.get(c) or {}).get(n, 0)) for c in ESTIMATOR_COUNTS} for n in names},
+                "rejected_total": sum(int(v) for v in (d.get("rejected") or {}).values())}
+
     def _links(self) -> dict[str, Any]:
         if not self.links:
             return {"topics": {}, "note": "no link statistics recorded"}
@@ -378,7 +390,8 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None,
     links = set(log.topics_with_schema("LinkStats"))
     health = set(log.topics_with_schema("LoopHealth"))
     rec = set(log.topics_with_schema("RecorderStatus"))
-    wanted = [t for t in topics if t in (CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC, MISSION_TOPIC)
+    wanted = [t for t in topics if t in (CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC, MISSION_TOPIC,
+                                         ESTIMATOR_TOPIC)
               or t in links | health | rec]
     tr = log.time_range_ns()
     if tr is not None:
@@ -398,6 +411,8 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None,
             s.failsafe(d)
         elif topic == MISSION_TOPIC:
             s.mission(d)
+        elif topic == ESTIMATOR_TOPIC:
+            s.estimator = d
         elif topic in links:
             s.link(topic, d)
         elif topic in health:

@@ -140,6 +140,16 @@ def _thruster_links_recorder(s: dict[str, Any]) -> list[str]:
         for topic, d in lk["topics"].items():
             rj = ", ".join(f"{k} {v}" for k, v in sorted(d["rejected"].items())) or "none rejected"
             out.append(f"  {topic}: rx {d['rx']}, tx {d['tx']}, {rj}, bus errors {d['bus_errors']}")
+    est = s.get("estimator")
+    if est is not None:
+        if not est["sensors"]:
+            out.append("estimator: " + est["note"])
+        else:
+            out.append(f"estimator: {est['rejected_total']} measurements rejected by the gate")
+            for name, c in est["sensors"].items():
+                if any(c.values()):
+                    out.append(f"  {name}: {c['accepted']} taken, {c['rejected']} rejected, {c['forced']} forced in, "
+                               f"{c['too_old']} too old")
     rec = s.get("recorder")
     if rec:
         out.append(f"recorder: {rec.get('written_count')} written, {rec.get('dropped_full_count')} dropped (queue full), "

@@ -13,6 +13,7 @@ from _logs_helpers import run_cli
 from logs_tools.logfile import LogFile
 from logs_tools.stats import LogHistogram
 from logs_tools.summary import Summariser, summarise
+from logs_tools.summary_text import format_summary
 
 
 @pytest.fixture(scope="module")
@@ -106,6 +107,8 @@ def test_log_without_world_or_links_says_so(tmp_path) -> None:
     assert s["safety"]["world_known"] is False and "no world" in s["safety"]["note"]
     assert s["mission"]["goal_reached"] is None
     assert s["links"] == {"topics": {}, "note": "no link statistics recorded"}
+    assert s["estimator"] == {"sensors": {}, "note": "no estimator statistics recorded"}
+    assert "estimator: no estimator statistics recorded" in format_summary(s)
 
 
 def test_cli_json_and_text(mission: synth.Truth) -> None:

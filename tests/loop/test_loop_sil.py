@@ -241,3 +241,22 @@ def test_twenty_paper_wave_missions_mostly_reach_the_goal(two_islands):
     print(f"{ok}/20 reached the goal; collisions at seeds {[s for s, r in zip(range(1, 21), rs) if r.collided]}")
     assert ok >= 16
     assert all(r.reached_goal or r.collided for r in rs)      # never stuck
+
+
+def test_each_reading_is_fused_at_the_time_it_arrived(two_islands, tmp_path):
+    """The 50-Hz gyro delivers two or three readings per 20-Hz control cycle.  Fused all at the cycle's time
+    (as if simultaneous), the gate refused 22 % of them in these waves, and the yaw-rate error was 0.69 deg/s.
+    Each is now fused at its own time (the filter predicted up to it first): none refused, counted in the log's
+    /riskpilot/estimator as `log summary` reads it, and the yaw-rate error is below 0.4 deg/s."""
+    from logs_tools.logfile import LogFile
+    from logs_tools.summary import summarise
+
+    sc, trims, planner = two_islands
+    r = run_mission(sc, waves_config("paper", 1), 1, trims=trims, planner=planner, max_time_s=15.0,
+                    record_path=tmp_path / "m.mcap")
+    with LogFile(tmp_path / "m.mcap") as log:
+        est = summarise(log)["estimator"]["sensors"]
+    gyro = est["yaw_rate"]
+    assert gyro["accepted"] >= 0.95 * 50 * 15.0 and gyro["rejected"] == 0 and gyro["forced"] == 0, est
+    assert est["heading"]["rejected"] == 0 and est["heading"]["accepted"] >= 0.95 * 10 * 15.0, est
+    assert estimation_error_stats(r.est_err)["est_yaw_rate_sd_deg_s"] < 0.4
