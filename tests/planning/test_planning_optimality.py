@@ -12,6 +12,7 @@ from _planning_helpers import exhaustive, in_goal, plan_depth
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from planner.result import PlanResult
 from planner.search import Budget, Planner, Status
 from planner.trims import TrimLibrary
 from planner.world import Goal, Pose, World
@@ -113,9 +114,32 @@ def _random_case(small_trims: TrimLibrary, world: World, no_risk: bool) -> None:
     planner = Planner(small_trims)
     res = planner.plan(world, no_risk=no_risk, budget=Budget(400))
     assume(res.status is not Status.TIMEOUT)
+    _compare(planner, world, res, no_risk)
+
+
+def _compare(planner: Planner, world: World, res: PlanResult, no_risk: bool) -> None:
+    """A*'s result against the exhaustive enumeration to the depth of its plan (or to depth 2 without a plan)."""
     if res.plan is None:
         assert res.status in (Status.INFEASIBLE, Status.INVALID_GOAL)
         assert math.isinf(exhaustive(planner, world, 2, no_risk=no_risk).cost)
         return
     best = exhaustive(planner, world, plan_depth(res.plan.maneuvers), no_risk=no_risk)
+    if res.heuristic_weight > 1.0:
+        # the first search used up its share of the budget and the weighted fallback found the plan: within
+        # its weight of the optimum, not the optimum (a hypothesis draw found bc(aw) 41.41 s against 40.74 s)
+        assert best.cost * (1 - 1e-9) <= res.cost_s <= res.heuristic_weight * best.cost * (1 + 1e-9), \
+            (res.plan.code(), res.cost_s, best.cost, res.heuristic_weight)
+        return
     assert math.isclose(res.cost_s, best.cost, rel_tol=1e-9), (res.plan.code(), res.cost_s, best.cost)
+
+
+def test_a_plan_of_the_weighted_fallback_is_held_to_its_weight_not_to_the_optimum(small_trims: TrimLibrary) -> None:
+    """The world a hypothesis draw of the slow test found: with 400 expansions the first search runs out of
+    its share and the fallback (weight 3) plans bc(aw) at 41.41 s, where the optimum of that depth is 40.74 s.
+    The check is then best <= cost <= 3 best, which it meets; plain A* (weight 1) is held to equality."""
+    world = World("random-small", Pose(0, 0, -0.5), Goal(2.108420042862324, 0.26493380844360886, 0.2),
+                  (_box(1.0, 0.0, 1.5, 0.5),), footprint_radius_m=R)
+    planner = Planner(small_trims)
+    res = planner.plan(world, budget=Budget(400))
+    assert res.status is Status.EXACT and res.heuristic_weight == 3.0
+    _compare(planner, world, res, no_risk=False)
