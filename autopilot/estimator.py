@@ -91,7 +91,7 @@ from planner.vessel import VesselConfig
 
 # the models and the [estimator] config stay importable from here (autopilot.estimator_models holds them)
 __all__ = ["FloatArray", "VesselDynamics", "wrap_pi", "SENSORS", "ESTIMATOR_FIELDS", "EstimatorConfig",
-           "estimator_config_from_dict", "StateEstimator"]
+           "estimator_config_from_dict", "StateEstimator", "default_initial_sd"]
 
 SENSORS = ("gnss", "heading", "yaw_rate", "nav")
 
@@ -109,6 +109,17 @@ class _VesselEKF(ExtendedKalmanFilter):  # type: ignore[misc]
         self.x = self.dynamics.step_mean(self.x, tau, h)
 
 
+def default_initial_sd(cfg: VesselConfig) -> tuple[float, ...]:
+    """The filter's start-up spread [x, y, psi, u, v, r]: position and heading unknown (100 m, pi), the speeds
+    within twice the setpoint grid's U ([trims] speed_mps), the yaw rate 1 rad/s.  A speed spread far beyond
+    what the vessel can do (it was 1 m/s against U = 0.15 m/s) lets the 50-Hz gyro's wave-driven readings,
+    before the first two GNSS fixes, pull the sway and surge estimates to 0.5 m/s through the model's yaw-sway
+    coupling, with a spread too small for the fixes that follow: the SIL's gate then refused ten fixes in a
+    row on 2 of 10 seeds while the estimate wandered 0.5 m (none with 2 U)."""
+    two_u = 2.0 * cfg.trims.speed_mps
+    return (100.0, 100.0, math.pi, two_u, two_u, 1.0)
+
+
 class StateEstimator:
     """EKF on [x, y, psi, u, v, r] (see the module docstring): predict with the commanded thrust, gated updates."""
 
@@ -122,7 +133,7 @@ class StateEstimator:
         heading_sd_rad: float = math.radians(2.0),
         yaw_rate_sd_radps: float = math.radians(0.5),
         nav_sd: Sequence[float] = (0.05, 0.05, math.radians(2.0), 0.05, 0.05, math.radians(1.0)),
-        initial_sd: Sequence[float] = (100.0, 100.0, math.pi, 1.0, 1.0, 1.0),
+        initial_sd: Sequence[float] | None = None,
         gate_probability: float = 0.9999,
         max_consecutive_rejections: int = 10,
         max_step_ns: int = 50_000_000,
@@ -141,6 +152,8 @@ class StateEstimator:
         self.heading_sd_rad = heading_sd_rad
         self.yaw_rate_sd_radps = yaw_rate_sd_radps
         self.nav_R = np.diag(np.square(np.asarray(nav_sd, dtype=float)))
+        if initial_sd is None:
+            initial_sd = default_initial_sd(cfg)
         self.initial_P = np.diag(np.square(np.asarray(initial_sd, dtype=float)))
         self.gate = {m: float(chi2.ppf(gate_probability, m)) for m in (1, 2, 6)}
         self.max_consecutive_rejections = max_consecutive_rejections

@@ -94,8 +94,10 @@ def test_a_three_item_mission_is_flown_in_order_with_its_hold(seed: int, tmp_pat
     for t in tel:
         first.setdefault(t.reached_seq, t)
     for item in ITEMS:         # reported on arrival, inside the item's circle (the start-up goal's 0.2 m)
-        at = first[item.seq]
-        assert math.hypot(at.x_m - item.x_m, at.y_m - item.y_m) <= 0.2 + 0.03
+        # the run stops at the goal, which can come before the next telemetry report: the end pose then
+        last_unreported = item is ITEMS[-1] and item.seq not in first
+        xy = res.end_pose[:2] if last_unreported else (first[item.seq].x_m, first[item.seq].y_m)
+        assert math.hypot(xy[0] - item.x_m, xy[1] - item.y_m) <= 0.2 + 0.03
     # held at item 0 for its hold time (to the telemetry period) before item 1 became current
     t_reached = first[0].t_ns
     t_next = next(t.t_ns for t in tel if t.mission_seq == 1)

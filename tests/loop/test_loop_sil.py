@@ -260,3 +260,17 @@ def test_each_reading_is_fused_at_the_time_it_arrived(two_islands, tmp_path):
     assert gyro["accepted"] >= 0.95 * 50 * 15.0 and gyro["rejected"] == 0 and gyro["forced"] == 0, est
     assert est["heading"]["rejected"] == 0 and est["heading"]["accepted"] >= 0.95 * 10 * 15.0, est
     assert estimation_error_stats(r.est_err)["est_yaw_rate_sd_deg_s"] < 0.4
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_the_estimate_settles_at_start_up_without_refusing_fixes(two_islands, seed):
+    """At rest before arming, the EKF on raw sensors settles with no GNSS fix refused (with a start-up speed
+    spread of 1 m/s these seeds had ten refused in a row and the estimate 0.5 m off; docs/onboard.md)."""
+    sc, trims, planner = two_islands
+    got = {}
+    run_mission(sc, waves_config("paper", seed), seed, trims=trims, planner=planner, max_time_s=4.0,
+                injections=[(0.0, lambda m: got.setdefault("m", m))])
+    e = got["m"].autopilot.estimator
+    assert e.accepted["gnss"] >= 18 and e.rejected["gnss"] == 0 and e.forced["gnss"] == 0, (e.accepted, e.rejected)
+    err = got["m"].autopilot.last.state
+    assert math.hypot(err.x_m - got["m"].sim.x, err.y_m - got["m"].sim.y) < 0.05
