@@ -3,10 +3,11 @@
 A ground station sends `riskpilot run` a burst of bad datagrams and commands: bytes without a MAVLink
 prefix, a frame with a broken checksum, half a frame, an unknown message id, commands for another
 vehicle, an unknown mode, a NaN position target, a parameter write, a mission item nobody asked for,
-an arm request with a bad parameter and a mission with a NaN waypoint.  The service must stay up,
-answer each command as MAVLink says (DENIED, a MISSION_ACK error), still take a good mission and
-arm, and its MCAP log must count every bad frame by reason on /riskpilot/link/gcs, as `log summary`
-reports them.
+an arm request with a bad parameter and a mission with a NaN waypoint; another node on the CAN bus
+sends thruster-status frames of the wrong length and with an unknown fault code, and frames of other
+ids.  The service must stay up, answer each command as MAVLink says (DENIED, a MISSION_ACK error),
+still take a good mission and arm, and its MCAP log must count every bad frame by reason on
+/riskpilot/link/gcs and /riskpilot/link/thruster, as `log summary` reports them.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import struct
 import time
 from typing import Any
 
+import can
 from _service_helpers import Rig
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -63,6 +65,22 @@ def _send_bad(peer: Any) -> dict[str, int]:
             "non_finite": 1, "param_read_only": 1, "mission_unexpected": 1}
 
 
+def _send_bad_can(port: int) -> dict[str, int]:
+    """Frames from another node on the rig's CAN bus; the rejections the service's thruster link must count."""
+    from drivers.can_thruster import ThrusterCodec
+
+    codec = ThrusterCodec()
+    good = {"ThrustN": 1.0, "Rpm": 100, "AzimuthRad": 0.1, "TemperatureC": 30, "Fault": 0, "Enabled": 1}
+    bad_fault = bytes(codec.status.encode(dict(good, Fault=12), strict=False))       # no such ThrusterFault
+    with can.Bus(interface="remote", channel=f"ws://127.0.0.1:{port}/") as bus:
+        bus.send(can.Message(arbitration_id=codec.status_id, data=b"\x01\x02\x03", is_extended_id=False))
+        bus.send(can.Message(arbitration_id=codec.status_id, data=bad_fault, is_extended_id=False))
+        bus.send(can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False))
+        bus.send(can.Message(arbitration_id=codec.status_id, data=bytes(8), is_extended_id=True))
+        time.sleep(0.3)
+    return {"length": 1, "fault_code": 1, "foreign": 2}
+
+
 def _upload_nan_item(peer: Any) -> int | None:
     """A one-item upload whose item is a float MISSION_ITEM at x = NaN; the MISSION_ACK type (None: no ack)."""
     mav, (sysid, compid) = peer.ep.mav, peer.target
@@ -84,6 +102,7 @@ def test_bad_ground_station_frames_are_counted_and_the_service_stays_in_command(
     try:
         assert gcs.peer.wait_vehicle(30.0) is not None, "no heartbeat from the service"
         expected = _send_bad(gcs.peer)
+        expected_can = _send_bad_can(hil_rig.ports.can)
         # commands with bad parameters are answered, not dropped
         assert gcs.peer.command_long(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, [7.0]) == mavlink2.MAV_RESULT_DENIED
         assert gcs.peer.set_mode(99) == mavlink2.MAV_RESULT_DENIED
@@ -116,4 +135,7 @@ def test_bad_ground_station_frames_are_counted_and_the_service_stays_in_command(
     assert {k: got.get(k, 0) for k in expected} == expected, got
     assert "handler_error" not in got and "parse_error" not in got, got
     assert links["topics"]["/riskpilot/link/gcs"]["rx"] > 0
+    got_can = links["topics"]["/riskpilot/link/thruster"]["rejected"]
+    assert got_can == expected_can, got_can
+    assert links["topics"]["/riskpilot/link/thruster"]["rx"] > 0          # the simulated thruster's status
     assert links["topics"]["/riskpilot/link/state"]["rx"] > 0          # the simulator's odometry
