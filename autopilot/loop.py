@@ -10,7 +10,8 @@ process onboard, in-line in lockstep), never on this thread.
 
 `Autopilot` is built from injected ports, clock, recorder and replanner, so the same object runs
 on the vessel (MonotonicClock, drivers) and in lockstep (SimClock, hil_sim.lockstep).
-`tasks()` is the declarative task table; `run()` drives it with autopilot.scheduler.
+`tasks()` is the declarative task table; `run()` drives it with autopilot.scheduler.  Ground-station
+commands and the uploaded mission's steps are autopilot.gcs_commands.GcsCommands.
 """
 
 from __future__ import annotations
@@ -27,25 +28,19 @@ from autopilot.clock import Clock
 from autopilot.estimator import StateEstimator
 from autopilot.executor import PlanExecutor, Tracking
 from autopilot.failsafe import Action, FailsafeConfig, FailsafeDecision, FailsafeMonitor, MissWindow, link_conditions
+from autopilot.gcs_commands import GcsCommands
 from autopilot.loop_config import LoopConfig
 from autopilot.messages import (
-    ArmCommand,
-    GcsCommand,
     GnssFix,
-    GoalCommand,
     HeadingMeasurement,
     LinkStats,
-    MissionCommand,
-    MissionItem,
-    MissionSetCurrent,
     NavState,
-    SetModeCommand,
     Telemetry,
     ThrusterFault,
     VehicleMode,
     YawRateMeasurement,
 )
-from autopilot.mission import Arrival, MissionSequencer
+from autopilot.mission import MissionSequencer
 from autopilot.modes import ModeManager
 from autopilot.ports import GroundStationLink, StateSource, ThrusterLink
 from autopilot.records import (
@@ -53,7 +48,6 @@ from autopilot.records import (
     TOPIC_ESTIMATOR,
     TOPIC_FAILSAFE,
     TOPIC_LINKS,
-    TOPIC_MISSION,
     TOPIC_MODE,
     TOPIC_PLAN,
     TOPICS,
@@ -62,8 +56,6 @@ from autopilot.records import (
     EstimatedState,
     EstimatorStats,
     FailsafeEvent,
-    MissionEvent,
-    MissionEventKind,
     ModeChange,
     ReferenceState,
 )
@@ -148,9 +140,7 @@ class Autopilot:
         self._period_ns = self.cfg.loop.period_ns
         self._expected_ns: int | None = None
         self._cmd_thrust = self._cmd_az = 0.0
-        self._goal_reached = False
-        self.mission = MissionSequencer()           # a ground station's uploaded waypoints, flown in order
-        self._item_radius_m = world.goal.radius_m   # the goal circle of a mission item without an acceptance radius
+        self.commands = GcsCommands(self.modes, self.manager, self.executor, self._write, world.goal.radius_m)
         self._overrun = False
         self.errors = 0                 # control cycles that raised
         self.plans_adopted = 0
@@ -206,56 +196,6 @@ class Autopilot:
         self.scheduler.run(until_ns=until_ns, stop=stop)
 
     # --- inputs --------------------------------------------------------------------------------
-    def _command(self, cmd: GcsCommand, t_ns: int, checks: dict[str, bool]) -> None:
-        if isinstance(cmd, ArmCommand):
-            if cmd.arm:
-                self.modes.arm("ground station", t_ns, checks, force=cmd.force, source="gcs")
-            else:
-                self.modes.disarm("ground station", t_ns, source="gcs")
-        elif isinstance(cmd, SetModeCommand):
-            self.modes.request(cmd.mode, "ground station", t_ns, source="gcs")
-        elif isinstance(cmd, GoalCommand):
-            if self.mission.active:   # a fly-to replaces the mission
-                self._mission_event(t_ns, MissionEventKind.REPLACED)
-            self.mission.drop()
-            self.manager.set_goal(cmd.x_m, cmd.y_m)
-            self._goal_reached = False
-            self.executor.hold()
-        elif isinstance(cmd, MissionCommand):
-            was_flying, had = self.mission.active, bool(self.mission.items)
-            first = self.mission.load(cmd.items)
-            if first is not None:
-                self._mission_event(t_ns, MissionEventKind.LOADED)
-                self._fly_to(first, t_ns)
-                self._goal_reached = False
-                self.executor.hold()
-            elif had:
-                self._mission_event(t_ns, MissionEventKind.CLEARED)
-                if was_flying:        # cleared while flying it: stop there
-                    self.manager.goal_set = False
-                    self.executor.hold()
-                    self.modes.request(VehicleMode.HOLD, "mission cleared", t_ns, source="mission")
-        elif isinstance(cmd, MissionSetCurrent):
-            item = self.mission.set_current(cmd.seq)
-            if item is not None:      # (an unknown item changes nothing; the link refused it already)
-                self._fly_to(item, t_ns)
-                self._goal_reached = False
-                self.executor.hold()
-
-    def _fly_to(self, item: MissionItem, t_ns: int) -> None:
-        """A mission item as the goal: its acceptance radius, or the start-up goal's radius where it gives none."""
-        r = item.acceptance_radius_m if item.acceptance_radius_m > 0.0 else self._item_radius_m
-        self.manager.set_goal(item.x_m, item.y_m, r)
-        self._mission_event(t_ns, MissionEventKind.CURRENT, item, r)
-
-    def _mission_event(self, t_ns: int, kind: MissionEventKind, item: MissionItem | None = None,
-                       radius_m: float = math.nan) -> None:
-        ms = self.mission
-        seq = item.seq if item is not None else ms.reached_seq if kind is MissionEventKind.COMPLETE else -1
-        self._write(TOPIC_MISSION, MissionEvent(
-            t_ns, kind, seq, len(ms.items), item.x_m if item else math.nan, item.y_m if item else math.nan, radius_m,
-            item.hold_s if item else math.nan))
-
     def _estimate(self, t_ns: int) -> NavState | None:
         est = self.estimator
         # the readings since the last cycle, each fused at its own time (the filter predicted up to it first;
@@ -315,7 +255,7 @@ class Autopilot:
         fresh = est.last_input_ns is not None and t_ns - est.last_input_ns <= round(self.cfg.failsafe.stale_state_s * 1e9)
         checks = {"state_fresh": fresh, "no_failsafe": not (self.decision and self.decision.active)}
         for cmd in self.gcs.poll():
-            self._command(cmd, t_ns, checks)
+            self.commands.command(cmd, t_ns, checks)
         nav = self._estimate(t_ns)
         d = self.monitor.update(t_ns, self._conditions(t_ns, nav))
         self._record_failsafe(t_ns, d)
@@ -352,37 +292,14 @@ class Autopilot:
                 self.plan_codes.append(ex.plan.code())
         if tr.dropped >= 0:
             self.manager.dropped(t_ns, tr.dropped)
-        nxt = self.mission.tick(t_ns)
-        if nxt is not None:       # the hold at a mission item is over: on to the next
-            self._fly_to(nxt, t_ns)
+        self.commands.tick(t_ns)  # the hold at a mission item is over: on to the next
         if tr.finished:
             g = self.manager.world.goal
             if math.hypot(nav.x_m - g.x_m, nav.y_m - g.y_m) <= g.radius_m:
-                self._arrived(t_ns)
+                self.commands.arrived(t_ns)
         self.manager.triggers(t_ns, ex, tr, auto)
         self.manager.maybe_submit(t_ns, ex, tr, nav, auto)
         return tr
-
-    def _arrived(self, t_ns: int) -> None:
-        """The plan ended inside the goal circle: the next mission item, a hold at this one, or the end."""
-        held = self.mission.current
-        arrival = self.mission.arrived(t_ns)
-        if arrival is not Arrival.NO_MISSION:
-            self._mission_event(t_ns, MissionEventKind.REACHED, held, self.manager.world.goal.radius_m)
-        if arrival is Arrival.NEXT:
-            item = self.mission.current
-            assert item is not None
-            self._fly_to(item, t_ns)
-            return
-        self.manager.goal_set = False    # hold here (station keeping), no replans
-        if arrival is Arrival.HOLDING:
-            return
-        self._goal_reached = True
-        if arrival is Arrival.COMPLETE:
-            self._mission_event(t_ns, MissionEventKind.COMPLETE)
-        reason = (f"mission complete: goal reached (item {self.mission.reached_seq})" if arrival is Arrival.COMPLETE
-                  else "plan complete: goal reached")
-        self.modes.request(VehicleMode.HOLD, reason, t_ns, source="mission")
 
     # --- records -------------------------------------------------------------------------------
     def _write(self, topic: str, msg: object) -> None:
@@ -469,5 +386,9 @@ class Autopilot:
                                                     dict(e.forced), dict(e.too_old)))
 
     @property
+    def mission(self) -> MissionSequencer:
+        return self.commands.mission
+
+    @property
     def goal_reached(self) -> bool:
-        return self._goal_reached
+        return self.commands.goal_reached

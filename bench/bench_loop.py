@@ -65,7 +65,7 @@ def bench_lockstep(sim_s: float, record: Path | None = None) -> float:
             x, y = PATROL[leg % len(PATROL)]
             now_s = t * 1e-9
             gcs.script.extend([(now_s, GoalCommand(0, x, y)), (now_s, SetModeCommand(0, VehicleMode.AUTO))])
-            ap._goal_reached = False
+            ap.commands.goal_reached = False
     ap.stop()
     if m.recorder is not None:
         m.recorder.close()

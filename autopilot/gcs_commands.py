@@ -1,0 +1,122 @@
+"""The onboard loop's ground-station commands and mission steps (autopilot.loop calls them; no I/O).
+
+`GcsCommands.command` applies one GcsCommand: arm / disarm and mode requests go to the ModeManager; a
+fly-to goal replaces any mission; an uploaded mission (autopilot.mission.MissionSequencer) starts at its
+first item, an empty upload clears it (HOLD if it was being flown), "go to waypoint N" flies on from item N.
+`arrived` is the loop's "the plan ended inside the goal circle": the next item, a hold at this one, or the
+end (HOLD, `goal_reached`).  Each mission step is recorded as a MissionEvent through the loop's writer.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from autopilot.executor import PlanExecutor
+from autopilot.messages import (
+    ArmCommand,
+    GcsCommand,
+    GoalCommand,
+    MissionCommand,
+    MissionItem,
+    MissionSetCurrent,
+    SetModeCommand,
+    VehicleMode,
+)
+from autopilot.mission import Arrival, MissionSequencer
+from autopilot.modes import ModeManager
+from autopilot.records import TOPIC_MISSION, MissionEvent, MissionEventKind
+from autopilot.replan_manager import ReplanManager
+
+__all__ = ["GcsCommands"]
+
+
+class GcsCommands:
+    """The ground station's commands and the uploaded mission, applied to the loop's modes, goal and executor."""
+
+    def __init__(self, modes: ModeManager, manager: ReplanManager, executor: PlanExecutor,
+                 write: Callable[[str, object], None], item_radius_m: float) -> None:
+        self.modes, self.manager, self.executor = modes, manager, executor
+        self._write = write
+        self._item_radius_m = item_radius_m    # the goal circle of a mission item without an acceptance radius
+        self.mission = MissionSequencer()       # a ground station's uploaded waypoints, flown in order
+        self.goal_reached = False
+
+    def command(self, cmd: GcsCommand, t_ns: int, checks: dict[str, bool]) -> None:
+        """Apply one command received at t_ns; `checks` are the arming checks (ModeManager.arm)."""
+        if isinstance(cmd, ArmCommand):
+            if cmd.arm:
+                self.modes.arm("ground station", t_ns, checks, force=cmd.force, source="gcs")
+            else:
+                self.modes.disarm("ground station", t_ns, source="gcs")
+        elif isinstance(cmd, SetModeCommand):
+            self.modes.request(cmd.mode, "ground station", t_ns, source="gcs")
+        elif isinstance(cmd, GoalCommand):
+            if self.mission.active:   # a fly-to replaces the mission
+                self._event(t_ns, MissionEventKind.REPLACED)
+            self.mission.drop()
+            self.manager.set_goal(cmd.x_m, cmd.y_m)
+            self._new_goal()
+        elif isinstance(cmd, MissionCommand):
+            was_flying, had = self.mission.active, bool(self.mission.items)
+            first = self.mission.load(cmd.items)
+            if first is not None:
+                self._event(t_ns, MissionEventKind.LOADED)
+                self.fly_to(first, t_ns)
+                self._new_goal()
+            elif had:
+                self._event(t_ns, MissionEventKind.CLEARED)
+                if was_flying:        # cleared while flying it: stop there
+                    self.manager.goal_set = False
+                    self.executor.hold()
+                    self.modes.request(VehicleMode.HOLD, "mission cleared", t_ns, source="mission")
+        elif isinstance(cmd, MissionSetCurrent):
+            item = self.mission.set_current(cmd.seq)
+            if item is not None:      # (an unknown item changes nothing; the link refused it already)
+                self.fly_to(item, t_ns)
+                self._new_goal()
+
+    def _new_goal(self) -> None:
+        self.goal_reached = False
+        self.executor.hold()
+
+    def fly_to(self, item: MissionItem, t_ns: int) -> None:
+        """A mission item as the goal: its acceptance radius, or the start-up goal's radius where it gives none."""
+        r = item.acceptance_radius_m if item.acceptance_radius_m > 0.0 else self._item_radius_m
+        self.manager.set_goal(item.x_m, item.y_m, r)
+        self._event(t_ns, MissionEventKind.CURRENT, item, r)
+
+    def tick(self, t_ns: int) -> None:
+        """The hold at a mission item is over: on to the next."""
+        nxt = self.mission.tick(t_ns)
+        if nxt is not None:
+            self.fly_to(nxt, t_ns)
+
+    def arrived(self, t_ns: int) -> None:
+        """The plan ended inside the goal circle: the next mission item, a hold at this one, or the end."""
+        held = self.mission.current
+        arrival = self.mission.arrived(t_ns)
+        if arrival is not Arrival.NO_MISSION:
+            self._event(t_ns, MissionEventKind.REACHED, held, self.manager.world.goal.radius_m)
+        if arrival is Arrival.NEXT:
+            item = self.mission.current
+            assert item is not None
+            self.fly_to(item, t_ns)
+            return
+        self.manager.goal_set = False    # hold here (station keeping), no replans
+        if arrival is Arrival.HOLDING:
+            return
+        self.goal_reached = True
+        if arrival is Arrival.COMPLETE:
+            self._event(t_ns, MissionEventKind.COMPLETE)
+        reason = (f"mission complete: goal reached (item {self.mission.reached_seq})" if arrival is Arrival.COMPLETE
+                  else "plan complete: goal reached")
+        self.modes.request(VehicleMode.HOLD, reason, t_ns, source="mission")
+
+    def _event(self, t_ns: int, kind: MissionEventKind, item: MissionItem | None = None,
+               radius_m: float = math.nan) -> None:
+        ms = self.mission
+        seq = item.seq if item is not None else ms.reached_seq if kind is MissionEventKind.COMPLETE else -1
+        self._write(TOPIC_MISSION, MissionEvent(
+            t_ns, kind, seq, len(ms.items), item.x_m if item else math.nan, item.y_m if item else math.nan, radius_m,
+            item.hold_s if item else math.nan))
