@@ -18,29 +18,25 @@ from autopilot.records import TOPIC_CYCLE, TOPIC_ESTIMATOR, TOPIC_FAILSAFE, TOPI
 from logs_tools.logfile import LogFile
 from logs_tools.progress import Progress
 from logs_tools.stats import LogHistogram, ZStats
+from logs_tools.summary_events import (
+    PlanRequests,
+    estimator_section,
+    links_section,
+    rounded,
+)
 from logs_tools.typed import cycle_decoder
-from logs_tools.world_meta import Clearance, plan_goal
+from logs_tools.world_meta import Clearance
 
 BATCH = 4096
 ERR_KEYS = ("u_mps", "v_mps", "r_radps", "x_m", "y_m", "psi_rad")
 TRACK_AXES = {"along_m": 3, "cross_m": 4, "heading_rad": 5}
-SECURITY_REJECTS = ("unsigned", "bad_signature", "replay", "stale_stream")
 # the onboard loop's topics (autopilot.records)
 CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC, MISSION_TOPIC, ESTIMATOR_TOPIC = (
     TOPIC_CYCLE, TOPIC_PLAN, TOPIC_MODE, TOPIC_FAILSAFE, TOPIC_MISSION, TOPIC_ESTIMATOR)
-ESTIMATOR_COUNTS = ("accepted", "rejected", "forced", "too_old")
 
 
-def _f(v: Any) -> float:
-    return math.nan if v is None else float(v)
 
-
-def _r(v: float, nd: int = 6) -> float | None:
-    return round(float(v), nd) if v is not None and math.isfinite(v) else None
-
-
-def _full(v: float) -> float | None:
-    return v if math.isfinite(v) else None
+_r = rounded
 
 
 class Summariser:
@@ -80,16 +76,12 @@ class Summariser:
         self.min_clear_t: int | None = None
         self.in_collision = self.in_near = False
         self.collision_cycles = self.collision_episodes = self.near_episodes = 0
-        self.requests: dict[int, dict[str, Any]] = {}
-        self.n_requests = 0
-        self._last_rid = -1                 # request ids increase: counts distinct ids in fixed memory
-        self.plan_events = Counter[str]()
+        self.plans = PlanRequests(max_events)
         self.mode_changes: list[dict[str, Any]] = []
         self.failsafe_events: list[dict[str, Any]] = []
         self.mission_events: list[dict[str, Any]] = []
         self.n_mode_changes = self.n_failsafe_events = self.n_mission_events = 0
         self.goal_reached_reason = False
-        self.flown_goal: tuple[float, float, float] | None = None
         self.links: dict[str, dict[str, Any]] = {}
         self.health: dict[str, Any] | None = None
         self.recorder: dict[str, Any] | None = None
@@ -212,34 +204,7 @@ class Summariser:
         self.enabled += int((a[:, 7] > 0).sum())
 
     def plan(self, d: dict[str, Any]) -> None:
-        kind = d["event"]
-        self.plan_events[kind] += 1
-        rid = int(d["request_id"])
-        r = self.requests.get(rid)
-        if r is None:
-            if rid > self._last_rid:
-                self.n_requests += 1
-                self._last_rid = rid
-            if len(self.requests) >= self.max_events:
-                return
-            r = self.requests[rid] = {"id": rid, "reason": d["reason"], "t_request_s": _r(self._rel(d["t_ns"])),
-                                      "status": "", "code": "", "p_hit": None, "cost_s": None, "duration_s": None,
-                                      "planning_time_s": None, "outcome": "pending", "detail": ""}
-        goal = plan_goal(d) if kind == "requested" else None
-        if goal is not None:
-            self.flown_goal = goal       # the goal of the latest request (a goal changed in flight)
-        if kind == "result":
-            r.update(status=d["status"] or "failed", code=d["code"], p_hit=_full(_f(d["p_hit"])),
-                     cost_s=_r(_f(d["cost_s"])), duration_s=_r(_f(d["duration_s"])),
-                     planning_time_s=_r(_f(d["planning_time_s"])), detail=d.get("detail", ""),
-                     iterations=d.get("iterations", 0))
-            if not d["code"]:
-                r["outcome"] = "failed"
-        elif kind in ("adopted", "refused", "dropped"):
-            r["outcome"] = kind
-            r["t_" + kind + "_s"] = _r(self._rel(d["t_ns"]))
-            if d.get("detail"):
-                r["detail"] = d["detail"]
+        self.plans.add(d, self._rel(d["t_ns"]))
 
     def mode(self, d: dict[str, Any]) -> None:
         self.n_mode_changes += 1
@@ -278,7 +243,7 @@ class Summariser:
         return {
             "mission": self._mission(span),
             "safety": self._safety(),
-            "plans": self._plans(),
+            "plans": self.plans.section(),
             "tracking": {name: {"samples": h.n, "rms": _r(h.rms), "p95": _r(h.percentile(95)), "max": _r(h.max)}
                          for name, h in self.track.items()},
             "bands": {k: z.bands() for k, z in zip(ERR_KEYS, self.z)},
@@ -288,8 +253,8 @@ class Summariser:
             "loop": self._loop(span),
             "thruster": {"mean_abs_thrust_n": _r(self.thrust.mean), "max_abs_thrust_n": _r(self.thrust.max),
                          "limited_cycles": self.limited, "unsent_cycles": self.unsent, "enabled_cycles": self.enabled},
-            "links": self._links(),
-            "estimator": self._estimator(),
+            "links": links_section(self.links),
+            "estimator": estimator_section(self.estimator),
             "recorder": self.recorder,
         }
 
@@ -297,7 +262,7 @@ class Summariser:
         out: dict[str, Any] = {"cycles": self.n, "duration_s": _r(span), "distance_m": _r(self.distance, 4),
                                "final_x_m": _r(self.last_xy[0]), "final_y_m": _r(self.last_xy[1])}
         # the goal of the last plan request (a goal changed in flight), else the recorded world's
-        g = self.flown_goal if self.flown_goal is not None else \
+        g = self.plans.flown_goal if self.plans.flown_goal is not None else \
             None if self.world is None else (self.world.goal.x_m, self.world.goal.y_m, self.world.goal.radius_m)
         if g is not None:
             dist = math.hypot(self.last_xy[0] - g[0], self.last_xy[1] - g[1])
@@ -322,17 +287,6 @@ class Summariser:
                 "near_misses": self.near_episodes, "near_miss_threshold_m": self.near_miss_m,
                 "footprint_radius_m": self.world.footprint_radius_m}
 
-    def _plans(self) -> dict[str, Any]:
-        reqs = sorted(self.requests.values(), key=lambda r: r["id"])
-        adopted = [r for r in reqs if r["outcome"] == "adopted"]
-        return {"requests": self.n_requests, "replans": max(self.n_requests - 1, 0),
-                "events": dict(self.plan_events), "adopted": len(adopted),
-                "refused": sum(r["outcome"] == "refused" for r in reqs),
-                "dropped": sum(r["outcome"] == "dropped" for r in reqs),
-                "failed": sum(r["outcome"] == "failed" for r in reqs),
-                "max_adopted_p_hit": max((r["p_hit"] for r in adopted if r["p_hit"] is not None), default=None),
-                "list": reqs}
-
     def _loop(self, span: float) -> dict[str, Any]:
         rate = (self.n - 1) / span if span > 0 and self.n > 1 else None
         nominal = 1e9 / self.period_ns if self.period_ns else None
@@ -348,29 +302,6 @@ class Summariser:
         if self.health is not None:
             out["scheduler"] = {k: self.health.get(k) for k in ("cycles", "misses", "overruns", "skipped")}
         return out
-
-    def _estimator(self) -> dict[str, Any]:
-        """Per sensor: measurements taken, gated out, forced in and too old (the last EstimatorStats)."""
-        if self.estimator is None:
-            return {"sensors": {}, "note": "no estimator statistics recorded"}
-        d = self.estimator
-        names = sorted({k for c in ESTIMATOR_COUNTS for k in (d.get(c) or {})})
-        return {"sensors": {n: {c: int((d.get(c) or {}).get(n, 0)) for c in ESTIMATOR_COUNTS} for n in names},
-                "rejected_total": sum(int(v) for v in (d.get("rejected") or {}).values())}
-
-    def _links(self) -> dict[str, Any]:
-        if not self.links:
-            return {"topics": {}, "note": "no link statistics recorded"}
-        topics, rej, sec, bus = {}, 0, 0, 0
-        for topic, d in sorted(self.links.items()):
-            rj = {k: int(v) for k, v in (d.get("rejected") or {}).items()}
-            topics[topic] = {"tx": d.get("tx", 0), "rx": d.get("rx", 0), "rejected": rj,
-                             "rejected_total": sum(rj.values()), "bus_errors": d.get("bus_errors", 0)}
-            rej += sum(rj.values())
-            sec += sum(v for k, v in rj.items() if k in SECURITY_REJECTS)
-            bus += int(d.get("bus_errors", 0) or 0)
-        return {"topics": topics, "rejected_total": rej, "security_rejects": sec, "bus_errors": bus}
-
 
 def summarise(log: LogFile, near_miss_m: float = 0.1, world: Any = None, progress: Progress | None = None) -> dict[str, Any]:
     """The summary of one log (see the module docstring)."""

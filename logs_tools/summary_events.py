@@ -1,0 +1,114 @@
+"""Parts of `riskpilot log summary` (logs_tools.summary) fed by events and status messages, not by cycles.
+
+`PlanRequests` follows each plan request of /riskpilot/plan (requested, result, adopted / refused /
+dropped) in fixed memory; `links_section` and `estimator_section` turn the last LinkStats of each link
+topic and the last EstimatorStats into their summary sections (the counters run from when the link or
+the loop started, so the last message holds the whole run).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from typing import Any
+
+from logs_tools.world_meta import plan_goal
+
+SECURITY_REJECTS = ("unsigned", "bad_signature", "replay", "stale_stream")
+ESTIMATOR_COUNTS = ("accepted", "rejected", "forced", "too_old")
+
+__all__ = ["ESTIMATOR_COUNTS", "SECURITY_REJECTS", "PlanRequests", "as_float", "estimator_section", "finite_or_none",
+           "links_section", "rounded"]
+
+
+def rounded(v: float | None, nd: int = 6) -> float | None:
+    """v rounded to nd digits; None for None, NaN or infinity (JSON has neither)."""
+    return round(float(v), nd) if v is not None and math.isfinite(v) else None
+
+
+def as_float(v: Any) -> float:
+    """A JSON number, NaN for null."""
+    return math.nan if v is None else float(v)
+
+
+def finite_or_none(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+class PlanRequests:
+    """The plan requests of a log, up to `max_events` kept in full and all of them counted."""
+
+    def __init__(self, max_events: int = 200) -> None:
+        self.max_events = max_events
+        self.requests: dict[int, dict[str, Any]] = {}
+        self.n_requests = 0
+        self._last_rid = -1                 # request ids increase: counts distinct ids in fixed memory
+        self.events = Counter[str]()
+        self.flown_goal: tuple[float, float, float] | None = None   # the goal of the latest request
+
+    def add(self, d: dict[str, Any], t_s: float) -> None:
+        """One PlanEvent (decoded JSON) at t_s seconds from the start of the log."""
+        kind = d["event"]
+        self.events[kind] += 1
+        rid = int(d["request_id"])
+        r = self.requests.get(rid)
+        if r is None:
+            if rid > self._last_rid:
+                self.n_requests += 1
+                self._last_rid = rid
+            if len(self.requests) >= self.max_events:
+                return
+            r = self.requests[rid] = {"id": rid, "reason": d["reason"], "t_request_s": rounded(t_s),
+                                      "status": "", "code": "", "p_hit": None, "cost_s": None, "duration_s": None,
+                                      "planning_time_s": None, "outcome": "pending", "detail": ""}
+        goal = plan_goal(d) if kind == "requested" else None
+        if goal is not None:
+            self.flown_goal = goal       # a goal changed in flight
+        if kind == "result":
+            r.update(status=d["status"] or "failed", code=d["code"], p_hit=finite_or_none(as_float(d["p_hit"])),
+                     cost_s=rounded(as_float(d["cost_s"])), duration_s=rounded(as_float(d["duration_s"])),
+                     planning_time_s=rounded(as_float(d["planning_time_s"])), detail=d.get("detail", ""),
+                     iterations=d.get("iterations", 0))
+            if not d["code"]:
+                r["outcome"] = "failed"
+        elif kind in ("adopted", "refused", "dropped"):
+            r["outcome"] = kind
+            r["t_" + kind + "_s"] = rounded(t_s)
+            if d.get("detail"):
+                r["detail"] = d["detail"]
+
+    def section(self) -> dict[str, Any]:
+        """The summary's `plans` section."""
+        reqs = sorted(self.requests.values(), key=lambda r: r["id"])
+        adopted = [r for r in reqs if r["outcome"] == "adopted"]
+        return {"requests": self.n_requests, "replans": max(self.n_requests - 1, 0),
+                "events": dict(self.events), "adopted": len(adopted),
+                "refused": sum(r["outcome"] == "refused" for r in reqs),
+                "dropped": sum(r["outcome"] == "dropped" for r in reqs),
+                "failed": sum(r["outcome"] == "failed" for r in reqs),
+                "max_adopted_p_hit": max((r["p_hit"] for r in adopted if r["p_hit"] is not None), default=None),
+                "list": reqs}
+
+
+def estimator_section(d: dict[str, Any] | None) -> dict[str, Any]:
+    """Per sensor: measurements taken, gated out, forced in and too old (the last EstimatorStats, or None)."""
+    if d is None:
+        return {"sensors": {}, "note": "no estimator statistics recorded"}
+    names = sorted({k for c in ESTIMATOR_COUNTS for k in (d.get(c) or {})})
+    return {"sensors": {n: {c: int((d.get(c) or {}).get(n, 0)) for c in ESTIMATOR_COUNTS} for n in names},
+            "rejected_total": sum(int(v) for v in (d.get("rejected") or {}).values())}
+
+
+def links_section(links: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """tx, rx, rejections by reason and bus errors of each link topic (its last LinkStats), and the totals."""
+    if not links:
+        return {"topics": {}, "note": "no link statistics recorded"}
+    topics, rej, sec, bus = {}, 0, 0, 0
+    for topic, d in sorted(links.items()):
+        rj = {k: int(v) for k, v in (d.get("rejected") or {}).items()}
+        topics[topic] = {"tx": d.get("tx", 0), "rx": d.get("rx", 0), "rejected": rj,
+                         "rejected_total": sum(rj.values()), "bus_errors": d.get("bus_errors", 0)}
+        rej += sum(rj.values())
+        sec += sum(v for k, v in rj.items() if k in SECURITY_REJECTS)
+        bus += int(d.get("bus_errors", 0) or 0)
+    return {"topics": topics, "rejected_total": rej, "security_rejects": sec, "bus_errors": bus}
