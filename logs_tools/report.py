@@ -53,8 +53,26 @@ def _facts(s: dict[str, Any]) -> str:
                   f"max adopted P(hit) {pl['max_adopted_p_hit']}", ""),
         ("loop", f"{lp['achieved_rate_hz']} Hz, lateness p99 {lp['jitter_p99_ms']} ms, {lp['overruns']} overruns, "
                  f"{lp['missing_cycles']} missing cycles", "bad" if lp["missing_cycles"] or lp["overruns"] else "ok"),
+        ("links", _links_fact(s["links"]), "bad" if s["links"].get("security_rejects") else ""),
+        ("estimator", _estimator_fact(s.get("estimator")), ""),
     ]
     return "<table>" + "".join(f"<tr><th>{_e(k)}</th><td class='{c}'>{_e(v)}</td></tr>" for k, v, c in rows) + "</table>"
+
+
+def _links_fact(lk: dict[str, Any]) -> str:
+    if not lk["topics"]:
+        return str(lk["note"])
+    worst = max(lk["topics"].items(), key=lambda kv: kv[1]["rejected_total"])
+    return (f"{lk['rejected_total']} packets rejected ({lk['security_rejects']} unsigned or badly signed; most on "
+            f"{worst[0]}: {worst[1]['rejected_total']}), {lk['bus_errors']} bus errors")
+
+
+def _estimator_fact(est: dict[str, Any] | None) -> str:
+    if est is None or not est["sensors"]:
+        return "no estimator statistics recorded"
+    per = ", ".join(f"{n} {c['rejected']}/{c['accepted'] + c['rejected']}" for n, c in est["sensors"].items()
+                    if c["accepted"] or c["rejected"])
+    return f"{est['rejected_total']} measurements rejected by the gate (rejected/received: {per})"
 
 
 def render(s: dict[str, Any], images: dict[str, bytes]) -> str:

@@ -45,6 +45,21 @@ def test_report_is_one_self_contained_page(mission: synth.Truth, tmp_path: Path)
     assert page.count("src='data:image/png;base64,") == 4
     assert "http://" not in page.replace("https://", "") and "<link" not in page and "<script" not in page
     assert mission.codes[0] in page and "cycle counter gaps 1 (5 cycles missing)" in page
+    # the link counters in the facts table (the synthetic log's GCS link refused unsigned and badly signed packets)
+    assert "<th>links</th><td class='bad'>" in page and "packets rejected" in page
+    assert "<th>estimator</th><td class=''>no estimator statistics recorded</td>" in page
+
+
+def test_report_of_a_lockstep_log_lists_the_estimator_gate(tmp_path: Path) -> None:
+    from hil_sim.lockstep import run_mission
+
+    log = tmp_path / "m.mcap"
+    run_mission("two-islands", seed=1, max_time_s=6.0, record_path=log)
+    out = tmp_path / "report.html"
+    assert main(["report", str(log), "-o", str(out)]) == 0
+    page = out.read_text(encoding="utf-8")
+    assert "0 measurements rejected by the gate (rejected/received: gnss 0/" in page and "yaw_rate 0/" in page
+    assert "<th>links</th><td class=''>0 packets rejected" in page
 
 
 def test_export_csv_flattens_with_units(mission: synth.Truth, tmp_path: Path) -> None:
