@@ -5,6 +5,14 @@ fly-to goal replaces any mission; an uploaded mission (autopilot.mission.Mission
 first item, an empty upload clears it (HOLD if it was being flown), "go to waypoint N" flies on from item N.
 `arrived` is the loop's "the plan ended inside the goal circle": the next item, a hold at this one, or the
 end (HOLD, `goal_reached`).  Each mission step is recorded as a MissionEvent through the loop's writer.
+
+The loop flies in AUTO, GUIDED and RTL (ArduPilot Rover's meanings):
+- AUTO flies the uploaded mission item by item, or the last fly-to goal (or the start-up goal);
+- GUIDED flies the last fly-to goal (a fly-to received in RTL switches to GUIDED, as ArduPilot does);
+- RTL flies home, the position where the vessel was armed (the start-up world's start until then), and
+  switches to HOLD there ("RTL complete: home reached").  The mission stays where it was: its hold timer and
+  item changes wait, and the next AUTO or GUIDED (also from the HOLD that RTL ended in) flies on to what RTL
+  interrupted, the mission's current item or else the goal RTL replaced.
 """
 
 from __future__ import annotations
@@ -35,27 +43,39 @@ class GcsCommands:
     """The ground station's commands and the uploaded mission, applied to the loop's modes, goal and executor."""
 
     def __init__(self, modes: ModeManager, manager: ReplanManager, executor: PlanExecutor,
-                 write: Callable[[str, object], None], item_radius_m: float) -> None:
+                 write: Callable[[str, object], None], item_radius_m: float,
+                 home_xy: tuple[float, float] = (0.0, 0.0)) -> None:
         self.modes, self.manager, self.executor = modes, manager, executor
         self._write = write
         self._item_radius_m = item_radius_m    # the goal circle of a mission item without an acceptance radius
         self.mission = MissionSequencer()       # a ground station's uploaded waypoints, flown in order
         self.goal_reached = False
+        self.home = home_xy                     # RTL's goal: where the vessel was armed (m, m)
+        self._interrupted: tuple[float, float, float] | None = None   # the goal RTL replaced (None: no goal)
+        self._after_rtl = False                 # RTL replaced the goal, and nothing has replaced it since
 
-    def command(self, cmd: GcsCommand, t_ns: int, checks: dict[str, bool]) -> None:
-        """Apply one command received at t_ns; `checks` are the arming checks (ModeManager.arm)."""
+    def command(self, cmd: GcsCommand, t_ns: int, checks: dict[str, bool],
+                position: tuple[float, float] | None = None) -> None:
+        """Apply one command received at t_ns; `checks` are the arming checks (ModeManager.arm), `position` the
+        vessel's estimated position (x_m, y_m; None: unknown), which becomes home when it arms."""
         if isinstance(cmd, ArmCommand):
             if cmd.arm:
+                was = self.modes.armed
                 self.modes.arm("ground station", t_ns, checks, force=cmd.force, source="gcs")
+                if self.modes.armed and not was and position is not None:
+                    self.home = position
             else:
                 self.modes.disarm("ground station", t_ns, source="gcs")
         elif isinstance(cmd, SetModeCommand):
-            self.modes.request(cmd.mode, "ground station", t_ns, source="gcs")
+            self._set_mode(cmd.mode, "ground station", t_ns)
         elif isinstance(cmd, GoalCommand):
+            if self.modes.mode is VehicleMode.RTL:    # a fly-to ends RTL (ArduPilot: GUIDED)
+                self._set_mode(VehicleMode.GUIDED, "ground station: fly-to during RTL", t_ns)
             if self.mission.active:   # a fly-to replaces the mission
                 self._event(t_ns, MissionEventKind.REPLACED)
             self.mission.drop()
             self.manager.set_goal(cmd.x_m, cmd.y_m)
+            self._after_rtl = False
             self._new_goal()
         elif isinstance(cmd, MissionCommand):
             was_flying, had = self.mission.active, bool(self.mission.items)
@@ -63,7 +83,7 @@ class GcsCommands:
             if first is not None:
                 self._event(t_ns, MissionEventKind.LOADED)
                 self.fly_to(first, t_ns)
-                self._new_goal()
+                self._new_item_goal()
             elif had:
                 self._event(t_ns, MissionEventKind.CLEARED)
                 if was_flying:        # cleared while flying it: stop there
@@ -74,26 +94,64 @@ class GcsCommands:
             item = self.mission.set_current(cmd.seq)
             if item is not None:      # (an unknown item changes nothing; the link refused it already)
                 self.fly_to(item, t_ns)
-                self._new_goal()
+                self._new_item_goal()
 
     def _new_goal(self) -> None:
         self.goal_reached = False
         self.executor.hold()
 
+    def _new_item_goal(self) -> None:
+        """A mission item became current: flown now, except in RTL (flown when AUTO resumes)."""
+        if self.modes.mode is not VehicleMode.RTL:
+            self._new_goal()
+
+    def _set_mode(self, mode: VehicleMode, reason: str, t_ns: int) -> None:
+        """A mode request; entering RTL sets home as the goal, leaving it restores what RTL interrupted."""
+        before = self.modes.mode
+        if not self.modes.request(mode, reason, t_ns, source="gcs") or self.modes.mode is before:
+            return
+        if mode is VehicleMode.RTL:
+            if not self._after_rtl:
+                g = self.manager.world.goal
+                self._interrupted = (g.x_m, g.y_m, g.radius_m) if self.manager.goal_set else None
+            self._after_rtl = True
+            self.manager.set_goal(self.home[0], self.home[1], self._item_radius_m)
+            self._new_goal()
+        elif self._after_rtl and mode is not VehicleMode.HOLD:     # RTL, or the HOLD it ended in, is left
+            self._after_rtl = False
+            item = self.mission.current
+            if self.mission.active and item is not None:
+                self.fly_to(item, t_ns)
+            elif self._interrupted is not None:
+                self.manager.set_goal(*self._interrupted)
+            else:
+                self.manager.goal_set = False
+            self._new_goal()
+
     def fly_to(self, item: MissionItem, t_ns: int) -> None:
-        """A mission item as the goal: its acceptance radius, or the start-up goal's radius where it gives none."""
+        """A mission item as the goal: its acceptance radius, or the start-up goal's radius where it gives none.
+        In RTL the item only becomes current; it is flown when AUTO resumes."""
         r = item.acceptance_radius_m if item.acceptance_radius_m > 0.0 else self._item_radius_m
-        self.manager.set_goal(item.x_m, item.y_m, r)
+        if self.modes.mode is not VehicleMode.RTL:
+            self.manager.set_goal(item.x_m, item.y_m, r)
+            self._after_rtl = False
         self._event(t_ns, MissionEventKind.CURRENT, item, r)
 
     def tick(self, t_ns: int) -> None:
-        """The hold at a mission item is over: on to the next."""
+        """The hold at a mission item is over: on to the next (not in RTL: the mission waits)."""
+        if self.modes.mode is VehicleMode.RTL:
+            return
         nxt = self.mission.tick(t_ns)
         if nxt is not None:
             self.fly_to(nxt, t_ns)
 
     def arrived(self, t_ns: int) -> None:
-        """The plan ended inside the goal circle: the next mission item, a hold at this one, or the end."""
+        """The plan ended inside the goal circle: home in RTL (HOLD), else the next mission item, a hold at this
+        one, or the end."""
+        if self.modes.mode is VehicleMode.RTL:
+            self.manager.goal_set = False
+            self.modes.request(VehicleMode.HOLD, "RTL complete: home reached", t_ns, source="mission")
+            return
         held = self.mission.current
         arrival = self.mission.arrived(t_ns)
         if arrival is not Arrival.NO_MISSION:

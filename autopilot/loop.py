@@ -72,6 +72,7 @@ from planner.world import World
 TOPIC_HEALTH = "/riskpilot/health"
 _UPPER = np.triu_indices(6)
 _ZERO_ACTIONS = (Action.ZERO_THRUST, Action.DISARM)
+_FLYING = (VehicleMode.AUTO, VehicleMode.GUIDED, VehicleMode.RTL)   # the modes that fly plans (gcs_commands)
 
 
 @dataclass(frozen=True)
@@ -140,7 +141,8 @@ class Autopilot:
         self._period_ns = self.cfg.loop.period_ns
         self._expected_ns: int | None = None
         self._cmd_thrust = self._cmd_az = 0.0
-        self.commands = GcsCommands(self.modes, self.manager, self.executor, self._write, world.goal.radius_m)
+        self.commands = GcsCommands(self.modes, self.manager, self.executor, self._write, world.goal.radius_m,
+                                    (world.start.x_m, world.start.y_m))
         self._overrun = False
         self.errors = 0                 # control cycles that raised
         self.plans_adopted = 0
@@ -254,15 +256,17 @@ class Autopilot:
         est = self.estimator
         fresh = est.last_input_ns is not None and t_ns - est.last_input_ns <= round(self.cfg.failsafe.stale_state_s * 1e9)
         checks = {"state_fresh": fresh, "no_failsafe": not (self.decision and self.decision.active)}
+        prev = self.last.state if self.last is not None else None
+        position = (prev.x_m, prev.y_m) if prev is not None and math.isfinite(prev.x_m) else None
         for cmd in self.gcs.poll():
-            self.commands.command(cmd, t_ns, checks)
+            self.commands.command(cmd, t_ns, checks, position)
         nav = self._estimate(t_ns)
         d = self.monitor.update(t_ns, self._conditions(t_ns, nav))
         self._record_failsafe(t_ns, d)
         self.raised |= d.newly_raised
         self.decision = d
         self._apply(t_ns, d)
-        auto = self.modes.armed and self.modes.mode == VehicleMode.AUTO
+        auto = self.modes.armed and self.modes.mode in _FLYING
         ready = self.manager.handle(t_ns, self.executor, self.replanner.poll())
         if ready is not None and auto:
             self.executor.offer(ready)

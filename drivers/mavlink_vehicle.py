@@ -295,6 +295,9 @@ class MavlinkVehicleLink:
                 return
             self._commands.append(SetModeCommand(t_ns, VehicleMode(mode)))
             self._ack(m, accepted)
+        elif cmd == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            self._commands.append(SetModeCommand(t_ns, VehicleMode.RTL))     # as SET_MODE RTL; the loop may refuse
+            self._ack(m, accepted)
         elif cmd == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
             self._ack(m, accepted if self.mission.set_current(_as_int(p1), t_ns) else denied)
         elif cmd in (mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mavlink2.MAV_CMD_REQUEST_MESSAGE) and (

@@ -95,6 +95,14 @@ def test_set_mode_message_and_reposition_command(h: Harness) -> None:
     assert h.out("COMMAND_ACK")[0].result == mavlink2.MAV_RESULT_ACCEPTED
 
 
+def test_return_to_launch_command_is_the_rtl_mode(h: Harness) -> None:
+    """MAV_CMD_NAV_RETURN_TO_LAUNCH (a generic ground station's RTL button) asks for RTL as SET_MODE would."""
+    h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, 0, 0, 0, 0, 0))
+    (mode,) = h.veh.poll()
+    assert mode == SetModeCommand(mode.t_ns, VehicleMode.RTL)
+    assert h.out("COMMAND_ACK")[0].result == mavlink2.MAV_RESULT_ACCEPTED
+
+
 def test_autopilot_capabilities_are_reported(h: Harness) -> None:
     h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 0, 1, 0, 0, 0, 0, 0, 0))
     (ver,) = h.out("AUTOPILOT_VERSION")

@@ -1,0 +1,60 @@
+"""GUIDED and RTL fly, as in ArduPilot Rover (autopilot.gcs_commands): GUIDED flies the fly-to goal; RTL flies
+home (where the vessel was armed) and holds there; AUTO afterwards flies on to what RTL interrupted, a goal or
+the mission.  Before, both modes were accepted and reported, and the vessel only held station in them."""
+
+from __future__ import annotations
+
+import math
+
+from autopilot.messages import ArmCommand, GcsCommand, GoalCommand, MissionCommand, MissionItem, SetModeCommand
+from autopilot.messages import VehicleMode as M
+from hil_sim.lockstep import ARM_S, GOAL_S, MissionResult, run_mission
+
+GOAL = (4.5, 0.0)           # two-islands' goal; its start (home) is the origin
+
+
+def _fly(script: list[tuple[float, GcsCommand]], max_time_s: float, stop_at_goal: bool = True) -> MissionResult:
+    return run_mission("two-islands", seed=1, script=[(ARM_S, ArmCommand(0, True)), *script], max_time_s=max_time_s,
+                       stop_at_goal=stop_at_goal)
+
+
+def test_rtl_flies_home_and_holds_there() -> None:
+    res = _fly([(GOAL_S, GoalCommand(0, *GOAL)), (GOAL_S, SetModeCommand(0, M.AUTO)), (12.0, SetModeCommand(0, M.RTL))],
+               70.0, stop_at_goal=False)
+    assert not res.collided
+    assert "AUTO->RTL: ground station" in res.modes
+    assert res.modes[-1] == "RTL->HOLD: RTL complete: home reached", res.modes
+    x, y, _ = res.end_pose
+    assert math.hypot(x, y) <= 0.2 + 0.1          # home: where it armed (the start), the goal circle's radius
+    assert not res.reached_goal
+
+
+def test_auto_after_rtl_flies_on_to_the_interrupted_goal() -> None:
+    res = _fly([(GOAL_S, GoalCommand(0, *GOAL)), (GOAL_S, SetModeCommand(0, M.AUTO)), (12.0, SetModeCommand(0, M.RTL)),
+                (20.0, SetModeCommand(0, M.AUTO))], 150.0)
+    assert res.reached_goal and not res.collided
+    assert [m.split(":")[0] for m in res.modes] == ["HOLD->HOLD", "HOLD->AUTO", "AUTO->RTL", "RTL->AUTO", "AUTO->HOLD"]
+    assert res.modes[-1] == "AUTO->HOLD: plan complete: goal reached"
+
+
+def test_auto_after_rtl_resumes_the_mission_at_its_current_item() -> None:
+    items = (MissionItem(0, 1.9, 1.0, 0.2), MissionItem(1, *GOAL, 0.2))
+    res = _fly([(GOAL_S, MissionCommand(0, items)), (GOAL_S, SetModeCommand(0, M.AUTO)), (8.0, SetModeCommand(0, M.RTL)),
+                (16.0, SetModeCommand(0, M.AUTO))], 150.0)
+    assert res.reached_goal and not res.collided
+    assert res.modes[-1] == "AUTO->HOLD: mission complete: goal reached (item 1)"
+
+
+def test_guided_flies_the_fly_to_goal() -> None:
+    res = _fly([(GOAL_S, GoalCommand(0, *GOAL)), (GOAL_S, SetModeCommand(0, M.GUIDED))], 120.0)
+    assert res.reached_goal and not res.collided
+    assert "HOLD->GUIDED: ground station" in res.modes
+    assert res.modes[-1] == "GUIDED->HOLD: plan complete: goal reached"
+
+
+def test_a_fly_to_during_rtl_switches_to_guided_and_flies_there() -> None:
+    res = _fly([(GOAL_S, GoalCommand(0, 1.0, 0.0)), (GOAL_S, SetModeCommand(0, M.AUTO)), (6.0, SetModeCommand(0, M.RTL)),
+                (7.0, GoalCommand(0, *GOAL))], 150.0)
+    assert res.reached_goal and not res.collided
+    assert "RTL->GUIDED: ground station: fly-to during RTL" in res.modes
+    assert res.modes[-1] == "GUIDED->HOLD: plan complete: goal reached"
