@@ -368,6 +368,7 @@ class Autopilot:
             r_radps=s.r_radps, mode=self.modes.mode, armed=self.modes.armed, p_hit=self.manager.last_p_hit,
             plan=self.manager.last_code, thrust_n=self._cmd_thrust, azimuth_rad=self._cmd_az,
             mission_seq=self.mission.current_seq, reached_seq=self.mission.reached_seq,
+            home_x_m=self.commands.home[0], home_y_m=self.commands.home[1],
             status_text=self.decision.reason if self.decision is not None and self.decision.active else ""))
 
     def health(self, t_ns: int) -> None:

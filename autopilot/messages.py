@@ -241,6 +241,8 @@ class Telemetry:
     thrust_n: float = 0.0
     azimuth_rad: float = 0.0
     battery_v: float = float("nan")
+    home_x_m: float = float("nan")      # RTL's goal, where the vessel armed (NaN: not known)
+    home_y_m: float = float("nan")
 
 
 # --------------------------------------------------------------------------------------------

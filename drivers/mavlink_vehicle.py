@@ -156,6 +156,24 @@ class MavlinkVehicleLink:
             ep.send(mav.mission_current_encode(tel.mission_seq, len(self.mission.items)))
         if tel.reached_seq >= 0 and (last is None or last.reached_seq != tel.reached_seq):
             ep.send(mav.mission_item_reached_encode(tel.reached_seq))
+        if last is None or (last.home_x_m, last.home_y_m) != (tel.home_x_m, tel.home_y_m):
+            self.send_home()
+
+    def send_home(self) -> bool:
+        """HOME_POSITION (RTL's goal) from the latest telemetry; False when home is not known or not representable."""
+        with self._lock:
+            tel = self._last
+        if tel is None or not (math.isfinite(tel.home_x_m) and math.isfinite(tel.home_y_m)):
+            return False
+        try:
+            lat, lon = self.options.origin.to_e7(tel.home_x_m, tel.home_y_m)
+            self.ep.send(self.ep.mav.home_position_encode(lat, lon, round(self.options.origin.alt_m * 1000),
+                                                          tel.home_x_m, tel.home_y_m, 0.0, [1.0, 0.0, 0.0, 0.0],
+                                                          0.0, 0.0, 0.0))
+        except (ValueError, OverflowError):
+            self.ep.counters.reject("telemetry_range")
+            return False
+        return True
 
     def _send_pose(self, tel: Telemetry, boot_ms: int) -> None:
         ep, mav = self.ep, self.ep.mav
@@ -300,6 +318,11 @@ class MavlinkVehicleLink:
             self._ack(m, accepted)
         elif cmd == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
             self._ack(m, accepted if self.mission.set_current(_as_int(p1), t_ns) else denied)
+        elif cmd == mavlink2.MAV_CMD_GET_HOME_POSITION or (
+            cmd == mavlink2.MAV_CMD_REQUEST_MESSAGE and _as_int(p1) == mavlink2.MAVLINK_MSG_ID_HOME_POSITION
+        ):
+            sent = self.send_home()         # (before the ack: the ack tells the GCS it has what it asked for)
+            self._ack(m, accepted if sent else mavlink2.MAV_RESULT_TEMPORARILY_REJECTED)
         elif cmd in (mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mavlink2.MAV_CMD_REQUEST_MESSAGE) and (
             cmd == mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
             or _as_int(p1) == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION

@@ -103,6 +103,25 @@ def test_return_to_launch_command_is_the_rtl_mode(h: Harness) -> None:
     assert h.out("COMMAND_ACK")[0].result == mavlink2.MAV_RESULT_ACCEPTED
 
 
+def test_home_position_is_sent_when_it_changes_and_on_request(h: Harness) -> None:
+    """HOME_POSITION (RTL's goal) goes out with the first telemetry that knows home and when it moves, and on
+    GET_HOME_POSITION / REQUEST_MESSAGE(242); before home is known the request is TEMPORARILY_REJECTED."""
+    h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_GET_HOME_POSITION, 0, 0, 0, 0, 0, 0, 0, 0))
+    assert h.out("COMMAND_ACK")[0].result == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+    tel = Telemetry(h.clock.now_ns(), 1.0, 0.0, 0.0, home_x_m=30.0, home_y_m=40.0)
+    h.veh.send_telemetry(tel)
+    (home,) = h.out("HOME_POSITION")
+    assert (home.x, home.y) == (30.0, 40.0)
+    assert (home.latitude, home.longitude) == ORIGIN.to_e7(30.0, 40.0)
+    h.veh.send_telemetry(tel)
+    assert h.out("HOME_POSITION") == []                      # unchanged: not repeated
+    h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0,
+                                     mavlink2.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0))
+    out = h.out()
+    assert [m.get_type() for m in out if m.get_type() in ("HOME_POSITION", "COMMAND_ACK")] == \
+        ["HOME_POSITION", "COMMAND_ACK"] and out[-1].result == mavlink2.MAV_RESULT_ACCEPTED
+
+
 def test_autopilot_capabilities_are_reported(h: Harness) -> None:
     h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 0, 1, 0, 0, 0, 0, 0, 0))
     (ver,) = h.out("AUTOPILOT_VERSION")

@@ -8,20 +8,32 @@ import math
 
 from autopilot.messages import ArmCommand, GcsCommand, GoalCommand, MissionCommand, MissionItem, SetModeCommand
 from autopilot.messages import VehicleMode as M
-from hil_sim.lockstep import ARM_S, GOAL_S, MissionResult, run_mission
+from hil_sim.lockstep import ARM_S, GOAL_S, Mission, MissionResult, run_mission
 
 GOAL = (4.5, 0.0)           # two-islands' goal; its start (home) is the origin
 
 
-def _fly(script: list[tuple[float, GcsCommand]], max_time_s: float, stop_at_goal: bool = True) -> MissionResult:
+def _fly(script: list[tuple[float, GcsCommand]], max_time_s: float, stop_at_goal: bool = True,
+         got: dict[str, Mission] | None = None) -> MissionResult:
+    def keep(m: Mission) -> None:
+        m.gcs.keep_telemetry = 10**6
+        if got is not None:
+            got["m"] = m
+
     return run_mission("two-islands", seed=1, script=[(ARM_S, ArmCommand(0, True)), *script], max_time_s=max_time_s,
-                       stop_at_goal=stop_at_goal)
+                       stop_at_goal=stop_at_goal, injections=[(0.0, keep)])
 
 
 def test_rtl_flies_home_and_holds_there() -> None:
+    got: dict[str, Mission] = {}
     res = _fly([(GOAL_S, GoalCommand(0, *GOAL)), (GOAL_S, SetModeCommand(0, M.AUTO)), (12.0, SetModeCommand(0, M.RTL))],
-               70.0, stop_at_goal=False)
+               70.0, stop_at_goal=False, got=got)
     assert not res.collided
+    tel = got["m"].gcs.telemetry
+    before = [t for t in tel if t.t_ns < ARM_S * 1e9]
+    assert before and (before[-1].home_x_m, before[-1].home_y_m) == (0.0, 0.0)    # the start-up world's start
+    hx, hy = tel[-1].home_x_m, tel[-1].home_y_m             # the estimate when it armed (HOME_POSITION's source)
+    assert math.hypot(hx, hy) < 0.05 and (hx, hy) != (0.0, 0.0)
     assert "AUTO->RTL: ground station" in res.modes
     assert res.modes[-1] == "RTL->HOLD: RTL complete: home reached", res.modes
     x, y, _ = res.end_pose
