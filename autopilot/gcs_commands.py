@@ -28,6 +28,7 @@ from autopilot.messages import (
     MissionCommand,
     MissionItem,
     MissionSetCurrent,
+    SetHomeCommand,
     SetModeCommand,
     VehicleMode,
 )
@@ -90,6 +91,12 @@ class GcsCommands:
                     self.manager.goal_set = False
                     self.executor.hold()
                     self.modes.request(VehicleMode.HOLD, "mission cleared", t_ns, source="mission")
+        elif isinstance(cmd, SetHomeCommand):
+            home = position if cmd.current else (cmd.x_m, cmd.y_m)
+            if home is not None and math.isfinite(home[0]) and math.isfinite(home[1]):
+                self.home = home
+                if self.modes.mode is VehicleMode.RTL:     # on to the new home
+                    self.manager.set_goal(home[0], home[1], self._item_radius_m)
         elif isinstance(cmd, MissionSetCurrent):
             item = self.mission.set_current(cmd.seq)
             if item is not None:      # (an unknown item changes nothing; the link refused it already)

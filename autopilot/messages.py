@@ -197,7 +197,18 @@ class MissionSetCurrent:
     seq: int
 
 
-GcsCommand = ArmCommand | SetModeCommand | GoalCommand | MissionCommand | MissionSetCurrent
+@dataclass(frozen=True)
+class SetHomeCommand:
+    """Move home, RTL's goal (MAV_CMD_DO_SET_HOME): to (x_m, y_m) in the local frame, or, with `current`,
+    to the vessel's estimated position now."""
+
+    t_ns: int
+    x_m: float = float("nan")
+    y_m: float = float("nan")
+    current: bool = False
+
+
+GcsCommand = ArmCommand | SetModeCommand | GoalCommand | MissionCommand | MissionSetCurrent | SetHomeCommand
 
 
 class Severity(enum.IntEnum):

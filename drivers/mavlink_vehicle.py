@@ -24,13 +24,14 @@ from autopilot.messages import (
     GcsCommand,
     GoalCommand,
     LinkStats,
+    SetHomeCommand,
     SetModeCommand,
     Severity,
     Telemetry,
     VehicleMode,
 )
 from drivers.mavlink_core import MavEndpoint
-from drivers.mavlink_mission import MissionServer
+from drivers.mavlink_mission import GLOBAL_FRAMES, MissionServer
 from drivers.mavlink_nav import (
     GeoOrigin,
 )
@@ -313,6 +314,8 @@ class MavlinkVehicleLink:
                 return
             self._commands.append(SetModeCommand(t_ns, VehicleMode(mode)))
             self._ack(m, accepted)
+        elif cmd == mavlink2.MAV_CMD_DO_SET_HOME:
+            self._set_home(m, t_ns, p1 == 1.0, m.param5, m.param6)
         elif cmd == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             self._commands.append(SetModeCommand(t_ns, VehicleMode.RTL))     # as SET_MODE RTL; the loop may refuse
             self._ack(m, accepted)
@@ -332,7 +335,25 @@ class MavlinkVehicleLink:
         else:
             self._ack(m, mavlink2.MAV_RESULT_UNSUPPORTED)
 
+    def _set_home(self, m: Any, t_ns: int, current: bool, lat_deg: float, lon_deg: float) -> None:
+        """MAV_CMD_DO_SET_HOME: param1 1 = here, else the latitude and longitude given (degrees)."""
+        if current:
+            self._commands.append(SetHomeCommand(t_ns, current=True))
+        elif math.isfinite(lat_deg) and math.isfinite(lon_deg) and -90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0:
+            x, y = self.options.origin.to_local(lat_deg, lon_deg)
+            self._commands.append(SetHomeCommand(t_ns, x, y))
+        else:
+            self._ack(m, mavlink2.MAV_RESULT_DENIED)
+            return
+        self._ack(m, mavlink2.MAV_RESULT_ACCEPTED)
+
     def _command_int(self, m: Any, t_ns: int) -> None:
+        if m.command == mavlink2.MAV_CMD_DO_SET_HOME:
+            if m.param1 != 1.0 and m.frame not in GLOBAL_FRAMES:
+                self._ack(m, mavlink2.MAV_RESULT_UNSUPPORTED)     # a position in lat/lon only
+            else:
+                self._set_home(m, t_ns, m.param1 == 1.0, m.x * 1e-7, m.y * 1e-7)
+            return
         if m.command == mavlink2.MAV_CMD_DO_REPOSITION and m.frame in (
             mavlink2.MAV_FRAME_GLOBAL,
             mavlink2.MAV_FRAME_GLOBAL_INT,

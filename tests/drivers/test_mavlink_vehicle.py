@@ -9,7 +9,7 @@ from _drv_helpers import ORIGIN, free_udp_port, wait_until
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.clock import MonotonicClock, SimClock
-from autopilot.messages import GoalCommand, MissionCommand, SetModeCommand, Telemetry, VehicleMode
+from autopilot.messages import GoalCommand, MissionCommand, SetHomeCommand, SetModeCommand, Telemetry, VehicleMode
 from drivers.mavlink_core import MavEndpoint, SafeMAVLink, UdpTransport
 from drivers.mavlink_nav import GeoOrigin, odometry_to_nav, quaternion_from_yaw
 from drivers.mavlink_vehicle import MavlinkVehicleLink, VehicleOptions
@@ -120,6 +120,30 @@ def test_home_position_is_sent_when_it_changes_and_on_request(h: Harness) -> Non
     out = h.out()
     assert [m.get_type() for m in out if m.get_type() in ("HOME_POSITION", "COMMAND_ACK")] == \
         ["HOME_POSITION", "COMMAND_ACK"] and out[-1].result == mavlink2.MAV_RESULT_ACCEPTED
+
+
+def test_set_home_here_or_at_a_position_and_refused_when_bad(h: Harness) -> None:
+    """MAV_CMD_DO_SET_HOME: param1 1 is "here" (the loop takes its estimate); else lat/lon, in COMMAND_LONG as
+    degrees and in COMMAND_INT as degE7 of a global frame; an impossible latitude is DENIED."""
+    h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_DO_SET_HOME, 0, 1, 0, 0, 0, 0, 0, 0))
+    lat, lon = ORIGIN.to_latlon(12.0, -3.0)
+    h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, 0, lat, lon, 0))
+    lat7, lon7 = ORIGIN.to_e7(-4.0, 5.0)
+    h.send(h.gcs.command_int_encode(1, 1, mavlink2.MAV_FRAME_GLOBAL_INT, mavlink2.MAV_CMD_DO_SET_HOME, 0, 0,
+                                    0, 0, 0, 0, lat7, lon7, 0))
+    here, at, at_int = h.veh.poll()
+    assert here == SetHomeCommand(here.t_ns, current=True)
+    # COMMAND_LONG carries float32 degrees: 4e-6 deg, about 0.4 m, at 42 deg north (COMMAND_INT is exact)
+    assert (at.x_m, at.y_m, at.current) == (pytest.approx(12.0, abs=0.5), pytest.approx(-3.0, abs=0.5), False)
+    assert (at_int.x_m, at_int.y_m) == (pytest.approx(-4.0, abs=0.02), pytest.approx(5.0, abs=0.02))
+    assert [a.result for a in h.out("COMMAND_ACK")] == [mavlink2.MAV_RESULT_ACCEPTED] * 3
+    h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, 0, 95.0, 0.0, 0))
+    h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, 0, math.nan, 0.0, 0))
+    h.send(h.gcs.command_int_encode(1, 1, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_CMD_DO_SET_HOME, 0, 0,
+                                    0, 0, 0, 0, 10, 10, 0))
+    assert h.veh.poll() == []
+    assert [a.result for a in h.out("COMMAND_ACK")] == [mavlink2.MAV_RESULT_DENIED, mavlink2.MAV_RESULT_DENIED,
+                                                        mavlink2.MAV_RESULT_UNSUPPORTED]
 
 
 def test_autopilot_capabilities_are_reported(h: Harness) -> None:

@@ -6,7 +6,15 @@ from __future__ import annotations
 
 import math
 
-from autopilot.messages import ArmCommand, GcsCommand, GoalCommand, MissionCommand, MissionItem, SetModeCommand
+from autopilot.messages import (
+    ArmCommand,
+    GcsCommand,
+    GoalCommand,
+    MissionCommand,
+    MissionItem,
+    SetHomeCommand,
+    SetModeCommand,
+)
 from autopilot.messages import VehicleMode as M
 from hil_sim.lockstep import ARM_S, GOAL_S, Mission, MissionResult, run_mission
 
@@ -70,3 +78,21 @@ def test_a_fly_to_during_rtl_switches_to_guided_and_flies_there() -> None:
     assert res.reached_goal and not res.collided
     assert "RTL->GUIDED: ground station: fly-to during RTL" in res.modes
     assert res.modes[-1] == "GUIDED->HOLD: plan complete: goal reached"
+
+
+def test_set_home_moves_rtls_goal() -> None:
+    """DO_SET_HOME to a position (here 1 m north of the start), then RTL: the vessel holds there.  "Here"
+    (`current`) takes the estimate of the cycle before: telemetry reports it as home from then on."""
+    got: dict[str, Mission] = {}
+    res = _fly([(GOAL_S, GoalCommand(0, *GOAL)), (GOAL_S, SetModeCommand(0, M.AUTO)), (5.0, SetHomeCommand(0, 1.0, 0.0)),
+                (12.0, SetModeCommand(0, M.RTL))], 70.0, stop_at_goal=False, got=got)
+    assert not res.collided and res.modes[-1] == "RTL->HOLD: RTL complete: home reached", res.modes
+    x, y, _ = res.end_pose
+    assert math.hypot(x - 1.0, y) <= 0.2 + 0.1
+    assert (got["m"].gcs.telemetry[-1].home_x_m, got["m"].gcs.telemetry[-1].home_y_m) == (1.0, 0.0)
+    got = {}
+    _fly([(GOAL_S, GoalCommand(0, *GOAL)), (GOAL_S, SetModeCommand(0, M.AUTO)), (9.0, SetHomeCommand(0, current=True))],
+         10.0, stop_at_goal=False, got=got)
+    tel = got["m"].gcs.telemetry
+    at = next(t for t in tel if t.t_ns >= 9.0e9)
+    assert math.hypot(tel[-1].home_x_m - at.x_m, tel[-1].home_y_m - at.y_m) < 0.02 and tel[-1].home_x_m > 0.2
