@@ -20,7 +20,7 @@ import pytest
 from _drv_helpers import ORIGIN, free_udp_port
 
 from autopilot.clock import MonotonicClock
-from autopilot.messages import ArmCommand, MissionCommand, Telemetry, VehicleMode
+from autopilot.messages import ArmCommand, MissionCommand, SetModeCommand, Telemetry, VehicleMode
 from drivers.mavlink_core import MavEndpoint, Signing, UdpTransport, passphrase_key
 from drivers.mavlink_vehicle import MavlinkVehicleLink, VehicleOptions
 
@@ -115,6 +115,10 @@ def test_mavproxy_detects_the_vessel_uploads_a_mission_and_arms(tmp_path: Path) 
         assert out.wait(r"Received 1 parameters", 10.0), "\n".join(out.lines)  # after its MAVFTP try times out
         say("param show CRUISE_SPD")
         assert out.wait(r"CRUISE_SPD\s+1\.5", 5.0), "\n".join(out.lines)
+        say("rtl")                  # MAVProxy's RTL: whatever it sends must be the RTL mode request
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end and not any(isinstance(c, SetModeCommand) for c in got):
+            time.sleep(0.05)
     finally:
         proc.stdin.close()
         try:
@@ -129,6 +133,7 @@ def test_mavproxy_detects_the_vessel_uploads_a_mission_and_arms(tmp_path: Path) 
     xs = [(round(i.x_m, 2), round(i.y_m, 2)) for i in missions[0].items]
     assert xs == [(0.0, 0.0), (11.13, 0.0), (11.13, 16.45)]
     assert [c.arm for c in got if isinstance(c, ArmCommand)] == [True]
+    assert [c.mode for c in got if isinstance(c, SetModeCommand)] == [VehicleMode.RTL], got
     assert veh.stats().rejected.get("unsupported_message", 0) == 0
 
 
