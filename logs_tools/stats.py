@@ -134,7 +134,7 @@ class ZStats:
             "z_mean": self.sum / self.n if self.n else None,
             "z_sd": sd if self.n else None,
             "coverage": [{"nominal": c, "observed": _share(int(k), self.n)} for c, k in zip(COVERAGE_LEVELS, self.cover)],
-            "quantiles": [{"p": p, "predicted_z": float(norm.ppf(p)), "observed_z": _num(self.quantile(p))}
+            "quantiles": [{"p": p, "predicted_z": float(norm.ppf(p)), "observed_z": finite_or_none(self.quantile(p))}
                           for p in QUANTILE_LEVELS],
             "pit_histogram": [int(v) for v in self.pit],
         }
@@ -144,7 +144,8 @@ def _share(k: int, n: int) -> float | None:
     return k / n if n else None
 
 
-def _num(v: float) -> float | None:
+def finite_or_none(v: float) -> float | None:
+    """v, or None for NaN and infinity (JSON has neither)."""
     return v if math.isfinite(v) else None
 
 

@@ -12,13 +12,14 @@ import math
 from collections import Counter
 from typing import Any
 
+from logs_tools.stats import finite_or_none
 from logs_tools.world_meta import plan_goal
 
 SECURITY_REJECTS = ("unsigned", "bad_signature", "replay", "stale_stream")
 ESTIMATOR_COUNTS = ("accepted", "rejected", "forced", "too_old")
 
-__all__ = ["ESTIMATOR_COUNTS", "SECURITY_REJECTS", "PlanRequests", "as_float", "estimator_section", "finite_or_none",
-           "links_section", "rounded"]
+__all__ = ["ESTIMATOR_COUNTS", "SECURITY_REJECTS", "PlanRequests", "as_float", "estimator_section", "links_section",
+           "rounded"]
 
 
 def rounded(v: float | None, nd: int = 6) -> float | None:
@@ -29,10 +30,6 @@ def rounded(v: float | None, nd: int = 6) -> float | None:
 def as_float(v: Any) -> float:
     """A JSON number, NaN for null."""
     return math.nan if v is None else float(v)
-
-
-def finite_or_none(v: float) -> float | None:
-    return v if math.isfinite(v) else None
 
 
 class PlanRequests:
