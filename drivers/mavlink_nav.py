@@ -122,11 +122,16 @@ def odometry_to_nav(m: Any, t_ns: int) -> NavState:
     )
 
 
+def valid_latlon(lat_deg: float, lon_deg: float) -> bool:
+    """A latitude and longitude a point on Earth can have (degrees; NaN and infinity are not)."""
+    return -90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0
+
+
 def gps_input_to_fix(m: Any, origin: GeoOrigin, t_ns: int) -> GnssFix:
     if m.fix_type < 2:
         raise NavReject("no_fix")
     lat, lon = m.lat * 1e-7, m.lon * 1e-7
-    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+    if not valid_latlon(lat, lon):
         raise NavReject("range")
     x, y = origin.to_local(lat, lon)
     sd = float(m.horiz_accuracy) if m.horiz_accuracy > 0 else float("nan")

@@ -32,9 +32,7 @@ from autopilot.messages import (
 )
 from drivers.mavlink_core import MavEndpoint
 from drivers.mavlink_mission import GLOBAL_FRAMES, MissionServer
-from drivers.mavlink_nav import (
-    GeoOrigin,
-)
+from drivers.mavlink_nav import GeoOrigin, valid_latlon
 from drivers.mavlink_state import MavlinkStateSource  # re-exported: it usually shares this endpoint
 from planner.geometry import wrap_pi
 
@@ -339,7 +337,7 @@ class MavlinkVehicleLink:
         """MAV_CMD_DO_SET_HOME: param1 1 = here, else the latitude and longitude given (degrees)."""
         if current:
             self._commands.append(SetHomeCommand(t_ns, current=True))
-        elif math.isfinite(lat_deg) and math.isfinite(lon_deg) and -90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0:
+        elif valid_latlon(lat_deg, lon_deg):
             x, y = self.options.origin.to_local(lat_deg, lon_deg)
             self._commands.append(SetHomeCommand(t_ns, x, y))
         else:
