@@ -96,7 +96,7 @@ class GcsCommands:
             if home is not None and math.isfinite(home[0]) and math.isfinite(home[1]):
                 self.home = home
                 if self.modes.mode is VehicleMode.RTL:     # on to the new home
-                    self.manager.set_goal(home[0], home[1], self._item_radius_m)
+                    self._goal_home()
         elif isinstance(cmd, MissionSetCurrent):
             item = self.mission.set_current(cmd.seq)
             if item is not None:      # (an unknown item changes nothing; the link refused it already)
@@ -122,7 +122,7 @@ class GcsCommands:
                 g = self.manager.world.goal
                 self._interrupted = (g.x_m, g.y_m, g.radius_m) if self.manager.goal_set else None
             self._after_rtl = True
-            self.manager.set_goal(self.home[0], self.home[1], self._item_radius_m)
+            self._goal_home()
             self._new_goal()
         elif self._after_rtl and mode is not VehicleMode.HOLD:     # RTL, or the HOLD it ended in, is left
             self._after_rtl = False
@@ -134,6 +134,10 @@ class GcsCommands:
             else:
                 self.manager.goal_set = False
             self._new_goal()
+
+    def _goal_home(self) -> None:
+        """RTL's goal: home, in a circle of the start-up goal's radius."""
+        self.manager.set_goal(self.home[0], self.home[1], self._item_radius_m)
 
     def fly_to(self, item: MissionItem, t_ns: int) -> None:
         """A mission item as the goal: its acceptance radius, or the start-up goal's radius where it gives none.

@@ -198,6 +198,11 @@ class Autopilot:
         self.scheduler.run(until_ns=until_ns, stop=stop)
 
     # --- inputs --------------------------------------------------------------------------------
+    def _last_position(self) -> tuple[float, float] | None:
+        """The estimated position (x_m, y_m) of the last control cycle (a command's "here"), None if unknown."""
+        s = self.last.state if self.last is not None else None
+        return (s.x_m, s.y_m) if s is not None and math.isfinite(s.x_m) else None
+
     def _estimate(self, t_ns: int) -> NavState | None:
         est = self.estimator
         # the readings since the last cycle, each fused at its own time (the filter predicted up to it first;
@@ -256,10 +261,11 @@ class Autopilot:
         est = self.estimator
         fresh = est.last_input_ns is not None and t_ns - est.last_input_ns <= round(self.cfg.failsafe.stale_state_s * 1e9)
         checks = {"state_fresh": fresh, "no_failsafe": not (self.decision and self.decision.active)}
-        prev = self.last.state if self.last is not None else None
-        position = (prev.x_m, prev.y_m) if prev is not None and math.isfinite(prev.x_m) else None
-        for cmd in self.gcs.poll():
-            self.commands.command(cmd, t_ns, checks, position)
+        cmds = self.gcs.poll()
+        if cmds:
+            position = self._last_position()
+            for cmd in cmds:
+                self.commands.command(cmd, t_ns, checks, position)
         nav = self._estimate(t_ns)
         d = self.monitor.update(t_ns, self._conditions(t_ns, nav))
         self._record_failsafe(t_ns, d)

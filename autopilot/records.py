@@ -281,9 +281,9 @@ TOPIC_PLAN = "/riskpilot/plan"
 TOPIC_MODE = "/riskpilot/mode"
 TOPIC_FAILSAFE = "/riskpilot/failsafe"
 TOPIC_MISSION = "/riskpilot/mission"
+TOPIC_ESTIMATOR = "/riskpilot/estimator"    # EstimatorStats, written with the link counters
 # one LinkStats topic per port (autopilot.ports), written with the loop health and once more at stop: the
 # counters run from when the link opened, so the last message of each topic is the whole run's
-TOPIC_ESTIMATOR = "/riskpilot/estimator"    # EstimatorStats, written with the link counters
 TOPIC_LINKS = {"gcs": "/riskpilot/link/gcs", "thruster": "/riskpilot/link/thruster", "state": "/riskpilot/link/state"}
 
 TOPICS: dict[str, type] = {
