@@ -225,8 +225,12 @@ def test_real_time_50_hz_on_monotonic_clock_keeps_its_rate() -> None:
     assert 28 <= len(log) <= 31
     h = sched.health()
     periods = np.diff(log)
-    assert abs(float(np.mean(periods)) - 20 * MS) < 1 * MS  # absolute deadlines: no drift
-    assert h.jitter_p99_ns < 15 * MS  # loose: shared CI machine
+    # absolute deadlines: no drift.  The median period, not the mean: one late wake-up of a loaded shared
+    # machine moves the mean but not the median; a scheduler that slept a period after each tick (relative
+    # deadlines) would show its per-tick overhead in every period.  The jitter figures themselves (p99 of 30
+    # ticks is their maximum) belong to bench/bench_loop.py, which prints them against the 5-ms target.
+    assert abs(float(np.median(periods)) - 20 * MS) < 0.5 * MS
+    assert abs(float(log[-1] - log[0]) - (len(log) - 1) * 20 * MS) < 20 * MS
     assert h.misses <= 2
     print(f"real-time 50 Hz: jitter p50 {h.jitter_p50_ns / 1e3:.0f} us, p99 {h.jitter_p99_ns / 1e3:.0f} us, "
           f"max {h.jitter_max_ns / 1e3:.0f} us, misses {h.misses}")
