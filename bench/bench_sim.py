@@ -10,6 +10,8 @@ simple speed/heading hold.  Prints the factor (target >= 300x real time) and the
 also the factor on this process's CPU time, which is the honest figure on a shared, loaded machine
 (the wall figure is what an unloaded core gives only when the two agree).
 The full autopilot-in-the-loop factor is measured by the lockstep bench, not here.
+Also prints the cost of one wave-force evaluation of a 200-component irregular sea (target < 30 us: at
+200 Hz that is 0.6 % of a core per vessel).
 """
 
 from __future__ import annotations
@@ -22,8 +24,10 @@ from typing import Any
 
 from autopilot.clock import MonotonicClock
 from autopilot.config import load_vessel
+from hil_sim.sea import irregular_sea
 from hil_sim.sim_config import parse_sim
 from hil_sim.vessel_sim import VesselSim
+from hil_sim.waves import BoxHull, WaveDisturbance
 
 REPO = Path(__file__).resolve().parent.parent
 SEAS: dict[str, dict[str, Any]] = {
@@ -59,6 +63,18 @@ def run(sea: str, sim_s: float) -> dict[str, float]:
             "us_per_step": wall / sim.steps * 1e6, "steps": sim.steps, "outputs": outputs}
 
 
+def wave_force_cost_s(repeats: int = 5, steps: int = 2000) -> float:
+    """Best-of-`repeats` cost of one WaveDisturbance.forces call, 200-component JONSWAP sea (s)."""
+    dist = WaveDisturbance(irregular_sea(0.03, 0.6, seed=1), BoxHull.from_vessel(load_vessel(None), 0.05))
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for k in range(steps):
+            dist.forces(k * 10_000_000, 0.1, 0.2, 0.3)
+        best = min(best, (time.perf_counter() - t0) / steps)
+    return best
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sim-s", type=float, default=3600.0, help="simulated seconds per case")
@@ -72,6 +88,9 @@ def main() -> int:
               f"{r['factor']:.0f}x real time (target >= 300x) [CPU time {r['cpu_s']:.2f} s: {r['cpu_factor']:.0f}x]; "
               f"{r['steps']:.0f} steps at 200 Hz, "
               f"{r['us_per_step']:.2f} us/step, {r['outputs']:.0f} outputs", flush=True)
+    w = wave_force_cost_s()
+    print(f"wave forces, 200-component irregular sea: {w * 1e6:.1f} us per evaluation (best of 5 x 2000; "
+          f"target < 30 us) {'PASS' if w < 30e-6 else 'FAIL'}")
     return 0
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -272,14 +271,3 @@ def test_current_is_going_to_and_rotates_into_the_body_frame() -> None:
     assert (float(u), float(v)) == pytest.approx((0.0, 0.1), abs=1e-15)
     calm = CalmWater(cur)
     assert calm.current_ne_mps(0) == cur.ne_mps() and calm.extra_forces(0, np.zeros((3, 2)), np.zeros(3)).shape == (3, 3)
-
-
-def test_one_vessel_step_costs_well_under_30_us() -> None:
-    dist = WaveDisturbance(irregular_sea(0.03, 0.6, seed=1), HULL)       # 200 components
-    best = math.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for k in range(2000):
-            dist.forces(k * 10_000_000, 0.1, 0.2, 0.3)
-        best = min(best, (time.perf_counter() - t0) / 2000)
-    assert best < 30e-6, f"{best * 1e6:.1f} us per step"
