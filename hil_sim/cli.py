@@ -12,6 +12,7 @@ import numpy as np
 
 from autopilot.arg_types import path_text, positive_int
 from autopilot.arg_types import seed as seed_arg
+from autopilot.output_dir import prepare_output_dir
 from autopilot.scenario_args import add_start_goal_options, load_scenario_for
 from planner.errors import RiskpilotError
 from planner.plan import Plan, parse_plan
@@ -90,12 +91,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     cfg = load_vessel(args.vessel)
     out = Path(args.out)
-    try:    # before the Monte Carlo runs (minutes at the default --runs), not after them
-        if out.exists() and not out.is_dir():
-            raise RiskpilotError(f"--out {out}: is a file; give a directory for dt_obs.toml and the report")
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise RiskpilotError(f"--out {out}: cannot create the directory ({exc.strerror})") from None
+    # before the Monte Carlo runs (minutes at the default --runs), not after them
+    prepare_output_dir(out, f"--out {out}", "dt_obs.toml and the report are written there", RiskpilotError)
     trims = TrimLibrary(cfg)
     results = []
     for case in canonical_cases(trims):

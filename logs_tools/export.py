@@ -15,6 +15,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from autopilot.output_dir import prepare_output_dir
 from logs_tools.logfile import LogError, LogFile
 from logs_tools.progress import Progress
 
@@ -87,12 +88,7 @@ def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = Fals
     missing = [t for t in wanted if t not in have]
     if missing:
         raise LogError(f"{log.path}: has no topic {', '.join(missing)} (topics: {', '.join(sorted(have))})")
-    if out.exists() and not out.is_dir():   # (mkdir's EEXIST said only 'File exists')
-        raise LogError(f"{out}: exists and is not a directory (one CSV file per topic is written into it)")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise LogError(f"{out}: cannot create the output directory ({exc.strerror})") from None
+    prepare_output_dir(out, str(out), "one CSV file per topic is written into it", LogError)
     cols: dict[str, list[Column]] = {}
     for t in wanted:
         sch = log.schema_json(t)

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.output_dir import prepare_output_dir
 from logs_tools.logfile import LogError, LogFile
 from logs_tools.progress import Progress
 from logs_tools.world_meta import plan_goal
@@ -234,13 +235,7 @@ PLOTS = (("map.png", "map"), ("tracking_error.png", "tracking"), ("thruster.png"
 
 def plot_all(log: LogFile, out: Path, world: Any = None, progress: bool = False) -> list[Path]:
     """Write the four PNGs into `out` (created if needed); returns their paths."""
-    if out.exists() and not out.is_dir():   # (mkdir's EEXIST said only 'File exists')
-        raise LogError(f"{out}: exists and is not a directory (the plots are written into it)")
-    created = not out.exists()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise LogError(f"{out}: cannot create the output directory ({exc.strerror})") from None
+    created = prepare_output_dir(out, str(out), "the plots are written into it", LogError)
     try:
         ser = load_series(log, world, progress)
     except BaseException:

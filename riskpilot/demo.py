@@ -26,6 +26,7 @@ from typing import Any
 
 from autopilot.arg_types import path_text, positive_seconds
 from autopilot.arg_types import seed as seed_arg
+from autopilot.output_dir import prepare_output_dir
 from autopilot.schemas import json_safe
 from planner.errors import RiskpilotError
 
@@ -194,12 +195,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise RiskpilotError("--timeout is for --realtime only: the lockstep demo runs on a simulated clock and "
                              "ends at the goal or at its own time limit (three times the straight-line time plus 60 s)")
     out = Path(args.out)
-    if out.exists() and not out.is_dir():   # (mkdir's EEXIST said only 'File exists')
-        raise RiskpilotError(f"--out {out}: exists and is not a directory (the demo writes its log and report there)")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise RiskpilotError(f"--out {out}: cannot create the directory ({exc.strerror})") from None
+    prepare_output_dir(out, f"--out {out}", "the demo writes its log and report there", RiskpilotError)
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:

@@ -53,6 +53,7 @@ from autopilot.blas_threads import limit_blas_threads
 from autopilot.clock import MonotonicClock, WallClock
 from autopilot.estimator import StateEstimator
 from autopilot.loop import Autopilot, AutopilotConfig
+from autopilot.output_dir import prepare_output_dir
 from autopilot.recorder import Recorder
 from autopilot.replan import ProcessReplanner
 from autopilot.sdnotify import Notifier
@@ -78,14 +79,7 @@ def drivers_summary(cfg: ServiceConfig) -> str:
 
 def check_log_dir(path: Path) -> Path:
     """Create the log directory if needed; one ConfigError if it cannot be used."""
-    if path.exists() and not path.is_dir():   # (before mkdir, whose EEXIST said only 'File exists')
-        raise ConfigError(f"log directory {path}: exists and is not a directory")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"log directory {path}: cannot create it ({exc.strerror})") from None
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise ConfigError(f"log directory {path}: not writable by this user")
+    prepare_output_dir(path, f"log directory {path}", "the MCAP logs are written there", ConfigError)
     return path
 
 

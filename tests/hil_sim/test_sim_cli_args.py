@@ -114,7 +114,7 @@ def test_calibrate_refuses_an_out_that_is_a_file_before_flying(tmp_path: Path, c
 
     monkeypatch.setattr(hil_sim.calibrate, "run_case", no_flying)
     (tmp_path / "report").write_text("x")
-    for out, fragment in ((tmp_path / "report", "is a file; give a directory"),
+    for out, fragment in ((tmp_path / "report", "exists and is not a directory"),
                           (tmp_path / "report" / "sub", "cannot create the directory")):
         assert main(["calibrate", "--runs", "1", "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
