@@ -10,6 +10,7 @@ indexes.  A chunk cut in the middle is lost whole: it is compressed as one unit.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import struct
 from dataclasses import dataclass
@@ -131,7 +132,7 @@ def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[s
     with the arguments swapped), or when either cannot be opened."""
     src, dst = Path(broken_path), Path(fixed_path)
     size = check_mcap_start(src, RecoverError, "MCAP file")
-    if dst.exists() and dst.resolve() == src.resolve():
+    if dst.exists() and (dst.resolve() == src.resolve() or os.path.samefile(dst, src)):   # (also a hard link)
         raise RecoverError(f"{dst}: the recovered file must not overwrite the broken one")
     if dst.exists() and not overwrite:
         raise RecoverError(f"{dst}: already exists; give a new file name for the recovered log, or --force to "
@@ -141,16 +142,24 @@ def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[s
         fin = src.open("rb")
     except OSError as exc:
         raise RecoverError(f"{exc.filename}: cannot be opened ({exc.strerror})") from None
+    existed = dst.exists()
     try:
         fout = dst.open("wb")
     except OSError as exc:
         fin.close()
         raise RecoverError(f"{exc.filename}: cannot be opened ({exc.strerror})") from None
-    with fin, fout:
-        copier = _Copier(fout, compression)
-        scan = _salvage(fin, copier, size)
-        copier.start()
-        copier.w.finish()  # type: ignore[no-untyped-call]
+    try:
+        with fin, fout:
+            copier = _Copier(fout, compression)
+            scan = _salvage(fin, copier, size)
+            copier.start()
+            copier.w.finish()  # type: ignore[no-untyped-call]
+    except OSError as exc:      # a full disk, a file size limit: no half-written log that looks recovered
+        if not existed:
+            with contextlib.suppress(OSError):
+                dst.unlink()
+        raise RecoverError(f"{dst}: cannot write the recovered log ({exc.strerror}); the broken file is "
+                           "unchanged") from None
     if scan.complete:
         scan.salvaged = size
     return _report(src, dst, size, copier, scan)

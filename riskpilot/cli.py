@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from collections.abc import Sequence
 
@@ -41,6 +42,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except OSError as exc:
+        if exc.errno not in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+            raise
+        # (e.g. standard output on a full disk: a user's situation, not a bug)
+        print(f"riskpilot: error: cannot write the output ({exc.strerror})", file=sys.stderr)
+        return 2
     return int(rc or 0)
 
 

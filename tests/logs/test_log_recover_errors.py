@@ -206,3 +206,40 @@ def test_an_output_directory_that_is_a_file_says_so(sub: str, mission: synth.Tru
     assert main(SUBCOMMANDS[sub](str(mission.path), str(plain))) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"riskpilot: error: {plain}: exists and is not a directory" in err[0], err
+
+
+def test_a_hard_link_to_the_broken_log_is_not_overwritten(mission: synth.Truth, tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """The same-file check compared resolved paths: a hard link passed it, and --force wrote the recovered log
+    over the broken one (0 messages, its data gone)."""
+    data = mission.path.read_bytes()
+    broken, link = tmp_path / "broken.mcap", tmp_path / "link.mcap"
+    broken.write_bytes(data[: len(data) // 2])
+    link.hardlink_to(broken)
+    assert main(["recover", str(broken), str(link), "--force"]) == 2
+    assert "must not overwrite the broken one" in capsys.readouterr().err
+    assert broken.read_bytes() == data[: len(data) // 2]
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+def test_a_full_disk_is_one_sentence_and_the_broken_log_is_unchanged(mission: synth.Truth, tmp_path: Path,
+                                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    data = mission.path.read_bytes()
+    broken = tmp_path / "broken.mcap"
+    broken.write_bytes(data[: len(data) // 2])
+    assert main(["recover", str(broken), "/dev/full", "--force"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "cannot write the recovered log (No space left on device)" in err, err
+    assert broken.read_bytes() == data[: len(data) // 2]
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+def test_a_full_standard_output_is_one_sentence(mission: synth.Truth) -> None:
+    import subprocess
+    import sys
+
+    with open("/dev/full", "w") as full:
+        proc = subprocess.run([sys.executable, "-m", "riskpilot", "log", "summary", str(mission.path)], stdout=full,
+                              stderr=subprocess.PIPE, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.strip() == \
+        "riskpilot: error: cannot write the output (No space left on device)", proc.stderr
