@@ -155,6 +155,12 @@ class PlanExecutor:
             self._hold_pose = None
         self.index = -1
 
+    def hold_here(self) -> None:
+        """Hold at the estimated pose of the next step, whatever hold point was latched before: on arming the
+        vessel holds where it is, not where it was disarmed (it may have drifted, or been carried, since)."""
+        self._hold_pose = None
+        self.index = -1
+
     def offer(self, pending: PendingPlan) -> None:
         """Queue a plan for adoption at its point (replacing any earlier pending plan)."""
         self.pending = pending

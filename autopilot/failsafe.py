@@ -156,6 +156,12 @@ class FailsafeMonitor:
         self._started = False
         self.raised_count: dict[str, int] = dict.fromkeys(policy.causes, 0)
         self.history: deque[FailsafeDecision] = deque(maxlen=256)  # decisions that changed the active set
+        self._withdrawn: set[str] = set()
+
+    def withdraw(self, causes: Iterable[str]) -> None:
+        """At the next update, clear these causes at once (no clear debounce) if their condition is false then:
+        the loop withdraws a planner failure when the operator asks again (ReplanManager.retry)."""
+        self._withdrawn.update(causes)
 
     @property
     def active(self) -> frozenset[str]:
@@ -178,9 +184,10 @@ class FailsafeMonitor:
                 st.active = True
                 raised.add(cause)
                 self.raised_count[cause] += 1
-            elif not raw and st.active and held >= rule.clear_debounce_ns:
+            elif not raw and st.active and (held >= rule.clear_debounce_ns or cause in self._withdrawn):
                 st.active = False
                 cleared.add(cause)
+        self._withdrawn.clear()
         self._started = True
         active = self.active
         action, reasons = decide(self.policy, active)

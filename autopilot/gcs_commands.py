@@ -54,21 +54,35 @@ class GcsCommands:
         self.home = home_xy                     # RTL's goal: where the vessel was armed (m, m)
         self._interrupted: tuple[float, float, float] | None = None   # the goal RTL replaced (None: no goal)
         self._after_rtl = False                 # RTL replaced the goal, and nothing has replaced it since
+        modes.guards[VehicleMode.AUTO] = self._auto_guard
+
+    def _auto_guard(self) -> str | None:
+        """Why AUTO cannot be entered now (ArduPilot: "No Mission. Can't set AUTO."), or None."""
+        if self.manager.goal_set or (self.mission.active and self.mission.current is not None):
+            return None
+        if self._after_rtl and (self._interrupted is not None or self.mission.current is not None):
+            return None
+        return "no mission item or goal to fly (upload a mission or send a fly-to first)"
 
     def command(self, cmd: GcsCommand, t_ns: int, checks: dict[str, bool],
-                position: tuple[float, float] | None = None) -> None:
+                position: tuple[float, float] | None = None) -> str | None:
         """Apply one command received at t_ns; `checks` are the arming checks (ModeManager.arm), `position` the
-        vessel's estimated position (x_m, y_m; None: unknown), which becomes home when it arms."""
+        vessel's estimated position (x_m, y_m; None: unknown), which becomes home when it arms.  Returns why an
+        arming, mode or set-home request was refused (one sentence for the ground station), or None."""
         if isinstance(cmd, ArmCommand):
             if cmd.arm:
                 was = self.modes.armed
-                self.modes.arm("ground station", t_ns, checks, force=cmd.force, source="gcs")
-                if self.modes.armed and not was and position is not None:
-                    self.home = position
+                if not self.modes.arm("ground station", t_ns, checks, force=cmd.force, source="gcs"):
+                    return self.modes.last_refusal
+                if self.modes.armed and not was:
+                    self.executor.hold_here()        # hold where it is now, not where it was disarmed
+                    if position is not None:
+                        self.home = position
             else:
                 self.modes.disarm("ground station", t_ns, source="gcs")
+                self.manager.retry()                 # a planner failure is not carried over to the next arming
         elif isinstance(cmd, SetModeCommand):
-            self._set_mode(cmd.mode, "ground station", t_ns)
+            return self._set_mode(cmd.mode, "ground station", t_ns)
         elif isinstance(cmd, GoalCommand):
             if self.modes.mode is VehicleMode.RTL:    # a fly-to ends RTL (ArduPilot: GUIDED)
                 self._set_mode(VehicleMode.GUIDED, "ground station: fly-to during RTL", t_ns)
@@ -93,15 +107,17 @@ class GcsCommands:
                     self.modes.request(VehicleMode.HOLD, "mission cleared", t_ns, source="mission")
         elif isinstance(cmd, SetHomeCommand):
             home = position if cmd.current else (cmd.x_m, cmd.y_m)
-            if home is not None and math.isfinite(home[0]) and math.isfinite(home[1]):
-                self.home = home
-                if self.modes.mode is VehicleMode.RTL:     # on to the new home
-                    self._goal_home()
+            if home is None or not (math.isfinite(home[0]) and math.isfinite(home[1])):
+                return "SET_HOME refused: the vessel's position is not known yet"
+            self.home = home
+            if self.modes.mode is VehicleMode.RTL:     # on to the new home
+                self._goal_home()
         elif isinstance(cmd, MissionSetCurrent):
             item = self.mission.set_current(cmd.seq)
             if item is not None:      # (an unknown item changes nothing; the link refused it already)
                 self.fly_to(item, t_ns)
                 self._new_item_goal()
+        return None
 
     def _new_goal(self) -> None:
         self.goal_reached = False
@@ -112,11 +128,16 @@ class GcsCommands:
         if self.modes.mode is not VehicleMode.RTL:
             self._new_goal()
 
-    def _set_mode(self, mode: VehicleMode, reason: str, t_ns: int) -> None:
-        """A mode request; entering RTL sets home as the goal, leaving it restores what RTL interrupted."""
+    def _set_mode(self, mode: VehicleMode, reason: str, t_ns: int) -> str | None:
+        """A mode request (returns why it was refused, or None); entering RTL sets home as the goal, leaving it
+        restores what RTL interrupted.  Asking to fly is also the operator's retry after a planner failure."""
         before = self.modes.mode
-        if not self.modes.request(mode, reason, t_ns, source="gcs") or self.modes.mode is before:
-            return
+        if not self.modes.request(mode, reason, t_ns, source="gcs"):
+            return self.modes.last_refusal
+        if mode is not VehicleMode.HOLD:
+            self.manager.retry()
+        if self.modes.mode is before:
+            return None
         if mode is VehicleMode.RTL:
             if not self._after_rtl:
                 g = self.manager.world.goal
@@ -134,6 +155,7 @@ class GcsCommands:
             else:
                 self.manager.goal_set = False
             self._new_goal()
+        return None
 
     def _goal_home(self) -> None:
         """RTL's goal: home, in a circle of the start-up goal's radius."""

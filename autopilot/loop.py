@@ -49,6 +49,7 @@ from autopilot.records import (
     TOPIC_FAILSAFE,
     TOPIC_LINKS,
     TOPIC_MODE,
+    TOPIC_MODE_REFUSAL,
     TOPIC_PLAN,
     TOPICS,
     ControlCycle,
@@ -57,6 +58,7 @@ from autopilot.records import (
     EstimatorStats,
     FailsafeEvent,
     ModeChange,
+    ModeRefusalRecord,
     ReferenceState,
 )
 from autopilot.replan import Replanner
@@ -137,6 +139,7 @@ class Autopilot:
         self.last: ControlCycle | None = None
         self._force = (0.0, 0.0)
         self._modes_seen = len(self.modes.history)
+        self._refusals_seen = len(self.modes.refusals)
         self._last_nav_t: int | None = None
         self._period_ns = self.cfg.loop.period_ns
         self._expected_ns: int | None = None
@@ -225,7 +228,7 @@ class Autopilot:
     def _conditions(self, t_ns: int, nav: NavState | None) -> dict[str, bool]:
         fs = self.cfg.failsafe
         status = self.thruster.status()
-        conds = link_conditions(fs, t_ns, self.estimator.last_input_ns, self.gcs.stats().last_rx_ns,
+        conds = link_conditions(fs, t_ns, self.estimator.last_input_ns, self.gcs.stats().liveness_ns,
                                 None if status is None else status.t_ns)
         conds["thruster_fault"] = status is not None and status.fault != ThrusterFault.OK
         conds.update(self.manager.conditions)
@@ -265,7 +268,11 @@ class Autopilot:
         if cmds:
             position = self._last_position()
             for cmd in cmds:
-                self.commands.command(cmd, t_ns, checks, position)
+                refused = self.commands.command(cmd, t_ns, checks, position)
+                self.gcs.command_result(cmd, refused)
+            if self.manager.withdrawn:
+                self.monitor.withdraw(self.manager.withdrawn)
+                self.manager.withdrawn.clear()
         nav = self._estimate(t_ns)
         d = self.monitor.update(t_ns, self._conditions(t_ns, nav))
         self._record_failsafe(t_ns, d)
@@ -331,13 +338,18 @@ class Autopilot:
         for mc in hist[self._modes_seen:]:
             self._write(TOPIC_MODE, ModeChange(mc.t_ns, mc.old.name, mc.new.name, mc.reason, mc.new_armed))
         self._modes_seen = len(hist)
+        refusals = self.modes.refusals
+        for mr in refusals[self._refusals_seen:]:
+            self._write(TOPIC_MODE_REFUSAL, ModeRefusalRecord(mr.t_ns, mr.requested, mr.refused_because, mr.reason,
+                                                              self.modes.mode.name, self.modes.armed, mr.source))
+        self._refusals_seen = len(refusals)
         if nav is not None:
             cov = () if nav.covariance is None else tuple(float(v) for v in np.asarray(nav.covariance)[_UPPER])
             state = EstimatedState(nav.x_m, nav.y_m, nav.heading_rad, nav.u_mps, nav.v_mps, nav.r_radps, cov)
         else:
             state = EstimatedState(*(math.nan,) * 6)
         last_in = self.estimator.last_input_ns
-        gcs_rx = self.gcs.stats().last_rx_ns
+        gcs_rx = self.gcs.stats().liveness_ns
         band = self.executor.band()
         m = tr.maneuver
         off = band is not None and self.executor.off_band(tr.e, self.cfg.loop.band_k_sigma)

@@ -265,7 +265,10 @@ class Telemetry:
 class LinkStats:
     """Counters of one link since it was opened; `rejected` counts by reason, e.g. "checksum".
 
-    `last_rx_ns` is when the last valid message arrived (None: never); feed it to the failsafes.
+    `last_rx_ns` is when the last valid message arrived (None: never); `last_heartbeat_ns` when the peer's last
+    heartbeat did (None: none seen yet, or a link without heartbeats).  The failsafes take the heartbeat once one
+    has been seen (a ground station that keeps sending other traffic after its heartbeat stopped is lost), else
+    any valid message.
     """
 
     t_ns: int
@@ -274,6 +277,12 @@ class LinkStats:
     rejected: Mapping[str, int] = field(default_factory=dict, metadata={"unit": "1"})
     bus_errors: int = field(default=0, metadata={"unit": "1"})
     last_rx_ns: int | None = None
+    last_heartbeat_ns: int | None = None
+
+    @property
+    def liveness_ns(self) -> int | None:
+        """What the link-lost failsafes time out on (see the class doc)."""
+        return self.last_heartbeat_ns if self.last_heartbeat_ns is not None else self.last_rx_ns
 
     @property
     def rejected_total(self) -> int:

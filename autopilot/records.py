@@ -229,6 +229,19 @@ class ModeChange:
 
 
 @dataclass(frozen=True)
+class ModeRefusalRecord:
+    """A refused arming or mode request (autopilot.modes.ModeRefusal), with the mode and arming it left unchanged."""
+
+    t_ns: int
+    requested: str          # a mode name, "ARM" or "DISARM"
+    refused_because: str
+    reason: str             # the request's own reason ("ground station", "mission", ...)
+    mode: str
+    armed: bool = False
+    source: str = ""
+
+
+@dataclass(frozen=True)
 class FailsafeEvent:
     """The active failsafe causes or the action changed."""
 
@@ -279,6 +292,7 @@ class EstimatorStats:
 TOPIC_CYCLE = "/riskpilot/cycle"
 TOPIC_PLAN = "/riskpilot/plan"
 TOPIC_MODE = "/riskpilot/mode"
+TOPIC_MODE_REFUSAL = "/riskpilot/mode_refusal"
 TOPIC_FAILSAFE = "/riskpilot/failsafe"
 TOPIC_MISSION = "/riskpilot/mission"
 TOPIC_ESTIMATOR = "/riskpilot/estimator"    # EstimatorStats, written with the link counters
@@ -290,6 +304,7 @@ TOPICS: dict[str, type] = {
     TOPIC_CYCLE: ControlCycle,
     TOPIC_PLAN: PlanEvent,
     TOPIC_MODE: ModeChange,
+    TOPIC_MODE_REFUSAL: ModeRefusalRecord,
     TOPIC_FAILSAFE: FailsafeEvent,
     TOPIC_MISSION: MissionEvent,
 }

@@ -144,6 +144,18 @@ class ReplanManager:
         self.last_code = ""
         self.adopted_p_hit = math.nan
         self.refused = 0
+        self.withdrawn: set[str] = set()   # conditions retry() cleared: the loop withdraws them from the failsafes
+
+    def retry(self) -> None:
+        """Forget that the planner failed or timed out: a new goal, the operator's request to fly, or a disarm
+        starts afresh.  Without this a goal the planner cannot reach held planner_failed until a plan succeeded,
+        and a plan is asked for only while flying, which that failsafe's HOLD prevented: every later mode request
+        and arming (its pre-arm check) was refused until the service restarted."""
+        for c in ("planner_failed", "planner_timeout"):
+            if self.conditions[c]:
+                self.conditions[c] = False
+                self.withdrawn.add(c)
+                self._last_request_ns = None    # the next request is a first try, not a retry after a failure
 
     # --- inputs ------------------------------------------------------------------------------
     def set_goal(self, x_m: float, y_m: float, radius_m: float | None = None) -> None:
@@ -152,6 +164,7 @@ class ReplanManager:
         r = self.world.goal.radius_m if radius_m is None else radius_m
         self.world = _with_goal(self.world, Goal(x_m, y_m, r))
         self.goal_set = True
+        self.retry()
         self.want(PlanReason.NEW_GOAL)
 
     def set_world(self, world: World) -> None:

@@ -238,39 +238,39 @@ class MavEndpoint:
         self.counters.on_tx()
         return True
 
-    def feed(self, data: bytes, t_ns: int) -> None:
-        """Parse bytes and dispatch every message (the rx thread calls this; tests and benches may too)."""
+    def feed(self, data: bytes, t_ns: int) -> int:
+        """Parse bytes and dispatch every message (the rx thread calls this; tests and benches may too); returns
+        how many valid messages were dispatched."""
         try:
             msgs = self.mav.parse_buffer(data) or []
         except Exception as exc:  # the generated parser raising is a bug to count, not to die of
             self.last_exception = exc
             self.counters.reject("parse_error")
             self._reset_parser()
-            return
+            return 0
         if self.transport.datagrams and self.mav.buf_len() > 0:
             self.counters.reject("truncated")  # MAVLink packets never span UDP datagrams
             self._reset_parser()
-        for m in msgs:
-            self._dispatch(m, t_ns)
+        return sum(self._dispatch(m, t_ns) for m in msgs)
 
     def _reset_parser(self) -> None:
         self.mav.buf = bytearray()
         self.mav.buf_index = 0
         self.mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
 
-    def _dispatch(self, m: Any, t_ns: int) -> None:
+    def _dispatch(self, m: Any, t_ns: int) -> bool:
         mid = m.get_msgId()
         if mid == mavlink2.MAVLINK_MSG_ID_BAD_DATA:
             reason = bad_data_reason(str(getattr(m, "reason", "")))
             if reason:
                 self.counters.reject(reason)
-            return
+            return False
         if isinstance(m, mavlink2.MAVLink_unknown):
             self.counters.reject("unknown_msgid")
-            return
+            return False
         if m.get_srcSystem() == self.system_id and m.get_srcComponent() == self.component_id:
             self.counters.reject("own_echo")
-            return
+            return False
         self.counters.on_rx(t_ns)
         for h in self._handlers:
             try:
@@ -278,6 +278,7 @@ class MavEndpoint:
             except Exception as exc:
                 self.last_exception = exc
                 self.counters.reject("handler_error")
+        return True
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -291,8 +292,8 @@ class MavEndpoint:
                 self._stop.wait(self._tick_s)
                 data = b""
             t_ns = self.clock.now_ns()
-            if data:
-                self.feed(data, t_ns)
+            if data and self.feed(data, t_ns):
+                self.transport.confirm_sender()     # (udpin: only a valid message's sender is replied to)
             for tick in self._tickers:
                 try:
                     tick(t_ns)

@@ -19,13 +19,18 @@ class Transport(Protocol):
 
     def read(self, timeout_s: float) -> bytes: ...
 
+    def confirm_sender(self) -> None:
+        """The last read carried a valid message: its sender may be replied to (udpin; else nothing)."""
+        ...
+
     def write(self, buf: bytes) -> None: ...
 
     def close(self) -> None: ...
 
 
 class UdpTransport:
-    """udpin: bind HOST:PORT and reply to every peer heard from; udpout: send to HOST:PORT."""
+    """udpin: bind HOST:PORT and reply to every peer a valid MAVLink message came from (the last MAX_UDP_PEERS;
+    a datagram that is not one, e.g. a port scan's junk, registers nothing); udpout: send to HOST:PORT."""
 
     datagrams = True
 
@@ -39,6 +44,7 @@ class UdpTransport:
                 self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
                 self.sock.bind((host, port))
                 self.peers: list[tuple[str, int]] = []
+                self._sender: tuple[str, int] | None = None   # of the last datagram read
             else:
                 self.sock.bind(("127.0.0.1" if host.startswith("127.") else "", 0))
                 self.peers = [(socket.gethostbyname(host), port)]
@@ -59,10 +65,18 @@ class UdpTransport:
             data, addr = self.sock.recvfrom(65535)
         except (BlockingIOError, ConnectionRefusedError):
             return b""
-        if self.mode == "udpin" and addr not in self.peers:
-            self.peers.append(addr)
-            del self.peers[:-MAX_UDP_PEERS]
+        if self.mode == "udpin":
+            self._sender = addr
         return data
+
+    def confirm_sender(self) -> None:
+        addr = self._sender if self.mode == "udpin" else None
+        if addr is None:
+            return
+        if addr in self.peers:
+            self.peers.remove(addr)      # the most recently heard is evicted last
+        self.peers.append(addr)
+        del self.peers[:-MAX_UDP_PEERS]
 
     def write(self, buf: bytes) -> None:
         for addr in self.peers:
@@ -91,6 +105,9 @@ class FdTransport:
             return os.read(self.fd, 4096)
         except (BlockingIOError, InterruptedError):
             return b""
+
+    def confirm_sender(self) -> None:
+        """A byte stream has one peer."""
 
     def write(self, buf: bytes) -> None:
         view = memoryview(buf)

@@ -2,14 +2,20 @@
 
 Heartbeat: MAV_TYPE_SURFACE_BOAT + MAV_AUTOPILOT_GENERIC, custom_mode = VehicleMode (ArduPilot
 Rover numbers), SAFETY_ARMED in base_mode; with SYS_STATUS at the same rate, sent from the
-endpoint's rx thread so a GCS sees the link even before the loop runs. Commands are acknowledged
-on receipt (ACCEPTED = valid and queued for the loop); the loop's decision shows in the next
-heartbeat and in STATUSTEXT.
+endpoint's rx thread so a GCS sees the link even before the loop runs.
+
+Acknowledgements: a request the loop may refuse (arm/disarm, DO_SET_MODE, NAV_RETURN_TO_LAUNCH,
+DO_SET_HOME, and the SET_MODE message, whose ack carries its message id 11 as ArduPilot's does) is
+answered when the loop has decided (`command_result`, within a control cycle): ACCEPTED when it was
+carried out, FAILED with a STATUSTEXT warning saying why when it was refused ("AUTO refused: AUTO needs
+the vessel armed").  A malformed request is DENIED at once; other commands are acknowledged on receipt
+(ACCEPTED = valid and queued for the loop).
 """
 
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 import threading
 from collections.abc import Mapping
@@ -40,6 +46,7 @@ FORCE_ARM_MAGIC = 21196
 SECURITY_REJECTS = frozenset({"unsigned", "bad_signature", "replay", "stale_stream"})
 REJECT_REPORT_PERIOD_NS = 10_000_000_000
 STATUSTEXT_LEN = 50
+MAX_AWAITING = 64       # requests waiting for the loop's decision (a loop that stopped deciding loses the oldest)
 POSITION_IGNORE_XY = 0b11  # type_mask bits: x, y ignored
 YAW_IGNORE = 1 << 10
 CAPABILITIES = (
@@ -102,6 +109,8 @@ class MavlinkVehicleLink:
         self._t0_ns = clock.now_ns()
         self._commands: collections.deque[GcsCommand] = collections.deque(maxlen=1000)
         self._lock = threading.Lock()
+        # id(command) -> (command, the acknowledged command id, requester system, component): see the module doc
+        self._awaiting: dict[int, tuple[GcsCommand, int, int, int]] = {}
         self.mode = VehicleMode.HOLD
         self.armed = False
         self._last: Telemetry | None = None
@@ -124,6 +133,26 @@ class MavlinkVehicleLink:
         while self._commands:
             out.append(self._commands.popleft())
         return out
+
+    def command_result(self, command: GcsCommand, refused: str | None) -> None:
+        """The loop's decision on `command`: the deferred COMMAND_ACK (module doc), and a refusal as STATUSTEXT."""
+        with self._lock:
+            waiting = self._awaiting.pop(id(command), None)
+        if waiting is not None and waiting[0] is command:
+            _cmd, mav_cmd, sysid, compid = waiting
+            result = mavlink2.MAV_RESULT_ACCEPTED if refused is None else mavlink2.MAV_RESULT_FAILED
+            self.ep.send(self.ep.mav.command_ack_encode(mav_cmd, result, 255, 0, sysid, compid))
+        if refused is not None:
+            self.send_status_text(refused, Severity.WARNING)
+
+    def _queue_for_decision(self, m: Any, command: GcsCommand, mav_cmd: int | None = None) -> None:
+        """Queue `command` for the loop, its COMMAND_ACK (for `mav_cmd`, default m.command) sent by command_result."""
+        with self._lock:
+            if len(self._awaiting) >= MAX_AWAITING:
+                self._awaiting.pop(next(iter(self._awaiting)))
+            self._awaiting[id(command)] = (command, m.command if mav_cmd is None else mav_cmd,
+                                           m.get_srcSystem(), m.get_srcComponent())
+        self._commands.append(command)
 
     def send_telemetry(self, tel: Telemetry) -> None:
         ep, mav = self.ep, self.ep.mav
@@ -196,7 +225,8 @@ class MavlinkVehicleLink:
             self.ep.send(self.ep.mav.statustext_encode(int(severity), chunk, self._text_id, i))
 
     def stats(self) -> LinkStats:
-        return self.ep.stats()
+        """The endpoint's counters, with the ground station's last heartbeat (the gcs_lost failsafe's input)."""
+        return dataclasses.replace(self.ep.stats(), last_heartbeat_ns=self.gcs_last_heartbeat_ns)
 
     def close(self) -> None:
         if self._own:
@@ -280,7 +310,8 @@ class MavlinkVehicleLink:
             self._command_int(m, t_ns)
         elif kind == "SET_MODE":
             if m.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and m.custom_mode in VehicleMode._value2member_map_:
-                self._commands.append(SetModeCommand(t_ns, VehicleMode(m.custom_mode)))
+                self._queue_for_decision(m, SetModeCommand(t_ns, VehicleMode(m.custom_mode)),
+                                         mavlink2.MAVLINK_MSG_ID_SET_MODE)
             else:
                 self.ep.counters.reject("bad_mode")
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
@@ -300,8 +331,7 @@ class MavlinkVehicleLink:
             if p1 not in (0.0, 1.0):
                 self._ack(m, denied)
                 return
-            self._commands.append(ArmCommand(t_ns, arm=p1 == 1.0, force=p2 == FORCE_ARM_MAGIC))
-            self._ack(m, accepted)
+            self._queue_for_decision(m, ArmCommand(t_ns, arm=p1 == 1.0, force=p2 == FORCE_ARM_MAGIC))
         elif cmd == mavlink2.MAV_CMD_DO_SET_MODE:
             mode = _as_int(p2)
             if (
@@ -310,13 +340,11 @@ class MavlinkVehicleLink:
             ):
                 self._ack(m, denied)
                 return
-            self._commands.append(SetModeCommand(t_ns, VehicleMode(mode)))
-            self._ack(m, accepted)
+            self._queue_for_decision(m, SetModeCommand(t_ns, VehicleMode(mode)))
         elif cmd == mavlink2.MAV_CMD_DO_SET_HOME:
             self._set_home(m, t_ns, p1 == 1.0, m.param5, m.param6)
         elif cmd == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            self._commands.append(SetModeCommand(t_ns, VehicleMode.RTL))     # as SET_MODE RTL; the loop may refuse
-            self._ack(m, accepted)
+            self._queue_for_decision(m, SetModeCommand(t_ns, VehicleMode.RTL))     # as SET_MODE RTL
         elif cmd == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
             self._ack(m, accepted if self.mission.set_current(_as_int(p1), t_ns) else denied)
         elif cmd == mavlink2.MAV_CMD_GET_HOME_POSITION or (
@@ -336,14 +364,12 @@ class MavlinkVehicleLink:
     def _set_home(self, m: Any, t_ns: int, current: bool, lat_deg: float, lon_deg: float) -> None:
         """MAV_CMD_DO_SET_HOME: param1 1 = here, else the latitude and longitude given (degrees)."""
         if current:
-            self._commands.append(SetHomeCommand(t_ns, current=True))
+            self._queue_for_decision(m, SetHomeCommand(t_ns, current=True))
         elif valid_latlon(lat_deg, lon_deg):
             x, y = self.options.origin.to_local(lat_deg, lon_deg)
-            self._commands.append(SetHomeCommand(t_ns, x, y))
+            self._queue_for_decision(m, SetHomeCommand(t_ns, x, y))
         else:
             self._ack(m, mavlink2.MAV_RESULT_DENIED)
-            return
-        self._ack(m, mavlink2.MAV_RESULT_ACCEPTED)
 
     def _command_int(self, m: Any, t_ns: int) -> None:
         if m.command == mavlink2.MAV_CMD_DO_SET_HOME:
@@ -358,7 +384,7 @@ class MavlinkVehicleLink:
             mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT,
             mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
         ):
-            if not (-90e7 <= m.x <= 90e7 and -180e7 <= m.y <= 180e7):
+            if not valid_latlon(m.x * 1e-7, m.y * 1e-7):
                 self._ack(m, mavlink2.MAV_RESULT_DENIED)
                 return
             x, y = self.options.origin.to_local(m.x * 1e-7, m.y * 1e-7)

@@ -147,6 +147,7 @@ class ScriptedGcs:
     lost_from_s: float = math.inf
     telemetry: list[Telemetry] = field(default_factory=list)
     keep_telemetry: int = 0
+    refusals: list[tuple[GcsCommand, str]] = field(default_factory=list)   # what the loop refused, and why
     _i: int = 0
     _rx: int = 0
     _tx: int = 0
@@ -173,6 +174,11 @@ class ScriptedGcs:
         if self.keep_telemetry:
             self.telemetry.append(telemetry)
             del self.telemetry[:-self.keep_telemetry]
+
+    def command_result(self, command: GcsCommand, refused: str | None) -> None:
+        """Kept in `refusals` (command, why) when the loop refused a scripted command."""
+        if refused is not None:
+            self.refusals.append((command, refused))
 
     def stats(self) -> LinkStats:
         return LinkStats(self.clock.now_ns(), self._tx, self._rx, {}, 0, self._last_rx)

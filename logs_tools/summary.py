@@ -14,7 +14,15 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.records import TOPIC_CYCLE, TOPIC_ESTIMATOR, TOPIC_FAILSAFE, TOPIC_MISSION, TOPIC_MODE, TOPIC_PLAN
+from autopilot.records import (
+    TOPIC_CYCLE,
+    TOPIC_ESTIMATOR,
+    TOPIC_FAILSAFE,
+    TOPIC_MISSION,
+    TOPIC_MODE,
+    TOPIC_MODE_REFUSAL,
+    TOPIC_PLAN,
+)
 from logs_tools.logfile import LogFile
 from logs_tools.progress import Progress
 from logs_tools.stats import LogHistogram, ZStats
@@ -81,6 +89,8 @@ class Summariser:
         self.failsafe_events: list[dict[str, Any]] = []
         self.mission_events: list[dict[str, Any]] = []
         self.n_mode_changes = self.n_failsafe_events = self.n_mission_events = 0
+        self.refusals: list[dict[str, Any]] = []
+        self.n_refusals = 0
         self.goal_reached_reason = False
         self.links: dict[str, dict[str, Any]] = {}
         self.health: dict[str, Any] | None = None
@@ -214,6 +224,14 @@ class Summariser:
             self.mode_changes.append({"t_s": _r(self._rel(d["t_ns"])), "old": d["old"], "new": d["new"],
                                       "armed": d.get("armed"), "reason": d.get("reason", "")})
 
+    def refusal(self, d: dict[str, Any]) -> None:
+        """A refused arming or mode request (autopilot.records.ModeRefusalRecord)."""
+        self.n_refusals += 1
+        if len(self.refusals) < self.max_events:
+            self.refusals.append({"t_s": _r(self._rel(d["t_ns"])), "requested": d.get("requested", ""),
+                                  "because": d.get("refused_because", ""), "mode": d.get("mode", ""),
+                                  "source": d.get("source", "")})
+
     def mission(self, d: dict[str, Any]) -> None:
         """A step of an uploaded mission (autopilot.records.MissionEvent)."""
         self.n_mission_events += 1
@@ -248,7 +266,8 @@ class Summariser:
                          for name, h in self.track.items()},
             "bands": {k: z.bands() for k, z in zip(ERR_KEYS, self.z)},
             "modes": {"cycles_by_mode": dict(self.modes), "changes": self.mode_changes,
-                      "changes_total": self.n_mode_changes},
+                      "changes_total": self.n_mode_changes, "refusals": self.refusals,
+                      "refusals_total": self.n_refusals},
             "failsafes": {"events": self.failsafe_events, "events_total": self.n_failsafe_events},
             "loop": self._loop(span),
             "thruster": {"mean_abs_thrust_n": _r(self.thrust.mean), "max_abs_thrust_n": _r(self.thrust.max),
@@ -321,7 +340,8 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None,
     links = set(log.topics_with_schema("LinkStats"))
     health = set(log.topics_with_schema("LoopHealth"))
     rec = set(log.topics_with_schema("RecorderStatus"))
-    wanted = [t for t in topics if t in (CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC, MISSION_TOPIC,
+    wanted = [t for t in topics if t in (CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, TOPIC_MODE_REFUSAL, FAILSAFE_TOPIC,
+                                         MISSION_TOPIC,
                                          ESTIMATOR_TOPIC)
               or t in links | health | rec]
     tr = log.time_range_ns()
@@ -338,6 +358,8 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None,
             s.plan(d)
         elif topic == MODE_TOPIC:
             s.mode(d)
+        elif topic == TOPIC_MODE_REFUSAL:
+            s.refusal(d)
         elif topic == FAILSAFE_TOPIC:
             s.failsafe(d)
         elif topic == MISSION_TOPIC:

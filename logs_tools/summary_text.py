@@ -98,6 +98,11 @@ def _modes_and_failsafes(s: dict[str, Any], max_list: int) -> list[str]:
     for c in s["modes"]["changes"][:max_list]:
         out.append(f"  t {_n(c['t_s'], '{:7.2f}')} s  {c['old']} -> {c['new']}{' (armed)' if c['armed'] else ''}: "
                    f"{c['reason']}")
+    refusals = s["modes"].get("refusals", [])
+    if refusals:
+        out.append(f"refused requests: {s['modes'].get('refusals_total', len(refusals))}")
+        for r in refusals[:max_list]:
+            out.append(f"  t {_n(r['t_s'], '{:7.2f}')} s  {r['requested']} refused in {r['mode']}: {r['because']}")
     fse = s["failsafes"]
     out.append(f"failsafes: {fse['events_total']} events")
     for f in fse["events"][:max_list]:

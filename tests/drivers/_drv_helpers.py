@@ -177,6 +177,38 @@ def mavlink_thruster_rig(signed: bool) -> ThrusterRig:
     return ThrusterRig(link, clock, echo.stop, [dev.close, echo.stop, link.close])
 
 
+class LoopStandIn:
+    """What the onboard loop does with a GroundStationLink's commands, for driver tests without a loop: a thread
+    polls the link every 5 ms, keeps each command in `commands` and answers it with command_result (`refuse(cmd)`:
+    why it is refused, or None to carry it out).  Arming and mode requests are acknowledged only then."""
+
+    def __init__(self, link: Any, refuse: Callable[[Any], str | None] | None = None) -> None:
+        self.link = link
+        self.refuse = refuse or (lambda cmd: None)
+        self.commands: list[Any] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="loop-stand-in", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.005):
+            for cmd in self.link.poll():
+                with self._lock:
+                    self.commands.append(cmd)
+                self.link.command_result(cmd, self.refuse(cmd))
+
+    def take(self) -> list[Any]:
+        """The commands seen since the last take."""
+        with self._lock:
+            out, self.commands = self.commands, []
+        return out
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+
+
 @dataclass
 class VehicleRig:
     """A vehicle link (GroundStationLink) + state source on one side, a scripted GCS/nav peer on the other."""
@@ -187,6 +219,13 @@ class VehicleRig:
     nav_peer: MavlinkPeer
     clock: MonotonicClock
     teardown: list[Callable[[], None]] = field(default_factory=list)
+    loop: LoopStandIn | None = None
+
+    def decide(self, refuse: Callable[[Any], str | None] | None = None) -> LoopStandIn:
+        """Answer the vehicle's commands as the loop would (LoopStandIn), until close."""
+        self.loop = LoopStandIn(self.vehicle, refuse)
+        self.teardown.append(self.loop.stop)      # (close runs it first)
+        return self.loop
 
     def close(self) -> None:
         for fn in reversed(self.teardown):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import socket
 
 import pytest
-from _drv_helpers import LIMITS, free_udp_port, wait_until
+from _drv_helpers import LIMITS, LoopStandIn, free_udp_port, wait_until
 
 from autopilot.clock import MonotonicClock
 from autopilot.ports import GroundStationLink, StateSource, ThrusterLink
@@ -67,7 +67,11 @@ def test_signed_gcs_link_and_nav_link_from_the_config(tmp_path) -> None:
     try:
         assert gcs.ep.signed and nav.ep.signed and nav.ep is not gcs.ep
         assert peer.wait_vehicle() is not None
-        assert peer.arm(True) == mavlink2.MAV_RESULT_ACCEPTED
+        loop = LoopStandIn(gcs)
+        try:
+            assert peer.arm(True) == mavlink2.MAV_RESULT_ACCEPTED
+        finally:
+            loop.stop()
         nav_peer.send_odometry(1.0, 2.0, 0.3)
         assert wait_until(nav.latest) is not None
         assert gcs.stats().rejected_total == 0 and nav.stats().rejected_total == 0

@@ -28,7 +28,8 @@ ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
 
 def _poll_until(rig: VehicleRig, n: int = 1, timeout_s: float = 2.0) -> list:
     got: list = []
-    wait_until(lambda: got.extend(rig.vehicle.poll()) or len(got) >= n, timeout_s)
+    take = rig.loop.take if rig.loop is not None else rig.vehicle.poll
+    wait_until(lambda: got.extend(take()) or len(got) >= n, timeout_s)
     return got
 
 
@@ -53,6 +54,7 @@ def test_heartbeat_is_a_surface_boat_carrying_mode_and_armed(vehicle: VehicleRig
 
 
 def test_arm_disarm_are_acknowledged_and_queued(vehicle: VehicleRig) -> None:
+    vehicle.decide()
     assert vehicle.peer.arm(True) == ACCEPTED
     assert vehicle.peer.arm(False) == ACCEPTED
     assert vehicle.peer.arm(True, force=True) == ACCEPTED
@@ -62,10 +64,30 @@ def test_arm_disarm_are_acknowledged_and_queued(vehicle: VehicleRig) -> None:
 
 
 def test_mode_change_is_acknowledged_and_bad_modes_denied(vehicle: VehicleRig) -> None:
+    vehicle.decide()
     assert vehicle.peer.set_mode(VehicleMode.GUIDED) == ACCEPTED
     assert vehicle.peer.set_mode(77) == mavlink2.MAV_RESULT_DENIED
     cmds = _poll_until(vehicle, 1)
     assert cmds == [SetModeCommand(cmds[0].t_ns, VehicleMode.GUIDED)]
+
+
+def test_a_request_the_loop_refuses_is_failed_with_its_reason_as_status_text(vehicle: VehicleRig) -> None:
+    """ACCEPTED on receipt told a ground station that a refused AUTO or ARM had been carried out (MAVLink: ACCEPTED
+    means executed; ArduPilot answers FAILED with "PreArm: ..." text); nothing said why."""
+    vehicle.decide(lambda cmd: "AUTO refused: AUTO needs the vessel armed"
+                   if isinstance(cmd, SetModeCommand) and cmd.mode is VehicleMode.AUTO else None)
+    assert vehicle.peer.set_mode(VehicleMode.AUTO) == mavlink2.MAV_RESULT_FAILED
+    texts = wait_until(lambda: [m.text for m in vehicle.peer.received("STATUSTEXT") if "AUTO refused" in m.text])
+    assert texts == ["AUTO refused: AUTO needs the vessel armed"]
+    assert vehicle.peer.set_mode(VehicleMode.HOLD) == ACCEPTED
+    assert vehicle.peer.arm(True) == ACCEPTED
+
+
+def test_a_request_nobody_decides_on_is_not_acknowledged(vehicle: VehicleRig) -> None:
+    """Without a loop deciding (stalled or not started) an arming request gets no ack: the GCS retries or says
+    the vehicle did not answer, rather than showing a command as done."""
+    assert vehicle.peer.command_long(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], timeout_s=0.5) is None
+    assert [type(c) for c in vehicle.vehicle.poll()] == [ArmCommand]
 
 
 def test_unknown_command_is_unsupported(vehicle: VehicleRig) -> None:
@@ -211,3 +233,33 @@ def test_raw_sensors_are_drained_in_order(nav_rig: VehicleRig) -> None:
     assert got[0].horizontal_sd_m == 0.5
     assert got[1].heading_rad == pytest.approx(1.25) and got[2].r_radps == pytest.approx(-0.1)
     assert nav_rig.source.sensors() == []
+
+
+def test_udpin_replies_only_to_senders_of_valid_mavlink() -> None:
+    """Any datagram, one junk byte, made its sender a reply peer (8 at most, oldest evicted): junk from 8 sockets
+    pushed the real ground station out and halved its telemetry."""
+    import socket
+
+    from autopilot.clock import MonotonicClock
+    from drivers.mavlink_core import MavEndpoint, UdpTransport
+    from drivers.mavlink_gcs import MavlinkPeer
+
+    clock = MonotonicClock()
+    tr = UdpTransport("udpin", "127.0.0.1", 0)
+    ep = MavEndpoint(tr, clock, 1, 1, "veh")
+    ep.start()
+    junk = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(3)]
+    gcs_ep = MavEndpoint(UdpTransport("udpout", "127.0.0.1", tr.local_port), clock, 255, 190, "gcs")
+    gcs_ep.start()
+    try:
+        for s in junk:
+            s.sendto(b"x", ("127.0.0.1", tr.local_port))
+        wait_until(lambda: ep.stats().rejected_total >= 3 or None)
+        assert tr.peers == []
+        MavlinkPeer(gcs_ep, clock).heartbeat()
+        assert wait_until(lambda: tr.peers or None) == [("127.0.0.1", gcs_ep.transport.local_port)]
+    finally:
+        for s in junk:
+            s.close()
+        gcs_ep.close()
+        ep.close()

@@ -45,6 +45,13 @@ class Harness:
     def send(self, msg) -> None:
         self.ep.feed(msg.pack(self.gcs), self.clock.now_ns())
 
+    def decide(self, refuse=None) -> list:
+        """What the loop does: take the queued commands and answer each (refuse(cmd): why not, or None)."""
+        cmds = self.veh.poll()
+        for c in cmds:
+            self.veh.command_result(c, None if refuse is None else refuse(c))
+        return cmds
+
     def out(self, kind: str | None = None) -> list:
         msgs = []
         for pkt in self.tr.out:
@@ -74,6 +81,8 @@ def test_commands_for_another_system_are_ignored_and_counted(h: Harness) -> None
     assert h.out("COMMAND_ACK") == [] and h.veh.poll() == []
     assert h.ep.stats().rejected == {"not_for_us": 1}
     h.send(h.gcs.command_long_encode(1, 0, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+    assert h.out("COMMAND_ACK") == []       # acknowledged when the loop has decided
+    assert len(h.decide()) == 1
     (ack,) = h.out("COMMAND_ACK")  # target_component 0 (broadcast) is for us
     assert (ack.result, ack.progress, ack.target_system, ack.target_component) == (0, 255, 255, 190)
 
@@ -98,7 +107,7 @@ def test_set_mode_message_and_reposition_command(h: Harness) -> None:
 def test_return_to_launch_command_is_the_rtl_mode(h: Harness) -> None:
     """MAV_CMD_NAV_RETURN_TO_LAUNCH (a generic ground station's RTL button) asks for RTL as SET_MODE would."""
     h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, 0, 0, 0, 0, 0))
-    (mode,) = h.veh.poll()
+    (mode,) = h.decide()
     assert mode == SetModeCommand(mode.t_ns, VehicleMode.RTL)
     assert h.out("COMMAND_ACK")[0].result == mavlink2.MAV_RESULT_ACCEPTED
 
@@ -131,7 +140,7 @@ def test_set_home_here_or_at_a_position_and_refused_when_bad(h: Harness) -> None
     lat7, lon7 = ORIGIN.to_e7(-4.0, 5.0)
     h.send(h.gcs.command_int_encode(1, 1, mavlink2.MAV_FRAME_GLOBAL_INT, mavlink2.MAV_CMD_DO_SET_HOME, 0, 0,
                                     0, 0, 0, 0, lat7, lon7, 0))
-    here, at, at_int = h.veh.poll()
+    here, at, at_int = h.decide()
     assert here == SetHomeCommand(here.t_ns, current=True)
     # COMMAND_LONG carries float32 degrees: 4e-6 deg, about 0.4 m, at 42 deg north (COMMAND_INT is exact)
     assert (at.x_m, at.y_m, at.current) == (pytest.approx(12.0, abs=0.5), pytest.approx(-3.0, abs=0.5), False)
@@ -268,11 +277,12 @@ def test_scripted_mavutil_gcs_detects_arms_and_uploads(monkeypatch: pytest.Monke
         hb = gcs.wait_heartbeat(timeout=3)
         assert hb is not None and gcs.target_system == 1 and hb.type == mavlink2.MAV_TYPE_SURFACE_BOAT
         gcs.mav.command_long_send(1, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
-        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=3)
-        assert ack is not None and ack.result == mavlink2.MAV_RESULT_ACCEPTED
         got: list = []
         wait_until(lambda: got.extend(veh.poll()) or got)
         assert got[0].arm is True
+        veh.command_result(got[0], None)             # the loop armed: now the ack
+        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=3)
+        assert ack is not None and ack.result == mavlink2.MAV_RESULT_ACCEPTED
         veh.send_telemetry(Telemetry(clock.now_ns(), 0, 0, 0, mode=VehicleMode.HOLD, armed=True))
         hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=3,
                             condition="HEARTBEAT.base_mode & 128")
@@ -332,3 +342,18 @@ def test_an_empty_parameter_table_still_answers_with_the_system_id() -> None:
     ep.feed(gcs.param_request_list_encode(7, 1).pack(gcs), 0)
     (pv,) = [m for b in tr.out for m in dec.parse_buffer(b) or [] if m.get_type() == "PARAM_VALUE"]
     assert (pv.param_id, pv.param_value, pv.param_count) == ("SYSID_THISMAV", 7.0, 1)
+
+
+def test_gcs_liveness_is_its_heartbeat_once_one_was_seen(h: Harness) -> None:
+    """gcs_lost used any traffic: a ground station whose heartbeat stopped while a script kept polling a parameter
+    was never lost (docs/onboard.md: 'no ground-station heartbeat for gcs_lost_s').  Before any heartbeat, any
+    valid message keeps the link alive (a heartbeat-less script)."""
+    h.send(h.gcs.param_request_read_encode(1, 1, b"A", -1))
+    st = h.veh.stats()
+    assert st.last_heartbeat_ns is None and st.liveness_ns == st.last_rx_ns == h.clock.now_ns()
+    h.send(h.gcs.heartbeat_encode(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+    t_hb = h.clock.now_ns()
+    h.clock.advance_ns(3_000_000_000)
+    h.send(h.gcs.param_request_read_encode(1, 1, b"A", -1))
+    st = h.veh.stats()
+    assert st.last_rx_ns == h.clock.now_ns() and st.liveness_ns == st.last_heartbeat_ns == t_hb

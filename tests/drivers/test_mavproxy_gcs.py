@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
-from _drv_helpers import ORIGIN, free_udp_port
+from _drv_helpers import ORIGIN, LoopStandIn, free_udp_port
 
 from autopilot.clock import MonotonicClock
 from autopilot.messages import ArmCommand, MissionCommand, SetModeCommand, Telemetry, VehicleMode
@@ -88,6 +88,7 @@ def test_mavproxy_detects_the_vessel_uploads_a_mission_and_arms(tmp_path: Path) 
                 got.append(cmd)
                 if isinstance(cmd, ArmCommand):
                     armed = cmd.arm
+                veh.command_result(cmd, None)       # carried out: the link acknowledges it now
             veh.send_telemetry(Telemetry(clock.now_ns(), 0.0, 0.0, 0.0, mode=VehicleMode.HOLD, armed=armed))
 
     ep.start()
@@ -145,6 +146,7 @@ def test_mavproxy_is_locked_out_until_it_signs_with_the_shared_passphrase(tmp_pa
                      signing=Signing(passphrase_key("sekrit")))
     veh = MavlinkVehicleLink(ep, clock, VehicleOptions(ORIGIN, heartbeat_period_ns=300_000_000))
     ep.start()
+    loop = None
     proc = subprocess.Popen([exe, f"--master=udpin:127.0.0.1:{port}", "--no-state", "--dialect=common",
                              "--source-system=255", "--default-modules=arm,cmdlong,misc,mode"],
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -161,6 +163,7 @@ def test_mavproxy_is_locked_out_until_it_signs_with_the_shared_passphrase(tmp_pa
         say("arm throttle")
         assert out.wait(r"COMPONENT_ARM_DISARM", 2.0) is None  # unsigned: rejected, no ACK
         assert veh.stats().rejected.get("unsigned", 0) >= 1 and veh.poll() == []
+        loop = LoopStandIn(veh)        # from here the commands are answered as the loop would
         say("module load signing")
         assert out.wait(r"Loaded module signing", 5.0)
         say("signing key sekrit")
@@ -174,6 +177,8 @@ def test_mavproxy_is_locked_out_until_it_signs_with_the_shared_passphrase(tmp_pa
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+        if loop is not None:
+            loop.stop()
         veh.close()
-    assert [c.arm for c in veh.poll() if isinstance(c, ArmCommand)] == [True]
+    assert loop is not None and [c.arm for c in loop.take() if isinstance(c, ArmCommand)] == [True]
     assert veh.stats().rejected.get("bad_signature", 0) == 0

@@ -144,3 +144,19 @@ def test_log_histogram_percentiles_within_resolution() -> None:
         exact = float(np.sort(v)[math.ceil(q / 100 * len(v)) - 1])
         assert h.percentile(q) == pytest.approx(exact, rel=1e-3)
     assert h.max == v.max() and h.rms == pytest.approx(math.sqrt(float(np.mean(v * v))))
+
+
+def test_refused_requests_are_listed_under_the_modes() -> None:
+    """/riskpilot/mode_refusal (autopilot.records.ModeRefusalRecord): what the ground station asked and was refused."""
+    from logs_tools.summary_text import _modes_and_failsafes
+
+    s = Summariser(max_events=1)
+    s.start_at(0)
+    for k, (req, why) in enumerate((("AUTO", "AUTO needs the vessel armed"), ("ARM", "pre-arm checks failed: x"))):
+        s.refusal({"t_ns": (k + 1) * 10**9, "requested": req, "refused_because": why, "reason": "ground station",
+                   "mode": "HOLD", "armed": False, "source": "gcs"})
+    m = s.result()["modes"]
+    assert m["refusals_total"] == 2 and m["refusals"] == [
+        {"t_s": 1.0, "requested": "AUTO", "because": "AUTO needs the vessel armed", "mode": "HOLD", "source": "gcs"}]
+    text = "\n".join(_modes_and_failsafes(s.result(), 5))
+    assert "refused requests: 2" in text and "AUTO refused in HOLD: AUTO needs the vessel armed" in text
