@@ -270,9 +270,9 @@ class Autopilot:
             for cmd in cmds:
                 refused = self.commands.command(cmd, t_ns, checks, position)
                 self.gcs.command_result(cmd, refused)
-            if self.manager.withdrawn:
-                self.monitor.withdraw(self.manager.withdrawn)
-                self.manager.withdrawn.clear()
+        if self.manager.withdrawn:      # (a command's, or last cycle's next mission item: ReplanManager.retry)
+            self.monitor.withdraw(self.manager.withdrawn)
+            self.manager.withdrawn.clear()
         nav = self._estimate(t_ns)
         d = self.monitor.update(t_ns, self._conditions(t_ns, nav))
         self._record_failsafe(t_ns, d)

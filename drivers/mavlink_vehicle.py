@@ -109,7 +109,8 @@ class MavlinkVehicleLink:
         self._t0_ns = clock.now_ns()
         self._commands: collections.deque[GcsCommand] = collections.deque(maxlen=1000)
         self._lock = threading.Lock()
-        # id(command) -> (command, the acknowledged command id, requester system, component): see the module doc
+        # id(command) -> (command, the acknowledged command id, requester system, component): see the module doc;
+        # the command is kept so that its id stays its own until it is answered
         self._awaiting: dict[int, tuple[GcsCommand, int, int, int]] = {}
         self.mode = VehicleMode.HOLD
         self.armed = False
@@ -138,7 +139,7 @@ class MavlinkVehicleLink:
         """The loop's decision on `command`: the deferred COMMAND_ACK (module doc), and a refusal as STATUSTEXT."""
         with self._lock:
             waiting = self._awaiting.pop(id(command), None)
-        if waiting is not None and waiting[0] is command:
+        if waiting is not None:
             _cmd, mav_cmd, sysid, compid = waiting
             result = mavlink2.MAV_RESULT_ACCEPTED if refused is None else mavlink2.MAV_RESULT_FAILED
             self.ep.send(self.ep.mav.command_ack_encode(mav_cmd, result, 255, 0, sysid, compid))

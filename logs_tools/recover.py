@@ -132,9 +132,10 @@ def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[s
     with the arguments swapped), or when either cannot be opened."""
     src, dst = Path(broken_path), Path(fixed_path)
     size = check_mcap_start(src, RecoverError, "MCAP file")
-    if dst.exists() and (dst.resolve() == src.resolve() or os.path.samefile(dst, src)):   # (also a hard link)
+    existed = dst.exists()
+    if existed and os.path.samefile(dst, src):      # the same path, a symbolic or a hard link
         raise RecoverError(f"{dst}: the recovered file must not overwrite the broken one")
-    if dst.exists() and not overwrite:
+    if existed and not overwrite:
         raise RecoverError(f"{dst}: already exists; give a new file name for the recovered log, or --force to "
                            "overwrite it")
     compression = CompressionType.ZSTD
@@ -142,7 +143,6 @@ def recover(broken_path: str | os.PathLike[str], fixed_path: str | os.PathLike[s
         fin = src.open("rb")
     except OSError as exc:
         raise RecoverError(f"{exc.filename}: cannot be opened ({exc.strerror})") from None
-    existed = dst.exists()
     try:
         fout = dst.open("wb")
     except OSError as exc:
