@@ -36,9 +36,11 @@ from autopilot.messages import (
     Telemetry,
     VehicleMode,
 )
+from drivers.mavlink_acks import PendingAcks
 from drivers.mavlink_core import MavEndpoint
 from drivers.mavlink_mission import GLOBAL_FRAMES, MissionServer
 from drivers.mavlink_nav import GeoOrigin, valid_latlon
+from drivers.mavlink_params import ParamServer
 from drivers.mavlink_state import MavlinkStateSource  # re-exported: it usually shares this endpoint
 from planner.geometry import wrap_pi
 
@@ -46,7 +48,6 @@ FORCE_ARM_MAGIC = 21196
 SECURITY_REJECTS = frozenset({"unsigned", "bad_signature", "replay", "stale_stream"})
 REJECT_REPORT_PERIOD_NS = 10_000_000_000
 STATUSTEXT_LEN = 50
-MAX_AWAITING = 64       # requests waiting for the loop's decision (a loop that stopped deciding loses the oldest)
 POSITION_IGNORE_XY = 0b11  # type_mask bits: x, y ignored
 YAW_IGNORE = 1 << 10
 CAPABILITIES = (
@@ -109,9 +110,7 @@ class MavlinkVehicleLink:
         self._t0_ns = clock.now_ns()
         self._commands: collections.deque[GcsCommand] = collections.deque(maxlen=1000)
         self._lock = threading.Lock()
-        # id(command) -> (command, the acknowledged command id, requester system, component): see the module doc;
-        # the command is kept so that its id stays its own until it is answered
-        self._awaiting: dict[int, tuple[GcsCommand, int, int, int]] = {}
+        self._acks = PendingAcks()
         self.mode = VehicleMode.HOLD
         self.armed = False
         self._last: Telemetry | None = None
@@ -122,8 +121,7 @@ class MavlinkVehicleLink:
         self._reported_rejects: dict[str, int] = {}
         self._next_reject_report_ns = 0
         self.mission = MissionServer(ep, self.options.origin, self._commands.append)
-        # a GCS keeps re-requesting an empty parameter list, so there is always at least one
-        self._params = list((self.options.params or {"SYSID_THISMAV": float(ep.system_id)}).items())
+        self.params = ParamServer(ep, self.options.params)
         ep.add_handler(self._on_message)
         ep.add_ticker(self._tick)
 
@@ -137,10 +135,9 @@ class MavlinkVehicleLink:
 
     def command_result(self, command: GcsCommand, refused: str | None) -> None:
         """The loop's decision on `command`: the deferred COMMAND_ACK (module doc), and a refusal as STATUSTEXT."""
-        with self._lock:
-            waiting = self._awaiting.pop(id(command), None)
+        waiting = self._acks.take(command)
         if waiting is not None:
-            _cmd, mav_cmd, sysid, compid = waiting
+            mav_cmd, sysid, compid = waiting
             result = mavlink2.MAV_RESULT_ACCEPTED if refused is None else mavlink2.MAV_RESULT_FAILED
             self.ep.send(self.ep.mav.command_ack_encode(mav_cmd, result, 255, 0, sysid, compid))
         if refused is not None:
@@ -148,11 +145,7 @@ class MavlinkVehicleLink:
 
     def _queue_for_decision(self, m: Any, command: GcsCommand, mav_cmd: int | None = None) -> None:
         """Queue `command` for the loop, its COMMAND_ACK (for `mav_cmd`, default m.command) sent by command_result."""
-        with self._lock:
-            if len(self._awaiting) >= MAX_AWAITING:
-                self._awaiting.pop(next(iter(self._awaiting)))
-            self._awaiting[id(command)] = (command, m.command if mav_cmd is None else mav_cmd,
-                                           m.get_srcSystem(), m.get_srcComponent())
+        self._acks.expect(m, command, mav_cmd)
         self._commands.append(command)
 
     def send_telemetry(self, tel: Telemetry) -> None:
@@ -317,8 +310,8 @@ class MavlinkVehicleLink:
                 self.ep.counters.reject("bad_mode")
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             self._position_target(m, t_ns)
-        elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
-            self._param(m)
+        elif kind in ParamServer.KINDS:
+            self.params.handle(m)
         elif not self.mission.handle(m, t_ns):
             self.ep.counters.reject("unsupported_message")
 
@@ -420,31 +413,6 @@ class MavlinkVehicleLink:
                 m.afz,
                 m.yaw,
                 m.yaw_rate,
-            )
-        )
-
-    def _param(self, m: Any) -> None:
-        kind = m.get_type()
-        n = len(self._params)
-        if kind == "PARAM_REQUEST_LIST":
-            for i in range(n):
-                self._param_value(i)
-            return
-        name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode("ascii", "replace")
-        name = name.rstrip("\x00")
-        idx = next((i for i, (k, _) in enumerate(self._params) if k == name), -1)
-        if kind == "PARAM_REQUEST_READ" and m.param_index >= 0:
-            idx = m.param_index if m.param_index < n else -1
-        if kind == "PARAM_SET":
-            self.ep.counters.reject("param_read_only")
-        if idx >= 0:
-            self._param_value(idx)  # for PARAM_SET: the unchanged value tells the GCS it was refused
-
-    def _param_value(self, i: int) -> None:
-        name, value = self._params[i]
-        self.ep.send(
-            self.ep.mav.param_value_encode(
-                name.encode()[:16], float(value), mavlink2.MAV_PARAM_TYPE_REAL32, len(self._params), i
             )
         )
 
