@@ -57,12 +57,11 @@ class GcsCommands:
         modes.guards[VehicleMode.AUTO] = self._auto_guard
 
     def _auto_guard(self) -> str | None:
-        """Why AUTO cannot be entered now (ArduPilot: "No Mission. Can't set AUTO."), or None."""
-        if self.manager.goal_set or (self.mission.active and self.mission.current is not None):
-            return None
-        if self._after_rtl and (self._interrupted is not None or self.mission.current is not None):
-            return None
-        return "no mission item or goal to fly (upload a mission or send a fly-to first)"
+        """Why AUTO cannot be entered now (ArduPilot: "No Mission. Can't set AUTO."), or None.  What AUTO would fly
+        is what _set_mode gives it: after RTL what RTL interrupted (the goal set then is home), else the goal."""
+        item = self.mission.active and self.mission.current is not None
+        goal = self._interrupted is not None if self._after_rtl else self.manager.goal_set
+        return None if item or goal else "no mission item or goal to fly (upload a mission or send a fly-to first)"
 
     def command(self, cmd: GcsCommand, t_ns: int, checks: dict[str, bool],
                 position: tuple[float, float] | None = None) -> str | None:

@@ -69,3 +69,15 @@ def test_arming_holds_where_the_vessel_is_not_where_it_was_disarmed() -> None:
     assert hold is not None and last is not None
     # latched at the estimate when it armed again (it coasted on for 12 s, disarmed, from where it stopped)
     assert math.hypot(float(hold[0]) - last.state.x_m, float(hold[1]) - last.state.y_m) < 0.05
+
+
+def test_auto_after_an_rtl_that_interrupted_nothing_is_refused() -> None:
+    """RTL sets home as the goal, so 'a goal is set' let AUTO in after an RTL that had interrupted nothing; AUTO
+    then had nothing to fly."""
+    got: dict[str, Mission] = {}
+    res = _fly([(GOAL_S, SetModeCommand(0, M.RTL)), (12.0, SetModeCommand(0, M.AUTO))], 14.0, got,
+               stop_at_goal=False)
+    assert "HOLD->RTL: ground station" in res.modes and not any(m.startswith("RTL->AUTO") for m in res.modes), \
+        res.modes
+    assert [w for _c, w in got["m"].gcs.refusals] == [
+        "AUTO refused: no mission item or goal to fly (upload a mission or send a fly-to first)"]
