@@ -225,10 +225,10 @@ class Autopilot:
             est.update_nav(nav)
         return est.state(t_ns) if est.initialized else None
 
-    def _conditions(self, t_ns: int, nav: NavState | None) -> dict[str, bool]:
+    def _conditions(self, t_ns: int, nav: NavState | None, gcs_alive_ns: int | None) -> dict[str, bool]:
         fs = self.cfg.failsafe
         status = self.thruster.status()
-        conds = link_conditions(fs, t_ns, self.estimator.last_input_ns, self.gcs.stats().liveness_ns,
+        conds = link_conditions(fs, t_ns, self.estimator.last_input_ns, gcs_alive_ns,
                                 None if status is None else status.t_ns)
         conds["thruster_fault"] = status is not None and status.fault != ThrusterFault.OK
         conds.update(self.manager.conditions)
@@ -274,7 +274,8 @@ class Autopilot:
             self.monitor.withdraw(self.manager.withdrawn)
             self.manager.withdrawn.clear()
         nav = self._estimate(t_ns)
-        d = self.monitor.update(t_ns, self._conditions(t_ns, nav))
+        gcs_alive_ns = self.gcs.stats().liveness_ns     # (one reading per cycle: the failsafe's is the one recorded)
+        d = self.monitor.update(t_ns, self._conditions(t_ns, nav, gcs_alive_ns))
         self._record_failsafe(t_ns, d)
         self.raised |= d.newly_raised
         self.decision = d
@@ -294,7 +295,7 @@ class Autopilot:
         self._force = produced_force(sent.thrust_n, sent.azimuth_rad) if (sent.enable and sent.sent) else (0.0, 0.0)
         self._cmd_thrust, self._cmd_az = sent.thrust_n, sent.azimuth_rad
         self.cycle += 1
-        self._record(t_ns, nav, tr, fx, fy, sent, d, lateness, self.clock.now_ns() - t_start)
+        self._record(t_ns, nav, tr, fx, fy, sent, d, lateness, self.clock.now_ns() - t_start, gcs_alive_ns)
 
     def _track(self, t_ns: int, nav: NavState | None, auto: bool, slow: bool = False) -> Tracking:
         ex = self.executor
@@ -330,7 +331,7 @@ class Autopilot:
                                                       tuple(sorted(d.newly_cleared)), d.action.value, d.reason))
 
     def _record(self, t_ns: int, nav: NavState | None, tr: Tracking, fx: float, fy: float, sent: object,
-                d: FailsafeDecision, lateness: int, compute: int) -> None:
+                d: FailsafeDecision, lateness: int, compute: int, gcs_rx: int | None) -> None:
         for ev in self.manager.events:
             self._write(TOPIC_PLAN, ev)
         self.manager.events.clear()
@@ -349,7 +350,6 @@ class Autopilot:
         else:
             state = EstimatedState(*(math.nan,) * 6)
         last_in = self.estimator.last_input_ns
-        gcs_rx = self.gcs.stats().liveness_ns
         band = self.executor.band()
         m = tr.maneuver
         off = band is not None and self.executor.off_band(tr.e, self.cfg.loop.band_k_sigma)
