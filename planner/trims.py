@@ -341,6 +341,18 @@ def design_trim(cfg: VesselConfig, model: VesselModel, letter: str) -> TrimDesig
     return trim
 
 
+def force_reachable(fx_n: float, fy_n: float, azimuth_limit_deg: float, reverse_thrust: bool) -> bool:
+    """Whether one azimuthing thruster (F = T [cos a, sin a], |a| <= the limit, T >= 0 unless it reverses) can
+    produce a body force in the direction of (fx_n, fy_n); a zero force always.  0.01 deg of tolerance."""
+    if math.hypot(fx_n, fy_n) < 1e-9:
+        return True
+    if azimuth_limit_deg >= 180.0:
+        return True
+    lim = math.radians(azimuth_limit_deg) + math.radians(0.01)
+    a = math.atan2(fy_n, fx_n)
+    return abs(a) <= lim or (reverse_thrust and abs(math.pi - abs(a)) <= lim)
+
+
 class TrimLibrary:
     """The trim library T of paper Algorithm 1: all nine setpoint designs for one vessel config."""
 
@@ -351,13 +363,33 @@ class TrimLibrary:
         # the setpoints the planner uses (its trims, its aligning turns, the waypoint legs' b) must be within the
         # thruster's reach in the steady state, before any feedback: else every plan would be unflyable
         f_max = cfg.thruster.max_thrust_n
-        for ch in dict.fromkeys(cfg.planner.trims + cfg.planner.turn_trims + "b"):
+        used = tuple(dict.fromkeys(cfg.planner.trims + cfg.planner.turn_trims + "b"))
+        for ch in used:
             need = math.hypot(*self.trims[ch].tau_ss.tolist())
             if need > f_max:
                 raise ModelError(
                     f"trim {ch!r} needs {need:.3g} N of steady thrust at [trims] speed_mps {cfg.trims.speed_mps:g}, "
                     f"yaw_rate_deg_s {cfg.trims.yaw_rate_deg_s:g}, more than thruster.max_thrust_n {f_max:g} N: "
                     f"lower the speed or yaw rate, or check the thruster and damping values")
+        # ... and in a direction the thruster can push: a trim whose steady force lies outside the azimuth range
+        # (or behind it without reverse thrust) is flown saturated, off its reference, so its risk is not the one
+        # the planner computed
+        th = cfg.thruster
+        out = [ch for ch in used if not force_reachable(*self.trims[ch].tau_ss.tolist(), th.azimuth_limit_deg,
+                                                        th.reverse_thrust)]
+        if out:
+            dirs = ", ".join(f"{ch!r} at {math.degrees(math.atan2(*self.trims[ch].tau_ss.tolist()[::-1])):.0f} deg"
+                             for ch in out)
+            fits = "".join(ch for ch in TRIM_LETTERS
+                           if force_reachable(*self.trims[ch].tau_ss.tolist(), th.azimuth_limit_deg, th.reverse_thrust))
+            keys = " and ".join(k for k, letters in (("planner.trims", cfg.planner.trims),
+                                                     ("planner.turn_trims", cfg.planner.turn_trims))
+                                if any(ch in letters for ch in out))
+            raise ModelError(
+                f"the thruster cannot push in the steady-force direction of trim{'s' if len(out) > 1 else ''} {dirs} "
+                f"(thruster.azimuth_limit_deg {th.azimuth_limit_deg:g}, reverse_thrust "
+                f"{'true' if th.reverse_thrust else 'false'}): remove {'them' if len(out) > 1 else 'it'} from "
+                f"{keys or 'the trims used'} (trims within reach: {fits!r}), or lower [trims] yaw_rate_deg_s")
 
     def __getitem__(self, letter: str) -> TrimDesign:
         return self.trims[letter]

@@ -55,9 +55,12 @@ THRUSTER_FIELDS = (
           "of every trim the planner uses (refused otherwise; the built-in's turns a and c need 1.55 N)", lo=0.01, hi=1e6),
     Field("thrust_time_constant_s", "s", "first-order lag of the thrust magnitude", lo=0.0, hi=10.0),
     Field("azimuth_rate_deg_s", "deg/s", "azimuth slew-rate limit", lo=1.0, hi=3600.0),
-    Field("azimuth_limit_deg", "deg", "azimuth range is +/- this angle from straight aft-pushing (180: unlimited)",
-          lo=1.0, hi=180.0),
-    Field("reverse_thrust", "-", "true if the propeller may run in reverse (negative thrust)", kind=bool),
+    Field("azimuth_limit_deg", "deg", "azimuth range is +/- this angle from straight aft-pushing (180: unlimited); "
+          "with reverse_thrust it must reach the steady-force direction of every trim the planner uses (refused "
+          "otherwise; the built-in's a/c need 32 deg, d/f 78 deg, g/i 128 deg or 52 deg reversed, h 180 deg or "
+          "reverse)", lo=1.0, hi=180.0),
+    Field("reverse_thrust", "-", "true if the propeller may run in reverse (negative thrust); without it and with "
+          "azimuth_limit_deg < 180 the reversing trims g h i are refused (drop them from planner.trims)", kind=bool),
 )
 NOISE_FIELDS = (
     Field("w_u", "m^2/s^3", "spectral density of the surge acceleration noise", lo=0.0, hi=10.0),
