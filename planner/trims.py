@@ -375,13 +375,16 @@ class TrimLibrary:
         # (or behind it without reverse thrust) is flown saturated, off its reference, so its risk is not the one
         # the planner computed
         th = cfg.thruster
-        out = [ch for ch in used if not force_reachable(*self.trims[ch].tau_ss.tolist(), th.azimuth_limit_deg,
-                                                        th.reverse_thrust)]
+
+        def reachable(ch: str) -> bool:
+            fx, fy = self.trims[ch].tau_ss.tolist()
+            return force_reachable(fx, fy, th.azimuth_limit_deg, th.reverse_thrust)
+
+        out = [ch for ch in used if not reachable(ch)]
         if out:
-            dirs = ", ".join(f"{ch!r} at {math.degrees(math.atan2(*self.trims[ch].tau_ss.tolist()[::-1])):.0f} deg"
-                             for ch in out)
-            fits = "".join(ch for ch in TRIM_LETTERS
-                           if force_reachable(*self.trims[ch].tau_ss.tolist(), th.azimuth_limit_deg, th.reverse_thrust))
+            angle = {ch: math.degrees(math.atan2(self.trims[ch].tau_ss[1], self.trims[ch].tau_ss[0])) for ch in out}
+            dirs = ", ".join(f"{ch!r} at {angle[ch]:.0f} deg" for ch in out)
+            fits = "".join(ch for ch in TRIM_LETTERS if reachable(ch))
             keys = " and ".join(k for k, letters in (("planner.trims", cfg.planner.trims),
                                                      ("planner.turn_trims", cfg.planner.turn_trims))
                                 if any(ch in letters for ch in out))
