@@ -28,7 +28,8 @@ class Status(Enum):
 _REASONS = {
     "invalid_start": "the start is inside an obstacle (with the hull's footprint) or outside the bounds",
     "invalid_goal": "no point of the goal region (its centre, or a point within 95 % of its radius) is clear of "
-                    "the obstacles (with the hull's footprint) and inside the bounds",
+                    "the obstacles and the parked (zero-velocity) moving ones, with the hull's footprint, and inside "
+                    "the bounds",
     "infeasible": "no plan of trims and waypoint maneuvers reaches the goal",
     "timeout": "the planning budget (deadline or max_expansions) ran out first",
 }

@@ -83,7 +83,8 @@ class Planner:
 
     def _map_key(self, world: World) -> tuple[object, ...]:
         return (tuple(o.tobytes() for o in world.obstacles), None if world.bounds is None else world.bounds.tobytes(),
-                world.goal, world.footprint_radius_m, self.cfg.planner.waypoint_buffer_m)
+                world.goal, world.footprint_radius_m, self.cfg.planner.waypoint_buffer_m,
+                tuple(np.asarray(m.vertices_m, dtype=float).tobytes() for m in world.parked()))   # the goal point's
 
     def _goal_point(self, world: World, key: tuple[object, ...]) -> tuple[bool, FloatArray]:
         """goal_point(world), kept per map: the validity test and the waypoint library share its search."""
@@ -344,16 +345,18 @@ def start_free(world: World, t0_abs: float = 0.0) -> bool:
 
 def goal_point(world: World) -> tuple[bool, FloatArray]:
     """(goal_free(world), the goal's waypoint planner.waypoints.goal_waypoint), from one search of the circle."""
-    static = world.static()
-    wp = goal_waypoint(static)
-    return float(static.clearance(wp[None, :])[0]) > 0.0, wp
+    fixed = world.fixed()
+    wp = goal_waypoint(fixed)
+    return float(fixed.clearance(wp[None, :])[0]) > 0.0, wp
 
 
 def goal_free(world: World) -> bool:
-    """Some point of the goal circle is free for the hull on the static map (planner.waypoints.goal_waypoint: its
-    centre, or a point on its rings at 5-95 % of the radius): else INVALID_GOAL.  Judged against the static map (a
-    moving obstacle on it now may be gone on arrival), by the search that places the goal's waypoint, so a valid
-    goal never keeps a blocked waypoint (the heuristic's goal node: h would be infinite everywhere)."""
+    """Some point of the goal circle is free for the hull on the static map and of the parked moving obstacles
+    (World.fixed; planner.waypoints.goal_waypoint: its centre, or a point on its rings at 5-95 % of the radius):
+    else INVALID_GOAL.  A moving obstacle on the goal now may be gone on arrival and does not count; a parked one
+    (zero velocity) stays, and the search for a plan into it used to run its whole budget to `timeout`.  Judged
+    by the search that places the goal's waypoint, so a valid goal never keeps a blocked waypoint (the
+    heuristic's goal node: h would be infinite everywhere)."""
     return goal_point(world)[0]
 
 

@@ -155,6 +155,19 @@ class World:
         return self._share_field(World(self.name, self.start, self.goal, self.obstacles, self.bounds, (),
                                        self.footprint_radius_m))
 
+    def parked(self) -> tuple[MovingObstacle, ...]:
+        """The moving obstacles whose velocity is zero: they stay where they are for good (a boat at anchor)."""
+        return tuple(m for m in self.moving if m.velocity_mps[0] == 0.0 and m.velocity_mps[1] == 0.0)
+
+    def fixed(self) -> World:
+        """The static map plus the parked moving obstacles as static ones: what is there whenever the vessel
+        arrives (the goal check; a moving obstacle on the goal now may be gone on arrival, a parked one not)."""
+        parked = self.parked()
+        if not parked:
+            return self.static()
+        return World(self.name, self.start, self.goal, self.obstacles + tuple(m.vertices_m for m in parked),
+                     self.bounds, (), self.footprint_radius_m)
+
     def with_start(self, start: Pose) -> World:
         return self._share_field(World(self.name, start, self.goal, self.obstacles, self.bounds, self.moving,
                                        self.footprint_radius_m))

@@ -123,7 +123,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                   if out["cost_s"] is not None else f"duration {result.duration_s:.2f} s   P(hit) {result.p_hit:.4f}")
             print(f"{result.iterations} iterations, {result.evaluations} evaluations, {dt * 1e3:.1f} ms")
             if not np.array_equal(wp, world.goal.xy()):
-                clear = float(world.static().clearance(wp[None, :])[0])
+                clear = float(world.fixed().clearance(wp[None, :])[0])
                 print(f"the goal's centre is inside an obstacle (with the hull's footprint): its waypoint is "
                       f"({wp[0]:.3f}, {wp[1]:.3f}) in the circle, {clear * 100:.1f} cm clear of it")
             cfg = scenario.vessel.planner
