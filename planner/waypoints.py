@@ -53,9 +53,9 @@ def goal_waypoint(world: World) -> FloatArray:
     but far enough inside the circle that the vessel, arriving with its tracking error, is in it and
     the loop does not replan hops along the obstacle (a collision costs more than a replan, so the
     clearance counts double).  The centre itself when no point is free (the planner then reports an
-    invalid goal).
+    invalid goal).  Judged on World.fixed(): the static map and the parked (zero-velocity) moving obstacles.
     """
-    world = world.static()
+    world = world.fixed()
     g = world.goal
     centre = g.xy()
     if g.radius_m <= 0.0 or float(world.clearance(centre[None, :])[0]) > 0.0:
@@ -80,8 +80,8 @@ def waypoint_library(world: World, buffer_m: float, goal_xy: FloatArray | None =
     against every obstacle edge (each obstacle's nearest edge and crossing count by reduceat; a
     candidate's own obstacle is left out).
     """
-    world = world.static()  # waypoints belong to the map: moving obstacles do not remove them
     goal = (goal_waypoint(world) if goal_xy is None else np.array(goal_xy, dtype=float))[None, :]
+    world = world.static()  # waypoints belong to the map: moving obstacles do not remove them
     dist = world.footprint_radius_m + buffer_m
     r = world.footprint_radius_m
     obs = world.obstacles

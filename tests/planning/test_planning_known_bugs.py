@@ -6,7 +6,7 @@ import numpy as np
 
 from planner.search import Planner, Status
 from planner.trims import TrimLibrary
-from planner.waypoints import waypoint_library
+from planner.waypoints import goal_waypoint, waypoint_library
 from planner.world import Goal, MovingObstacle, Pose, World
 
 
@@ -63,6 +63,7 @@ def test_a_parked_moving_obstacle_on_part_of_the_goal_moves_its_waypoint(trims: 
     assert free.status is Status.EXACT and res.status is Status.EXACT and res.plan is not None
     wp = planner.map_tables(w)[1][-1]
     assert float(w.fixed().clearance(wp[None, :])[0]) > 0.0 and abs(wp[0] - 4.5) > 0.2
+    assert np.array_equal(goal_waypoint(w), wp)        # what `riskpilot plan --json` reports as goal_waypoint
     end = res.plan.maneuvers[-1].end
     assert float(w.fixed().clearance(np.array([[end.x_m, end.y_m]]))[0]) > 0.0
     assert np.hypot(end.x_m - goal.x_m, end.y_m - goal.y_m) <= goal.radius_m
