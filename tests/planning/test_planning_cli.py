@@ -142,3 +142,24 @@ def test_montecarlo_flies_a_given_plan_with_waypoint_maneuvers(plan_json: dict[s
 def test_python_dash_m_runs_the_command_line(module: str) -> None:
     p = subprocess.run([sys.executable, "-m", module, "--version"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0 and p.stdout.startswith("riskpilot "), (p.stdout, p.stderr)
+
+
+def _doc_fields(table_after: str) -> set[str]:
+    """The field names of the first markdown table after `table_after` in docs/planner.md."""
+    text = (Path(__file__).resolve().parents[2] / "docs" / "planner.md").read_text()
+    rows = text.split(table_after, 1)[1].split("\n\n|", 1)[1].split("\n\n", 1)[0].splitlines()
+    names: set[str] = set()
+    for row in rows[2:]:
+        cell = row.split("|")[1]
+        names |= {part.strip().strip("`") for part in cell.split(",")}
+    return names
+
+
+def test_the_json_fields_are_the_documented_ones(plan_json: dict[str, object]) -> None:
+    """docs/planner.md '--json output' lists exactly the fields `plan --json` and `montecarlo --json` print."""
+    assert _doc_fields("`riskpilot plan SCENARIO --json` prints") == set(plan_json)
+    maneuver_keys = {"kind", "letter", "duration_s", "termination", "start", "end", "waypoint"}
+    assert all(set(m) == maneuver_keys for m in plan_json["maneuvers"])  # type: ignore[attr-defined]
+    p = run("montecarlo", "two-islands", "--runs", "5", "--seed", "1", "--json")
+    assert p.returncode == 0, p.stderr
+    assert _doc_fields("`riskpilot montecarlo SCENARIO --json` prints") == set(json.loads(p.stdout))
