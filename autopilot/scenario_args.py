@@ -34,7 +34,9 @@ def number_lists_joined(argv: Sequence[str]) -> list[str]:
     argparse takes a word that begins with a minus for an option unless it is a plain negative number
     ("-1" is a value, "-1,2,90" an unknown option), so `--start -1,2,90` would fail with a message about
     missing values; joined, every spelling of docs/scenario.md works: `--start -1,2,90`,
-    `--start -1, 2, 90`, `--start -1 2 90`, `--start=-1,2,90`.  Words after `--` are left alone."""
+    `--start -1, 2, 90`, `--start -1 2 90`, `--start=-1,2,90`; and a positional may follow (`--goal 3,0
+    SCENARIO`: the words at the end of the list that are not numbers are left to the positionals).  Words
+    after `--` are left alone."""
     out: list[str] = []
     i = 0
     while i < len(argv):
@@ -46,10 +48,15 @@ def number_lists_joined(argv: Sequence[str]) -> list[str]:
         if word in NUMBER_LIST_OPTIONS:
             nums = []
             # the words argparse's nargs="+" would take (up to the next option), and number words beginning
-            # with a minus, which it would take for options
+            # with a minus, which it would take for options ...
             while i < len(argv) and (not argv[i].startswith("-") or _NUMBER_WORD.match(argv[i])):
                 nums.append(argv[i])
                 i += 1
+            # ... less the words at the end that are not numbers (one at least stays), which are the positionals:
+            # `plan --goal 3,0 two-islands` said "the following arguments are required: scenario"
+            while len(nums) > 1 and not _NUMBER_WORD.match(nums[-1]):
+                nums.pop()
+                i -= 1
             if nums:
                 word = f"{word}={' '.join(nums)}"
         out.append(word)

@@ -119,9 +119,27 @@ def test_number_lists_are_joined_so_a_leading_minus_is_not_an_option() -> None:
     assert number_lists_joined(["--start", "1e-3,-2,90", "--json"]) == ["--start=1e-3,-2,90", "--json"]
     # as argparse's nargs="+" does, every word up to the next option (a wrong one is then named in one sentence)
     assert number_lists_joined(["--start", "-1", "x", "3", "-v"]) == ["--start=-1 x 3", "-v"]
+    # the words at the end that are not numbers are the positionals (`plan --goal 3,0 two-islands`, options first);
+    # one word stays with the option, to be named in its sentence
+    assert number_lists_joined(["plan", "--goal", "3,0", "two-islands"]) == ["plan", "--goal=3,0", "two-islands"]
+    assert number_lists_joined(["--start", "1", "2", "90", "a", "b"]) == ["--start=1 2 90", "a", "b"]
+    assert number_lists_joined(["--start", "abc", "two-islands"]) == ["--start=abc", "two-islands"]
     # nothing numeric after the option: argparse says what is missing; after "--" nothing is touched
     assert number_lists_joined(["--start", "--json"]) == ["--start", "--json"]
     assert number_lists_joined(["--", "--start", "-1,2,3"]) == ["--", "--start", "-1,2,3"]
+
+
+def test_options_before_the_scenario_plan_the_same(capsys) -> None:
+    """`plan --goal 3,0 two-islands` (options first) said "the following arguments are required: scenario"."""
+    assert main(["plan", "--goal", "3,0", "--start", "-0.5", "0", "0", "two-islands", "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert main(["plan", "two-islands", "--goal", "3,0", "--start", "-0.5", "0", "0", "--json"]) == 0
+    last = json.loads(capsys.readouterr().out)
+    assert first["plan"] == last["plan"] and first["maneuvers"][0]["start"] == [-0.5, 0.0, 0.0]
+    assert first["goal_waypoint"] == [3.0, 0.0]
+    assert main(["plan", "--start", "abc", "two-islands"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--start 'abc': expected X_M,Y_M,HEADING_DEG" in err[0], err
 
 
 @pytest.mark.parametrize("spelling", [["--start", "-0.5,1,0"], ["--start", "-0.5,", "1,", "0"],
