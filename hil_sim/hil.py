@@ -28,7 +28,7 @@ import threading
 from dataclasses import replace
 from typing import Any
 
-from autopilot.arg_types import seconds, seed32
+from autopilot.arg_types import path_text, seconds, seed32
 from autopilot.clock import Clock, MonotonicClock
 from autopilot.messages import ThrusterFault
 from drivers.can_thruster import CanThrusterDevice
@@ -341,11 +341,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                                    "thruster in) for a running 'riskpilot run'",
                        description="Run the simulated vessel in real time against a running service, over the "
                                    "wires the boat uses (see docs/hil.md).  SIGTERM/SIGINT stop it.")
-    p.add_argument("--config", required=True, help="vessel config with [sim], [sim.hil], [drivers], [mavlink], [can]")
+    p.add_argument("--config", type=path_text, required=True,
+                   help="vessel config with [sim], [sim.hil], [drivers], [mavlink], [can]")
     p.add_argument("--duration", type=seconds, default=None, help="seconds to run (default: sim.hil.duration_s; "
                                                                   "0: until stopped)")
     p.add_argument("--seed", type=seed32, default=None, help="seed of waves, sensors and noise (default: sim.seed)")
-    p.add_argument("--truth-log", default=None, metavar="FILE",
+    p.add_argument("--truth-log", type=path_text, default=None, metavar="FILE",
                    help="write the true state as CSV (default: sim.hil.truth_log)")
     p.add_argument("--control-stdin", action="store_true",
                    help="read control commands from stdin: 'fault KEY=VALUE ...', 'clear', 'status', 'stop' "

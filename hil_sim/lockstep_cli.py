@@ -8,7 +8,7 @@ import argparse
 import json
 from pathlib import Path
 
-from autopilot.arg_types import positive_seconds, seed32
+from autopilot.arg_types import path_text, positive_seconds, seed32
 from autopilot.scenario_args import add_start_goal_options, load_scenario_for
 from autopilot.schemas import json_safe
 from hil_sim.lockstep import run_mission, waves_config
@@ -78,7 +78,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--waves", default="paper", help="'paper' (regular 2.4 Hz, 2 cm), 'none', or a disturbance file")
     p.add_argument("--max-time", type=positive_seconds, default=None, help="stop after this much simulated time (s)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--log", default=None, metavar="PATH",
+    p.add_argument("--log", type=path_text, default=None, metavar="PATH",
                    help="record the mission to MCAP: a FILE.mcap (overwritten) or a directory; the same seed gives "
                         "the same bytes")
     add_start_goal_options(p)

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from autopilot.arg_types import path_text
 from autopilot.arg_types import seed as seed_arg
 from autopilot.config import load_vessel
 from hil_sim.disturbance_file import DisturbanceRecord, record_disturbance, write_disturbance
@@ -43,14 +44,14 @@ def add_waves_parser(subparsers: Any) -> argparse.ArgumentParser:
     g = p.add_argument_group("regular wave")
     g.add_argument("--freq-hz", type=float, help="wave frequency (Hz); or --period-s")
     g.add_argument("--period-s", type=float, help="wave period (s); or --freq-hz")
-    g.add_argument("--height-m", type=float, default=0.02, help="wave height, crest to trough (m; 0.02)")
+    g.add_argument("--height-m", type=float, default=None, help="wave height, crest to trough (m; 0.02)")
     g.add_argument("--wavelength-m", type=float, help="wavelength (m; default: deep-water dispersion)")
     g = p.add_argument_group("irregular sea")
     g.add_argument("--hs", type=float, help="significant wave height Hs (m)")
     g.add_argument("--tp", type=float, help="peak period Tp (s)")
-    g.add_argument("--gamma", type=float, default=3.3, help="JONSWAP peak enhancement (3.3; pm: 1)")
-    g.add_argument("--spreading-s", type=float, default=0.0, help="cos-2s spreading exponent (0)")
-    g.add_argument("--components", type=int, default=200, help="number of wave components (200)")
+    g.add_argument("--gamma", type=float, default=None, help="JONSWAP peak enhancement (3.3; jonswap only: pm is 1)")
+    g.add_argument("--spreading-s", type=float, default=None, help="cos-2s spreading exponent (0)")
+    g.add_argument("--components", type=int, default=None, help="number of wave components (200)")
     g = p.add_argument_group("geometry and forces")
     g.add_argument("--direction-from-deg", type=float, default=270.0,
                    help="direction the waves come FROM, clockwise from north (270: from the west)")
@@ -66,7 +67,7 @@ def add_waves_parser(subparsers: Any) -> argparse.ArgumentParser:
     g.add_argument("--duration", type=float, default=60.0, help="record length (s; 60)")
     g.add_argument("--dt", type=float, default=0.01, help="sample step (s; 0.01)")
     g.add_argument("--seed", type=seed_arg, default=1, help="seed of the random phases (1)")
-    g.add_argument("-o", "--output", type=Path, required=True, help="output file (.npz)")
+    g.add_argument("-o", "--output", type=path_text, required=True, help="output file (.npz)")
     p.set_defaults(func=run_waves)
     return p
 
@@ -90,18 +91,37 @@ def _in_sim_range(option: str, value: float, section: str, fields: tuple[Field, 
     parse_table({key: value}, fields, option, f"sim.{section}", partial=True)
 
 
+REGULAR_ONLY = ("freq_hz", "period_s", "height_m", "wavelength_m")
+IRREGULAR_ONLY = ("hs", "tp", "gamma", "spreading_s", "components")
+
+
+def _refuse_other_kind(args: argparse.Namespace) -> None:
+    """An option of the other sea kind was silently ignored (`--kind regular --components 50` wrote the same
+    file as without it): refuse it, naming the options that kind takes."""
+    regular = args.kind == "regular"
+    wrong = [n for n in (IRREGULAR_ONLY if regular else REGULAR_ONLY) if getattr(args, n) is not None]
+    if args.kind == "pm" and args.gamma is not None:
+        wrong.append("gamma")
+    if wrong:
+        given = ", ".join("--" + n.replace("_", "-") for n in wrong)
+        takes = ("--freq-hz or --period-s, --height-m, --wavelength-m" if regular else
+                 "--hs, --tp, " + ("--gamma, " if args.kind == "jonswap" else "") + "--spreading-s, --components")
+        what = ("a Pierson-Moskowitz sea has gamma 1" if wrong == ["gamma"] and args.kind == "pm"
+                else f"--kind {args.kind} takes {takes}")
+        raise WavesArgumentError(f"{given} {'is' if len(wrong) == 1 else 'are'} not for --kind {args.kind}: {what}")
+
+
 def components_from_args(args: argparse.Namespace) -> tuple[WaveComponents, dict[str, Any]]:
     """The wave components the arguments ask for, and their description for the file header."""
     for name in ("direction_from_deg", "heading_deg", "current_to_deg"):   # angles: any finite number of degrees
         _finite("--" + name.replace("_", "-"), getattr(args, name))
+    _refuse_other_kind(args)
     if args.kind == "regular":
         if (args.freq_hz is None) == (args.period_s is None):
             raise WavesArgumentError("--kind regular needs exactly one of --freq-hz or --period-s")
-        if args.hs is not None or args.tp is not None:
-            raise WavesArgumentError("--hs and --tp are for irregular seas; a regular wave takes --height-m")
         f = _positive("--freq-hz", args.freq_hz) if args.freq_hz is not None else 1.0 / _positive(
             "--period-s", args.period_s)
-        h = _positive("--height-m", args.height_m, allow_zero=True)
+        h = _positive("--height-m", 0.02 if args.height_m is None else args.height_m, allow_zero=True)
         lam = _positive("--wavelength-m", args.wavelength_m) if args.wavelength_m is not None else None
         _in_sim_range("--freq-hz" if args.freq_hz is not None else "--period-s", f, "waves", WAVE_FIELDS, "freq_hz")
         _in_sim_range("--height-m", h, "waves", WAVE_FIELDS, "height_m")
@@ -114,22 +134,21 @@ def components_from_args(args: argparse.Namespace) -> tuple[WaveComponents, dict
                       "direction_from_deg": args.direction_from_deg}
     if args.hs is None or args.tp is None:
         raise WavesArgumentError(f"--kind {args.kind} needs both --hs (m) and --tp (s)")
-    if args.freq_hz is not None or args.period_s is not None:
-        raise WavesArgumentError("--freq-hz and --period-s are for regular waves; an irregular sea takes --tp")
     hs, tp = _positive("--hs", args.hs, allow_zero=True), _positive("--tp", args.tp)
-    gamma = 1.0 if args.kind == "pm" else args.gamma
+    gamma = 1.0 if args.kind == "pm" else (3.3 if args.gamma is None else args.gamma)
     if not (1.0 <= gamma <= 20.0):
         raise WavesArgumentError(f"--gamma must be in [1, 20], got {gamma!r}")
-    if not (1 <= args.components <= 2000):
-        raise WavesArgumentError(f"--components must be in [1, 2000], got {args.components}")
-    _positive("--spreading-s", args.spreading_s, allow_zero=True)
+    n_comp = 200 if args.components is None else args.components
+    if not (1 <= n_comp <= 2000):
+        raise WavesArgumentError(f"--components must be in [1, 2000], got {n_comp}")
+    spread = _positive("--spreading-s", 0.0 if args.spreading_s is None else args.spreading_s, allow_zero=True)
     for option, value, key in (("--hs", hs, "hs_m"), ("--tp", tp, "tp_s"),
-                               ("--spreading-s", args.spreading_s, "spreading_s"),
+                               ("--spreading-s", spread, "spreading_s"),
                                ("--direction-from-deg", args.direction_from_deg, "direction_from_deg")):
         _in_sim_range(option, value, "waves", WAVE_FIELDS, key)
-    comp = irregular_sea(hs, tp, gamma, args.direction_from_deg, args.spreading_s, args.components, args.seed)
-    return comp, {"kind": args.kind, "hs_m": hs, "tp_s": tp, "gamma": gamma, "spreading_s": args.spreading_s,
-                  "n_components": args.components, "seed": args.seed,
+    comp = irregular_sea(hs, tp, gamma, args.direction_from_deg, spread, n_comp, args.seed)
+    return comp, {"kind": args.kind, "hs_m": hs, "tp_s": tp, "gamma": gamma, "spreading_s": spread,
+                  "n_components": n_comp, "seed": args.seed,
                   "direction_from_deg": args.direction_from_deg,
                   "discretisation": "equal energy, random frequency within each band, band 0.5-5 wp"}
 
@@ -181,7 +200,7 @@ def run_waves(args: argparse.Namespace) -> int:
         est = estimate_sea(rec.zeta_m, dt_s)
         f = rec.source["sea"]["freq_hz"]
         print(f"{path}: regular wave H {2.0 * math.sqrt(2.0) * est.hs_m / 4.0:.4g} m, T {est.tp_s:.4g} s "
-              f"(requested {args.height_m:g} m, {1.0 / f:.4g} s), Hs {est.hs_m:.4g} m, "
+              f"(requested {rec.source['sea']['height_m']:g} m, {1.0 / f:.4g} s), Hs {est.hs_m:.4g} m, "
               f"{rec.n_samples} samples at {1.0 / dt_s:g} Hz")
     else:
         gamma = rec.source["sea"]["gamma"]

@@ -26,8 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                                    "open the drivers named in the vessel config, plan in a worker process, fly "
                                    "goals from the ground station, record every cycle to MCAP.  SIGTERM/SIGINT "
                                    "stop it cleanly.  See docs/service.md.")
-    p.add_argument("--config", required=True, metavar="FILE", help="vessel config TOML (e.g. deploy/vessel.toml)")
-    p.add_argument("--scenario", default=None, metavar="S",
+    p.add_argument("--config", type=path_text, required=True, metavar="FILE",
+                   help="vessel config TOML (e.g. deploy/vessel.toml)")
+    p.add_argument("--scenario", type=path_text, default=None, metavar="S",
                    help="operating world (obstacles, bounds): scenario file or built-in name; "
                         "overrides [mission] scenario")
     p.add_argument("--log-dir", type=path_text, default=None, metavar="DIR",

@@ -237,6 +237,16 @@ def test_cli_a_negative_seed_is_a_usage_error(tmp_path: Path, capsys: pytest.Cap
     (["--kind", "regular", "--freq-hz", "20", "--dt", "0.1", "--duration", "60"],
      "--dt 0.1 s samples at 10 Hz, too slow for the sea's highest wave frequency 20 Hz"),
     (["--kind", "pm", "--hs", "0.03", "--tp", "0.6", "--dt", "0.1", "--duration", "60"], "use --dt below"),
+    # options of the other sea kind were ignored silently (the same file as without them)
+    (["--kind", "regular", "--freq-hz", "2.4", "--components", "50", "--spreading-s", "4"],
+     "--spreading-s, --components are not for --kind regular: --kind regular takes --freq-hz or --period-s"),
+    (["--kind", "regular", "--freq-hz", "2.4", "--hs", "0.03"], "--hs is not for --kind regular"),
+    (["--kind", "jonswap", "--hs", "0.03", "--tp", "0.6", "--height-m", "0.1"],
+     "--height-m is not for --kind jonswap: --kind jonswap takes --hs, --tp, --gamma, --spreading-s, --components"),
+    (["--kind", "pm", "--hs", "0.03", "--tp", "0.6", "--wavelength-m", "0.3", "--period-s", "1"],
+     "--period-s, --wavelength-m are not for --kind pm: --kind pm takes --hs, --tp, --spreading-s, --components"),
+    (["--kind", "pm", "--hs", "0.03", "--tp", "0.6", "--gamma", "3.3"],
+     "--gamma is not for --kind pm: a Pierson-Moskowitz sea has gamma 1"),
 ])
 def test_cli_bad_arguments_give_one_sentence_and_nonzero_exit(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                               args: list[str], words: str) -> None:

@@ -37,6 +37,13 @@ HIL_CONFIG = Path(__file__).resolve().parents[2] / "deploy" / "hil.toml"
     (["run", "--config", str(HIL_CONFIG), "--log-dir", ""], "--log-dir: must not be empty"),
     (["calibrate", "--out", " "], "--out: must not be empty"),
     (["demo", "--out", ""], "--out: must not be empty"),
+    # an empty --log wrote the mission into the working directory, an empty --scenario fell back to [mission]
+    (["sim", "lockstep", "two-islands", "--log", ""], "--log: must not be empty"),
+    (["run", "--config", ""], "--config: must not be empty"),
+    (["run", "--config", str(HIL_CONFIG), "--scenario", ""], "--scenario: must not be empty"),
+    (["sim", "hil", "--config", " "], "--config: must not be empty"),
+    (["sim", "hil", "--config", str(HIL_CONFIG), "--truth-log", ""], "--truth-log: must not be empty"),
+    (["sim", "waves", "--kind", "regular", "--freq-hz", "1", "-o", ""], "-o/--output: must not be empty"),
 ])
 def test_a_meaningless_option_value_is_a_usage_error(args: list[str], fragment: str, capsys) -> None:
     with pytest.raises(SystemExit) as info:
