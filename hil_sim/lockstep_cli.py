@@ -11,6 +11,7 @@ from pathlib import Path
 from autopilot.arg_types import path_text, positive_seconds, seed32
 from autopilot.scenario_args import add_start_goal_options, load_scenario_for
 from autopilot.schemas import json_safe
+from hil_sim.disturbance_file import read_disturbance
 from hil_sim.lockstep import run_mission, waves_config
 from planner.errors import RiskpilotError
 from planner.result import Status
@@ -33,6 +34,11 @@ def cmd_lockstep(args: argparse.Namespace) -> int:
     res = run_mission(sc, waves_config(args.waves, args.seed), args.seed, max_time_s=args.max_time,
                       record_path=log_path)
     out = res.summary()
+    replayed_s = _replayed_span_s(args.waves)
+    if replayed_s is not None:
+        # a file shorter than the mission is replayed from its start again (replay_end 'repeat'): say so
+        out["waves_file_s"] = replayed_s
+        out["waves_repeated"] = res.sim_s > replayed_s
     if args.json:
         print(json.dumps(json_safe(out), allow_nan=False))   # (a share of no cycles is NaN: null)
     else:
@@ -44,6 +50,9 @@ def cmd_lockstep(args: argparse.Namespace) -> int:
               f"{out['within_2sigma_along']:.0%} ({out['band_samples']} cycles)")
         print(f"{res.cycles} cycles, {res.sim_s:.1f} s simulated in {res.wall_s:.2f} s ({res.speed_factor:.0f}x), "
               f"digest {res.digest[:16]}")
+        if replayed_s is not None and res.sim_s > replayed_s:
+            print(f"waves: {args.waves} covers {replayed_s:.1f} s, replayed from its start again after that "
+                  f"({res.sim_s / replayed_s:.1f} times over the {res.sim_s:.1f} s flown)")
         if res.log_files and not res.log_error:
             print(f"log: {', '.join(res.log_files)}")
     if res.log_error:
@@ -67,6 +76,14 @@ def _log_target(text: str) -> Path:
         raise RiskpilotError(f"--log {text}: is a file but not an .mcap file; give a FILE.mcap (overwritten) "
                              "or a directory")
     return path
+
+
+def _replayed_span_s(waves: str) -> float | None:
+    """The time a `--waves FILE` covers (s), None for 'paper' and 'none'."""
+    if waves in ("paper", "none"):
+        return None
+    rec = read_disturbance(waves)
+    return round((rec.end_ns - rec.t0_ns) * 1e-9, 9)
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

@@ -4,6 +4,7 @@ naming the option), before anything runs."""
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 
 import pytest
@@ -89,6 +90,22 @@ def test_a_lockstep_log_path_that_cannot_be_written_is_one_sentence(tmp_path: Pa
         assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--log", str(target)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and f"--log {target}" in err[0] and fragment in err[0], err
+
+
+def test_a_waves_file_shorter_than_the_mission_is_said_to_repeat(tmp_path: Path, capsys) -> None:
+    """A 10-s file under a 36-s mission was replayed from its start again without a word."""
+    short = tmp_path / "short.npz"
+    assert main(["sim", "waves", "--kind", "regular", "--freq-hz", "2.4", "--duration", "10", "-o", str(short)]) == 0
+    capsys.readouterr()
+    assert main(["sim", "lockstep", "two-islands", "--waves", str(short)]) == 0
+    line = [t for t in capsys.readouterr().out.splitlines() if t.startswith("waves:")]
+    assert len(line) == 1 and f"{short} covers 10.0 s, replayed from its start again" in line[0], line
+    # 5 s flown: not repeated (exit 1: the goal was not reached in the time)
+    assert main(["sim", "lockstep", "two-islands", "--waves", str(short), "--max-time", "5", "--json"]) == 1
+    out = json.loads(capsys.readouterr().out)
+    assert out["waves_file_s"] == 10.0 and out["waves_repeated"] is False
+    assert main(["sim", "lockstep", "two-islands", "--max-time", "1", "--json"]) == 1
+    assert "waves_file_s" not in json.loads(capsys.readouterr().out)      # 'paper': generated, not replayed
 
 
 @pytest.mark.parametrize("name,body", [
