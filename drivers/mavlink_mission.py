@@ -3,6 +3,11 @@
 Runs on the endpoint's rx thread. Only MAV_CMD_NAV_WAYPOINT items in a global frame (lat/lon,
 any altitude reference) or LOCAL_NED are accepted; anything else is refused with the matching
 MAV_MISSION_* result, so the GCS shows why.
+
+One upload at a time, as in ArduPilot: while one ground station (system and component id) uploads,
+another's MISSION_COUNT is answered MAV_MISSION_DENIED (counted 'mission_denied') and the upload goes
+on; once it completes, fails or times out, a new upload may start.  The uploading ground station's
+own new MISSION_COUNT starts its upload over.
 """
 
 from __future__ import annotations
@@ -169,7 +174,13 @@ class MissionServer:
         if kind == "MISSION_COUNT":
             if m.mission_type != MISSION:
                 self._ack(partner, mavlink2.MAV_MISSION_UNSUPPORTED, m.mission_type)
+            elif self._up is not None and self._up.partner != partner:
+                # another ground station is uploading: it keeps the upload until it completes or times out
+                # (ArduPilot); the one that uploads may start over, below
+                self.ep.counters.reject("mission_denied")
+                self._ack(partner, mavlink2.MAV_MISSION_DENIED)
             elif m.count > MAX_ITEMS:
+                self._up = None     # (its own upload restarted, and refused)
                 self._ack(partner, mavlink2.MAV_MISSION_NO_SPACE)
             elif m.count == 0:
                 self._up = None

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import can
+from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.clock import MonotonicClock
 from autopilot.messages import ThrusterLimits
@@ -236,6 +237,62 @@ def _vehicle(ep: MavEndpoint, clock: MonotonicClock) -> MavlinkVehicleLink:
     opts = VehicleOptions(origin=ORIGIN, heartbeat_period_ns=100_000_000,
                           params={"MAX_THRUST_N": 8.0, "CRUISE_SPD": 0.15, "SYSID_THISMAV": 1.0})
     return MavlinkVehicleLink(ep, clock, opts)
+
+
+def udpin_vehicle() -> tuple[MavlinkVehicleLink, int]:
+    """A vehicle link listening on udpin:127.0.0.1 (so several ground stations can talk to it, each replied to), and
+    its port.  Close the link when done."""
+    clock = MonotonicClock()
+    ep = MavEndpoint(UdpTransport("udpin", "127.0.0.1", 0), clock, 1, 1, "veh")
+    vehicle = _vehicle(ep, clock)
+    ep.start()
+    return vehicle, ep.transport.local_port
+
+
+class MavutilGcs:
+    """A plain pymavlink (mavutil) ground station, as operators script one, sending to a udpin vehicle on `port` as
+    system `system_id`.  Needs MAVLINK20=1 in the environment (monkeypatch.setenv).  A udpin vehicle replies to
+    every ground station it heard, so `wait` keeps to the messages addressed to this one."""
+
+    def __init__(self, port: int, system_id: int, component_id: int = 190, timeout_s: float = 3.0) -> None:
+        from pymavlink import mavutil
+
+        self.system_id, self.component_id = system_id, component_id
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=system_id,
+                                               source_component=component_id, dialect="common")
+        self.mav = self.conn.mav
+        self.seen: list[Any] = []          # every message read, addressed to us or not
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:     # our heartbeat makes the vehicle reply to us
+            self.mav.heartbeat_send(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, mavlink2.MAV_STATE_ACTIVE)
+            if self.wait("HEARTBEAT", 0.2, mine=False) is not None:
+                return
+        self.conn.close()
+        raise AssertionError(f"system {system_id}: no vehicle heartbeat")
+
+    def _mine(self, m: Any) -> bool:
+        ts, tc = getattr(m, "target_system", None), getattr(m, "target_component", None)
+        return ts == self.system_id and tc in (0, self.component_id)
+
+    def wait(self, kind: str, timeout_s: float = 2.0, pred: Callable[[Any], bool] | None = None,
+             mine: bool = True) -> Any | None:
+        """The next `kind` message (addressed to us unless `mine` is False) matching `pred`, or None."""
+        end = time.monotonic() + timeout_s
+        while (left := end - time.monotonic()) > 0:
+            m = self.conn.recv_match(blocking=True, timeout=min(left, 0.1))
+            if m is None:
+                continue
+            self.seen.append(m)
+            if m.get_type() == kind and (not mine or self._mine(m)) and (pred is None or pred(m)):
+                return m
+        return None
+
+    def received(self, kind: str) -> list[Any]:
+        """The `kind` messages read so far that were addressed to us."""
+        return [m for m in self.seen if m.get_type() == kind and self._mine(m)]
+
+    def close(self) -> None:
+        self.conn.close()
 
 
 def vehicle_rig(kind: str) -> VehicleRig:

@@ -205,6 +205,29 @@ def test_mission_out_of_order_item_is_re_requested_and_lost_items_retried(h: Har
     assert h.ep.stats().rejected == {"mission_seq": 1, "mission_timeout": 1} and h.veh.poll() == []
 
 
+def test_mission_upload_is_kept_from_another_component_and_restarted_by_its_own(h: Harness) -> None:
+    """One upload at a time per (system, component), as in ArduPilot: another component of the same system is
+    DENIED (tests/drivers/test_mavlink_two_gcs.py has two systems over UDP); the uploader's own new count, even one
+    refused as too long, ends its upload."""
+    other = SafeMAVLink(None, 255, 191)
+    h.send(h.gcs.mission_count_encode(1, 1, 2, 0))
+    h.send(h.item(0))
+    h.out()
+    h.ep.feed(other.mission_count_encode(1, 1, 1, 0).pack(other), h.clock.now_ns())
+    (ack,) = h.out("MISSION_ACK")
+    assert (ack.type, ack.target_system, ack.target_component) == (mavlink2.MAV_MISSION_DENIED, 255, 191)
+    h.send(h.item(1))
+    (ack,) = h.out("MISSION_ACK")
+    assert (ack.type, ack.target_component) == (mavlink2.MAV_MISSION_ACCEPTED, 190)
+    assert len(h.veh.poll()[0].items) == 2
+    h.send(h.gcs.mission_count_encode(1, 1, 2, 0))
+    h.send(h.gcs.mission_count_encode(1, 1, 501, 0))
+    assert h.out("MISSION_ACK")[0].type == mavlink2.MAV_MISSION_NO_SPACE
+    h.ep.feed(other.mission_count_encode(1, 1, 1, 0).pack(other), h.clock.now_ns())
+    assert h.out("MISSION_REQUEST_INT")[0].target_component == 191     # nothing left to keep it from uploading
+    assert h.ep.stats().rejected == {"mission_denied": 1}
+
+
 def test_mission_in_local_frame_and_float_items_and_clear(h: Harness) -> None:
     h.send(h.gcs.mission_count_encode(1, 1, 2, 0))
     h.send(h.item(0, frame=mavlink2.MAV_FRAME_LOCAL_NED, x=52500, y=-12500))
