@@ -8,7 +8,8 @@ end (HOLD, `goal_reached`).  Each mission step is recorded as a MissionEvent thr
 
 The loop flies in AUTO, GUIDED and RTL (ArduPilot Rover's meanings):
 - AUTO flies the uploaded mission item by item, or the last fly-to goal (or the start-up goal);
-- GUIDED flies the last fly-to goal (a fly-to received in RTL switches to GUIDED, as ArduPilot does);
+- GUIDED flies the last fly-to goal (a fly-to received in RTL switches to GUIDED, as ArduPilot does); a guided-only
+  goal (MAVLink's guided-mode go-to, MISSION_ITEM current = 2) is taken in GUIDED only, else refused, as in Rover;
 - RTL flies home, the position where the vessel was armed (the start-up world's start until then), and
   switches to HOLD there ("RTL complete: home reached").  The mission stays where it was: its hold timer and
   item changes wait, and the next AUTO or GUIDED (also from the HOLD that RTL ended in) flies on to what RTL
@@ -67,7 +68,8 @@ class GcsCommands:
                 position: tuple[float, float] | None = None) -> str | None:
         """Apply one command received at t_ns; `checks` are the arming checks (ModeManager.arm), `position` the
         vessel's estimated position (x_m, y_m; None: unknown), which becomes home when it arms.  Returns why an
-        arming, mode or set-home request was refused (one sentence for the ground station), or None."""
+        arming, mode, set-home or guided-only goal request was refused (one sentence for the ground station), or
+        None."""
         if isinstance(cmd, ArmCommand):
             if cmd.arm:
                 was = self.modes.armed
@@ -83,6 +85,8 @@ class GcsCommands:
         elif isinstance(cmd, SetModeCommand):
             return self._set_mode(cmd.mode, "ground station", t_ns)
         elif isinstance(cmd, GoalCommand):
+            if cmd.guided_only and self.modes.mode is not VehicleMode.GUIDED:    # (ArduPilot Rover's guided request)
+                return f"guided go-to refused: in {self.modes.mode.name}, not GUIDED"
             if self.modes.mode is VehicleMode.RTL:    # a fly-to ends RTL (ArduPilot: GUIDED)
                 self._set_mode(VehicleMode.GUIDED, "ground station: fly-to during RTL", t_ns)
             if self.mission.active:   # a fly-to replaces the mission

@@ -162,12 +162,14 @@ class SetModeCommand:
 
 @dataclass(frozen=True)
 class GoalCommand:
-    """A direct goal position in the local frame (heading NaN: any)."""
+    """A direct goal position in the local frame (heading NaN: any).  `guided_only`: a guided-mode go-to (MAVLink
+    MISSION_ITEM with current = 2, ArduPilot's), refused unless the vessel is in GUIDED."""
 
     t_ns: int
     x_m: float
     y_m: float
     heading_rad: float = float("nan")
+    guided_only: bool = False
 
 
 @dataclass(frozen=True)

@@ -96,3 +96,23 @@ def test_set_home_moves_rtls_goal() -> None:
     tel = got["m"].gcs.telemetry
     at = next(t for t in tel if t.t_ns >= 9.0e9)
     assert math.hypot(tel[-1].home_x_m - at.x_m, tel[-1].home_y_m - at.y_m) < 0.02 and tel[-1].home_x_m > 0.2
+
+
+def test_a_guided_only_go_to_is_refused_outside_guided_and_flown_in_it() -> None:
+    """MAVLink's guided-mode go-to (MISSION_ITEM current = 2, MAVProxy's `guided`) is taken in GUIDED only, as in
+    ArduPilot Rover: in HOLD it is refused (the link answers MISSION_ACK ERROR) and changes nothing; in GUIDED it is
+    the fly-to goal.  (Ordered within a cycle: the mode request before it counts.)"""
+    got: dict[str, Mission] = {}
+    early, late = (3.0, -1.0), (1.9, 1.0)     # (neither is the start-up goal, GOAL)
+    res = _fly([(1.0, GoalCommand(0, *early, guided_only=True)),      # disarmed, HOLD
+                (GOAL_S, GoalCommand(0, *early, guided_only=True)),   # armed, HOLD
+                (GOAL_S + 1.0, SetModeCommand(0, M.GUIDED)), (GOAL_S + 1.0, GoalCommand(0, *late, guided_only=True))],
+               120.0, got=got)
+    why = [w for _c, w in got["m"].gcs.refusals]
+    assert why == ["guided go-to refused: in HOLD, not GUIDED"] * 2, why
+    assert res.reached_goal and not res.collided
+    assert res.modes[-1] == "GUIDED->HOLD: plan complete: goal reached", res.modes
+    x, y, _ = res.end_pose
+    assert math.hypot(x - late[0], y - late[1]) <= 0.2 + 0.1
+    goal = got["m"].autopilot.manager.world.goal
+    assert (goal.x_m, goal.y_m) == late
