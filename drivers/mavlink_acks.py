@@ -1,35 +1,48 @@
-"""COMMAND_ACKs that wait for the loop's decision (drivers.mavlink_vehicle's module doc: acknowledgements)."""
+"""Acknowledgements that wait for the loop's decision (drivers.mavlink_vehicle's module doc: acknowledgements)."""
 
 from __future__ import annotations
 
 import threading
-from typing import Any
+from typing import Any, NamedTuple
 
 from autopilot.messages import GcsCommand
 
 MAX_AWAITING = 64       # requests waiting for the loop's decision (a loop that stopped deciding loses the oldest)
 
 
+
+
+class Awaited(NamedTuple):
+    """Whom to answer, and how: COMMAND_ACK for `command_id`, or (`mission`) MISSION_ACK for a guided-mode
+    MISSION_ITEM."""
+
+    command_id: int
+    system: int
+    component: int
+    mission: bool = False
+
+
 class PendingAcks:
-    """Who asked for each queued command and which command id to acknowledge, until the loop has decided.
+    """Who asked for each queued command and which acknowledgement it waits for, until the loop has decided.
 
     `expect` runs on the endpoint's rx thread, `take` on the loop's: one lock.  Keyed by id(command); the command
     is kept with its entry, so that its id stays its own until it is answered."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._awaiting: dict[int, tuple[GcsCommand, int, int, int]] = {}
+        self._awaiting: dict[int, tuple[GcsCommand, Awaited]] = {}
 
-    def expect(self, m: Any, command: GcsCommand, mav_cmd: int | None = None) -> None:
-        """`command`, made from request `m`, will be acknowledged as `mav_cmd` (default m.command) to m's sender."""
+    def expect(self, m: Any, command: GcsCommand, mav_cmd: int | None = None, mission: bool = False) -> None:
+        """`command`, made from request `m`, will be acknowledged to m's sender: as `mav_cmd` (default m.command) in
+        a COMMAND_ACK, or with a MISSION_ACK if `mission`."""
+        cid = -1 if mission else m.command if mav_cmd is None else mav_cmd
         with self._lock:
             if len(self._awaiting) >= MAX_AWAITING:
                 self._awaiting.pop(next(iter(self._awaiting)))
-            self._awaiting[id(command)] = (command, m.command if mav_cmd is None else mav_cmd,
-                                           m.get_srcSystem(), m.get_srcComponent())
+            self._awaiting[id(command)] = (command, Awaited(cid, m.get_srcSystem(), m.get_srcComponent(), mission))
 
-    def take(self, command: GcsCommand) -> tuple[int, int, int] | None:
-        """(command id, requester system, component) of `command`, forgotten here; None if none is waiting."""
+    def take(self, command: GcsCommand) -> Awaited | None:
+        """Whom to answer about `command`, and how, forgotten here; None if nobody is waiting."""
         with self._lock:
             waiting = self._awaiting.pop(id(command), None)
-        return None if waiting is None else waiting[1:]
+        return None if waiting is None else waiting[1]

@@ -8,6 +8,11 @@ One upload at a time, as in ArduPilot: while one ground station (system and comp
 another's MISSION_COUNT is answered MAV_MISSION_DENIED (counted 'mission_denied') and the upload goes
 on; once it completes, fails or times out, a new upload may start.  The uploading ground station's
 own new MISSION_COUNT starts its upload over.
+
+A MISSION_ITEM(_INT) with current = 2 is not part of any upload: it is ArduPilot's guided-mode go-to (MAVProxy's
+`guided`), a GoalCommand with `guided_only` for the loop, which refuses it unless the vessel is in GUIDED; the
+MISSION_ACK waits for that decision (ACCEPTED, or ERROR as in ArduPilot Rover).  An item the vessel cannot fly
+is refused at once, as in an upload.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.messages import MissionCommand, MissionItem, MissionSetCurrent
+from autopilot.messages import GoalCommand, MissionCommand, MissionItem, MissionSetCurrent
 from drivers.mavlink_core import MavEndpoint
 from drivers.mavlink_nav import GeoOrigin
 
@@ -36,6 +41,7 @@ GLOBAL_FRAMES = (
 )
 LOCAL_FRAMES = (mavlink2.MAV_FRAME_LOCAL_NED,)
 MISSION = mavlink2.MAV_MISSION_TYPE_MISSION
+GUIDED_REQUEST = 2  # MISSION_ITEM.current: a guided-mode go-to, outside any upload (ArduPilot)
 
 
 @dataclass(frozen=True)
@@ -136,14 +142,17 @@ def to_local_items(items: list[RawItem], origin: GeoOrigin) -> tuple[MissionItem
 
 class MissionServer:
     """Holds the current mission; `on_mission` gets each completed upload (or a clear) and each accepted
-    MISSION_SET_CURRENT."""
+    MISSION_SET_CURRENT; `on_guided(m, goal)` each valid guided-mode go-to `m`, to be answered with a MISSION_ACK
+    when the loop has decided (module doc)."""
 
     def __init__(
-        self, ep: MavEndpoint, origin: GeoOrigin, on_mission: Callable[[MissionCommand | MissionSetCurrent], None]
+        self, ep: MavEndpoint, origin: GeoOrigin, on_mission: Callable[[MissionCommand | MissionSetCurrent], None],
+        on_guided: Callable[[Any, GoalCommand], None],
     ) -> None:
         self.ep = ep
         self.origin = origin
         self.on_mission = on_mission
+        self.on_guided = on_guided
         self.items: list[RawItem] = []
         self._up: _Upload | None = None
         self.uploads = 0
@@ -189,6 +198,9 @@ class MissionServer:
                 self._up = _Upload(partner, int(m.count))
                 self._request(t_ns)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            if m.current == GUIDED_REQUEST and m.mission_type == MISSION:
+                self._guided(m, t_ns, partner)
+                return True
             up = self._up
             if up is None or up.partner != partner or m.mission_type != MISSION:
                 self.ep.counters.reject("mission_unexpected")
@@ -227,6 +239,17 @@ class MissionServer:
         else:
             return False
         return True
+
+    def _guided(self, m: Any, t_ns: int, partner: tuple[int, int]) -> None:
+        """A guided-mode go-to: a position goal (the item's yaw, hold and radius are not used, as in ArduPilot Rover),
+        or refused now with check_item's reason."""
+        item = raw_from_msg(m)
+        result = check_item(item)
+        if result != mavlink2.MAV_MISSION_ACCEPTED:
+            self._ack(partner, result)
+            return
+        (goal,) = to_local_items([item], self.origin)
+        self.on_guided(m, GoalCommand(t_ns, goal.x_m, goal.y_m, guided_only=True))
 
     def set_current(self, seq: int, t_ns: int) -> bool:
         """Fly on from item `seq` (MISSION_SET_CURRENT, MAV_CMD_DO_SET_MISSION_CURRENT); False (and counted as

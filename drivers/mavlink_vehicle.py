@@ -9,7 +9,9 @@ DO_SET_HOME, and the SET_MODE message, whose ack carries its message id 11 as Ar
 answered when the loop has decided (`command_result`, within a control cycle): ACCEPTED when it was
 carried out, FAILED with a STATUSTEXT warning saying why when it was refused ("AUTO refused: AUTO needs
 the vessel armed").  A malformed request is DENIED at once; other commands are acknowledged on receipt
-(ACCEPTED = valid and queued for the loop).
+(ACCEPTED = valid and queued for the loop).  A guided-mode go-to (MISSION_ITEM with current = 2, MAVProxy's
+`guided`) waits for the loop in the same way and is answered with a MISSION_ACK: ACCEPTED, or ERROR when the vessel
+is not in GUIDED (drivers.mavlink_mission).
 """
 
 from __future__ import annotations
@@ -120,7 +122,7 @@ class MavlinkVehicleLink:
         self._last_tel_ns: int | None = None  # our clock when the loop last reported
         self._reported_rejects: dict[str, int] = {}
         self._next_reject_report_ns = 0
-        self.mission = MissionServer(ep, self.options.origin, self._commands.append)
+        self.mission = MissionServer(ep, self.options.origin, self._commands.append, self._guided_request)
         self.params = ParamServer(ep, self.options.params)
         ep.add_handler(self._on_message)
         ep.add_ticker(self._tick)
@@ -134,12 +136,16 @@ class MavlinkVehicleLink:
         return out
 
     def command_result(self, command: GcsCommand, refused: str | None) -> None:
-        """The loop's decision on `command`: the deferred COMMAND_ACK (module doc), and a refusal as STATUSTEXT."""
-        waiting = self._acks.take(command)
-        if waiting is not None:
-            mav_cmd, sysid, compid = waiting
+        """The loop's decision on `command`: the deferred COMMAND_ACK (a guided-mode go-to's MISSION_ACK; module doc), and
+        a refusal as STATUSTEXT."""
+        w = self._acks.take(command)
+        if w is not None and w.mission:       # a guided-mode go-to (MISSION_ITEM current = 2): ArduPilot's answer
+            result = mavlink2.MAV_MISSION_ACCEPTED if refused is None else mavlink2.MAV_MISSION_ERROR
+            self.ep.send(self.ep.mav.mission_ack_encode(w.system, w.component, result,
+                                                        mavlink2.MAV_MISSION_TYPE_MISSION))
+        elif w is not None:
             result = mavlink2.MAV_RESULT_ACCEPTED if refused is None else mavlink2.MAV_RESULT_FAILED
-            self.ep.send(self.ep.mav.command_ack_encode(mav_cmd, result, 255, 0, sysid, compid))
+            self.ep.send(self.ep.mav.command_ack_encode(w.command_id, result, 255, 0, w.system, w.component))
         if refused is not None:
             self.send_status_text(refused, Severity.WARNING)
 
@@ -147,6 +153,11 @@ class MavlinkVehicleLink:
         """Queue `command` for the loop, its COMMAND_ACK (for `mav_cmd`, default m.command) sent by command_result."""
         self._acks.expect(m, command, mav_cmd)
         self._commands.append(command)
+
+    def _guided_request(self, m: Any, goal: GoalCommand) -> None:
+        """A guided-mode go-to from the mission protocol: queued for the loop, its MISSION_ACK sent by command_result."""
+        self._acks.expect(m, goal, mission=True)
+        self._commands.append(goal)
 
     def send_telemetry(self, tel: Telemetry) -> None:
         ep, mav = self.ep, self.ep.mav

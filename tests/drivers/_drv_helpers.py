@@ -18,7 +18,7 @@ import can
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.clock import MonotonicClock
-from autopilot.messages import ThrusterLimits
+from autopilot.messages import GoalCommand, SetModeCommand, ThrusterLimits, VehicleMode
 from drivers.can_thruster import CanThrusterDevice, CanThrusterLink
 from drivers.fake_thruster import echo_once
 from drivers.mavlink_core import FdTransport, MavEndpoint, Signing, UdpTransport, open_serial
@@ -208,6 +208,21 @@ class LoopStandIn:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join(2.0)
+
+
+class ModeDecisions:
+    """A LoopStandIn `refuse` that keeps the mode the way the loop would for guided go-tos: mode requests are carried
+    out, and a guided-only goal is refused outside GUIDED (in the loop: autopilot.gcs_commands.GcsCommands)."""
+
+    def __init__(self, mode: VehicleMode = VehicleMode.HOLD) -> None:
+        self.mode = mode
+
+    def __call__(self, cmd: Any) -> str | None:
+        if isinstance(cmd, SetModeCommand):
+            self.mode = cmd.mode
+        elif isinstance(cmd, GoalCommand) and cmd.guided_only and self.mode is not VehicleMode.GUIDED:
+            return f"guided go-to refused: in {self.mode.name}, not GUIDED"
+        return None
 
 
 @dataclass

@@ -249,6 +249,60 @@ def test_mission_in_local_frame_and_float_items_and_clear(h: Harness) -> None:
     assert h.out("MISSION_COUNT")[0].count == 0
 
 
+def test_a_guided_mode_item_is_a_goal_the_loop_decides_on_answered_with_a_mission_ack(h: Harness) -> None:
+    """MISSION_ITEM(_INT) with current = 2 (MAVProxy's `guided`): not an upload item but ArduPilot's guided-mode go-to,
+    a GoalCommand(guided_only) whose MISSION_ACK waits for the loop (ERROR when refused, as in Rover; a STATUSTEXT
+    says why)."""
+    lat, lon = ORIGIN.to_e7(30.0, -40.0)
+    h.send(h.gcs.mission_item_int_encode(1, 0, 0, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                         mavlink2.MAV_CMD_NAV_WAYPOINT, 2, 0, 0, 0, 0, 0, lat, lon, 0, 0))
+    assert h.out("MISSION_ACK") == []                  # not before the loop has decided
+    (goal,) = h.decide(refuse=lambda c: "guided go-to refused: in HOLD, not GUIDED")
+    assert isinstance(goal, GoalCommand) and goal.guided_only and math.isnan(goal.heading_rad)
+    assert (goal.x_m, goal.y_m) == pytest.approx((30.0, -40.0), abs=0.02)
+    out = h.out()
+    (ack,) = [m for m in out if m.get_type() == "MISSION_ACK"]
+    assert (ack.type, ack.mission_type, ack.target_system, ack.target_component) == (
+        mavlink2.MAV_MISSION_ERROR, 0, 255, 190)
+    assert [m.text for m in out if m.get_type() == "STATUSTEXT"] == [
+        "guided go-to refused: in HOLD, not GUIDED"]
+    assert h.out("COMMAND_ACK") == []
+    h.send(h.gcs.mission_item_encode(1, 1, 0, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_CMD_NAV_WAYPOINT, 2, 0,
+                                     0, 0, 0, 0, 5.5, -2.25, 0, 0))        # float MISSION_ITEM, local metres
+    (goal,) = h.decide()
+    assert (goal.x_m, goal.y_m, goal.guided_only) == (5.5, -2.25, True)
+    assert [m.type for m in h.out("MISSION_ACK")] == [mavlink2.MAV_MISSION_ACCEPTED]
+    assert h.ep.stats().rejected == {} and h.veh.mission.uploads == 0
+
+
+def test_a_guided_mode_item_the_vessel_cannot_fly_is_refused_at_once(h: Harness) -> None:
+    for bad, result in ((dict(frame=mavlink2.MAV_FRAME_BODY_FRD), mavlink2.MAV_MISSION_UNSUPPORTED_FRAME),
+                        (dict(command=mavlink2.MAV_CMD_NAV_LOITER_UNLIM), mavlink2.MAV_MISSION_UNSUPPORTED),
+                        (dict(y=181 * 10**7), mavlink2.MAV_MISSION_INVALID_PARAM6_Y)):
+        it = dict(frame=mavlink2.MAV_FRAME_GLOBAL_INT, command=16, x=423601000, y=-710942000) | bad
+        h.send(h.gcs.mission_item_int_encode(1, 1, 0, it["frame"], it["command"], 2, 0, 0, 0, 0, 0, it["x"], it["y"],
+                                             0, 0))
+        assert [m.type for m in h.out("MISSION_ACK")] == [result]
+    assert h.veh.poll() == []
+
+
+def test_a_guided_mode_item_during_an_upload_leaves_the_upload_alone(h: Harness) -> None:
+    """current = 2 is looked at first, as in ArduPilot: a go-to carrying the seq the upload expects is no upload item."""
+    h.send(h.gcs.mission_count_encode(1, 1, 2, 0))
+    h.send(h.item(0))
+    h.out()
+    h.send(h.gcs.mission_item_int_encode(1, 1, 1, mavlink2.MAV_FRAME_GLOBAL_INT, 16, 2, 0, 0, 0, 0, 0, 423602000,
+                                         -710942000, 0, 0))
+    (goal,) = h.decide()
+    assert goal.guided_only
+    assert [m.type for m in h.out("MISSION_ACK")] == [mavlink2.MAV_MISSION_ACCEPTED]
+    h.send(h.item(1))
+    (ack,) = h.out("MISSION_ACK")
+    assert ack.type == mavlink2.MAV_MISSION_ACCEPTED
+    (mission,) = h.veh.poll()
+    assert isinstance(mission, MissionCommand) and len(mission.items) == 2
+
+
 def test_long_status_text_is_chunked(h: Harness) -> None:
     text = "x" * 120
     h.veh.send_status_text(text)

@@ -17,10 +17,10 @@ import time
 from pathlib import Path
 
 import pytest
-from _drv_helpers import ORIGIN, LoopStandIn, free_udp_port
+from _drv_helpers import ORIGIN, LoopStandIn, ModeDecisions, free_udp_port
 
 from autopilot.clock import MonotonicClock
-from autopilot.messages import ArmCommand, MissionCommand, SetModeCommand, Telemetry, VehicleMode
+from autopilot.messages import ArmCommand, GoalCommand, MissionCommand, SetModeCommand, Telemetry, VehicleMode
 from drivers.mavlink_core import MavEndpoint, Signing, UdpTransport, passphrase_key
 from drivers.mavlink_vehicle import MavlinkVehicleLink, VehicleOptions
 
@@ -182,3 +182,64 @@ def test_mavproxy_is_locked_out_until_it_signs_with_the_shared_passphrase(tmp_pa
         veh.close()
     assert loop is not None and [c.arm for c in loop.take() if isinstance(c, ArmCommand)] == [True]
     assert veh.stats().rejected.get("bad_signature", 0) == 0
+
+
+def test_mavproxy_guided_is_refused_outside_guided_and_taken_in_it(tmp_path: Path) -> None:
+    """MAVProxy's `guided LAT LON ALT` as MISSION_ITEM_INT current = 2 (a guided-mode go-to): MISSION_ACK ERROR in
+    HOLD, ACCEPTED after `mode GUIDED`, and the goal is where MAVProxy was told (it was counted mission_unexpected).
+    MAVProxy 1.8.75 sends DO_REPOSITION instead unless `set guided_use_reposition 0` (its older default, and what
+    other ground stations' guided go-to still sends)."""
+    exe = _mavproxy()
+    port = free_udp_port()
+    clock = MonotonicClock()
+    ep = MavEndpoint(UdpTransport("udpout", "127.0.0.1", port), clock, 1, 1, "veh")
+    veh = MavlinkVehicleLink(ep, clock, VehicleOptions(ORIGIN, heartbeat_period_ns=300_000_000))
+    ep.start()
+    modes = ModeDecisions()
+    loop = LoopStandIn(veh, modes)
+    stop = threading.Event()
+
+    def report() -> None:  # the mode, as the loop's telemetry would carry it
+        while not stop.wait(0.2):
+            veh.send_telemetry(Telemetry(clock.now_ns(), 0.0, 0.0, 0.0, mode=modes.mode, armed=True))
+
+    threading.Thread(target=report, name="test-telemetry", daemon=True).start()
+    proc = subprocess.Popen([exe, f"--master=udpin:127.0.0.1:{port}", "--no-state", "--dialect=common",
+                             "--source-system=255", "--default-modules=mode,misc"],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            cwd=tmp_path)
+    out = Lines(proc.stdout)
+    assert proc.stdin is not None
+
+    def say(cmd: str) -> None:
+        proc.stdin.write(cmd + "\n")
+        proc.stdin.flush()
+
+    lat, lon = ORIGIN.lat_deg + 1e-4, ORIGIN.lon_deg - 2e-4
+    try:
+        assert out.wait(r"Detected vehicle 1:1", 15.0), "\n".join(out.lines)
+        assert out.wait(r"Mode HOLD", 5.0)
+        say("set guided_use_reposition 0")
+        say(f"guided {lat:.7f} {lon:.7f} 0")
+        assert out.wait(r"Got MISSION_ACK: TYPE_MISSION: ERROR", 5.0), "\n".join(out.lines)
+        assert out.wait(r"guided go-to refused: in HOLD, not GUIDED", 2.0), "\n".join(out.lines)
+        say("mode GUIDED")
+        assert out.wait(r"Mode GUIDED", 5.0), "\n".join(out.lines)
+        say(f"guided {lat:.7f} {lon:.7f} 0")
+        assert out.wait(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 5.0), "\n".join(out.lines)
+    finally:
+        proc.stdin.close()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        stop.set()
+        loop.stop()
+        veh.close()
+    cmds = loop.take()
+    goals = [c for c in cmds if isinstance(c, GoalCommand)]
+    assert [c.mode for c in cmds if isinstance(c, SetModeCommand)] == [VehicleMode.GUIDED]
+    assert len(goals) == 2 and all(g.guided_only for g in goals)
+    assert (goals[1].x_m, goals[1].y_m) == pytest.approx(ORIGIN.to_local(lat, lon), abs=0.02)
+    assert veh.stats().rejected.get("mission_unexpected", 0) == 0
