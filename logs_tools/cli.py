@@ -103,8 +103,8 @@ def run_export(args: argparse.Namespace) -> int:
 
     with LogFile(args.file) as log:
         written = export_csv(log, args.topics, Path(args.out), progress=args.progress)
-    for path, rows in written:
-        print(f"{path} ({rows} rows)")
+    for topic, path, rows in written:
+        print(f"{topic} -> {path} ({rows} rows)")
     return 0
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -78,12 +79,34 @@ def _cell(v: Any, as_json: bool) -> Any:
 
 
 def file_name(topic: str) -> str:
+    """The plain file name of a topic: `/riskpilot/cycle` -> `riskpilot_cycle.csv` (see `file_names`)."""
     return (topic.strip("/").replace("/", "_") or "root") + ".csv"
 
 
-def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = False) -> list[tuple[Path, int]]:
-    """Write DIR/<topic>.csv for each topic ('all': every JSON topic); returns (path, rows)."""
+def file_names(topics: Iterable[str]) -> dict[str, str]:
+    """A file name for every topic of a log, unique and deterministic: topics are taken in sorted order, the
+    first to claim a plain name (`file_name`) gets it, a later one whose plain name is taken (`/a/b` and `/a_b`
+    are both `a_b.csv`; names are compared case-folded, for case-insensitive file systems) gets the first free
+    `<name>_2.csv`, `<name>_3.csv`, ...  Computed over all the log's topics, so a topic's file does not depend on
+    which others are exported with it."""
+    out: dict[str, str] = {}
+    taken: set[str] = set()
+    for t in sorted(set(topics)):
+        stem = file_name(t).removesuffix(".csv")
+        name, k = f"{stem}.csv", 1
+        while name.casefold() in taken:
+            k += 1
+            name = f"{stem}_{k}.csv"
+        taken.add(name.casefold())
+        out[t] = name
+    return out
+
+
+def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = False) -> list[tuple[str, Path, int]]:
+    """Write DIR/<topic>.csv for each topic ('all': every JSON topic; file names from `file_names`); returns
+    (topic, path, rows)."""
     have = log.topics()
+    names = file_names(have)
     wanted = sorted(have) if topics == ["all"] else list(dict.fromkeys(topics))
     missing = [t for t in wanted if t not in have]
     if missing:
@@ -100,7 +123,7 @@ def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = Fals
     prog = Progress(log.message_count(wanted), "export", Progress.wanted(progress))
     try:
         for t in wanted:
-            files[t] = (out / file_name(t)).open("w", newline="", encoding="utf-8")
+            files[t] = (out / names[t]).open("w", newline="", encoding="utf-8")
             writers[t] = csv.writer(files[t])
         for i, (t, log_time, d) in enumerate(log.messages(wanted)):
             if i & 1023 == 0:
@@ -121,4 +144,4 @@ def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = Fals
         for f in files.values():
             f.close()
         prog.done()
-    return [(out / file_name(t), rows[t]) for t in wanted]
+    return [(t, out / names[t], rows[t]) for t in wanted]

@@ -228,3 +228,28 @@ def write_run(path: Path, p_hit: float, collide: bool, n: int = 40, world: bool 
         rec.write("/riskpilot/cycle", _cycle(k, "AUTO", True, (x, y, 0.0), plan_id=1, idx=0, plan_t=k * 0.05,
                                              ref=(x, y, 0.0), e=e), _t(k))
     rec.close()
+
+
+def write_channels(path: Path, channels: list[tuple[str, str, str, bytes, list[bytes]]], chunk_size: int = 1024) -> None:
+    """An MCAP file written with python mcap's Writer (not the Recorder): one channel per (topic, message
+    encoding, schema encoding, schema data, message payloads), the messages interleaved in log-time order, e.g.
+    a CDR or protobuf channel next to JSON ones, or topics whose names collide as file names."""
+    import json as _json
+
+    from mcap.writer import Writer
+
+    with path.open("wb") as f:
+        w = Writer(f, chunk_size=chunk_size)
+        w.start("riskpilot-test", "synth.write_channels")
+        ids = []
+        for k, (topic, enc, sch_enc, sch_data, _msgs) in enumerate(channels):
+            sid = w.register_schema(f"test.Schema{k}", sch_enc, sch_data) if sch_enc else 0
+            ids.append(w.register_channel(topic, enc, sid))
+        n = max((len(c[4]) for c in channels), default=0)
+        for i in range(n):
+            for cid, (_topic, _enc, _se, _sd, msgs) in zip(ids, channels):
+                if i < len(msgs):
+                    w.add_message(cid, _t(i), msgs[i], _t(i), i)
+        w.add_metadata("riskpilot.test", {"note": _json.dumps("written by synth.write_channels")})
+        w.finish()
+

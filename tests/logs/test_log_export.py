@@ -1,0 +1,43 @@
+"""`log export` on logs written with python mcap's Writer or the Recorder and read back: file names of topics that
+collide, channels that are not JSON, and a damaged log exported over an earlier good export."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import synth
+
+from logs_tools.cli import main
+
+SCHEMA = json.dumps({"type": "object", "properties": {"k": {"type": "integer", "x-unit": "1"}}}).encode()
+
+
+def _json_channel(topic: str, n: int, tag: int) -> tuple[str, str, str, bytes, list[bytes]]:
+    return topic, "json", "jsonschema", SCHEMA, [json.dumps({"k": tag * 1000 + i}).encode() for i in range(n)]
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def test_topics_whose_file_names_collide_get_files_of_their_own(tmp_path: Path, capsys) -> None:
+    """/a/b and /a_b were both a_b.csv: the second overwrote the first.  Now the first in sorted order keeps the
+    plain name and the other gets the first free numbered one (a_b_2.csv is itself a topic's here), and the output
+    says which file each topic went to."""
+    log = tmp_path / "collide.mcap"
+    synth.write_channels(log, [_json_channel("/a_b", 3, 1), _json_channel("/a/b", 4, 2),
+                               _json_channel("/a_b_2", 5, 3), _json_channel("/A/B", 6, 4)])
+    out = tmp_path / "csv"
+    assert main(["export", str(log), "--topics", "all", "-o", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines == [f"/A/B -> {out / 'A_B.csv'} (6 rows)", f"/a/b -> {out / 'a_b_2.csv'} (4 rows)",
+                     f"/a_b -> {out / 'a_b_3.csv'} (3 rows)", f"/a_b_2 -> {out / 'a_b_2_2.csv'} (5 rows)"]
+    assert sorted(p.name for p in out.iterdir()) == ["A_B.csv", "a_b_2.csv", "a_b_2_2.csv", "a_b_3.csv"]
+    for name, tag, n in (("A_B.csv", 4, 6), ("a_b_2.csv", 2, 4), ("a_b_3.csv", 1, 3), ("a_b_2_2.csv", 3, 5)):
+        assert [int(r["k [1]"]) for r in _rows(out / name)] == [tag * 1000 + i for i in range(n)], name
+    # the same names when one topic is exported on its own: they come from all the log's topics
+    assert main(["export", str(log), "--topics", "/a_b", "-o", str(tmp_path / "one")]) == 0
+    assert capsys.readouterr().out.splitlines() == [f"/a_b -> {tmp_path / 'one' / 'a_b_3.csv'} (3 rows)"]
