@@ -98,13 +98,15 @@ def run_replay(args: argparse.Namespace) -> int:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    from logs_tools.export import export_csv
+    from logs_tools.export import export_csv, skipped_sentence
     from logs_tools.logfile import LogFile
 
     with LogFile(args.file) as log:
-        written = export_csv(log, args.topics, Path(args.out), progress=args.progress)
-    for topic, path, rows in written:
+        res = export_csv(log, args.topics, Path(args.out), progress=args.progress)
+    for topic, path, rows in res.written:
         print(f"{topic} -> {path} ({rows} rows)")
+    for topic, enc in res.skipped:
+        print(skipped_sentence(topic, enc))
     return 0
 
 

@@ -6,6 +6,7 @@ whatever the first message holds): `log_time_ns` first, then each field, nested 
 maneuvers, reference, envelope, covariance) and maps (rejected-by-reason counters) go into one
 cell as JSON text.  JSON null (a NaN in the log) is an empty cell.  Header names carry the unit
 from the schema: `state.x_m [m]`.  Without a JSON schema the first message sets the columns.
+Topics whose messages are not JSON (CDR, protobuf, ...) are skipped and named, never exported as 0 rows.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import csv
 import json
 from collections.abc import Iterable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -102,15 +104,36 @@ def file_names(topics: Iterable[str]) -> dict[str, str]:
     return out
 
 
-def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = False) -> list[tuple[str, Path, int]]:
-    """Write DIR/<topic>.csv for each topic ('all': every JSON topic; file names from `file_names`); returns
-    (topic, path, rows)."""
+def skipped_sentence(topic: str, encoding: str) -> str:
+    """What `log export` says of a topic it does not export (its messages are not JSON)."""
+    enc = f"{encoding}-encoded" if encoding else "of no named message encoding"
+    return f"{topic}: skipped, its messages are {enc}, not JSON (export writes JSON-encoded topics only)"
+
+
+@dataclass
+class Exported:
+    """What `export_csv` did: (topic, file, rows) of each exported topic, (topic, message encoding) of each topic
+    skipped because its messages are not JSON."""
+
+    written: list[tuple[str, Path, int]] = field(default_factory=list)
+    skipped: list[tuple[str, str]] = field(default_factory=list)
+
+
+def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = False) -> Exported:
+    """Write DIR/<topic>.csv for each JSON topic of `topics` ('all': every topic; file names from `file_names`).
+    A topic whose messages are not JSON (CDR, protobuf, ...) is skipped and listed in `skipped`; when that leaves
+    nothing to export, a LogError says so."""
     have = log.topics()
     names = file_names(have)
-    wanted = sorted(have) if topics == ["all"] else list(dict.fromkeys(topics))
-    missing = [t for t in wanted if t not in have]
+    asked = sorted(have) if topics == ["all"] else list(dict.fromkeys(topics))
+    missing = [t for t in asked if t not in have]
     if missing:
         raise LogError(f"{log.path}: has no topic {', '.join(missing)} (topics: {', '.join(sorted(have))})")
+    enc = log.message_encodings()
+    res = Exported(skipped=[(t, enc[t]) for t in asked if enc[t] != "json"])
+    wanted = [t for t in asked if enc[t] == "json"]
+    if not wanted:
+        raise LogError(f"{log.path}: nothing to export, " + "; ".join(skipped_sentence(t, e) for t, e in res.skipped))
     prepare_output_dir(out, str(out), "one CSV file per topic is written into it", LogError)
     cols: dict[str, list[Column]] = {}
     for t in wanted:
@@ -144,4 +167,5 @@ def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = Fals
         for f in files.values():
             f.close()
         prog.done()
-    return [(t, out / names[t], rows[t]) for t in wanted]
+    res.written = [(t, out / names[t], rows[t]) for t in wanted]
+    return res

@@ -100,6 +100,15 @@ class LogFile:
             out[ch.topic] = sch.name if sch is not None else ""
         return out
 
+    def message_encodings(self) -> dict[str, str]:
+        """topic -> the message encoding of its channels ("json" when any channel of the topic is JSON: the only
+        encoding `messages()` decodes; else e.g. "cdr", "protobuf", "ros1", or "" when the channel names none)."""
+        out: dict[str, str] = {}
+        for ch in self.summary.channels.values():
+            if out.get(ch.topic) != "json":
+                out[ch.topic] = ch.message_encoding
+        return out
+
     def topics_with_schema(self, suffix: str) -> list[str]:
         return sorted(t for t, name in self.topics().items() if name.endswith(suffix))
 

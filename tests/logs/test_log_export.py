@@ -41,3 +41,27 @@ def test_topics_whose_file_names_collide_get_files_of_their_own(tmp_path: Path, 
     # the same names when one topic is exported on its own: they come from all the log's topics
     assert main(["export", str(log), "--topics", "/a_b", "-o", str(tmp_path / "one")]) == 0
     assert capsys.readouterr().out.splitlines() == [f"/a_b -> {tmp_path / 'one' / 'a_b_3.csv'} (3 rows)"]
+
+
+def test_a_topic_that_is_not_json_is_reported_as_skipped_with_its_encoding(tmp_path: Path, capsys) -> None:
+    """A CDR or protobuf channel exported 0 rows into an empty file, silently.  It is now skipped, named in one
+    sentence with its encoding, and no file is written for it; asked for on its own, it is an error."""
+    log = tmp_path / "mixed.mcap"
+    synth.write_channels(log, [
+        _json_channel("/riskpilot/cycle", 3, 1),
+        ("/camera/info", "cdr", "ros2msg", b"uint32 width\n", [b"\x00\x01\x00\x00\x40\x01\x00\x00"] * 4),
+        ("/gps/fix", "protobuf", "protobuf", b"\x0a\x03fix", [b"\x08\x96\x01"] * 2),
+    ])
+    out = tmp_path / "csv"
+    assert main(["export", str(log), "--topics", "all", "-o", str(out)]) == 0
+    assert capsys.readouterr().out.splitlines() == [
+        f"/riskpilot/cycle -> {out / 'riskpilot_cycle.csv'} (3 rows)",
+        "/camera/info: skipped, its messages are cdr-encoded, not JSON (export writes JSON-encoded topics only)",
+        "/gps/fix: skipped, its messages are protobuf-encoded, not JSON (export writes JSON-encoded topics only)"]
+    assert [p.name for p in out.iterdir()] == ["riskpilot_cycle.csv"]
+    assert main(["export", str(log), "--topics", "/gps/fix", "-o", str(tmp_path / "none")]) == 2
+    out_text, err = capsys.readouterr()
+    assert out_text == "" and err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith(f"riskpilot: error: {log}: nothing to export, /gps/fix: skipped, its messages are "
+                          "protobuf-encoded"), err
+    assert not (tmp_path / "none").exists()
