@@ -11,16 +11,19 @@ Topics whose messages are not JSON (CDR, protobuf, ...) are skipped and named, n
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from autopilot.output_dir import prepare_output_dir
 from logs_tools.logfile import LogError, LogFile
 from logs_tools.progress import Progress
+from planner.errors import RiskpilotError
 
 Column = tuple[str, tuple[Any, ...], bool, str]      # name, path, as_json, unit
 
@@ -134,19 +137,23 @@ def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = Fals
     wanted = [t for t in asked if enc[t] == "json"]
     if not wanted:
         raise LogError(f"{log.path}: nothing to export, " + "; ".join(skipped_sentence(t, e) for t, e in res.skipped))
-    prepare_output_dir(out, str(out), "one CSV file per topic is written into it", LogError)
+    created = prepare_output_dir(out, str(out), "one CSV file per topic is written into it", LogError)
     cols: dict[str, list[Column]] = {}
     for t in wanted:
         sch = log.schema_json(t)
         if sch is not None and "properties" in sch:
             cols[t] = columns_from_schema(sch)
+    # each CSV is written to a temporary file beside its final one and renamed into place only when the whole log
+    # has been read: a damaged log (a chunk failing its CRC check half-way) leaves an earlier export untouched
     files: dict[str, Any] = {}
+    temps: dict[str, Path] = {}
     writers: dict[str, Any] = {}
     rows: dict[str, int] = dict.fromkeys(wanted, 0)
     prog = Progress(log.message_count(wanted), "export", Progress.wanted(progress))
+    done = False
     try:
         for t in wanted:
-            files[t] = (out / names[t]).open("w", newline="", encoding="utf-8")
+            temps[t], files[t] = _open_temp(out, names[t])
             writers[t] = csv.writer(files[t])
         for i, (t, log_time, d) in enumerate(log.messages(wanted)):
             if i & 1023 == 0:
@@ -161,11 +168,38 @@ def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = Fals
         for t in wanted:
             if rows[t] == 0 and t in cols:
                 writers[t].writerow(["log_time_ns"] + [f"{n} [{u}]" if u else n for n, _p, _j, u in cols[t]])
+        for f in files.values():
+            f.close()
+        for t in wanted:
+            os.replace(temps[t], out / names[t])
+        done = True
     except OSError as exc:
-        raise LogError(f"{out}: cannot write the CSV files ({exc.strerror})") from None
+        raise LogError(f"{out}: cannot write the CSV files ({exc.strerror}); no file in it was replaced by a "
+                       "partial one") from None
+    except RiskpilotError as exc:       # the log is damaged part-way (logs_tools.chunks.ChunkError, LogError)
+        raise LogError(f"{exc}; export wrote no CSV file (the files already in {out} are unchanged)") from None
     finally:
         for f in files.values():
             f.close()
         prog.done()
+        if not done:
+            for tmp in temps.values():
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
+            if created:
+                with contextlib.suppress(OSError):
+                    out.rmdir()         # only when empty: nothing exported, no directory left behind
     res.written = [(t, out / names[t], rows[t]) for t in wanted]
     return res
+
+
+def _open_temp(out: Path, name: str) -> tuple[Path, IO[str]]:
+    """A new hidden file `.<name>.<pid>[.k].part` in `out` (created exclusively, with the permissions a plain
+    open gives), open for the CSV writer."""
+    for k in range(1000):
+        tmp = out / f".{name}.{os.getpid()}{'' if k == 0 else f'.{k}'}.part"
+        try:
+            return tmp, tmp.open("x", newline="", encoding="utf-8")
+        except FileExistsError:
+            continue
+    raise LogError(f"{out}: cannot create a temporary file for {name} (1000 names taken)")

@@ -65,3 +65,50 @@ def test_a_topic_that_is_not_json_is_reported_as_skipped_with_its_encoding(tmp_p
     assert err.startswith(f"riskpilot: error: {log}: nothing to export, /gps/fix: skipped, its messages are "
                           "protobuf-encoded"), err
     assert not (tmp_path / "none").exists()
+
+
+def _damage_late_chunk(src: Path, dst: Path) -> None:
+    """Copy `src` with a byte in the middle of its second-last chunk flipped: the file is complete (footer, summary,
+    indexes) but that chunk fails its CRC check or does not decompress."""
+    from mcap.reader import make_reader
+
+    with src.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    idx = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    assert len(idx) >= 5, "the fixture should span several chunks"
+    data = bytearray(src.read_bytes())
+    at = idx[-2].chunk_start_offset + idx[-2].chunk_length // 2
+    data[at] ^= 0xFF
+    dst.write_bytes(bytes(data))
+
+
+def test_a_damaged_log_leaves_an_earlier_export_as_it_was(mission: synth.Truth, tmp_path: Path, capsys) -> None:
+    """The CSVs were opened for writing before the log was read, so a chunk failing half-way replaced a good
+    export with partial files.  Now they are written aside and renamed into place only when the log was read to
+    its end: the damage is one sentence with exit status 2, and the earlier files are byte for byte unchanged."""
+    out = tmp_path / "csv"
+    topics = ["/riskpilot/cycle", "/riskpilot/plan"]
+    assert main(["export", str(mission.path), "--topics", *topics, "-o", str(out)]) == 0
+    capsys.readouterr()
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert sorted(before) == ["riskpilot_cycle.csv", "riskpilot_plan.csv"]
+    assert len(_rows(out / "riskpilot_cycle.csv")) == 395
+    bad = tmp_path / "damaged.mcap"
+    _damage_late_chunk(mission.path, bad)
+    assert main(["export", str(bad), "--topics", *topics, "-o", str(out)]) == 2
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before       # no temporary file left either
+    stdout, err = capsys.readouterr()
+    assert stdout == "" and err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith(f"riskpilot: error: {bad}: the chunk at byte "), err
+    assert "riskpilot log recover" in err and f"export wrote no CSV file (the files already in {out} are unchanged)" in err
+    # a truncated log is refused before anything is written, as by every tool
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(mission.path.read_bytes()[: mission.path.stat().st_size // 2])
+    assert main(["export", str(cut), "--topics", *topics, "-o", str(out)]) == 2
+    assert "is truncated" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    # into a new directory: none is left behind
+    assert main(["export", str(bad), "--topics", "all", "-o", str(tmp_path / "new")]) == 2
+    assert "the chunk at byte" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
