@@ -66,8 +66,9 @@ def calibrate(files: list[Path], world: Any = None, progress: bool = False) -> d
             axes[k].merge(z)
         safety = s["safety"]
         runs.append({"file": str(f), "p_hit": _run_p_hit(s["plans"]["list"]),
-                     "collided": (safety["collisions"] > 0) if safety["world_known"] else None,
-                     "min_clearance_m": safety.get("min_clearance_m"), "cycles_on_plan": acc.z[3].n})
+                     "collided": (safety["collisions"] > 0) if safety["clearance_computed"] else None,
+                     "min_clearance_m": safety.get("min_clearance_m"), "cycles_on_plan": acc.z[3].n,
+                     "missing_note": s["missing_note"]})
     prog.done()
     if not any(z.n for z in axes.values()):
         raise LogError("no cycle in the given logs has a predicted band (predicted_sd): nothing to calibrate")
@@ -80,7 +81,9 @@ def _f(v: Any, fmt: str = "{:.3f}") -> str:
 
 
 def format_calibration(r: dict[str, Any]) -> str:
-    out = [f"calibration over {r['files']} log(s)", "",
+    out = [f"calibration over {r['files']} log(s)"]
+    out += [f"  note: {run['file']}: {run['missing_note']}" for run in r["runs"] if run.get("missing_note")]
+    out += ["",
            "coverage of the predicted central intervals (observed share of cycles; calibrated = nominal)"]
     levels = [c["nominal"] for c in next(iter(r["axes"].values()))["coverage"]]
     out.append("  axis      samples  " + "  ".join(f"{int(100 * c):>5d} %" for c in levels) + "   z mean   z sd")

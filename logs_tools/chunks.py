@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
+from logs_tools.typed import decode_error
 from planner.errors import RiskpilotError
 
 _loads: Callable[[bytes], Any]
@@ -102,8 +103,7 @@ def iter_json_messages(f: IO[bytes], path: Path, chunk_indexes: Iterable[Any], i
                 if topic is not None:
                     try:
                         obj = dec[cid](data[body + _MSG.size:body + ln])
-                    except _DecodeError:
-                        raise ChunkError(f"{path}: a message on {topic} is not valid JSON "
-                                         f"(log time {log_time} ns)") from None
+                    except _DecodeError as exc:
+                        raise ChunkError(decode_error(path, topic, log_time, exc)) from None
                     yield topic, log_time, obj
             q = body + ln

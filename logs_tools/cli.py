@@ -53,11 +53,18 @@ def run_summary(args: argparse.Namespace) -> int:
 def run_plot(args: argparse.Namespace) -> int:
     from logs_tools.logfile import LogFile
     from logs_tools.plots import plot_all
+    from logs_tools.typed import RecordFields, missing_note
 
     with LogFile(args.file) as log:
-        paths = plot_all(log, Path(args.out), world=_scenario_world(args.scenario), progress=args.progress)
+        fields = RecordFields(log.path)
+        paths = plot_all(log, Path(args.out), world=_scenario_world(args.scenario), progress=args.progress,
+                         fields=fields)
+        missing = fields.missing()
+        note = missing_note(missing, {t: log.message_count([t]) for t in missing})
     for p in paths:
         print(p)
+    if note:                            # (stdout is the list of files)
+        print(f"riskpilot: note: {args.file}: {note}", file=sys.stderr)
     return 0
 
 

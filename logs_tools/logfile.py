@@ -162,9 +162,10 @@ class LogFile:
                     continue
                 try:
                     obj = decoders.get(channel.topic, json.loads)(msg.data)
-                except ValueError:
-                    raise LogError(f"{self.path}: a message on {channel.topic} is not valid JSON "
-                                   f"(log time {msg.log_time} ns)") from None
+                except ValueError as exc:
+                    from logs_tools.typed import decode_error
+
+                    raise LogError(decode_error(self.path, channel.topic, msg.log_time, exc)) from None
                 yield channel.topic, msg.log_time, obj
         except READ_ERRORS as exc:
             raise LogError(f"{self.path}: is damaged ({type(exc).__name__} while reading messages); "

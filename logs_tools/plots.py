@@ -16,6 +16,7 @@ import numpy as np
 from autopilot.output_dir import prepare_output_dir
 from logs_tools.logfile import LogError, LogFile
 from logs_tools.progress import Progress
+from logs_tools.typed import RecordFields
 from logs_tools.world_meta import plan_goal
 
 MAX_POINTS = 20000
@@ -39,7 +40,13 @@ def _nan(v: Any) -> float:
     return math.nan if v is None else float(v)
 
 
-def load_series(log: LogFile, world: Any = None, progress: bool = False) -> LogSeries:
+def load_series(log: LogFile, world: Any = None, progress: bool = False,
+                fields: RecordFields | None = None) -> LogSeries:
+    """The decimated cycles and the adopted plans.  A cycle's time and state and a plan event's kind and request
+    id are needed (one sentence when missing); any other field missing is drawn as a gap (NaN) and counted in
+    `fields`."""
+    f = fields if fields is not None else RecordFields(log.path)
+    C, P = "/riskpilot/cycle", "/riskpilot/plan"
     n = log.message_count(["/riskpilot/cycle"])
     stride = max(1, math.ceil(n / MAX_POINTS))
     tr = log.time_range_ns()
@@ -49,25 +56,28 @@ def load_series(log: LogFile, world: Any = None, progress: bool = False) -> LogS
     adopted: list[dict[str, Any]] = []
     prog = Progress(log.message_count(["/riskpilot/cycle", "/riskpilot/plan"]), "reading", Progress.wanted(progress))
     k = 0
-    for i, (topic, _t, d) in enumerate(log.messages(["/riskpilot/cycle", "/riskpilot/plan"])):
+    for i, (topic, _t, d) in enumerate(log.messages([C, P])):
         if i & 1023 == 0:
             prog.update(i)
-        if topic == "/riskpilot/plan":
-            if d["event"] == "result" and d.get("reference"):
-                results[int(d["request_id"])] = d
-            elif d["event"] == "adopted" and int(d["request_id"]) in results:
-                adopted.append(results.pop(int(d["request_id"])))
+        if topic == P:
+            kind, rid = f.need(P, d, "event", _t), int(f.need(P, d, "request_id", _t))
+            if kind == "result" and f.get(P, d, "reference"):
+                results[rid] = d
+            elif kind == "adopted" and rid in results:
+                adopted.append(results.pop(rid))
             continue
         k += 1
         if (k - 1) % stride:
             continue
-        st, ref, e, m, s = d["state"], d["reference"], d["error"], d["predicted_mean"], d["predicted_sd"]
-        rows.append(((d["t_ns"] - t0) * 1e-9, _nan(st["x_m"]), _nan(st["y_m"]), _nan(ref["x_m"]), _nan(ref["y_m"]),
-                     _nan(d["cmd_thrust_n"]), _nan(d["cmd_azimuth_rad"]), float(bool(d["cmd_limited"])),
-                     d["lateness_ns"] * 1e-6, d["compute_ns"] * 1e-6, _nan(d["force_x_n"]), _nan(d["force_y_n"]),
-                     _nan(d["achieved_x_n"]), _nan(d["achieved_y_n"]),
-                     *(_nan(e[a]) for _, a, _ in AXES), *(_nan(m[a]) for _, a, _ in AXES),
-                     *(_nan(s[a]) for _, a, _ in AXES)))
+        t_ns, st = f.need(C, d, "t_ns", _t), f.need(C, d, "state", _t)
+        ref, e, m, s = (f.get(C, d, key) or {} for key in ("reference", "error", "predicted_mean", "predicted_sd"))
+        rows.append(((t_ns - t0) * 1e-9, _nan(st.get("x_m")), _nan(st.get("y_m")), _nan(ref.get("x_m")),
+                     _nan(ref.get("y_m")), _nan(f.get(C, d, "cmd_thrust_n")), _nan(f.get(C, d, "cmd_azimuth_rad")),
+                     float(bool(f.get(C, d, "cmd_limited"))), _nan(f.get(C, d, "lateness_ns")) * 1e-6,
+                     _nan(f.get(C, d, "compute_ns")) * 1e-6, _nan(f.get(C, d, "force_x_n")),
+                     _nan(f.get(C, d, "force_y_n")), _nan(f.get(C, d, "achieved_x_n")), _nan(f.get(C, d, "achieved_y_n")),
+                     *(_nan(e.get(a)) for _, a, _ in AXES), *(_nan(m.get(a)) for _, a, _ in AXES),
+                     *(_nan(s.get(a)) for _, a, _ in AXES)))
     prog.done()
     if not rows:
         raise LogError(f"{log.path}: has no control cycles on /riskpilot/cycle, nothing to plot")
@@ -92,11 +102,11 @@ def _envelope(plan: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     env, ref = plan.get("envelope") or [], plan.get("reference") or []
     if len(env) < 2 or len(ref) < 2:
         return None
-    rt = np.array([r["t_s"] for r in ref])
-    rh = np.unwrap(np.array([_nan(r["heading_rad"]) for r in ref]))
-    t = np.array([p["t_s"] for p in env])
-    mean = np.array([[_nan(p["x_m"]), _nan(p["y_m"])] for p in env])
-    sd = np.array([_nan(p["sd_cross_m"]) for p in env])
+    rt = np.array([_nan(r.get("t_s")) for r in ref])
+    rh = np.unwrap(np.array([_nan(r.get("heading_rad")) for r in ref]))
+    t = np.array([_nan(p.get("t_s")) for p in env])
+    mean = np.array([[_nan(p.get("x_m")), _nan(p.get("y_m"))] for p in env])
+    sd = np.array([_nan(p.get("sd_cross_m")) for p in env])
     h = np.interp(t, rt, rh)
     lat = np.column_stack([-np.sin(h), np.cos(h)])      # starboard unit vector (x north, y east)
     return mean, mean + sd[:, None] * lat, mean - sd[:, None] * lat
@@ -131,9 +141,10 @@ def plot_map(ser: LogSeries, path: Path, title: str) -> None:
         # the goal circle of the recorded world, and any other goal an adopted plan was planned to (changed in flight)
         ax.add_patch(plt.Circle((gy, gx), gr, color="#3aa655", alpha=0.6, zorder=2, label="goal" if k == 0 else None))
     for k, p in enumerate(ser.plans):
-        ref = np.array([[r["x_m"], r["y_m"]] for r in p["reference"]], dtype=float)
+        ref = np.array([[_nan(r.get("x_m")), _nan(r.get("y_m"))] for r in p["reference"]], dtype=float)
         ax.plot(ref[:, 1], ref[:, 0], color="k", lw=1.6 if k == 0 else 0.9, zorder=4,
-                label=f"plan {p['code']} (#{p['request_id']}, P(hit) {100 * _nan(p['p_hit']):.2g} %)" if k < 4 else None)
+                label=f"plan {p.get('code', 'n/a')} (#{p['request_id']}, P(hit) {100 * _nan(p.get('p_hit')):.2g} %)"
+                if k < 4 else None)
         env = _envelope(p)
         if env is not None:
             mean, plus, minus = env
@@ -233,11 +244,13 @@ PLOTS = (("map.png", "map"), ("tracking_error.png", "tracking"), ("thruster.png"
          ("loop_timing.png", "timing"))
 
 
-def plot_all(log: LogFile, out: Path, world: Any = None, progress: bool = False) -> list[Path]:
-    """Write the four PNGs into `out` (created if needed); returns their paths."""
+def plot_all(log: LogFile, out: Path, world: Any = None, progress: bool = False,
+             fields: RecordFields | None = None) -> list[Path]:
+    """Write the four PNGs into `out` (created if needed); returns their paths.  Fields missing from the records
+    are counted in `fields` (see load_series)."""
     created = prepare_output_dir(out, str(out), "the plots are written into it", LogError)
     try:
-        ser = load_series(log, world, progress)
+        ser = load_series(log, world, progress, fields)
     except BaseException:
         if created:      # nothing to plot (e.g. no control cycles): leave no empty directory behind
             with contextlib.suppress(OSError):

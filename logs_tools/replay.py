@@ -24,9 +24,13 @@ import numpy as np
 
 from logs_tools.logfile import LogError, LogFile
 from logs_tools.progress import Progress
+from logs_tools.typed import RecordFields, missing_note
 from planner.errors import RiskpilotError
 
 REL_TOL = 1e-6
+PLAN = "/riskpilot/plan"
+# the fields of a logged result the comparison needs: without one the request is not replayed (said so)
+COMPARED = ("status", "code", "cost_s", "p_hit")
 
 
 def _num(v: Any) -> float:
@@ -74,18 +78,20 @@ def _setup(log: LogFile, scenario: str | None) -> tuple[Any, Any, list[str]]:
     return world, vessel, notes
 
 
-def _requests(log: LogFile) -> list[dict[str, Any]]:
-    """One entry per request with a logged result: the REQUESTED time and the RESULT event."""
+def _requests(log: LogFile, f: RecordFields) -> list[dict[str, Any]]:
+    """One entry per request with a logged result: the REQUESTED time and the RESULT event (an event's time, kind
+    and request id are needed: one sentence when missing)."""
     req_t: dict[int, int] = {}
     out = []
-    for _topic, _t, d in log.messages(["/riskpilot/plan"]):
-        rid = int(d["request_id"])
-        if d["event"] == "requested":
-            req_t[rid] = int(d["t_ns"])
-        elif d["event"] == "result":
+    for topic, t, d in log.messages([PLAN]):
+        rid, kind = int(f.need(topic, d, "request_id", t)), f.need(topic, d, "event", t)
+        t_ns = int(f.need(topic, d, "t_ns", t))
+        if kind == "requested":
+            req_t[rid] = t_ns
+        elif kind == "result":
             d.pop("reference", None)
             d.pop("envelope", None)
-            out.append({"t_request_ns": req_t.get(rid, int(d["t_ns"])), "result": d})
+            out.append({"t_request_ns": req_t.get(rid, t_ns), "result": d})
     return out
 
 
@@ -95,8 +101,8 @@ def _explain(logged: dict[str, Any], status: str, code: str, cost: float, p_hit:
     ls, lc = logged["status"] or "failed", logged["code"]
     if ls != status:
         if ls == "timeout":
-            why.append(f"onboard the search hit its deadline ({_num(logged['deadline_s']):g} s; it ran "
-                       f"{_num(logged['planning_time_s']):.2f} s, {logged['iterations']} expansions); "
+            why.append(f"onboard the search hit its deadline ({_num(logged.get('deadline_s')):g} s; it ran "
+                       f"{_num(logged.get('planning_time_s')):.2f} s, {logged.get('iterations', 'n/a')} expansions); "
                        "the replay has no wall-clock deadline")
         else:
             why.append(f"status {ls} onboard, {status} in the replay")
@@ -165,7 +171,8 @@ def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 2000
     from planner.world import Pose
 
     world, vessel, notes = _setup(log, scenario)
-    reqs = _requests(log)
+    fields = RecordFields(log.path)
+    reqs = _requests(log, fields)
     if not reqs:
         raise LogError(f"{log.path}: has no plan results on /riskpilot/plan, nothing to replay")
     if limit > 0:
@@ -179,12 +186,22 @@ def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 2000
     for i, item in enumerate(reqs):
         prog.update(i)
         d = item["result"]
-        pose = Pose(_num(d["start_x_m"]), _num(d["start_y_m"]), _num(d["start_heading_rad"]))
-        nu0 = np.array([_num(d["start_u_mps"]), _num(d["start_v_mps"]), _num(d["start_r_radps"])])
+        g = {k: fields.get(PLAN, d, k) for k in ("start_x_m", "start_y_m", "start_heading_rad", "start_u_mps",
+                                                 "start_v_mps", "start_r_radps", *COMPARED)}
+        pose = Pose(_num(g["start_x_m"]), _num(g["start_y_m"]), _num(g["start_heading_rad"]))
+        nu0 = np.array([_num(g["start_u_mps"]), _num(g["start_v_mps"]), _num(g["start_r_radps"])])
         sigma0, ebar_pose0 = _start_statistics(d)
-        row: dict[str, Any] = {"request_id": int(d["request_id"]), "reason": d["reason"],
-                               "logged": {"status": d["status"] or "failed", "code": d["code"],
-                                          "cost_s": d["cost_s"], "p_hit": d["p_hit"], "iterations": d["iterations"]}}
+        status = None if g["status"] is None else g["status"] or "failed"
+        row: dict[str, Any] = {"request_id": int(d["request_id"]), "reason": fields.get(PLAN, d, "reason"),
+                               "logged": {"status": status, "code": g["code"], "cost_s": g["cost_s"],
+                                          "p_hit": g["p_hit"], "iterations": fields.get(PLAN, d, "iterations")}}
+        absent = [k for k in COMPARED if k not in d]
+        if absent:
+            row.update(same=None, replayed=None,
+                       why=[f"not replayed: the logged result has no {', '.join(map(repr, absent))} to compare with "
+                            "(a log of another software version?)"])
+            rows.append(row)
+            continue
         if not all(math.isfinite(v) for v in (pose.x_m, pose.y_m, pose.psi_rad, *nu0)):
             row.update(same=None, why=["not replayed: the logged start state is incomplete (non-finite)"],
                        replayed=None)
@@ -193,7 +210,7 @@ def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 2000
         t0_rec = d.get("t0_abs_s")
         # the moving obstacles' clock as the loop gave it to the planner; older logs: the loop clock itself
         t0_abs = float(t0_rec) if t0_rec is not None and math.isfinite(float(t0_rec)) else \
-            (d["adopt_at_ns"] if d["adopt_at_ns"] >= 0 else item["t_request_ns"]) * 1e-9
+            (adopt if (adopt := fields.get(PLAN, d, "adopt_at_ns", -1)) >= 0 else item["t_request_ns"]) * 1e-9
         res = planner.plan(_goal_of(d, world).with_start(pose), initial_state(nu0, ebar_pose0, sigma0),
                            t0_abs=t0_abs, budget=Budget(max_expansions))
         code = res.plan.code() if res.plan is not None else ""
@@ -207,7 +224,11 @@ def replay(log: LogFile, scenario: str | None = None, max_expansions: int = 2000
         rows.append(row)
     prog.done()
     done = [r for r in rows if r["same"] is not None]
-    return {"file": str(log.path), "notes": notes, "requests": len(rows), "replayed": len(done),
+    missing = fields.missing()
+    note = missing_note(missing, {t: log.message_count([t]) for t in missing})
+    if note:
+        notes.append(note)
+    return {"file": str(log.path), "notes": notes, "missing_fields": missing, "requests": len(rows), "replayed": len(done),
             "same": sum(bool(r["same"]) for r in done),
             "same_plan_only": sum(bool(r.get("same_plan")) and not r["same"] for r in done),
             "all_same": all(r["same"] for r in done), "all_same_plan": all(r.get("same_plan") for r in done),
@@ -222,7 +243,7 @@ def format_replay(r: dict[str, Any]) -> str:
     out += [f"  ({n})" for n in r["notes"]]
     for row in r["list"]:
         lg, rp = row["logged"], row["replayed"]
-        head = f"#{row['request_id']:<3} {row['reason']:<17} logged {lg['status']} {lg['code'] or '-'} " \
+        head = f"#{row['request_id']:<3} {row['reason'] or 'n/a':<17} logged {lg['status'] or 'n/a'} {lg['code'] or '-'} " \
                f"cost {_num(lg['cost_s']):.3f} s P(hit) {_num(lg['p_hit']):.3g}"
         if rp is not None:
             head += f" | replay {rp['status']} {rp['code'] or '-'} cost {_num(rp['cost_s']):.3f} s P(hit) {rp['p_hit']:.3g}"

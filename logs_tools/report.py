@@ -39,11 +39,11 @@ def _facts(s: dict[str, Any]) -> str:
     m, sf, lp, pl = s["mission"], s["safety"], s["loop"], s["plans"]
     goal = "not recorded" if m["goal_reached"] is None else ("reached" if m["goal_reached"] else "NOT reached")
     cls = "ok" if m["goal_reached"] else "bad"
-    if sf["world_known"]:
+    if sf.get("clearance_computed", sf["world_known"]):
         coll = f"{sf['collisions']} collisions, {sf['near_misses']} near misses, min clearance {sf['min_clearance_m']} m"
         ccls = "bad" if sf["collisions"] else "ok"
     else:
-        coll, ccls = "world not recorded", ""
+        coll, ccls = "world not recorded" if not sf["world_known"] else "no position recorded", ""
     rows = [
         ("duration", f"{m['duration_s']} s ({m['cycles']} cycles)", ""),
         ("distance travelled", f"{m['distance_m']} m", ""),

@@ -32,7 +32,7 @@ from logs_tools.summary_events import (
     links_section,
     rounded,
 )
-from logs_tools.typed import cycle_decoder
+from logs_tools.typed import RecordFields, cycle_decoder, missing_note
 from logs_tools.world_meta import Clearance
 
 BATCH = 4096
@@ -51,7 +51,8 @@ class Summariser:
     """Feeds on decoded messages (`cycle`, `plan`, `mode`, `failsafe`, `other`); `result()` at the end."""
 
     def __init__(self, world: Any = None, period_ns: int | None = None, budget_ns: int | None = None,
-                 near_miss_m: float = 0.1, max_events: int = 200) -> None:
+                 near_miss_m: float = 0.1, max_events: int = 200, fields: RecordFields | None = None) -> None:
+        self.fields = fields or RecordFields()      # reads the records' fields, counts the missing ones
         self.world = world
         self.clear = Clearance(world) if world is not None else None
         self.period_ns = period_ns
@@ -69,6 +70,7 @@ class Summariser:
         self.prev_t: int | None = None
         self.last_xy = (math.nan, math.nan)
         self.distance = 0.0
+        self.positions = 0                  # cycles with a finite position (state.x_m, state.y_m)
         self.gaps: list[dict[str, Any]] = []
         self.n_gaps = self.missing = self.time_gaps = 0
         self.modes = Counter[str]()
@@ -84,7 +86,7 @@ class Summariser:
         self.min_clear_t: int | None = None
         self.in_collision = self.in_near = False
         self.collision_cycles = self.collision_episodes = self.near_episodes = 0
-        self.plans = PlanRequests(max_events)
+        self.plans = PlanRequests(max_events, self.fields)
         self.mode_changes: list[dict[str, Any]] = []
         self.failsafe_events: list[dict[str, Any]] = []
         self.mission_events: list[dict[str, Any]] = []
@@ -108,6 +110,13 @@ class Summariser:
     def cycle_lite(self, c: Any) -> None:
         """A cycle decoded by logs_tools.typed.CycleLite (attributes instead of keys)."""
         e, pm, ps = c.error, c.predicted_mean, c.predicted_sd
+        if e is None or pm is None or ps is None:        # a log of another version: not recorded
+            from logs_tools.typed import NO_ERROR
+
+            for k, v in (("error", e), ("predicted_mean", pm), ("predicted_sd", ps)):
+                if v is None:
+                    self.fields.count(CYCLE_TOPIC, k)
+            e, pm, ps = e or NO_ERROR, pm or NO_ERROR, ps or NO_ERROR
         self._ints.append((c.t_ns, c.cycle, c.lateness_ns, c.compute_ns))
         self._rows.append((c.state.x_m, c.state.y_m, c.maneuver_index, c.plan_id, c.cmd_thrust_n, c.cmd_limited,
                            c.cmd_sent, c.cmd_enable, e.u_mps, e.v_mps, e.r_radps, e.x_m, e.y_m, e.psi_rad,
@@ -118,12 +127,16 @@ class Summariser:
             self.flush()
 
     def cycle(self, d: dict[str, Any]) -> None:
-        st, e, pm, ps = d["state"], d["error"], d["predicted_mean"], d["predicted_sd"]
-        self._ints.append((d["t_ns"], d["cycle"], d.get("lateness_ns", 0), d.get("compute_ns", 0)))
-        self._rows.append((st["x_m"], st["y_m"], d["maneuver_index"], d["plan_id"], d["cmd_thrust_n"],
-                           d["cmd_limited"], d["cmd_sent"], d["cmd_enable"],
-                           *(e[k] for k in ERR_KEYS), *(pm[k] for k in ERR_KEYS), *(ps[k] for k in ERR_KEYS)))
-        self.modes[d["mode"]] += 1
+        """A cycle decoded as a dict (without msgspec): the fields CycleLite has, read through RecordFields."""
+        f, T = self.fields, CYCLE_TOPIC
+        t_ns, cyc, st = f.need(T, d, "t_ns"), f.need(T, d, "cycle"), f.need(T, d, "state")
+        e, pm, ps = (f.get(T, d, k, None) or {} for k in ("error", "predicted_mean", "predicted_sd"))
+        self._ints.append((t_ns, cyc, f.get(T, d, "lateness_ns", 0), f.get(T, d, "compute_ns", 0)))
+        self._rows.append((st.get("x_m"), st.get("y_m"), f.get(T, d, "maneuver_index", -1), f.get(T, d, "plan_id", -1),
+                           f.get(T, d, "cmd_thrust_n"), f.get(T, d, "cmd_limited", False), f.get(T, d, "cmd_sent", True),
+                           f.get(T, d, "cmd_enable", False),
+                           *(e.get(k) for k in ERR_KEYS), *(pm.get(k) for k in ERR_KEYS), *(ps.get(k) for k in ERR_KEYS)))
+        self.modes[f.get(T, d, "mode", "")] += 1
         if len(self._rows) >= BATCH:
             self.flush()
 
@@ -144,6 +157,7 @@ class Summariser:
         self._flush_gaps(t, cyc)
         x, y = a[:, 0], a[:, 1]
         ok = np.isfinite(x) & np.isfinite(y)
+        self.positions += int(ok.sum())
         self._flush_distance(x[ok], y[ok])
         if self.clear is not None and ok.any():
             self._flush_clearance(self.clear, t, x, y, ok)
@@ -214,42 +228,50 @@ class Summariser:
         self.enabled += int((a[:, 7] > 0).sum())
 
     def plan(self, d: dict[str, Any]) -> None:
-        self.plans.add(d, self._rel(d["t_ns"]))
+        self.plans.add(d, self._rel(self.fields.need(PLAN_TOPIC, d, "t_ns")))
 
     def mode(self, d: dict[str, Any]) -> None:
+        f, T = self.fields, MODE_TOPIC
         self.n_mode_changes += 1
-        if "goal reached" in d.get("reason", ""):
+        t_ns, reason = f.need(T, d, "t_ns"), f.get(T, d, "reason", "")
+        if "goal reached" in reason:
             self.goal_reached_reason = True
         if len(self.mode_changes) < self.max_events:
-            self.mode_changes.append({"t_s": _r(self._rel(d["t_ns"])), "old": d["old"], "new": d["new"],
-                                      "armed": d.get("armed"), "reason": d.get("reason", "")})
+            self.mode_changes.append({"t_s": _r(self._rel(t_ns)), "old": f.get(T, d, "old"), "new": f.get(T, d, "new"),
+                                      "armed": f.get(T, d, "armed"), "reason": reason})
 
     def refusal(self, d: dict[str, Any]) -> None:
         """A refused arming or mode request (autopilot.records.ModeRefusalRecord)."""
         self.n_refusals += 1
         if len(self.refusals) < self.max_events:
-            self.refusals.append({"t_s": _r(self._rel(d["t_ns"])), "requested": d.get("requested", ""),
+            t_ns = self.fields.need(TOPIC_MODE_REFUSAL, d, "t_ns")
+            self.refusals.append({"t_s": _r(self._rel(t_ns)), "requested": d.get("requested", ""),
                                   "because": d.get("refused_because", ""), "mode": d.get("mode", ""),
                                   "source": d.get("source", "")})
 
     def mission(self, d: dict[str, Any]) -> None:
         """A step of an uploaded mission (autopilot.records.MissionEvent)."""
+        f, T = self.fields, MISSION_TOPIC
         self.n_mission_events += 1
         if len(self.mission_events) < self.max_events:
-            ev: dict[str, Any] = {"t_s": _r(self._rel(d["t_ns"])), "event": d["event"], "seq": d.get("seq", -1)}
+            ev: dict[str, Any] = {"t_s": _r(self._rel(f.need(T, d, "t_ns"))), "event": f.need(T, d, "event"),
+                                  "seq": f.get(T, d, "seq", -1)}
             for k in ("x_m", "y_m", "radius_m", "hold_s"):
                 if d.get(k) is not None:
                     ev[k] = d[k]
-            if d["event"] == "loaded":
+            if ev["event"] == "loaded":
                 ev["items"] = d.get("items", 0)
             self.mission_events.append(ev)
 
     def failsafe(self, d: dict[str, Any]) -> None:
+        f, T = self.fields, FAILSAFE_TOPIC
         self.n_failsafe_events += 1
         if len(self.failsafe_events) < self.max_events:
-            self.failsafe_events.append({"t_s": _r(self._rel(d["t_ns"])), "active": list(d["active"]),
-                                         "raised": list(d["raised"]), "cleared": list(d["cleared"]),
-                                         "action": d["action"], "reasons": d.get("reasons", "")})
+            self.failsafe_events.append({"t_s": _r(self._rel(f.need(T, d, "t_ns"))),
+                                         "active": list(f.get(T, d, "active", ())),
+                                         "raised": list(f.get(T, d, "raised", ())),
+                                         "cleared": list(f.get(T, d, "cleared", ())),
+                                         "action": f.get(T, d, "action"), "reasons": f.get(T, d, "reasons", "")})
 
     def link(self, topic: str, d: dict[str, Any]) -> None:
         self.links[topic] = d
@@ -275,18 +297,22 @@ class Summariser:
             "links": links_section(self.links),
             "estimator": estimator_section(self.estimator),
             "recorder": self.recorder,
+            "missing_fields": self.fields.missing(),
         }
 
     def _mission(self, span: float) -> dict[str, Any]:
-        out: dict[str, Any] = {"cycles": self.n, "duration_s": _r(span), "distance_m": _r(self.distance, 4),
-                               "final_x_m": _r(self.last_xy[0]), "final_y_m": _r(self.last_xy[1])}
+        # without a single position (state.x_m, state.y_m all null) distance and final position are unknown, not 0
+        out: dict[str, Any] = {"cycles": self.n, "positions": self.positions,
+                               "distance_m": _r(self.distance, 4) if self.positions else None,
+                               "duration_s": _r(span), "final_x_m": _r(self.last_xy[0]), "final_y_m": _r(self.last_xy[1])}
         # the goal of the last plan request (a goal changed in flight), else the recorded world's
         g = self.plans.flown_goal if self.plans.flown_goal is not None else \
             None if self.world is None else (self.world.goal.x_m, self.world.goal.y_m, self.world.goal.radius_m)
         if g is not None:
             dist = math.hypot(self.last_xy[0] - g[0], self.last_xy[1] - g[1])
             out["goal"] = {"x_m": g[0], "y_m": g[1], "radius_m": g[2], "final_distance_m": _r(dist, 4)}
-            out["goal_reached"] = bool(math.isfinite(dist) and dist <= g[2])
+            out["goal_reached"] = bool(dist <= g[2]) if math.isfinite(dist) else \
+                (True if self.goal_reached_reason else None)
         else:
             out["goal"] = None
             out["goal_reached"] = True if self.goal_reached_reason else None
@@ -297,10 +323,14 @@ class Summariser:
 
     def _safety(self) -> dict[str, Any]:
         if self.clear is None:
-            return {"world_known": False,
+            return {"world_known": False, "clearance_computed": False,
                     "note": "the log records no world (metadata riskpilot.world or a scenario attachment): "
                             "clearance and collisions not computed"}
-        return {"world_known": True, "min_clearance_m": _r(self.min_clear, 4),
+        if not self.positions:
+            return {"world_known": True, "clearance_computed": False,
+                    "note": f"no cycle on {CYCLE_TOPIC} records a position (state.x_m, state.y_m): clearance and "
+                            "collisions not computed"}
+        return {"world_known": True, "clearance_computed": True, "min_clearance_m": _r(self.min_clear, 4),
                 "min_clearance_t_s": None if self.min_clear_t is None else _r(self._rel(self.min_clear_t)),
                 "collision_cycles": self.collision_cycles, "collisions": self.collision_episodes,
                 "near_misses": self.near_episodes, "near_miss_threshold_m": self.near_miss_m,
@@ -335,7 +365,8 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None,
     else:
         world_src = "--scenario"
     lc = log.loop_config()
-    s = Summariser(world, lc.period_ns if lc else None, lc.control_budget_ns if lc else None, near_miss_m)
+    s = Summariser(world, lc.period_ns if lc else None, lc.control_budget_ns if lc else None, near_miss_m,
+                   fields=RecordFields(log.path))
     topics = log.topics()
     links = set(log.topics_with_schema("LinkStats"))
     health = set(log.topics_with_schema("LoopHealth"))
@@ -378,4 +409,6 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None,
     out = {"file": str(log.path), "bytes": log.size, "software_version": log.software_version(),
            "config_recorded": log.config() is not None, "world_source": world_src or None}
     out.update(s.result())
+    missing = s.fields.missing()
+    out["missing_note"] = missing_note(missing, {t: log.message_count([t]) for t in missing})
     return out, s

@@ -12,7 +12,9 @@ import math
 from collections import Counter
 from typing import Any
 
+from autopilot.records import TOPIC_PLAN
 from logs_tools.stats import finite_or_none
+from logs_tools.typed import RecordFields
 from logs_tools.world_meta import plan_goal
 
 SECURITY_REJECTS = ("unsigned", "bad_signature", "replay", "stale_stream")
@@ -35,7 +37,8 @@ def as_float(v: Any) -> float:
 class PlanRequests:
     """The plan requests of a log, up to `max_events` kept in full and all of them counted."""
 
-    def __init__(self, max_events: int = 200) -> None:
+    def __init__(self, max_events: int = 200, fields: RecordFields | None = None) -> None:
+        self.fields = fields or RecordFields()
         self.max_events = max_events
         self.requests: dict[int, dict[str, Any]] = {}
         self.n_requests = 0
@@ -44,10 +47,12 @@ class PlanRequests:
         self.flown_goal: tuple[float, float, float] | None = None   # the goal of the latest request
 
     def add(self, d: dict[str, Any], t_s: float) -> None:
-        """One PlanEvent (decoded JSON) at t_s seconds from the start of the log."""
-        kind = d["event"]
+        """One PlanEvent (decoded JSON) at t_s seconds from the start of the log.  Its kind and request id are
+        needed; a result without a status or a code (a log of another version) shows them as n/a (None)."""
+        f, T = self.fields, TOPIC_PLAN
+        kind = f.need(T, d, "event")
         self.events[kind] += 1
-        rid = int(d["request_id"])
+        rid = int(f.need(T, d, "request_id"))
         r = self.requests.get(rid)
         if r is None:
             if rid > self._last_rid:
@@ -55,18 +60,20 @@ class PlanRequests:
                 self._last_rid = rid
             if len(self.requests) >= self.max_events:
                 return
-            r = self.requests[rid] = {"id": rid, "reason": d["reason"], "t_request_s": rounded(t_s),
+            r = self.requests[rid] = {"id": rid, "reason": f.get(T, d, "reason"), "t_request_s": rounded(t_s),
                                       "status": "", "code": "", "p_hit": None, "cost_s": None, "duration_s": None,
                                       "planning_time_s": None, "outcome": "pending", "detail": ""}
         goal = plan_goal(d) if kind == "requested" else None
         if goal is not None:
             self.flown_goal = goal       # a goal changed in flight
         if kind == "result":
-            r.update(status=d["status"] or "failed", code=d["code"], p_hit=finite_or_none(as_float(d["p_hit"])),
-                     cost_s=rounded(as_float(d["cost_s"])), duration_s=rounded(as_float(d["duration_s"])),
-                     planning_time_s=rounded(as_float(d["planning_time_s"])), detail=d.get("detail", ""),
-                     iterations=d.get("iterations", 0))
-            if not d["code"]:
+            status, code = f.get(T, d, "status"), f.get(T, d, "code")
+            r.update(status=None if status is None else status or "failed", code=code,
+                     p_hit=finite_or_none(as_float(f.get(T, d, "p_hit"))), cost_s=rounded(as_float(f.get(T, d, "cost_s"))),
+                     duration_s=rounded(as_float(f.get(T, d, "duration_s"))),
+                     planning_time_s=rounded(as_float(f.get(T, d, "planning_time_s"))),
+                     detail=f.get(T, d, "detail", ""), iterations=f.get(T, d, "iterations", 0))
+            if code == "" or (code is None and status == ""):     # no plan (an unrecorded code: as its status says)
                 r["outcome"] = "failed"
         elif kind in ("adopted", "refused", "dropped"):
             r["outcome"] = kind

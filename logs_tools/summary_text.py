@@ -9,6 +9,11 @@ def _n(v: Any, fmt: str = "{:.3f}", none: str = "n/a") -> str:
     return none if v is None else fmt.format(v)
 
 
+def _s(v: Any, none: str = "n/a") -> str:
+    """A text field of a record; `none` when the record did not have it (None)."""
+    return none if v is None else str(v)
+
+
 def _pct(v: Any) -> str:
     return "n/a" if v is None else f"{100 * v:.1f} %"
 
@@ -19,15 +24,18 @@ def _p_hit(v: Any) -> str:
 
 def _mission(s: dict[str, Any]) -> list[str]:
     m = s["mission"]
-    out = [f"log {s['file']} ({s['bytes']} B, software {s['software_version'] or 'unknown'})", "", "mission"]
+    out = [f"log {s['file']} ({s['bytes']} B, software {s['software_version'] or 'unknown'})"]
+    out += [f"  note: {n}" for n in (s.get("world_note"), s.get("missing_note")) if n]
+    out += ["", "mission"]
     if m["cycles"] == 0:
         out.append("  no control cycles recorded on /riskpilot/cycle")
     out.append(f"  duration {_n(m['duration_s'], '{:.2f}')} s, {m['cycles']} cycles, "
                f"distance travelled {_n(m['distance_m'], '{:.2f}')} m")
     if m["goal"] is not None:
         g = m["goal"]
-        out.append(f"  goal ({g['x_m']:g}, {g['y_m']:g}) r {g['radius_m']:g} m: "
-                   f"{'reached' if m['goal_reached'] else 'NOT reached'}, final distance {_n(g['final_distance_m'])} m")
+        reached = {True: "reached", False: "NOT reached", None: "not known (no position recorded)"}[m["goal_reached"]]
+        out.append(f"  goal ({g['x_m']:g}, {g['y_m']:g}) r {g['radius_m']:g} m: {reached}, "
+                   f"final distance {_n(g['final_distance_m'])} m")
     else:
         out.append("  goal: not recorded" + ("; a mode change reports 'goal reached'" if m["goal_reached"] else ""))
     for ev in m.get("mission_events", []):
@@ -58,7 +66,7 @@ def _mission_event(ev: dict[str, Any]) -> str:
 
 def _safety(sf: dict[str, Any]) -> list[str]:
     out = ["", "safety"]
-    if sf["world_known"]:
+    if sf.get("clearance_computed", sf["world_known"]):
         out.append(f"  minimum hull clearance {_n(sf['min_clearance_m'])} m at t = "
                    f"{_n(sf['min_clearance_t_s'], '{:.2f}')} s")
         out.append(f"  collisions {sf['collisions']} ({sf['collision_cycles']} cycles), near misses "
@@ -72,9 +80,9 @@ def _plans(pl: dict[str, Any], max_list: int) -> list[str]:
     out = ["", f"plans: {pl['requests']} requests ({pl['replans']} replans), {pl['adopted']} adopted, "
                f"{pl['refused']} refused, {pl['dropped']} dropped, {pl['failed']} failed"]
     for r in pl["list"][:max_list]:
-        out.append(f"  #{r['id']:<3} t {_n(r['t_request_s'], '{:7.2f}')} s  {r['reason']:<17} {r['status'] or '-':<10} "
-                   f"{r['code'] or '-':<14} P(hit) {_p_hit(r['p_hit']):<9} cost {_n(r['cost_s'], '{:.2f}')} s  "
-                   f"-> {r['outcome']}")
+        out.append(f"  #{r['id']:<3} t {_n(r['t_request_s'], '{:7.2f}')} s  {_s(r['reason']):<17} "
+                   f"{_s(r['status']) or '-':<10} {_s(r['code']) or '-':<14} P(hit) {_p_hit(r['p_hit']):<9} "
+                   f"cost {_n(r['cost_s'], '{:.2f}')} s  -> {r['outcome']}")
     if len(pl["list"]) > max_list:
         out.append(f"  ... {len(pl['list']) - max_list} more (see --json)")
     return out
@@ -96,8 +104,8 @@ def _tracking_and_bands(s: dict[str, Any]) -> list[str]:
 def _modes_and_failsafes(s: dict[str, Any], max_list: int) -> list[str]:
     out = ["", "modes: " + ", ".join(f"{k} {v} cycles" for k, v in s["modes"]["cycles_by_mode"].items())]
     for c in s["modes"]["changes"][:max_list]:
-        out.append(f"  t {_n(c['t_s'], '{:7.2f}')} s  {c['old']} -> {c['new']}{' (armed)' if c['armed'] else ''}: "
-                   f"{c['reason']}")
+        out.append(f"  t {_n(c['t_s'], '{:7.2f}')} s  {_s(c['old'])} -> {_s(c['new'])}"
+                   f"{' (armed)' if c['armed'] else ''}: {c['reason']}")
     refusals = s["modes"].get("refusals", [])
     if refusals:
         out.append(f"refused requests: {s['modes'].get('refusals_total', len(refusals))}")
@@ -108,7 +116,7 @@ def _modes_and_failsafes(s: dict[str, Any], max_list: int) -> list[str]:
     for f in fse["events"][:max_list]:
         what = (("raised " + ",".join(f["raised"]) + " ") if f["raised"] else "") + \
                (("cleared " + ",".join(f["cleared"]) + " ") if f["cleared"] else "")
-        out.append(f"  t {_n(f['t_s'], '{:7.2f}')} s  {what}-> action {f['action']}"
+        out.append(f"  t {_n(f['t_s'], '{:7.2f}')} s  {what}-> action {_s(f['action'])}"
                    + (f" ({f['reasons']})" if f["reasons"] else ""))
     return out
 

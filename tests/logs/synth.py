@@ -253,3 +253,38 @@ def write_channels(path: Path, channels: list[tuple[str, str, str, bytes, list[b
         w.add_metadata("riskpilot.test", {"note": _json.dumps("written by synth.write_channels")})
         w.finish()
 
+
+def rewrite(src: Path, dst: Path, edit: Any) -> None:
+    """Copy the log `src` to `dst` (schemas, channels, metadata, messages with their times) with each JSON
+    message passed through `edit(topic, dict) -> dict` first: a log as another software version would write it
+    (a field missing, say), read back by the tools from a real file."""
+    import json as _json
+
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with src.open("rb") as f, dst.open("wb") as out:
+        r = make_reader(f)
+        s = r.get_summary()
+        assert s is not None
+        w = Writer(out, chunk_size=16 * 1024)
+        w.start("riskpilot-recorder", "synth.rewrite")
+        sid = {k: w.register_schema(sch.name, sch.encoding, sch.data) for k, sch in s.schemas.items()}
+        cid = {k: w.register_channel(ch.topic, ch.message_encoding, sid.get(ch.schema_id, 0))
+               for k, ch in s.channels.items()}
+        for m in r.iter_metadata():
+            w.add_metadata(m.name, dict(m.metadata))
+        for _sch, ch, msg in r.iter_messages(log_time_order=False):
+            data = _json.dumps(edit(ch.topic, _json.loads(msg.data))).encode()
+            w.add_message(cid[ch.id], msg.log_time, data, msg.publish_time, msg.sequence)
+        w.finish()
+
+
+def without(topic: str, *keys: str) -> Any:
+    """An edit for `rewrite`: the messages on `topic` lose the fields `keys`."""
+    def edit(t: str, d: dict[str, Any]) -> dict[str, Any]:
+        if t == topic:
+            for k in keys:
+                d.pop(k, None)
+        return d
+    return edit
