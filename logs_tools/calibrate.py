@@ -54,25 +54,30 @@ def reliability(runs: list[dict[str, Any]]) -> dict[str, Any]:
             "z": (observed - expected) / math.sqrt(var) if var > 0 else None, "brier": brier}
 
 
-def calibrate(files: list[Path], world: Any = None, progress: bool = False) -> dict[str, Any]:
+def calibrate(files: list[Path], world: Any = None, progress: bool = False, scenario: str | None = None) -> dict[str, Any]:
+    """Calibration over `files`; `world` (that of `--scenario`, named `scenario`) for the logs that record none."""
     axes = {k: ZStats() for k in ERR_KEYS}
     runs = []
     prog = Progress(len(files), "calibrate", Progress.wanted(progress) and len(files) > 1)
     for i, f in enumerate(files):
         prog.update(i, f.name)
         with LogFile(f) as log:
-            s, acc = summarise_with(log, world=world)
+            s, acc = summarise_with(log, world=world, scenario=scenario)
         for k, z in zip(ERR_KEYS, acc.z):
             axes[k].merge(z)
         safety = s["safety"]
         runs.append({"file": str(f), "p_hit": _run_p_hit(s["plans"]["list"]),
                      "collided": (safety["collisions"] > 0) if safety["clearance_computed"] else None,
                      "min_clearance_m": safety.get("min_clearance_m"), "cycles_on_plan": acc.z[3].n,
-                     "missing_note": s["missing_note"]})
+                     "world_source": s["world_source"], "missing_note": s["missing_note"]})
     prog.done()
     if not any(z.n for z in axes.values()):
         raise LogError("no cycle in the given logs has a predicted band (predicted_sd): nothing to calibrate")
-    return {"files": len(files), "axes": {k: z.calibration() for k, z in axes.items()},
+    used = sum(1 for r in runs if (r["world_source"] or "").startswith("--scenario"))
+    given = "--scenario" + (f" {scenario}" if scenario else "")
+    note = None if scenario is None else \
+        f"{given} used for {used} of {len(runs)} logs (the others record their world, which is used)"
+    return {"files": len(files), "world_note": note, "axes": {k: z.calibration() for k, z in axes.items()},
             "risk": reliability(runs), "runs": runs}
 
 
@@ -82,6 +87,7 @@ def _f(v: Any, fmt: str = "{:.3f}") -> str:
 
 def format_calibration(r: dict[str, Any]) -> str:
     out = [f"calibration over {r['files']} log(s)"]
+    out += [f"  note: {r['world_note']}"] if r.get("world_note") else []
     out += [f"  note: {run['file']}: {run['missing_note']}" for run in r["runs"] if run.get("missing_note")]
     out += ["",
            "coverage of the predicted central intervals (observed share of cycles; calibrated = nominal)"]

@@ -45,7 +45,8 @@ def run_summary(args: argparse.Namespace) -> int:
 
     with LogFile(args.file) as log:
         prog = Progress(0, "summary", Progress.wanted(args.progress))
-        s = summarise(log, near_miss_m=args.near_miss_m, world=_scenario_world(args.scenario), progress=prog)
+        s = summarise(log, near_miss_m=args.near_miss_m, world=_scenario_world(args.scenario), progress=prog,
+                      scenario=args.scenario)
     print(_dump(s) if args.json else format_summary(s))
     return 0
 
@@ -53,18 +54,21 @@ def run_summary(args: argparse.Namespace) -> int:
 def run_plot(args: argparse.Namespace) -> int:
     from logs_tools.logfile import LogFile
     from logs_tools.plots import plot_all
+    from logs_tools.summary import log_world
     from logs_tools.typed import RecordFields, missing_note
 
     with LogFile(args.file) as log:
         fields = RecordFields(log.path)
-        paths = plot_all(log, Path(args.out), world=_scenario_world(args.scenario), progress=args.progress,
-                         fields=fields)
+        scenario_world = _scenario_world(args.scenario)
+        paths = plot_all(log, Path(args.out), world=scenario_world, progress=args.progress, fields=fields)
         missing = fields.missing()
-        note = missing_note(missing, {t: log.message_count([t]) for t in missing})
+        notes = [log_world(log, scenario_world, args.scenario)[2],
+                 missing_note(missing, {t: log.message_count([t]) for t in missing})]
     for p in paths:
         print(p)
-    if note:                            # (stdout is the list of files)
-        print(f"riskpilot: note: {args.file}: {note}", file=sys.stderr)
+    for note in notes:                  # (stdout is the list of files)
+        if note:
+            print(f"riskpilot: note: {args.file}: {note}", file=sys.stderr)
     return 0
 
 
@@ -74,7 +78,7 @@ def run_report(args: argparse.Namespace) -> int:
 
     with LogFile(args.file) as log:
         out = write_report(log, Path(args.out), world=_scenario_world(args.scenario), progress=args.progress,
-                           near_miss_m=args.near_miss_m)
+                           near_miss_m=args.near_miss_m, scenario=args.scenario)
     print(out)
     return 0
 
@@ -88,7 +92,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
         if j != k:
             raise RiskpilotError(f"{f}: this log is given twice, as {g!r} (file {j}) and as {f!r} (file {k}); each "
                                  "log counts once")
-    res = calibrate([Path(f) for f in args.files], world=_scenario_world(args.scenario), progress=args.progress)
+    res = calibrate([Path(f) for f in args.files], world=_scenario_world(args.scenario), progress=args.progress,
+                    scenario=args.scenario)
     print(_dump(res) if args.json else format_calibration(res))
     return 0
 
@@ -123,7 +128,8 @@ def add_log_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
                                        "tracking error, band shares, modes, failsafes, loop health, links")
     p.add_argument("file", metavar="FILE.mcap")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
-    p.add_argument("--scenario", help="scenario (file or built-in name) when the log records no world")
+    p.add_argument("--scenario", help="scenario (file or built-in name) for a log that records no world (a world "
+                                       "the log records is always used)")
     p.add_argument("--near-miss-m", type=metres, default=0.1, help="hull clearance below which a pass is a near miss")
     _progress_flag(p)
     p.set_defaults(func=run_summary)
@@ -131,14 +137,14 @@ def add_log_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p = sub.add_parser("plot", help="PNG plots: Fig. 6 map view, tracking error vs predicted sd, thruster, loop timing")
     p.add_argument("file", metavar="FILE.mcap")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="directory for the PNG files")
-    p.add_argument("--scenario", help="scenario when the log records no world")
+    p.add_argument("--scenario", help="scenario for a log that records no world (a recorded world is always used)")
     _progress_flag(p)
     p.set_defaults(func=run_plot)
 
     p = sub.add_parser("report", help="one self-contained HTML page: the summary and the plots")
     p.add_argument("file", metavar="FILE.mcap")
     p.add_argument("-o", "--out", required=True, metavar="REPORT.html")
-    p.add_argument("--scenario", help="scenario when the log records no world")
+    p.add_argument("--scenario", help="scenario for a log that records no world (a recorded world is always used)")
     p.add_argument("--near-miss-m", type=metres, default=0.1, help="hull clearance below which a pass is a near miss")
     _progress_flag(p)
     p.set_defaults(func=run_report)
@@ -147,13 +153,15 @@ def add_log_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
                                          "coverage and quantiles, predicted P(hit) against observed collisions")
     p.add_argument("files", nargs="+", metavar="FILE.mcap")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--scenario", help="scenario for logs that record no world (for the collision check)")
+    p.add_argument("--scenario", help="scenario for the logs that record no world (for the collision check; a "
+                                        "recorded world is always used)")
     _progress_flag(p)
     p.set_defaults(func=run_calibrate)
 
     p = sub.add_parser("replay", help="re-run the planner on each logged plan request; same decision or why not")
     p.add_argument("file", metavar="FILE.mcap")
-    p.add_argument("--scenario", help="scenario (world and vessel) when the log records no world")
+    p.add_argument("--scenario", help="scenario for a log that records no world (its world) or no vessel "
+                                        "config (its vessel); what the log records is always used")
     p.add_argument("--max-expansions", type=positive_int, default=20000, help="expansion budget of each replayed search")
     p.add_argument("--limit", type=whole(0), default=0, help="replay at most this many requests (0: all)")
     p.add_argument("--strict", action="store_true", help="exit 1 when any replayed plan differs (status or code)")

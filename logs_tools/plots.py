@@ -42,9 +42,9 @@ def _nan(v: Any) -> float:
 
 def load_series(log: LogFile, world: Any = None, progress: bool = False,
                 fields: RecordFields | None = None) -> LogSeries:
-    """The decimated cycles and the adopted plans.  A cycle's time and state and a plan event's kind and request
-    id are needed (one sentence when missing); any other field missing is drawn as a gap (NaN) and counted in
-    `fields`."""
+    """The decimated cycles, the adopted plans and the world the log records (else `world`).  A cycle's time and
+    state and a plan event's kind and request id are needed (one sentence when missing); any other field missing is
+    drawn as a gap (NaN) and counted in `fields`."""
     f = fields if fields is not None else RecordFields(log.path)
     C, P = "/riskpilot/cycle", "/riskpilot/plan"
     n = log.message_count(["/riskpilot/cycle"])
@@ -83,8 +83,8 @@ def load_series(log: LogFile, world: Any = None, progress: bool = False,
         raise LogError(f"{log.path}: has no control cycles on /riskpilot/cycle, nothing to plot")
     arr = np.array(rows, dtype=float)
     lc = log.loop_config()
-    if world is None:
-        world, _ = log.world()
+    recorded, _ = log.world()
+    world = recorded if recorded is not None else world     # the log's own world wins; `world` only without one
     return LogSeries({c: arr[:, j] for j, c in enumerate(COLS)}, adopted, stride, world,
                      lc.control_budget_ns * 1e-6 if lc else None)
 

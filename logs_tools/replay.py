@@ -58,7 +58,8 @@ def _setup(log: LogFile, scenario: str | None) -> tuple[Any, Any, list[str]]:
             raise LogError(f"{log.path}: records no world (no riskpilot.world metadata or scenario attachment); "
                            "pass --scenario FILE to replay against it")
         world, src = sc.world, f"--scenario {scenario}"
-    notes.append(f"world from {src}")
+    notes.append(f"world from {src}" + ("" if sc is None or src.startswith("--scenario") else
+                                        f"; --scenario {scenario} not used for the world: the log records its own"))
     try:
         vessel, vessel_src = log.vessel_with_source()
     except LogError as exc:

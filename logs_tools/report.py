@@ -103,9 +103,11 @@ def render(s: dict[str, Any], images: dict[str, bytes]) -> str:
 """
 
 
-def write_report(log: LogFile, out: Path, world: Any = None, progress: bool = False, near_miss_m: float = 0.1) -> Path:
+def write_report(log: LogFile, out: Path, world: Any = None, progress: bool = False, near_miss_m: float = 0.1,
+                 scenario: str | None = None) -> Path:
+    """The page for one log; `world` (that of `--scenario`, named `scenario`) only when the log records none."""
     prog = Progress(0, "summary", Progress.wanted(progress))
-    s = summarise(log, near_miss_m=near_miss_m, world=world, progress=prog)
+    s = summarise(log, near_miss_m=near_miss_m, world=world, progress=prog, scenario=scenario)
     with tempfile.TemporaryDirectory(prefix="riskpilot-report-") as tmp:
         paths = plot_all(log, Path(tmp), world=world, progress=progress)
         images = {name.removesuffix(".png").replace("_", " "): p.read_bytes() for (name, _), p in zip(PLOTS, paths)}

@@ -352,18 +352,30 @@ class Summariser:
             out["scheduler"] = {k: self.health.get(k) for k in ("cycles", "misses", "overruns", "skipped")}
         return out
 
-def summarise(log: LogFile, near_miss_m: float = 0.1, world: Any = None, progress: Progress | None = None) -> dict[str, Any]:
-    """The summary of one log (see the module docstring)."""
-    return summarise_with(log, near_miss_m, world, progress)[0]
+def summarise(log: LogFile, near_miss_m: float = 0.1, world: Any = None, progress: Progress | None = None,
+              scenario: str | None = None) -> dict[str, Any]:
+    """The summary of one log (see the module docstring); `world` is used only when the log records none."""
+    return summarise_with(log, near_miss_m, world, progress, scenario)[0]
 
 
-def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None,
-                   progress: Progress | None = None) -> tuple[dict[str, Any], Summariser]:
-    """The summary and the Summariser that made it (its fixed-size accumulators, for calibration)."""
-    if world is None:
-        world, world_src = log.world()
-    else:
-        world_src = "--scenario"
+def log_world(log: LogFile, fallback: Any = None, scenario: str | None = None) -> tuple[Any, str, str | None]:
+    """(world, where it came from, a note or None) for the log tools: the world the log records (metadata
+    riskpilot.world, else a scenario attachment) wins; `fallback` (the world of `--scenario`, named `scenario`) is
+    used only when the log records none.  The note says when the `--scenario` named was not used."""
+    world, src = log.world()
+    if world is not None:
+        given = "--scenario" + (f" {scenario}" if scenario else "")
+        return world, src, None if scenario is None else f"{given} not used: the log records its world ({src})"
+    if fallback is not None:
+        return fallback, "--scenario" + (f" {scenario}" if scenario else ""), None
+    return None, "", None
+
+
+def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None, progress: Progress | None = None,
+                   scenario: str | None = None) -> tuple[dict[str, Any], Summariser]:
+    """The summary and the Summariser that made it (its fixed-size accumulators, for calibration).  `world` (that
+    of `--scenario`, named `scenario`) is used only when the log records none (`log_world`)."""
+    world, world_src, world_note = log_world(log, world, scenario)
     lc = log.loop_config()
     s = Summariser(world, lc.period_ns if lc else None, lc.control_budget_ns if lc else None, near_miss_m,
                    fields=RecordFields(log.path))
@@ -407,7 +419,7 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None,
             prog.update(i)
     prog.done()
     out = {"file": str(log.path), "bytes": log.size, "software_version": log.software_version(),
-           "config_recorded": log.config() is not None, "world_source": world_src or None}
+           "config_recorded": log.config() is not None, "world_source": world_src or None, "world_note": world_note}
     out.update(s.result())
     missing = s.fields.missing()
     out["missing_note"] = missing_note(missing, {t: log.message_count([t]) for t in missing})
