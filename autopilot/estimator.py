@@ -204,6 +204,13 @@ class StateEstimator:
         times = [t for t in self.last_update_ns.values() if t is not None]
         return max(times) if times else None
 
+    @property
+    def last_position_ns(self) -> int | None:
+        """Time of the newest accepted position: a GNSS fix or an ODOMETRY (nav) message (feeds position_lost;
+        heading and yaw rate keep last_input_ns fresh while the position is only dead-reckoned)."""
+        times = [t for t in (self.last_update_ns["gnss"], self.last_update_ns["nav"]) if t is not None]
+        return max(times) if times else None
+
     def reset(self, state: NavState) -> None:
         """Restart the filter at `state` (its covariance, or the initial one when it has none)."""
         self.ekf.x = np.array([state.x_m, state.y_m, wrap_pi(state.heading_rad), state.u_mps, state.v_mps,

@@ -44,12 +44,15 @@ class Action(enum.StrEnum):
 
 _SEVERITY = {a: i for i, a in enumerate(Action)}
 
-CAUSES: tuple[str, ...] = ("stale_state", "gcs_lost", "thruster_lost", "thruster_fault", "planner_failed", "planner_timeout",
-          "risk_over_budget", "out_of_bounds", "loop_overrun")
+CAUSES: tuple[str, ...] = ("stale_state", "position_lost", "gcs_lost", "thruster_lost", "thruster_fault", "planner_failed",
+          "planner_timeout", "risk_over_budget", "out_of_bounds", "loop_overrun")
 
 # The condition the loop evaluates for each cause (docs/onboard.md's failsafe table is generated from this).
 CAUSE_CONDITIONS: dict[str, str] = {
     "stale_state": "newest accepted estimator input older than stale_state_s",
+    "position_lost": "newest accepted position (GNSS fix or ODOMETRY) older than position_lost_s, once there was one "
+                     "(heading and yaw rate alone keep the estimate fresh but dead-reckoned; before the first position "
+                     "the pre-arm check position_fresh refuses arming)",
     "gcs_lost": "no ground-station heartbeat for gcs_lost_s",
     "thruster_lost": "no thruster status for thruster_lost_s",
     "thruster_fault": "thruster status reports a fault code (not OK)",
@@ -62,8 +65,8 @@ CAUSE_CONDITIONS: dict[str, str] = {
 
 # What an action needs, as the causes that make it impossible, and where it falls back to.
 DEFAULT_BLOCKED_BY: dict[Action, frozenset[str]] = {
-    Action.SLOW: frozenset({"stale_state", "thruster_lost", "thruster_fault"}),
-    Action.HOLD: frozenset({"stale_state", "thruster_lost", "thruster_fault"}),
+    Action.SLOW: frozenset({"stale_state", "position_lost", "thruster_lost", "thruster_fault"}),
+    Action.HOLD: frozenset({"stale_state", "position_lost", "thruster_lost", "thruster_fault"}),
     Action.ZERO_THRUST: frozenset({"thruster_lost"}),
 }
 DEFAULT_FALLBACK: dict[Action, Action] = {
@@ -225,6 +228,10 @@ FAILSAFE_FIELDS = (
     Field("stale_state_s", "s", "the state estimate is stale when its last accepted input is older than this",
           lo=0.02, hi=10.0, default=0.3),
     Field("stale_state_action", "-", "action on stale state", kind=str, choices=_ACTIONS, default="zero_thrust"),
+    Field("position_lost_s", "s", "the position is lost when no GNSS fix or ODOMETRY position was accepted for this "
+          "long (the estimate then runs on heading, yaw rate and the model alone)", lo=0.1, hi=60.0, default=2.0),
+    Field("position_lost_action", "-", "action on a lost position (hold falls back to zero_thrust: station keeping "
+          "needs a position)", kind=str, choices=_ACTIONS, default="zero_thrust"),
     Field("gcs_lost_s", "s", "the ground-station link is lost when no heartbeat arrived for this long",
           lo=0.5, hi=600.0, default=5.0),
     Field("gcs_lost_action", "-", "action on a lost ground-station link", kind=str, choices=_ACTIONS, default="hold"),
@@ -267,6 +274,8 @@ class FailsafeConfig:
 
     stale_state_s: float = 0.3
     stale_state_action: str = "zero_thrust"
+    position_lost_s: float = 2.0
+    position_lost_action: str = "zero_thrust"
     gcs_lost_s: float = 5.0
     gcs_lost_action: str = "hold"
     thruster_lost_s: float = 0.5
@@ -288,6 +297,7 @@ class FailsafeConfig:
         clear = _ns(self.clear_s)
         rows: list[tuple[str, float, str]] = [
             ("stale_state", 0.0, self.stale_state_action),
+            ("position_lost", 0.0, self.position_lost_action),
             ("gcs_lost", 0.0, self.gcs_lost_action),
             ("thruster_lost", 0.0, self.thruster_lost_action),
             ("thruster_fault", self.thruster_fault_debounce_s, self.thruster_fault_action),
@@ -320,14 +330,17 @@ def default_policy(cfg_section: Any = None, source: str = "<config>") -> Failsaf
 
 
 def link_conditions(cfg: FailsafeConfig, t_ns: int, state_ns: int | None, gcs_ns: int | None,
-                    thruster_ns: int | None) -> dict[str, bool]:
-    """stale_state / gcs_lost / thruster_lost from the time of the last accepted input of each (None: never)."""
+                    thruster_ns: int | None, position_ns: int | None) -> dict[str, bool]:
+    """stale_state / position_lost / gcs_lost / thruster_lost from the time of the last accepted input of each
+    (None: never).  position_lost is the loss of a position once had: before the first one the pre-arm check
+    `position_fresh` refuses arming instead (a boat waiting for its first fix is not in a failsafe)."""
 
     def old(last: int | None, limit_s: float) -> bool:
         return last is None or t_ns - last > _ns(limit_s)
 
-    return {"stale_state": old(state_ns, cfg.stale_state_s), "gcs_lost": old(gcs_ns, cfg.gcs_lost_s),
-            "thruster_lost": old(thruster_ns, cfg.thruster_lost_s)}
+    lost = position_ns is not None and old(position_ns, cfg.position_lost_s)
+    return {"stale_state": old(state_ns, cfg.stale_state_s), "position_lost": lost,
+            "gcs_lost": old(gcs_ns, cfg.gcs_lost_s), "thruster_lost": old(thruster_ns, cfg.thruster_lost_s)}
 
 
 def risk_condition(cfg: FailsafeConfig, p_hit: float) -> bool:

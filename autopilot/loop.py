@@ -229,7 +229,7 @@ class Autopilot:
         fs = self.cfg.failsafe
         status = self.thruster.status()
         conds = link_conditions(fs, t_ns, self.estimator.last_input_ns, gcs_alive_ns,
-                                None if status is None else status.t_ns)
+                                None if status is None else status.t_ns, self.estimator.last_position_ns)
         conds["thruster_fault"] = status is not None and status.fault != ThrusterFault.OK
         conds.update(self.manager.conditions)
         bounds = self.manager.world.bounds
@@ -263,7 +263,12 @@ class Autopilot:
         self._expected_ns = (expected if lateness < self._period_ns else t_ns) + self._period_ns
         est = self.estimator
         fresh = est.last_input_ns is not None and t_ns - est.last_input_ns <= round(self.cfg.failsafe.stale_state_s * 1e9)
-        checks = {"state_fresh": fresh, "no_failsafe": not (self.decision and self.decision.active)}
+        pos_ns = est.last_position_ns
+        active = self.decision.active if self.decision else frozenset()
+        # (the refusal names the failing checks: the active failsafes are named in the check's own name)
+        checks = {"state_fresh": fresh,
+                  "position_fresh": pos_ns is not None and t_ns - pos_ns <= round(self.cfg.failsafe.position_lost_s * 1e9),
+                  ("no_failsafe (" + ", ".join(sorted(active)) + ")" if active else "no_failsafe"): not active}
         cmds = self.gcs.poll()
         if cmds:
             position = self._last_position()

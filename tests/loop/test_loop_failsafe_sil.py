@@ -15,6 +15,7 @@ from autopilot.loop_config import LoopConfig
 from autopilot.records import TOPIC_PLAN, ControlCycle, PlanEventKind
 from autopilot.scenario import Scenario
 from hil_sim.lockstep import Mission, run_mission, waves_config
+from hil_sim.sim_config import parse_sim
 from planner.search import Planner, Status
 from planner.trims import TrimLibrary
 
@@ -43,12 +44,12 @@ def _first(cycles: list[ControlCycle], after_s: float, pred) -> float:
     return math.inf
 
 
-def _fly(water, injections, max_time_s=14.0, config=None, **kw):
+def _fly(water, injections, max_time_s=14.0, config=None, sim_cfg=None, **kw):
     sc, trims, planner = water
     seen: list[ControlCycle] = []
     inj = [(0.0, lambda m: _cycles(m, seen)), *injections]
-    r = run_mission(sc, waves_config("none", 3), 3, max_time_s=max_time_s, injections=inj, trims=trims,
-                    planner=planner, config=config, **kw)
+    r = run_mission(sc, waves_config("none", 3) if sim_cfg is None else sim_cfg, 3, max_time_s=max_time_s,
+                    injections=inj, trims=trims, planner=planner, config=config, **kw)
     return r, seen
 
 
@@ -137,3 +138,29 @@ def test_a_control_cycle_that_raises_sends_zero_thrust_first(water):
         m.autopilot.run(until_ns=round((T_INJECT + 0.2) * 1e9))
     assert m.autopilot.errors == 1
     assert not m.sim.thruster_status().enabled
+
+
+def test_a_gnss_outage_raises_position_lost_and_stops_the_mission(water):
+    """GNSS lost for 6 s in a 0.05 m/s current, heading and gyro still arriving: the estimate stays 'fresh' (no
+    stale_state) but is dead-reckoned, so position_lost raises 2 s after the last fix, and the vessel is put
+    in HOLD with zero thrust (station keeping needs a position), as ArduPilot's EKF failsafe holds.  Before, it
+    flew on in AUTO with the estimate drifting from the truth and no failsafe at all.  After the outage the
+    cause clears (within 3.5 s: the drifted estimate gates the first fixes until the estimator forces one in
+    after max_consecutive_rejections, then clear_s), and the vessel stays in HOLD, armed, until the operator
+    asks for AUTO again."""
+    sim = parse_sim({"seed": 3, "current": {"speed_mps": 0.05, "direction_to_deg": 90.0},
+                     "gnss": {"outages_s": [[T_INJECT, T_INJECT + 6.0]]}}, "<test>")
+    r, cyc = _fly(water, [], max_time_s=T_INJECT + 12.0, sim_cfg=sim)
+    flying = [c for c in cyc if T_INJECT - 1.0 <= c.t_ns * 1e-9 < T_INJECT]
+    assert flying and all(c.mode == "AUTO" and c.cmd_enable for c in flying)
+    t_lost = _first(cyc, T_INJECT, lambda c: "position_lost" in c.failsafes)
+    # the last fix before the outage arrives up to 0.2 s (5 Hz) + 0.1 s latency before it
+    assert 1.6 <= t_lost - T_INJECT <= 2.2 + 0.1, t_lost - T_INJECT
+    assert "stale_state" not in r.failsafes            # heading and gyro kept the estimate fresh
+    t_hold = _first(cyc, T_INJECT, lambda c: c.mode == "HOLD" and c.cmd_thrust_n == 0.0)
+    assert t_hold - t_lost <= 0.1
+    during = [c for c in cyc if t_lost <= c.t_ns * 1e-9 < T_INJECT + 6.0]
+    assert during and all(c.cmd_thrust_n == 0.0 and c.mode == "HOLD" for c in during)
+    after = [c for c in cyc if c.t_ns * 1e-9 > T_INJECT + 6.0 + 3.5]
+    assert after and all("position_lost" not in c.failsafes and c.mode == "HOLD" and c.armed for c in after)
+    assert "position_lost" in r.failsafes

@@ -81,3 +81,22 @@ def test_auto_after_an_rtl_that_interrupted_nothing_is_refused() -> None:
         res.modes
     assert [w for _c, w in got["m"].gcs.refusals] == [
         "AUTO refused: no mission item or goal to fly (upload a mission or send a fly-to first)"]
+
+
+def test_arming_needs_a_position_and_names_the_active_failsafes() -> None:
+    """Arming before the first GNSS fix (it arrives at 0.1 s) is refused by `position_fresh`: the boat waiting
+    for its first fix is not in a failsafe, but it must not fly on an estimate that has no position.  While a
+    failsafe is active the refusal names it (it said only 'no_failsafe')."""
+    got: dict[str, Mission] = {}
+
+    def cut_thruster(m: Mission) -> None:
+        m.sim.set_faults(thruster_failed=True)
+
+    run_mission("two-islands", seed=1, script=[(0.05, ArmCommand(0, True)), (4.0, ArmCommand(0, True))],
+                max_time_s=5.0, stop_at_goal=False,
+                injections=[(0.0, lambda m: got.setdefault("m", m)), (2.0, cut_thruster)])
+    why = [w for _c, w in got["m"].gcs.refusals]
+    assert len(why) == 2, why
+    assert why[0] == "ARM refused: pre-arm checks failed: position_fresh", why
+    assert "no_failsafe (thruster_fault)" in why[1], why
+    assert not got["m"].autopilot.modes.armed

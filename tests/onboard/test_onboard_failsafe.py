@@ -142,7 +142,7 @@ def test_stale_state_zeroes_thrust_within_half_a_second() -> None:
         t = k * period
         if t <= S:
             last_state = t  # state arrives every cycle until t = 1 s, then stops
-        cond = link_conditions(cfg, t, last_state, t, t)
+        cond = link_conditions(cfg, t, last_state, t, t, last_state)
         d = mon.update(t, cond)
         if d.action == Action.ZERO_THRUST and acted_at is None:
             acted_at = t
@@ -153,10 +153,14 @@ def test_stale_state_zeroes_thrust_within_half_a_second() -> None:
 
 def test_link_risk_and_overrun_conditions() -> None:
     cfg = FailsafeConfig()
-    c = link_conditions(cfg, 10 * S, None, 10 * S - 5 * S, 10 * S - 500 * MS)
-    assert c == {"stale_state": True, "gcs_lost": False, "thruster_lost": False}
-    assert link_conditions(cfg, 10 * S, 10 * S, 4 * S, 9 * S)["gcs_lost"] and \
-        link_conditions(cfg, 10 * S, 10 * S, 4 * S, 9 * S)["thruster_lost"]
+    c = link_conditions(cfg, 10 * S, None, 10 * S - 5 * S, 10 * S - 500 * MS, 10 * S - 2 * S)
+    assert c == {"stale_state": True, "position_lost": False, "gcs_lost": False, "thruster_lost": False}
+    assert link_conditions(cfg, 10 * S, 10 * S, 4 * S, 9 * S, 10 * S)["gcs_lost"] and \
+        link_conditions(cfg, 10 * S, 10 * S, 4 * S, 9 * S, 10 * S)["thruster_lost"]
+    # the position: lost 2 s after the last fix or ODOMETRY (before the first one arming is refused instead)
+    assert link_conditions(cfg, 10 * S, 10 * S, 10 * S, 10 * S, 8 * S - 1)["position_lost"]
+    assert not link_conditions(cfg, 10 * S, 10 * S, 10 * S, 10 * S, 8 * S)["position_lost"]
+    assert not link_conditions(cfg, 10 * S, 10 * S, 10 * S, 10 * S, None)["position_lost"]   # none yet: pre-arm
     assert not risk_condition(cfg, 0.05) and risk_condition(cfg, 0.0501) and risk_condition(cfg, math.nan)
     mw = MissWindow(cfg)  # 5 misses within 1 s
     assert not mw.update(0, 0)
