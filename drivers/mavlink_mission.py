@@ -7,7 +7,16 @@ MAV_MISSION_* result, so the GCS shows why.
 One upload at a time, as in ArduPilot: while one ground station (system and component id) uploads,
 another's MISSION_COUNT is answered MAV_MISSION_DENIED (counted 'mission_denied') and the upload goes
 on; once it completes, fails or times out, a new upload may start.  The uploading ground station's
-own new MISSION_COUNT starts its upload over.
+own new MISSION_COUNT starts its upload over.  While an upload is in progress, as in ArduPilot's
+MissionItemProtocol, and from any ground station (the uploader too):
+- MISSION_CLEAR_ALL is answered MAV_MISSION_ERROR and clears nothing (counted 'mission_busy');
+- a download (MISSION_REQUEST_LIST, MISSION_REQUEST_INT, MISSION_REQUEST) is answered MAV_MISSION_DENIED
+  (counted 'mission_busy'): the mission it would read is about to be replaced.
+The upload goes on in both cases.  A MISSION_ITEM(_INT) that belongs to no upload is answered, as in ArduPilot,
+and counted 'mission_unexpected': MAV_MISSION_ERROR when no upload is in progress; during another ground station's
+upload MAV_MISSION_INVALID_SEQUENCE when its seq is not the one the upload waits for, else MAV_MISSION_DENIED; a
+mission type other than MISSION MAV_MISSION_UNSUPPORTED.  (The uploader's own item with another seq is counted
+'mission_seq' and the expected item requested again, as before.)
 
 A MISSION_ITEM(_INT) with current = 2 is not part of any upload: it is ArduPilot's guided-mode go-to (MAVProxy's
 `guided`), a GoalCommand with `guided_only` for the loop, which refuses it unless the vessel is in GUIDED; the
@@ -203,7 +212,7 @@ class MissionServer:
                 return True
             up = self._up
             if up is None or up.partner != partner or m.mission_type != MISSION:
-                self.ep.counters.reject("mission_unexpected")
+                self._stray_item(m, partner)
                 return True
             if m.seq != len(up.items):
                 self.ep.counters.reject("mission_seq")
@@ -221,13 +230,18 @@ class MissionServer:
                 self._commit(up.items, t_ns, partner)
             else:
                 self._request(t_ns)
+        elif kind in ("MISSION_REQUEST_LIST", "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_CLEAR_ALL") and (
+                self._up is not None and m.mission_type == MISSION):
+            # an upload is in progress (from anyone): nothing is read or cleared until it ends, and it goes on
+            self.ep.counters.reject("mission_busy")
+            busy = mavlink2.MAV_MISSION_ERROR if kind == "MISSION_CLEAR_ALL" else mavlink2.MAV_MISSION_DENIED
+            self._ack(partner, busy)
         elif kind == "MISSION_REQUEST_LIST":
             n = len(self.items) if m.mission_type == MISSION else 0
             self.ep.send(self.ep.mav.mission_count_encode(partner[0], partner[1], n, m.mission_type))
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             self._send_item(m, partner)
         elif kind == "MISSION_CLEAR_ALL":
-            self._up = None
             if m.mission_type == MISSION:
                 self._commit([], t_ns, partner)
             else:
@@ -239,6 +253,19 @@ class MissionServer:
         else:
             return False
         return True
+
+    def _stray_item(self, m: Any, partner: tuple[int, int]) -> None:
+        """A MISSION_ITEM(_INT) that is no part of an upload: counted and answered as ArduPilot does (module doc)."""
+        self.ep.counters.reject("mission_unexpected")
+        up = self._up
+        if m.mission_type != MISSION:
+            self._ack(partner, mavlink2.MAV_MISSION_UNSUPPORTED, m.mission_type)
+        elif up is None:
+            self._ack(partner, mavlink2.MAV_MISSION_ERROR)
+        elif m.seq != len(up.items):
+            self._ack(partner, mavlink2.MAV_MISSION_INVALID_SEQUENCE)
+        else:
+            self._ack(partner, mavlink2.MAV_MISSION_DENIED)
 
     def _guided(self, m: Any, t_ns: int, partner: tuple[int, int]) -> None:
         """A guided-mode go-to: a position goal (the item's yaw, hold and radius are not used, as in ArduPilot Rover),

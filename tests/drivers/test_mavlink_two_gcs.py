@@ -4,7 +4,9 @@ different source system ids talking to a udpin vehicle link.
 A second ground station's MISSION_COUNT during the first one's upload took the upload over: the first one's items
 were then counted 'mission_unexpected', and it never got a MISSION_ACK.  As in ArduPilot, the intruder is answered
 MAV_MISSION_DENIED and the first upload goes on; after it ends (here: times out) a new upload may start; the uploading
-ground station's own new MISSION_COUNT restarts its upload."""
+ground station's own new MISSION_COUNT restarts its upload.  During an upload a MISSION_CLEAR_ALL is answered ERROR
+and a download DENIED (from anyone), and the upload goes on; a MISSION_ITEM that belongs to no upload is answered
+(ERROR, DENIED or INVALID_SEQUENCE), as in ArduPilot's MissionItemProtocol."""
 
 from __future__ import annotations
 
@@ -128,3 +130,101 @@ def test_the_uploading_ground_station_may_restart_its_upload(two: Two) -> None:
     assert [round(i.x_m, 1) for i in mission.items] == [7.0, 8.0]
     assert [m.type for m in a.received("MISSION_ACK")] == [ACCEPTED]
     assert "mission_denied" not in two.vehicle.stats().rejected
+
+
+ERROR, INVALID_SEQUENCE = mavlink2.MAV_MISSION_ERROR, mavlink2.MAV_MISSION_INVALID_SEQUENCE
+
+
+def _uploading(two: Two) -> None:
+    """a has sent item 0 of a 2-item mission after a first, 1-item mission (at 1 m) was uploaded."""
+    a = two.a
+    _count(a, 1)
+    assert _request(a, 0)
+    _item(a, 0, 1.0)
+    ack = a.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == ACCEPTED
+    _count(a, 2)
+    assert _request(a, 0)
+    _item(a, 0, 10.0)
+    assert _request(a, 1)
+
+
+def _finish(two: Two) -> None:
+    """a's upload goes on where it was and completes, replacing the first mission."""
+    _item(two.a, 1, 20.0)
+    ack = two.a.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == ACCEPTED
+    missions = _missions(two.vehicle)
+    assert [[round(i.x_m, 1) for i in m.items] for m in missions] == [[1.0], [10.0, 20.0]]
+    assert two.vehicle.mission.uploads == 2 and two.vehicle.mission.failed_uploads == 0
+
+
+def test_a_clear_during_an_upload_is_answered_error_and_the_upload_goes_on(two: Two) -> None:
+    """MISSION_CLEAR_ALL during an upload, from the uploader or another ground station, dropped the upload silently
+    (the uploader's next item was then unexpected, and it never got a MISSION_ACK).  ArduPilot's MissionItemProtocol
+    answers MAV_MISSION_ERROR to whoever asked, clears nothing and keeps receiving."""
+    a, b = two.a, two.b
+    _uploading(two)
+    b.mav.mission_clear_all_send(1, 1, mavlink2.MAV_MISSION_TYPE_MISSION)
+    ack = b.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == ERROR and ack.mission_type == mavlink2.MAV_MISSION_TYPE_MISSION
+    a.mav.mission_clear_all_send(1, 1, mavlink2.MAV_MISSION_TYPE_MISSION)      # the uploader's own clear, too
+    ack = a.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == ERROR
+    _finish(two)
+    assert [m.type for m in a.received("MISSION_ACK")] == [ACCEPTED, ERROR, ACCEPTED]
+    st = two.vehicle.stats()
+    assert st.rejected.get("mission_busy") == 2 and "mission_unexpected" not in st.rejected
+    b.mav.mission_clear_all_send(1, 1, mavlink2.MAV_MISSION_TYPE_MISSION)      # no upload now: cleared
+    ack = b.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == ACCEPTED and two.vehicle.mission.items == []
+
+
+def test_a_download_during_an_upload_is_denied_and_the_upload_goes_on(two: Two) -> None:
+    """A download during an upload was answered with the old mission (about to be replaced).  ArduPilot denies
+    MISSION_REQUEST_LIST and MISSION_REQUEST_INT to any ground station, the uploader too, until the upload ends."""
+    a, b = two.a, two.b
+    _uploading(two)
+    b.mav.mission_request_list_send(1, 1, mavlink2.MAV_MISSION_TYPE_MISSION)
+    ack = b.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == DENIED
+    b.mav.mission_request_int_send(1, 1, 0, mavlink2.MAV_MISSION_TYPE_MISSION)
+    ack = b.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == DENIED
+    b.mav.mission_request_send(1, 1, 0, mavlink2.MAV_MISSION_TYPE_MISSION)       # (the float request as well)
+    ack = b.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == DENIED
+    a.mav.mission_request_list_send(1, 1, mavlink2.MAV_MISSION_TYPE_MISSION)
+    ack = a.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == DENIED
+    assert b.received("MISSION_COUNT") == b.received("MISSION_ITEM_INT") == b.received("MISSION_ITEM") == []
+    assert a.received("MISSION_COUNT") == []
+    _finish(two)
+    assert two.vehicle.stats().rejected.get("mission_busy") == 4
+    b.mav.mission_request_list_send(1, 1, mavlink2.MAV_MISSION_TYPE_MISSION)     # after it: the new mission
+    count = b.wait("MISSION_COUNT", 2.0)
+    assert count is not None and count.count == 2
+
+
+def test_a_stray_mission_item_is_answered_as_ardupilot_does_and_counted(two: Two) -> None:
+    """A MISSION_ITEM(_INT) outside an upload (current 0 or 1) was only counted 'mission_unexpected'; the sender
+    heard nothing.  ArduPilot answers: ERROR without an upload in progress; during another's upload INVALID_SEQUENCE
+    for a seq the upload does not wait for, else DENIED.  The upload is left alone; the count is kept."""
+    a, b = two.a, two.b
+    _item(b, 0, 5.0)                                   # no upload at all
+    ack = b.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == ERROR
+    b.mav.mission_item_send(1, 1, 0, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_CMD_NAV_WAYPOINT, 1, 1, 0, 0, 0, 0,
+                            5.0, 0.0, 0, mavlink2.MAV_MISSION_TYPE_MISSION)     # the float item, current 1
+    ack = b.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == ERROR
+    _uploading(two)
+    _item(b, 1, 99.0)                                  # the seq a's upload waits for
+    ack = b.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == DENIED
+    _item(b, 0, 99.0)
+    ack = b.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == INVALID_SEQUENCE
+    _finish(two)                                       # b's items took no part in it
+    assert [m.type for m in a.received("MISSION_ACK")] == [ACCEPTED, ACCEPTED]
+    assert two.vehicle.stats().rejected.get("mission_unexpected") == 4
