@@ -9,7 +9,10 @@ end (HOLD, `goal_reached`).  Each mission step is recorded as a MissionEvent thr
 The loop flies in AUTO, GUIDED and RTL (ArduPilot Rover's meanings):
 - AUTO flies the uploaded mission item by item, or the last fly-to goal (or the start-up goal);
 - GUIDED flies the last fly-to goal (a fly-to received in RTL switches to GUIDED, as ArduPilot does); a guided-only
-  goal (MAVLink's guided-mode go-to, MISSION_ITEM current = 2) is taken in GUIDED only, else refused, as in Rover;
+  goal (MAVLink's guided-mode go-to MISSION_ITEM current = 2, SET_POSITION_TARGET_*, DO_REPOSITION without its
+  change-mode flag) is taken in GUIDED only, else refused and recorded as a mode refusal, as in Rover; a goal that
+  enters GUIDED (DO_REPOSITION with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) switches to GUIDED first, and is refused
+  with the mode's refusal when it cannot (Rover's handle_command_int_do_reposition);
 - RTL flies home, the position where the vessel was armed (the start-up world's start until then), and
   switches to HOLD there ("RTL complete: home reached").  The mission stays where it was: its hold timer and
   item changes wait, and the next AUTO or GUIDED (also from the HOLD that RTL ended in) flies on to what RTL
@@ -85,8 +88,14 @@ class GcsCommands:
         elif isinstance(cmd, SetModeCommand):
             return self._set_mode(cmd.mode, "ground station", t_ns)
         elif isinstance(cmd, GoalCommand):
-            if cmd.guided_only and self.modes.mode is not VehicleMode.GUIDED:    # (ArduPilot Rover's guided request)
-                return f"guided go-to refused: in {self.modes.mode.name}, not GUIDED"
+            if cmd.enter_guided and self.modes.mode is not VehicleMode.GUIDED:     # (Rover's DO_REPOSITION)
+                refused = self._set_mode(VehicleMode.GUIDED, f"ground station: {cmd.request}", t_ns)
+                if refused is not None:
+                    return refused
+            elif cmd.guided_only and self.modes.mode is not VehicleMode.GUIDED:  # (Rover's guided targets)
+                self.modes.refuse(t_ns, cmd.request, "ground station", f"in {self.modes.mode.name}, not GUIDED",
+                                  source="gcs")
+                return self.modes.last_refusal
             if self.modes.mode is VehicleMode.RTL:    # a fly-to ends RTL (ArduPilot: GUIDED)
                 self._set_mode(VehicleMode.GUIDED, "ground station: fly-to during RTL", t_ns)
             if self.mission.active:   # a fly-to replaces the mission

@@ -162,14 +162,20 @@ class SetModeCommand:
 
 @dataclass(frozen=True)
 class GoalCommand:
-    """A direct goal position in the local frame (heading NaN: any).  `guided_only`: a guided-mode go-to (MAVLink
-    MISSION_ITEM with current = 2, ArduPilot's), refused unless the vessel is in GUIDED."""
+    """A direct goal position in the local frame (heading NaN: any), flown in AUTO or GUIDED (in RTL it switches to
+    GUIDED).  As ArduPilot Rover's guided targets (autopilot.gcs_commands):
+    `guided_only` (MAVLink's guided-mode go-to MISSION_ITEM current = 2, SET_POSITION_TARGET_*, DO_REPOSITION without
+    its change-mode flag): refused, and recorded, unless the vessel is in GUIDED;
+    `enter_guided` (DO_REPOSITION with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE): switch to GUIDED first, refused if the
+    switch is.  `request` names it in a refusal ("SET_POSITION_TARGET_LOCAL_NED refused: in HOLD, not GUIDED")."""
 
     t_ns: int
     x_m: float
     y_m: float
     heading_rad: float = float("nan")
     guided_only: bool = False
+    enter_guided: bool = False
+    request: str = "guided go-to"
 
 
 @dataclass(frozen=True)

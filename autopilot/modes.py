@@ -52,7 +52,7 @@ class ModeRefusal:
     """A refused request: what was asked and why not."""
 
     t_ns: int
-    requested: str  # a mode name, "ARM" or "DISARM"
+    requested: str  # a mode name, "ARM", "DISARM", or a guided-only goal's request (refuse)
     reason: str  # the request's own reason
     refused_because: str
     source: str = ""
@@ -82,6 +82,11 @@ class ModeManager:
     @property
     def armed(self) -> bool:
         return self._armed
+
+    def refuse(self, t_ns: int, requested: str, reason: str, because: str, source: str = "") -> bool:
+        """Record the refusal of a request the caller decided on (e.g. a guided-only goal outside GUIDED) as this
+        manager's own: in `refusals` and `last_refusal`.  Returns False."""
+        return self._refuse(t_ns, requested, reason, because, source)
 
     def _refuse(self, t_ns: int, requested: str, reason: str, because: str, source: str) -> bool:
         self.refusals.append(ModeRefusal(t_ns, requested, reason, because, source))

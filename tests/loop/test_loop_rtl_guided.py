@@ -110,9 +110,31 @@ def test_a_guided_only_go_to_is_refused_outside_guided_and_flown_in_it() -> None
                120.0, got=got)
     why = [w for _c, w in got["m"].gcs.refusals]
     assert why == ["guided go-to refused: in HOLD, not GUIDED"] * 2, why
+    refusals = got["m"].autopilot.modes.refusals          # recorded as mode refusals (/riskpilot/mode_refusal)
+    assert [(r.requested, r.refused_because, r.source) for r in refusals] == [
+        ("guided go-to", "in HOLD, not GUIDED", "gcs")] * 2
     assert res.reached_goal and not res.collided
     assert res.modes[-1] == "GUIDED->HOLD: plan complete: goal reached", res.modes
     x, y, _ = res.end_pose
     assert math.hypot(x - late[0], y - late[1]) <= 0.2 + 0.1
     goal = got["m"].autopilot.manager.world.goal
     assert (goal.x_m, goal.y_m) == late
+
+
+def test_a_goal_that_enters_guided_switches_to_guided_and_is_flown() -> None:
+    """MAVLink's DO_REPOSITION with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE (MAVProxy's `guided`) switches to GUIDED and
+    flies the goal, as Rover's handle_command_int_do_reposition: in HOLD the goal was set but not flown.  When GUIDED
+    cannot be entered (disarmed) it is refused with the mode's reason, and the goal is not taken."""
+    got: dict[str, Mission] = {}
+    early, late = (3.0, -1.0), (1.9, 1.0)
+    res = _fly([(1.0, GoalCommand(0, *early, enter_guided=True, request="DO_REPOSITION")),      # disarmed
+                (GOAL_S, GoalCommand(0, *late, enter_guided=True, request="DO_REPOSITION"))],  # armed, HOLD
+               120.0, got=got)
+    why = [w for _c, w in got["m"].gcs.refusals]
+    assert why == ["GUIDED refused: GUIDED needs the vessel armed"], why
+    assert [r.requested for r in got["m"].autopilot.modes.refusals] == ["GUIDED"]
+    assert "HOLD->GUIDED: ground station: DO_REPOSITION" in res.modes, res.modes
+    assert res.reached_goal and not res.collided
+    assert res.modes[-1] == "GUIDED->HOLD: plan complete: goal reached", res.modes
+    x, y, _ = res.end_pose
+    assert math.hypot(x - late[0], y - late[1]) <= 0.2 + 0.1
