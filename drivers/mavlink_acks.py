@@ -5,6 +5,8 @@ from __future__ import annotations
 import threading
 from typing import Any, NamedTuple
 
+from pymavlink.dialects.v20 import common as mavlink2
+
 from autopilot.messages import GcsCommand
 
 MAX_AWAITING = 64       # requests waiting for the loop's decision (a loop that stopped deciding loses the oldest)
@@ -13,13 +15,16 @@ MAX_AWAITING = 64       # requests waiting for the loop's decision (a loop that 
 
 
 class Awaited(NamedTuple):
-    """Whom to answer, and how: COMMAND_ACK for `command_id`, or (`mission`) MISSION_ACK for a guided-mode
-    MISSION_ITEM."""
+    """Whom to answer, and how: COMMAND_ACK for `command_id` (`refused`: its result when the loop refuses, FAILED or,
+    for a guided-only DO_REPOSITION, DENIED as Rover), or (`mission`) MISSION_ACK for a guided-mode MISSION_ITEM, or
+    (`echo`, a SET_POSITION_TARGET_*, for which MAVLink has no ack) the target echoed once the loop took it."""
 
     command_id: int
     system: int
     component: int
     mission: bool = False
+    refused: int = mavlink2.MAV_RESULT_FAILED
+    echo: Any = None
 
 
 class PendingAcks:
@@ -32,14 +37,17 @@ class PendingAcks:
         self._lock = threading.Lock()
         self._awaiting: dict[int, tuple[GcsCommand, Awaited]] = {}
 
-    def expect(self, m: Any, command: GcsCommand, mav_cmd: int | None = None, mission: bool = False) -> None:
+    def expect(self, m: Any, command: GcsCommand, mav_cmd: int | None = None, mission: bool = False,
+               refused: int = mavlink2.MAV_RESULT_FAILED, echo: bool = False) -> None:
         """`command`, made from request `m`, will be acknowledged to m's sender: as `mav_cmd` (default m.command) in
-        a COMMAND_ACK, or with a MISSION_ACK if `mission`."""
-        cid = -1 if mission else m.command if mav_cmd is None else mav_cmd
+        a COMMAND_ACK (`refused`: the result if the loop refuses it), with a MISSION_ACK if `mission`, or by echoing
+        `m` if `echo` (Awaited)."""
+        cid = -1 if mission or echo else m.command if mav_cmd is None else mav_cmd
+        waiting = Awaited(cid, m.get_srcSystem(), m.get_srcComponent(), mission, refused, m if echo else None)
         with self._lock:
             if len(self._awaiting) >= MAX_AWAITING:
                 self._awaiting.pop(next(iter(self._awaiting)))
-            self._awaiting[id(command)] = (command, Awaited(cid, m.get_srcSystem(), m.get_srcComponent(), mission))
+            self._awaiting[id(command)] = (command, waiting)
 
     def take(self, command: GcsCommand) -> Awaited | None:
         """Whom to answer about `command`, and how, forgotten here; None if nobody is waiting."""

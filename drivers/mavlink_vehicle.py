@@ -10,8 +10,15 @@ answered when the loop has decided (`command_result`, within a control cycle): A
 carried out, FAILED with a STATUSTEXT warning saying why when it was refused ("AUTO refused: AUTO needs
 the vessel armed").  A malformed request is DENIED at once; other commands are acknowledged on receipt
 (ACCEPTED = valid and queued for the loop).  A guided-mode go-to (MISSION_ITEM with current = 2, MAVProxy's
-`guided`) waits for the loop in the same way and is answered with a MISSION_ACK: ACCEPTED, or ERROR when the vessel
-is not in GUIDED (drivers.mavlink_mission).
+`guided` with guided_use_reposition 0) waits for the loop in the same way and is answered with a MISSION_ACK: ACCEPTED,
+or ERROR when the vessel is not in GUIDED (drivers.mavlink_mission).
+
+Guided targets, as ArduPilot Rover: DO_REPOSITION (COMMAND_INT, or COMMAND_LONG with latitude and longitude in
+param5/6) with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE in param2 (MAVProxy's `guided`) asks the loop to switch to GUIDED
+and fly the goal (GoalCommand.enter_guided): ACCEPTED, or FAILED when GUIDED cannot be entered; without the flag it is
+guided-only, DENIED outside GUIDED.  SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT are guided-only goals: MAVLink has no
+ack for them, so a taken one is echoed (POSITION_TARGET_LOCAL_NED / _GLOBAL_INT) once the loop has taken it, and a
+refused one is counted 'position_target_not_guided' (the loop records it and the STATUSTEXT says why).
 """
 
 from __future__ import annotations
@@ -59,6 +66,13 @@ CAPABILITIES = (
     | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+)
+REPOSITION_FRAMES = (
+    mavlink2.MAV_FRAME_GLOBAL,
+    mavlink2.MAV_FRAME_GLOBAL_INT,
+    mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
 )
 IGNORED = frozenset(
     {
@@ -143,15 +157,22 @@ class MavlinkVehicleLink:
             result = mavlink2.MAV_MISSION_ACCEPTED if refused is None else mavlink2.MAV_MISSION_ERROR
             self.ep.send(self.ep.mav.mission_ack_encode(w.system, w.component, result,
                                                         mavlink2.MAV_MISSION_TYPE_MISSION))
+        elif w is not None and w.echo is not None:      # SET_POSITION_TARGET_*: no ack exists
+            if refused is None:
+                self._echo_position_target(w.echo, command.t_ns)
+            else:
+                self.ep.counters.reject("position_target_not_guided")
         elif w is not None:
-            result = mavlink2.MAV_RESULT_ACCEPTED if refused is None else mavlink2.MAV_RESULT_FAILED
+            result = mavlink2.MAV_RESULT_ACCEPTED if refused is None else w.refused
             self.ep.send(self.ep.mav.command_ack_encode(w.command_id, result, 255, 0, w.system, w.component))
         if refused is not None:
             self.send_status_text(refused, Severity.WARNING)
 
-    def _queue_for_decision(self, m: Any, command: GcsCommand, mav_cmd: int | None = None) -> None:
-        """Queue `command` for the loop, its COMMAND_ACK (for `mav_cmd`, default m.command) sent by command_result."""
-        self._acks.expect(m, command, mav_cmd)
+    def _queue_for_decision(self, m: Any, command: GcsCommand, mav_cmd: int | None = None,
+                            refused: int = mavlink2.MAV_RESULT_FAILED, echo: bool = False) -> None:
+        """Queue `command` for the loop, its COMMAND_ACK (for `mav_cmd`, default m.command; `refused`: the result
+        if the loop refuses it), or with `echo` the echo of `m`, sent by command_result."""
+        self._acks.expect(m, command, mav_cmd, refused=refused, echo=echo)
         self._commands.append(command)
 
     def _guided_request(self, m: Any, goal: GoalCommand) -> None:
@@ -321,6 +342,8 @@ class MavlinkVehicleLink:
                 self.ep.counters.reject("bad_mode")
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             self._position_target(m, t_ns)
+        elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
+            self._position_target_global(m, t_ns)
         elif kind in ParamServer.KINDS:
             self.params.handle(m)
         elif not self.mission.handle(m, t_ns):
@@ -348,6 +371,8 @@ class MavlinkVehicleLink:
             self._queue_for_decision(m, SetModeCommand(t_ns, VehicleMode(mode)))
         elif cmd == mavlink2.MAV_CMD_DO_SET_HOME:
             self._set_home(m, t_ns, p1 == 1.0, m.param5, m.param6)
+        elif cmd == mavlink2.MAV_CMD_DO_REPOSITION:     # (ArduPilot takes it as COMMAND_INT in a global frame)
+            self._reposition(m, t_ns, m.param5, m.param6)
         elif cmd == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             self._queue_for_decision(m, SetModeCommand(t_ns, VehicleMode.RTL))     # as SET_MODE RTL
         elif cmd == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
@@ -383,23 +408,29 @@ class MavlinkVehicleLink:
             else:
                 self._set_home(m, t_ns, m.param1 == 1.0, m.x * 1e-7, m.y * 1e-7)
             return
-        if m.command == mavlink2.MAV_CMD_DO_REPOSITION and m.frame in (
-            mavlink2.MAV_FRAME_GLOBAL,
-            mavlink2.MAV_FRAME_GLOBAL_INT,
-            mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-            mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-        ):
-            if not valid_latlon(m.x * 1e-7, m.y * 1e-7):
-                self._ack(m, mavlink2.MAV_RESULT_DENIED)
-                return
-            x, y = self.options.origin.to_local(m.x * 1e-7, m.y * 1e-7)
-            yaw = math.radians(m.param4) if math.isfinite(m.param4) else math.nan
-            self._commands.append(GoalCommand(t_ns, x, y, yaw))
-            self._ack(m, mavlink2.MAV_RESULT_ACCEPTED)
+        if m.command == mavlink2.MAV_CMD_DO_REPOSITION and m.frame in REPOSITION_FRAMES:
+            self._reposition(m, t_ns, m.x * 1e-7, m.y * 1e-7)
         else:
             self._ack(m, mavlink2.MAV_RESULT_UNSUPPORTED)
 
+    def _reposition(self, m: Any, t_ns: int, lat_deg: float, lon_deg: float) -> None:
+        """MAV_CMD_DO_REPOSITION, as Rover's handle_command_int_do_reposition: with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        the loop switches to GUIDED and flies it (FAILED if it cannot), without it the goal is guided-only (DENIED
+        outside GUIDED); a position no latitude/longitude can be is DENIED at once.  param4's yaw is carried (not
+        flown), param1's ground speed not used."""
+        if not valid_latlon(lat_deg, lon_deg):
+            self._ack(m, mavlink2.MAV_RESULT_DENIED)
+            return
+        x, y = self.options.origin.to_local(lat_deg, lon_deg)
+        yaw = math.radians(m.param4) if math.isfinite(m.param4) else math.nan
+        change_mode = bool(_as_int(m.param2, 0) & mavlink2.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE)
+        goal = GoalCommand(t_ns, x, y, yaw, guided_only=not change_mode, enter_guided=change_mode,
+                           request="DO_REPOSITION")
+        self._queue_for_decision(m, goal, refused=mavlink2.MAV_RESULT_FAILED if change_mode
+                                 else mavlink2.MAV_RESULT_DENIED)
+
     def _position_target(self, m: Any, t_ns: int) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED: a guided-only goal (x, y; yaw if not masked), echoed when taken."""
         if m.coordinate_frame != mavlink2.MAV_FRAME_LOCAL_NED or m.type_mask & POSITION_IGNORE_XY:
             self.ep.counters.reject("position_target_unsupported")
             return
@@ -407,25 +438,34 @@ class MavlinkVehicleLink:
             self.ep.counters.reject("non_finite")
             return
         yaw = m.yaw if not (m.type_mask & YAW_IGNORE) and math.isfinite(m.yaw) else math.nan
-        self._commands.append(GoalCommand(t_ns, float(m.x), float(m.y), float(yaw)))
-        self.ep.send(
-            self.ep.mav.position_target_local_ned_encode(
-                self._boot_ms(t_ns),
-                m.coordinate_frame,
-                m.type_mask,
-                m.x,
-                m.y,
-                m.z,
-                m.vx,
-                m.vy,
-                m.vz,
-                m.afx,
-                m.afy,
-                m.afz,
-                m.yaw,
-                m.yaw_rate,
-            )
-        )
+        goal = GoalCommand(t_ns, float(m.x), float(m.y), float(yaw), guided_only=True,
+                           request="SET_POSITION_TARGET_LOCAL_NED")
+        self._queue_for_decision(m, goal, echo=True)
+
+    def _position_target_global(self, m: Any, t_ns: int) -> None:
+        """SET_POSITION_TARGET_GLOBAL_INT in a global frame (lat_int, lon_int degE7): as the local one."""
+        if m.coordinate_frame not in GLOBAL_FRAMES or m.type_mask & POSITION_IGNORE_XY:
+            self.ep.counters.reject("position_target_unsupported")
+            return
+        if not valid_latlon(m.lat_int * 1e-7, m.lon_int * 1e-7):
+            self.ep.counters.reject("position_target_range")
+            return
+        x, y = self.options.origin.to_local(m.lat_int * 1e-7, m.lon_int * 1e-7)
+        yaw = m.yaw if not (m.type_mask & YAW_IGNORE) and math.isfinite(m.yaw) else math.nan
+        goal = GoalCommand(t_ns, x, y, float(yaw), guided_only=True, request="SET_POSITION_TARGET_GLOBAL_INT")
+        self._queue_for_decision(m, goal, echo=True)
+
+    def _echo_position_target(self, m: Any, t_ns: int) -> None:
+        """The taken SET_POSITION_TARGET_* back as POSITION_TARGET_* (the sender's way to see it had effect)."""
+        mav, boot_ms = self.ep.mav, self._boot_ms(t_ns)
+        rest = (m.vx, m.vy, m.vz, m.afx, m.afy, m.afz, m.yaw, m.yaw_rate)
+        if m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
+            msg = mav.position_target_global_int_encode(boot_ms, m.coordinate_frame, m.type_mask, m.lat_int,
+                                                        m.lon_int, m.alt, *rest)
+        else:
+            msg = mav.position_target_local_ned_encode(boot_ms, m.coordinate_frame, m.type_mask, m.x, m.y, m.z,
+                                                       *rest)
+        self.ep.send(msg)
 
 
 def _as_int(x: float, default: int = -1) -> int:

@@ -12,13 +12,16 @@ import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any
 
 import can
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.clock import MonotonicClock
+from autopilot.gcs_commands import GcsCommands
 from autopilot.messages import GoalCommand, SetModeCommand, ThrusterLimits, VehicleMode
+from autopilot.modes import ModeManager
 from drivers.can_thruster import CanThrusterDevice, CanThrusterLink
 from drivers.fake_thruster import echo_once
 from drivers.mavlink_core import FdTransport, MavEndpoint, Signing, UdpTransport, open_serial
@@ -223,6 +226,38 @@ class ModeDecisions:
         elif isinstance(cmd, GoalCommand) and cmd.guided_only and self.mode is not VehicleMode.GUIDED:
             return f"{cmd.request} refused: in {self.mode.name}, not GUIDED"
         return None
+
+
+class _GoalKeeper:
+    """The loop's ReplanManager as far as GcsCommands uses it: the goal it was given (nothing is planned)."""
+
+    def __init__(self) -> None:
+        self.goal_set = False
+        self.world = SimpleNamespace(goal=SimpleNamespace(x_m=0.0, y_m=0.0, radius_m=1.0))
+
+    def set_goal(self, x_m: float, y_m: float, radius_m: float | None = None) -> None:
+        r = self.world.goal.radius_m if radius_m is None else radius_m
+        self.world = SimpleNamespace(goal=SimpleNamespace(x_m=x_m, y_m=y_m, radius_m=r))
+        self.goal_set = True
+
+    def retry(self) -> None:
+        pass
+
+
+class LoopDecisions:
+    """A LoopStandIn `refuse` that decides as the onboard loop does: the loop's own GcsCommands and ModeManager
+    (autopilot.gcs_commands, autopilot.modes), over a stand-in planner and executor that only keep the goal.  The
+    vessel's position is the origin and its estimate fresh."""
+
+    def __init__(self) -> None:
+        self.modes = ModeManager()
+        self.manager = _GoalKeeper()
+        executor = SimpleNamespace(hold=lambda pose=None: None, hold_here=lambda: None)
+        self.commands = GcsCommands(self.modes, self.manager, executor, lambda topic, record: None,  # type: ignore[arg-type]
+                                    item_radius_m=1.0)
+
+    def __call__(self, cmd: Any) -> str | None:
+        return self.commands.command(cmd, time.monotonic_ns(), {"state_fresh": True}, (0.0, 0.0))
 
 
 @dataclass

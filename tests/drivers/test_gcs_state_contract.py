@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from _drv_helpers import ORIGIN, VehicleRig, wait_until
+from _drv_helpers import ORIGIN, ModeDecisions, VehicleRig, wait_until
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.messages import (
@@ -130,12 +130,22 @@ def test_set_mission_current_is_queued_for_an_item_of_the_mission_and_denied_oth
     assert st and st.rejected["mission_seq"] == 4
 
 
-def test_position_target_is_a_goal_and_is_echoed(vehicle: VehicleRig) -> None:
+def test_position_target_is_a_guided_goal_echoed_when_taken(vehicle: VehicleRig) -> None:
+    """SET_POSITION_TARGET_LOCAL_NED is a guided-only goal (Rover ignores it outside GUIDED); with no ack in MAVLink,
+    the echo tells the sender it was taken, and a refused one is counted (it was echoed and taken in any mode)."""
+    decisions = ModeDecisions(VehicleMode.HOLD)
+    vehicle.decide(decisions)
+    assert vehicle.peer.goto_local(1.0, 2.0, timeout_s=0.5) is None       # in HOLD: refused, not echoed
+    (refused,) = _poll_until(vehicle, 1)
+    assert isinstance(refused, GoalCommand) and refused.guided_only
+    assert wait_until(lambda: vehicle.vehicle.stats().rejected.get("position_target_not_guided") == 1)
+    decisions.mode = VehicleMode.GUIDED
     echo = vehicle.peer.goto_local(12.5, -3.25, yaw_rad=0.5)
     assert echo is not None and (echo.x, echo.y) == (12.5, -3.25)
     (goal,) = _poll_until(vehicle, 1)
-    assert isinstance(goal, GoalCommand) and (goal.x_m, goal.y_m) == (12.5, -3.25)
+    assert isinstance(goal, GoalCommand) and (goal.x_m, goal.y_m) == (12.5, -3.25) and goal.guided_only
     assert goal.heading_rad == pytest.approx(0.5)
+    assert goal.request == "SET_POSITION_TARGET_LOCAL_NED"
 
 
 def test_param_list_is_answered(vehicle: VehicleRig) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
-from _drv_helpers import ORIGIN, LoopStandIn, MavutilGcs, ModeDecisions, udpin_vehicle
+from _drv_helpers import ORIGIN, LoopDecisions, LoopStandIn, MavutilGcs, ModeDecisions, udpin_vehicle, wait_until
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.messages import GoalCommand, SetModeCommand, VehicleMode
@@ -64,3 +64,117 @@ def test_a_guided_go_to_is_refused_outside_guided_and_taken_in_it(rig) -> None:
     assert all(g.guided_only for g in goals)
     assert [(round(g.x_m, 2), round(g.y_m, 2)) for g in goals] == [(12.0, -3.0), (12.0, -3.0), (4.0, 1.5)]
     assert vehicle.stats().rejected.get("mission_unexpected", 0) == 0 and vehicle.mission.uploads == 0
+
+
+@pytest.fixture
+def loop_rig(monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple[MavlinkVehicleLink, MavutilGcs, LoopDecisions]]:
+    """The vehicle link over UDP, its commands decided by the loop's own GcsCommands and ModeManager."""
+    monkeypatch.setenv("MAVLINK20", "1")
+    vehicle, port = udpin_vehicle()
+    decisions = LoopDecisions()
+    loop = LoopStandIn(vehicle, decisions)
+    try:
+        gcs = MavutilGcs(port, 255)
+        try:
+            yield vehicle, gcs, decisions
+        finally:
+            gcs.close()
+    finally:
+        loop.stop()
+        vehicle.close()
+
+
+def _command_ack(gcs: MavutilGcs, command: int) -> int | None:
+    ack = gcs.wait("COMMAND_ACK", 2.0, lambda m: m.command == command)
+    return None if ack is None else int(ack.result)
+
+
+def _arm(gcs: MavutilGcs) -> None:
+    gcs.mav.command_long_send(1, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+    assert _command_ack(gcs, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink2.MAV_RESULT_ACCEPTED
+
+
+def _reposition(gcs: MavutilGcs, north_m: float, east_m: float, change_mode: bool) -> int | None:
+    """DO_REPOSITION as MAVProxy's `guided` sends it (change_mode: its MAV_DO_REPOSITION_FLAGS_CHANGE_MODE)."""
+    lat, lon = ORIGIN.to_e7(north_m, east_m)
+    flags = mavlink2.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE if change_mode else 0
+    gcs.mav.command_int_send(1, 0, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink2.MAV_CMD_DO_REPOSITION, 0, 0,
+                             -1, flags, 0, 0, lat, lon, 0)
+    return _command_ack(gcs, mavlink2.MAV_CMD_DO_REPOSITION)
+
+
+def _goal(decisions: LoopDecisions) -> tuple[float, float] | None:
+    m = decisions.manager
+    return (round(m.world.goal.x_m, 2), round(m.world.goal.y_m, 2)) if m.goal_set else None
+
+
+def test_do_reposition_switches_to_guided_as_rover_and_its_ack_is_the_loop_decision(loop_rig) -> None:
+    """DO_REPOSITION was ACCEPTED in any mode and did not switch to GUIDED: in HOLD the goal was set but not flown.
+    As Rover's handle_command_int_do_reposition, with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE it switches to GUIDED (FAILED,
+    with the reason, when the switch is refused), and without it it is DENIED outside GUIDED; the COMMAND_ACK is the
+    loop's decision."""
+    vehicle, gcs, decisions = loop_rig
+    assert _reposition(gcs, 12.0, -3.0, change_mode=True) == mavlink2.MAV_RESULT_FAILED        # disarmed
+    text = gcs.wait("STATUSTEXT", 1.0, mine=False, pred=lambda m: "refused" in m.text)
+    assert text is not None and text.text == "GUIDED refused: GUIDED needs the vessel armed"
+    assert decisions.modes.mode is VehicleMode.HOLD and _goal(decisions) is None
+    _arm(gcs)
+    assert _reposition(gcs, 12.0, -3.0, change_mode=False) == mavlink2.MAV_RESULT_DENIED       # HOLD, no flag
+    assert decisions.modes.mode is VehicleMode.HOLD and _goal(decisions) is None
+    assert _reposition(gcs, 12.0, -3.0, change_mode=True) == mavlink2.MAV_RESULT_ACCEPTED
+    assert decisions.modes.mode is VehicleMode.GUIDED and _goal(decisions) == (12.0, -3.0)
+    assert decisions.modes.history[-1].reason == "ground station: DO_REPOSITION"
+    assert _reposition(gcs, 5.0, 1.0, change_mode=False) == mavlink2.MAV_RESULT_ACCEPTED       # in GUIDED
+    assert _goal(decisions) == (5.0, 1.0)
+    gcs.mav.command_long_send(1, 1, mavlink2.MAV_CMD_DO_REPOSITION, 0, -1, 0, 0, 0, *ORIGIN.to_latlon(7.0, 0.0), 0)
+    assert _command_ack(gcs, mavlink2.MAV_CMD_DO_REPOSITION) == mavlink2.MAV_RESULT_ACCEPTED   # COMMAND_LONG too
+    goal = _goal(decisions)
+    assert goal is not None and goal == pytest.approx((7.0, 0.0), abs=0.5)     # (float32 degrees)
+    assert [r.requested for r in decisions.modes.refusals] == ["GUIDED", "DO_REPOSITION"]
+
+
+def _text(gcs: MavutilGcs) -> str | None:
+    """The next refusal's STATUSTEXT, its MAVLink 2 chunks (id, chunk_seq) joined."""
+    first = gcs.wait("STATUSTEXT", 2.0, mine=False, pred=lambda m: "refused" in m.text)
+    if first is None:
+        return None
+    text = first.text
+    while first.id and len(text) % 50 == 0:
+        more = gcs.wait("STATUSTEXT", 1.0, mine=False, pred=lambda m: m.id == first.id)
+        if more is None:
+            break
+        text += more.text
+    return text
+
+
+def test_position_targets_are_taken_in_guided_only_as_rover(loop_rig) -> None:
+    """SET_POSITION_TARGET_LOCAL_NED was taken (and echoed) in any mode; _GLOBAL_INT was not handled at all.  Rover
+    ignores both outside GUIDED.  With no ack in MAVLink, a refused one is counted, recorded as a mode refusal and
+    said in a STATUSTEXT; a taken one is echoed as POSITION_TARGET_*."""
+    vehicle, gcs, decisions = loop_rig
+    _arm(gcs)
+    mask = 0x0FF8                                       # position only
+    gcs.mav.set_position_target_local_ned_send(0, 1, 1, mavlink2.MAV_FRAME_LOCAL_NED, mask, 12.0, -3.0, 0,
+                                               0, 0, 0, 0, 0, 0, 0, 0)
+    assert _text(gcs) == "SET_POSITION_TARGET_LOCAL_NED refused: in HOLD, not GUIDED"
+    lat, lon = ORIGIN.to_e7(6.0, 2.0)
+    gcs.mav.set_position_target_global_int_send(0, 1, 1, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mask, lat, lon,
+                                                0, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert _text(gcs) == "SET_POSITION_TARGET_GLOBAL_INT refused: in HOLD, not GUIDED"
+    assert wait_until(lambda: vehicle.stats().rejected.get("position_target_not_guided") == 2)
+    assert [r.requested for r in decisions.modes.refusals] == ["SET_POSITION_TARGET_LOCAL_NED",
+                                                               "SET_POSITION_TARGET_GLOBAL_INT"]
+    assert _goal(decisions) is None and decisions.modes.mode is VehicleMode.HOLD
+    assert [m for m in gcs.seen if m.get_type().startswith("POSITION_TARGET")] == []           # not echoed
+    gcs.mav.command_long_send(1, 1, mavlink2.MAV_CMD_DO_SET_MODE, 0, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                              VehicleMode.GUIDED, 0, 0, 0, 0, 0)
+    assert _command_ack(gcs, mavlink2.MAV_CMD_DO_SET_MODE) == mavlink2.MAV_RESULT_ACCEPTED
+    gcs.mav.set_position_target_local_ned_send(0, 1, 1, mavlink2.MAV_FRAME_LOCAL_NED, mask, 12.0, -3.0, 0,
+                                               0, 0, 0, 0, 0, 0, 0, 0)
+    echo = gcs.wait("POSITION_TARGET_LOCAL_NED", 2.0, mine=False)
+    assert echo is not None and (echo.x, echo.y) == (12.0, -3.0) and _goal(decisions) == (12.0, -3.0)
+    gcs.mav.set_position_target_global_int_send(0, 1, 1, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mask, lat, lon,
+                                                0, 0, 0, 0, 0, 0, 0, 0, 0)
+    echo = gcs.wait("POSITION_TARGET_GLOBAL_INT", 2.0, mine=False)
+    assert echo is not None and (echo.lat_int, echo.lon_int) == (lat, lon) and _goal(decisions) == (6.0, 2.0)
+    assert vehicle.stats().rejected.get("position_target_not_guided") == 2

@@ -93,15 +93,36 @@ def test_arm_with_a_bad_param_is_denied(h: Harness) -> None:
 
 
 def test_set_mode_message_and_reposition_command(h: Harness) -> None:
+    """DO_REPOSITION waits for the loop, as Rover's handle_command_int_do_reposition: with the change-mode flag the
+    loop enters GUIDED (FAILED if it cannot), without it the goal is guided-only (DENIED outside GUIDED).  It was
+    ACCEPTED on receipt in any mode.  COMMAND_LONG carries the position in param5/6 (degrees)."""
     h.send(h.gcs.set_mode_encode(1, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, VehicleMode.MANUAL))
     lat, lon = ORIGIN.to_e7(30.0, 40.0)
     h.send(h.gcs.command_int_encode(1, 1, mavlink2.MAV_FRAME_GLOBAL_INT, mavlink2.MAV_CMD_DO_REPOSITION, 0, 0,
                                     -1, 0, 0, 90.0, lat, lon, 0))
-    mode, goal = h.veh.poll()
+    assert h.out("COMMAND_ACK") == []                  # not before the loop has decided
+    mode, goal = h.decide(refuse=lambda c: "DO_REPOSITION refused: in HOLD, not GUIDED"
+                          if isinstance(c, GoalCommand) else None)
     assert mode == SetModeCommand(mode.t_ns, VehicleMode.MANUAL)
     assert isinstance(goal, GoalCommand) and (goal.x_m, goal.y_m) == pytest.approx((30.0, 40.0), abs=0.02)
     assert goal.heading_rad == pytest.approx(math.pi / 2)
-    assert h.out("COMMAND_ACK")[0].result == mavlink2.MAV_RESULT_ACCEPTED
+    assert (goal.guided_only, goal.enter_guided, goal.request) == (True, False, "DO_REPOSITION")
+    acks = h.out("COMMAND_ACK")
+    assert [(a.command, a.result) for a in acks] == [(mavlink2.MAVLINK_MSG_ID_SET_MODE, mavlink2.MAV_RESULT_ACCEPTED),
+                                                     (mavlink2.MAV_CMD_DO_REPOSITION, mavlink2.MAV_RESULT_DENIED)]
+    change = mavlink2.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+    h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_DO_REPOSITION, 0, -1, change, 0, 0,
+                                     ORIGIN.lat_deg, ORIGIN.lon_deg, 0))
+    (goal,) = h.decide(refuse=lambda c: "GUIDED refused: GUIDED needs the vessel armed")
+    assert (goal.guided_only, goal.enter_guided) == (False, True)
+    assert (goal.x_m, goal.y_m) == pytest.approx((0.0, 0.0), abs=0.05)
+    assert [a.result for a in h.out("COMMAND_ACK")] == [mavlink2.MAV_RESULT_FAILED]
+    h.send(h.gcs.command_int_encode(1, 1, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink2.MAV_CMD_DO_REPOSITION,
+                                    0, 0, -1, change, 0, 0, lat, lon, 0))
+    (goal,) = h.decide()
+    assert goal.enter_guided and [a.result for a in h.out("COMMAND_ACK")] == [mavlink2.MAV_RESULT_ACCEPTED]
+    h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_DO_REPOSITION, 0, -1, change, 0, 0, 91.0, 0, 0))
+    assert [a.result for a in h.out("COMMAND_ACK")] == [mavlink2.MAV_RESULT_DENIED] and h.veh.poll() == []
 
 
 def test_return_to_launch_command_is_the_rtl_mode(h: Harness) -> None:
