@@ -2,16 +2,21 @@
 
 Frames are defined in drivers/thruster.dbc: THRUSTER_CMD (0x100) from the autopilot every control
 cycle, with a 4-bit rolling counter and an 8-bit checksum; THRUSTER_STATUS (0x101) from the
-thruster. Receiving runs on a python-can Notifier thread (named "can.notifier ...", started in the
-constructor, stopped by close()); every bad frame, bus error and listener exception is counted and
-the thread keeps going.
+thruster. Receiving runs on one thread per endpoint (named "can-rx:link" / "can-rx:device", started
+in the constructor, stopped by close()); every bad frame, bus error and listener exception is counted
+and the thread keeps going. An endpoint opened from a config reopens a dead bus (a python-can-remote
+server restarted, a USB adapter re-plugged) on that same thread, with a bounded back-off.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import functools
 import math
+import socket
 import threading
+from collections.abc import Callable
 from importlib import resources
 from typing import Any
 
@@ -29,6 +34,11 @@ from drivers.watchdog import CommandWatchdog, WatchdogDevice
 CMD_NAME = "THRUSTER_CMD"
 STATUS_NAME = "THRUSTER_STATUS"
 ERROR_BACKOFF_S = 0.01  # after a receive error, so a dead adapter does not spin a core
+RECV_TIMEOUT_S = 0.05  # the receive thread's poll (how soon it sees close())
+DEAD_AFTER_ERRORS = 10  # receive or send errors in a row that make the bus dead (reopened)
+REOPEN_FIRST_S = 0.1  # first reopen try after the bus was found dead ...
+REOPEN_MAX_S = 1.0  # ... then doubling up to this between tries, for as long as it takes
+CLOSE_JOIN_S = 2.0  # close() waits this long for the receive thread (longer only inside a blocking open)
 
 
 class FrameError(Exception):
@@ -173,40 +183,149 @@ class _Listener(can.Listener):
             self._counters.reject("listener_error")
 
     def on_error(self, exc: Exception) -> None:
-        """Called by the Notifier for an exception in bus.recv (or a listener): count, back off, go on."""
+        """An exception in bus.recv: count, back off, go on."""
         self.last_exception = exc
         self._counters.on_bus_error()
         self._stop.wait(ERROR_BACKOFF_S)
 
 
-class _CanEndpoint:
-    """Bus + Notifier + counters shared by both sides."""
+_DEAD_ERRNOS = frozenset({errno.ENODEV, errno.ENETDOWN, errno.ENXIO, errno.EBADF, errno.EPIPE,
+                          errno.ECONNRESET, errno.ENOTCONN})
 
-    def __init__(self, bus: can.BusABC, clock: Clock, own_bus: bool) -> None:
-        self.bus = bus
+
+def bus_is_dead(exc: BaseException) -> bool:
+    """An error that says the bus itself is gone (not one bad frame): python-can-remote's closed websocket,
+    a dropped connection, a removed adapter (ENODEV / ENETDOWN), a bus that was shut down."""
+    if type(exc).__name__ == "WebsocketClosed" or isinstance(exc, (ConnectionError, EOFError)):
+        return True
+    code = getattr(exc, "error_code", None) if isinstance(exc, can.CanError) else getattr(exc, "errno", None)
+    if code in _DEAD_ERRNOS:
+        return True
+    return isinstance(exc, can.CanOperationError) and "closed bus" in str(exc)
+
+
+def _shutdown_quietly(bus: can.BusABC, counters: LinkCounters, dead: bool) -> None:
+    """Shut a bus down without raising; a dead one's socket is closed first (python-can-remote's shutdown
+    otherwise waits for the server's close handshake)."""
+    if dead:
+        sock = getattr(bus, "socket", None)
+        if isinstance(sock, socket.socket):
+            with contextlib.suppress(OSError):
+                sock.close()
+    try:
+        bus.shutdown()
+    except Exception:  # e.g. the python-can-remote server is already gone
+        counters.on_bus_error()
+        bus._is_shutdown = True  # python-can would retry (and raise) in __del__
+
+
+class _CanEndpoint:
+    """Bus + receive thread + counters shared by both sides.
+
+    One thread per endpoint, `can-rx:<name>`, started here and stopped by close(), receives and, when
+    the bus is dead (an error that says so, or DEAD_AFTER_ERRORS receive or send errors in a row) and the
+    endpoint can reopen it (`reopen`: given by `open(cfg)`), shuts the dead bus down and reopens it on
+    the same thread, REOPEN_FIRST_S after the failure, then doubling up to REOPEN_MAX_S between tries.
+    While it is down a send fails (`sent=False`, counted in bus_errors) without raising.
+    """
+
+    def __init__(self, bus: can.BusABC, clock: Clock, own_bus: bool,
+                 reopen: Callable[[], can.BusABC] | None = None, name: str = "can") -> None:
+        self.bus: can.BusABC | None = bus
         self.clock = clock
         self.codec = ThrusterCodec()
         self.counters = LinkCounters()
         self._own_bus = own_bus
+        self._reopen = reopen if own_bus else None
         self._stop = threading.Event()
         self._send_lock = threading.Lock()
+        self._dead = threading.Event()        # set by either thread; the receive thread reopens
+        self._rx_errors_in_row = 0
+        self._tx_errors_in_row = 0
+        self.down_since_ns: int | None = None  # when the bus was found dead (None: up)
         self.listener = _Listener(self._on_frame, self.counters, self._stop)
-        self._notifier = can.Notifier(bus, [self.listener], timeout=0.05)
         self.closed = False
+        self._thread = threading.Thread(target=self._run, name=f"can-rx:{name}", daemon=True)
+        self._thread.start()
+
+    # --- the receive thread -----------------------------------------------------------------
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            bus = self.bus
+            if bus is None or (self._dead.is_set() and self._reopen is not None):
+                self._recover()
+                continue
+            try:
+                msg = bus.recv(RECV_TIMEOUT_S)
+            except Exception as exc:
+                self._rx_errors_in_row += 1
+                if bus_is_dead(exc) or self._rx_errors_in_row >= DEAD_AFTER_ERRORS:
+                    self._dead.set()
+                self.listener.on_error(exc)
+                continue
+            self._rx_errors_in_row = 0
+            if msg is not None:
+                self.listener.on_message_received(msg)
+
+    def _recover(self) -> None:
+        """Shut the dead bus down, then reopen it with a bounded back-off until it opens or close() is called."""
+        with self._send_lock:
+            old, self.bus = self.bus, None
+        if self.down_since_ns is None:
+            self.down_since_ns = self.clock.now_ns()
+        if old is not None:
+            _shutdown_quietly(old, self.counters, dead=True)
+        assert self._reopen is not None
+        wait_s = REOPEN_FIRST_S
+        while not self._stop.wait(wait_s):
+            try:
+                new = self._reopen()
+            except Exception:  # BusOpenError, or anything else an adapter's constructor raises
+                self.counters.on_reconnect_attempt(False)
+                wait_s = min(2 * wait_s, REOPEN_MAX_S)
+                continue
+            self.counters.on_reconnect_attempt(True)
+            with self._send_lock:
+                if self._stop.is_set():  # close() came while opening: it will not see this bus
+                    _shutdown_quietly(new, self.counters, dead=False)
+                    return
+                self.bus = new
+                self._rx_errors_in_row = self._tx_errors_in_row = 0
+                self._dead.clear()
+                self.down_since_ns = None
+            self._on_reopen()
+            return
+
+    def _on_reopen(self) -> None:
+        """Forget per-stream state (rolling counters) after the bus came back."""
 
     def _on_frame(self, msg: can.Message) -> None:
         raise NotImplementedError
 
+    # --- sending ------------------------------------------------------------------------------
     def _send(self, frame_id: int, data: bytes) -> bool:
         msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
         with self._send_lock:
-            try:
-                self.bus.send(msg, timeout=0.01)
-            except (can.CanError, OSError, ValueError, NotImplementedError):
+            bus = self.bus
+            if bus is None:  # down, reopening
                 self.counters.on_bus_error()
                 return False
+            try:
+                bus.send(msg, timeout=0.01)
+            except Exception as exc:  # can.CanError, OSError, WebsocketClosed, ...: never into the loop
+                self.counters.on_bus_error()
+                self._tx_errors_in_row += 1
+                if bus_is_dead(exc) or self._tx_errors_in_row >= DEAD_AFTER_ERRORS:
+                    self._dead.set()
+                return False
+            self._tx_errors_in_row = 0
         self.counters.on_tx()
         return True
+
+    @property
+    def bus_up(self) -> bool:
+        """False while the bus is known dead (being reopened, or for good without `reopen`)."""
+        return self.bus is not None and not self._dead.is_set()
 
     def stats(self) -> LinkStats:
         return self.counters.snapshot(self.clock.now_ns())
@@ -216,27 +335,27 @@ class _CanEndpoint:
             return
         self.closed = True
         self._stop.set()
-        self._notifier.stop(timeout=1.0)
-        if self._own_bus:
-            try:
-                self.bus.shutdown()
-            except (OSError, can.CanError):  # e.g. the python-can-remote server is already gone
-                self.counters.on_bus_error()
-                self.bus._is_shutdown = True  # python-can would retry (and raise) in __del__
+        self._thread.join(CLOSE_JOIN_S)
+        with self._send_lock:
+            bus, self.bus = self.bus, None
+        if self._own_bus and bus is not None:
+            _shutdown_quietly(bus, self.counters, dead=self._dead.is_set())
 
 
 class CanThrusterLink(_CanEndpoint):
     """The autopilot's ThrusterLink over CAN: sends THRUSTER_CMD, keeps the latest THRUSTER_STATUS."""
 
-    def __init__(self, bus: can.BusABC, clock: Clock, limits: ThrusterLimits, own_bus: bool = True) -> None:
+    def __init__(self, bus: can.BusABC, clock: Clock, limits: ThrusterLimits, own_bus: bool = True,
+                 reopen: Callable[[], can.BusABC] | None = None) -> None:
         self.limits = limits
         self._counter = 0
         self._status: ThrusterStatus | None = None
-        super().__init__(bus, clock, own_bus)
+        super().__init__(bus, clock, own_bus, reopen, name="link")
 
     @classmethod
     def open(cls, cfg: CanConfig, clock: Clock, limits: ThrusterLimits) -> CanThrusterLink:
-        return cls(open_bus(cfg), clock, limits, own_bus=True)
+        """The link on the configured bus; it reopens that bus when it dies."""
+        return cls(open_bus(cfg), clock, limits, own_bus=True, reopen=functools.partial(open_bus, cfg))
 
     def command(self, thrust_n: float, azimuth_rad: float, enable: bool) -> ThrusterCommand:
         if self.closed:
@@ -281,11 +400,12 @@ class CanThrusterDevice(_CanEndpoint, WatchdogDevice):
     disabled, once no valid command arrived for `command_timeout_ns`.
     """
 
-    def __init__(self, bus: can.BusABC, clock: Clock, command_timeout_ns: int, own_bus: bool = True) -> None:
+    def __init__(self, bus: can.BusABC, clock: Clock, command_timeout_ns: int, own_bus: bool = True,
+                 reopen: Callable[[], can.BusABC] | None = None) -> None:
         self.watchdog = CommandWatchdog(command_timeout_ns)
         self._last_counter: int | None = None
         self.counter_gaps = 0
-        super().__init__(bus, clock, own_bus)
+        super().__init__(bus, clock, own_bus, reopen, name="device")
 
     @property
     def timeouts(self) -> int:
@@ -293,7 +413,11 @@ class CanThrusterDevice(_CanEndpoint, WatchdogDevice):
 
     @classmethod
     def open(cls, cfg: CanConfig, clock: Clock) -> CanThrusterDevice:
-        return cls(open_bus(cfg), clock, cfg.command_timeout_ns, own_bus=True)
+        """The device on the configured bus; it reopens that bus when it dies."""
+        return cls(open_bus(cfg), clock, cfg.command_timeout_ns, own_bus=True, reopen=functools.partial(open_bus, cfg))
+
+    def _on_reopen(self) -> None:
+        self._last_counter = None  # the link's counter may have moved on while the bus was down
 
     def _on_frame(self, msg: can.Message) -> None:
         if msg.is_remote_frame or msg.is_extended_id or msg.arbitration_id != self.codec.cmd_id:

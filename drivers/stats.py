@@ -9,7 +9,11 @@ from autopilot.messages import LinkStats
 
 
 class LinkCounters:
-    """tx / rx / rejected-by-reason / bus errors / last valid receipt, updated from any thread."""
+    """tx / rx / rejected-by-reason / bus errors / last valid receipt, updated from any thread.
+
+    A link that reopens its bus (the CAN endpoints) also counts `reconnect_attempts` (every try to
+    reopen it) and `reconnects` (the tries that succeeded); `LinkStats` does not carry them.
+    """
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
@@ -18,6 +22,8 @@ class LinkCounters:
         self.bus_errors = 0
         self.rejected: Counter[str] = Counter()
         self.last_rx_ns: int | None = None
+        self.reconnect_attempts = 0
+        self.reconnects = 0
 
     def on_tx(self) -> None:
         with self._lock:
@@ -35,6 +41,11 @@ class LinkCounters:
     def on_bus_error(self) -> None:
         with self._lock:
             self.bus_errors += 1
+
+    def on_reconnect_attempt(self, ok: bool) -> None:
+        with self._lock:
+            self.reconnect_attempts += 1
+            self.reconnects += int(ok)
 
     def snapshot(self, t_ns: int) -> LinkStats:
         with self._lock:

@@ -210,7 +210,7 @@ def test_bus_receive_errors_are_counted_and_do_not_kill_the_receive_thread() -> 
 
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
 def test_python_can_notifier_dies_without_on_error() -> None:
-    """Pins the python-can 4.6 behaviour our _Listener.on_error exists for (ECOSYSTEM 2.1)."""
+    """Pins the python-can 4.6 behaviour that the CAN endpoints run their own receive loop for (ECOSYSTEM 2.1)."""
 
     class Raising(can.Listener):
         def __init__(self) -> None:

@@ -376,3 +376,48 @@ def test_faults_switched_at_run_time_over_the_control_channel(tmp_path: Path, ca
     assert rc == 0 and "hil: stopped" in out, (out, err)
     assert err.strip().splitlines() == ["hil: error: unknown control command 'bogus' (expected fault, clear, "
                                         "status, stop)"], err
+
+
+def test_can_server_killed_and_restarted_under_a_running_hil(tmp_path: Path, nav_port: int, client: Client) -> None:
+    """SIGKILL the python-can-remote server under a running `riskpilot sim hil`, start it again on the same
+    port: the HIL's CanThrusterDevice and the client's CanThrusterLink (both opened from the config) reopen the
+    bus by themselves; commands reach the simulated thruster again and its status comes back."""
+    from _hil_helpers import free_tcp_port, start_can_server
+
+    from drivers.config import CanConfig
+
+    port = free_tcp_port()
+    server = start_can_server(port)
+    cfg = write(tmp_path, hil_config_text(port, nav_port))
+    hil = start_hil(cfg)
+    try:
+        client.link = CanThrusterLink.open(CanConfig("remote", f"ws://127.0.0.1:{port}/", 0, 0.3), client.clock,
+                                           LIMITS)
+        assert wait_until(client.src.latest, 5.0) is not None
+        client.drive(3.0, 0.0, 1.0)
+        st = client.link.status()
+        assert st is not None and abs(st.thrust_n - 3.0) < 0.05, st
+        server.send_signal(signal.SIGKILL)
+        server.wait()
+        client.drive(3.0, 0.0, 1.0)  # into a dead bus: nothing raises, the status only ages
+        lost = client.link.status()
+        assert lost is not None and client.clock.now_ns() - lost.t_ns > 0.8e9
+        assert not client.link.bus_up and hil.poll() is None
+        server = start_can_server(port)
+        t_back = client.clock.now_ns()
+        ok = False
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end and not ok:
+            client.drive(2.0, 0.0, 0.1)
+            s = client.link.status()
+            ok = s is not None and s.t_ns > t_back and abs(s.thrust_n - 2.0) < 0.05 and s.enabled
+        assert ok, (client.link.status(), client.link.counters.reconnect_attempts)
+        assert client.link.counters.reconnects == 1
+    finally:
+        rc, out, err = stop(hil, signal.SIGTERM)
+        if server.poll() is None:
+            server.terminate()
+        server.wait(5)
+    assert rc == 0, (out, err)
+    s = summary(out)
+    assert int(s["cmd_rx"]) >= 50 and s["cmd_rejected"] == "{}", s  # before and after the outage

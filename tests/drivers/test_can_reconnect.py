@@ -1,0 +1,185 @@
+"""A dead CAN bus is reopened: the python-can-remote server killed and restarted, a virtual bus shut under the link.
+
+The link and the device each reopen their own bus on their receive thread (`can-rx:link`, `can-rx:device`), with a
+bounded back-off, and count the tries; while the bus is down `command()` returns sent=False and never raises, and no
+status arrives, so the status ages (what the loop's thruster_lost failsafe times out on).
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+import uuid
+
+import can
+import pytest
+from _drv_helpers import LIMITS, TIMEOUT_NS, EchoThread, free_tcp_port, start_can_remote, wait_until
+
+from autopilot.clock import MonotonicClock
+from drivers import can_thruster
+from drivers.can_thruster import CanThrusterDevice, CanThrusterLink, bus_is_dead
+from drivers.config import CanConfig
+from drivers.errors import BusOpenError
+
+
+def _rx_threads() -> list[str]:
+    return [t.name for t in threading.enumerate() if t.name.startswith("can-rx:")]
+
+
+def _drive(link: CanThrusterLink, thrust_n: float, pred, timeout_s: float) -> bool:
+    """Command at ~100 Hz until pred() (True) or the timeout (False); command() must never raise."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        link.command(thrust_n, 0.1, True)
+        if pred():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+class Opener:
+    """A reopen callable for a virtual channel that fails its first `fail` calls (an adapter still unplugged)."""
+
+    def __init__(self, channel: str, fail: int = 0) -> None:
+        self.channel, self.fail, self.calls = channel, fail, 0
+        self.times: list[float] = []
+
+    def __call__(self) -> can.BusABC:
+        self.calls += 1
+        self.times.append(time.monotonic())
+        if self.calls <= self.fail:
+            raise BusOpenError(f"cannot open CAN bus interface='virtual' channel={self.channel!r}: unplugged")
+        return can.Bus(interface="virtual", channel=self.channel)
+
+
+def test_the_errors_that_mean_a_dead_bus() -> None:
+    from can_remote.websocket import WebsocketClosed
+
+    assert bus_is_dead(WebsocketClosed(1006, "Socket closed unexpectedly"))
+    assert bus_is_dead(BrokenPipeError(32, "Broken pipe")) and bus_is_dead(ConnectionResetError(104, "reset"))
+    assert bus_is_dead(can.CanOperationError("Failed to receive: No such device", 19))  # socketcan, adapter gone
+    assert bus_is_dead(can.CanOperationError("Failed to transmit: Network is down", 100))
+    assert bus_is_dead(can.CanOperationError("Cannot operate on a closed bus"))
+    assert not bus_is_dead(can.CanOperationError("adapter hiccup"))
+    assert not bus_is_dead(can.CanOperationError("Failed to transmit: No buffer space available", 105))
+    assert not bus_is_dead(RuntimeError("bug"))
+
+
+def test_a_virtual_bus_shut_under_the_link_is_reopened_with_a_bounded_back_off() -> None:
+    ch = f"r-{uuid.uuid4().hex[:8]}"
+    clock = MonotonicClock()
+    opener = Opener(ch, fail=3)
+    link = CanThrusterLink(can.Bus(interface="virtual", channel=ch), clock, LIMITS, reopen=opener)
+    dev = CanThrusterDevice(can.Bus(interface="virtual", channel=ch), clock, TIMEOUT_NS)
+    echo = EchoThread(dev)
+    try:
+        assert _drive(link, 2.0, lambda: (s := link.status()) is not None and s.thrust_n == pytest.approx(2.0), 2.0)
+        assert link.bus_up
+        old = link.bus
+        assert old is not None
+        old.shutdown()  # the adapter goes away under the link
+        t_dead = time.monotonic()
+        assert wait_until(lambda: not link.bus_up, 1.0)
+        c = link.command(3.0, 0.1, True)  # down: no exception, nothing sent
+        assert not c.sent and c.thrust_n == pytest.approx(3.0)
+        last = link.status()
+        assert _drive(link, 3.0, lambda: link.counters.reconnects == 1, 5.0)
+        assert link.bus is not old and link.bus_up
+        assert link.down_since_ns is None
+        # 3 failed tries then one that opened, 0.1 s, then 0.2, 0.4, 0.8 s apart (doubling, at most 1 s)
+        assert (link.counters.reconnect_attempts, link.counters.reconnects, opener.calls) == (4, 1, 4)
+        gaps = [b - a for a, b in zip([t_dead, *opener.times], opener.times, strict=False)]
+        assert all(g <= can_thruster.REOPEN_MAX_S + 0.3 for g in gaps), gaps
+        assert gaps[-1] >= 0.7, gaps
+        # commands reach the device again, and its status comes back (fresh, newer than before the outage)
+        assert _drive(link, 3.0, lambda: dev.setpoint().thrust_n == pytest.approx(3.0)
+                      and (s := link.status()) is not None and s.thrust_n == pytest.approx(3.0), 2.0)
+        st = link.status()
+        assert st is not None and last is not None and st.t_ns > last.t_ns
+        assert link.command(3.0, 0.1, True).sent
+    finally:
+        echo.stop()
+        dev.close()
+        link.close()
+    assert _rx_threads() == []
+
+
+def test_close_during_the_reopen_back_off_returns_at_once_and_leaves_no_thread() -> None:
+    ch = f"r-{uuid.uuid4().hex[:8]}"
+    opener = Opener(ch, fail=10**6)  # never comes back
+    before = set(threading.enumerate())
+    link = CanThrusterLink(can.Bus(interface="virtual", channel=ch), MonotonicClock(), LIMITS, reopen=opener)
+    try:
+        assert "can-rx:link" in _rx_threads()
+        assert link.bus is not None
+        link.bus.shutdown()
+        assert wait_until(lambda: opener.calls >= 3, 3.0)  # in the back-off between tries now
+        assert not link.command(1.0, 0.0, True).sent
+    finally:
+        t0 = time.monotonic()
+        link.close()
+        took = time.monotonic() - t0
+    assert took < 0.3, took
+    assert _rx_threads() == [] and set(threading.enumerate()) <= before
+    n = opener.calls
+    time.sleep(1.2)
+    assert opener.calls == n  # nothing tries to reopen after close()
+    assert link.counters.reconnects == 0 and link.counters.reconnect_attempts == n
+
+
+def test_a_bus_given_without_reopen_stays_down_and_counts_as_before() -> None:
+    ch = f"r-{uuid.uuid4().hex[:8]}"
+    link = CanThrusterLink(can.Bus(interface="virtual", channel=ch), MonotonicClock(), LIMITS)
+    try:
+        assert link.bus is not None
+        link.bus.shutdown()
+        assert wait_until(lambda: link.stats().bus_errors >= 3, 2.0)
+        assert not link.bus_up and not link.command(1.0, 0.0, True).sent
+        assert link.counters.reconnect_attempts == 0
+    finally:
+        link.close()
+    assert _rx_threads() == []
+
+
+def test_remote_server_killed_and_restarted_on_the_same_port() -> None:
+    """SIGKILL the python-can-remote server, start it again on the same port: link and device come back by
+    themselves (both opened from a config, as the service and the HIL open them)."""
+    port = free_tcp_port()
+    cfg = CanConfig("remote", f"ws://127.0.0.1:{port}/", 0, TIMEOUT_NS / 1e9)
+    server = start_can_remote(port, "hil")
+    clock = MonotonicClock()
+    link = dev = echo = None
+    try:
+        link = CanThrusterLink.open(cfg, clock, LIMITS)
+        dev = CanThrusterDevice.open(cfg, clock)
+        echo = EchoThread(dev)
+        assert _drive(link, 2.0, lambda: (s := link.status()) is not None and s.thrust_n == pytest.approx(2.0), 3.0)
+        server.send_signal(signal.SIGKILL)
+        server.wait()
+        assert _drive(link, 2.0, lambda: not link.bus_up and not dev.bus_up, 2.0)
+        last = link.status()
+        assert last is not None
+        time.sleep(0.5)  # the loop goes on commanding into a dead link; the status only ages
+        assert not link.command(2.0, 0.1, True).sent and link.status() == last
+        assert clock.now_ns() - last.t_ns > 400_000_000
+        t_restart = clock.now_ns()
+        server = start_can_remote(port, "hil")
+        # back within a few seconds (the back-off is at most 1 s): commands reach the device, status comes back
+        assert _drive(link, 3.0, lambda: link.counters.reconnects == 1 and dev.counters.reconnects == 1, 4.0), (
+            link.counters.reconnect_attempts, dev.counters.reconnect_attempts)
+        assert _drive(link, 3.0, lambda: dev.setpoint().thrust_n == pytest.approx(3.0)
+                      and (s := link.status()) is not None and s.t_ns > t_restart
+                      and s.thrust_n == pytest.approx(3.0), 3.0)
+        assert link.command(3.0, 0.1, True).sent
+        assert link.counters.reconnect_attempts >= 1 and dev.counters.reconnect_attempts >= 1
+    finally:
+        if echo is not None:
+            echo.stop()
+        for ep in (dev, link):
+            if ep is not None:
+                ep.close()
+        if server.poll() is None:
+            server.kill()
+        server.wait()
+    assert _rx_threads() == []
