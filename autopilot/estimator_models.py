@@ -44,7 +44,7 @@ def wrap_residual_at(index: int | None) -> Any:  # noqa: ANN401 - a filterpy res
     """The residual z - H X with component `index` wrapped to [-pi, pi) (None: no angle), as filterpy calls it."""
 
     def residual(z: FloatArray, hx: FloatArray) -> FloatArray:
-        y = np.asarray(z, dtype=float) - hx
+        y: FloatArray = np.asarray(z, dtype=float) - hx
         if index is not None:
             y[index] = wrap_pi(float(y[index]))
         return y
