@@ -335,8 +335,9 @@ class MissionServer:
     def _commit(self, items: list[RawItem], t_ns: int, partner: tuple[int, int]) -> None:
         self.items = list(items)
         self.uploads += 1
-        self._ack(partner, mavlink2.MAV_MISSION_ACCEPTED)
+        # queued for the loop before the ground station hears ACCEPTED: what it sends next comes after the mission
         self.on_mission(MissionCommand(t_ns=t_ns, items=to_local_items(self.items, self.origin)))
+        self._ack(partner, mavlink2.MAV_MISSION_ACCEPTED)
 
     def tick(self, t_ns: int) -> None:
         """Re-request a missing item after 1 s; give up (OPERATION_CANCELLED) after 5 tries."""
