@@ -27,6 +27,10 @@ from logs_tools.logfile import LogFile
 from logs_tools.progress import Progress
 from logs_tools.stats import LogHistogram, ZStats
 from logs_tools.summary_events import (
+    ESTIMATOR_COUNTS,
+    HEALTH_FIELDS,
+    LINK_FIELDS,
+    RECORDER_FIELDS,
     PlanRequests,
     estimator_section,
     links_section,
@@ -245,9 +249,10 @@ class Summariser:
         self.n_refusals += 1
         if len(self.refusals) < self.max_events:
             t_ns = self.fields.need(TOPIC_MODE_REFUSAL, d, "t_ns")
-            self.refusals.append({"t_s": _r(self._rel(t_ns)), "requested": d.get("requested", ""),
-                                  "because": d.get("refused_because", ""), "mode": d.get("mode", ""),
-                                  "source": d.get("source", "")})
+            f, T = self.fields, TOPIC_MODE_REFUSAL
+            self.refusals.append({"t_s": _r(self._rel(t_ns)), "requested": f.get(T, d, "requested", ""),
+                                  "because": f.get(T, d, "refused_because", ""), "mode": f.get(T, d, "mode", ""),
+                                  "source": f.get(T, d, "source", "")})
 
     def mission(self, d: dict[str, Any]) -> None:
         """A step of an uploaded mission (autopilot.records.MissionEvent)."""
@@ -274,7 +279,22 @@ class Summariser:
                                          "action": f.get(T, d, "action"), "reasons": f.get(T, d, "reasons", "")})
 
     def link(self, topic: str, d: dict[str, Any]) -> None:
-        self.links[topic] = d
+        """The LinkStats of a link topic (the last one stands): its counters run from the start."""
+        self.links[topic] = {k: self.fields.get(topic, d, k) for k in LINK_FIELDS}
+
+    def estimator_stats(self, d: dict[str, Any]) -> None:
+        """An EstimatorStats record (the last one stands)."""
+        self.estimator = {c: self.fields.get(ESTIMATOR_TOPIC, d, c) for c in ESTIMATOR_COUNTS}
+
+    def loop_health(self, topic: str, d: dict[str, Any]) -> None:
+        """A LoopHealth record (the last one stands)."""
+        self.health = {k: self.fields.get(topic, d, k) for k in HEALTH_FIELDS}
+
+    def recorder_status(self, topic: str, d: dict[str, Any]) -> None:
+        """A RecorderStatus record (the last one stands): all its fields, the counted ones read through the fields."""
+        rec = dict(d) if isinstance(d, dict) else {}
+        rec.update({k: self.fields.get(topic, d, k) for k in RECORDER_FIELDS})
+        self.recorder = rec
 
     # --- result ------------------------------------------------------------------------------
     def result(self) -> dict[str, Any]:
@@ -349,7 +369,7 @@ class Summariser:
                "counter_gaps": self.n_gaps, "missing_cycles": self.missing, "gaps": self.gaps,
                "time_gaps": self.time_gaps}
         if self.health is not None:
-            out["scheduler"] = {k: self.health.get(k) for k in ("cycles", "misses", "overruns", "skipped")}
+            out["scheduler"] = dict(self.health)
         return out
 
 def summarise(log: LogFile, near_miss_m: float = 0.1, world: Any = None, progress: Progress | None = None,
@@ -408,13 +428,13 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None, pr
         elif topic == MISSION_TOPIC:
             s.mission(d)
         elif topic == ESTIMATOR_TOPIC:
-            s.estimator = d
+            s.estimator_stats(d)
         elif topic in links:
             s.link(topic, d)
         elif topic in health:
-            s.health = d
+            s.loop_health(topic, d)
         elif topic in rec:
-            s.recorder = d
+            s.recorder_status(topic, d)
         if i & 1023 == 0:
             prog.update(i)
     prog.done()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Mapping
 from typing import Any
 
 from autopilot.records import TOPIC_PLAN
@@ -18,10 +19,23 @@ from logs_tools.typed import RecordFields
 from logs_tools.world_meta import plan_goal
 
 SECURITY_REJECTS = ("unsigned", "bad_signature", "replay", "stale_stream")
-ESTIMATOR_COUNTS = ("accepted", "rejected", "forced", "too_old")
+ESTIMATOR_COUNTS = ("accepted", "rejected", "forced", "too_old")   # of EstimatorStats, per sensor
+LINK_FIELDS = ("tx", "rx", "rejected", "bus_errors")                # of LinkStats
+HEALTH_FIELDS = ("cycles", "misses", "overruns", "skipped")          # of LoopHealth
+RECORDER_FIELDS = ("written_count", "dropped_full_count", "encode_error_count")  # of RecorderStatus
 
-__all__ = ["ESTIMATOR_COUNTS", "SECURITY_REJECTS", "PlanRequests", "as_float", "estimator_section", "links_section",
-           "rounded"]
+__all__ = [
+    "ESTIMATOR_COUNTS",
+    "HEALTH_FIELDS",
+    "LINK_FIELDS",
+    "RECORDER_FIELDS",
+    "SECURITY_REJECTS",
+    "PlanRequests",
+    "as_float",
+    "estimator_section",
+    "links_section",
+    "rounded",
+]
 
 
 def rounded(v: float | None, nd: int = 6) -> float | None:
@@ -94,25 +108,34 @@ class PlanRequests:
                 "list": reqs}
 
 
+def _counts(v: Any) -> dict[str, int]:
+    """A per-name count mapping of a record ({} when the record did not have it, None)."""
+    return {str(k): int(n) for k, n in v.items()} if isinstance(v, Mapping) else {}
+
+
 def estimator_section(d: dict[str, Any] | None) -> dict[str, Any]:
-    """Per sensor: measurements taken, gated out, forced in and too old (the last EstimatorStats, or None)."""
+    """Per sensor: measurements taken, gated out, forced in and too old (the last EstimatorStats, or None); a count
+    the record did not have is 0 for every sensor (the summary's missing_note names it)."""
     if d is None:
         return {"sensors": {}, "note": "no estimator statistics recorded"}
-    names = sorted({k for c in ESTIMATOR_COUNTS for k in (d.get(c) or {})})
-    return {"sensors": {n: {c: int((d.get(c) or {}).get(n, 0)) for c in ESTIMATOR_COUNTS} for n in names},
-            "rejected_total": sum(int(v) for v in (d.get("rejected") or {}).values())}
+    counts = {c: _counts(d.get(c)) for c in ESTIMATOR_COUNTS}
+    names = sorted({k for c in ESTIMATOR_COUNTS for k in counts[c]})
+    return {"sensors": {n: {c: counts[c].get(n, 0) for c in ESTIMATOR_COUNTS} for n in names},
+            "rejected_total": sum(counts["rejected"].values())}
 
 
 def links_section(links: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    """tx, rx, rejections by reason and bus errors of each link topic (its last LinkStats), and the totals."""
+    """tx, rx, rejections by reason and bus errors of each link topic (its last LinkStats), and the totals; a count
+    the record did not have is None (n/a) and left out of the totals (the summary's missing_note names it)."""
     if not links:
         return {"topics": {}, "note": "no link statistics recorded"}
     topics, rej, sec, bus = {}, 0, 0, 0
     for topic, d in sorted(links.items()):
-        rj = {k: int(v) for k, v in (d.get("rejected") or {}).items()}
-        topics[topic] = {"tx": d.get("tx", 0), "rx": d.get("rx", 0), "rejected": rj,
-                         "rejected_total": sum(rj.values()), "bus_errors": d.get("bus_errors", 0)}
+        rj = _counts(d.get("rejected"))
+        be = d.get("bus_errors")
+        topics[topic] = {"tx": d.get("tx"), "rx": d.get("rx"), "rejected": rj,
+                         "rejected_total": sum(rj.values()), "bus_errors": be}
         rej += sum(rj.values())
         sec += sum(v for k, v in rj.items() if k in SECURITY_REJECTS)
-        bus += int(d.get("bus_errors", 0) or 0)
+        bus += int(be or 0)
     return {"topics": topics, "rejected_total": rej, "security_rejects": sec, "bus_errors": bus}

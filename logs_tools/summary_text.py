@@ -135,7 +135,7 @@ def _loop(lp: dict[str, Any], max_list: int) -> list[str]:
         out.append(f"    after cycle {g['after_cycle']} (t {_n(g['t_s'], '{:.2f}')} s): {g['missing']} missing")
     if "scheduler" in lp:
         sc = lp["scheduler"]
-        out.append(f"  scheduler: {sc['misses']} misses, {sc['overruns']} overruns, {sc['skipped']} skipped")
+        out.append(f"  scheduler: {_s(sc['misses'])} misses, {_s(sc['overruns'])} overruns, {_s(sc['skipped'])} skipped")
     return out
 
 
@@ -152,7 +152,7 @@ def _thruster_links_recorder(s: dict[str, Any]) -> list[str]:
                    f"{lk['bus_errors']} bus errors")
         for topic, d in lk["topics"].items():
             rj = ", ".join(f"{k} {v}" for k, v in sorted(d["rejected"].items())) or "none rejected"
-            out.append(f"  {topic}: rx {d['rx']}, tx {d['tx']}, {rj}, bus errors {d['bus_errors']}")
+            out.append(f"  {topic}: rx {_s(d['rx'])}, tx {_s(d['tx'])}, {rj}, bus errors {_s(d['bus_errors'])}")
     est = s.get("estimator")
     if est is not None:
         if not est["sensors"]:
@@ -165,8 +165,8 @@ def _thruster_links_recorder(s: dict[str, Any]) -> list[str]:
                                f"{c['too_old']} too old")
     rec = s.get("recorder")
     if rec:
-        out.append(f"recorder: {rec.get('written_count')} written, {rec.get('dropped_full_count')} dropped (queue full), "
-                   f"{rec.get('encode_error_count')} encode errors")
+        out.append(f"recorder: {_s(rec.get('written_count'))} written, {_s(rec.get('dropped_full_count'))} dropped "
+                   f"(queue full), {_s(rec.get('encode_error_count'))} encode errors")
     return out
 
 

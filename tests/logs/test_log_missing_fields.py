@@ -37,7 +37,9 @@ def edited(mission: synth.Truth, tmp_path_factory: pytest.TempPathFactory) -> di
              "no_sd": synth.without("/riskpilot/cycle", "predicted_sd"),
              "no_state": synth.without("/riskpilot/cycle", "state"),
              "no_request_id": synth.without("/riskpilot/plan", "request_id"),
-             "no_position": no_position}
+             "no_position": no_position,
+             "no_link_counts": lambda t, d: synth.without("/riskpilot/health", "misses")(
+                 t, synth.without("/riskpilot/link/thruster", "tx", "bus_errors", "rejected")(t, d))}
     out = {}
     for name, edit in edits.items():
         out[name] = d / f"{name}.mcap"
@@ -144,3 +146,24 @@ def test_the_dict_reader_without_msgspec_reads_the_same_fields(edited: dict[str,
         with pytest.raises(LogError, match=r"a message on /riskpilot/cycle has no field 'state', which the log tools"):
             for _topic, _t, d in log.messages(["/riskpilot/cycle"]):
                 s.cycle(d)
+
+
+def test_link_and_health_records_without_counts_show_n_a_and_are_counted(edited: dict[str, Path],
+                                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """A LinkStats without tx, bus_errors and rejected, a LoopHealth without misses: the summary showed 0 (a
+    link that sent nothing, no bus error) and said nothing; now n/a, left out of the totals, and named in the note."""
+    log = str(edited["no_link_counts"])
+    rc, out, _ = _run(["summary", log, "--json"], capsys)
+    assert rc == 0
+    s = json.loads(out)
+    n_thr = s["missing_fields"]["/riskpilot/link/thruster"]
+    assert set(n_thr) == {"tx", "bus_errors", "rejected"} and len(set(n_thr.values())) == 1 and n_thr["tx"] > 0
+    assert s["missing_fields"]["/riskpilot/health"] == {"misses": 1}
+    thr, gcs = s["links"]["topics"]["/riskpilot/link/thruster"], s["links"]["topics"]["/riskpilot/link/gcs"]
+    assert thr["tx"] is None and thr["bus_errors"] is None and thr["rejected"] == {} and thr["rx"] > 0
+    assert s["links"]["bus_errors"] == gcs["bus_errors"] and s["links"]["rejected_total"] == gcs["rejected_total"]
+    assert s["loop"]["scheduler"] == {"cycles": 400, "misses": None, "overruns": 2, "skipped": 0}
+    rc, out, _ = _run(["summary", log], capsys)
+    assert f"  /riskpilot/link/thruster: rx {thr['rx']}, tx n/a, none rejected, bus errors n/a" in out
+    assert "  scheduler: n/a misses, 2 overruns, 0 skipped" in out
+    assert "/riskpilot/health 'misses' missing in 1 messages (of 1 on the topic)" in out
