@@ -15,7 +15,7 @@ import contextlib
 import csv
 import json
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -155,7 +155,7 @@ def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = Fals
         for t in wanted:
             temps[t], files[t] = _open_temp(out, names[t])
             writers[t] = csv.writer(files[t])
-        for i, (t, log_time, d) in enumerate(log.messages(wanted)):
+        for i, (t, log_time, d) in enumerate(_read(log, wanted)):
             if i & 1023 == 0:
                 prog.update(i)
             c = cols.get(t)
@@ -191,6 +191,20 @@ def export_csv(log: LogFile, topics: list[str], out: Path, progress: bool = Fals
                     out.rmdir()         # only when empty: nothing exported, no directory left behind
     res.written = [(t, out / names[t], rows[t]) for t in wanted]
     return res
+
+
+def _read(log: LogFile, topics: list[str]) -> Iterator[tuple[str, int, Any]]:
+    """log.messages(topics), an OSError reading the log (EIO, a file on a dropped network share) a LogError that says
+    reading failed: the export's `except OSError` is about writing the CSV files."""
+    it = iter(log.messages(topics))
+    while True:
+        try:
+            item = next(it)
+        except StopIteration:
+            return
+        except OSError as exc:
+            raise LogError(f"{log.path}: cannot read the log ({exc.strerror or exc})") from None
+        yield item
 
 
 def _open_temp(out: Path, name: str) -> tuple[Path, IO[str]]:

@@ -112,3 +112,28 @@ def test_a_damaged_log_leaves_an_earlier_export_as_it_was(mission: synth.Truth, 
     assert main(["export", str(bad), "--topics", "all", "-o", str(tmp_path / "new")]) == 2
     assert "the chunk at byte" in capsys.readouterr().err
     assert not (tmp_path / "new").exists()
+
+
+def test_a_read_error_half_way_is_said_as_reading_not_writing(mission: synth.Truth, tmp_path: Path) -> None:
+    """An OSError while reading the log (EIO from a failing disk or a dropped share) was worded 'cannot write the
+    CSV files'; now it names the log and reading, and no CSV file is written."""
+    import errno
+
+    import pytest
+
+    from logs_tools.export import export_csv
+    from logs_tools.logfile import LogError, LogFile
+
+    class FailingDisk(LogFile):
+        def messages(self, *a, **k):  # type: ignore[no-untyped-def]
+            for i, m in enumerate(super().messages(*a, **k)):
+                if i == 100:
+                    raise OSError(errno.EIO, "Input/output error")
+                yield m
+
+    out = tmp_path / "csv"
+    with FailingDisk(mission.path) as log, pytest.raises(LogError) as e:
+        export_csv(log, ["/riskpilot/cycle"], out)
+    assert str(e.value) == (f"{mission.path}: cannot read the log (Input/output error); export wrote no CSV file "
+                            f"(the files already in {out} are unchanged)")
+    assert not out.exists()
