@@ -26,7 +26,9 @@ residual and S = H P H' + R, a measurement with y' S^-1 y > chi2.ppf(gate_probab
 rejected and counted in `rejected[sensor]`.  After `max_consecutive_rejections` rejections in a row
 of one sensor the next one is accepted ungated (counted in `forced`), after scaling P by
 NIS / gate so that the innovation becomes plausible: a filter that drifted must not lock itself
-out of the sensor that would correct it.
+out of the sensor that would correct it.  A position (GNSS fix, ODOMETRY) that follows `position_reset_ns`
+(2 s) without one is forced in at once when gated: after an outage the estimate is dead-reckoned and known to
+have drifted (ArduPilot's EKF likewise resets its position to the GPS when it returns).
 
 GNSS delay compensation.  A fix reaches the loop `gnss_latency_ns` after the receiver measured it (0.1 s
 in the simulator: hil_sim.sensors delivers each reading `latency_s` after its sample time; a real
@@ -139,6 +141,7 @@ class StateEstimator:
         max_step_ns: int = 50_000_000,
         max_lag_ns: int = 500_000_000,
         gnss_latency_ns: int = 0,
+        position_reset_ns: int = 2_000_000_000,
     ) -> None:
         if not (0.0 < gate_probability < 1.0):
             raise ValueError("gate_probability must be in (0, 1)")
@@ -160,6 +163,7 @@ class StateEstimator:
         self.max_step_ns = int(max_step_ns)
         self.max_lag_ns = int(max_lag_ns)
         self.gnss_latency_ns = int(gnss_latency_ns)
+        self.position_reset_ns = int(position_reset_ns)
         self.ekf = _VesselEKF(self.dynamics)
         self.ekf.P = self.initial_P.copy()
         self.t_ns: int | None = None
@@ -186,7 +190,8 @@ class StateEstimator:
                    heading_sd_rad=math.radians(ec.heading_sd_deg), yaw_rate_sd_radps=math.radians(ec.yaw_rate_sd_deg_s),
                    nav_sd=(p, p, h, v, v, r), gate_probability=ec.gate_probability,
                    max_consecutive_rejections=ec.max_consecutive_rejections, max_step_ns=round(ec.max_step_s * 1e9),
-                   max_lag_ns=round(ec.max_lag_s * 1e9), gnss_latency_ns=round(ec.gnss_latency_s * 1e9))
+                   max_lag_ns=round(ec.max_lag_s * 1e9), gnss_latency_ns=round(ec.gnss_latency_s * 1e9),
+                   position_reset_ns=round(ec.position_reset_s * 1e9))
 
     # ------------------------------------------------------------------ state in and out
 
@@ -301,7 +306,7 @@ class StateEstimator:
             return False
         self.last_nis[sensor] = nis
         gated = nis > self.gate[len(z)]
-        if gated and self._consecutive[sensor] < self.max_consecutive_rejections:
+        if gated and self._consecutive[sensor] < self.max_consecutive_rejections and not self._after_outage(sensor, t_ns):
             self._consecutive[sensor] += 1
             self.rejected[sensor] += 1
             return False
@@ -316,6 +321,15 @@ class StateEstimator:
         self.last_update_ns[sensor] = t_ns
         self.initialized = True
         return True
+
+    def _after_outage(self, sensor: str, t_ns: int) -> bool:
+        """A position (GNSS, ODOMETRY) after `position_reset_ns` without one: the estimate was dead-reckoned and its
+        drift (an unmodelled current, waves) may lie outside the gate, which would refuse the very fixes that correct
+        it for max_consecutive_rejections fixes (2 s at 5 Hz, then a jump).  Taken at once, as ArduPilot's EKF
+        resets its position to the GPS when the GPS returns after a loss of position aiding."""
+        last = self.last_position_ns
+        return (sensor in ("gnss", "nav") and self.position_reset_ns > 0 and last is not None
+                and t_ns - last > self.position_reset_ns)
 
     def update_gnss(self, fix: GnssFix) -> bool:
         """Fuse a position fix stamped on receipt (`horizontal_sd_m`: 1-sigma per axis; NaN: `gnss_sd_m`) at its

@@ -155,6 +155,9 @@ ESTIMATOR_FIELDS = (
           default=0.5),
     Field("gnss_latency_s", "s", "age of a GNSS fix when it arrives (stamped on receipt): fused at its measurement time; "
           "0 fuses it as current", lo=0.0, hi=1.0, default=0.0),
+    Field("position_reset_s", "s", "after this long without an accepted position (GNSS or ODOMETRY), the next one "
+          "outside the gate is taken at once (P inflated), not after max_consecutive_rejections; 0: never",
+          lo=0.0, hi=3600.0, default=2.0),
 )
 
 
@@ -175,6 +178,7 @@ class EstimatorConfig:
     max_step_s: float = 0.05
     max_lag_s: float = 0.5
     gnss_latency_s: float = 0.0
+    position_reset_s: float = 2.0
 
 
 def estimator_config_from_dict(section: Any, source: str = "<config>") -> EstimatorConfig:

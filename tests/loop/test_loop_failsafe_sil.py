@@ -145,9 +145,10 @@ def test_a_gnss_outage_raises_position_lost_and_stops_the_mission(water):
     stale_state) but is dead-reckoned, so position_lost raises 2 s after the last fix, and the vessel is put
     in HOLD with zero thrust (station keeping needs a position), as ArduPilot's EKF failsafe holds.  Before, it
     flew on in AUTO with the estimate drifting from the truth and no failsafe at all.  After the outage the
-    cause clears (within 3.5 s: the drifted estimate gates the first fixes until the estimator forces one in
-    after max_consecutive_rejections, then clear_s), and the vessel stays in HOLD, armed, until the operator
-    asks for AUTO again."""
+    cause clears, and the vessel stays in HOLD, armed, until the operator
+    asks for AUTO again.  The cause clears clear_s (1 s) after the first fix: the estimator takes a fix that
+    follows 2 s without one at once (estimator position_reset_s), where its gate refused the drifted estimate's
+    first 10 fixes (2 s more) and then jumped."""
     sim = parse_sim({"seed": 3, "current": {"speed_mps": 0.05, "direction_to_deg": 90.0},
                      "gnss": {"outages_s": [[T_INJECT, T_INJECT + 6.0]]}}, "<test>")
     r, cyc = _fly(water, [], max_time_s=T_INJECT + 12.0, sim_cfg=sim)
@@ -161,6 +162,7 @@ def test_a_gnss_outage_raises_position_lost_and_stops_the_mission(water):
     assert t_hold - t_lost <= 0.1
     during = [c for c in cyc if t_lost <= c.t_ns * 1e-9 < T_INJECT + 6.0]
     assert during and all(c.cmd_thrust_n == 0.0 and c.mode == "HOLD" for c in during)
-    after = [c for c in cyc if c.t_ns * 1e-9 > T_INJECT + 6.0 + 3.5]
+    # the first fix is at most 0.2 s (5 Hz) + 0.1 s latency after the outage, then clear_s 1 s and a cycle
+    after = [c for c in cyc if c.t_ns * 1e-9 > T_INJECT + 6.0 + 0.3 + 1.0 + 0.1]
     assert after and all("position_lost" not in c.failsafes and c.mode == "HOLD" and c.armed for c in after)
     assert "position_lost" in r.failsafes

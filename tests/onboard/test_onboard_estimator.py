@@ -333,3 +333,38 @@ def test_names_moved_to_estimator_models_stay_importable_from_estimator() -> Non
     for name in ("FloatArray", "VesselDynamics", "wrap_pi", "ESTIMATOR_FIELDS", "EstimatorConfig",
                  "estimator_config_from_dict"):
         assert name in est.__all__ and getattr(est, name) is getattr(models, name)
+
+
+def _outage(cfg: VesselConfig, gap_s: float, offset_m: float, **kw: int) -> tuple[StateEstimator, list[bool]]:
+    """A vessel at rest fixed at 5 Hz for 2 s, then no fix for `gap_s` (heading and gyro go on), then fixes
+    `offset_m` east of where they were (the drift of a current the model does not know)."""
+    est = StateEstimator(cfg, initial=start_state((0.05, 0.05, 0.05, 0.01, 0.01, 0.01), u=0.0), **kw)
+    t = 0
+    for _ in range(10):
+        t += 200 * MS
+        assert est.update_gnss(GnssFix(t, 0.0, 0.0, 0.0, 0.0, GNSS_SD))
+    end = t + round(gap_s * 1e9)
+    while t < end:
+        t += 100 * MS
+        est.update_heading(HeadingMeasurement(t, 0.0, HEADING_SD))
+        est.update_yaw_rate(YawRateMeasurement(t, 0.0, GYRO_SD))
+    taken = []
+    for _ in range(12):
+        taken.append(est.update_gnss(GnssFix(t, 0.0, offset_m, 0.0, 0.0, GNSS_SD)))
+        t += 200 * MS
+    return est, taken
+
+
+def test_a_fix_after_a_position_outage_is_taken_at_once_not_gated_for_ten(cfg: VesselConfig) -> None:
+    """After 3 s without a fix the dead-reckoned estimate had drifted 0.5 m from the truth: the gate refused the
+    first 10 fixes (2 s at 5 Hz, the position_lost failsafe held on 2 s longer) and then jumped.  A position after
+    position_reset_ns (2 s) without one is now forced in at once; within it the gate stands."""
+    est, taken = _outage(cfg, 3.0, 0.5)
+    assert taken == [True] * 12 and est.forced["gnss"] == 1 and est.rejected["gnss"] == 0
+    assert abs(est.state().y_m - 0.5) < 0.03
+    old, taken = _outage(cfg, 3.0, 0.5, position_reset_ns=0)       # 0: never, the gate as before
+    assert taken == [False] * 10 + [True, True] and old.rejected["gnss"] == 10 and old.forced["gnss"] == 1
+    # 1 s: a 0.5 m jump is an outlier while the last accepted fix is at most 2 s old (the fixes at 1.0 .. 2.0 s
+    # after it), and a gate that refused fixes for 2 s is an outage too: the one at 2.2 s is forced in
+    short, taken = _outage(cfg, 1.0, 0.5)
+    assert taken[:7] == [False] * 6 + [True] and short.rejected["gnss"] == 6 and short.forced["gnss"] == 1
