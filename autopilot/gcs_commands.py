@@ -41,7 +41,11 @@ from autopilot.modes import ModeManager
 from autopilot.records import TOPIC_MISSION, MissionEvent, MissionEventKind
 from autopilot.replan_manager import ReplanManager
 
-__all__ = ["GcsCommands"]
+__all__ = ["GUIDED_ONLY", "GcsCommands"]
+
+# why a guided-only goal is refused outside GUIDED, without the mode: the ground station's sentence is "DO_REPOSITION
+# refused: needs GUIDED mode", the log summary's "DO_REPOSITION refused in HOLD: needs GUIDED mode"
+GUIDED_ONLY = "needs GUIDED mode"
 
 
 class GcsCommands:
@@ -93,8 +97,7 @@ class GcsCommands:
                 if refused is not None:
                     return refused
             elif cmd.guided_only and self.modes.mode is not VehicleMode.GUIDED:  # (Rover's guided targets)
-                self.modes.refuse(t_ns, cmd.request, "ground station", f"in {self.modes.mode.name}, not GUIDED",
-                                  source="gcs")
+                self.modes.refuse(t_ns, cmd.request, "ground station", GUIDED_ONLY, source="gcs")
                 return self.modes.last_refusal
             if self.modes.mode is VehicleMode.RTL:    # a fly-to ends RTL (ArduPilot: GUIDED)
                 self._set_mode(VehicleMode.GUIDED, "ground station: fly-to during RTL", t_ns)

@@ -167,7 +167,7 @@ class GoalCommand:
     `guided_only` (MAVLink's guided-mode go-to MISSION_ITEM current = 2, SET_POSITION_TARGET_*, DO_REPOSITION without
     its change-mode flag): refused, and recorded, unless the vessel is in GUIDED;
     `enter_guided` (DO_REPOSITION with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE): switch to GUIDED first, refused if the
-    switch is.  `request` names it in a refusal ("SET_POSITION_TARGET_LOCAL_NED refused: in HOLD, not GUIDED")."""
+    switch is.  `request` names it in a refusal ("SET_POSITION_TARGET_LOCAL_NED refused: needs GUIDED mode")."""
 
     t_ns: int
     x_m: float

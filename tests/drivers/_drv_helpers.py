@@ -224,7 +224,7 @@ class ModeDecisions:
         if isinstance(cmd, SetModeCommand):
             self.mode = cmd.mode
         elif isinstance(cmd, GoalCommand) and cmd.guided_only and self.mode is not VehicleMode.GUIDED:
-            return f"{cmd.request} refused: in {self.mode.name}, not GUIDED"
+            return f"{cmd.request} refused: needs GUIDED mode"
         return None
 
 

@@ -46,7 +46,7 @@ def test_a_guided_go_to_is_refused_outside_guided_and_taken_in_it(rig) -> None:
     ack = gcs.wait("MISSION_ACK", 2.0)
     assert ack is not None and ack.type == mavlink2.MAV_MISSION_ERROR
     text = gcs.wait("STATUSTEXT", 1.0, mine=False, pred=lambda m: "go-to" in m.text)
-    assert text is not None and text.text == "guided go-to refused: in HOLD, not GUIDED"
+    assert text is not None and text.text == "guided go-to refused: needs GUIDED mode"
     gcs.mav.command_long_send(1, 1, mavlink2.MAV_CMD_DO_SET_MODE, 0, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                               VehicleMode.GUIDED, 0, 0, 0, 0, 0)
     ack = gcs.wait("COMMAND_ACK", 2.0)
@@ -156,11 +156,11 @@ def test_position_targets_are_taken_in_guided_only_as_rover(loop_rig) -> None:
     mask = 0x0FF8                                       # position only
     gcs.mav.set_position_target_local_ned_send(0, 1, 1, mavlink2.MAV_FRAME_LOCAL_NED, mask, 12.0, -3.0, 0,
                                                0, 0, 0, 0, 0, 0, 0, 0)
-    assert _text(gcs) == "SET_POSITION_TARGET_LOCAL_NED refused: in HOLD, not GUIDED"
+    assert _text(gcs) == "SET_POSITION_TARGET_LOCAL_NED refused: needs GUIDED mode"
     lat, lon = ORIGIN.to_e7(6.0, 2.0)
     gcs.mav.set_position_target_global_int_send(0, 1, 1, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mask, lat, lon,
                                                 0, 0, 0, 0, 0, 0, 0, 0, 0)
-    assert _text(gcs) == "SET_POSITION_TARGET_GLOBAL_INT refused: in HOLD, not GUIDED"
+    assert _text(gcs) == "SET_POSITION_TARGET_GLOBAL_INT refused: needs GUIDED mode"
     assert wait_until(lambda: vehicle.stats().rejected.get("position_target_not_guided") == 2)
     assert [r.requested for r in decisions.modes.refusals] == ["SET_POSITION_TARGET_LOCAL_NED",
                                                                "SET_POSITION_TARGET_GLOBAL_INT"]

@@ -101,7 +101,7 @@ def test_set_mode_message_and_reposition_command(h: Harness) -> None:
     h.send(h.gcs.command_int_encode(1, 1, mavlink2.MAV_FRAME_GLOBAL_INT, mavlink2.MAV_CMD_DO_REPOSITION, 0, 0,
                                     -1, 0, 0, 90.0, lat, lon, 0))
     assert h.out("COMMAND_ACK") == []                  # not before the loop has decided
-    mode, goal = h.decide(refuse=lambda c: "DO_REPOSITION refused: in HOLD, not GUIDED"
+    mode, goal = h.decide(refuse=lambda c: "DO_REPOSITION refused: needs GUIDED mode"
                           if isinstance(c, GoalCommand) else None)
     assert mode == SetModeCommand(mode.t_ns, VehicleMode.MANUAL)
     assert isinstance(goal, GoalCommand) and (goal.x_m, goal.y_m) == pytest.approx((30.0, 40.0), abs=0.02)
@@ -278,7 +278,7 @@ def test_a_guided_mode_item_is_a_goal_the_loop_decides_on_answered_with_a_missio
     h.send(h.gcs.mission_item_int_encode(1, 0, 0, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                                          mavlink2.MAV_CMD_NAV_WAYPOINT, 2, 0, 0, 0, 0, 0, lat, lon, 0, 0))
     assert h.out("MISSION_ACK") == []                  # not before the loop has decided
-    (goal,) = h.decide(refuse=lambda c: "guided go-to refused: in HOLD, not GUIDED")
+    (goal,) = h.decide(refuse=lambda c: "guided go-to refused: needs GUIDED mode")
     assert isinstance(goal, GoalCommand) and goal.guided_only and math.isnan(goal.heading_rad)
     assert (goal.x_m, goal.y_m) == pytest.approx((30.0, -40.0), abs=0.02)
     out = h.out()
@@ -286,7 +286,7 @@ def test_a_guided_mode_item_is_a_goal_the_loop_decides_on_answered_with_a_missio
     assert (ack.type, ack.mission_type, ack.target_system, ack.target_component) == (
         mavlink2.MAV_MISSION_ERROR, 0, 255, 190)
     assert [m.text for m in out if m.get_type() == "STATUSTEXT"] == [
-        "guided go-to refused: in HOLD, not GUIDED"]
+        "guided go-to refused: needs GUIDED mode"]
     assert h.out("COMMAND_ACK") == []
     h.send(h.gcs.mission_item_encode(1, 1, 0, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_CMD_NAV_WAYPOINT, 2, 0,
                                      0, 0, 0, 0, 5.5, -2.25, 0, 0))        # float MISSION_ITEM, local metres

@@ -222,7 +222,7 @@ def test_mavproxy_guided_is_refused_outside_guided_and_taken_in_it(tmp_path: Pat
         say("set guided_use_reposition 0")
         say(f"guided {lat:.7f} {lon:.7f} 0")
         assert out.wait(r"Got MISSION_ACK: TYPE_MISSION: ERROR", 5.0), "\n".join(out.lines)
-        assert out.wait(r"guided go-to refused: in HOLD, not GUIDED", 2.0), "\n".join(out.lines)
+        assert out.wait(r"guided go-to refused: needs GUIDED mode", 2.0), "\n".join(out.lines)
         say("mode GUIDED")
         assert out.wait(r"Mode GUIDED", 5.0), "\n".join(out.lines)
         say(f"guided {lat:.7f} {lon:.7f} 0")

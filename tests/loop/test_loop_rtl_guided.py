@@ -5,6 +5,7 @@ the mission.  Before, both modes were accepted and reported, and the vessel only
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 from autopilot.messages import (
     ArmCommand,
@@ -17,19 +18,22 @@ from autopilot.messages import (
 )
 from autopilot.messages import VehicleMode as M
 from hil_sim.lockstep import ARM_S, GOAL_S, Mission, MissionResult, run_mission
+from logs_tools.logfile import LogFile
+from logs_tools.summary import summarise
+from logs_tools.summary_text import format_summary
 
 GOAL = (4.5, 0.0)           # two-islands' goal; its start (home) is the origin
 
 
 def _fly(script: list[tuple[float, GcsCommand]], max_time_s: float, stop_at_goal: bool = True,
-         got: dict[str, Mission] | None = None) -> MissionResult:
+         got: dict[str, Mission] | None = None, record_path: Path | None = None) -> MissionResult:
     def keep(m: Mission) -> None:
         m.gcs.keep_telemetry = 10**6
         if got is not None:
             got["m"] = m
 
     return run_mission("two-islands", seed=1, script=[(ARM_S, ArmCommand(0, True)), *script], max_time_s=max_time_s,
-                       stop_at_goal=stop_at_goal, injections=[(0.0, keep)])
+                       stop_at_goal=stop_at_goal, injections=[(0.0, keep)], record_path=record_path)
 
 
 def test_rtl_flies_home_and_holds_there() -> None:
@@ -98,21 +102,27 @@ def test_set_home_moves_rtls_goal() -> None:
     assert math.hypot(tel[-1].home_x_m - at.x_m, tel[-1].home_y_m - at.y_m) < 0.02 and tel[-1].home_x_m > 0.2
 
 
-def test_a_guided_only_go_to_is_refused_outside_guided_and_flown_in_it() -> None:
+def test_a_guided_only_go_to_is_refused_outside_guided_and_flown_in_it(tmp_path: Path) -> None:
     """MAVLink's guided-mode go-to (MISSION_ITEM current = 2, MAVProxy's `guided`) is taken in GUIDED only, as in
     ArduPilot Rover: in HOLD it is refused (the link answers MISSION_ACK ERROR) and changes nothing; in GUIDED it is
-    the fly-to goal.  (Ordered within a cycle: the mode request before it counts.)"""
+    the fly-to goal.  (Ordered within a cycle: the mode request before it counts.)  The refusal is one sentence, also
+    in the log summary (it read "guided go-to refused in HOLD: in HOLD, not GUIDED")."""
     got: dict[str, Mission] = {}
     early, late = (3.0, -1.0), (1.9, 1.0)     # (neither is the start-up goal, GOAL)
     res = _fly([(1.0, GoalCommand(0, *early, guided_only=True)),      # disarmed, HOLD
                 (GOAL_S, GoalCommand(0, *early, guided_only=True)),   # armed, HOLD
                 (GOAL_S + 1.0, SetModeCommand(0, M.GUIDED)), (GOAL_S + 1.0, GoalCommand(0, *late, guided_only=True))],
-               120.0, got=got)
+               120.0, got=got, record_path=tmp_path / "m.mcap")
     why = [w for _c, w in got["m"].gcs.refusals]
-    assert why == ["guided go-to refused: in HOLD, not GUIDED"] * 2, why
+    assert why == ["guided go-to refused: needs GUIDED mode"] * 2, why
     refusals = got["m"].autopilot.modes.refusals          # recorded as mode refusals (/riskpilot/mode_refusal)
     assert [(r.requested, r.refused_because, r.source) for r in refusals] == [
-        ("guided go-to", "in HOLD, not GUIDED", "gcs")] * 2
+        ("guided go-to", "needs GUIDED mode", "gcs")] * 2
+    with LogFile(tmp_path / "m.mcap") as log:
+        text = format_summary(summarise(log))
+    lines = [ln.strip() for ln in text.splitlines() if "guided go-to refused" in ln]
+    assert len(lines) == 2 and all(ln.endswith("s  guided go-to refused in HOLD: needs GUIDED mode") for ln in lines), \
+        lines
     assert res.reached_goal and not res.collided
     assert res.modes[-1] == "GUIDED->HOLD: plan complete: goal reached", res.modes
     x, y, _ = res.end_pose
