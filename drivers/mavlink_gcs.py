@@ -124,14 +124,16 @@ class MavlinkPeer:
         frame: int = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
         acceptance_radius_m: float = 1.0,
     ) -> int | None:
-        """Upload waypoints (lat, lon in degrees; or x, y in metres for LOCAL_NED). The MISSION_ACK type."""
+        """Upload waypoints (lat, lon in degrees; or x, y in metres for LOCAL_NED). The MISSION_ACK type that ends it:
+        an INVALID_SEQUENCE ack does not (the vehicle keeps the upload, as ArduPilot: the answer to an item sent twice
+        when a request was repeated), the next request is answered."""
         since = self.mark()
         mav = self.ep.mav
         self.ep.send(mav.mission_count_encode(self.target[0], self.target[1], len(items), 0))
         deadline = self.clock.now_ns() + int(timeout_s * 1e9)
         scale = 1e4 if frame == mavlink2.MAV_FRAME_LOCAL_NED else 1e7
         while self.clock.now_ns() < deadline:
-            ack = self.received("MISSION_ACK", since)
+            ack = [a for a in self.received("MISSION_ACK", since) if a.type != mavlink2.MAV_MISSION_INVALID_SEQUENCE]
             if ack:
                 return int(ack[0].type)
             req = self.wait("MISSION_REQUEST_INT", 0.05, since)

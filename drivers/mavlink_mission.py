@@ -15,8 +15,10 @@ MissionItemProtocol, and from any ground station (the uploader too):
 The upload goes on in both cases.  A MISSION_ITEM(_INT) that belongs to no upload is answered, as in ArduPilot,
 and counted 'mission_unexpected': MAV_MISSION_ERROR when no upload is in progress; during another ground station's
 upload MAV_MISSION_INVALID_SEQUENCE when its seq is not the one the upload waits for, else MAV_MISSION_DENIED; a
-mission type other than MISSION MAV_MISSION_UNSUPPORTED.  (The uploader's own item with another seq is counted
-'mission_seq' and the expected item requested again, as before.)
+mission type other than MISSION MAV_MISSION_UNSUPPORTED.  The uploader's own item with a seq other than the one
+requested (a duplicate, or one ahead) is answered MAV_MISSION_INVALID_SEQUENCE and counted 'mission_seq', as in
+ArduPilot, and the upload goes on: the item is not kept, the requested one is still awaited and asked for again one
+second after its request (it was only counted and re-requested at once, so the sender never heard why).
 
 A MISSION_ITEM(_INT) with current = 2 is not part of any upload: it is ArduPilot's guided-mode go-to (MAVProxy's
 `guided`), a GoalCommand with `guided_only` for the loop, which refuses it unless the vessel is in GUIDED; the
@@ -215,8 +217,10 @@ class MissionServer:
                 self._stray_item(m, partner)
                 return True
             if m.seq != len(up.items):
+                # ArduPilot's MissionItemProtocol: INVALID_SEQUENCE, and the upload goes on; the expected item is
+                # requested again by tick() when its request is a second old, as after a lost item
                 self.ep.counters.reject("mission_seq")
-                self._request(t_ns)
+                self._ack(partner, mavlink2.MAV_MISSION_INVALID_SEQUENCE)
                 return True
             item = raw_from_msg(m)
             result = check_item(item)

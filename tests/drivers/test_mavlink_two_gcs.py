@@ -228,3 +228,36 @@ def test_a_stray_mission_item_is_answered_as_ardupilot_does_and_counted(two: Two
     _finish(two)                                       # b's items took no part in it
     assert [m.type for m in a.received("MISSION_ACK")] == [ACCEPTED, ACCEPTED]
     assert two.vehicle.stats().rejected.get("mission_unexpected") == 4
+
+
+def test_the_uploaders_item_with_another_seq_is_answered_invalid_sequence_and_the_upload_goes_on(
+        two: Two, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The uploading ground station's item with a seq other than the one requested (one ahead, or a duplicate of the
+    last) was counted 'mission_seq' and the requested item asked for again at once, with no word to the sender.
+    ArduPilot's MissionItemProtocol answers MISSION_ACK INVALID_SEQUENCE and keeps the upload: the item is not kept,
+    and the requested one is still awaited (asked for again only by the retry, here made slow)."""
+    monkeypatch.setattr(mission_mod, "REQUEST_RETRY_NS", 60_000_000_000)     # no retry request during the test
+    a = two.a
+    _count(a, 3)
+    assert _request(a, 0)
+    _item(a, 0, 10.0)
+    assert _request(a, 1)
+    _item(a, 2, 99.0)                                  # one ahead
+    ack = a.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == INVALID_SEQUENCE and ack.mission_type == mavlink2.MAV_MISSION_TYPE_MISSION
+    _item(a, 0, 98.0)                                  # the last item again
+    ack = a.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == INVALID_SEQUENCE
+    a.wait("MISSION_REQUEST_INT", 0.3)                 # (no request comes: before, one came at once for each)
+    assert [m.seq for m in a.received("MISSION_REQUEST_INT")] == [0, 1]
+    _item(a, 1, 20.0)                                  # the upload goes on where it was
+    assert _request(a, 2)
+    _item(a, 2, 30.0)
+    ack = a.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == ACCEPTED
+    (mission,) = _missions(two.vehicle)
+    assert [round(i.x_m, 1) for i in mission.items] == [10.0, 20.0, 30.0]
+    assert [m.type for m in a.received("MISSION_ACK")] == [INVALID_SEQUENCE, INVALID_SEQUENCE, ACCEPTED]
+    st = two.vehicle.stats()
+    assert st.rejected.get("mission_seq") == 2 and "mission_unexpected" not in st.rejected
+    assert two.vehicle.mission.uploads == 1 and two.vehicle.mission.failed_uploads == 0

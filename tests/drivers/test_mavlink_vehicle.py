@@ -205,11 +205,12 @@ def test_mission_refuses_what_the_boat_cannot_fly(h: Harness) -> None:
     assert h.veh.poll() == [] and h.veh.mission.failed_uploads == 3
 
 
-def test_mission_out_of_order_item_is_re_requested_and_lost_items_retried(h: Harness) -> None:
+def test_mission_out_of_order_item_is_answered_invalid_sequence_and_lost_items_retried(h: Harness) -> None:
     h.send(h.gcs.mission_count_encode(1, 1, 2, 0))
     h.out()
-    h.send(h.item(1))  # seq 0 expected
-    assert h.out("MISSION_REQUEST_INT")[0].seq == 0
+    h.send(h.item(1))  # seq 0 expected: ArduPilot's answer, and the upload goes on (re-requested by the retry)
+    assert [(m.get_type(), getattr(m, "type", None)) for m in h.out()] == [
+        ("MISSION_ACK", mavlink2.MAV_MISSION_INVALID_SEQUENCE)]
     h.send(h.item(0))
     assert h.out("MISSION_REQUEST_INT")[0].seq == 1
     h.clock.advance_ns(999_000_000)
