@@ -57,6 +57,7 @@ FORCE_ARM_MAGIC = 21196
 SECURITY_REJECTS = frozenset({"unsigned", "bad_signature", "replay", "stale_stream"})
 REJECT_REPORT_PERIOD_NS = 10_000_000_000
 STATUSTEXT_LEN = 50
+STATUSTEXT_MAX_CHUNKS = 8  # a text longer than 8 x 50 bytes less the final NUL (399 bytes) is cut
 POSITION_IGNORE_XY = 0b11  # type_mask bits: x, y ignored
 YAW_IGNORE = 1 << 10
 CAPABILITIES = (
@@ -108,9 +109,28 @@ def _for_us(m: Any, ep: MavEndpoint) -> bool:
 
 
 def text_chunks(text: str) -> list[bytes]:
-    """STATUSTEXT payloads: 50 bytes each (MAVLink 2 reassembles by id and chunk_seq)."""
+    """The STATUSTEXT text fields of `text` (UTF-8), as MAVLink 2 and ArduPilot's GCS::send_textv chunk it: up to 50
+    bytes, one field; longer, fields sent with one non-zero id and chunk_seq 0, 1, ... in which every field but the
+    last is 50 bytes without a NUL, and the last is shorter (a NUL ends it: "Any null character in the text field is
+    taken to mean this was the last chunk"), an empty one when the text fills its fields exactly.  A field never ends
+    inside a character (each chunk decodes on its own): one that would is ended before it and padded with spaces.
+    At most STATUSTEXT_MAX_CHUNKS fields: a longer text is cut, its last field shorter than 50 bytes."""
     raw = text.encode("utf-8", errors="replace") or b" "
-    return [raw[i : i + STATUSTEXT_LEN] for i in range(0, len(raw), STATUSTEXT_LEN)]
+    if len(raw) <= STATUSTEXT_LEN:
+        return [raw]
+    out: list[bytes] = []
+    i = 0
+    while len(raw) - i >= STATUSTEXT_LEN and len(out) < STATUSTEXT_MAX_CHUNKS - 1:
+        end = i + STATUSTEXT_LEN
+        while end < len(raw) and raw[end] & 0xC0 == 0x80:     # raw[end] continues the character before it
+            end -= 1
+        out.append(raw[i:end].ljust(STATUSTEXT_LEN, b" "))
+        i = end
+    last = raw[i : i + STATUSTEXT_LEN - 1]
+    while len(raw) > i + len(last) and last and raw[i + len(last)] & 0xC0 == 0x80:
+        last = last[:-1]                                      # (cut: never half a character)
+    out.append(last)
+    return out
 
 
 class MavlinkVehicleLink:
@@ -132,6 +152,7 @@ class MavlinkVehicleLink:
         self._last: Telemetry | None = None
         self._next_heartbeat_ns = 0
         self._text_id = 0
+        self._text_lock = threading.Lock()
         self.gcs_last_heartbeat_ns: int | None = None
         self._last_tel_ns: int | None = None  # our clock when the loop last reported
         self._reported_rejects: dict[str, int] = {}
@@ -242,13 +263,16 @@ class MavlinkVehicleLink:
         ep.send(mav.global_position_int_encode(boot_ms, lat, lon, alt_mm, 0, _cm(vn), _cm(ve), 0, hdg))
 
     def send_status_text(self, text: str, severity: Severity = Severity.INFO) -> None:
+        """STATUSTEXT `text`, chunked as text_chunks says when longer than 50 bytes (id 1..65535, then 1 again).
+        Called from the loop's thread and the rx thread: one text's chunks are sent together, each text its own id."""
         chunks = text_chunks(text)
-        if len(chunks) == 1:
-            self.ep.send(self.ep.mav.statustext_encode(int(severity), chunks[0]))
-            return
-        self._text_id = self._text_id % 65535 + 1
-        for i, chunk in enumerate(chunks):
-            self.ep.send(self.ep.mav.statustext_encode(int(severity), chunk, self._text_id, i))
+        with self._text_lock:
+            if len(chunks) == 1:
+                self.ep.send(self.ep.mav.statustext_encode(int(severity), chunks[0]))
+                return
+            self._text_id = self._text_id % 65535 + 1
+            for i, chunk in enumerate(chunks):
+                self.ep.send(self.ep.mav.statustext_encode(int(severity), chunk, self._text_id, i))
 
     def stats(self) -> LinkStats:
         """The endpoint's counters, with the ground station's last heartbeat (the gcs_lost failsafe's input)."""

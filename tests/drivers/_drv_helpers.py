@@ -341,6 +341,49 @@ class MavutilGcs:
         """The `kind` messages read so far that were addressed to us."""
         return [m for m in self.seen if m.get_type() == kind and self._mine(m)]
 
+    def status_text(self, timeout_s: float = 2.0, pred: Callable[[str], bool] | None = None,
+                    since: int | None = None) -> str | None:
+        """The next whole STATUSTEXT text matching `pred` (status_texts), or None."""
+        got = self.status_texts(1, timeout_s, pred, since)
+        return got[0] if got else None
+
+    def status_texts(self, n: int, timeout_s: float = 2.0, pred: Callable[[str], bool] | None = None,
+                     since: int | None = None) -> list[str]:
+        """The next `n` whole STATUSTEXT texts matching `pred` (fewer at the timeout), from seen[since:] on (default:
+        what arrives from now), each text's MAVLink 2 chunks joined as the spec says: by sender and id, in chunk_seq
+        order, the first field holding a NUL the last; id 0 is a text of its own.  Decoded as UTF-8 from the fields'
+        bytes (pymavlink's .text is ASCII-decoded)."""
+        idx = len(self.seen) if since is None else since
+        parts: dict[tuple[int, int, int], dict[int, bytes]] = {}
+        out: list[str] = []
+        end = time.monotonic() + timeout_s
+        while len(out) < n:
+            while idx < len(self.seen) and len(out) < n:
+                m = self.seen[idx]
+                idx += 1
+                if m.get_type() != "STATUSTEXT":
+                    continue
+                raw = bytes(m._text_raw).ljust(50, b"\0")
+                if m.id == 0:
+                    whole = raw
+                else:
+                    key = (m.get_srcSystem(), m.get_srcComponent(), m.id)
+                    got = parts.setdefault(key, {})
+                    got[m.chunk_seq] = raw
+                    last = min((k for k, v in got.items() if b"\0" in v), default=None)
+                    if last is None or any(k not in got for k in range(last)):
+                        continue
+                    whole = b"".join(got[k] for k in range(last + 1))
+                    del parts[key]
+                text = whole.split(b"\0", 1)[0].decode("utf-8", errors="replace")
+                if pred is None or pred(text):
+                    out.append(text)
+            left = end - time.monotonic()
+            if len(out) >= n or left <= 0:
+                break
+            self.wait("STATUSTEXT", min(left, 0.1), mine=False)       # (appends to seen)
+        return out
+
     def close(self) -> None:
         self.conn.close()
 

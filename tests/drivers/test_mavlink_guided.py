@@ -135,16 +135,7 @@ def test_do_reposition_switches_to_guided_as_rover_and_its_ack_is_the_loop_decis
 
 def _text(gcs: MavutilGcs) -> str | None:
     """The next refusal's STATUSTEXT, its MAVLink 2 chunks (id, chunk_seq) joined."""
-    first = gcs.wait("STATUSTEXT", 2.0, mine=False, pred=lambda m: "refused" in m.text)
-    if first is None:
-        return None
-    text = first.text
-    while first.id and len(text) % 50 == 0:
-        more = gcs.wait("STATUSTEXT", 1.0, mine=False, pred=lambda m: m.id == first.id)
-        if more is None:
-            break
-        text += more.text
-    return text
+    return gcs.status_text(2.0, lambda t: "refused" in t)
 
 
 def test_position_targets_are_taken_in_guided_only_as_rover(loop_rig) -> None:

@@ -331,6 +331,9 @@ def test_long_status_text_is_chunked(h: Harness) -> None:
     chunks = h.out("STATUSTEXT")
     assert [c.chunk_seq for c in chunks] == [0, 1, 2] and len({c.id for c in chunks}) == 1 and chunks[0].id > 0
     assert "".join(c.text for c in chunks) == text
+    h.veh.send_status_text("y" * 100)           # fills two fields: an empty third ends it (ArduPilot's send_textv)
+    chunks = h.out("STATUSTEXT")
+    assert [(c.chunk_seq, c.text) for c in chunks] == [(0, "y" * 50), (1, "y" * 50), (2, "")]
 
 
 def test_heartbeat_and_sys_status_on_the_configured_period(h: Harness) -> None:
