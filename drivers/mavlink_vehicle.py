@@ -18,7 +18,10 @@ param5/6) with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE in param2 (MAVProxy's `guided
 and fly the goal (GoalCommand.enter_guided): ACCEPTED, or FAILED when GUIDED cannot be entered; without the flag it is
 guided-only, DENIED outside GUIDED.  SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT are guided-only goals: MAVLink has no
 ack for them, so a taken one is echoed (POSITION_TARGET_LOCAL_NED / _GLOBAL_INT) once the loop has taken it, and a
-refused one is counted 'position_target_not_guided' (the loop records it and the STATUSTEXT says why).
+refused one is counted 'position_target_not_guided' (the loop records it and the STATUSTEXT says why).  One that is no
+position goal (x and y masked: a velocity, yaw or yaw-rate target; another frame; acceleration not masked, as Rover) is
+refused at once, in any mode: counted 'position_target_unsupported' and said in a STATUSTEXT naming what was not
+supported (_target_unsupported).
 """
 
 from __future__ import annotations
@@ -58,8 +61,12 @@ SECURITY_REJECTS = frozenset({"unsigned", "bad_signature", "replay", "stale_stre
 REJECT_REPORT_PERIOD_NS = 10_000_000_000
 STATUSTEXT_LEN = 50
 STATUSTEXT_MAX_CHUNKS = 8  # a text longer than 8 x 50 bytes less the final NUL (399 bytes) is cut
-POSITION_IGNORE_XY = 0b11  # type_mask bits: x, y ignored
+POSITION_IGNORE_XY = 0b11  # SET_POSITION_TARGET_* type_mask bits: x, y ignored
+VELOCITY_IGNORE = 0b111 << 3
+ACCELERATION_IGNORE = 0b111 << 6
 YAW_IGNORE = 1 << 10
+YAW_RATE_IGNORE = 1 << 11
+UNSUPPORTED_TEXT_PERIOD_NS = 5_000_000_000  # the same 'ignored: ...' STATUSTEXT at most this often (each is counted)
 CAPABILITIES = (
     mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
@@ -153,6 +160,7 @@ class MavlinkVehicleLink:
         self._next_heartbeat_ns = 0
         self._text_id = 0
         self._text_lock = threading.Lock()
+        self._unsupported_said: dict[str, int] = {}     # STATUSTEXT 'ignored: ...' -> when it was last said
         self.gcs_last_heartbeat_ns: int | None = None
         self._last_tel_ns: int | None = None  # our clock when the loop last reported
         self._reported_rejects: dict[str, int] = {}
@@ -453,10 +461,42 @@ class MavlinkVehicleLink:
         self._queue_for_decision(m, goal, refused=mavlink2.MAV_RESULT_FAILED if change_mode
                                  else mavlink2.MAV_RESULT_DENIED)
 
+    def _target_unsupported(self, m: Any, t_ns: int, frames: tuple[int, ...], frames_said: str) -> bool:
+        """A SET_POSITION_TARGET_* that is no position goal (a frame other than `frames`, or a type_mask that leaves
+        out x or y: a velocity, yaw or yaw-rate target) or, as in Rover, one whose acceleration is not masked: counted
+        'position_target_unsupported' and said in a STATUSTEXT warning naming what was not supported (the same text
+        at most every 5 s).  True when `m` was refused so."""
+        kind, mask = m.get_type(), m.type_mask
+        if m.coordinate_frame not in frames:
+            frame = mavlink2.enums["MAV_FRAME"].get(m.coordinate_frame)
+            name = frame.name.removeprefix("MAV_FRAME_") if frame is not None else str(m.coordinate_frame)
+            why = f"frame {name} not supported ({frames_said} only)"
+        elif mask & POSITION_IGNORE_XY != POSITION_IGNORE_XY and mask & POSITION_IGNORE_XY:
+            why = "a position needs both x and y"
+        elif mask & POSITION_IGNORE_XY:
+            asked = [what for bits, what in ((VELOCITY_IGNORE, "velocity"), (ACCELERATION_IGNORE, "acceleration"),
+                                             (YAW_IGNORE, "yaw"), (YAW_RATE_IGNORE, "yaw rate"))
+                     if mask & bits != bits]
+            why = (f"{' and '.join(asked)} target{'s' if len(asked) > 1 else ''} not supported (position only)"
+                   if asked else "no position in type_mask")
+        elif mask & ACCELERATION_IGNORE != ACCELERATION_IGNORE:
+            why = "set ACC_IGNORE in type_mask"       # (Rover: "Ignoring ...; set ACC_IGNORE in mask")
+        else:
+            return False
+        self.ep.counters.reject("position_target_unsupported")
+        text = f"{kind} ignored: {why}"
+        with self._lock:
+            due = self._unsupported_said.get(text, t_ns - UNSUPPORTED_TEXT_PERIOD_NS) + UNSUPPORTED_TEXT_PERIOD_NS
+            if t_ns >= due:
+                self._unsupported_said[text] = t_ns
+        if t_ns >= due:
+            self.send_status_text(text, Severity.WARNING)
+        return True
+
     def _position_target(self, m: Any, t_ns: int) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED: a guided-only goal (x, y; yaw if not masked), echoed when taken."""
-        if m.coordinate_frame != mavlink2.MAV_FRAME_LOCAL_NED or m.type_mask & POSITION_IGNORE_XY:
-            self.ep.counters.reject("position_target_unsupported")
+        """SET_POSITION_TARGET_LOCAL_NED: a guided-only goal (x, y; yaw if not masked), echoed when taken; no position
+        goal: refused and said (_target_unsupported)."""
+        if self._target_unsupported(m, t_ns, (mavlink2.MAV_FRAME_LOCAL_NED,), "LOCAL_NED"):
             return
         if not (math.isfinite(m.x) and math.isfinite(m.y)):
             self.ep.counters.reject("non_finite")
@@ -468,8 +508,7 @@ class MavlinkVehicleLink:
 
     def _position_target_global(self, m: Any, t_ns: int) -> None:
         """SET_POSITION_TARGET_GLOBAL_INT in a global frame (lat_int, lon_int degE7): as the local one."""
-        if m.coordinate_frame not in GLOBAL_FRAMES or m.type_mask & POSITION_IGNORE_XY:
-            self.ep.counters.reject("position_target_unsupported")
+        if self._target_unsupported(m, t_ns, GLOBAL_FRAMES, "a global frame"):
             return
         if not valid_latlon(m.lat_int * 1e-7, m.lon_int * 1e-7):
             self.ep.counters.reject("position_target_range")

@@ -12,6 +12,7 @@ import pytest
 from _drv_helpers import ORIGIN, LoopDecisions, LoopStandIn, MavutilGcs, ModeDecisions, udpin_vehicle, wait_until
 from pymavlink.dialects.v20 import common as mavlink2
 
+import drivers.mavlink_vehicle as vehicle_mod
 from autopilot.messages import GoalCommand, SetModeCommand, VehicleMode
 from drivers.mavlink_vehicle import MavlinkVehicleLink
 
@@ -169,3 +170,51 @@ def test_position_targets_are_taken_in_guided_only_as_rover(loop_rig) -> None:
     echo = gcs.wait("POSITION_TARGET_GLOBAL_INT", 2.0, mine=False)
     assert echo is not None and (echo.lat_int, echo.lon_int) == (lat, lon) and _goal(decisions) == (6.0, 2.0)
     assert vehicle.stats().rejected.get("position_target_not_guided") == 2
+
+
+POS_IGNORED, VEL_IGNORED, ACC_IGNORED, YAW_IGNORED, RATE_IGNORED = 0b111, 0b111 << 3, 0b111 << 6, 1 << 10, 1 << 11
+
+
+def test_velocity_yaw_and_other_non_position_targets_are_refused_and_said(loop_rig, monkeypatch) -> None:
+    """SET_POSITION_TARGET_* that asks for a velocity, a yaw or a yaw rate (x and y masked), in a frame the link does not
+    take, or with its acceleration not masked (Rover: "set ACC_IGNORE in mask") was only counted, with no word to the
+    sender.  Each is counted 'position_target_unsupported' and said in a STATUSTEXT warning naming what was not
+    supported; none reaches the loop (no goal at 0,0, no echo); the same text is not repeated within 5 s."""
+    monkeypatch.setattr(vehicle_mod, "UNSUPPORTED_TEXT_PERIOD_NS", 600_000_000_000)    # (so no repeat can be due)
+    vehicle, gcs, decisions = loop_rig
+    _arm(gcs)
+    gcs.mav.command_long_send(1, 1, mavlink2.MAV_CMD_DO_SET_MODE, 0, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                              VehicleMode.GUIDED, 0, 0, 0, 0, 0)
+    assert _command_ack(gcs, mavlink2.MAV_CMD_DO_SET_MODE) == mavlink2.MAV_RESULT_ACCEPTED
+    local, glob = gcs.mav.set_position_target_local_ned_send, gcs.mav.set_position_target_global_int_send
+    ned, rel = mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    since = len(gcs.seen)
+    local(0, 1, 1, ned, POS_IGNORED | ACC_IGNORED | YAW_IGNORED | RATE_IGNORED, 0, 0, 0, 1.0, 0.5, 0, 0, 0, 0, 0, 0)
+    local(0, 1, 1, ned, POS_IGNORED | VEL_IGNORED | ACC_IGNORED | RATE_IGNORED, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1.2, 0)
+    glob(0, 1, 1, rel, POS_IGNORED | VEL_IGNORED | ACC_IGNORED | YAW_IGNORED, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.3)
+    glob(0, 1, 1, rel, POS_IGNORED | ACC_IGNORED | YAW_IGNORED, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0, 0.3)
+    local(0, 1, 1, mavlink2.MAV_FRAME_BODY_NED, 0x0FF8, 3.0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    local(0, 1, 1, ned, VEL_IGNORED | YAW_IGNORED | RATE_IGNORED, 3.0, 1.0, 0, 0, 0, 0, 0.2, 0, 0, 0, 0)
+    local(0, 1, 1, ned, POS_IGNORED, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)     # nothing masked but the position
+    local(0, 1, 1, ned, 0b10 | VEL_IGNORED | ACC_IGNORED | YAW_IGNORED | RATE_IGNORED, 3.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    local(0, 1, 1, ned, POS_IGNORED | ACC_IGNORED | YAW_IGNORED | RATE_IGNORED, 0, 0, 0, 1.0, 0.5, 0, 0, 0, 0, 0, 0)
+    assert wait_until(lambda: vehicle.stats().rejected.get("position_target_unsupported") == 9, 5.0)
+    texts = gcs.status_texts(8, 5.0, lambda t: " ignored: " in t, since=since)
+    assert texts == [
+        "SET_POSITION_TARGET_LOCAL_NED ignored: velocity target not supported (position only)",
+        "SET_POSITION_TARGET_LOCAL_NED ignored: yaw target not supported (position only)",
+        "SET_POSITION_TARGET_GLOBAL_INT ignored: yaw rate target not supported (position only)",
+        "SET_POSITION_TARGET_GLOBAL_INT ignored: velocity and yaw rate targets not supported (position only)",
+        "SET_POSITION_TARGET_LOCAL_NED ignored: frame BODY_NED not supported (LOCAL_NED only)",
+        "SET_POSITION_TARGET_LOCAL_NED ignored: set ACC_IGNORE in type_mask",
+        "SET_POSITION_TARGET_LOCAL_NED ignored: velocity and acceleration and yaw and yaw rate targets not supported "
+        "(position only)",
+        "SET_POSITION_TARGET_LOCAL_NED ignored: a position needs both x and y",
+    ]
+    assert gcs.status_text(0.5, lambda t: " ignored: " in t) is None          # the repeated velocity: counted only
+    assert _goal(decisions) is None and decisions.modes.mode is VehicleMode.GUIDED
+    assert [m for m in gcs.seen if m.get_type().startswith("POSITION_TARGET")] == []
+    assert "position_target_not_guided" not in vehicle.stats().rejected
+    gcs.mav.set_position_target_local_ned_send(0, 1, 1, ned, 0x0FF8, 3.0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    echo = gcs.wait("POSITION_TARGET_LOCAL_NED", 2.0, mine=False)         # a position target is still taken
+    assert echo is not None and _goal(decisions) == (3.0, 1.0)
