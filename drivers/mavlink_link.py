@@ -6,6 +6,7 @@ signing key when one is configured, and starts the endpoint's receive thread.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 from autopilot.clock import Clock
@@ -54,10 +55,13 @@ def _endpoint(
 def open_gcs_link(
     cfg: MavlinkConfig, clock: Clock, params: Mapping[str, float] | None = None
 ) -> MavlinkVehicleLink:
-    """The GroundStationLink on mavlink.gcs_url (heartbeats start at once)."""
+    """The GroundStationLink on mavlink.gcs_url (heartbeats start at once).  `params` are answered read-only; WP_SPEED
+    among them is also the vessel's ground speed a DO_REPOSITION may ask for (VehicleOptions.speed_mps)."""
     ep = _endpoint(cfg, cfg.gcs_url, clock, "gcs", start=False)
+    params = dict(params or {})
     opts = VehicleOptions(
-        origin=origin_of(cfg), heartbeat_period_ns=int(1e9 / cfg.heartbeat_hz), params=dict(params or {})
+        origin=origin_of(cfg), heartbeat_period_ns=int(1e9 / cfg.heartbeat_hz), params=params,
+        speed_mps=float(params.get("WP_SPEED", math.nan)),
     )
     link = MavlinkVehicleLink(ep, clock, opts, own_endpoint=True)
     ep.start()

@@ -107,6 +107,9 @@ class VehicleOptions:
     heartbeat_period_ns: int = 1_000_000_000
     params: Mapping[str, float] = field(default_factory=dict)  # read-only, answered to PARAM_REQUEST_*
     stall_ns: int = 2_000_000_000  # no telemetry from the loop this long: heartbeat says MAV_STATE_CRITICAL
+    # the vessel's one ground speed (its trims' nominal speed, m/s; NaN: not known): a DO_REPOSITION asking for
+    # another is refused (_reposition)
+    speed_mps: float = math.nan
 
 
 def _for_us(m: Any, ep: MavEndpoint) -> bool:
@@ -448,10 +451,14 @@ class MavlinkVehicleLink:
     def _reposition(self, m: Any, t_ns: int, lat_deg: float, lon_deg: float) -> None:
         """MAV_CMD_DO_REPOSITION, as Rover's handle_command_int_do_reposition: with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
         the loop switches to GUIDED and flies it (FAILED if it cannot), without it the goal is guided-only (DENIED
-        outside GUIDED); a position no latitude/longitude can be is DENIED at once.  param4's yaw is carried (not
-        flown), param1's ground speed not used."""
-        if not valid_latlon(lat_deg, lon_deg):
+        outside GUIDED).  DENIED at once, with a STATUSTEXT saying why: latitude and longitude both 0 (Rover: no
+        position given), a position no latitude/longitude can be, and a ground speed (param1 > 0; -1, 0 or NaN: the
+        default, as Rover) other than the vessel's one speed (options.speed_mps), which its trims cannot change (Rover
+        would fly it).  param4's yaw is carried (not flown)."""
+        refused = self._reposition_refusal(m, lat_deg, lon_deg)
+        if refused is not None:
             self._ack(m, mavlink2.MAV_RESULT_DENIED)
+            self.send_status_text(f"DO_REPOSITION refused: {refused}", Severity.WARNING)
             return
         x, y = self.options.origin.to_local(lat_deg, lon_deg)
         yaw = math.radians(m.param4) if math.isfinite(m.param4) else math.nan
@@ -492,6 +499,19 @@ class MavlinkVehicleLink:
         if t_ns >= due:
             self.send_status_text(text, Severity.WARNING)
         return True
+
+    def _reposition_refusal(self, m: Any, lat_deg: float, lon_deg: float) -> str | None:
+        """Why DO_REPOSITION `m` (at lat_deg, lon_deg) is refused before the loop sees it, or None."""
+        if not valid_latlon(lat_deg, lon_deg):
+            return "no such latitude/longitude"
+        if round(lat_deg * 1e7) == 0 and round(lon_deg * 1e7) == 0:      # (as COMMAND_INT's x, y: degE7)
+            return "latitude and longitude are 0 (no position)"
+        speed, own = m.param1, self.options.speed_mps
+        if not (speed > 0.0) or math.isclose(speed, own, rel_tol=0.01, abs_tol=0.005):     # (NaN: the default)
+            return None
+        if not math.isfinite(own):
+            return f"ground speed {speed:g} m/s not supported (param1 -1 for the default)"
+        return f"ground speed {speed:g} m/s not supported, the vessel's is {own:g} m/s (param1 -1 for it)"
 
     def _position_target(self, m: Any, t_ns: int) -> None:
         """SET_POSITION_TARGET_LOCAL_NED: a guided-only goal (x, y; yaw if not masked), echoed when taken; no position

@@ -135,7 +135,8 @@ class Service:
         log_dir = check_log_dir(cfg.log_dir)
         mav = cfg.drivers.mavlink
         params = {"SYSID_THISMAV": float(mav.system_id), "RP_LOOP_HZ": cfg.loop.rate_hz,
-                  "RP_RISK_BUDGET": cfg.failsafe.risk_budget}
+                  "RP_RISK_BUDGET": cfg.failsafe.risk_budget,
+                  "WP_SPEED": cfg.vessel.trims.speed_mps}      # (also the only speed a DO_REPOSITION may ask for)
         # 1. drivers (all or nothing)
         self.ports = open_ports(cfg.drivers, limits_from_vessel(cfg.vessel.thruster), self.clock, params)
         ports = self.ports

@@ -35,6 +35,7 @@ LIMITS = ThrusterLimits(max_thrust_n=8.0, azimuth_limit_rad=math.radians(150.0),
 TIMEOUT_NS = 300_000_000
 KEY = bytes(range(32))
 ORIGIN = GeoOrigin(42.3601, -71.0942, 5.0)
+VESSEL_SPEED = 0.5      # m/s: the vehicle links' one ground speed (VehicleOptions.speed_mps)
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
@@ -285,7 +286,7 @@ class VehicleRig:
 
 def _vehicle(ep: MavEndpoint, clock: MonotonicClock) -> MavlinkVehicleLink:
     opts = VehicleOptions(origin=ORIGIN, heartbeat_period_ns=100_000_000,
-                          params={"MAX_THRUST_N": 8.0, "CRUISE_SPD": 0.15, "SYSID_THISMAV": 1.0})
+                          params={"MAX_THRUST_N": 8.0, "CRUISE_SPD": 0.15, "SYSID_THISMAV": 1.0}, speed_mps=VESSEL_SPEED)
     return MavlinkVehicleLink(ep, clock, opts)
 
 

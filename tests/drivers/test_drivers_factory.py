@@ -78,3 +78,30 @@ def test_signed_gcs_link_and_nav_link_from_the_config(tmp_path) -> None:
     finally:
         for link in (nav_peer.ep, nav, gcs, peer.ep):
             link.close()
+
+
+def test_the_gcs_link_takes_the_vessels_ground_speed_from_its_wp_speed_param() -> None:
+    """The service gives open_gcs_link WP_SPEED (the trims' speed): shown to the ground station, and the only ground
+    speed a DO_REPOSITION may ask for (param1)."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from drivers.mavlink_link import open_gcs_link, open_gcs_peer
+
+    clock = MonotonicClock()
+    port = free_udp_port()
+    peer = open_gcs_peer(f"udpin:127.0.0.1:{port}", clock)
+    cfg = drivers_config_from_dict({"mavlink": {"gcs_url": f"udpout:127.0.0.1:{port}", "origin_lat_deg": 42.0,
+                                                "origin_lon_deg": -71.0}}, "t.toml")
+    gcs = open_gcs_link(cfg.mavlink, clock, {"WP_SPEED": 0.7})
+    loop = LoopStandIn(gcs)
+    try:
+        assert peer.wait_vehicle() is not None
+        assert peer.params() == {"WP_SPEED": pytest.approx(0.7)}
+        go = mavlink2.MAV_CMD_DO_REPOSITION
+        change = mavlink2.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        assert peer.command_long(go, [1.4, change, 0, 0, 42.0001, -71.0, 0]) == mavlink2.MAV_RESULT_DENIED
+        assert peer.command_long(go, [0.7, change, 0, 0, 42.0001, -71.0, 0]) == mavlink2.MAV_RESULT_ACCEPTED
+    finally:
+        loop.stop()
+        gcs.close()
+        peer.ep.close()

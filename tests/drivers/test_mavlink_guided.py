@@ -9,7 +9,16 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
-from _drv_helpers import ORIGIN, LoopDecisions, LoopStandIn, MavutilGcs, ModeDecisions, udpin_vehicle, wait_until
+from _drv_helpers import (
+    ORIGIN,
+    VESSEL_SPEED,
+    LoopDecisions,
+    LoopStandIn,
+    MavutilGcs,
+    ModeDecisions,
+    udpin_vehicle,
+    wait_until,
+)
 from pymavlink.dialects.v20 import common as mavlink2
 
 import drivers.mavlink_vehicle as vehicle_mod
@@ -95,12 +104,14 @@ def _arm(gcs: MavutilGcs) -> None:
     assert _command_ack(gcs, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink2.MAV_RESULT_ACCEPTED
 
 
-def _reposition(gcs: MavutilGcs, north_m: float, east_m: float, change_mode: bool) -> int | None:
-    """DO_REPOSITION as MAVProxy's `guided` sends it (change_mode: its MAV_DO_REPOSITION_FLAGS_CHANGE_MODE)."""
-    lat, lon = ORIGIN.to_e7(north_m, east_m)
+def _reposition(gcs: MavutilGcs, north_m: float, east_m: float, change_mode: bool, speed_mps: float = -1.0,
+                e7: tuple[int, int] | None = None) -> int | None:
+    """DO_REPOSITION as MAVProxy's `guided` sends it (change_mode: its MAV_DO_REPOSITION_FLAGS_CHANGE_MODE; param1 the
+    ground speed, -1 the default), to (north_m, east_m) or to latitude and longitude `e7` (degE7)."""
+    lat, lon = ORIGIN.to_e7(north_m, east_m) if e7 is None else e7
     flags = mavlink2.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE if change_mode else 0
     gcs.mav.command_int_send(1, 0, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink2.MAV_CMD_DO_REPOSITION, 0, 0,
-                             -1, flags, 0, 0, lat, lon, 0)
+                             speed_mps, flags, 0, 0, lat, lon, 0)
     return _command_ack(gcs, mavlink2.MAV_CMD_DO_REPOSITION)
 
 
@@ -218,3 +229,32 @@ def test_velocity_yaw_and_other_non_position_targets_are_refused_and_said(loop_r
     gcs.mav.set_position_target_local_ned_send(0, 1, 1, ned, 0x0FF8, 3.0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
     echo = gcs.wait("POSITION_TARGET_LOCAL_NED", 2.0, mine=False)         # a position target is still taken
     assert echo is not None and _goal(decisions) == (3.0, 1.0)
+
+
+def test_do_reposition_to_latitude_longitude_0_or_at_another_ground_speed_is_denied(loop_rig) -> None:
+    """Rover's handle_command_int_do_reposition: latitude and longitude both 0 is DENIED (no position given), before any
+    mode change; param1 > 0 is a ground speed, -1 or 0 the default.  Both were ignored: 0, 0 was flown (to the Gulf of
+    Guinea) and any speed was ACCEPTED and flown at the trims' one speed.  The vessel cannot fly another speed (its
+    trims are planned at one), so a speed other than its own is DENIED, at once and said; its own, 0, -1 or NaN is
+    flown."""
+    vehicle, gcs, decisions = loop_rig
+    _arm(gcs)
+    assert _reposition(gcs, 0, 0, change_mode=True, e7=(0, 0)) == mavlink2.MAV_RESULT_DENIED
+    assert gcs.status_text(2.0, lambda t: "refused" in t) == \
+        "DO_REPOSITION refused: latitude and longitude are 0 (no position)"
+    gcs.mav.command_long_send(1, 1, mavlink2.MAV_CMD_DO_REPOSITION, 0, -1, mavlink2.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE,
+                              0, 0, 0.0, 0.0, 0)
+    assert _command_ack(gcs, mavlink2.MAV_CMD_DO_REPOSITION) == mavlink2.MAV_RESULT_DENIED          # COMMAND_LONG
+    assert decisions.modes.mode is VehicleMode.HOLD and _goal(decisions) is None
+    assert _reposition(gcs, 12.0, -3.0, change_mode=True, speed_mps=2.0) == mavlink2.MAV_RESULT_DENIED
+    assert gcs.status_text(2.0, lambda t: "refused" in t) == \
+        "DO_REPOSITION refused: ground speed 2 m/s not supported, the vessel's is 0.5 m/s (param1 -1 for it)"
+    assert decisions.modes.mode is VehicleMode.HOLD and _goal(decisions) is None     # not switched to GUIDED
+    assert _reposition(gcs, 12.0, -3.0, change_mode=True, speed_mps=VESSEL_SPEED) == mavlink2.MAV_RESULT_ACCEPTED
+    assert decisions.modes.mode is VehicleMode.GUIDED and _goal(decisions) == (12.0, -3.0)
+    for k, speed in enumerate((0.0, float("nan"), -1.0)):
+        assert _reposition(gcs, 5.0, k, change_mode=False, speed_mps=speed) == mavlink2.MAV_RESULT_ACCEPTED
+        assert _goal(decisions) == (5.0, k)
+    assert _reposition(gcs, 6.0, 0.0, change_mode=False, speed_mps=0.3) == mavlink2.MAV_RESULT_DENIED  # in GUIDED too
+    assert _goal(decisions) == (5.0, 2)
+    assert [r.requested for r in decisions.modes.refusals] == []        # (refused by the link, before the loop)

@@ -459,3 +459,18 @@ def test_gcs_liveness_is_its_heartbeat_once_one_was_seen(h: Harness) -> None:
     h.send(h.gcs.param_request_read_encode(1, 1, b"A", -1))
     st = h.veh.stats()
     assert st.last_rx_ns == h.clock.now_ns() and st.liveness_ns == st.last_heartbeat_ns == t_hb
+
+
+def test_do_reposition_with_a_ground_speed_when_the_vessels_is_not_known_is_denied(h: Harness) -> None:
+    """No VehicleOptions.speed_mps (open_gcs_link takes it from the WP_SPEED param): only the default (param1 <= 0) is
+    flown."""
+    lat, lon = 423601000, -710942000
+    for speed, result in ((0.5, mavlink2.MAV_RESULT_DENIED), (-1.0, None)):
+        h.send(h.gcs.command_int_encode(1, 1, mavlink2.MAV_FRAME_GLOBAL_INT, mavlink2.MAV_CMD_DO_REPOSITION, 0, 0,
+                                        speed, 0, 0, 0, lat, lon, 0))
+        out = h.out()
+        assert [a.result for a in out if a.get_type() == "COMMAND_ACK"] == ([] if result is None else [result])
+        assert "".join(m.text for m in out if m.get_type() == "STATUSTEXT") == (
+            "" if result is None else "DO_REPOSITION refused: ground speed 0.5 m/s not supported (param1 -1 for the "
+                                      "default)")
+    assert [type(c) for c in h.veh.poll()] == [GoalCommand]
