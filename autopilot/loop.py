@@ -37,6 +37,7 @@ from autopilot.messages import (
     NavState,
     Telemetry,
     ThrusterFault,
+    ThrusterStatus,
     VehicleMode,
     YawRateMeasurement,
 )
@@ -51,6 +52,7 @@ from autopilot.records import (
     TOPIC_MODE,
     TOPIC_MODE_REFUSAL,
     TOPIC_PLAN,
+    TOPIC_THRUSTER_STATUS,
     TOPICS,
     ControlCycle,
     ErrorVector,
@@ -60,6 +62,7 @@ from autopilot.records import (
     ModeChange,
     ModeRefusalRecord,
     ReferenceState,
+    ThrusterStatusRecord,
 )
 from autopilot.replan import Replanner
 from autopilot.replan_manager import ReplanManager, ReplanSettings
@@ -144,6 +147,8 @@ class Autopilot:
         self._period_ns = self.cfg.loop.period_ns
         self._expected_ns: int | None = None
         self._cmd_thrust = self._cmd_az = 0.0
+        self._cmd_sent = False          # no command sent yet (the status record's cmd_azimuth_rad is NaN)
+        self._status_t: int | None = None   # the t_ns of the last thruster status recorded
         self.commands = GcsCommands(self.modes, self.manager, self.executor, self._write, world.goal.radius_m,
                                     (world.start.x_m, world.start.y_m))
         self._overrun = False
@@ -225,9 +230,21 @@ class Autopilot:
             est.update_nav(nav)
         return est.state(t_ns) if est.initialized else None
 
-    def _conditions(self, t_ns: int, nav: NavState | None, gcs_alive_ns: int | None) -> dict[str, bool]:
-        fs = self.cfg.failsafe
+    def _thruster_status(self, t_ns: int) -> ThrusterStatus | None:
+        """This cycle's thruster status; a new report (a t_ns not seen before) is recorded on
+        /riskpilot/thruster_status, with the azimuth commanded before it."""
         status = self.thruster.status()
+        if status is not None and status.t_ns != self._status_t:
+            self._status_t = status.t_ns
+            fault = ThrusterFault(status.fault)
+            self._write(TOPIC_THRUSTER_STATUS, ThrusterStatusRecord(
+                t_ns, status.t_ns, status.thrust_n, status.rpm, status.azimuth_rad, status.temperature_c, fault.name,
+                int(fault), bool(status.enabled), self._cmd_az if self._cmd_sent else math.nan))
+        return status
+
+    def _conditions(self, t_ns: int, nav: NavState | None, gcs_alive_ns: int | None,
+                    status: ThrusterStatus | None) -> dict[str, bool]:
+        fs = self.cfg.failsafe
         conds = link_conditions(fs, t_ns, self.estimator.last_input_ns, gcs_alive_ns,
                                 None if status is None else status.t_ns, self.estimator.last_position_ns)
         conds["thruster_fault"] = status is not None and status.fault != ThrusterFault.OK
@@ -280,7 +297,7 @@ class Autopilot:
             self.manager.withdrawn.clear()
         nav = self._estimate(t_ns)
         gcs_alive_ns = self.gcs.stats().liveness_ns     # (one reading per cycle: the failsafe's is the one recorded)
-        d = self.monitor.update(t_ns, self._conditions(t_ns, nav, gcs_alive_ns))
+        d = self.monitor.update(t_ns, self._conditions(t_ns, nav, gcs_alive_ns, self._thruster_status(t_ns)))
         self._record_failsafe(t_ns, d)
         self.raised |= d.newly_raised
         self.decision = d
@@ -299,6 +316,7 @@ class Autopilot:
         sent = self.thruster.command(thrust, alloc.azimuth_rad, not zero)
         self._force = produced_force(sent.thrust_n, sent.azimuth_rad) if (sent.enable and sent.sent) else (0.0, 0.0)
         self._cmd_thrust, self._cmd_az = sent.thrust_n, sent.azimuth_rad
+        self._cmd_sent = True
         self.cycle += 1
         self._record(t_ns, nav, tr, fx, fy, sent, d, lateness, self.clock.now_ns() - t_start, gcs_alive_ns)
 

@@ -8,7 +8,8 @@ e = [u - u_r, v - v_r, r - r_r, x_e (along track), y_e (cross track), wrap(psi -
 Topics (see `TOPICS`): `/riskpilot/cycle` ControlCycle at the control rate, `/riskpilot/plan`
 PlanEvent on every request, result, adoption or refusal, `/riskpilot/mode` ModeChange,
 `/riskpilot/failsafe` FailsafeEvent whenever the active set or the action changes, `/riskpilot/mission`
-MissionEvent when an uploaded mission is loaded, an item becomes current or is reached, and at its end.
+MissionEvent when an uploaded mission is loaded, an item becomes current or is reached, and at its end,
+`/riskpilot/thruster_status` ThrusterStatusRecord once per new thruster status report.
 """
 
 from __future__ import annotations
@@ -289,12 +290,33 @@ class EstimatorStats:
     too_old: Mapping[str, int] = field(default_factory=dict, metadata=_ONE)
 
 
+@dataclass(frozen=True)
+class ThrusterStatusRecord:
+    """A thruster status report (autopilot.messages.ThrusterStatus) as the loop read it, once per new report."""
+
+    t_ns: int = field(metadata={"doc": "the control cycle that read the report"})
+    status_t_ns: int = field(metadata={"doc": "when the report was received (the status's own t_ns, loop clock)"})
+    thrust_n: float = field(metadata={"unit": "N", "doc": "thrust the thruster reports (negative: reverse)"})
+    rpm: float = field(metadata={"unit": "rev/min", "doc": "propeller speed the thruster reports, signed like the "
+                                                           "thrust"})
+    azimuth_rad: float = field(metadata={"unit": "rad", "doc": "azimuth the thruster reports (0 pushes the hull "
+                                                               "forward, clockwise positive)"})
+    temperature_c: float = field(metadata={"unit": "degC", "doc": "motor temperature the thruster reports"})
+    fault: str = field(metadata={"doc": "fault name (ThrusterFault, drivers/thruster.dbc VAL_ table): OK, OVERTEMP, "
+                                        "..."})
+    fault_code: int = field(metadata={"unit": "1", "doc": "fault code (0 OK)"})
+    enabled: bool = field(metadata={"doc": "the thruster reports itself enabled"})
+    cmd_azimuth_rad: float = field(default=float("nan"), metadata={
+        "unit": "rad", "doc": "the azimuth last commanded before the report (NaN: none yet)"})
+
+
 TOPIC_CYCLE = "/riskpilot/cycle"
 TOPIC_PLAN = "/riskpilot/plan"
 TOPIC_MODE = "/riskpilot/mode"
 TOPIC_MODE_REFUSAL = "/riskpilot/mode_refusal"
 TOPIC_FAILSAFE = "/riskpilot/failsafe"
 TOPIC_MISSION = "/riskpilot/mission"
+TOPIC_THRUSTER_STATUS = "/riskpilot/thruster_status"   # ThrusterStatusRecord, once per new status report
 TOPIC_ESTIMATOR = "/riskpilot/estimator"    # EstimatorStats, written with the link counters
 # one LinkStats topic per port (autopilot.ports), written with the loop health and once more at stop: the
 # counters run from when the link opened, so the last message of each topic is the whole run's
@@ -307,4 +329,5 @@ TOPICS: dict[str, type] = {
     TOPIC_MODE_REFUSAL: ModeRefusalRecord,
     TOPIC_FAILSAFE: FailsafeEvent,
     TOPIC_MISSION: MissionEvent,
+    TOPIC_THRUSTER_STATUS: ThrusterStatusRecord,
 }

@@ -22,6 +22,7 @@ from autopilot.records import (
     TOPIC_MODE,
     TOPIC_MODE_REFUSAL,
     TOPIC_PLAN,
+    TOPIC_THRUSTER_STATUS,
 )
 from logs_tools.logfile import LogFile
 from logs_tools.progress import Progress
@@ -102,6 +103,12 @@ class Summariser:
         self.health: dict[str, Any] | None = None
         self.recorder: dict[str, Any] | None = None
         self.estimator: dict[str, Any] | None = None     # the last EstimatorStats (its counters run from the start)
+        self.status_reports = 0                         # /riskpilot/thruster_status messages
+        self.max_temperature_c: float | None = None
+        self.max_abs_rpm: float | None = None
+        self.fault_episodes: list[dict[str, Any]] = []   # runs of one fault code other than OK, in order
+        self.n_fault_episodes = 0
+        self._fault: str = "OK"
 
     def _rel(self, t_ns: int) -> float:
         return (t_ns - (self.t0 or 0)) * 1e-9
@@ -296,6 +303,30 @@ class Summariser:
         rec.update({k: self.fields.get(topic, d, k) for k in RECORDER_FIELDS})
         self.recorder = rec
 
+    def thruster_status(self, d: dict[str, Any]) -> None:
+        """A thruster status report (autopilot.records.ThrusterStatusRecord): counts, the hottest motor temperature,
+        and each run of one fault code from its first report to the first report without it."""
+        f, T = self.fields, TOPIC_THRUSTER_STATUS
+        self.status_reports += 1
+        t_s = _r(self._rel(f.need(T, d, "t_ns")))
+        for key, attr in (("temperature_c", "max_temperature_c"), ("rpm", "max_abs_rpm")):
+            v = f.get(T, d, key)
+            if v is not None and math.isfinite(v):
+                v = abs(v) if key == "rpm" else v
+                old = getattr(self, attr)
+                setattr(self, attr, v if old is None else max(old, v))
+        fault = str(f.get(T, d, "fault", "OK"))
+        if fault == self._fault:
+            return
+        if self._fault != "OK" and self.fault_episodes and self.fault_episodes[-1]["end_t_s"] is None:
+            self.fault_episodes[-1]["end_t_s"] = t_s
+        self._fault = fault
+        if fault != "OK":
+            self.n_fault_episodes += 1
+            if len(self.fault_episodes) < self.max_events:
+                self.fault_episodes.append({"t_s": t_s, "end_t_s": None, "fault": fault,
+                                            "code": f.get(T, d, "fault_code")})
+
     # --- result ------------------------------------------------------------------------------
     def result(self) -> dict[str, Any]:
         self.flush()
@@ -313,7 +344,10 @@ class Summariser:
             "failsafes": {"events": self.failsafe_events, "events_total": self.n_failsafe_events},
             "loop": self._loop(span),
             "thruster": {"mean_abs_thrust_n": _r(self.thrust.mean), "max_abs_thrust_n": _r(self.thrust.max),
-                         "limited_cycles": self.limited, "unsent_cycles": self.unsent, "enabled_cycles": self.enabled},
+                         "limited_cycles": self.limited, "unsent_cycles": self.unsent, "enabled_cycles": self.enabled,
+                         "status_reports": self.status_reports, "max_temperature_c": _r(self.max_temperature_c),
+                         "max_abs_rpm": _r(self.max_abs_rpm), "faults": self.fault_episodes,
+                         "faults_total": self.n_fault_episodes},
             "links": links_section(self.links),
             "estimator": estimator_section(self.estimator),
             "recorder": self.recorder,
@@ -404,8 +438,7 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None, pr
     health = set(log.topics_with_schema("LoopHealth"))
     rec = set(log.topics_with_schema("RecorderStatus"))
     wanted = [t for t in topics if t in (CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, TOPIC_MODE_REFUSAL, FAILSAFE_TOPIC,
-                                         MISSION_TOPIC,
-                                         ESTIMATOR_TOPIC)
+                                         MISSION_TOPIC, ESTIMATOR_TOPIC, TOPIC_THRUSTER_STATUS)
               or t in links | health | rec]
     tr = log.time_range_ns()
     if tr is not None:
@@ -429,6 +462,8 @@ def summarise_with(log: LogFile, near_miss_m: float = 0.1, world: Any = None, pr
             s.mission(d)
         elif topic == ESTIMATOR_TOPIC:
             s.estimator_stats(d)
+        elif topic == TOPIC_THRUSTER_STATUS:
+            s.thruster_status(d)
         elif topic in links:
             s.link(topic, d)
         elif topic in health:

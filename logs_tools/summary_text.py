@@ -139,11 +139,29 @@ def _loop(lp: dict[str, Any], max_list: int) -> list[str]:
     return out
 
 
+def _thruster_status(th: dict[str, Any]) -> list[str]:
+    """What the thruster reported (/riskpilot/thruster_status): reports, hottest motor, each fault with its times."""
+    n = th.get("status_reports")
+    if n is None:           # a summary of another version
+        return []
+    if n == 0:
+        return ["  status: none recorded on /riskpilot/thruster_status"]
+    faults = th.get("faults", [])
+    out = [f"  status: {n} reports, max temperature {_n(th.get('max_temperature_c'), '{:.1f}')} degC, "
+           f"max |rpm| {_n(th.get('max_abs_rpm'), '{:.0f}')}, "
+           f"{th.get('faults_total', len(faults))} fault episodes"]
+    for f in faults:
+        until = "to the end" if f["end_t_s"] is None else f"until t {f['end_t_s']:.2f} s"
+        out.append(f"    t {_n(f['t_s'], '{:7.2f}')} s  fault {f['fault']} (code {f['code']}) {until}")
+    return out
+
+
 def _thruster_links_recorder(s: dict[str, Any]) -> list[str]:
     th = s["thruster"]
     out = ["", f"thruster: mean |thrust| {_n(th['mean_abs_thrust_n'], '{:.2f}')} N, "
                f"max {_n(th['max_abs_thrust_n'], '{:.2f}')} N, "
                f"limited {th['limited_cycles']} cycles, not sent {th['unsent_cycles']} cycles"]
+    out += _thruster_status(th)
     lk = s["links"]
     if not lk["topics"]:
         out.append("links: " + lk["note"])

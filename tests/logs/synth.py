@@ -22,6 +22,7 @@ from autopilot.config import builtin_vessel_dict, load_vessel
 from autopilot.messages import LinkStats
 from autopilot.recorder import Recorder
 from autopilot.records import (
+    TOPIC_THRUSTER_STATUS,
     TOPICS,
     ControlCycle,
     ErrorVector,
@@ -32,6 +33,7 @@ from autopilot.records import (
     PlanEventKind,
     PlanReason,
     ReferenceState,
+    ThrusterStatusRecord,
 )
 from autopilot.replan import PlanRequest
 from autopilot.replan_manager import plan_event
@@ -56,6 +58,15 @@ SIGMA0 = np.diag([1e-4] * 6)
 LINK_GCS = {"unsigned": 3, "bad_signature": 1, "checksum": 2}
 LINK_CAN = {"decode": 1}
 CAN_BUS_ERRORS = 4
+STATUS_EVERY = 2                            # a thruster status report every other cycle (10 Hz)
+OVERTEMP = range(280, 300)                  # cycles whose reports carry OVERTEMP (code 1): t 14.0 s to 15.0 s
+
+
+def status_record(k: int) -> ThrusterStatusRecord:
+    """The thruster status report of cycle k: temperature 20 + 0.1 k degC, rpm 100 k, OVERTEMP in OVERTEMP."""
+    hot = k in OVERTEMP
+    return ThrusterStatusRecord(_t(k), _t(k) - 3_000_000, 2.0, 100.0 * k, 0.01 * k, 20.0 + 0.1 * k,
+                                "OVERTEMP" if hot else "OK", 1 if hot else 0, not hot, 0.01 * k)
 
 _PLANNER: Planner | None = None
 
@@ -186,6 +197,8 @@ def write_mission(path: Path) -> Truth:
                                                if k < N_CYCLES - 1 else dict(LINK_GCS), last_rx_ns=t))
             w("/riskpilot/link/thruster", LinkStats(t, tx=k, rx=k, rejected=dict(LINK_CAN) if k > 100 else {},
                                                     bus_errors=CAN_BUS_ERRORS if k > 300 else 0, last_rx_ns=t))
+        if k % STATUS_EVERY == 0:
+            w(TOPIC_THRUSTER_STATUS, status_record(k))
         if k in GAP:
             continue
         fs, action = ("gcs_lost", "slow") if 200 <= k < 220 else ("", "none")

@@ -7,6 +7,7 @@ import csv
 import json
 from pathlib import Path
 
+import pytest
 import synth
 
 from logs_tools.cli import main
@@ -119,8 +120,6 @@ def test_a_read_error_half_way_is_said_as_reading_not_writing(mission: synth.Tru
     CSV files'; now it names the log and reading, and no CSV file is written."""
     import errno
 
-    import pytest
-
     from logs_tools.export import export_csv
     from logs_tools.logfile import LogError, LogFile
 
@@ -137,3 +136,21 @@ def test_a_read_error_half_way_is_said_as_reading_not_writing(mission: synth.Tru
     assert str(e.value) == (f"{mission.path}: cannot read the log (Input/output error); export wrote no CSV file "
                             f"(the files already in {out} are unchanged)")
     assert not out.exists()
+
+
+def test_thruster_status_exports_one_row_per_report_with_its_fields(mission: synth.Truth, tmp_path: Path,
+                                                                     capsys) -> None:
+    out = tmp_path / "csv"
+    assert main(["export", str(mission.path), "--topics", "/riskpilot/thruster_status", "-o", str(out)]) == 0
+    assert "/riskpilot/thruster_status -> " in capsys.readouterr().out
+    rows = _rows(out / "riskpilot_thruster_status.csv")
+    assert len(rows) == synth.N_CYCLES // synth.STATUS_EVERY
+    assert list(rows[0]) == ["log_time_ns", "t_ns [ns]", "status_t_ns [ns]", "thrust_n [N]", "rpm [rev/min]",
+                             "azimuth_rad [rad]", "temperature_c [degC]", "fault", "fault_code [1]", "enabled",
+                             "cmd_azimuth_rad [rad]"]
+    hot = [r for r in rows if r["fault"] != "OK"]
+    assert len(hot) == len(synth.OVERTEMP) // synth.STATUS_EVERY
+    assert {(r["fault"], r["fault_code [1]"], r["enabled"]) for r in hot} == {("OVERTEMP", "1", "0")}
+    r = rows[140]                                   # cycle 280
+    assert int(r["t_ns [ns]"]) == synth._t(280) and int(r["status_t_ns [ns]"]) == synth._t(280) - 3_000_000
+    assert float(r["temperature_c [degC]"]) == pytest.approx(48.0) and r["fault"] == "OVERTEMP"

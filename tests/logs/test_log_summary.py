@@ -99,6 +99,20 @@ def test_links_thruster_recorder(summary: dict) -> None:
     assert summary["recorder"]["dropped_full_count"] == 0
 
 
+def test_thruster_status_reports_their_hottest_and_each_fault_with_its_times(summary: dict) -> None:
+    """/riskpilot/thruster_status: 200 reports (every other cycle of 400), temperature 20 + 0.1 k up to k = 398,
+    OVERTEMP on cycles 280-299, so one episode from t 14.0 s to the first clean report at t 15.0 s."""
+    th = summary["thruster"]
+    assert th["status_reports"] == synth.N_CYCLES // synth.STATUS_EVERY == 200
+    assert th["max_temperature_c"] == pytest.approx(20.0 + 0.1 * 398)
+    assert th["max_abs_rpm"] == pytest.approx(100.0 * 398)
+    assert th["faults_total"] == 1
+    assert th["faults"] == [{"t_s": 14.0, "end_t_s": 15.0, "fault": "OVERTEMP", "code": 1}]
+    text = format_summary(summary)
+    assert "  status: 200 reports, max temperature 59.8 degC, max |rpm| 39800, 1 fault episodes" in text
+    assert "t   14.00 s  fault OVERTEMP (code 1) until t 15.00 s" in text
+
+
 def test_log_without_world_or_links_says_so(tmp_path) -> None:
     path = tmp_path / "bare.mcap"
     synth.write_run(path, 0.01, False, world=False)
@@ -109,6 +123,8 @@ def test_log_without_world_or_links_says_so(tmp_path) -> None:
     assert s["links"] == {"topics": {}, "note": "no link statistics recorded"}
     assert s["estimator"] == {"sensors": {}, "note": "no estimator statistics recorded"}
     assert "estimator: no estimator statistics recorded" in format_summary(s)
+    assert s["thruster"]["status_reports"] == 0 and s["thruster"]["faults"] == []
+    assert "  status: none recorded on /riskpilot/thruster_status" in format_summary(s)
 
 
 def test_cli_json_and_text(mission: synth.Truth) -> None:

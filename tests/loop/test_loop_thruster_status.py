@@ -1,0 +1,77 @@
+"""The thruster's own feedback in the log (/riskpilot/thruster_status, once per new report), flown in the lockstep
+simulator."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from _water import open_water
+from mcap.reader import make_reader
+
+from autopilot.messages import ThrusterFault
+from autopilot.records import TOPIC_CYCLE, TOPIC_THRUSTER_STATUS
+from hil_sim.lockstep import Mission, run_mission, waves_config
+from planner.search import Planner
+from planner.trims import TrimLibrary
+
+T_INJECT = 8.0       # s: flying the first plan by then
+PERIOD_NS = 50_000_000
+
+
+@pytest.fixture(scope="module")
+def water():
+    sc = open_water()
+    trims = TrimLibrary(sc.vessel)
+    return sc, trims, Planner(trims)
+
+
+def _read(path: str) -> dict[str, list[dict]]:
+    out: dict[str, list[dict]] = {}
+    with open(path, "rb") as f:
+        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            out.setdefault(channel.topic, []).append(json.loads(message.data))
+    return out
+
+
+def test_every_new_status_is_recorded_once_with_its_own_time_and_the_command_before_it(water, tmp_path) -> None:
+    """Lockstep reads a new status every cycle; while the thruster link is cut (0.3 s, below thruster_lost_s) the
+    link keeps returning its last report, which is not recorded again.  The OVERTEMP the simulator's thruster
+    reports afterwards is in the records with its name and code."""
+    sc, trims, planner = water
+
+    def cut(m: Mission) -> None:
+        m.thruster.link_up = False
+
+    def restore(m: Mission) -> None:
+        m.thruster.link_up = True
+
+    def hot(m: Mission) -> None:
+        m.sim.set_faults(thruster_failed=True, thruster_fault_code=ThrusterFault.OVERTEMP)
+
+    r = run_mission(sc, waves_config("none", 3), 3, max_time_s=T_INJECT + 1.0, trims=trims, planner=planner,
+                    record_path=tmp_path / "run.mcap",
+                    injections=[(5.0, cut), (5.3, restore), (T_INJECT, hot)])
+    assert r.log_error == "" and len(r.log_files) == 1
+    topics = _read(r.log_files[0])
+    cycles, status = topics[TOPIC_CYCLE], topics[TOPIC_THRUSTER_STATUS]
+    st_times = [s["status_t_ns"] for s in status]
+    assert st_times == sorted(set(st_times))                 # each report once
+    cut_cycles = [c for c in cycles if 5.0e9 <= c["t_ns"] < 5.3e9]
+    assert len(cut_cycles) == 6
+    assert not [s for s in status if 5.0e9 <= s["t_ns"] < 5.3e9]        # nothing new while cut (cut before 5.0 s)
+    assert len(status) == len(cycles) - len(cut_cycles)      # one report per cycle otherwise
+    # lockstep stamps a report when the loop reads it: its own time is the cycle's; the command before it is the
+    # previous cycle's
+    by_t = {c["t_ns"]: c for c in cycles}
+    for s in status[1:]:
+        assert s["status_t_ns"] == s["t_ns"]
+        prev = by_t[s["t_ns"] - PERIOD_NS]
+        assert s["cmd_azimuth_rad"] == prev["cmd_azimuth_rad"]
+    assert status[0]["cmd_azimuth_rad"] is None              # no command before the first report (NaN -> null)
+    faults = [s for s in status if s["fault"] != "OK"]
+    assert faults and {(s["fault"], s["fault_code"]) for s in faults} == {("OVERTEMP", 1)}
+    assert faults[0]["t_ns"] - int(T_INJECT * 1e9) <= PERIOD_NS
+    ok = [s for s in status if s["fault"] == "OK"]
+    assert ok and all(s["fault_code"] == 0 for s in ok)
+    assert all(s["temperature_c"] == pytest.approx(20.0, abs=5.0) for s in status)
