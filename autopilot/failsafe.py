@@ -55,7 +55,8 @@ CAUSE_CONDITIONS: dict[str, str] = {
                      "the pre-arm check position_fresh refuses arming)",
     "gcs_lost": "no ground-station heartbeat for gcs_lost_s",
     "thruster_lost": "no thruster status for thruster_lost_s",
-    "thruster_fault": "thruster status reports a fault code (not OK)",
+    "thruster_fault": "thruster status reports a fault code (not OK); the reason names it, e.g. `thruster_fault "
+                      "OVERTEMP (code 1) -> zero_thrust`",
     "planner_failed": "the planner returned no plan (infeasible, invalid start or goal)",
     "planner_timeout": "the planner missed its deadline (loop.planner_deadline_s)",
     "risk_over_budget": "the plan's predicted P(collision) exceeds risk_budget (unknown counts as over)",
@@ -160,6 +161,7 @@ class FailsafeMonitor:
         self.raised_count: dict[str, int] = dict.fromkeys(policy.causes, 0)
         self.history: deque[FailsafeDecision] = deque(maxlen=256)  # decisions that changed the active set
         self._withdrawn: set[str] = set()
+        self._details: dict[str, str] = {}     # what an active cause's condition is (update's details)
 
     def withdraw(self, causes: Iterable[str]) -> None:
         """At the next update, clear these causes at once (no clear debounce) if their condition is false then:
@@ -170,11 +172,19 @@ class FailsafeMonitor:
     def active(self) -> frozenset[str]:
         return frozenset(c for c, s in self._state.items() if s.active)
 
-    def update(self, t_ns: int, conditions: Mapping[str, bool]) -> FailsafeDecision:
-        """Feed this cycle's conditions (missing causes keep their last value; unknown ones are a KeyError)."""
-        for c in conditions:
+    def update(self, t_ns: int, conditions: Mapping[str, bool],
+               details: Mapping[str, str] | None = None) -> FailsafeDecision:
+        """Feed this cycle's conditions (missing causes keep their last value; unknown ones are a KeyError).
+
+        `details` names what a true condition is, per cause (the thruster's fault: 'OVERTEMP (code 1)'); an active
+        cause's reason carries the last detail given for it until it clears ('thruster_fault OVERTEMP (code 1) ->
+        zero_thrust')."""
+        for c in (*conditions, *(details or ())):
             if c not in self._state:
                 raise KeyError(f"unknown failsafe cause {c!r} (known: {', '.join(self._state)})")
+        for c, text in (details or {}).items():
+            if conditions.get(c, self._state[c].raw):
+                self._details[c] = text
         raised: set[str] = set()
         cleared: set[str] = set()
         for cause, st in self._state.items():
@@ -193,20 +203,25 @@ class FailsafeMonitor:
         self._withdrawn.clear()
         self._started = True
         active = self.active
-        action, reasons = decide(self.policy, active)
+        for c in cleared:
+            self._details.pop(c, None)
+        action, reasons = decide(self.policy, active, self._details)
         decision = FailsafeDecision(t_ns, active, action, reasons, frozenset(raised), frozenset(cleared))
         if decision.changed:
             self.history.append(decision)
         return decision
 
 
-def decide(policy: FailsafePolicy, active: Iterable[str]) -> tuple[Action, tuple[str, ...]]:
-    """The most severe requested action of the `active` causes, after the fallback chain, with reasons."""
+def decide(policy: FailsafePolicy, active: Iterable[str],
+           details: Mapping[str, str] | None = None) -> tuple[Action, tuple[str, ...]]:
+    """The most severe requested action of the `active` causes, after the fallback chain, with reasons (a cause
+    with a detail is named with it: 'thruster_fault OVERTEMP (code 1) -> zero_thrust')."""
     active = frozenset(active)
     if not active:
         return Action.NONE, ()
+    details = details or {}
     requests = sorted(((policy.rule(c).action, c) for c in active), key=lambda ac: (-ac[0].severity, ac[1]))
-    reasons = [f"{c} -> {a}" for a, c in requests]
+    reasons = [f"{c} {details[c]} -> {a}" if details.get(c) else f"{c} -> {a}" for a, c in requests]
     action = requests[0][0]
     while True:
         blockers = sorted(policy.blocked_by.get(action, frozenset()) & active)

@@ -243,11 +243,14 @@ class Autopilot:
         return status
 
     def _conditions(self, t_ns: int, nav: NavState | None, gcs_alive_ns: int | None,
-                    status: ThrusterStatus | None) -> dict[str, bool]:
+                    status: ThrusterStatus | None, details: dict[str, str]) -> dict[str, bool]:
+        """This cycle's failsafe conditions; `details` gets what names a cause's condition (the thruster's fault)."""
         fs = self.cfg.failsafe
         conds = link_conditions(fs, t_ns, self.estimator.last_input_ns, gcs_alive_ns,
                                 None if status is None else status.t_ns, self.estimator.last_position_ns)
         conds["thruster_fault"] = status is not None and status.fault != ThrusterFault.OK
+        if status is not None and status.fault != ThrusterFault.OK:
+            details["thruster_fault"] = ThrusterFault(status.fault).describe()
         conds.update(self.manager.conditions)
         bounds = self.manager.world.bounds
         conds["out_of_bounds"] = bool(nav is not None and bounds is not None and not _inside(bounds, nav.x_m, nav.y_m))
@@ -297,7 +300,9 @@ class Autopilot:
             self.manager.withdrawn.clear()
         nav = self._estimate(t_ns)
         gcs_alive_ns = self.gcs.stats().liveness_ns     # (one reading per cycle: the failsafe's is the one recorded)
-        d = self.monitor.update(t_ns, self._conditions(t_ns, nav, gcs_alive_ns, self._thruster_status(t_ns)))
+        details: dict[str, str] = {}
+        conds = self._conditions(t_ns, nav, gcs_alive_ns, self._thruster_status(t_ns), details)
+        d = self.monitor.update(t_ns, conds, details)
         self._record_failsafe(t_ns, d)
         self.raised |= d.newly_raised
         self.decision = d

@@ -45,6 +45,10 @@ class ThrusterFault(enum.IntEnum):
     AZIMUTH_FAULT = 6
     UNDERVOLTAGE = 7
 
+    def describe(self) -> str:
+        """The fault as the ground station is told it, e.g. 'OVERTEMP (code 1)'."""
+        return f"{self.name} (code {int(self)})"
+
 
 @dataclass(frozen=True)
 class ThrusterStatus:

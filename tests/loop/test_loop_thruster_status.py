@@ -1,5 +1,6 @@
-"""The thruster's own feedback in the log (/riskpilot/thruster_status, once per new report), flown in the lockstep
-simulator."""
+"""The thruster's own feedback in the log (/riskpilot/thruster_status, once per new report) and its fault named in
+what the ground station is told (the failsafe reason, the mode change, the telemetry's status text), flown in the
+lockstep simulator."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from _water import open_water
 from mcap.reader import make_reader
 
 from autopilot.messages import ThrusterFault
-from autopilot.records import TOPIC_CYCLE, TOPIC_THRUSTER_STATUS
+from autopilot.records import TOPIC_CYCLE, TOPIC_FAILSAFE, TOPIC_THRUSTER_STATUS
 from hil_sim.lockstep import Mission, run_mission, waves_config
 from planner.search import Planner
 from planner.trims import TrimLibrary
@@ -75,3 +76,31 @@ def test_every_new_status_is_recorded_once_with_its_own_time_and_the_command_bef
     ok = [s for s in status if s["fault"] == "OK"]
     assert ok and all(s["fault_code"] == 0 for s in ok)
     assert all(s["temperature_c"] == pytest.approx(20.0, abs=5.0) for s in status)
+    # the failsafe record names the fault
+    fs = [e for e in topics[TOPIC_FAILSAFE] if "thruster_fault" in e["raised"]]
+    assert fs and fs[0]["reasons"].startswith("thruster_fault OVERTEMP (code 1) -> zero_thrust")
+
+
+def test_the_thruster_fault_is_named_in_the_mode_change_and_the_status_text(water) -> None:
+    sc, trims, planner = water
+    seen = []
+
+    def keep(m: Mission) -> None:
+        m.gcs.keep_telemetry = 100_000
+        seen.append(m)
+
+    def stall(m: Mission) -> None:
+        m.sim.set_faults(thruster_failed=True, thruster_fault_code=ThrusterFault.STALL)
+
+    r = run_mission(sc, waves_config("none", 3), 3, max_time_s=T_INJECT + 1.0, trims=trims, planner=planner,
+                    injections=[(0.0, keep), (T_INJECT, stall)])
+    assert "thruster_fault" in r.failsafes
+    said = "thruster_fault STALL (code 3) -> zero_thrust"
+    assert any(s.startswith("AUTO->HOLD") and "failsafe: " + said in s for s in r.modes), r.modes
+    texts = [t.status_text for t in seen[0].gcs.telemetry if t.status_text]
+    assert texts and texts[0] == said
+
+
+def test_describe_names_every_code_of_the_dbc_table() -> None:
+    assert ThrusterFault.OVERTEMP.describe() == "OVERTEMP (code 1)"
+    assert [f.describe() for f in ThrusterFault][-1] == "UNDERVOLTAGE (code 7)"

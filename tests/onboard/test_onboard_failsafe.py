@@ -205,3 +205,35 @@ def test_the_most_severe_requested_action_always_wins(actions: dict[str, Action]
     blocked = policy.blocked_by.get(Action(list(Action)[top]), frozenset()) & d.active
     if not blocked:
         assert d.action.severity == top
+
+
+def test_a_detail_names_the_cause_in_its_reason_until_it_clears() -> None:
+    """The thruster's fault code is given with the condition: the reason names it ('thruster_fault OVERTEMP (code 1)
+    -> zero_thrust'), a new code while active renames it, the last one stays through the clear debounce, and a
+    cause raised again later without a detail has none."""
+    mon = FailsafeMonitor(default_policy(None))
+    ok = {"thruster_fault": False}
+    mon.update(0, ok)
+    d = mon.update(1 * MS, {"thruster_fault": True}, {"thruster_fault": "OVERTEMP (code 1)"})
+    assert d.reason == "no failsafe active"               # within the 0.2 s debounce
+    d = mon.update(201 * MS, {"thruster_fault": True}, {"thruster_fault": "OVERTEMP (code 1)"})
+    assert d.newly_raised == {"thruster_fault"}
+    assert d.reasons == ("thruster_fault OVERTEMP (code 1) -> zero_thrust",)
+    d = mon.update(250 * MS, {"thruster_fault": True}, {"thruster_fault": "STALL (code 3)"})
+    assert d.reasons == ("thruster_fault STALL (code 3) -> zero_thrust",)
+    d = mon.update(300 * MS, ok, {"thruster_fault": "ignored: the condition is false"})
+    assert d.active == {"thruster_fault"} and d.reasons == ("thruster_fault STALL (code 3) -> zero_thrust",)
+    d = mon.update(1300 * MS, ok)
+    assert d.newly_cleared == {"thruster_fault"} and d.reason == "no failsafe active"
+    mon.update(1400 * MS, {"thruster_fault": True})
+    d = mon.update(1600 * MS, {"thruster_fault": True})
+    assert d.newly_raised == {"thruster_fault"} and d.reasons == ("thruster_fault -> zero_thrust",)
+    with pytest.raises(KeyError, match="unknown failsafe cause 'thruster_fualt'"):
+        mon.update(1700 * MS, {}, {"thruster_fualt": "x"})
+
+
+def test_decide_names_a_detailed_cause_in_the_fallback_chain_too() -> None:
+    p = default_policy(None)
+    action, reasons = decide(p, {"thruster_fault", "gcs_lost"}, {"thruster_fault": "UNDERVOLTAGE (code 7)"})
+    assert action == Action.ZERO_THRUST
+    assert reasons == ("thruster_fault UNDERVOLTAGE (code 7) -> zero_thrust", "gcs_lost -> hold")
