@@ -18,12 +18,14 @@ state acts within stale_state_s plus one control period.
 from __future__ import annotations
 
 import enum
+import math
 from collections import deque
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 from planner.errors import ConfigError
+from planner.geometry import wrap_pi
 from planner.schema import Field, parse_table
 
 
@@ -44,8 +46,8 @@ class Action(enum.StrEnum):
 
 _SEVERITY = {a: i for i, a in enumerate(Action)}
 
-CAUSES: tuple[str, ...] = ("stale_state", "position_lost", "gcs_lost", "thruster_lost", "thruster_fault", "planner_failed",
-          "planner_timeout", "risk_over_budget", "out_of_bounds", "loop_overrun")
+CAUSES: tuple[str, ...] = ("stale_state", "position_lost", "gcs_lost", "thruster_lost", "thruster_fault", "azimuth_stuck",
+                           "planner_failed", "planner_timeout", "risk_over_budget", "out_of_bounds", "loop_overrun")
 
 # The condition the loop evaluates for each cause (docs/onboard.md's failsafe table is generated from this).
 CAUSE_CONDITIONS: dict[str, str] = {
@@ -57,6 +59,9 @@ CAUSE_CONDITIONS: dict[str, str] = {
     "thruster_lost": "no thruster status for thruster_lost_s",
     "thruster_fault": "thruster status reports a fault code (not OK); the reason names it, e.g. `thruster_fault "
                       "OVERTEMP (code 1) -> zero_thrust`",
+    "azimuth_stuck": "the reported azimuth is more than azimuth_stuck_tolerance_deg from where a thruster slewing at "
+                     "[thruster] azimuth_rate_deg_s towards the commanded azimuth would be (AzimuthFollow), for "
+                     "azimuth_stuck_s",
     "planner_failed": "the planner returned no plan (infeasible, invalid start or goal)",
     "planner_timeout": "the planner missed its deadline (loop.planner_deadline_s)",
     "risk_over_budget": "the plan's predicted P(collision) exceeds risk_budget (unknown counts as over)",
@@ -66,8 +71,8 @@ CAUSE_CONDITIONS: dict[str, str] = {
 
 # What an action needs, as the causes that make it impossible, and where it falls back to.
 DEFAULT_BLOCKED_BY: dict[Action, frozenset[str]] = {
-    Action.SLOW: frozenset({"stale_state", "position_lost", "thruster_lost", "thruster_fault"}),
-    Action.HOLD: frozenset({"stale_state", "position_lost", "thruster_lost", "thruster_fault"}),
+    Action.SLOW: frozenset({"stale_state", "position_lost", "thruster_lost", "thruster_fault", "azimuth_stuck"}),
+    Action.HOLD: frozenset({"stale_state", "position_lost", "thruster_lost", "thruster_fault", "azimuth_stuck"}),
     Action.ZERO_THRUST: frozenset({"thruster_lost"}),
 }
 DEFAULT_FALLBACK: dict[Action, Action] = {
@@ -258,6 +263,14 @@ FAILSAFE_FIELDS = (
           default=0.2),
     Field("thruster_fault_action", "-", "action on a thruster fault", kind=str, choices=_ACTIONS,
           default="zero_thrust"),
+    Field("azimuth_stuck_tolerance_deg", "deg", "azimuth_stuck: largest difference between the reported azimuth and "
+          "where a thruster slewing at [thruster] azimuth_rate_deg_s towards the commands would be (180 with a "
+          "full-circle thruster: never)",
+          lo=1.0, hi=180.0, default=15.0),
+    Field("azimuth_stuck_s", "s", "azimuth_stuck: the difference must stay above the tolerance this long",
+          lo=0.05, hi=60.0, default=1.0),
+    Field("azimuth_stuck_action", "-", "action on a stuck azimuth (as on a thruster fault)", kind=str,
+          choices=_ACTIONS, default="zero_thrust"),
     Field("planner_failed_action", "-", "action when the planner finds no plan from where the vessel is",
           kind=str, choices=_ACTIONS, default="hold"),
     Field("planner_timeout_action", "-", "action when the planner misses its deadline (the old plan is kept)",
@@ -297,6 +310,9 @@ class FailsafeConfig:
     thruster_lost_action: str = "zero_thrust"
     thruster_fault_debounce_s: float = 0.2
     thruster_fault_action: str = "zero_thrust"
+    azimuth_stuck_tolerance_deg: float = 15.0
+    azimuth_stuck_s: float = 1.0
+    azimuth_stuck_action: str = "zero_thrust"
     planner_failed_action: str = "hold"
     planner_timeout_action: str = "slow"
     risk_budget: float = 0.05
@@ -316,6 +332,7 @@ class FailsafeConfig:
             ("gcs_lost", 0.0, self.gcs_lost_action),
             ("thruster_lost", 0.0, self.thruster_lost_action),
             ("thruster_fault", self.thruster_fault_debounce_s, self.thruster_fault_action),
+            ("azimuth_stuck", self.azimuth_stuck_s, self.azimuth_stuck_action),
             ("planner_failed", 0.0, self.planner_failed_action),
             ("planner_timeout", 0.0, self.planner_timeout_action),
             ("risk_over_budget", 0.0, self.risk_action),
@@ -361,6 +378,49 @@ def link_conditions(cfg: FailsafeConfig, t_ns: int, state_ns: int | None, gcs_ns
 def risk_condition(cfg: FailsafeConfig, p_hit: float) -> bool:
     """risk_over_budget: the plan's predicted P(collision) exceeds the budget (NaN: unknown counts as over)."""
     return not (p_hit <= cfg.risk_budget)
+
+
+class AzimuthFollow:
+    """azimuth_stuck: does the thruster's reported azimuth follow the commands?
+
+    The azimuth a healthy thruster would report is modelled as a slew-rate-limited follower of the command: from the
+    first report, at each new report it moves towards the azimuth commanded before it by at most the slew rate
+    ([thruster] azimuth_rate_deg_s) times the time since the previous report, within the azimuth range (the shorter
+    way round for a full-circle thruster, as autopilot.allocation turns it).  The condition is the reported azimuth
+    more than `azimuth_stuck_tolerance_deg` from it, so a command that jumps (a reversal) is given the time the slew
+    needs, and the debounce (azimuth_stuck_s) starts when even that time is over.  The azimuth is commanded every
+    cycle, thrust enabled or not, and the thruster is expected to steer to it (as the drivers' devices and the
+    simulator do).  Pure (times are the reports' own)."""
+
+    def __init__(self, tolerance_deg: float, rate_deg_s: float, azimuth_limit_deg: float) -> None:
+        self.tolerance_rad = math.radians(tolerance_deg)
+        self.rate_radps = math.radians(rate_deg_s)
+        self.full_circle = azimuth_limit_deg >= 180.0
+        self.limit_rad = math.radians(min(azimuth_limit_deg, 180.0))
+        self.expected_rad = math.nan        # where a healthy thruster would be (NaN: not yet known)
+        self.error_rad = 0.0                # |reported - expected| at the last report
+        self._t_ns: int | None = None
+
+    def _delta(self, a: float, b: float) -> float:
+        return wrap_pi(a - b) if self.full_circle else a - b
+
+    def update(self, status_t_ns: int, reported_rad: float, commanded_rad: float) -> bool | None:
+        """Feed a status report (its receipt time, its azimuth) and the azimuth commanded before it (NaN: none yet).
+        True while the report is off by more than the tolerance; None for a report already fed (no news)."""
+        if status_t_ns == self._t_ns:
+            return None
+        if not math.isfinite(reported_rad):
+            return False
+        if self._t_ns is None or not math.isfinite(self.expected_rad) or not math.isfinite(commanded_rad):
+            self.expected_rad, self._t_ns, self.error_rad = reported_rad, status_t_ns, 0.0    # seeded: no judgement
+            return False
+        step = self.rate_radps * max(status_t_ns - self._t_ns, 0) * 1e-9
+        self._t_ns = status_t_ns
+        d = self._delta(commanded_rad, self.expected_rad)
+        e = self.expected_rad + min(max(d, -step), step)
+        self.expected_rad = wrap_pi(e) if self.full_circle else min(max(e, -self.limit_rad), self.limit_rad)
+        self.error_rad = abs(self._delta(reported_rad, self.expected_rad))
+        return self.error_rad > self.tolerance_rad
 
 
 class MissWindow:

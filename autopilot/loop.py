@@ -27,7 +27,15 @@ from autopilot.allocation import Allocator, produced_force
 from autopilot.clock import Clock
 from autopilot.estimator import StateEstimator
 from autopilot.executor import PlanExecutor, Tracking
-from autopilot.failsafe import Action, FailsafeConfig, FailsafeDecision, FailsafeMonitor, MissWindow, link_conditions
+from autopilot.failsafe import (
+    Action,
+    AzimuthFollow,
+    FailsafeConfig,
+    FailsafeDecision,
+    FailsafeMonitor,
+    MissWindow,
+    link_conditions,
+)
 from autopilot.gcs_commands import GcsCommands
 from autopilot.loop_config import LoopConfig
 from autopilot.messages import (
@@ -133,6 +141,8 @@ class Autopilot:
         self.modes = ModeManager(clock.now_ns())
         self.monitor = FailsafeMonitor(self.cfg.failsafe.policy())
         self.misses = MissWindow(self.cfg.failsafe)
+        fs, tp = self.cfg.failsafe, vessel.thruster
+        self.azimuth = AzimuthFollow(fs.azimuth_stuck_tolerance_deg, tp.azimuth_rate_deg_s, tp.azimuth_limit_deg)
         # the world's moving obstacles start moving now: their clock is the loop clock less this reading
         self.manager = ReplanManager(world, replanner, self.cfg.replan_settings(), epoch_ns=clock.now_ns())
         self.scheduler: Scheduler | None = None
@@ -147,7 +157,7 @@ class Autopilot:
         self._period_ns = self.cfg.loop.period_ns
         self._expected_ns: int | None = None
         self._cmd_thrust = self._cmd_az = 0.0
-        self._cmd_sent = False          # no command sent yet (the status record's cmd_azimuth_rad is NaN)
+        self._az_on_wire = math.nan     # the azimuth of the last command the link put on the wire (NaN: none yet)
         self._status_t: int | None = None   # the t_ns of the last thruster status recorded
         self.commands = GcsCommands(self.modes, self.manager, self.executor, self._write, world.goal.radius_m,
                                     (world.start.x_m, world.start.y_m))
@@ -239,7 +249,7 @@ class Autopilot:
             fault = ThrusterFault(status.fault)
             self._write(TOPIC_THRUSTER_STATUS, ThrusterStatusRecord(
                 t_ns, status.t_ns, status.thrust_n, status.rpm, status.azimuth_rad, status.temperature_c, fault.name,
-                int(fault), bool(status.enabled), self._cmd_az if self._cmd_sent else math.nan))
+                int(fault), bool(status.enabled), self._az_on_wire))
         return status
 
     def _conditions(self, t_ns: int, nav: NavState | None, gcs_alive_ns: int | None,
@@ -251,6 +261,10 @@ class Autopilot:
         conds["thruster_fault"] = status is not None and status.fault != ThrusterFault.OK
         if status is not None and status.fault != ThrusterFault.OK:
             details["thruster_fault"] = ThrusterFault(status.fault).describe()
+        # a new report is judged against the azimuth commanded before it; no news keeps the last judgement
+        stuck = False if status is None else self.azimuth.update(status.t_ns, status.azimuth_rad, self._az_on_wire)
+        if stuck is not None:
+            conds["azimuth_stuck"] = stuck
         conds.update(self.manager.conditions)
         bounds = self.manager.world.bounds
         conds["out_of_bounds"] = bool(nav is not None and bounds is not None and not _inside(bounds, nav.x_m, nav.y_m))
@@ -321,7 +335,8 @@ class Autopilot:
         sent = self.thruster.command(thrust, alloc.azimuth_rad, not zero)
         self._force = produced_force(sent.thrust_n, sent.azimuth_rad) if (sent.enable and sent.sent) else (0.0, 0.0)
         self._cmd_thrust, self._cmd_az = sent.thrust_n, sent.azimuth_rad
-        self._cmd_sent = True
+        if sent.sent:
+            self._az_on_wire = sent.azimuth_rad
         self.cycle += 1
         self._record(t_ns, nav, tr, fx, fy, sent, d, lateness, self.clock.now_ns() - t_start, gcs_alive_ns)
 

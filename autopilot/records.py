@@ -307,7 +307,7 @@ class ThrusterStatusRecord:
     fault_code: int = field(metadata={"unit": "1", "doc": "fault code (0 OK)"})
     enabled: bool = field(metadata={"doc": "the thruster reports itself enabled"})
     cmd_azimuth_rad: float = field(default=float("nan"), metadata={
-        "unit": "rad", "doc": "the azimuth last commanded before the report (NaN: none yet)"})
+        "unit": "rad", "doc": "the azimuth of the last command put on the wire before the report (NaN: none yet)"})
 
 
 TOPIC_CYCLE = "/riskpilot/cycle"

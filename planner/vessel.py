@@ -54,7 +54,8 @@ THRUSTER_FIELDS = (
     Field("max_thrust_n", "N", "largest thrust magnitude the thruster can produce; it must cover the steady thrust "
           "of every trim the planner uses (refused otherwise; the built-in's turns a and c need 1.55 N)", lo=0.01, hi=1e6),
     Field("thrust_time_constant_s", "s", "first-order lag of the thrust magnitude", lo=0.0, hi=10.0),
-    Field("azimuth_rate_deg_s", "deg/s", "azimuth slew-rate limit", lo=1.0, hi=3600.0),
+    Field("azimuth_rate_deg_s", "deg/s", "azimuth slew-rate limit (the allocator slews the command at it; the "
+          "azimuth_stuck failsafe expects the reported azimuth to follow at it)", lo=1.0, hi=3600.0),
     Field("azimuth_limit_deg", "deg", "azimuth range is +/- this angle from straight aft-pushing (180: unlimited); "
           "with reverse_thrust it must reach the steady-force direction of every trim the planner uses (refused "
           "otherwise; the built-in's a/c need 32 deg, d/f 78 deg, g/i 128 deg or 52 deg reversed, h 180 deg or "

@@ -63,12 +63,12 @@ def test_every_new_status_is_recorded_once_with_its_own_time_and_the_command_bef
     assert not [s for s in status if 5.0e9 <= s["t_ns"] < 5.3e9]        # nothing new while cut (cut before 5.0 s)
     assert len(status) == len(cycles) - len(cut_cycles)      # one report per cycle otherwise
     # lockstep stamps a report when the loop reads it: its own time is the cycle's; the command before it is the
-    # previous cycle's
-    by_t = {c["t_ns"]: c for c in cycles}
+    # last one put on the wire (the previous cycle's, but for the first report after the cut: the last before it)
+    on_wire = [(c["t_ns"], c["cmd_azimuth_rad"]) for c in cycles if c["cmd_sent"]]
+    assert len(on_wire) == len(cycles) - len(cut_cycles)
     for s in status[1:]:
         assert s["status_t_ns"] == s["t_ns"]
-        prev = by_t[s["t_ns"] - PERIOD_NS]
-        assert s["cmd_azimuth_rad"] == prev["cmd_azimuth_rad"]
+        assert s["cmd_azimuth_rad"] == [a for t, a in on_wire if t < s["t_ns"]][-1]
     assert status[0]["cmd_azimuth_rad"] is None              # no command before the first report (NaN -> null)
     faults = [s for s in status if s["fault"] != "OK"]
     assert faults and {(s["fault"], s["fault_code"]) for s in faults} == {("OVERTEMP", 1)}

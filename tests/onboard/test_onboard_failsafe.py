@@ -13,6 +13,7 @@ from autopilot.failsafe import (
     CAUSES,
     FAILSAFE_FIELDS,
     Action,
+    AzimuthFollow,
     FailsafeConfig,
     FailsafeMonitor,
     FailsafePolicy,
@@ -237,3 +238,62 @@ def test_decide_names_a_detailed_cause_in_the_fallback_chain_too() -> None:
     action, reasons = decide(p, {"thruster_fault", "gcs_lost"}, {"thruster_fault": "UNDERVOLTAGE (code 7)"})
     assert action == Action.ZERO_THRUST
     assert reasons == ("thruster_fault UNDERVOLTAGE (code 7) -> zero_thrust", "gcs_lost -> hold")
+
+
+def _deg(a: float) -> float:
+    return math.radians(a)
+
+
+def test_azimuth_follow_gives_a_command_jump_the_time_the_slew_needs() -> None:
+    """180 deg/s, tolerance 15 deg, reports every 50 ms: a jump of the command from 0 to 90 deg moves the expected
+    azimuth 9 deg per report; a thruster at the limit is never off, one stuck at 0 is off once 15 deg is passed
+    (the second report, 18 deg)."""
+    fol = AzimuthFollow(15.0, 180.0, 180.0)
+    assert fol.update(0, 0.0, math.nan) is False          # seeded from the first report
+    assert fol.update(0, 0.0, 0.0) is None                # the same report again: no news
+    healthy, stuck = [], []
+    other = AzimuthFollow(15.0, 180.0, 180.0)
+    other.update(0, 0.0, math.nan)
+    for k in range(1, 12):
+        t = k * 50 * MS
+        healthy.append(fol.update(t, min(_deg(9.0 * k), _deg(90.0)), _deg(90.0)))
+        stuck.append(other.update(t, 0.0, _deg(90.0)))
+    assert healthy == [False] * 11 and fol.expected_rad == pytest.approx(_deg(90.0))
+    assert stuck == [False, True] + [True] * 9 and other.error_rad == pytest.approx(_deg(90.0))
+
+
+def test_azimuth_follow_turns_the_short_way_round_or_within_the_range() -> None:
+    full = AzimuthFollow(15.0, 180.0, 180.0)
+    full.update(0, _deg(170.0), math.nan)
+    assert full.update(50 * MS, _deg(179.0), _deg(-170.0)) is False     # through 180 deg: 9 deg on
+    assert full.expected_rad == pytest.approx(_deg(179.0))
+    limited = AzimuthFollow(15.0, 180.0, 150.0)                          # +-150 deg: no way through 180 deg
+    limited.update(0, _deg(140.0), math.nan)
+    assert limited.update(50 * MS, _deg(149.0), _deg(-140.0)) is True   # it must go back through 0: 131 deg
+    assert limited.expected_rad == pytest.approx(_deg(131.0))
+    never = AzimuthFollow(180.0, 180.0, 180.0)                           # tolerance 180 deg: never
+    never.update(0, 0.0, math.nan)
+    assert never.update(10 * S, _deg(-179.9), _deg(0.0)) is False
+    assert never.update(11 * S, math.nan, 0.0) is False                  # a report without an azimuth: not judged
+
+
+def test_azimuth_stuck_config_defaults_rule_and_errors() -> None:
+    p = default_policy(None)
+    assert p.rule("azimuth_stuck") == Rule("azimuth_stuck", S, Action.ZERO_THRUST, S)
+    assert p.rule("azimuth_stuck").action == p.rule("thruster_fault").action
+    cfg = failsafe_config_from_dict({"azimuth_stuck_tolerance_deg": 25, "azimuth_stuck_s": 0.4,
+                                     "azimuth_stuck_action": "disarm"}, "boat.toml")
+    assert (cfg.azimuth_stuck_tolerance_deg, cfg.azimuth_stuck_s) == (25.0, 0.4)
+    assert cfg.policy().rule("azimuth_stuck") == Rule("azimuth_stuck", 400 * MS, Action.DISARM, S)
+    # hold and slow need a thruster that steers: a stuck azimuth falls back to zero_thrust
+    assert decide(p, {"azimuth_stuck", "gcs_lost"})[0] == Action.ZERO_THRUST
+    for section, match in (
+            ({"azimuth_stuck_tolerance_deg": 0.5}, r"^boat.toml: 'failsafe.azimuth_stuck_tolerance_deg' = 0.5 is out "
+                                                   r"of range"),
+            ({"azimuth_stuck_tolerance_deg": 200.0}, r"'failsafe.azimuth_stuck_tolerance_deg' = 200 is out of range"),
+            ({"azimuth_stuck_s": 0.0}, r"'failsafe.azimuth_stuck_s' = 0 is out of range"),
+            ({"azimuth_stuck_s": "1 s"}, r"'failsafe.azimuth_stuck_s' must be a number"),
+            ({"azimuth_stuck_action": "stop"}, r"'failsafe.azimuth_stuck_action'")):
+        with pytest.raises(ConfigError, match=match) as exc:
+            failsafe_config_from_dict(section, "boat.toml")
+        assert "\n" not in str(exc.value) and str(exc.value).count(". ") == 0, str(exc.value)
