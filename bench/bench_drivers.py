@@ -41,14 +41,14 @@ def rate(fn: Callable[[], object], seconds: float) -> float:
 def can_cases(seconds: float) -> list[tuple[str, float, float, int]]:
     codec = ThrusterCodec()
     cmd = codec.encode_command(3.21, -0.5, True, 7)
-    st = codec.encode_status(3.2, 1200, -0.5, 31, 0, True)  # type: ignore[arg-type]
+    st = codec.encode_status(3.2, 1200, -0.5, 31, 0, True, 1)  # type: ignore[arg-type]
     counter = iter(range(10**12))
     return [
         ("CAN THRUSTER_CMD (cantools + counter + checksum)",
          rate(lambda: codec.encode_command(3.21, -0.5, True, next(counter)), seconds),
          rate(lambda: codec.decode_command(cmd), seconds), 8),
-        ("CAN THRUSTER_STATUS (cantools)",
-         rate(lambda: codec.encode_status(3.2, 1200, -0.5, 31, 0, True), seconds),  # type: ignore[arg-type]
+        ("CAN THRUSTER_STATUS (cantools + counter + checksum)",
+         rate(lambda: codec.encode_status(3.2, 1200, -0.5, 31, 0, True, 1), seconds),  # type: ignore[arg-type]
          rate(lambda: codec.decode_status(st, 0), seconds), 8),
     ]
 

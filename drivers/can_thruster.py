@@ -1,8 +1,9 @@
 """The azimuthing thruster over CAN: DBC codec (cantools), the autopilot's ThrusterLink and the device side.
 
 Frames are defined in drivers/thruster.dbc: THRUSTER_CMD (0x100) from the autopilot every control
-cycle, with a 4-bit rolling counter and an 8-bit checksum; THRUSTER_STATUS (0x101) from the
-thruster. Receiving runs on one thread per endpoint (named "can-rx:link" / "can-rx:device", started
+cycle, and THRUSTER_STATUS (0x101) from the thruster, each with a 4-bit rolling counter and an 8-bit
+checksum: a receiver rejects a bad checksum and a repeated counter (a frozen sender), so a stuck status
+frame ages like a silent thruster. Receiving runs on one thread per endpoint (named "can-rx:link" / "can-rx:device", started
 in the constructor, stopped by close()); every bad frame, bus error and listener exception is counted
 and the thread keeps going. An endpoint opened from a config reopens a dead bus (a python-can-remote
 server restarted, a USB adapter re-plugged) on that same thread, with a bounded back-off.
@@ -57,7 +58,7 @@ def load_database() -> Any:
 
 
 def checksum(frame_id: int, data7: bytes) -> int:
-    """0xFF - ((sum(bytes 0..6) + id_lo + id_hi) mod 256): the THRUSTER_CMD checksum."""
+    """0xFF - ((sum(bytes 0..6) + id_lo + id_hi) mod 256): the checksum in byte 7 of both frames."""
     return 0xFF - ((sum(data7[:7]) + (frame_id & 0xFF) + ((frame_id >> 8) & 0xFF)) & 0xFF)
 
 
@@ -74,6 +75,8 @@ class ThrusterCodec:
         self.thrust_step_n: float = sig.scale
         self.wire_max_thrust_n: float = float(sig.maximum)
         self.azimuth_step_rad: float = self.cmd.get_signal_by_name("AzimuthRad").scale
+        self.wire_max_status_thrust_n: float = float(self.status.get_signal_by_name("ThrustN").maximum)
+        self.wire_max_rpm: float = float(self.status.get_signal_by_name("Rpm").maximum)
 
     def quantize(self, thrust_n: float, azimuth_rad: float) -> tuple[float, float]:
         """The values as the wire carries them (what the receiver will decode)."""
@@ -112,33 +115,45 @@ class ThrusterCodec:
         temperature_c: float,
         fault: ThrusterFault,
         enabled: bool,
+        counter: int,
     ) -> bytes:
+        """One THRUSTER_STATUS; values outside the wire range are clipped to it (never raised)."""
+
         def clip(x: float, name: str) -> float:
             s = self.status.get_signal_by_name(name)
             return min(max(x, float(s.minimum)), float(s.maximum))
 
-        return bytes(
+        body = bytearray(
             self.status.encode(
                 {
                     "ThrustN": clip(thrust_n, "ThrustN"),
-                    "Rpm": int(round(clip(rpm, "Rpm"))),
+                    "Rpm": clip(rpm, "Rpm"),
                     "AzimuthRad": clip(azimuth_rad, "AzimuthRad"),
                     "TemperatureC": int(round(clip(temperature_c, "TemperatureC"))),
                     "Fault": int(fault),
                     "Enabled": int(enabled),
+                    "Counter": counter & 0xF,
+                    "Checksum": 0,
                 }
             )
         )
+        body[7] = checksum(self.status_id, bytes(body))
+        return bytes(body)
 
-    def decode_status(self, data: bytes | bytearray, t_ns: int) -> ThrusterStatus:
+    def decode_status(self, data: bytes | bytearray, t_ns: int) -> tuple[ThrusterStatus, int]:
+        """(status stamped t_ns, counter); raises FrameError on length, checksum, range or fault code."""
         if len(data) != 8:
             raise FrameError("length")
+        if data[7] != checksum(self.status_id, bytes(data)):
+            raise FrameError("checksum")
+        v = self.status.decode(bytes(data), decode_choices=False)
+        if not (-math.pi - 1e-3 <= v["AzimuthRad"] <= math.pi + 1e-3):
+            raise FrameError("range")
         try:
-            v = self.status.decode(bytes(data), decode_choices=False)
             fault = ThrusterFault(int(v["Fault"]))
         except ValueError:
             raise FrameError("fault_code") from None
-        return ThrusterStatus(
+        st = ThrusterStatus(
             t_ns=t_ns,
             thrust_n=float(v["ThrustN"]),
             rpm=float(v["Rpm"]),
@@ -147,6 +162,7 @@ class ThrusterCodec:
             fault=fault,
             enabled=bool(v["Enabled"]),
         )
+        return st, int(v["Counter"])
 
 
 def open_bus(cfg: CanConfig, **extra: Any) -> can.BusABC:
@@ -343,13 +359,21 @@ class _CanEndpoint:
 
 
 class CanThrusterLink(_CanEndpoint):
-    """The autopilot's ThrusterLink over CAN: sends THRUSTER_CMD, keeps the latest THRUSTER_STATUS."""
+    """The autopilot's ThrusterLink over CAN: sends THRUSTER_CMD, keeps the latest valid THRUSTER_STATUS.
+
+    As the device does for commands, a status with a bad checksum is rejected ("checksum") and one whose
+    counter repeats the previous one is rejected as stale ("counter_stale": a frozen controller repeating its
+    last frame); neither replaces `status()` nor counts as a receipt, so the status ages and the loop's
+    thruster_lost failsafe acts. A jump is accepted and counted (`counter_gaps`: lost frames).
+    """
 
     def __init__(self, bus: can.BusABC, clock: Clock, limits: ThrusterLimits, own_bus: bool = True,
                  reopen: Callable[[], can.BusABC] | None = None) -> None:
         self.limits = limits
         self._counter = 0
         self._status: ThrusterStatus | None = None
+        self._last_status_counter: int | None = None
+        self.counter_gaps = 0
         super().__init__(bus, clock, own_bus, reopen, name="link")
 
     @classmethod
@@ -375,19 +399,30 @@ class CanThrusterLink(_CanEndpoint):
     def status(self) -> ThrusterStatus | None:
         return self._status
 
+    def _on_reopen(self) -> None:
+        self._last_status_counter = None  # the thruster's counter may have moved on while the bus was down
+
     def _on_frame(self, msg: can.Message) -> None:
         if msg.is_remote_frame or msg.is_extended_id or msg.arbitration_id != self.codec.status_id:
             self.counters.reject("foreign")
             return
         t_ns = self.clock.now_ns()
         try:
-            st = self.codec.decode_status(msg.data, t_ns)
+            st, counter = self.codec.decode_status(msg.data, t_ns)
         except FrameError as exc:
             self.counters.reject(exc.reason)
             return
         except Exception:  # cantools decode errors on garbage
             self.counters.reject("decode")
             return
+        if self._last_status_counter is not None:
+            step = (counter - self._last_status_counter) & 0xF
+            if step == 0:
+                self.counters.reject("counter_stale")
+                return
+            if step != 1:
+                self.counter_gaps += 1
+        self._last_status_counter = counter
         self._status = st
         self.counters.on_rx(t_ns)
 
@@ -405,6 +440,8 @@ class CanThrusterDevice(_CanEndpoint, WatchdogDevice):
         self.watchdog = CommandWatchdog(command_timeout_ns)
         self._last_counter: int | None = None
         self.counter_gaps = 0
+        self._status_counter = 0
+        self._status_lock = threading.Lock()
         super().__init__(bus, clock, own_bus, reopen, name="device")
 
     @property
@@ -456,10 +493,14 @@ class CanThrusterDevice(_CanEndpoint, WatchdogDevice):
         fault: ThrusterFault | None = None,
         enabled: bool | None = None,
     ) -> bool:
-        """Send one THRUSTER_STATUS; fault defaults to CMD_TIMEOUT while timed out, else OK."""
+        """Send one THRUSTER_STATUS (the rolling counter advances when it was sent); fault defaults to
+        CMD_TIMEOUT while timed out, else OK."""
         now = self.clock.now_ns()
         fault, enabled = self.watchdog.status_defaults(now, fault, enabled)
-        return self._send(
-            self.codec.status_id,
-            self.codec.encode_status(thrust_n, rpm, azimuth_rad, temperature_c, fault, enabled),
-        )
+        with self._status_lock:
+            data = self.codec.encode_status(thrust_n, rpm, azimuth_rad, temperature_c, fault, enabled,
+                                            self._status_counter)
+            sent = self._send(self.codec.status_id, data)
+            if sent:
+                self._status_counter = (self._status_counter + 1) & 0xF
+        return sent

@@ -105,6 +105,42 @@ def test_a_virtual_bus_shut_under_the_link_is_reopened_with_a_bounded_back_off()
     assert _rx_threads() == []
 
 
+def test_after_a_reopen_the_status_counter_is_forgotten() -> None:
+    """The thruster's counter moved on while the bus was down: the first status after the reopen is taken whatever
+    its counter (here the very one seen last before the outage), the next repeat is stale again."""
+    from autopilot.messages import ThrusterFault
+    from drivers.can_thruster import ThrusterCodec
+
+    ch = f"r-{uuid.uuid4().hex[:8]}"
+    codec = ThrusterCodec()
+    link = CanThrusterLink(can.Bus(interface="virtual", channel=ch), MonotonicClock(), LIMITS, reopen=Opener(ch))
+    raw = can.Bus(interface="virtual", channel=ch)
+
+    def status(thrust_n: float, counter: int) -> can.Message:
+        return can.Message(arbitration_id=0x101, is_extended_id=False,
+                           data=codec.encode_status(thrust_n, 0.0, 0.0, 20.0, ThrusterFault.OK, True, counter))
+
+    try:
+        raw.send(status(1.0, 7))
+        raw.send(status(2.0, 7))
+        assert wait_until(lambda: link.stats().rejected.get("counter_stale") == 1)
+        assert link.stats().rx == 1 and link.status().thrust_n == 1.0
+        old = link.bus
+        assert old is not None
+        old.shutdown()
+        assert wait_until(lambda: link.counters.reconnects == 1 and link.bus_up, 5.0)
+        raw.send(status(3.0, 7))
+        assert wait_until(lambda: link.stats().rx == 2)
+        assert link.status().thrust_n == 3.0
+        raw.send(status(4.0, 7))
+        assert wait_until(lambda: link.stats().rejected.get("counter_stale") == 2)
+        assert link.stats().rx == 2 and link.status().thrust_n == 3.0
+    finally:
+        raw.shutdown()
+        link.close()
+    assert _rx_threads() == []
+
+
 def test_close_during_the_reopen_back_off_returns_at_once_and_leaves_no_thread() -> None:
     ch = f"r-{uuid.uuid4().hex[:8]}"
     opener = Opener(ch, fail=10**6)  # never comes back

@@ -67,18 +67,22 @@ def _send_bad(peer: Any) -> dict[str, int]:
 
 def _send_bad_can(port: int) -> dict[str, int]:
     """Frames from another node on the rig's CAN bus; the rejections the service's thruster link must count."""
-    from drivers.can_thruster import ThrusterCodec
+    from drivers.can_thruster import ThrusterCodec, checksum
 
     codec = ThrusterCodec()
-    good = {"ThrustN": 1.0, "Rpm": 100, "AzimuthRad": 0.1, "TemperatureC": 30, "Fault": 0, "Enabled": 1}
-    bad_fault = bytes(codec.status.encode(dict(good, Fault=12), strict=False))       # no such ThrusterFault
+    good = {"ThrustN": 1.0, "Rpm": 100, "AzimuthRad": 0.1, "TemperatureC": 30, "Fault": 0, "Enabled": 1,
+            "Counter": 0, "Checksum": 0}
+    bad_fault = bytearray(codec.status.encode(dict(good, Fault=12), strict=False))   # no such ThrusterFault
+    bad_fault[7] = checksum(codec.status_id, bytes(bad_fault))                         # (sealed: only the fault is bad)
+    unsealed_ok = bytes(codec.status.encode(good))                                     # Fault=0, Enabled=1, checksum 0
     with can.Bus(interface="remote", channel=f"ws://127.0.0.1:{port}/") as bus:
         bus.send(can.Message(arbitration_id=codec.status_id, data=b"\x01\x02\x03", is_extended_id=False))
-        bus.send(can.Message(arbitration_id=codec.status_id, data=bad_fault, is_extended_id=False))
+        bus.send(can.Message(arbitration_id=codec.status_id, data=bytes(bad_fault), is_extended_id=False))
+        bus.send(can.Message(arbitration_id=codec.status_id, data=unsealed_ok, is_extended_id=False))
         bus.send(can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False))
         bus.send(can.Message(arbitration_id=codec.status_id, data=bytes(8), is_extended_id=True))
         time.sleep(0.3)
-    return {"length": 1, "fault_code": 1, "foreign": 2}
+    return {"length": 1, "fault_code": 1, "checksum": 1, "foreign": 2}
 
 
 def _upload_nan_item(peer: Any) -> int | None:
