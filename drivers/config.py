@@ -7,6 +7,7 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
+from urllib.parse import urlsplit
 
 from planner.errors import ConfigError
 from planner.schema import Field, parse_table
@@ -193,6 +194,27 @@ def check_url(url: str, where: str) -> None:
         raise ConfigError(f"{where} = {url!r}: port must be 1..65535")
 
 
+_IFNAME = re.compile(r"^[A-Za-z0-9_.-]{1,15}$")  # a Linux network interface name (IFNAMSIZ - 1 bytes)
+
+
+def check_can_channel(can: CanConfig, where: str) -> None:
+    """Raise ConfigError for a channel that cannot name a bus of that interface: for 'remote' a ws://HOST:PORT/
+    URL (port 1..65535), for 'socketcan' an interface name (at most 15 letters, digits, '_', '.', '-')."""
+    ch = can.channel
+    if can.interface == "remote":
+        try:
+            u = urlsplit(ch)
+            port = u.port
+        except ValueError:
+            u, port = None, None
+        if u is None or u.scheme not in ("ws", "wss") or not u.hostname or port is None or not 1 <= port <= 65535:
+            raise ConfigError(f"{where} = {ch!r} is not ws://HOST:PORT/ (port 1..65535), "
+                              "which can.interface = 'remote' needs")
+    elif can.interface == "socketcan" and not _IFNAME.match(ch):
+        raise ConfigError(f"{where} = {ch!r} is not a network interface name (at most 15 letters, digits, "
+                          "'_', '.', '-', e.g. 'can0'), which can.interface = 'socketcan' needs")
+
+
 def drivers_config_from_dict(data: Mapping[str, Any], source: str) -> DriversConfig:
     """Validate the driver sections of a parsed vessel config (each may be omitted: defaults)."""
     parts = {name: parse_table(data.get(name, {}), spec, source, name) for name, spec in SECTIONS.items()}
@@ -202,8 +224,7 @@ def drivers_config_from_dict(data: Mapping[str, Any], source: str) -> DriversCon
     check_url(mav.thruster_url, f"{source}: 'mavlink.thruster_url'")
     if mav.nav_url:
         check_url(mav.nav_url, f"{source}: 'mavlink.nav_url'")
-    if can.interface == "remote" and not can.channel.startswith(("ws://", "wss://")):
-        raise ConfigError(f"{source}: 'can.channel' must be ws://HOST:PORT/ when can.interface = 'remote'")
+    check_can_channel(can, f"{source}: 'can.channel'")
     if not math.isfinite(mav.heartbeat_hz):
         raise ConfigError(f"{source}: 'mavlink.heartbeat_hz' must be finite")
     return DriversConfig(DriversSelection(**parts["drivers"]), mav, can)

@@ -39,6 +39,15 @@ def test_values_are_read_and_typed() -> None:
     ({"can": {"interface": "vcan"}}, "can.interface"),
     ({"can": {"bitrat": 1}}, "unknown key 'can.bitrat'"),
     ({"can": {"interface": "remote", "channel": "hil"}}, "ws://"),
+    ({"can": {"interface": "remote", "channel": "ws://127.0.0.1/"}}, "is not ws://HOST:PORT/"),        # no port
+    ({"can": {"interface": "remote", "channel": "ws://127.0.0.1:99999/"}}, "port 1..65535"),
+    ({"can": {"interface": "remote", "channel": "ws://127.0.0.1:54x01/"}}, "is not ws://HOST:PORT/"),
+    ({"can": {"interface": "remote", "channel": "http://127.0.0.1:54701/"}}, "is not ws://HOST:PORT/"),
+    ({"can": {"interface": "remote", "channel": "ws://:54701/"}}, "is not ws://HOST:PORT/"),         # no host
+    ({"can": {"interface": "socketcan", "channel": "can0 "}}, "not a network interface name"),
+    ({"can": {"interface": "socketcan", "channel": "can_adapter_on_usb0"}}, "not a network interface name"),
+    ({"can": {"interface": "socketcan", "channel": "/dev/can0"}}, "not a network interface name"),
+    ({"can": {"interface": "socketcan", "channel": ""}}, "not a network interface name"),
     ({"mavlink": {"gcs_url": "tcp:1.2.3.4:5760"}}, "mavlink.gcs_url"),
     ({"mavlink": {"gcs_url": "udpin:0.0.0.0:99999"}}, "port must be"),
     ({"mavlink": {"system_id": 0}}, "mavlink.system_id"),
@@ -63,3 +72,12 @@ def test_docs_describe_every_field_with_its_default() -> None:
             assert row is not None, f"{name}.{f.key} missing from docs/drivers.md"
             shown = f'"{f.default}"' if isinstance(f.default, str) else str(f.default)
             assert shown in row, f"{name}.{f.key}: docs do not show the default {shown}"
+
+
+@pytest.mark.parametrize("interface, channel", [
+    ("remote", "ws://127.0.0.1:54701/"), ("remote", "wss://boat.local:443/"), ("remote", "ws://[::1]:54701/"),
+    ("socketcan", "can0"), ("socketcan", "vcan-hil.1"), ("virtual", "any name at all"), ("slcan", "/dev/ttyACM0"),
+])
+def test_good_can_channels_are_taken(interface: str, channel: str) -> None:
+    cfg = drivers_config_from_dict({"can": {"interface": interface, "channel": channel}}, "boat.toml")
+    assert (cfg.can.interface, cfg.can.channel) == (interface, channel)
