@@ -6,7 +6,9 @@ checksum: a receiver rejects a bad checksum and a repeated counter (a frozen sen
 frame ages like a silent thruster. Receiving runs on one thread per endpoint (named "can-rx:link" / "can-rx:device", started
 in the constructor, stopped by close()); every bad frame, bus error and listener exception is counted
 and the thread keeps going. An endpoint opened from a config reopens a dead bus (a python-can-remote
-server restarted, a USB adapter re-plugged) on that same thread, with a bounded back-off.
+server restarted, a USB adapter re-plugged) on that same thread, with a bounded back-off; opened from a
+config while its bus cannot be reached (`BusUnreachableError`: the server not up yet), it starts down and
+opens the bus the same way. A config that cannot work (`BusOpenError`) is raised at once.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import cantools
 from autopilot.clock import Clock
 from autopilot.messages import LinkStats, ThrusterCommand, ThrusterFault, ThrusterLimits, ThrusterStatus
 from drivers.config import CanConfig
-from drivers.errors import BusOpenError, LinkClosedError
+from drivers.errors import BusOpenError, BusUnreachableError, LinkClosedError
 from drivers.limits import clamp_setpoint
 from drivers.stats import LinkCounters
 from drivers.watchdog import CommandWatchdog, WatchdogDevice
@@ -165,18 +167,52 @@ class ThrusterCodec:
         return st, int(v["Counter"])
 
 
+# errors opening a bus that say it is not there *now* (retried); anything else says the config cannot work
+_UNREACHABLE_ERRNOS = frozenset({errno.ECONNREFUSED, errno.ECONNRESET, errno.ECONNABORTED, errno.ETIMEDOUT,
+                                 errno.EHOSTUNREACH, errno.ENETUNREACH, errno.ENETDOWN, errno.ENODEV, errno.ENXIO,
+                                 errno.ENOENT, errno.EBUSY, errno.EAGAIN})
+
+
+def bus_unreachable(exc: BaseException) -> bool:
+    """An error opening a bus that means "not reachable now" rather than "configured wrong": a refused, reset or
+    timed-out connection (python-can-remote's server not up yet), a host name that does not resolve yet, an adapter
+    or serial device that is not there (ENODEV, ENXIO, ENOENT), also when python-can wraps it (its cause)."""
+    seen: BaseException | None = exc
+    for _ in range(4):
+        if seen is None:
+            break
+        if type(seen).__name__ == "WebsocketClosed" or isinstance(seen, (ConnectionError, TimeoutError,
+                                                                         socket.gaierror)):
+            return True
+        code = seen.error_code if isinstance(seen, can.CanError) else getattr(seen, "errno", None)
+        if code in _UNREACHABLE_ERRNOS:
+            return True
+        seen = seen.__cause__ or seen.__context__
+    return False
+
+
 def open_bus(cfg: CanConfig, **extra: Any) -> can.BusABC:
-    """The python-can bus named in the config; any failure is one BusOpenError naming it."""
+    """The python-can bus named in the config; any failure is one error naming it: BusUnreachableError when
+    the bus is not reachable now (`bus_unreachable`), else BusOpenError (the config cannot work)."""
     kwargs: dict[str, Any] = dict(extra)
     if cfg.bitrate and cfg.interface not in ("virtual", "remote"):
         kwargs["bitrate"] = cfg.bitrate
     try:
         return can.Bus(interface=cfg.interface, channel=cfg.channel, **kwargs)
-    except (OSError, can.CanError, ImportError, ValueError, NotImplementedError, TypeError) as exc:
-        raise BusOpenError(
-            f"cannot open CAN bus interface={cfg.interface!r} channel={cfg.channel!r}: "
-            f"{type(exc).__name__}: {exc}"
-        ) from exc
+    except Exception as exc:  # OSError, CanError, ImportError, ValueError, ... (kvaser without canlib: NameError)
+        what = f"CAN bus interface={cfg.interface!r} channel={cfg.channel!r}: {type(exc).__name__}: {exc}"
+        if bus_unreachable(exc):
+            raise BusUnreachableError(f"cannot reach {what}") from exc
+        raise BusOpenError(f"cannot open {what}") from exc
+
+
+def open_or_down(cfg: CanConfig) -> tuple[can.BusABC | None, str | None]:
+    """(the bus, None), or (None, why) when it cannot be reached now; raises BusOpenError when the config cannot
+    work.  What the endpoints' `open(cfg)` start from."""
+    try:
+        return open_bus(cfg), None
+    except BusUnreachableError as exc:
+        return None, str(exc)
 
 
 class _Listener(can.Listener):
@@ -243,10 +279,18 @@ class _CanEndpoint:
     endpoint can reopen it (`reopen`: given by `open(cfg)`), shuts the dead bus down and reopens it on
     the same thread, REOPEN_FIRST_S after the failure, then doubling up to REOPEN_MAX_S between tries.
     While it is down a send fails (`sent=False`, counted in bus_errors) without raising.
+
+    `bus` may be None (with `reopen`): the endpoint starts down, as after a failure, and opens the bus
+    on its thread (`open(cfg)` does this when the bus cannot be reached at start).  `down_reason` says
+    why it is down, in one line (None while up); `notice`, if set, is called on the receive thread with
+    a one-line text when the bus goes down and when it is up again.
     """
 
-    def __init__(self, bus: can.BusABC, clock: Clock, own_bus: bool,
-                 reopen: Callable[[], can.BusABC] | None = None, name: str = "can") -> None:
+    def __init__(self, bus: can.BusABC | None, clock: Clock, own_bus: bool,
+                 reopen: Callable[[], can.BusABC] | None = None, name: str = "can",
+                 down_reason: str | None = None) -> None:
+        if bus is None and (reopen is None or not own_bus):
+            raise ValueError("an endpoint without a bus needs reopen= to open one")
         self.bus: can.BusABC | None = bus
         self.clock = clock
         self.codec = ThrusterCodec()
@@ -258,7 +302,10 @@ class _CanEndpoint:
         self._dead = threading.Event()        # set by either thread; the receive thread reopens
         self._rx_errors_in_row = 0
         self._tx_errors_in_row = 0
-        self.down_since_ns: int | None = None  # when the bus was found dead (None: up)
+        self.name = name
+        self.down_since_ns: int | None = None if bus is not None else clock.now_ns()  # found dead (None: up)
+        self._down_reason: str | None = None if bus is not None else (down_reason or "CAN bus not opened yet")
+        self.notice: Callable[[str], None] | None = None
         self.listener = _Listener(self._on_frame, self.counters, self._stop)
         self.closed = False
         self._thread = threading.Thread(target=self._run, name=f"can-rx:{name}", daemon=True)
@@ -290,14 +337,20 @@ class _CanEndpoint:
         if self.down_since_ns is None:
             self.down_since_ns = self.clock.now_ns()
         if old is not None:
+            exc = self.listener.last_exception
+            self._down_reason = "CAN bus lost" + (f": {type(exc).__name__}: {exc}" if exc is not None else "")
+            self._say(f"{self._down_reason}; reopening it every {REOPEN_MAX_S:g} s at most")
             _shutdown_quietly(old, self.counters, dead=True)
         assert self._reopen is not None
         wait_s = REOPEN_FIRST_S
+        tries = 0
         while not self._stop.wait(wait_s):
+            tries += 1
             try:
                 new = self._reopen()
-            except Exception:  # BusOpenError, or anything else an adapter's constructor raises
+            except Exception as exc:  # BusOpenError, or anything else an adapter's constructor raises
                 self.counters.on_reconnect_attempt(False)
+                self._down_reason = str(exc) if isinstance(exc, BusOpenError) else f"{type(exc).__name__}: {exc}"
                 wait_s = min(2 * wait_s, REOPEN_MAX_S)
                 continue
             self.counters.on_reconnect_attempt(True)
@@ -308,9 +361,20 @@ class _CanEndpoint:
                 self.bus = new
                 self._rx_errors_in_row = self._tx_errors_in_row = 0
                 self._dead.clear()
+                down_ns = self.clock.now_ns() - (self.down_since_ns or 0)
                 self.down_since_ns = None
+                self._down_reason = None
             self._on_reopen()
+            self._say(f"CAN bus up after {tries} tries, {down_ns / 1e9:.1f} s down")
             return
+
+    def _say(self, text: str) -> None:
+        fn = self.notice
+        if fn is not None:
+            try:
+                fn(text)
+            except Exception:  # a notice must not stop the receive thread
+                self.counters.reject("listener_error")
 
     def _on_reopen(self) -> None:
         """Forget per-stream state (rolling counters) after the bus came back."""
@@ -337,6 +401,13 @@ class _CanEndpoint:
             self._tx_errors_in_row = 0
         self.counters.on_tx()
         return True
+
+    @property
+    def down_reason(self) -> str | None:
+        """Why the bus is down, one line naming interface and channel (the last open error), or None while up."""
+        if self.bus_up:
+            return None
+        return self._down_reason or "CAN bus down"
 
     @property
     def bus_up(self) -> bool:
@@ -367,19 +438,23 @@ class CanThrusterLink(_CanEndpoint):
     thruster_lost failsafe acts. A jump is accepted and counted (`counter_gaps`: lost frames).
     """
 
-    def __init__(self, bus: can.BusABC, clock: Clock, limits: ThrusterLimits, own_bus: bool = True,
-                 reopen: Callable[[], can.BusABC] | None = None) -> None:
+    def __init__(self, bus: can.BusABC | None, clock: Clock, limits: ThrusterLimits, own_bus: bool = True,
+                 reopen: Callable[[], can.BusABC] | None = None, down_reason: str | None = None) -> None:
         self.limits = limits
         self._counter = 0
         self._status: ThrusterStatus | None = None
         self._last_status_counter: int | None = None
         self.counter_gaps = 0
-        super().__init__(bus, clock, own_bus, reopen, name="link")
+        super().__init__(bus, clock, own_bus, reopen, name="link", down_reason=down_reason)
 
     @classmethod
     def open(cls, cfg: CanConfig, clock: Clock, limits: ThrusterLimits) -> CanThrusterLink:
-        """The link on the configured bus; it reopens that bus when it dies."""
-        return cls(open_bus(cfg), clock, limits, own_bus=True, reopen=functools.partial(open_bus, cfg))
+        """The link on the configured bus; it reopens that bus when it dies.  A bus that cannot be reached now
+        (BusUnreachableError: the python-can-remote server not up yet, the adapter not plugged in) does not fail:
+        the link starts down (`down_reason`, command() sent=False, no status: the loop's thruster_lost) and opens
+        it on its receive thread with the same back-off.  A config that cannot work raises BusOpenError."""
+        bus, why = open_or_down(cfg)
+        return cls(bus, clock, limits, own_bus=True, reopen=functools.partial(open_bus, cfg), down_reason=why)
 
     def command(self, thrust_n: float, azimuth_rad: float, enable: bool) -> ThrusterCommand:
         if self.closed:
@@ -435,14 +510,14 @@ class CanThrusterDevice(_CanEndpoint, WatchdogDevice):
     disabled, once no valid command arrived for `command_timeout_ns`.
     """
 
-    def __init__(self, bus: can.BusABC, clock: Clock, command_timeout_ns: int, own_bus: bool = True,
-                 reopen: Callable[[], can.BusABC] | None = None) -> None:
+    def __init__(self, bus: can.BusABC | None, clock: Clock, command_timeout_ns: int, own_bus: bool = True,
+                 reopen: Callable[[], can.BusABC] | None = None, down_reason: str | None = None) -> None:
         self.watchdog = CommandWatchdog(command_timeout_ns)
         self._last_counter: int | None = None
         self.counter_gaps = 0
         self._status_counter = 0
         self._status_lock = threading.Lock()
-        super().__init__(bus, clock, own_bus, reopen, name="device")
+        super().__init__(bus, clock, own_bus, reopen, name="device", down_reason=down_reason)
 
     @property
     def timeouts(self) -> int:
@@ -450,8 +525,11 @@ class CanThrusterDevice(_CanEndpoint, WatchdogDevice):
 
     @classmethod
     def open(cls, cfg: CanConfig, clock: Clock) -> CanThrusterDevice:
-        """The device on the configured bus; it reopens that bus when it dies."""
-        return cls(open_bus(cfg), clock, cfg.command_timeout_ns, own_bus=True, reopen=functools.partial(open_bus, cfg))
+        """The device on the configured bus; it reopens that bus when it dies, and starts down (as the link does)
+        when it cannot be reached now."""
+        bus, why = open_or_down(cfg)
+        return cls(bus, clock, cfg.command_timeout_ns, own_bus=True, reopen=functools.partial(open_bus, cfg),
+                   down_reason=why)
 
     def _on_reopen(self) -> None:
         self._last_counter = None  # the link's counter may have moved on while the bus was down

@@ -4,8 +4,13 @@ Everything that runs, and the one place it is started and stopped (`Service.star
 `Service.shutdown`, in this order; shutdown goes in reverse):
 
 1. Driver threads: `mavlink-rx:gcs` and `mavlink-rx:nav` (pymavlink receive + heartbeat), the
-   python-can `Notifier` thread of the CAN thruster link (plus python-can-remote's websocket
-   thread).  Started by `drivers.factory.open_ports` (all or nothing), stopped by `Ports.close()`.
+   CAN thruster link's `can-rx:link` (receive, and reopening a dead or not yet reachable bus; plus
+   python-can-remote's websocket thread).  Started by `drivers.factory.open_ports` (all or nothing),
+   stopped by `Ports.close()`.  A CAN bus that cannot be reached at start (the python-can-remote
+   server not up yet, the adapter not plugged in) is no failure: the link starts down and keeps
+   trying, one stderr line says why, and the loop runs with the thruster_lost failsafe (disarmed,
+   arming refused) until the thruster answers; a second line says when the bus is up.  A config
+   that cannot work (an interface not installed, no SocketCAN) is one line and exit status 2.
 2. `riskpilot-recorder` thread: the MCAP writer (encode, compress, flush + fsync every
    `[logging] flush_s`).  `Recorder.start()` / `Recorder.close()` (drain, summary, fsync).
 3. `riskpilot-planner` process: the planner worker (spawned; its two multiprocessing queue
@@ -21,7 +26,8 @@ Everything that runs, and the one place it is started and stopped (`Service.star
 
 systemd protocol (`autopilot.sdnotify`, no-ops without `$NOTIFY_SOCKET`):
 
-* `READY=1` (with a STATUS line) once every driver is open, the recorder is writing, the planner
+* `READY=1` (with a STATUS line) once every driver is open (a CAN bus not reachable yet counts as
+  open: its link is trying, see 1.), the recorder is writing, the planner
   worker has answered that it is ready (or `PLANNER_READY_S` passed) and the watchdog runs: the
   next thing the main thread does is enter the loop.
 * `WATCHDOG=1` every half of `$WATCHDOG_USEC`, and only while the loop is healthy: the control
@@ -58,6 +64,7 @@ from autopilot.recorder import Recorder
 from autopilot.replan import ProcessReplanner
 from autopilot.sdnotify import Notifier
 from autopilot.watchdog import Watchdog
+from drivers.can_thruster import CanThrusterLink
 from drivers.factory import Ports, open_ports
 from drivers.limits import limits_from_vessel
 from planner.errors import ConfigError
@@ -141,6 +148,7 @@ class Service:
         self.ports = open_ports(cfg.drivers, limits_from_vessel(cfg.vessel.thruster), self.clock, params)
         ports = self.ports
         assert ports.thruster is not None and ports.gcs is not None and ports.state is not None
+        self._watch_thruster_bus(ports.thruster)
         # 2. recorder
         lg = cfg.logging
         rec = Recorder(log_dir, self.clock, chunk_size=lg.chunk_kib * 1024, compression=COMPRESSIONS[lg.compression],
@@ -175,6 +183,21 @@ class Service:
         if self.notifier.enabled:
             self._notify_thread = threading.Thread(target=self._notify_main, name="riskpilot-notify", daemon=True)
             self._notify_thread.start()
+
+    def _watch_thruster_bus(self, thr: object) -> None:
+        """A CAN thruster link says on stderr (the journal) when its bus is down at start, lost, and up again."""
+        if not isinstance(thr, CanThrusterLink):
+            return
+        thr.notice = lambda text: print(f"riskpilot: thruster {text}", file=sys.stderr, flush=True)
+        why = thr.down_reason
+        if why is not None:
+            print(f"riskpilot: thruster link down at start, running disarmed until the thruster answers "
+                  f"(thruster_lost), retrying: {why}", file=sys.stderr, flush=True)
+
+    def thruster_down_reason(self) -> str | None:
+        """Why the CAN thruster link's bus is down (one line), None while it is up or for another link."""
+        thr = self.ports.thruster if self.ports is not None else None
+        return thr.down_reason if isinstance(thr, CanThrusterLink) else None
 
     def run(self) -> int:
         """Start, READY=1, run the loop until a signal or --duration, shut down; 0 on a clean stop."""
@@ -262,8 +285,10 @@ class Service:
         p_hit = ap.manager.last_p_hit
         rec = self.recorder
         logging_state = "off" if rec is None else (rec.health().error or rec.state.value)
+        down = self.thruster_down_reason()
         return (f"{ap.modes.mode.name} {'armed' if ap.modes.armed else 'disarmed'}, plan {code}, "
-                f"P(hit) {p_hit:.3f}, failsafes {fs}, {ap.cycle} cycles, logging {logging_state}")
+                f"P(hit) {p_hit:.3f}, failsafes {fs}, {ap.cycle} cycles, logging {logging_state}"
+                + (f", thruster bus down: {down}" if down else ""))
 
     def _notify_main(self) -> None:
         period = self.notifier.watchdog_period_ns()

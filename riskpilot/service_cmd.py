@@ -1,8 +1,10 @@
 """`riskpilot run --config FILE [--scenario S] [--log-dir DIR] [--duration S]`: the onboard service (systemd unit).
 
 The wiring is riskpilot.service; the config reading riskpilot.service_config.  A bad config file,
-a log directory that cannot be used or a driver that cannot be opened is one line on stderr and
-exit status 2 (riskpilot.cli); SIGTERM / SIGINT stop it cleanly with exit status 0.
+a log directory that cannot be used or a driver that cannot be opened as configured is one line on
+stderr and exit status 2 (riskpilot.cli); a CAN bus that cannot be reached yet is not an error (the
+thruster link keeps trying, the loop stays disarmed meanwhile); SIGTERM / SIGINT stop it cleanly with
+exit status 0.
 """
 
 from __future__ import annotations

@@ -18,9 +18,9 @@ from _drv_helpers import LIMITS, TIMEOUT_NS, EchoThread, free_tcp_port, start_ca
 
 from autopilot.clock import MonotonicClock
 from drivers import can_thruster
-from drivers.can_thruster import CanThrusterDevice, CanThrusterLink, bus_is_dead
+from drivers.can_thruster import CanThrusterDevice, CanThrusterLink, bus_is_dead, bus_unreachable, open_bus
 from drivers.config import CanConfig
-from drivers.errors import BusOpenError
+from drivers.errors import BusOpenError, BusUnreachableError
 
 
 def _rx_threads() -> list[str]:
@@ -219,3 +219,106 @@ def test_remote_server_killed_and_restarted_on_the_same_port() -> None:
             server.kill()
         server.wait()
     assert _rx_threads() == []
+
+
+# ---- a bus that cannot be reached at start (the python-can-remote server not up yet) ----------------------------
+
+
+def test_the_errors_that_mean_a_bus_cannot_be_reached_now() -> None:
+    import errno
+    import socket
+
+    import serial
+
+    assert bus_unreachable(ConnectionRefusedError(errno.ECONNREFUSED, "Connection refused"))
+    assert bus_unreachable(socket.gaierror(-2, "Name or service not known"))  # DNS not up yet
+    assert bus_unreachable(TimeoutError("timed out"))
+    assert bus_unreachable(OSError(errno.ENODEV, "No such device"))  # socketcan: adapter not plugged in (yet)
+    wrapped = can.CanInitializationError("could not open port /dev/ttyACM0")  # slcan wraps pyserial's error
+    wrapped.__cause__ = serial.SerialException(errno.ENOENT, "could not open port /dev/ttyACM0")
+    assert bus_unreachable(wrapped)
+    assert not bus_unreachable(OSError(errno.EAFNOSUPPORT, "Address family not supported by protocol"))  # no SocketCAN
+    assert not bus_unreachable(OSError("pcanbasic library not found."))
+    assert not bus_unreachable(can.CanInterfaceNotImplementedError('Unknown interface type "bogus"'))
+    assert not bus_unreachable(ImportError("No module named 'usb'"))
+    assert not bus_unreachable(ValueError("bad channel"))
+
+
+@pytest.mark.parametrize("cfg, unreachable", [
+    (CanConfig("remote", "ws://127.0.0.1:1/", 0, 0.3), True),       # nothing listens (real connect)
+    (CanConfig("slcan", "/dev/ttyRISKPILOT-NONE", 0, 0.3), True),  # adapter not plugged in (real pyserial open)
+    (CanConfig("bogus", "x", 0, 0.3), False),                      # unknown interface name
+    (CanConfig("vector", "0", 0, 0.3), False),                     # python-can: Vector is Windows-only
+])
+def test_open_bus_tells_cannot_reach_from_cannot_work(cfg: CanConfig, unreachable: bool) -> None:
+    with pytest.raises(BusOpenError) as e:
+        open_bus(cfg)
+    msg = str(e.value)
+    assert isinstance(e.value, BusUnreachableError) is unreachable, msg
+    assert msg.startswith("cannot reach CAN bus" if unreachable else "cannot open CAN bus"), msg
+    assert f"interface={cfg.interface!r} channel={cfg.channel!r}" in msg and "\n" not in msg
+
+
+def test_a_config_that_cannot_work_fails_open_at_once_and_leaves_no_thread() -> None:
+    for cfg in (CanConfig("bogus", "x", 0, 0.3), CanConfig("vector", "0", 0, 0.3)):
+        with pytest.raises(BusOpenError) as e:
+            CanThrusterLink.open(cfg, MonotonicClock(), LIMITS)
+        assert not isinstance(e.value, BusUnreachableError)
+        with pytest.raises(BusOpenError):
+            CanThrusterDevice.open(cfg, MonotonicClock())
+    assert _rx_threads() == []
+
+
+def test_opened_before_the_server_starts_down_and_comes_up_when_it_starts() -> None:
+    """At boot the python-can-remote server is not up yet: link and device open anyway, down; the link's commands are
+    sent=False, no status arrives; both keep trying with the bounded back-off and come up once a real server is
+    started on the port, without anything else being done."""
+    port = free_tcp_port()
+    cfg = CanConfig("remote", f"ws://127.0.0.1:{port}/", 0, TIMEOUT_NS / 1e9)
+    clock = MonotonicClock()
+    link = CanThrusterLink.open(cfg, clock, LIMITS)
+    dev = CanThrusterDevice.open(cfg, clock)
+    notices: list[str] = []
+    link.notice = notices.append
+    server = echo = None
+    try:
+        assert not link.bus_up and not dev.bus_up and link.bus is None
+        why = link.down_reason
+        assert why is not None and why.startswith(f"cannot reach CAN bus interface='remote' channel='ws://127.0.0.1:{port}/'")
+        assert "ConnectionRefusedError" in why and "\n" not in why
+        assert "can-rx:link" in _rx_threads() and "can-rx:device" in _rx_threads()
+        c = link.command(2.0, 0.1, True)
+        assert not c.sent and c.thrust_n == pytest.approx(2.0)
+        assert wait_until(lambda: link.counters.reconnect_attempts >= 3, 5.0)  # 0.1, 0.2, 0.4 s
+        assert link.counters.reconnects == 0 and link.status() is None and link.down_reason is not None
+        assert dev.send_status(0.0, 0.0, 0.0, 20.0) is False
+        s = link.stats()
+        assert (s.tx, s.rx, s.last_rx_ns) == (0, 0, None) and s.bus_errors >= 1
+        echo = EchoThread(dev)
+        server = start_can_remote(port, "boot")
+        assert _drive(link, 2.0, lambda: link.bus_up and dev.bus_up, 6.0), (
+            link.counters.reconnect_attempts, dev.counters.reconnect_attempts)
+        assert _drive(link, 2.0, lambda: (st := link.status()) is not None and st.thrust_n == pytest.approx(2.0), 4.0)
+        assert dev.setpoint().thrust_n == pytest.approx(2.0)
+        assert (link.counters.reconnects, dev.counters.reconnects) == (1, 1)
+        assert link.down_reason is None and link.down_since_ns is None and link.command(2.0, 0.1, True).sent
+        assert len(notices) == 1 and notices[0].startswith("CAN bus up after "), notices
+    finally:
+        if echo is not None:
+            echo.stop()
+        dev.close()
+        link.close()
+        if server is not None:
+            server.kill()
+            server.wait()
+    assert _rx_threads() == []
+
+
+def test_close_while_down_from_the_start_returns_at_once() -> None:
+    port = free_tcp_port()
+    link = CanThrusterLink.open(CanConfig("remote", f"ws://127.0.0.1:{port}/", 0, 0.3), MonotonicClock(), LIMITS)
+    assert wait_until(lambda: link.counters.reconnect_attempts >= 2, 3.0)
+    t0 = time.monotonic()
+    link.close()
+    assert time.monotonic() - t0 < can_thruster.CLOSE_JOIN_S  # the join did not time out: the thread has ended
+    assert _rx_threads() == [] and link.closed

@@ -22,7 +22,7 @@ from drivers.can_thruster import (
     open_bus,
 )
 from drivers.config import CanConfig
-from drivers.errors import BusOpenError
+from drivers.errors import BusOpenError, BusUnreachableError
 from planner.errors import RiskpilotError
 
 
@@ -321,8 +321,9 @@ def test_a_bus_that_cannot_be_opened_is_one_clear_error() -> None:
         open_bus(CanConfig("socketcan", "can0", 500_000, 0.3))
     assert isinstance(e.value, RiskpilotError)
     assert "socketcan" in str(e.value) and "can0" in str(e.value)
-    with pytest.raises(BusOpenError):
-        CanThrusterLink.open(CanConfig("remote", "ws://127.0.0.1:1/", 0, 0.3), SimClock(), LIMITS)
+    with pytest.raises(BusOpenError) as e:  # nothing listens there: not reachable (now), which open_bus says
+        open_bus(CanConfig("remote", "ws://127.0.0.1:1/", 0, 0.3))
+    assert isinstance(e.value, BusUnreachableError) and str(e.value).startswith("cannot reach CAN bus")
 
 
 def test_losing_the_remote_bus_server_is_counted_and_close_still_works() -> None:

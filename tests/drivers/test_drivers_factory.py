@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import socket
+import threading
 
 import pytest
-from _drv_helpers import LIMITS, LoopStandIn, free_udp_port, wait_until
+from _drv_helpers import LIMITS, LoopStandIn, free_tcp_port, free_udp_port, wait_until
 
 from autopilot.clock import MonotonicClock
 from autopilot.ports import GroundStationLink, StateSource, ThrusterLink
+from drivers.can_thruster import CanThrusterLink
 from drivers.config import drivers_config_from_dict
-from drivers.errors import BusOpenError
+from drivers.errors import BusOpenError, BusUnreachableError
 from drivers.factory import open_ports
 
 
@@ -36,13 +38,31 @@ def test_open_ports_opens_what_the_config_names_and_closes_it() -> None:
 
 def test_a_failing_link_closes_the_ones_already_open() -> None:
     nav_port = free_udp_port()
-    cfg = drivers_config_from_dict({"can": {"interface": "socketcan", "channel": "can9"},
+    # python-can's Vector interface is Windows-only: a config that cannot work here (socketcan can9 would only be
+    # "not reachable yet" on a machine with SocketCAN, which is no failure)
+    cfg = drivers_config_from_dict({"can": {"interface": "vector", "channel": "can9"},
                                     "mavlink": {"nav_url": f"udpin:127.0.0.1:{nav_port}"},
                                     "drivers": {"gcs": "none"}}, "t.toml")
-    with pytest.raises(BusOpenError, match="can9"):
+    with pytest.raises(BusOpenError, match="can9") as e:
         open_ports(cfg, LIMITS, MonotonicClock())
+    assert not isinstance(e.value, BusUnreachableError)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", nav_port))  # the nav link's socket was released
+
+
+def test_a_can_bus_not_reachable_yet_is_opened_down_not_failed() -> None:
+    can_port = free_tcp_port()
+    cfg = drivers_config_from_dict({"can": {"interface": "remote", "channel": f"ws://127.0.0.1:{can_port}/"},
+                                    "drivers": {"gcs": "none", "state_source": "none"}}, "t.toml")
+    ports = open_ports(cfg, LIMITS, MonotonicClock())
+    try:
+        thr = ports.thruster
+        assert isinstance(thr, CanThrusterLink) and not thr.bus_up
+        assert thr.down_reason is not None and f"ws://127.0.0.1:{can_port}/" in thr.down_reason
+        assert not thr.command(1.0, 0.0, True).sent and thr.status() is None
+    finally:
+        ports.close()
+    assert not [t for t in threading.enumerate() if t.name.startswith("can-rx:")]
 
 
 def test_signed_gcs_link_and_nav_link_from_the_config(tmp_path) -> None:
