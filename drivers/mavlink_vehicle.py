@@ -216,7 +216,6 @@ class MavlinkVehicleLink:
         ep, mav = self.ep, self.ep.mav
         with self._lock:
             last, self._last = self._last, tel
-            self.mode, self.armed = tel.mode, tel.armed
             self._last_tel_ns = self.clock.now_ns()
         boot_ms = self._boot_ms(tel.t_ns)
         pose = (tel.x_m, tel.y_m, tel.heading_rad, tel.u_mps, tel.v_mps, tel.r_radps)
@@ -242,6 +241,8 @@ class MavlinkVehicleLink:
             ep.send(mav.mission_current_encode(tel.mission_seq, len(self.mission.items)))
         if tel.reached_seq >= 0 and (last is None or last.reached_seq != tel.reached_seq):
             ep.send(mav.mission_item_reached_encode(tel.reached_seq))
+        with self._lock:    # the heartbeat's mode only now: a ground station hears the last item reached before HOLD
+            self.mode, self.armed = tel.mode, tel.armed
         if last is None or (last.home_x_m, last.home_y_m) != (tel.home_x_m, tel.home_y_m):
             self.send_home()
 

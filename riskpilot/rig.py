@@ -246,6 +246,9 @@ class ScriptedGcs:
         say(f"AUTO after {time.monotonic() - t0:.1f} s")
         since = self.peer.mark()
         self._watch(f, x_m, y_m, radius_m, end, since, say)
+        if f.reached:       # the last MISSION_ITEM_REACHED may still be on its way (a loaded machine)
+            n = len(via) + 1
+            self.peer.wait("MISSION_ITEM_REACHED", 2.0, pred=lambda m: m.seq == n - 1, since=since)
         self._collect(f, since)
         f.elapsed_s = time.monotonic() - t0
         say(f"{'goal reached' if f.reached else 'goal NOT reached'} after {f.elapsed_s:.1f} s at "
