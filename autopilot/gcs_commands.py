@@ -10,9 +10,12 @@ The loop flies in AUTO, GUIDED and RTL (ArduPilot Rover's meanings):
 - AUTO flies the uploaded mission item by item, or the last fly-to goal (or the start-up goal);
 - GUIDED flies the last fly-to goal (a fly-to received in RTL switches to GUIDED, as ArduPilot does); a guided-only
   goal (MAVLink's guided-mode go-to MISSION_ITEM current = 2, SET_POSITION_TARGET_*, DO_REPOSITION without its
-  change-mode flag) is taken in GUIDED only, else refused and recorded as a mode refusal, as in Rover; a goal that
-  enters GUIDED (DO_REPOSITION with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) switches to GUIDED first, and is refused
-  with the mode's refusal when it cannot (Rover's handle_command_int_do_reposition);
+  change-mode flag) is taken in GUIDED only, else refused and recorded as a mode refusal, as in Rover; a goal given as
+  an offset from the vessel (GoalCommand.frame: SET_POSITION_TARGET_LOCAL_NED in LOCAL_OFFSET_NED, BODY_NED or
+  BODY_OFFSET_NED) is measured from the pose the loop passes, its estimate of the last control cycle, as Rover's
+  handle_set_position_target_local_ned measures it from its current location and yaw (refused while that is unknown);
+  a goal that enters GUIDED (DO_REPOSITION with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) switches to GUIDED first, and is
+  refused with the mode's refusal when it cannot (Rover's handle_command_int_do_reposition);
 - RTL flies home, the position where the vessel was armed (the start-up world's start until then), and
   switches to HOLD there ("RTL complete: home reached").  The mission stays where it was: its hold timer and
   item changes wait, and the next AUTO or GUIDED (also from the HOLD that RTL ended in) flies on to what RTL
@@ -26,9 +29,11 @@ from collections.abc import Callable
 
 from autopilot.executor import PlanExecutor
 from autopilot.messages import (
+    GUIDED_ONLY,
     ArmCommand,
     GcsCommand,
     GoalCommand,
+    GoalFrame,
     MissionCommand,
     MissionItem,
     MissionSetCurrent,
@@ -43,9 +48,8 @@ from autopilot.replan_manager import ReplanManager
 
 __all__ = ["GUIDED_ONLY", "GcsCommands"]
 
-# why a guided-only goal is refused outside GUIDED, without the mode: the ground station's sentence is "DO_REPOSITION
-# refused: needs GUIDED mode", the log summary's "DO_REPOSITION refused in HOLD: needs GUIDED mode"
-GUIDED_ONLY = "needs GUIDED mode"
+# (GUIDED_ONLY, why a guided-only goal is refused outside GUIDED, lives in autopilot.messages beside GoalCommand: the
+# MAVLink link tells that refusal from others by it)
 
 
 class GcsCommands:
@@ -72,11 +76,12 @@ class GcsCommands:
         return None if item or goal else "no mission item or goal to fly (upload a mission or send a fly-to first)"
 
     def command(self, cmd: GcsCommand, t_ns: int, checks: dict[str, bool],
-                position: tuple[float, float] | None = None) -> str | None:
+                position: tuple[float, float] | None = None, heading_rad: float = math.nan) -> str | None:
         """Apply one command received at t_ns; `checks` are the arming checks (ModeManager.arm), `position` the
-        vessel's estimated position (x_m, y_m; None: unknown), which becomes home when it arms.  Returns why an
-        arming, mode, set-home or guided-only goal request was refused (one sentence for the ground station), or
-        None."""
+        vessel's estimated position (x_m, y_m; None: unknown), which becomes home when it arms, and `heading_rad`
+        its estimated heading (NaN: unknown); a goal given as an offset from the vessel (GoalCommand.frame) is
+        measured from them (_goal_position).  Returns why an arming, mode, set-home or goal request was refused
+        (one sentence for the ground station), or None."""
         if isinstance(cmd, ArmCommand):
             if cmd.arm:
                 was = self.modes.armed
@@ -92,19 +97,23 @@ class GcsCommands:
         elif isinstance(cmd, SetModeCommand):
             return self._set_mode(cmd.mode, "ground station", t_ns)
         elif isinstance(cmd, GoalCommand):
+            goal = _goal_position(cmd, position, heading_rad)    # (None: an offset from an unknown pose)
             if cmd.enter_guided and self.modes.mode is not VehicleMode.GUIDED:     # (Rover's DO_REPOSITION)
-                refused = self._set_mode(VehicleMode.GUIDED, f"ground station: {cmd.request}", t_ns)
+                refused = _no_pose(cmd) if goal is None else \
+                    self._set_mode(VehicleMode.GUIDED, f"ground station: {cmd.request}", t_ns)
                 if refused is not None:
                     return refused
             elif cmd.guided_only and self.modes.mode is not VehicleMode.GUIDED:  # (Rover's guided targets)
                 self.modes.refuse(t_ns, cmd.request, "ground station", GUIDED_ONLY, source="gcs")
                 return self.modes.last_refusal
+            if goal is None:
+                return _no_pose(cmd)
             if self.modes.mode is VehicleMode.RTL:    # a fly-to ends RTL (ArduPilot: GUIDED)
                 self._set_mode(VehicleMode.GUIDED, "ground station: fly-to during RTL", t_ns)
             if self.mission.active:   # a fly-to replaces the mission
                 self._event(t_ns, MissionEventKind.REPLACED)
             self.mission.drop()
-            self.manager.set_goal(cmd.x_m, cmd.y_m)
+            self.manager.set_goal(*goal)
             self._after_rtl = False
             self._new_goal()
         elif isinstance(cmd, MissionCommand):
@@ -226,3 +235,28 @@ class GcsCommands:
         self._write(TOPIC_MISSION, MissionEvent(
             t_ns, kind, seq, len(ms.items), item.x_m if item else math.nan, item.y_m if item else math.nan, radius_m,
             item.hold_s if item else math.nan))
+
+
+def _goal_position(cmd: GoalCommand, position: tuple[float, float] | None,
+                   heading_rad: float) -> tuple[float, float] | None:
+    """The goal's position in the local frame (x_m north, y_m east), as Rover's handle_set_position_target_local_ned
+    turns a SET_POSITION_TARGET_LOCAL_NED into a location: LOCAL as given; LOCAL_OFFSET the vessel's position plus
+    (north, east); BODY_OFFSET (BODY_NED and BODY_OFFSET_NED alike) the vessel's position plus (forward, starboard)
+    rotated by its heading (clockwise from north).  None when an offset is given and the position (or, for the body
+    frame, the heading) is not known."""
+    if cmd.frame is GoalFrame.LOCAL:
+        return cmd.x_m, cmd.y_m
+    if position is None or not (math.isfinite(position[0]) and math.isfinite(position[1])):
+        return None
+    if cmd.frame is GoalFrame.LOCAL_OFFSET:
+        return position[0] + cmd.x_m, position[1] + cmd.y_m
+    if not math.isfinite(heading_rad):
+        return None
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    return position[0] + c * cmd.x_m - s * cmd.y_m, position[1] + s * cmd.x_m + c * cmd.y_m
+
+
+def _no_pose(cmd: GoalCommand) -> str:
+    """Why a goal given as an offset from the vessel is refused when its pose is not known."""
+    what = "position is" if cmd.frame is GoalFrame.LOCAL_OFFSET else "position and heading are"
+    return f"{cmd.request} refused: the vessel's {what} not known yet (the goal is an offset from it)"

@@ -305,9 +305,12 @@ class Autopilot:
                   ("no_failsafe (" + ", ".join(sorted(active)) + ")" if active else "no_failsafe"): not active}
         cmds = self.gcs.poll()
         if cmds:
+            # "here" for a command (home on arming, an offset goal) is the last cycle's estimate, the one telemetry
+            # reports: this cycle's is made after the commands, and the estimator is only ever read on this thread
             position = self._last_position()
+            heading = self.last.state.heading_rad if self.last is not None and position is not None else math.nan
             for cmd in cmds:
-                refused = self.commands.command(cmd, t_ns, checks, position)
+                refused = self.commands.command(cmd, t_ns, checks, position, heading)
                 self.gcs.command_result(cmd, refused)
         if self.manager.withdrawn:      # (a command's, or last cycle's next mission item: ReplanManager.retry)
             self.monitor.withdraw(self.manager.withdrawn)

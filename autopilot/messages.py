@@ -164,10 +164,26 @@ class SetModeCommand:
     mode: VehicleMode
 
 
+class GoalFrame(enum.StrEnum):
+    """What a GoalCommand's x_m, y_m (and heading_rad) are measured from; the loop turns an offset into a position in
+    the local frame with the vessel's estimated pose when it takes the goal (autopilot.gcs_commands)."""
+
+    LOCAL = "local"                 # a position in the local frame (MAV_FRAME_LOCAL_NED)
+    LOCAL_OFFSET = "local_offset"   # metres north and east of the vessel (MAV_FRAME_LOCAL_OFFSET_NED)
+    BODY_OFFSET = "body_offset"     # metres forward and to starboard of the vessel, heading relative to its own
+                                    # (MAV_FRAME_BODY_NED and MAV_FRAME_BODY_OFFSET_NED, which Rover takes alike)
+
+
+# why a guided-only goal is refused outside GUIDED, without the mode: the ground station's sentence is "DO_REPOSITION
+# refused: needs GUIDED mode", the log summary's "DO_REPOSITION refused in HOLD: needs GUIDED mode"
+GUIDED_ONLY = "needs GUIDED mode"
+
+
 @dataclass(frozen=True)
 class GoalCommand:
-    """A direct goal position in the local frame (heading NaN: any), flown in AUTO or GUIDED (in RTL it switches to
-    GUIDED).  As ArduPilot Rover's guided targets (autopilot.gcs_commands):
+    """A direct goal position (heading NaN: any), flown in AUTO or GUIDED (in RTL it switches to GUIDED): in the local
+    frame, or with `frame` an offset from the vessel (GoalFrame).  As ArduPilot Rover's guided targets
+    (autopilot.gcs_commands):
     `guided_only` (MAVLink's guided-mode go-to MISSION_ITEM current = 2, SET_POSITION_TARGET_*, DO_REPOSITION without
     its change-mode flag): refused, and recorded, unless the vessel is in GUIDED;
     `enter_guided` (DO_REPOSITION with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE): switch to GUIDED first, refused if the
@@ -180,6 +196,7 @@ class GoalCommand:
     guided_only: bool = False
     enter_guided: bool = False
     request: str = "guided go-to"
+    frame: GoalFrame = GoalFrame.LOCAL
 
 
 @dataclass(frozen=True)

@@ -18,10 +18,13 @@ param5/6) with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE in param2 (MAVProxy's `guided
 and fly the goal (GoalCommand.enter_guided): ACCEPTED, or FAILED when GUIDED cannot be entered; without the flag it is
 guided-only, DENIED outside GUIDED.  SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT are guided-only goals: MAVLink has no
 ack for them, so a taken one is echoed (POSITION_TARGET_LOCAL_NED / _GLOBAL_INT) once the loop has taken it, and a
-refused one is counted 'position_target_not_guided' (the loop records it and the STATUSTEXT says why).  One that is no
-position goal (x and y masked: a velocity, yaw or yaw-rate target; another frame; acceleration not masked, as Rover) is
-refused at once, in any mode: counted 'position_target_unsupported' and said in a STATUSTEXT naming what was not
-supported (_target_unsupported).
+refused one is counted 'position_target_not_guided' (the loop records it and the STATUSTEXT says why).  The local one
+is taken in LOCAL_NED and, as Rover, as an offset from the vessel in LOCAL_OFFSET_NED (north, east), BODY_NED and
+BODY_OFFSET_NED (forward, starboard): the loop measures the offset from its estimate when it takes the goal, and
+refuses it while that is unknown (counted 'position_target_no_position').  One that is no position goal (x and y
+masked: a velocity, yaw or yaw-rate target; another frame; acceleration not masked, as Rover) is refused at once, in
+any mode: counted 'position_target_unsupported' and said in a STATUSTEXT naming what was not supported
+(_target_unsupported).
 """
 
 from __future__ import annotations
@@ -38,9 +41,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.clock import Clock
 from autopilot.messages import (
+    GUIDED_ONLY,
     ArmCommand,
     GcsCommand,
     GoalCommand,
+    GoalFrame,
     LinkStats,
     SetHomeCommand,
     SetModeCommand,
@@ -76,6 +81,13 @@ CAPABILITIES = (
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
 )
+# SET_POSITION_TARGET_LOCAL_NED's frames, as Rover's handle_set_position_target_local_ned takes them
+LOCAL_TARGET_FRAMES = {
+    mavlink2.MAV_FRAME_LOCAL_NED: GoalFrame.LOCAL,
+    mavlink2.MAV_FRAME_LOCAL_OFFSET_NED: GoalFrame.LOCAL_OFFSET,
+    mavlink2.MAV_FRAME_BODY_NED: GoalFrame.BODY_OFFSET,          # (Rover: an offset from the vessel, as the next)
+    mavlink2.MAV_FRAME_BODY_OFFSET_NED: GoalFrame.BODY_OFFSET,
+}
 REPOSITION_FRAMES = (
     mavlink2.MAV_FRAME_GLOBAL,
     mavlink2.MAV_FRAME_GLOBAL_INT,
@@ -192,8 +204,10 @@ class MavlinkVehicleLink:
         elif w is not None and w.echo is not None:      # SET_POSITION_TARGET_*: no ack exists
             if refused is None:
                 self._echo_position_target(w.echo, command.t_ns)
-            else:
+            elif refused.endswith(GUIDED_ONLY):
                 self.ep.counters.reject("position_target_not_guided")
+            else:       # an offset from a pose the loop does not know yet (GoalFrame)
+                self.ep.counters.reject("position_target_no_position")
         elif w is not None:
             result = mavlink2.MAV_RESULT_ACCEPTED if refused is None else w.refused
             self.ep.send(self.ep.mav.command_ack_encode(w.command_id, result, 255, 0, w.system, w.component))
@@ -516,15 +530,19 @@ class MavlinkVehicleLink:
 
     def _position_target(self, m: Any, t_ns: int) -> None:
         """SET_POSITION_TARGET_LOCAL_NED: a guided-only goal (x, y; yaw if not masked), echoed when taken; no position
-        goal: refused and said (_target_unsupported)."""
-        if self._target_unsupported(m, t_ns, (mavlink2.MAV_FRAME_LOCAL_NED,), "LOCAL_NED"):
+        goal: refused and said (_target_unsupported).  In LOCAL_NED x, y are the local frame's; in LOCAL_OFFSET_NED
+        metres north and east of the vessel, in BODY_NED and BODY_OFFSET_NED metres forward and to starboard of it
+        (yaw relative to its heading), as Rover: the loop measures them from its estimated pose when it takes the
+        goal (GoalFrame, autopilot.gcs_commands), so no pose is read on this thread."""
+        if self._target_unsupported(m, t_ns, tuple(LOCAL_TARGET_FRAMES),
+                                    "LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED or BODY_OFFSET_NED"):
             return
         if not (math.isfinite(m.x) and math.isfinite(m.y)):
             self.ep.counters.reject("non_finite")
             return
         yaw = m.yaw if not (m.type_mask & YAW_IGNORE) and math.isfinite(m.yaw) else math.nan
         goal = GoalCommand(t_ns, float(m.x), float(m.y), float(yaw), guided_only=True,
-                           request="SET_POSITION_TARGET_LOCAL_NED")
+                           request="SET_POSITION_TARGET_LOCAL_NED", frame=LOCAL_TARGET_FRAMES[m.coordinate_frame])
         self._queue_for_decision(m, goal, echo=True)
 
     def _position_target_global(self, m: Any, t_ns: int) -> None:

@@ -248,9 +248,12 @@ class _GoalKeeper:
 class LoopDecisions:
     """A LoopStandIn `refuse` that decides as the onboard loop does: the loop's own GcsCommands and ModeManager
     (autopilot.gcs_commands, autopilot.modes), over a stand-in planner and executor that only keep the goal.  The
-    vessel's position is the origin and its estimate fresh."""
+    vessel's estimate is fresh, its position `position` (default the origin; None: unknown) and its heading
+    `heading_rad` (default north)."""
 
     def __init__(self) -> None:
+        self.position: tuple[float, float] | None = (0.0, 0.0)
+        self.heading_rad = 0.0
         self.modes = ModeManager()
         self.manager = _GoalKeeper()
         executor = SimpleNamespace(hold=lambda pose=None: None, hold_here=lambda: None)
@@ -258,7 +261,7 @@ class LoopDecisions:
                                     item_radius_m=1.0)
 
     def __call__(self, cmd: Any) -> str | None:
-        return self.commands.command(cmd, time.monotonic_ns(), {"state_fresh": True}, (0.0, 0.0))
+        return self.commands.command(cmd, time.monotonic_ns(), {"state_fresh": True}, self.position, self.heading_rad)
 
 
 @dataclass
@@ -337,6 +340,15 @@ class MavutilGcs:
             if m.get_type() == kind and (not mine or self._mine(m)) and (pred is None or pred(m)):
                 return m
         return None
+
+    def drain(self) -> int:
+        """Read every message already waiting (into `seen`) without blocking; how many.  A lockstep run sends faster
+        than real time: a test reads as it goes, or the socket's buffer drops what the vehicle sent."""
+        n = 0
+        while (m := self.conn.recv_match(blocking=False)) is not None:
+            self.seen.append(m)
+            n += 1
+        return n
 
     def received(self, kind: str) -> list[Any]:
         """The `kind` messages read so far that were addressed to us."""
@@ -423,3 +435,34 @@ def vehicle_rig(kind: str) -> VehicleRig:
     peer_ep.start()
     assert peer.wait_vehicle(3.0) is not None, "no vehicle heartbeat"
     return VehicleRig(vehicle, source, peer, nav_peer, clock, teardown)
+
+
+def bridge_to_loop(vehicle: MavlinkVehicleLink) -> Callable[[Any], None]:
+    """A lockstep injection (hil_sim.lockstep.run_mission's `injections`, at 0.0) that puts `vehicle` beside the
+    mission's scripted ground station: the loop also polls the vehicle link's commands and answers them through it
+    (command_result), and its telemetry also goes out on the wire.  The loop decides in sim time; a test that sends
+    a request waits, in its injection, until the link has queued it (`queued`), so the next cycle takes it."""
+
+    def bridge(m: Any) -> None:
+        gcs = m.gcs
+        poll, result, send = gcs.poll, gcs.command_result, gcs.send_telemetry
+
+        def both_poll() -> list[Any]:
+            return [*poll(), *vehicle.poll()]
+
+        def both_result(cmd: Any, refused: str | None) -> None:
+            result(cmd, refused)
+            vehicle.command_result(cmd, refused)
+
+        def both_send(tel: Any) -> None:
+            send(tel)
+            vehicle.send_telemetry(tel)
+
+        gcs.poll, gcs.command_result, gcs.send_telemetry = both_poll, both_result, both_send
+
+    return bridge
+
+
+def queued(vehicle: MavlinkVehicleLink, timeout_s: float = 10.0) -> bool:
+    """Wait (wall time) until the vehicle link has a command queued for the loop."""
+    return bool(wait_until(lambda: len(vehicle._commands) > 0, timeout_s))

@@ -6,6 +6,7 @@ MAVProxy test (test_mavproxy_gcs.py) drives it from MAVProxy's own command."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 
 import pytest
@@ -204,7 +205,7 @@ def test_velocity_yaw_and_other_non_position_targets_are_refused_and_said(loop_r
     local(0, 1, 1, ned, POS_IGNORED | VEL_IGNORED | ACC_IGNORED | RATE_IGNORED, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1.2, 0)
     glob(0, 1, 1, rel, POS_IGNORED | VEL_IGNORED | ACC_IGNORED | YAW_IGNORED, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.3)
     glob(0, 1, 1, rel, POS_IGNORED | ACC_IGNORED | YAW_IGNORED, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0, 0.3)
-    local(0, 1, 1, mavlink2.MAV_FRAME_BODY_NED, 0x0FF8, 3.0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    local(0, 1, 1, mavlink2.MAV_FRAME_BODY_FRD, 0x0FF8, 3.0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)     # (Rover: not taken)
     local(0, 1, 1, ned, VEL_IGNORED | YAW_IGNORED | RATE_IGNORED, 3.0, 1.0, 0, 0, 0, 0, 0.2, 0, 0, 0, 0)
     local(0, 1, 1, ned, POS_IGNORED, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)     # nothing masked but the position
     local(0, 1, 1, ned, 0b10 | VEL_IGNORED | ACC_IGNORED | YAW_IGNORED | RATE_IGNORED, 3.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
@@ -216,7 +217,8 @@ def test_velocity_yaw_and_other_non_position_targets_are_refused_and_said(loop_r
         "SET_POSITION_TARGET_LOCAL_NED ignored: yaw target not supported (position only)",
         "SET_POSITION_TARGET_GLOBAL_INT ignored: yaw rate target not supported (position only)",
         "SET_POSITION_TARGET_GLOBAL_INT ignored: velocity and yaw rate targets not supported (position only)",
-        "SET_POSITION_TARGET_LOCAL_NED ignored: frame BODY_NED not supported (LOCAL_NED only)",
+        "SET_POSITION_TARGET_LOCAL_NED ignored: frame BODY_FRD not supported (LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED or "
+        "BODY_OFFSET_NED only)",
         "SET_POSITION_TARGET_LOCAL_NED ignored: set ACC_IGNORE in type_mask",
         "SET_POSITION_TARGET_LOCAL_NED ignored: velocity and acceleration and yaw and yaw rate targets not supported "
         "(position only)",
@@ -258,3 +260,50 @@ def test_do_reposition_to_latitude_longitude_0_or_at_another_ground_speed_is_den
     assert _reposition(gcs, 6.0, 0.0, change_mode=False, speed_mps=0.3) == mavlink2.MAV_RESULT_DENIED  # in GUIDED too
     assert _goal(decisions) == (5.0, 2)
     assert [r.requested for r in decisions.modes.refusals] == []        # (refused by the link, before the loop)
+
+
+def test_offset_and_body_frame_position_targets_are_measured_from_the_vessel_as_rover(loop_rig) -> None:
+    """SET_POSITION_TARGET_LOCAL_NED in LOCAL_OFFSET_NED, BODY_NED and BODY_OFFSET_NED was refused as an unsupported
+    frame.  Rover's handle_set_position_target_local_ned takes them as an offset from the vehicle's current location:
+    north, east in LOCAL_OFFSET_NED; forward, starboard rotated by its yaw in both body frames.  Decided by the loop's
+    GcsCommands with the pose the loop passes (here the vessel at (10, -4) heading 30 deg); guided-only as the
+    LOCAL_NED one, and refused, counted and said while the pose is unknown."""
+    vehicle, gcs, decisions = loop_rig
+    decisions.position, decisions.heading_rad = (10.0, -4.0), math.radians(30.0)
+    _arm(gcs)
+    local = gcs.mav.set_position_target_local_ned_send
+    mask = 0x0FF8                                       # position only
+    local(0, 1, 1, mavlink2.MAV_FRAME_LOCAL_OFFSET_NED, mask, 2.0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)     # in HOLD
+    assert _text(gcs) == "SET_POSITION_TARGET_LOCAL_NED refused: needs GUIDED mode"
+    assert wait_until(lambda: vehicle.stats().rejected.get("position_target_not_guided") == 1)
+    assert _goal(decisions) is None
+    gcs.mav.command_long_send(1, 1, mavlink2.MAV_CMD_DO_SET_MODE, 0, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                              VehicleMode.GUIDED, 0, 0, 0, 0, 0)
+    assert _command_ack(gcs, mavlink2.MAV_CMD_DO_SET_MODE) == mavlink2.MAV_RESULT_ACCEPTED
+    c, s = math.cos(math.radians(30.0)), math.sin(math.radians(30.0))
+    for frame, (x, y), want in (
+        (mavlink2.MAV_FRAME_LOCAL_OFFSET_NED, (2.0, 1.0), (12.0, -3.0)),
+        (mavlink2.MAV_FRAME_BODY_NED, (4.0, 0.0), (10.0 + 4.0 * c, -4.0 + 4.0 * s)),       # 4 m ahead
+        (mavlink2.MAV_FRAME_BODY_OFFSET_NED, (0.0, 2.0), (10.0 - 2.0 * s, -4.0 + 2.0 * c)),  # 2 m to starboard
+        (mavlink2.MAV_FRAME_BODY_OFFSET_NED, (-3.0, -1.0), (10.0 - 3.0 * c + s, -4.0 - 3.0 * s - c)),
+    ):
+        local(0, 1, 1, frame, mask, x, y, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+        echo = gcs.wait("POSITION_TARGET_LOCAL_NED", 2.0, mine=False)
+        assert echo is not None and (echo.coordinate_frame, echo.x, echo.y) == (frame, x, y)     # as sent
+        assert _goal(decisions) == pytest.approx(want, abs=0.01), mavlink2.enums["MAV_FRAME"][frame].name
+    decisions.position = None                                                   # no estimate yet
+    since = len(gcs.seen)
+    local(0, 1, 1, mavlink2.MAV_FRAME_BODY_NED, mask, 4.0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert gcs.status_text(2.0, lambda t: "refused" in t, since=since) == (
+        "SET_POSITION_TARGET_LOCAL_NED refused: the vessel's position and heading are not known yet (the goal is an "
+        "offset from it)")
+    assert wait_until(lambda: vehicle.stats().rejected.get("position_target_no_position") == 1)
+    local(0, 1, 1, mavlink2.MAV_FRAME_LOCAL_NED, mask, 7.0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)      # needs no pose
+    echo = gcs.wait("POSITION_TARGET_LOCAL_NED", 2.0, mine=False)
+    assert echo is not None and echo.coordinate_frame == mavlink2.MAV_FRAME_LOCAL_NED and _goal(decisions) == (7.0, 1.0)
+    assert [m.coordinate_frame for m in gcs.seen if m.get_type() == "POSITION_TARGET_LOCAL_NED"] == [
+        mavlink2.MAV_FRAME_LOCAL_OFFSET_NED, mavlink2.MAV_FRAME_BODY_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED,
+        mavlink2.MAV_FRAME_BODY_OFFSET_NED, mavlink2.MAV_FRAME_LOCAL_NED]       # the refused ones not echoed
+    rejected = vehicle.stats().rejected
+    assert rejected.get("position_target_not_guided") == 1 and "position_target_unsupported" not in rejected
+    assert decisions.modes.mode is VehicleMode.GUIDED
