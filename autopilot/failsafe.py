@@ -24,6 +24,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from autopilot.messages import Severity
 from planner.errors import ConfigError
 from planner.geometry import wrap_pi
 from planner.schema import Field, parse_table
@@ -45,6 +46,14 @@ class Action(enum.StrEnum):
 
 
 _SEVERITY = {a: i for i, a in enumerate(Action)}
+
+
+def text_severity(action: Action) -> Severity:
+    """The STATUSTEXT severity of a raised failsafe that takes `action` (after the fallback chain), as ArduPilot Rover
+    says its failsafes: CRITICAL when the vessel stops under way or disarms (zero_thrust, disarm; Rover's "EKF
+    failsafe!"), WARNING when it holds, slows or keeps its plan (Rover's "GCS Failsafe", whose action is hold or RTL).
+    A failsafe's clearing is INFO ("... Failsafe Cleared")."""
+    return Severity.CRITICAL if action in (Action.ZERO_THRUST, Action.DISARM) else Severity.WARNING
 
 CAUSES: tuple[str, ...] = ("stale_state", "position_lost", "gcs_lost", "thruster_lost", "thruster_fault", "azimuth_stuck",
                            "planner_failed", "planner_timeout", "risk_over_budget", "out_of_bounds", "loop_overrun")

@@ -35,6 +35,7 @@ from autopilot.failsafe import (
     FailsafeMonitor,
     MissWindow,
     link_conditions,
+    text_severity,
 )
 from autopilot.gcs_commands import GcsCommands
 from autopilot.loop_config import LoopConfig
@@ -43,6 +44,7 @@ from autopilot.messages import (
     HeadingMeasurement,
     LinkStats,
     NavState,
+    Severity,
     Telemetry,
     ThrusterFault,
     ThrusterStatus,
@@ -166,6 +168,7 @@ class Autopilot:
         self.plans_adopted = 0
         self.plan_codes: list[str] = []
         self.raised: set[str] = set()
+        self._fs_cleared = ""   # "failsafe cleared: ..." once the last active failsafes cleared, until one is raised
         if recorder is not None:
             for topic, cls in TOPICS.items():
                 recorder.register(topic, cls)  # type: ignore[attr-defined]
@@ -323,6 +326,10 @@ class Autopilot:
         self._record_failsafe(t_ns, d)
         self.raised |= d.newly_raised
         self.decision = d
+        if d.active:
+            self._fs_cleared = ""
+        elif d.newly_cleared:
+            self._fs_cleared = "failsafe cleared: " + ", ".join(sorted(d.newly_cleared))
         self._apply(t_ns, d)
         auto = self.modes.armed and self.modes.mode in _FLYING
         ready = self.manager.handle(t_ns, self.executor, self.replanner.poll())
@@ -421,19 +428,29 @@ class Autopilot:
             obs(cyc, tr)
 
     # --- other tasks ---------------------------------------------------------------------------
+    def _status(self) -> tuple[str, Severity]:
+        """The failsafe status text and its severity: while a failsafe is active its reasons (CRITICAL or WARNING by
+        the action taken, failsafe.text_severity), once they have all cleared "failsafe cleared: CAUSES" (INFO, as
+        Rover's "... Failsafe Cleared"), else none.  The link sends each distinct text once."""
+        d = self.decision
+        if d is not None and d.active:
+            return d.reason, text_severity(d.action)
+        return self._fs_cleared, Severity.INFO
+
     def telemetry(self, t_ns: int) -> None:
         """Report state, mode and plan to the ground station."""
         c = self.last
         if c is None:
             return
         s = c.state
+        text, severity = self._status()
         self.gcs.send_telemetry(Telemetry(
             t_ns=t_ns, x_m=s.x_m, y_m=s.y_m, heading_rad=s.heading_rad, u_mps=s.u_mps, v_mps=s.v_mps,
             r_radps=s.r_radps, mode=self.modes.mode, armed=self.modes.armed, p_hit=self.manager.last_p_hit,
             plan=self.manager.last_code, thrust_n=self._cmd_thrust, azimuth_rad=self._cmd_az,
             mission_seq=self.mission.current_seq, reached_seq=self.mission.reached_seq,
             home_x_m=self.commands.home[0], home_y_m=self.commands.home[1],
-            status_text=self.decision.reason if self.decision is not None and self.decision.active else ""))
+            status_text=text, status_severity=severity))
 
     def health(self, t_ns: int) -> None:
         """Publish the scheduler's loop health and evaluate the loop_overrun condition from it."""

@@ -7,9 +7,10 @@ endpoint's rx thread so a GCS sees the link even before the loop runs.
 Acknowledgements: a request the loop may refuse (arm/disarm, DO_SET_MODE, NAV_RETURN_TO_LAUNCH,
 DO_SET_HOME, and the SET_MODE message, whose ack carries its message id 11 as ArduPilot's does) is
 answered when the loop has decided (`command_result`, within a control cycle): ACCEPTED when it was
-carried out, FAILED with a STATUSTEXT warning saying why when it was refused ("AUTO refused: AUTO needs
-the vessel armed").  A malformed request is DENIED at once; other commands are acknowledged on receipt
-(ACCEPTED = valid and queued for the loop).  A guided-mode go-to (MISSION_ITEM with current = 2, MAVProxy's
+carried out, FAILED with a STATUSTEXT saying why when it was refused ("AUTO refused: AUTO needs
+the vessel armed"; WARNING, an arming refusal CRITICAL as ArduPilot's "PreArm: ...", refusal_severity).  A
+malformed request is DENIED at once; other commands are acknowledged on receipt (ACCEPTED = valid and queued for the
+loop).  A guided-mode go-to (MISSION_ITEM with current = 2, MAVProxy's
 `guided` with guided_use_reposition 0) waits for the loop in the same way and is answered with a MISSION_ACK: ACCEPTED,
 or ERROR when the vessel is not in GUIDED (drivers.mavlink_mission).
 
@@ -212,7 +213,7 @@ class MavlinkVehicleLink:
             result = mavlink2.MAV_RESULT_ACCEPTED if refused is None else w.refused
             self.ep.send(self.ep.mav.command_ack_encode(w.command_id, result, 255, 0, w.system, w.component))
         if refused is not None:
-            self.send_status_text(refused, Severity.WARNING)
+            self.send_status_text(refused, refusal_severity(command))
 
     def _queue_for_decision(self, m: Any, command: GcsCommand, mav_cmd: int | None = None,
                             refused: int = mavlink2.MAV_RESULT_FAILED, echo: bool = False) -> None:
@@ -570,6 +571,12 @@ class MavlinkVehicleLink:
         self.ep.send(msg)
 
 
+def refusal_severity(command: GcsCommand) -> Severity:
+    """The STATUSTEXT severity of the loop's refusal of `command`, as ArduPilot's: an arming refusal CRITICAL (AP_Arming's
+    "PreArm: ..." / "Arm: ..."), any other (a mode, a goal, set-home) WARNING (Rover's "Flight mode change failed")."""
+    return Severity.CRITICAL if isinstance(command, ArmCommand) and command.arm else Severity.WARNING
+
+
 def _as_int(x: float, default: int = -1) -> int:
     """A float command parameter as an int (NaN/inf: `default`; found by the fuzz tests)."""
     return int(x) if math.isfinite(x) and abs(x) < 2**31 else default
@@ -580,4 +587,4 @@ def _cm(v_mps: float) -> int:
     return max(-32768, min(32767, round(v_mps * 100))) if math.isfinite(v_mps * 100) else 0
 
 
-__all__ = ["MavlinkStateSource", "MavlinkVehicleLink", "VehicleOptions", "text_chunks"]
+__all__ = ["MavlinkStateSource", "MavlinkVehicleLink", "VehicleOptions", "refusal_severity", "text_chunks"]
