@@ -430,11 +430,13 @@ class Autopilot:
     # --- other tasks ---------------------------------------------------------------------------
     def _status(self) -> tuple[str, Severity]:
         """The failsafe status text and its severity: while a failsafe is active its reasons (CRITICAL or WARNING by
-        the action taken, failsafe.text_severity), once they have all cleared "failsafe cleared: CAUSES" (INFO, as
-        Rover's "... Failsafe Cleared"), else none.  The link sends each distinct text once."""
+        the action taken, failsafe.text_severity; WARNING at most while disarmed: nothing under way is stopped, and
+        ArduPilot keeps its EKF failsafe quiet when disarmed), once they have all cleared "failsafe cleared: CAUSES"
+        (INFO, as Rover's "... Failsafe Cleared"), else none.  The link sends each distinct text once."""
         d = self.decision
         if d is not None and d.active:
-            return d.reason, text_severity(d.action)
+            sev = text_severity(d.action)
+            return d.reason, sev if self.modes.armed else max(sev, Severity.WARNING)
         return self._fs_cleared, Severity.INFO
 
     def telemetry(self, t_ns: int) -> None:

@@ -104,3 +104,23 @@ def test_gcs_lost_is_said_warning_its_clearing_info_and_an_arming_refusal_critic
     acks = [(a.command, a.result) for a in gcs.received("COMMAND_ACK")]
     assert acks == [(arm, mavlink2.MAV_RESULT_ACCEPTED), (arm, mavlink2.MAV_RESULT_FAILED),
                     (mode, mavlink2.MAV_RESULT_FAILED)]
+
+
+def test_a_failsafe_while_disarmed_is_said_warning_not_critical(rig) -> None:
+    """Disarmed, nothing under way is stopped: the same thruster fault is a WARNING (ArduPilot keeps its EKF
+    failsafe quiet when disarmed; a failsafe present at start-up was announced CRITICAL)."""
+    vehicle, gcs = rig
+
+    def disarm(m: Mission) -> None:
+        gcs.mav.command_long_send(1, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0, 0, 0, 0, 0, 0, 0)
+        assert queued(vehicle)
+
+    def overtemp(m: Mission) -> None:
+        m.sim.set_faults(thruster_failed=True, thruster_fault_code=ThrusterFault.OVERTEMP)
+
+    end = T_FAULT + 2.0
+    r = run_mission("two-islands", waves_config("none", 3), 3, max_time_s=end, stop_at_goal=False,
+                    injections=[(0.0, bridge_to_loop(vehicle)), (T_FAULT - 1.0, disarm), (T_FAULT, overtemp),
+                                *_drains(gcs, end)])
+    assert "thruster_fault" in r.failsafes
+    assert _texts(gcs) == [("thruster_fault OVERTEMP (code 1) -> zero_thrust", WARNING)]
