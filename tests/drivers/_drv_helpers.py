@@ -10,7 +10,8 @@ import sys
 import threading
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any
@@ -466,3 +467,18 @@ def bridge_to_loop(vehicle: MavlinkVehicleLink) -> Callable[[Any], None]:
 def queued(vehicle: MavlinkVehicleLink, timeout_s: float = 10.0) -> bool:
     """Wait (wall time) until the vehicle link has a command queued for the loop."""
     return bool(wait_until(lambda: len(vehicle._commands) > 0, timeout_s))
+
+
+@contextmanager
+def udpin_vehicle_and_gcs() -> Iterator[tuple[MavlinkVehicleLink, MavutilGcs]]:
+    """A udpin vehicle link and a pymavlink ground station (system 255) talking to it; both closed afterwards.
+    Needs MAVLINK20=1 in the environment (monkeypatch.setenv)."""
+    vehicle, port = udpin_vehicle()
+    try:
+        gcs = MavutilGcs(port, 255)
+        try:
+            yield vehicle, gcs
+        finally:
+            gcs.close()
+    finally:
+        vehicle.close()

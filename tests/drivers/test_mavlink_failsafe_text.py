@@ -14,7 +14,7 @@ from collections.abc import Callable
 from typing import Any
 
 import pytest
-from _drv_helpers import MavutilGcs, bridge_to_loop, queued, udpin_vehicle
+from _drv_helpers import MavutilGcs, bridge_to_loop, queued, udpin_vehicle_and_gcs
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.messages import ThrusterFault, VehicleMode
@@ -42,15 +42,8 @@ def _texts(gcs: MavutilGcs) -> list[tuple[str, int]]:
 @pytest.fixture
 def rig(monkeypatch: pytest.MonkeyPatch):
     monkeypatch.setenv("MAVLINK20", "1")
-    vehicle, port = udpin_vehicle()
-    try:
-        gcs = MavutilGcs(port, 255)
-        try:
-            yield vehicle, gcs
-        finally:
-            gcs.close()
-    finally:
-        vehicle.close()
+    with udpin_vehicle_and_gcs() as rig:
+        yield rig
 
 
 def test_a_thruster_fault_is_said_critical_naming_the_fault_and_its_clearing_info(rig) -> None:

@@ -10,7 +10,7 @@ import threading
 from collections.abc import Iterator
 
 import pytest
-from _drv_helpers import MavutilGcs, udpin_vehicle
+from _drv_helpers import MavutilGcs, udpin_vehicle_and_gcs
 
 from autopilot.messages import Severity
 from drivers.mavlink_vehicle import STATUSTEXT_MAX_CHUNKS, MavlinkVehicleLink
@@ -19,15 +19,8 @@ from drivers.mavlink_vehicle import STATUSTEXT_MAX_CHUNKS, MavlinkVehicleLink
 @pytest.fixture
 def rig(monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple[MavlinkVehicleLink, MavutilGcs]]:
     monkeypatch.setenv("MAVLINK20", "1")
-    vehicle, port = udpin_vehicle()
-    try:
-        gcs = MavutilGcs(port, 255)
-        try:
-            yield vehicle, gcs
-        finally:
-            gcs.close()
-    finally:
-        vehicle.close()
+    with udpin_vehicle_and_gcs() as rig:
+        yield rig
 
 
 def _sent(vehicle: MavlinkVehicleLink, gcs: MavutilGcs, text: str) -> tuple[str | None, list]:

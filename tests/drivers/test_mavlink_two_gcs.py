@@ -64,6 +64,18 @@ def _missions(vehicle: MavlinkVehicleLink) -> list[MissionCommand]:
     return [c for c in got if isinstance(c, MissionCommand)]
 
 
+def _finish_three(two: Two) -> None:
+    """a's 3-item upload (10, 20, 30 m), at item 1, completes: ACCEPTED, and the mission is the three items."""
+    a = two.a
+    _item(a, 1, 20.0)
+    assert _request(a, 2)
+    _item(a, 2, 30.0)
+    ack = a.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == ACCEPTED
+    (mission,) = _missions(two.vehicle)
+    assert [round(i.x_m, 1) for i in mission.items] == [10.0, 20.0, 30.0]
+
+
 def test_a_second_ground_station_is_denied_while_the_first_uploads(two: Two) -> None:
     a, b = two.a, two.b
     _count(a, 3)
@@ -73,13 +85,7 @@ def test_a_second_ground_station_is_denied_while_the_first_uploads(two: Two) -> 
     _count(b, 1)                                       # the intruder
     ack = b.wait("MISSION_ACK", 2.0)
     assert ack is not None and ack.type == DENIED and ack.mission_type == mavlink2.MAV_MISSION_TYPE_MISSION
-    _item(a, 1, 20.0)                                  # the first upload goes on where it was
-    assert _request(a, 2)
-    _item(a, 2, 30.0)
-    ack = a.wait("MISSION_ACK", 2.0)
-    assert ack is not None and ack.type == ACCEPTED
-    (mission,) = _missions(two.vehicle)
-    assert [round(i.x_m, 1) for i in mission.items] == [10.0, 20.0, 30.0]
+    _finish_three(two)                                 # the first upload goes on where it was
     assert [m.type for m in a.received("MISSION_ACK")] == [ACCEPTED]       # no other ack reached the uploader
     b.wait("MISSION_REQUEST_INT", 0.2)
     assert b.received("MISSION_REQUEST_INT") == [] and [m.type for m in b.received("MISSION_ACK")] == [DENIED]
@@ -250,13 +256,7 @@ def test_the_uploaders_item_with_another_seq_is_answered_invalid_sequence_and_th
     assert ack is not None and ack.type == INVALID_SEQUENCE
     a.wait("MISSION_REQUEST_INT", 0.3)                 # (no request comes: before, one came at once for each)
     assert [m.seq for m in a.received("MISSION_REQUEST_INT")] == [0, 1]
-    _item(a, 1, 20.0)                                  # the upload goes on where it was
-    assert _request(a, 2)
-    _item(a, 2, 30.0)
-    ack = a.wait("MISSION_ACK", 2.0)
-    assert ack is not None and ack.type == ACCEPTED
-    (mission,) = _missions(two.vehicle)
-    assert [round(i.x_m, 1) for i in mission.items] == [10.0, 20.0, 30.0]
+    _finish_three(two)                                 # the upload goes on where it was
     assert [m.type for m in a.received("MISSION_ACK")] == [INVALID_SEQUENCE, INVALID_SEQUENCE, ACCEPTED]
     st = two.vehicle.stats()
     assert st.rejected.get("mission_seq") == 2 and "mission_unexpected" not in st.rejected

@@ -45,6 +45,33 @@ def _mavproxy() -> str:
     return exe
 
 
+class MavProxy:
+    """mavproxy.py as a ground station on udpin:127.0.0.1:`port` with `modules`: `say` types a command, `out` holds
+    its output lines, `close` ends it (stdin closed, killed after 10 s)."""
+
+    def __init__(self, exe: str, port: int, modules: str, cwd: Path) -> None:
+        self.proc = subprocess.Popen([exe, f"--master=udpin:127.0.0.1:{port}", "--no-state", "--dialect=common",
+                                      "--source-system=255", f"--default-modules={modules}"],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True, cwd=cwd)
+        assert self.proc.stdin is not None
+        self.out = Lines(self.proc.stdout)
+
+    def say(self, cmd: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(cmd + "\n")
+        self.proc.stdin.flush()
+
+    def close(self) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.close()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
 class Lines:
     """Collects a process's output lines on a thread; wait() for a regex."""
 
@@ -93,16 +120,8 @@ def test_mavproxy_detects_the_vessel_uploads_a_mission_and_arms(tmp_path: Path) 
 
     ep.start()
     threading.Thread(target=loop, name="test-loop", daemon=True).start()
-    proc = subprocess.Popen([exe, f"--master=udpin:127.0.0.1:{port}", "--no-state", "--dialect=common",
-                             "--source-system=255", "--default-modules=wp,param,arm,cmdlong,misc,mode"],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            cwd=tmp_path)
-    out = Lines(proc.stdout)
-    assert proc.stdin is not None
-
-    def say(cmd: str) -> None:
-        proc.stdin.write(cmd + "\n")
-        proc.stdin.flush()
+    mp = MavProxy(exe, port, "wp,param,arm,cmdlong,misc,mode", tmp_path)
+    out, say = mp.out, mp.say
 
     try:
         assert out.wait(r"Detected vehicle 1:1", 15.0), "\n".join(out.lines)
@@ -121,12 +140,7 @@ def test_mavproxy_detects_the_vessel_uploads_a_mission_and_arms(tmp_path: Path) 
         while time.monotonic() < end and not any(isinstance(c, SetModeCommand) for c in got):
             time.sleep(0.05)
     finally:
-        proc.stdin.close()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        mp.close()
         stop.set()
         veh.close()
     missions = [c for c in got if isinstance(c, MissionCommand)]
@@ -147,16 +161,8 @@ def test_mavproxy_is_locked_out_until_it_signs_with_the_shared_passphrase(tmp_pa
     veh = MavlinkVehicleLink(ep, clock, VehicleOptions(ORIGIN, heartbeat_period_ns=300_000_000))
     ep.start()
     loop = None
-    proc = subprocess.Popen([exe, f"--master=udpin:127.0.0.1:{port}", "--no-state", "--dialect=common",
-                             "--source-system=255", "--default-modules=arm,cmdlong,misc,mode"],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            cwd=tmp_path)
-    out = Lines(proc.stdout)
-    assert proc.stdin is not None
-
-    def say(cmd: str) -> None:
-        proc.stdin.write(cmd + "\n")
-        proc.stdin.flush()
+    mp = MavProxy(exe, port, "arm,cmdlong,misc,mode", tmp_path)
+    out, say = mp.out, mp.say
 
     try:
         assert out.wait(r"Detected vehicle 1:1", 15.0), "\n".join(out.lines)  # our signed heartbeats are readable
@@ -171,12 +177,7 @@ def test_mavproxy_is_locked_out_until_it_signs_with_the_shared_passphrase(tmp_pa
         say("arm throttle")
         assert out.wait(r"COMPONENT_ARM_DISARM: ACCEPTED", 5.0), "\n".join(out.lines)
     finally:
-        proc.stdin.close()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        mp.close()
         if loop is not None:
             loop.stop()
         veh.close()
@@ -204,16 +205,8 @@ def test_mavproxy_guided_is_refused_outside_guided_and_taken_in_it(tmp_path: Pat
             veh.send_telemetry(Telemetry(clock.now_ns(), 0.0, 0.0, 0.0, mode=modes.mode, armed=True))
 
     threading.Thread(target=report, name="test-telemetry", daemon=True).start()
-    proc = subprocess.Popen([exe, f"--master=udpin:127.0.0.1:{port}", "--no-state", "--dialect=common",
-                             "--source-system=255", "--default-modules=mode,misc"],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            cwd=tmp_path)
-    out = Lines(proc.stdout)
-    assert proc.stdin is not None
-
-    def say(cmd: str) -> None:
-        proc.stdin.write(cmd + "\n")
-        proc.stdin.flush()
+    mp = MavProxy(exe, port, "mode,misc", tmp_path)
+    out, say = mp.out, mp.say
 
     lat, lon = ORIGIN.lat_deg + 1e-4, ORIGIN.lon_deg - 2e-4
     try:
@@ -228,12 +221,7 @@ def test_mavproxy_guided_is_refused_outside_guided_and_taken_in_it(tmp_path: Pat
         say(f"guided {lat:.7f} {lon:.7f} 0")
         assert out.wait(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 5.0), "\n".join(out.lines)
     finally:
-        proc.stdin.close()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        mp.close()
         stop.set()
         loop.stop()
         veh.close()

@@ -1,11 +1,12 @@
 """Helpers of the service tests (plain names, importable from the tests; the fixtures are in conftest.py):
-the repository paths, the HIL rig handle, a NOTIFY_SOCKET stand-in, MCAP log readers."""
+the repository paths, the HIL rig handle, a NOTIFY_SOCKET stand-in, MCAP log readers, arming once allowed."""
 
 from __future__ import annotations
 
 import json
 import socket
 import subprocess
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -85,3 +86,17 @@ def read_indexed(path: Path) -> dict[str, int]:
         counts = {ch.topic: summary.statistics.channel_message_counts.get(cid, 0)
                   for cid, ch in summary.channels.items()}
     return counts
+
+
+def arm_when_allowed(gcs: rig.ScriptedGcs, timeout_s: float) -> int | None:
+    """Ask the service to arm every 0.5 s until it accepts (arming is refused until the failsafes clear: no nav yet,
+    the thruster link down) or `timeout_s`; the last COMMAND_ACK result (None: no answer)."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    end = time.monotonic() + timeout_s
+    result = None
+    while True:
+        result = gcs.peer.arm(True)
+        if result == mavlink2.MAV_RESULT_ACCEPTED or time.monotonic() >= end:
+            return result
+        time.sleep(0.5)

@@ -17,7 +17,7 @@ import time
 from typing import Any
 
 import can
-from _service_helpers import Rig
+from _service_helpers import Rig, arm_when_allowed
 from pymavlink.dialects.v20 import common as mavlink2
 
 from riskpilot import rig
@@ -117,13 +117,7 @@ def test_bad_ground_station_frames_are_counted_and_the_service_stays_in_command(
                                        acceptance_radius_m=0.2) == mavlink2.MAV_MISSION_ACCEPTED
         items = gcs.peer.download_mission()
         assert items is not None and len(items) == 1 and items[0].x == 6000
-        armed = None
-        for _ in range(20):                  # arming is refused until the failsafes clear (no nav yet)
-            armed = gcs.peer.arm(True)
-            if armed == mavlink2.MAV_RESULT_ACCEPTED:
-                break
-            time.sleep(0.5)
-        assert armed == mavlink2.MAV_RESULT_ACCEPTED
+        assert arm_when_allowed(gcs, 10.0) == mavlink2.MAV_RESULT_ACCEPTED
         assert gcs.peer.arm(False) == mavlink2.MAV_RESULT_ACCEPTED
         assert svc.poll() is None, "the service died"
     finally:

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from _service_helpers import REPO, NotifySocket, Rig, read_cycles, read_indexed
+from _service_helpers import REPO, NotifySocket, Rig, arm_when_allowed, read_cycles, read_indexed
 
 from riskpilot import rig
 
@@ -101,7 +101,6 @@ def test_a_can_server_not_up_at_start_is_waited_for_disarmed(tmp_path: Path, not
     svc = rig.start_service(cfg, tmp_path / "logs", env=env)     # returns after "riskpilot: ready ..." on stdout
     gcs = rig.ScriptedGcs(ports.gcs)
     server = hil = None
-    armed = None
     try:
         assert gcs.peer.wait_vehicle(30.0) is not None
         since = gcs.peer.mark()
@@ -120,13 +119,8 @@ def test_a_can_server_not_up_at_start_is_waited_for_disarmed(tmp_path: Path, not
         assert svc.poll() is None
         server = rig.start_can_server(ports.can)
         hil = rig.start_hil(hil_cfg)
-        end = time.monotonic() + 90.0     # the link reopens within ~1 s; the estimator needs the HIL's first fixes
-        while time.monotonic() < end:
-            armed = gcs.peer.arm(True)
-            if armed == mavlink2.MAV_RESULT_ACCEPTED:
-                break
-            time.sleep(0.5)
-        assert armed == mavlink2.MAV_RESULT_ACCEPTED
+        # the link reopens within ~1 s; the estimator needs the HIL's first fixes
+        assert arm_when_allowed(gcs, 90.0) == mavlink2.MAV_RESULT_ACCEPTED
         assert gcs.peer.arm(False) == mavlink2.MAV_RESULT_ACCEPTED
     finally:
         gcs.close()
