@@ -17,8 +17,9 @@ import pytest
 from _drv_helpers import LIMITS, TIMEOUT_NS, EchoThread, free_tcp_port, start_can_remote, wait_until
 
 from autopilot.clock import MonotonicClock
-from drivers import can_thruster
-from drivers.can_thruster import CanThrusterDevice, CanThrusterLink, bus_is_dead, bus_unreachable, open_bus
+from drivers import can_bus
+from drivers.can_bus import bus_is_dead, bus_unreachable, open_bus
+from drivers.can_thruster import CanThrusterDevice, CanThrusterLink
 from drivers.config import CanConfig
 from drivers.errors import BusOpenError, BusUnreachableError
 
@@ -90,7 +91,7 @@ def test_a_virtual_bus_shut_under_the_link_is_reopened_with_a_bounded_back_off()
         # 3 failed tries then one that opened, 0.1 s, then 0.2, 0.4, 0.8 s apart (doubling, at most 1 s)
         assert (link.counters.reconnect_attempts, link.counters.reconnects, opener.calls) == (4, 1, 4)
         gaps = [b - a for a, b in zip([t_dead, *opener.times], opener.times, strict=False)]
-        assert all(g <= can_thruster.REOPEN_MAX_S + 0.3 for g in gaps), gaps
+        assert all(g <= can_bus.REOPEN_MAX_S + 0.3 for g in gaps), gaps
         assert gaps[-1] >= 0.7, gaps
         # commands reach the device again, and its status comes back (fresh, newer than before the outage)
         assert _drive(link, 3.0, lambda: dev.setpoint().thrust_n == pytest.approx(3.0)
@@ -320,5 +321,5 @@ def test_close_while_down_from_the_start_returns_at_once() -> None:
     assert wait_until(lambda: link.counters.reconnect_attempts >= 2, 3.0)
     t0 = time.monotonic()
     link.close()
-    assert time.monotonic() - t0 < can_thruster.CLOSE_JOIN_S  # the join did not time out: the thread has ended
+    assert time.monotonic() - t0 < can_bus.CLOSE_JOIN_S  # the join did not time out: the thread has ended
     assert _rx_threads() == [] and link.closed

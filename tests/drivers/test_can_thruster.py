@@ -12,6 +12,7 @@ from _drv_helpers import LIMITS, TIMEOUT_NS, free_tcp_port, start_can_remote, wa
 
 from autopilot.clock import SimClock
 from autopilot.messages import ThrusterFault, ThrusterLimits
+from drivers.can_bus import open_bus
 from drivers.can_thruster import (
     CanThrusterDevice,
     CanThrusterLink,
@@ -19,7 +20,6 @@ from drivers.can_thruster import (
     ThrusterCodec,
     checksum,
     load_database,
-    open_bus,
 )
 from drivers.config import CanConfig
 from drivers.errors import BusOpenError, BusUnreachableError
