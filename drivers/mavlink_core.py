@@ -11,6 +11,7 @@ from __future__ import annotations
 import collections
 import hashlib
 import hmac
+import math
 import os
 import stat
 import struct
@@ -342,3 +343,8 @@ def open_endpoint(
     signing = Signing(load_signing_key(signing_key_file), signing_link_id) if signing_key_file else None
     ep = MavEndpoint(open_transport(url), clock, system_id, component_id, name=name, signing=signing)
     return ep.start() if start else ep
+
+
+def param_int(x: float, default: int = -1) -> int:
+    """A float command parameter as an int (NaN/inf: `default`; found by the fuzz tests)."""
+    return int(x) if math.isfinite(x) and abs(x) < 2**31 else default

@@ -22,7 +22,7 @@ from _drv_helpers import (
 )
 from pymavlink.dialects.v20 import common as mavlink2
 
-import drivers.mavlink_vehicle as vehicle_mod
+import drivers.mavlink_guided as guided_mod
 from autopilot.messages import GoalCommand, SetModeCommand, VehicleMode
 from drivers.mavlink_vehicle import MavlinkVehicleLink
 
@@ -192,7 +192,7 @@ def test_velocity_yaw_and_other_non_position_targets_are_refused_and_said(loop_r
     take, or with its acceleration not masked (Rover: "set ACC_IGNORE in mask") was only counted, with no word to the
     sender.  Each is counted 'position_target_unsupported' and said in a STATUSTEXT warning naming what was not
     supported; none reaches the loop (no goal at 0,0, no echo); the same text is not repeated within 5 s."""
-    monkeypatch.setattr(vehicle_mod, "UNSUPPORTED_TEXT_PERIOD_NS", 600_000_000_000)    # (so no repeat can be due)
+    monkeypatch.setattr(guided_mod, "UNSUPPORTED_TEXT_PERIOD_NS", 600_000_000_000)    # (so no repeat can be due)
     vehicle, gcs, decisions = loop_rig
     _arm(gcs)
     gcs.mav.command_long_send(1, 1, mavlink2.MAV_CMD_DO_SET_MODE, 0, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
