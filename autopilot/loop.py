@@ -29,14 +29,12 @@ from autopilot.estimator import StateEstimator
 from autopilot.executor import PlanExecutor, Tracking
 from autopilot.failsafe import (
     Action,
-    AzimuthFollow,
     FailsafeConfig,
     FailsafeDecision,
     FailsafeMonitor,
-    MissWindow,
-    link_conditions,
     text_severity,
 )
+from autopilot.failsafe_conditions import AzimuthFollow, MissWindow, link_conditions
 from autopilot.gcs_commands import GcsCommands
 from autopilot.loop_config import LoopConfig
 from autopilot.messages import (

@@ -386,7 +386,8 @@ def test_a_status_with_a_bad_checksum_is_rejected_and_counted() -> None:
 def test_a_frozen_status_stream_is_stale_and_the_status_ages_into_thruster_lost() -> None:
     """A controller that keeps repeating its last frame (same counter): every repeat is rejected, status() keeps the
     time of the last good frame, so its age grows and the loop's thruster_lost failsafe fires."""
-    from autopilot.failsafe import FailsafeConfig, link_conditions
+    from autopilot.failsafe import FailsafeConfig
+    from autopilot.failsafe_conditions import link_conditions
 
     codec = ThrusterCodec()
     clock, link, dev, raw = _pair()

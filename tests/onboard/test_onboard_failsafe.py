@@ -13,18 +13,15 @@ from autopilot.failsafe import (
     CAUSES,
     FAILSAFE_FIELDS,
     Action,
-    AzimuthFollow,
     FailsafeConfig,
     FailsafeMonitor,
     FailsafePolicy,
-    MissWindow,
     Rule,
     decide,
     default_policy,
     failsafe_config_from_dict,
-    link_conditions,
-    risk_condition,
 )
+from autopilot.failsafe_conditions import AzimuthFollow, MissWindow, link_conditions, risk_condition
 from planner.errors import ConfigError
 
 MS = 1_000_000
