@@ -4,7 +4,8 @@
     python -m drivers.fake_thruster --mavlink udpin:127.0.0.1:14560 [--max-thrust-n 8]
 
 It runs until stdin reaches end of file (or --duration-s passes), printing "ready" once the bus
-is open and a final line "rx=N rejected=... timeouts=K" on exit.
+is open (a CAN bus that cannot be reached yet is waited for, said on stderr) and a final line
+"rx=N rejected=... timeouts=K" on exit.
 """
 
 from __future__ import annotations
@@ -61,6 +62,10 @@ def main(argv: list[str] | None = None) -> int:
             stop.set()
 
         threading.Thread(target=wait_eof, name="stdin-eof", daemon=True).start()
+    if isinstance(dev, CanThrusterDevice) and not dev.bus_up:     # the bus cannot be reached yet: "ready" waits
+        print(f"waiting for the bus: {dev.down_reason}", file=sys.stderr, flush=True)
+        while not dev.bus_up and not stop.wait(0.05):
+            pass
     print("ready", flush=True)
     period_ns = int(1e9 / args.rate_hz)
     t_next = clock.now_ns()

@@ -323,3 +323,39 @@ def test_close_while_down_from_the_start_returns_at_once() -> None:
     link.close()
     assert time.monotonic() - t0 < can_bus.CLOSE_JOIN_S  # the join did not time out: the thread has ended
     assert _rx_threads() == [] and link.closed
+
+
+def test_the_fake_thruster_says_ready_only_once_its_bus_is_up() -> None:
+    """Started before the python-can-remote server, drivers.fake_thruster printed "ready" with its bus down (the
+    device now starts down and keeps trying); now it says on stderr that it waits, and "ready" when the bus is up."""
+    import subprocess
+    import sys
+    import threading
+
+    port = free_tcp_port()
+    p = subprocess.Popen([sys.executable, "-m", "drivers.fake_thruster", "--interface", "remote", "--channel",
+                          f"ws://127.0.0.1:{port}/"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    assert p.stdout is not None and p.stderr is not None and p.stdin is not None
+    lines: list[str] = []
+    errs: list[str] = []
+    readers = [threading.Thread(target=out.extend, args=(f,), daemon=True)
+               for out, f in ((lines, p.stdout), (errs, p.stderr))]
+    for r in readers:
+        r.start()
+    server = None
+    try:
+        (waiting,) = wait_until(lambda: errs, 10.0)
+        assert waiting.startswith("waiting for the bus: cannot reach CAN bus interface='remote'"), waiting
+        assert not wait_until(lambda: lines, 1.0)          # no "ready" while nothing listens
+        server = start_can_remote(port, "late")
+        assert wait_until(lambda: lines, 20.0) == ["ready\n"]
+    finally:
+        p.stdin.close()
+        p.wait(10)
+        if server is not None:
+            server.terminate()
+            server.wait(10)
+    for r in readers:
+        r.join(5)
+    assert p.returncode == 0 and lines[-1].startswith("rx=")
