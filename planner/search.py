@@ -231,8 +231,10 @@ class _Search:
         self.merge = None if cfg.merge_heading_deg <= 0.0 else (cfg.merge_position_m, math.radians(cfg.merge_heading_deg))
         self.closed: dict[tuple[int, ...], list[tuple[float, float]]] = {}
         self.tree: list[tuple[Maneuver, ...]] | None = [] if record_tree else None
-        # (f, -T, counter, node, None) for an evaluated node; (bound, -T, counter, parent, child) for a child
-        self.queue: list[tuple[float, float, int, Node, Child | None]] = []
+        # (key, -T, counter, node, None, f) for an evaluated node; (key, -T, counter, parent, child, bound) for a
+        # child: f / bound is the admissible lower bound (T + h) / surv^w, pathmaxed along the plan; the key the
+        # queue is ordered by is that, plus (eps_h - 1) h / surv^w in a weighted search (_key)
+        self.queue: list[tuple[float, float, int, Node, Child | None, float]] = []
         self.counter = self.expansions = self.evaluations = self.generated = 0
 
     def result(self, status: Status) -> PlanResult:
@@ -241,11 +243,12 @@ class _Search:
 
     def run(self, h_start: float, budget: Budget) -> PlanResult:
         world, queue = self.world, self.queue
-        heapq.heappush(queue, (h_start, 0.0, 0, Node(None, (), world.start, 0.0, stats=self.st0, g=0.0), None))
+        root = Node(None, (), world.start, 0.0, stats=self.st0, g=0.0)
+        heapq.heappush(queue, (self._key(h_start, h_start, 1.0), 0.0, 0, root, None, h_start))
         while queue:
             if budget.expired(self.expansions):
                 return self.result(Status.TIMEOUT)
-            f, neg_T, _, node, child = heapq.heappop(queue)
+            _, neg_T, _, node, child, f = heapq.heappop(queue)
             if child is not None:
                 self._evaluate(node, child, f, neg_T)
                 continue
@@ -256,9 +259,22 @@ class _Search:
             self._expand(node, f)
         return self.result(Status.INFEASIBLE)
 
+    def _key(self, f: float, h: float, surv_w: float) -> float:
+        """The queue key of a plan with the admissible bound f (pathmaxed) and heuristic h: f itself in A*
+        (eps_h = 1), and f + (eps_h - 1) h / surv_w in weighted A*.
+
+        The weighted key is not pathmaxed as a whole: T + eps_h h falls along a plan that closes on the goal
+        at about U (h falls as fast as T grows), so max(T + eps_h h, the parent's key) would give every plan
+        the start's eps_h h(start) and order the whole queue by the tie-break, the longest plan first (full
+        circles: (cw0)(cw1)(cw), 218 s, where (cw0)(aw1)(aw) is 138 s).  The bound on the cost holds as
+        before: on the optimal plan f <= C* and h / surv_w <= C*, so every key there is <= eps_h C*."""
+        if self.eps_h == 1.0:
+            return f
+        return f + (self.eps_h - 1.0) * h / surv_w if h < math.inf else math.inf
+
     def _evaluate(self, parent: Node, child: Child, f: float, neg_T: float) -> None:
         """Lazy evaluation of a child: its maneuvers, collision check, risk propagation and true heuristic;
-        queued again with f = (T + h) / surv^w if it survives them."""
+        queued again with f = (T + h) / surv^w (pathmaxed with its bound f) if it survives them."""
         planner, world, weight = self.planner, self.world, self.weight
         trims = planner.trims
         ms = child.maneuvers(trims, parent.end, self.T_trim)
@@ -292,9 +308,9 @@ class _Search:
             else self.tables.h(node.end)
         # f = (T + h) / surv^w: the final cost is T_final / surv_final^w with T_final >= T + h and
         # surv_final <= surv, so this bound is admissible and tighter than g + h
-        eps_h = self.eps_h
-        f_true = (T + eps_h * h) / state.surv ** weight if weight > 0.0 else T + eps_h * h
-        heapq.heappush(self.queue, (max(f_true, f), neg_T, self.counter, node, None))
+        surv_w = state.surv ** weight if weight > 0.0 else 1.0
+        f_true = max((T + h) / surv_w if weight > 0.0 else T + h, f)
+        heapq.heappush(self.queue, (self._key(f_true, h, surv_w), neg_T, self.counter, node, None, f_true))
 
     def _done(self, node: Node) -> PlanResult:
         """The first evaluated plan popped in the goal region: the optimum (within the framework)."""
@@ -330,10 +346,12 @@ class _Search:
         queue = self.queue
         counter = self.counter
         exts = self.planner._extensions(node.end, self.tables, self.T_trim, self.world)
+        key = self._key
         for T_ext, h0, child in exts:
             T = T_node + T_ext
             counter += 1
-            heapq.heappush(queue, (max((T + eps_h * h0) / surv_w, f), -T, counter, node, child))
+            bound = max((T + h0) / surv_w, f)
+            heapq.heappush(queue, (bound if eps_h == 1.0 else key(bound, h0, surv_w), -T, counter, node, child, bound))
         self.counter = counter
         self.generated += len(exts)
 
