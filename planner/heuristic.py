@@ -10,7 +10,8 @@ ground of any trim (sideslip included).  Bounds and moving obstacles are ignored
 
 Given a planner.progress.ProgressBound, h is also at least the time any plan needs to close on the
 goal in a straight line (T >= (d - r_g - slack) / U, obstacles ignored: U = 0.15 m/s, the forward
-speed, where U_max is 0.1566 m/s), and the larger of the two (both admissible) is returned.
+speed, where U_max is 0.1566 m/s), and, where a convex obstacle lies across that line, the same bound over two
+chords round it (planner.detour: T >= (e* - r_g - 2 slack) / U); the largest of them (all admissible) is returned.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra as csgraph_dijkstra
 
+from planner.detour import DetourBound
 from planner.inner_cspace import _EPS, inner_cspace_polygon
 from planner.progress import ProgressBound
 from planner.visibility import VisibilityGraph
@@ -45,6 +47,8 @@ class Heuristic(VisibilityGraph):
         self.progress = progress
         self._goal_xy = (world.goal.x_m, world.goal.y_m)   # the goal circle, for the straight-line bound
         self._region_radius = world.goal.radius_m
+        # the progress bound over two chords round an obstacle across the straight line (planner.detour)
+        self.detour = DetourBound(self.polys, self._goal_xy, self._region_radius) if progress is not None else None
         e = self.eb - self.ea
         self.C = self._dijkstra()
         finite = np.isfinite(self.C)
@@ -258,5 +262,11 @@ class Heuristic(VisibilityGraph):
         h = self.distance(x) / self.u_max
         if self.progress is None:
             return h
-        return max(h, self.progress.time_s(math.hypot(float(x[0]) - self._goal_xy[0], float(x[1]) - self._goal_xy[1])
-                                           - self._region_radius))
+        x0, y0 = float(x[0]), float(x[1])
+        h = max(h, self.progress.time_s(math.hypot(x0 - self._goal_xy[0], y0 - self._goal_xy[1]) - self._region_radius))
+        if self.detour is not None and self.detour.n_poly and math.isfinite(h):
+            # two chords, each charged the slack once: the second slack off here, the first by time_s
+            d = self.detour.distance(x0, y0) - self.progress.slack_m
+            if d > 0.0:
+                h = max(h, self.progress.time_s(d))
+        return h

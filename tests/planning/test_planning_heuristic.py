@@ -11,7 +11,9 @@ from _planning_helpers import GoalDistances, outer_cspace_pieces, shortest_path_
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from planner.detour import DetourBound
 from planner.heuristic import Heuristic
+from planner.inner_cspace import inner_cspace_polygon
 from planner.world import Goal, Pose, World
 
 PROPS = settings(max_examples=12, deadline=None, database=None, derandomize=True,
@@ -86,6 +88,60 @@ def test_heuristic_never_exceeds_an_upper_bound_on_the_shortest_path(wp: tuple[W
                                                                     queries: list[tuple[float, float]]) -> None:
     """h(x) <= exact shortest path around outer (16-gon) C-space approximations >= true shortest path."""
     _check_admissible(*wp, queries)
+
+
+def _check_detour(world: World, pieces: list[np.ndarray], queries: list[tuple[float, float]]) -> None:
+    """planner.detour: e* - r <= (the length of any free path from x to the goal's centre) - r, since every point q
+    of a path of length l has |x - q| + |q - g| <= l: against the exact shortest path round the outer pieces."""
+    assume(_free(world.goal.xy(), world))
+    g = world.goal
+    bound = DetourBound([inner_cspace_polygon(o, world.footprint_radius_m) for o in world.obstacles],
+                        (g.x_m, g.y_m), g.radius_m)
+    ub_of = GoalDistances(g.xy(), pieces)
+    checked = 0
+    for q in queries:
+        x = np.array(q)
+        if not _free(x, world):
+            continue
+        ub = ub_of(x)
+        if not math.isfinite(ub):
+            continue
+        d = bound.distance(float(x[0]), float(x[1]))
+        assert d <= ub - g.radius_m + 1e-7, (x.tolist(), d, ub - g.radius_m)
+        checked += 1
+    assume(checked > 0)
+
+
+@PROPS
+@given(worlds(), QUERIES)
+def test_detour_bound_never_exceeds_the_shortest_path(wp: tuple[World, list[np.ndarray]],
+                                                      queries: list[tuple[float, float]]) -> None:
+    _check_detour(*wp, queries)
+
+
+@pytest.mark.slow
+@settings(PROPS, max_examples=150)
+@given(worlds(), QUERIES)
+def test_detour_bound_never_exceeds_the_shortest_path_many_worlds(wp: tuple[World, list[np.ndarray]],
+                                                                  queries: list[tuple[float, float]]) -> None:
+    _check_detour(*wp, queries)
+
+
+def test_detour_bound_on_an_island_across_the_line() -> None:
+    """A 2 m island on the straight line 10 m ahead: the two chords round its west side, e* = the largest
+    |x - v| + |v - g| over its west corners, 0.53 m more than the straight line (3.5 s at U); the island to one
+    side of the line, or one reaching into the goal circle, gives nothing (-inf)."""
+    box = np.array([[9.0, -1.0], [11.0, -1.0], [11.0, 1.0], [9.0, 1.0]])
+    goal = Goal(20.0, 0.0, 0.25)
+    bound = DetourBound([inner_cspace_polygon(box, 0.15)], (goal.x_m, goal.y_m), goal.radius_m)
+    d = bound.distance(8.0, 0.0)
+    corners = inner_cspace_polygon(box, 0.15)
+    west = corners[corners[:, 1] < 0.0]
+    expect = float(np.max(np.hypot(west[:, 0] - 8.0, west[:, 1]) + np.hypot(west[:, 0] - 20.0, west[:, 1]))) - 0.25
+    assert math.isclose(d, expect, rel_tol=1e-9) and d > 12.0 - 0.25 + 0.5
+    assert bound.distance(8.0, 3.0) == -math.inf            # the line to the goal passes east of the island
+    near = DetourBound([inner_cspace_polygon(box + [9.0, 0.0], 0.15)], (goal.x_m, goal.y_m), goal.radius_m)
+    assert near.n_poly == 0                                 # within the goal circle's reach: left out
 
 
 @pytest.mark.slow
