@@ -28,7 +28,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.frontier import MAX_CACHED_CHILDREN, Child, Node, Tables
+from planner.frontier import MAX_CACHED_CHILDREN, Child, FrameworkBound, Node, Tables
 from planner.heuristic import Heuristic
 from planner.maneuvers import (
     ALIGN_TRIMS,
@@ -81,6 +81,11 @@ class Planner:
         t = self._tables(world, self._map_key(world))
         return t.heur, t.wps
 
+    def start_bound(self, world: World) -> float:
+        """The admissible lower bound the search starts from (s): the heuristic at world.start with the
+        framework's bound (planner.frontier.FrameworkBound); no plan to world.goal takes less."""
+        return self._tables(world, self._map_key(world)).h(world.start)
+
     def _map_key(self, world: World) -> tuple[object, ...]:
         return (tuple(o.tobytes() for o in world.obstacles), None if world.bounds is None else world.bounds.tobytes(),
                 world.goal, world.footprint_radius_m, self.cfg.planner.waypoint_buffer_m,
@@ -101,7 +106,8 @@ class Planner:
         if hit is None:
             wps = waypoint_library(world, self.cfg.planner.waypoint_buffer_m, self._goal_point(world, key)[1])
             heur = Heuristic(world, self.u_max, self.progress, goal_node=wps[-1])   # the goal's waypoint, last row
-            hit = Tables(heur, wps, wps[:, 0].tolist(), wps[:, 1].tolist(), [heur(w) for w in wps])
+            fw = FrameworkBound(self.cfg.planner.trim_duration_s, self.progress.speed_mps, self.progress.slack_m)
+            hit = Tables(heur, wps, wps[:, 0].tolist(), wps[:, 1].tolist(), [heur(w) for w in wps], framework=fw)
             if len(self._maps) > 16:
                 self._maps.clear()
             self._maps[key] = hit
@@ -181,11 +187,15 @@ class Planner:
         gx, gy, gr, u_max = world.goal.x_m, world.goal.y_m, world.goal.radius_m, self.u_max
         progress = self.progress.time_s
         bx, by = self._fixed_bx, self._fixed_by
-        dist = np.hypot([(x + c * p - s * q) - gx for p, q in zip(bx, by, strict=True)],
-                        [(y + s * p + c * q) - gy for p, q in zip(bx, by, strict=True)]).tolist()
-        # the straight-line parts of the heuristic (Heuristic.__call__): over U_max, and the progress bound
-        out = [(T_trim, max(max(d - gr, 0.0) / u_max, progress(d - gr)), Child(ch))
-               for d, ch in zip(dist, self.cfg.planner.trims, strict=True)]
+        ex = [x + c * p - s * q for p, q in zip(bx, by, strict=True)]
+        ey = [y + s * p + c * q for p, q in zip(bx, by, strict=True)]
+        dist = np.hypot([e - gx for e in ex], [e - gy for e in ey]).tolist()
+        # the straight-line parts of the heuristic (Heuristic.__call__): over U_max, and the progress bound,
+        # raised by the framework's bound at the trim's end (Tables.h, FrameworkBound)
+        h_line = [max(max(d - gr, 0.0) / u_max, progress(d - gr)) for d in dist]
+        if tables.framework is not None:
+            h_line = tables.framework.raise_many(ex, ey, h_line, tables.wps, tables.h_wp_arr)
+        out = [(T_trim, h, Child(ch)) for h, ch in zip(h_line, self.cfg.planner.trims, strict=True)]
         fan = waypoint_fan(self._circles, pose, tables.wps, skip_within_m=1e-6)
         if fan.target:
             ok = tables.heur.segments_clear(fan.starts, fan.ends).tolist()

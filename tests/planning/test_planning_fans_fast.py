@@ -88,6 +88,22 @@ def _ref_fixed_bounds(p: Planner, pose: Pose, world: World) -> list[float]:
     pb = p.progress
     out: list[float] = np.maximum(np.maximum(dist - goal.radius_m, 0.0) / p.u_max,
                                   np.maximum((dist - goal.radius_m) - pb.slack_m, 0.0) / pb.speed_mps).tolist()
+    # raised by the framework's bound (planner.frontier.FrameworkBound), restated one trim end and waypoint at a
+    # time: a plan of trims alone lasts a whole number of trims; one with a waypoint leg passes its waypoint
+    tables = p._tables(world, p._map_key(world))
+    T_trim = p.cfg.planner.trim_duration_s
+    ex, ey = (x + c * bx - s * by).tolist(), (y + s * bx + c * by).tolist()
+    for j, h in enumerate(out):
+        if not 0.0 < h < math.inf:
+            continue
+        trims_only = T_trim * math.ceil(h / T_trim - 1e-6)
+        via = math.inf
+        for (wx, wy), hw in zip(tables.wps.tolist(), tables.h_wp, strict=True):
+            d = float(np.hypot(wx - ex[j], wy - ey[j]))
+            if d >= 1e-6:
+                via = min(via, max(d - pb.slack_m, 0.0) / pb.speed_mps + hw)
+        if trims_only > h:
+            out[j] = max(h, min(trims_only, via))
     return out
 
 

@@ -68,7 +68,8 @@ def test_two_islands_plan_ends_on_the_goal_heading(two_islands: Scenario, trims:
 def test_a_goal_without_heading_plans_exactly_as_before(two_islands: Scenario, trims: TrimLibrary,
                                                         base_plan: PlanResult) -> None:
     """Goal(x, y, r) (the API before headings), an explicit NaN of another object, and the figures that
-    bench_planner --only determinism printed before headings existed."""
+    bench_planner --only determinism printed before headings existed: the plan, its cost and P(hit) (the
+    iterations were 54 until the framework's bound, planner.frontier.FrameworkBound, raised h; now 23)."""
     g = two_islands.world.goal
     explicit = replace(two_islands.world, goal=Goal(g.x_m, g.y_m, g.radius_m, float(np.float64("nan"))))
     res = plan_scenario(explicit, trims, nu0=two_islands.start_nu, record_tree=True)
@@ -77,7 +78,7 @@ def test_a_goal_without_heading_plans_exactly_as_before(two_islands: Scenario, t
     for r in (res, ref, base_plan):
         assert r.plan is not None
         assert (r.plan.code(), r.cost_s, r.p_hit, r.iterations) == \
-            ("a(cw2)(cw)", 33.005080025565604, 0.025975724367812925, 54)
+            ("a(cw2)(cw)", 33.005080025565604, 0.025975724367812925, 23)
     assert (res.evaluations, res.generated) == (ref.evaluations, ref.generated)
     assert res.tree == ref.tree and res.plan.maneuvers == ref.plan.maneuvers
     assert "[" not in res.plan.code()

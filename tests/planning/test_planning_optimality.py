@@ -143,3 +143,30 @@ def test_a_plan_of_the_weighted_fallback_is_held_to_its_weight_not_to_the_optimu
     res = planner.plan(world, budget=Budget(400))
     assert res.status is Status.EXACT and res.heuristic_weight == 3.0
     _compare(planner, world, res, no_risk=False)
+
+
+@pytest.mark.parametrize("name", sorted(WORLDS))
+def test_the_start_bound_is_below_the_exhaustive_optimum(small_trims: TrimLibrary, name: str) -> None:
+    """Planner.start_bound (the heuristic with the framework's bound, planner.frontier.FrameworkBound) never
+    exceeds the shortest plan's duration found by the exhaustive enumeration (to the depth of A*'s plan)."""
+    world = WORLDS[name]
+    planner = Planner(small_trims)
+    res = planner.plan(world, no_risk=True)
+    assert res.plan is not None
+    best = exhaustive(planner, world, plan_depth(res.plan.maneuvers), no_risk=True)
+    assert planner.start_bound(world) <= best.cost + 1e-9, (planner.start_bound(world), best.cost)
+
+
+def test_the_framework_bound_in_open_water(trims: TrimLibrary) -> None:
+    """Open water, the goal (radius 0.25 m) 3 m ahead: the geometric bound is (3 - 0.25 - 0.02) / U = 18.2 s; a
+    plan of trims alone lasts a multiple of 5 s (at least 20 s) and one with a waypoint leg passes the leg's
+    waypoint, the goal's centre at the nearest, (3 - 0.02) / U = 19.87 s away.  Both bbbb and (aw) take 20 s."""
+    world = World("open", Pose(0, 0, 0), Goal(3.0, 0.0, 0.25), (), footprint_radius_m=0.15)
+    planner = Planner(trims)
+    h_geo = planner.map_tables(world)[0](world.start.xy())
+    u, slack = planner.progress.speed_mps, planner.progress.slack_m
+    assert math.isclose(h_geo, (3.0 - 0.25 - slack) / u, rel_tol=1e-12)
+    assert math.isclose(planner.start_bound(world), (3.0 - slack) / u, rel_tol=1e-12)
+    res = planner.plan(world, no_risk=True)
+    assert res.plan is not None and math.isclose(res.duration_s, 20.0, rel_tol=1e-9)
+    assert planner.start_bound(world) <= res.duration_s
