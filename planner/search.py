@@ -63,6 +63,7 @@ class Planner:
         self.trims = trims
         self.cfg = trims.cfg
         self._maps: dict[tuple[object, ...], Tables] = {}
+        self._maps_fw: dict[tuple[object, ...], Tables] = {}   # the same with the framework's bound (searches at w = 1)
         self._goals: dict[tuple[object, ...], tuple[bool, FloatArray]] = {}
         self._fields: dict[tuple[object, ...], ClearanceField] = {}
         self.u_max = max(float(np.hypot(t.nu_r[0], t.nu_r[1])) for t in trims.trims.values())
@@ -84,7 +85,7 @@ class Planner:
     def start_bound(self, world: World) -> float:
         """The admissible lower bound the search starts from (s): the heuristic at world.start with the
         framework's bound (planner.frontier.FrameworkBound); no plan to world.goal takes less."""
-        return self._tables(world, self._map_key(world)).h(world.start)
+        return self._tables(world, self._map_key(world), framework=True).h(world.start)
 
     def _map_key(self, world: World) -> tuple[object, ...]:
         return (tuple(o.tobytes() for o in world.obstacles), None if world.bounds is None else world.bounds.tobytes(),
@@ -101,17 +102,31 @@ class Planner:
             self._goals[key] = hit
         return hit
 
-    def _tables(self, world: World, key: tuple[object, ...]) -> Tables:
+    def _tables(self, world: World, key: tuple[object, ...], framework: bool = False) -> Tables:
+        """The per-map tables: the geometric heuristic's, or (framework) the same heuristic, waypoints and
+        visibility graph with h raised by the framework's bound (FrameworkBound), for searches at weight 1.
+
+        Weighted searches (heuristic_weight > 1, the fallback) keep the geometric h: their key weights h, and
+        with the framework's rounding the harbour's w = 1.5 search chose, for a goal on the breakwater,
+        (aw23)bbb(aw) at P(hit) 4.6 % (a lower cost than (aw1)(aw) at 1.1 %), which grazed the breakwater in
+        3 of 18 lockstep SIL missions where (aw1)(aw) touched it in none (bench/bench_quay_goal_sil.py)."""
         hit = self._maps.get(key)
         if hit is None:
             wps = waypoint_library(world, self.cfg.planner.waypoint_buffer_m, self._goal_point(world, key)[1])
             heur = Heuristic(world, self.u_max, self.progress, goal_node=wps[-1])   # the goal's waypoint, last row
-            fw = FrameworkBound(self.cfg.planner.trim_duration_s, self.progress.speed_mps, self.progress.slack_m)
-            hit = Tables(heur, wps, wps[:, 0].tolist(), wps[:, 1].tolist(), [heur(w) for w in wps], framework=fw)
+            hit = Tables(heur, wps, wps[:, 0].tolist(), wps[:, 1].tolist(), [heur(w) for w in wps])
             if len(self._maps) > 16:
                 self._maps.clear()
+                self._maps_fw.clear()
             self._maps[key] = hit
-        return hit
+        if not framework:
+            return hit
+        fw_hit = self._maps_fw.get(key)
+        if fw_hit is None:
+            fw = FrameworkBound(self.cfg.planner.trim_duration_s, self.progress.speed_mps, self.progress.slack_m)
+            fw_hit = Tables(hit.heur, hit.wps, hit.wx, hit.wy, list(hit.h_wp), framework=fw)
+            self._maps_fw[key] = fw_hit
+        return fw_hit
 
     def reference_clear(self, world: World, ms: tuple[Maneuver, ...], t0: float) -> bool:
         """Nominal reference of the maneuvers (footprint included) clear of obstacles and inside bounds
@@ -149,7 +164,9 @@ class Planner:
             return PlanResult(Status.INVALID_START, None, 0.0, 1.0, math.inf, 0, 0, 0)
         if not self._goal_point(world, key)[0]:
             return PlanResult(Status.INVALID_GOAL, None, 0.0, 1.0, math.inf, 0, 0, 0)
-        tables = self._tables(world, key)
+        plain = self._tables(world, key)
+        # the search at weight 1 with the framework's bound, a weighted one (and the fallback) without (_tables)
+        tables = self._tables(world, key, framework=True) if cfg.heuristic_weight == 1.0 else plain
         h_start = tables.h(world.start)
         if math.isinf(h_start) and tables.heur.goal_free:
             # no path at all around the (inner) C-space obstacles joins the start to the goal: no plan can
@@ -165,8 +182,8 @@ class Planner:
                                                                                           budget.share(cfg.fallback_share))
         if first.status is not Status.TIMEOUT:
             return first
-        second = _Search(self, world, tables, st0, t0_abs, weight, fb, record_tree).run(h_start,
-                                                                                        budget.rest(first.iterations))
+        second = _Search(self, world, plain, st0, t0_abs, weight, fb, record_tree).run(plain.h(world.start),
+                                                                                       budget.rest(first.iterations))
         return replace(second, iterations=first.iterations + second.iterations,
                        evaluations=first.evaluations + second.evaluations,
                        generated=first.generated + second.generated, tree=first.tree + second.tree)

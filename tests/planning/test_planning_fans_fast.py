@@ -78,7 +78,7 @@ def _fan_key(f: WaypointFan) -> tuple[object, ...]:
             [v.hex() for v in f.leg_m])
 
 
-def _ref_fixed_bounds(p: Planner, pose: Pose, world: World) -> list[float]:
+def _ref_fixed_bounds(p: Planner, pose: Pose, world: World, framework: bool) -> list[float]:
     x, y, psi = pose.x_m, pose.y_m, pose.psi_rad
     c, s = math.cos(psi), math.sin(psi)
     bx, by = np.asarray(p._fixed_bx), np.asarray(p._fixed_by)   # the former arrays
@@ -88,9 +88,11 @@ def _ref_fixed_bounds(p: Planner, pose: Pose, world: World) -> list[float]:
     pb = p.progress
     out: list[float] = np.maximum(np.maximum(dist - goal.radius_m, 0.0) / p.u_max,
                                   np.maximum((dist - goal.radius_m) - pb.slack_m, 0.0) / pb.speed_mps).tolist()
+    if not framework:
+        return out
     # raised by the framework's bound (planner.frontier.FrameworkBound), restated one trim end and waypoint at a
     # time: a plan of trims alone lasts a whole number of trims; one with a waypoint leg passes its waypoint
-    tables = p._tables(world, p._map_key(world))
+    tables = p._tables(world, p._map_key(world), framework=True)
     T_trim = p.cfg.planner.trim_duration_s
     ex, ey = (x + c * bx - s * by).tolist(), (y + s * bx + c * by).tolist()
     for j, h in enumerate(out):
@@ -107,15 +109,18 @@ def _ref_fixed_bounds(p: Planner, pose: Pose, world: World) -> list[float]:
     return out
 
 
+@pytest.mark.parametrize("framework", [False, True])
 @pytest.mark.parametrize("which", ["two_islands", "harbour"])
-def test_waypoint_fans_and_extensions_match_the_reference(which: str, request: pytest.FixtureRequest) -> None:
+def test_waypoint_fans_and_extensions_match_the_reference(which: str, framework: bool,
+                                                          request: pytest.FixtureRequest) -> None:
     """waypoint_fan (every turn trim of the library, targets at the start, on and inside turning circles,
-    at a circle's centre) and a node's extensions (fixed-trim bounds, legs) against the former code."""
+    at a circle's centre) and a node's extensions (fixed-trim bounds, legs) against the former code, on the
+    tables of weighted searches and (framework) on those of searches at weight 1."""
     sc: Scenario = request.getfixturevalue(which)
     lib = TrimLibrary(sc.vessel)
     planner = Planner(lib)
     world = sc.world
-    tables = planner._tables(world, planner._map_key(world))
+    tables = planner._tables(world, planner._map_key(world), framework=framework)
     circles = [c for c in (TurnCircle.of(lib[ch]) for ch in "abcdefghi") if c is not None]
     rng = np.random.default_rng(11)
     lo, hi = tables.wps.min(axis=0) - 1.0, tables.wps.max(axis=0) + 1.0
@@ -140,7 +145,8 @@ def test_waypoint_fans_and_extensions_match_the_reference(which: str, request: p
         tables.children.clear()
         ext = planner._extensions(start, tables, lib.cfg.planner.trim_duration_s, world)
         n_fixed = len(lib.cfg.planner.trims)
-        assert [h0.hex() for _, h0, _ in ext[:n_fixed]] == [v.hex() for v in _ref_fixed_bounds(planner, start, world)]
+        want_h = _ref_fixed_bounds(planner, start, world, framework)
+        assert [h0.hex() for _, h0, _ in ext[:n_fixed]] == [v.hex() for v in want_h]
         fan = _ref_waypoint_fan(planner._circles, start, tables.wps, skip_within_m=1e-6)
         ok = _RefHeuristic(tables.heur).segments_clear(fan.starts, fan.ends) if fan.target else np.zeros(0, dtype=bool)
         legs = [(fan.tau[i] + fan.leg_m[i] / lib["b"].u_r, tables.h_wp[fan.target[i]], fan.target[i], fan.turn[i])
