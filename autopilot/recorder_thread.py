@@ -153,12 +153,13 @@ class WriterThread:
         self._unflushed = 0
 
     def _flush(self) -> None:
+        started_ns = self._clock.now_ns()   # the period runs from the flush's start: a slow fsync does not stretch it
         if self._status_topic is not None:
-            self._write_message(self._topics[self._status_topic], self._clock.now_ns(), self._status())
+            self._write_message(self._topics[self._status_topic], started_ns, self._status())
         self._files.flush_and_sync()
         self._flushes += 1
         self._unflushed = 0
-        self._last_flush_ns = self._clock.now_ns()
+        self._last_flush_ns = started_ns
         if self._dropped_full:
             log.warning("recorder: %d messages dropped so far (queue full)", self._dropped_full)
 

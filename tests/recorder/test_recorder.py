@@ -344,3 +344,47 @@ def test_recorder_files_open_in_npm_mcap_core(tmp_path: Path, mcap_js):
     out = mcap_js(rec.close().files[0])
     assert out["mode"] == "indexed" and out["json_errors"] == 0
     assert out["topics"] == {"/cycle": 300, "/vessel/pose": 300} and out["statistics_message_count"] == 600
+
+
+class _SlowSyncFile:
+    """A log file whose fsync takes 300 ms of the sim clock (a loaded SD card); records when each one starts."""
+
+    def __init__(self, path: str, clock: SimClock, starts: list[int]) -> None:
+        self._f = open(path, "wb")  # noqa: SIM115
+        self._clock, self._starts = clock, starts
+
+    def write(self, b: bytes) -> int:
+        return self._f.write(b)
+
+    def flush(self) -> None:
+        self._f.flush()
+
+    def fileno(self) -> int:            # called once per flush_and_sync, for the fsync
+        self._starts.append(self._clock.now_ns())
+        self._clock.advance_ns(300_000_000)
+        return self._f.fileno()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def test_a_slow_fsync_does_not_stretch_the_flush_period(tmp_path: Path):
+    """The next flush was due flush_period after the previous one *ended*: with a 300 ms fsync the flushes came
+    every 1.3 s and a kill -9 lost up to 1.3 s (the slow tier's kill test lost 61 cycles > 60 on a loaded machine).
+    The period now runs from each flush's start."""
+    clock = SimClock()
+    starts: list[int] = []
+    rec = Recorder(tmp_path / "log.mcap", clock, opener=lambda p: _SlowSyncFile(p, clock, starts))
+    rec.register("/cycle", SampleCycle)
+    rec.start()
+    for i in range(400):                # 8 s of sim time at 50 Hz, plus the fsyncs' own time
+        clock.advance_ns(PERIOD_NS)
+        rec.write("/cycle", sample_cycle(i, clock.now_ns()))
+        assert _wait_for(lambda i=i: rec.health().written >= i + 1)
+    n = len(starts)
+    rec.close()
+    gaps = [(b - a) / 1e9 for a, b in zip(starts[: n], starts[1:n])]
+    assert len(gaps) >= 5, starts
+    # each gap moves by a few 20-ms steps (the test thread advances the clock while the writer thread flushes);
+    # with the period run from each flush's end they were 1.3 s
+    assert 0.95 <= sorted(gaps)[len(gaps) // 2] <= 1.1, gaps
