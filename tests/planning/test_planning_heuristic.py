@@ -59,24 +59,29 @@ def _free(p: np.ndarray, world: World, margin: float = 0.02) -> bool:
     return bool(world.clearance(p[None, :])[0] > margin)
 
 
-def _check_admissible(world: World, pieces: list[np.ndarray], queries: list[tuple[float, float]]) -> None:
+def _free_queries(world: World, pieces: list[np.ndarray],
+                  queries: list[tuple[float, float]]) -> list[tuple[np.ndarray, float]]:
+    """(x, the exact shortest path from x to the goal's centre round the outer (16-gon) C-space pieces) for each
+    query in free space with a finite one (one enclosed in the outer approximation has no bound to compare with);
+    hypothesis rejects the example when the goal is not free or no query is left."""
     assume(_free(world.goal.xy(), world))
-    h = Heuristic(world, U_MAX)
     ub_of = GoalDistances(world.goal.xy(), pieces)
-    checked = 0
+    out = []
     for q in queries:
         x = np.array(q)
-        if not _free(x, world):
-            continue
-        ub = ub_of(x)
-        if not math.isfinite(ub):
-            continue  # enclosed in the outer approximation: no bound to compare with
+        if _free(x, world) and math.isfinite(ub := ub_of(x)):
+            out.append((x, ub))
+    assume(out)
+    return out
+
+
+def _check_admissible(world: World, pieces: list[np.ndarray], queries: list[tuple[float, float]]) -> None:
+    h = Heuristic(world, U_MAX)
+    for x, ub in _free_queries(world, pieces, queries):
         ub = max(0.0, ub - world.goal.radius_m)  # a path to the centre enters the region a radius earlier
         hx = h(x)
         assert hx * U_MAX <= ub + 1e-7, (x.tolist(), hx * U_MAX, ub)
         assert math.isclose(h.distance(x), hx * U_MAX, rel_tol=1e-12, abs_tol=1e-12)
-        checked += 1
-    assume(checked > 0)
 
 
 QUERIES = st.lists(st.tuples(st.floats(-0.5, 5.5), coord), min_size=3, max_size=8)
@@ -93,23 +98,12 @@ def test_heuristic_never_exceeds_an_upper_bound_on_the_shortest_path(wp: tuple[W
 def _check_detour(world: World, pieces: list[np.ndarray], queries: list[tuple[float, float]]) -> None:
     """planner.detour: e* - r <= (the length of any free path from x to the goal's centre) - r, since every point q
     of a path of length l has |x - q| + |q - g| <= l: against the exact shortest path round the outer pieces."""
-    assume(_free(world.goal.xy(), world))
     g = world.goal
     bound = DetourBound([inner_cspace_polygon(o, world.footprint_radius_m) for o in world.obstacles],
                         (g.x_m, g.y_m), g.radius_m)
-    ub_of = GoalDistances(g.xy(), pieces)
-    checked = 0
-    for q in queries:
-        x = np.array(q)
-        if not _free(x, world):
-            continue
-        ub = ub_of(x)
-        if not math.isfinite(ub):
-            continue
+    for x, ub in _free_queries(world, pieces, queries):
         d = bound.distance(float(x[0]), float(x[1]))
         assert d <= ub - g.radius_m + 1e-7, (x.tolist(), d, ub - g.radius_m)
-        checked += 1
-    assume(checked > 0)
 
 
 @PROPS
