@@ -157,6 +157,30 @@ class ThrusterCodec:
         return st, int(v["Counter"])
 
 
+class RollingCounter:
+    """A receiver's check of a sender's 4-bit rolling counter (+1 mod 16 per frame): a repeated value is a frozen
+    sender (the frame is refused), a jump means lost frames (counted in `gaps`, the frame taken)."""
+
+    def __init__(self) -> None:
+        self.last: int | None = None
+        self.gaps = 0
+
+    def accept(self, counter: int) -> bool:
+        """False for a repeat of the last value; else True, and `counter` becomes the last value."""
+        if self.last is not None:
+            step = (counter - self.last) & 0xF
+            if step == 0:
+                return False
+            if step != 1:
+                self.gaps += 1
+        self.last = counter
+        return True
+
+    def forget(self) -> None:
+        """After the bus was reopened: the sender's counter may have moved on meanwhile."""
+        self.last = None
+
+
 class CanThrusterLink(CanEndpoint):
     """The autopilot's ThrusterLink over CAN: sends THRUSTER_CMD, keeps the latest valid THRUSTER_STATUS.
 
@@ -172,9 +196,13 @@ class CanThrusterLink(CanEndpoint):
         self.codec = ThrusterCodec()
         self._counter = 0
         self._status: ThrusterStatus | None = None
-        self._last_status_counter: int | None = None
-        self.counter_gaps = 0
+        self._status_counter = RollingCounter()     # the thruster's, in THRUSTER_STATUS
         super().__init__(bus, clock, own_bus, reopen, name="link", down_reason=down_reason)
+
+    @property
+    def counter_gaps(self) -> int:
+        """Status frames lost, as jumps of their rolling counter."""
+        return self._status_counter.gaps
 
     @classmethod
     def open(cls, cfg: CanConfig, clock: Clock, limits: ThrusterLimits) -> CanThrusterLink:
@@ -204,7 +232,7 @@ class CanThrusterLink(CanEndpoint):
         return self._status
 
     def _on_reopen(self) -> None:
-        self._last_status_counter = None  # the thruster's counter may have moved on while the bus was down
+        self._status_counter.forget()
 
     def _on_frame(self, msg: can.Message) -> None:
         if msg.is_remote_frame or msg.is_extended_id or msg.arbitration_id != self.codec.status_id:
@@ -219,14 +247,9 @@ class CanThrusterLink(CanEndpoint):
         except Exception:  # cantools decode errors on garbage
             self.counters.reject("decode")
             return
-        if self._last_status_counter is not None:
-            step = (counter - self._last_status_counter) & 0xF
-            if step == 0:
-                self.counters.reject("counter_stale")
-                return
-            if step != 1:
-                self.counter_gaps += 1
-        self._last_status_counter = counter
+        if not self._status_counter.accept(counter):
+            self.counters.reject("counter_stale")
+            return
         self._status = st
         self.counters.on_rx(t_ns)
 
@@ -243,8 +266,7 @@ class CanThrusterDevice(CanEndpoint, WatchdogDevice):
                  reopen: Callable[[], can.BusABC] | None = None, down_reason: str | None = None) -> None:
         self.watchdog = CommandWatchdog(command_timeout_ns)
         self.codec = ThrusterCodec()
-        self._last_counter: int | None = None
-        self.counter_gaps = 0
+        self._cmd_counter = RollingCounter()        # the link's, in THRUSTER_CMD
         self._status_counter = 0
         self._status_lock = threading.Lock()
         super().__init__(bus, clock, own_bus, reopen, name="device", down_reason=down_reason)
@@ -252,6 +274,11 @@ class CanThrusterDevice(CanEndpoint, WatchdogDevice):
     @property
     def timeouts(self) -> int:
         return self.watchdog.timeouts
+
+    @property
+    def counter_gaps(self) -> int:
+        """Command frames lost, as jumps of their rolling counter."""
+        return self._cmd_counter.gaps
 
     @classmethod
     def open(cls, cfg: CanConfig, clock: Clock) -> CanThrusterDevice:
@@ -262,7 +289,7 @@ class CanThrusterDevice(CanEndpoint, WatchdogDevice):
                    down_reason=why)
 
     def _on_reopen(self) -> None:
-        self._last_counter = None  # the link's counter may have moved on while the bus was down
+        self._cmd_counter.forget()
 
     def _on_frame(self, msg: can.Message) -> None:
         if msg.is_remote_frame or msg.is_extended_id or msg.arbitration_id != self.codec.cmd_id:
@@ -276,14 +303,9 @@ class CanThrusterDevice(CanEndpoint, WatchdogDevice):
         except Exception:
             self.counters.reject("decode")
             return
-        if self._last_counter is not None:
-            step = (counter - self._last_counter) & 0xF
-            if step == 0:
-                self.counters.reject("counter_stale")
-                return
-            if step != 1:
-                self.counter_gaps += 1
-        self._last_counter = counter
+        if not self._cmd_counter.accept(counter):
+            self.counters.reject("counter_stale")
+            return
         t_ns = self.clock.now_ns()
         self.watchdog.accept(
             ThrusterCommand(
