@@ -106,6 +106,12 @@ class FrameworkBound:
     def trims_only(self, h_geo: float) -> float:
         return self.trim_s * math.ceil(h_geo / self.trim_s - 1e-6)
 
+    def raised(self, h_geo: float, via: float) -> float:
+        """h_geo raised by the bound, given (ii)'s minimum `via` there; a zero or infinite h_geo stays."""
+        if not 0.0 < h_geo < math.inf:
+            return h_geo
+        return max(h_geo, min(self.trims_only(h_geo), via))
+
     def via(self, x: float, y: float, wps: FloatArray, h_wp: FloatArray) -> float:
         """min over the waypoints k not at (x, y) of time_s(|p - w_k|) + h(w_k)."""
         d = np.hypot(wps[:, 0] - x, wps[:, 1] - y)
@@ -120,14 +126,7 @@ class FrameworkBound:
         d = np.hypot(wps[None, :, 0] - np.array(xs)[:, None], wps[None, :, 1] - np.array(ys)[:, None])
         t = np.where(d >= 1e-6, np.maximum(d - self.slack_m, 0.0) / self.speed_mps + h_wp[None, :], np.inf)
         via = t.min(axis=1).tolist() if t.shape[1] else [math.inf] * len(xs)
-        out = []
-        for h, v in zip(h_geo, via, strict=True):
-            if 0.0 < h < math.inf:
-                trims = self.trims_only(h)
-                if trims > h:
-                    h = max(h, min(trims, v))
-            out.append(h)
-        return out
+        return [self.raised(h, v) for h, v in zip(h_geo, via, strict=True)]
 
     def raise_waypoints(self, wps: FloatArray, h_wp: list[float], rounds: int = 8) -> list[float]:
         """The waypoints' own h raised by the bound, using each other's (an admissible h at w_k keeps the
@@ -182,8 +181,6 @@ class Tables:
             hit = self.heur(p.xy())
             fw = self.framework
             if fw is not None and 0.0 < hit < math.inf:
-                trims = fw.trims_only(hit)
-                if trims > hit:
-                    hit = max(hit, min(trims, fw.via(p.x_m, p.y_m, self.wps, self.h_wp_arr)))
+                hit = fw.raised(hit, fw.via(p.x_m, p.y_m, self.wps, self.h_wp_arr))
             self.h_at[key] = hit
         return hit
