@@ -97,17 +97,17 @@ class GcsCommands:
         elif isinstance(cmd, SetModeCommand):
             return self._set_mode(cmd.mode, "ground station", t_ns)
         elif isinstance(cmd, GoalCommand):
-            goal = _goal_position(cmd, position, heading_rad)    # (None: an offset from an unknown pose)
-            if cmd.enter_guided and self.modes.mode is not VehicleMode.GUIDED:     # (Rover's DO_REPOSITION)
-                refused = _no_pose(cmd) if goal is None else \
-                    self._set_mode(VehicleMode.GUIDED, f"ground station: {cmd.request}", t_ns)
-                if refused is not None:
-                    return refused
-            elif cmd.guided_only and self.modes.mode is not VehicleMode.GUIDED:  # (Rover's guided targets)
+            in_guided = self.modes.mode is VehicleMode.GUIDED
+            if cmd.guided_only and not cmd.enter_guided and not in_guided:    # (Rover's guided targets)
                 self.modes.refuse(t_ns, cmd.request, "ground station", GUIDED_ONLY, source="gcs")
                 return self.modes.last_refusal
-            if goal is None:
+            goal = _goal_position(cmd, position, heading_rad)
+            if goal is None:                # an offset from a pose not known yet (before any mode change)
                 return _no_pose(cmd)
+            if cmd.enter_guided and not in_guided:      # (Rover's DO_REPOSITION)
+                refused = self._set_mode(VehicleMode.GUIDED, f"ground station: {cmd.request}", t_ns)
+                if refused is not None:
+                    return refused
             if self.modes.mode is VehicleMode.RTL:    # a fly-to ends RTL (ArduPilot: GUIDED)
                 self._set_mode(VehicleMode.GUIDED, "ground station: fly-to during RTL", t_ns)
             if self.mission.active:   # a fly-to replaces the mission
