@@ -259,9 +259,10 @@ class Autopilot:
         fs = self.cfg.failsafe
         conds = link_conditions(fs, t_ns, self.estimator.last_input_ns, gcs_alive_ns,
                                 None if status is None else status.t_ns, self.estimator.last_position_ns)
-        conds["thruster_fault"] = status is not None and status.fault != ThrusterFault.OK
-        if status is not None and status.fault != ThrusterFault.OK:
-            details["thruster_fault"] = ThrusterFault(status.fault).describe()
+        fault = ThrusterFault.OK if status is None else ThrusterFault(status.fault)
+        conds["thruster_fault"] = fault is not ThrusterFault.OK
+        if fault is not ThrusterFault.OK:
+            details["thruster_fault"] = fault.describe()
         # a new report is judged against the azimuth commanded before it; no news keeps the last judgement
         stuck = False if status is None else self.azimuth.update(status.t_ns, status.azimuth_rad, self._az_on_wire)
         if stuck is not None:

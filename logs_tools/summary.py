@@ -52,6 +52,13 @@ CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC, MISSION_TOPIC, ESTIMATOR_TO
 _r = rounded
 
 
+def _running_max(old: float | None, v: float | None) -> float | None:
+    """The larger of a running maximum (None: none yet) and a record's value (None or not finite: left out)."""
+    if v is None or not math.isfinite(v):
+        return old
+    return v if old is None else max(old, v)
+
+
 class Summariser:
     """Feeds on decoded messages (`cycle`, `plan`, `mode`, `failsafe`, `other`); `result()` at the end."""
 
@@ -309,12 +316,9 @@ class Summariser:
         f, T = self.fields, TOPIC_THRUSTER_STATUS
         self.status_reports += 1
         t_s = _r(self._rel(f.need(T, d, "t_ns")))
-        for key, attr in (("temperature_c", "max_temperature_c"), ("rpm", "max_abs_rpm")):
-            v = f.get(T, d, key)
-            if v is not None and math.isfinite(v):
-                v = abs(v) if key == "rpm" else v
-                old = getattr(self, attr)
-                setattr(self, attr, v if old is None else max(old, v))
+        self.max_temperature_c = _running_max(self.max_temperature_c, f.get(T, d, "temperature_c"))
+        rpm = f.get(T, d, "rpm")
+        self.max_abs_rpm = _running_max(self.max_abs_rpm, None if rpm is None else abs(rpm))
         fault = str(f.get(T, d, "fault", "OK"))
         if fault == self._fault:
             return
