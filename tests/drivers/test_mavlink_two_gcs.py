@@ -64,16 +64,20 @@ def _missions(vehicle: MavlinkVehicleLink) -> list[MissionCommand]:
     return [c for c in got if isinstance(c, MissionCommand)]
 
 
+def _accepted(gcs: MavutilGcs, two: Two) -> list[list[float]]:
+    """`gcs`'s upload is answered ACCEPTED; the x of each item of each mission the vehicle queued since last asked."""
+    ack = gcs.wait("MISSION_ACK", 2.0)
+    assert ack is not None and ack.type == ACCEPTED
+    return [[round(i.x_m, 1) for i in m.items] for m in _missions(two.vehicle)]
+
+
 def _finish_three(two: Two) -> None:
     """a's 3-item upload (10, 20, 30 m), at item 1, completes: ACCEPTED, and the mission is the three items."""
     a = two.a
     _item(a, 1, 20.0)
     assert _request(a, 2)
     _item(a, 2, 30.0)
-    ack = a.wait("MISSION_ACK", 2.0)
-    assert ack is not None and ack.type == ACCEPTED
-    (mission,) = _missions(two.vehicle)
-    assert [round(i.x_m, 1) for i in mission.items] == [10.0, 20.0, 30.0]
+    assert _accepted(a, two) == [[10.0, 20.0, 30.0]]
 
 
 def test_a_second_ground_station_is_denied_while_the_first_uploads(two: Two) -> None:
@@ -109,10 +113,7 @@ def test_after_the_first_upload_times_out_a_second_ground_station_may_upload(
     _count(b, 1)
     assert _request(b, 0)
     _item(b, 0, 5.0)
-    ack = b.wait("MISSION_ACK", 2.0)
-    assert ack is not None and ack.type == ACCEPTED
-    (mission,) = _missions(two.vehicle)
-    assert [round(i.x_m, 1) for i in mission.items] == [5.0]
+    assert _accepted(b, two) == [[5.0]]
     assert a.received("MISSION_REQUEST_INT")[-1].seq == 0 and len(a.received("MISSION_ACK")) == 1
     assert two.vehicle.stats().rejected.get("mission_denied") == 1
 
@@ -130,10 +131,7 @@ def test_the_uploading_ground_station_may_restart_its_upload(two: Two) -> None:
     _item(a, 0, 7.0)
     assert _request(a, 1)
     _item(a, 1, 8.0)
-    ack = a.wait("MISSION_ACK", 2.0)
-    assert ack is not None and ack.type == ACCEPTED
-    (mission,) = _missions(two.vehicle)
-    assert [round(i.x_m, 1) for i in mission.items] == [7.0, 8.0]
+    assert _accepted(a, two) == [[7.0, 8.0]]
     assert [m.type for m in a.received("MISSION_ACK")] == [ACCEPTED]
     assert "mission_denied" not in two.vehicle.stats().rejected
 
@@ -158,10 +156,7 @@ def _uploading(two: Two) -> None:
 def _finish(two: Two) -> None:
     """a's upload goes on where it was and completes, replacing the first mission."""
     _item(two.a, 1, 20.0)
-    ack = two.a.wait("MISSION_ACK", 2.0)
-    assert ack is not None and ack.type == ACCEPTED
-    missions = _missions(two.vehicle)
-    assert [[round(i.x_m, 1) for i in m.items] for m in missions] == [[1.0], [10.0, 20.0]]
+    assert _accepted(two.a, two) == [[1.0], [10.0, 20.0]]
     assert two.vehicle.mission.uploads == 2 and two.vehicle.mission.failed_uploads == 0
 
 
