@@ -23,7 +23,8 @@ from planner.world import World
 FloatArray = NDArray[np.float64]
 
 __all__ = ["ALPHA_SKIP", "SIGMA_EPS", "bvn_cdf", "condition_on_obstacles", "truncate_gaussian",  # re-exported
-           "StatState", "Sample", "PlanRisk", "propagate_maneuver", "terminate", "initial_state", "evaluate_plan"]
+           "StatState", "Sample", "PlanRisk", "RiskMemo", "propagate_maneuver", "terminate", "initial_state",
+           "evaluate_plan"]
 
 MEAN_DELAY_S = 0.05     # a termination lagging more than this on average is flown on first (terminate)
 DELAY_STEP_S = 0.01     # ... for its mean delay rounded to this (the transform takes the rest; pieces repeat)
@@ -59,9 +60,60 @@ class Sample:
     ebar: FloatArray
     Sigma: FloatArray
 
+class RiskMemo:
+    """The propagation steps and obstacle tests of one search, keyed by their exact inputs: children of one
+    node share their first steps (a turn towards either of two waypoints, a trim end and its longer
+    versions), and the final evaluation of the plan found repeats every step of it, with its samples.
+
+    `advance` holds _advance_keyed's results by (trim letter, the trim's piece-cache clears, h, settled,
+    the bytes of ebar and Sigma), `condition` condition_on_obstacles' by (t_abs, ref, the bytes of ebar
+    and Sigma).  Both are pure functions of those inputs for one TrimLibrary and one World (the piece cache
+    keeps the first h of a microsecond: its clears are part of the key), so a hit is the result a new call
+    would compute, bit for bit; its arrays are made read-only, since every later caller shares them.
+    A memo serves one (TrimLibrary, World) pair only; full, it starts over (MAX_ENTRIES, bounded memory)."""
+
+    MAX_ENTRIES = 20_000
+
+    def __init__(self) -> None:
+        self._advance: dict[tuple[object, ...], tuple[FloatArray, FloatArray, tuple[int, ...] | None]] = {}
+        self._condition: dict[tuple[object, ...], tuple[FloatArray, FloatArray, float]] = {}
+
+    def advance(self, trims: TrimLibrary, trim: TrimDesign, ebar: FloatArray, Sigma: FloatArray, h: float,
+                settled: tuple[int, ...] | None) -> tuple[FloatArray, FloatArray, tuple[int, ...] | None]:
+        """_advance_keyed, memoised."""
+        key = (trim.letter, trim.piece_clears, h, settled, ebar.tobytes(), Sigma.tobytes())
+        hit = self._advance.get(key)
+        if hit is None:
+            hit = _advance_keyed(trims, trim, ebar, Sigma, h, settled)
+            _freeze(hit[0], hit[1])
+            if len(self._advance) >= self.MAX_ENTRIES:
+                self._advance.clear()
+            self._advance[key] = hit
+        return hit
+
+    def condition(self, world: World, t_abs: float, ref: tuple[float, float, float], ebar: FloatArray,
+                  Sigma: FloatArray) -> tuple[FloatArray, FloatArray, float]:
+        """condition_on_obstacles, memoised."""
+        key = (t_abs, ref, ebar.tobytes(), Sigma.tobytes())
+        hit = self._condition.get(key)
+        if hit is None:
+            hit = condition_on_obstacles(world, t_abs, ref, ebar, Sigma)
+            _freeze(hit[0], hit[1])
+            if len(self._condition) >= self.MAX_ENTRIES:
+                self._condition.clear()
+            self._condition[key] = hit
+        return hit
+
+
+def _freeze(*arrays: FloatArray) -> None:
+    for a in arrays:
+        a.flags.writeable = False
+
+
 def propagate_maneuver(
     trims: TrimLibrary, world: World, state: StatState, m: Maneuver, dt_obs: float,
     t0_abs: float = 0.0, samples: list[Sample] | None = None, with_risk: bool = True,
+    memo: RiskMemo | None = None,
 ) -> StatState:
     """Carry the statistics through maneuver m: velocity jump, propagation with obstacle samples
     every dt_obs (grid restarted at the maneuver start, plus its end, 6.14), then the termination
@@ -70,7 +122,10 @@ def propagate_maneuver(
     With sample_at = "closest" each interval is tested at its closest approach; the statistics are
     carried straight from one test to the next (and from the last to the end).  `samples` gets the
     start, the state after each interval's test at the test's time, and for the last interval the end.
+    `memo` (one search's RiskMemo, for this TrimLibrary and World) keeps the steps and tests already made.
     """
+    advance = _advance_keyed if memo is None else memo.advance
+    condition = condition_on_obstacles if memo is None else memo.condition
     trim = trims[m.letter if m.kind != "leg" else "b"]
     ebar = state.ebar.copy()
     ebar[0:3] += state.nu_ref - trim.nu_r          # velocity jump at the switch (2.7)
@@ -105,18 +160,18 @@ def propagate_maneuver(
                 clear_s = c_list[j] if static else -math.inf
         last_sample = t_sample
         # straight from the previous test to this one: the statistics change only at the tests
-        ebar, Sigma, settled = _advance_keyed(trims, trim, ebar, Sigma, t_sample - t_at, settled)
+        ebar, Sigma, settled = advance(trims, trim, ebar, Sigma, t_sample - t_at, settled)
         t_at = t_sample
         if with_risk and surv > 0.0 and not beyond_reach(clear_s, ebar, Sigma):
-            ebar, Sigma, sv = condition_on_obstacles(world, t0_abs + state.t_s + t_sample, ref_s, ebar, Sigma)
+            ebar, Sigma, sv = condition(world, t0_abs + state.t_s + t_sample, ref_s, ebar, Sigma)
             surv *= sv
         if k == len(steps) - 1 and t_at < T - 1e-9:
-            ebar, Sigma, settled = _advance_keyed(trims, trim, ebar, Sigma, T - t_at, settled)  # on to the end
+            ebar, Sigma, settled = advance(trims, trim, ebar, Sigma, T - t_at, settled)  # on to the end
             t_at, t_sample, ref_s = T, T, refs[k]
         if samples is not None:
             samples.append(Sample(state.t_s + t_sample, np.array(ref_s), ebar.copy(), Sigma.copy()))
     if m.termination != TIME:
-        ebar, Sigma = terminate(trims, m, ebar, Sigma)
+        ebar, Sigma = terminate(trims, m, ebar, Sigma, memo)
     return StatState(state.t_s + T, ebar, 0.5 * (Sigma + Sigma.T), trim.nu_r.copy(), surv)
 
 
@@ -233,7 +288,8 @@ def _advance_keyed(trims: TrimLibrary, trim: TrimDesign, ebar: FloatArray, Sigma
     return ebar, Sigma, None if last_key is None or trim.lin_key(ebar, Sigma) != last_key else last_key
 
 
-def terminate(trims: TrimLibrary, m: Maneuver, ebar: FloatArray, Sigma: FloatArray) -> tuple[FloatArray, FloatArray]:
+def terminate(trims: TrimLibrary, m: Maneuver, ebar: FloatArray, Sigma: FloatArray,
+              memo: RiskMemo | None = None) -> tuple[FloatArray, FloatArray]:
     """Map the error statistics at the nominal end onto the termination event (analytic-risk.md 3).
 
     The event (crossing line: x_e = 0; heading reached: psi_e = 0) happens delta = -e_s / a_s after
@@ -262,7 +318,10 @@ def terminate(trims: TrimLibrary, m: Maneuver, ebar: FloatArray, Sigma: FloatArr
         # lagging on average: fly on for the mean delay first (the reference keeps extending, the same
         # trim and gains act), then re-express the error in the planned end pose's frame; the
         # transform below then only handles the spread of the event time around its mean
-        ebar, Sigma = _advance(trims, trim, ebar, Sigma, delay)
+        if memo is None:
+            ebar, Sigma = _advance(trims, trim, ebar, Sigma, delay)
+        else:
+            ebar, Sigma, _ = memo.advance(trims, trim, ebar, Sigma, delay, None)
         ext = m.reference(np.array([m.duration_s + delay]))[0]
         dpsi = float(ext[2]) - m.end.psi_rad
         ce, se = math.cos(m.end.psi_rad), math.sin(m.end.psi_rad)
@@ -333,12 +392,13 @@ class PlanRisk:
 
 
 def evaluate_plan(trims: TrimLibrary, world: World, maneuvers: list[Maneuver], dt_obs: float,
-                  start: StatState | None = None, with_samples: bool = True) -> PlanRisk:
-    """Whole-plan analytic evaluation: T, P_hit and g = T / (1 - P_hit)."""
+                  start: StatState | None = None, with_samples: bool = True, memo: RiskMemo | None = None
+                  ) -> PlanRisk:
+    """Whole-plan analytic evaluation: T, P_hit and g = T / (1 - P_hit) (`memo`: propagate_maneuver's)."""
     state = start if start is not None else initial_state()
     samples: list[Sample] | None = [] if with_samples else None
     for m in maneuvers:
-        state = propagate_maneuver(trims, world, state, m, dt_obs, samples=samples)
+        state = propagate_maneuver(trims, world, state, m, dt_obs, samples=samples, memo=memo)
     T = state.t_s - (start.t_s if start is not None else 0.0)
     cost = math.inf if state.surv <= 0.0 else T / state.surv
     return PlanRisk(T, 1.0 - state.surv, cost, tuple(samples or ()), state)

@@ -44,7 +44,7 @@ from planner.plan import Plan
 from planner.progress import progress_bound
 from planner.reference_check import reference_clear
 from planner.result import Budget, PlanResult, Status
-from planner.risk import StatState, evaluate_plan, initial_state, propagate_maneuver
+from planner.risk import RiskMemo, StatState, evaluate_plan, initial_state, propagate_maneuver
 from planner.trims import TrimLibrary
 from planner.waypoints import goal_waypoint, waypoint_library
 from planner.world import ClearanceField, Pose, World
@@ -173,17 +173,18 @@ class Planner:
             # exist, whatever the dynamics; say so now instead of exhausting the budget
             return PlanResult(Status.INFEASIBLE, None, 0.0, 1.0, math.inf, 0, 0, 0)
         eps_h, fb = cfg.heuristic_weight, cfg.fallback_weight
+        memo = RiskMemo()       # this request's propagation steps and obstacle tests, shared by its searches
         if fb <= eps_h or cfg.fallback_share >= 1.0:
-            return _Search(self, world, tables, st0, t0_abs, weight, eps_h, record_tree).run(h_start, budget)
+            return _Search(self, world, tables, st0, t0_abs, weight, eps_h, record_tree, memo).run(h_start, budget)
         # the search at heuristic_weight with its share of the budget; when that runs out, a weighted A* at
         # fallback_weight with the rest (a start hemmed in by obstacles, facing away: the geometric heuristic
         # is far below the framework's cost there, and the search at a low weight fills the pocket)
-        first = _Search(self, world, tables, st0, t0_abs, weight, eps_h, record_tree).run(h_start,
-                                                                                          budget.share(cfg.fallback_share))
+        first = _Search(self, world, tables, st0, t0_abs, weight, eps_h, record_tree, memo).run(
+            h_start, budget.share(cfg.fallback_share))
         if first.status is not Status.TIMEOUT:
             return first
-        second = _Search(self, world, plain, st0, t0_abs, weight, fb, record_tree).run(plain.h(world.start),
-                                                                                       budget.rest(first.iterations))
+        second = _Search(self, world, plain, st0, t0_abs, weight, fb, record_tree, memo).run(
+            plain.h(world.start), budget.rest(first.iterations))
         return replace(second, iterations=first.iterations + second.iterations,
                        evaluations=first.evaluations + second.evaluations,
                        generated=first.generated + second.generated, tree=first.tree + second.tree)
@@ -246,9 +247,10 @@ class _Search:
     """One A* run (Planner.plan): the queue, the counters and the dominance table of one request."""
 
     def __init__(self, planner: Planner, world: World, tables: Tables, st0: StatState, t0_abs: float,
-                 weight: float, eps_h: float, record_tree: bool) -> None:
+                 weight: float, eps_h: float, record_tree: bool, memo: RiskMemo) -> None:
         cfg = planner.cfg.planner
         self.planner, self.world, self.tables, self.st0, self.t0_abs = planner, world, tables, st0, t0_abs
+        self.memo = memo
         self.weight = weight
         self.eps_h = eps_h  # 1: admissible A* (optimal); > 1: weighted A*, cost within that factor
         self.max_sd = cfg.max_heading_sd_rad
@@ -316,7 +318,7 @@ class _Search:
         state = parent.stats
         if weight > 0.0:
             for m in ms:
-                state = propagate_maneuver(trims, world, state, m, self.dt_obs, self.t0_abs)
+                state = propagate_maneuver(trims, world, state, m, self.dt_obs, self.t0_abs, memo=self.memo)
             self.evaluations += 1
             if math.sqrt(max(float(state.Sigma[5, 5]), 0.0)) > self.max_sd:
                 return  # heading spread beyond the linearisation's reach (analytic-risk.md 6.18)
@@ -343,7 +345,7 @@ class _Search:
         """The first evaluated plan popped in the goal region: the optimum (within the framework)."""
         plan_ms = node.plan_maneuvers()
         plan = Plan(tuple(plan_ms), len(self.tables.wps) - 1)
-        risk = evaluate_plan(self.planner.trims, self.world, plan_ms, self.dt_obs, start=self.st0)
+        risk = evaluate_plan(self.planner.trims, self.world, plan_ms, self.dt_obs, start=self.st0, memo=self.memo)
         return PlanResult(Status.EXACT, plan, node.T, risk.p_hit, node.g if self.weight > 0 else node.T,
                           self.expansions, self.evaluations, self.generated, tuple(self.tree or ()), risk, self.eps_h)
 

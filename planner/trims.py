@@ -82,6 +82,9 @@ class TrimDesign:
     _pieces: dict[tuple[tuple[int, ...], int], Discrete] = field(default_factory=dict, repr=False)
     _models: dict[tuple[int, ...], FloatArray] = field(default_factory=dict, repr=False)
     _point: PointConstants | None = field(default=None, repr=False)
+    # how often _pieces was emptied: a piece is computed for the first h of its microsecond, so after a clear
+    # the same (key, h) may come back with other bits (planner.risk.RiskMemo keys on this count)
+    piece_clears: int = field(default=0, repr=False)
 
     @property
     def u_r(self) -> float:
@@ -141,6 +144,7 @@ class TrimDesign:
             out = van_loan_exp(self._cell_model(model, key), h)
         if len(self._pieces) >= MAX_PIECES:
             self._pieces.clear()
+            self.piece_clears += 1
         self._pieces[full] = out
         return out
 
