@@ -4,7 +4,7 @@ exponential (Van Loan) gives the transition Phi, the affine term g and the noise
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
@@ -51,6 +51,10 @@ class Discrete:
     Phi: FloatArray
     g: FloatArray
     Q: FloatArray
+    PhiT: FloatArray = field(init=False, repr=False, compare=False)   # Phi.T, the view made once
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "PhiT", self.Phi.T)
 
     def then(self, other: Discrete) -> Discrete:
         """This piece followed by `other`."""

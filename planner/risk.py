@@ -265,27 +265,29 @@ def _advance_keyed(trims: TrimLibrary, trim: TrimDesign, ebar: FloatArray, Sigma
     # settled in before an obstacle test still holds it after the test if the test left it there.
     h_lin = trims.cfg.planner.relinearize_dt_s
     model = trims.model
+    lin_key, piece = trim.lin_key, trim.piece
     left = h
     last_key = settled
     while left > 1e-9:
-        key = trim.lin_key(ebar, Sigma)
+        key = lin_key(ebar, Sigma)
         if key == last_key:
             # the last step started and ended in this cell: the rest is one piece of this model
-            dsc = trim.piece(model, key, left)
-            return dsc.Phi @ ebar + dsc.g, dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q, key
+            dsc = piece(model, key, left)
+            Phi = dsc.Phi
+            return Phi @ ebar + dsc.g, Phi @ Sigma @ dsc.PhiT + dsc.Q, key
         hs = min(h_lin, left)
         # midpoint rule: predict the mean (and spread) half-way with the start model, then take the
         # whole step with the model linearised there (second order in hs)
-        half = trim.piece(model, key, 0.5 * hs)
-        mid_e = half.Phi @ ebar + half.g
-        mid_S = half.Phi @ Sigma @ half.Phi.T + half.Q
-        mid_key = trim.lin_key(mid_e, mid_S)
-        dsc = trim.piece(model, mid_key, hs)
-        ebar = dsc.Phi @ ebar + dsc.g
-        Sigma = dsc.Phi @ Sigma @ dsc.Phi.T + dsc.Q
+        half = piece(model, key, 0.5 * hs)
+        Phi = half.Phi
+        mid_key = lin_key(Phi @ ebar + half.g, Phi @ Sigma @ half.PhiT + half.Q)
+        dsc = piece(model, mid_key, hs)
+        Phi = dsc.Phi
+        ebar = Phi @ ebar + dsc.g
+        Sigma = Phi @ Sigma @ dsc.PhiT + dsc.Q
         left -= hs
         last_key = key if mid_key == key else None
-    return ebar, Sigma, None if last_key is None or trim.lin_key(ebar, Sigma) != last_key else last_key
+    return ebar, Sigma, None if last_key is None or lin_key(ebar, Sigma) != last_key else last_key
 
 
 def terminate(trims: TrimLibrary, m: Maneuver, ebar: FloatArray, Sigma: FloatArray,
