@@ -264,3 +264,35 @@ def test_heuristic_one_shot_visibility_is_the_batched_search(two_islands: Scenar
     values = [h.distance(p) for p in pts]
     assert values == [batched.distance(p) for p in pts]
     assert len(set(values)) > 100
+
+
+@pytest.mark.parametrize("which", ["two_islands", "harbour"])
+def test_risk_memo_gives_the_unmemoised_evaluation_bit_for_bit(which: str, request: pytest.FixtureRequest) -> None:
+    """RiskMemo (one request's propagation steps and obstacle tests): the plan found evaluated through a memo
+    that has seen the whole search equals a memo-free evaluation in every sample's bits, its second pass is
+    all hits, and the arrays it shares are read-only (a caller writing into one would corrupt the others)."""
+    from planner.risk import RiskMemo, evaluate_plan
+
+    sc: Scenario = request.getfixturevalue(which)
+    trims = TrimLibrary(sc.vessel)
+    res = Planner(trims).plan(sc.world, initial_state(sc.start_nu))
+    assert res.plan is not None
+    ms, dt = list(res.plan.maneuvers), trims.cfg.planner.dt_obs_s
+    st0 = initial_state(sc.start_nu)
+    plain = evaluate_plan(trims, sc.world, ms, dt, start=st0)
+    memo = RiskMemo()
+    first = evaluate_plan(trims, sc.world, ms, dt, start=st0, memo=memo)
+    sizes = (len(memo._advance), len(memo._condition))
+    again = evaluate_plan(trims, sc.world, ms, dt, start=st0, memo=memo)
+    assert sizes[0] > 0 and sizes == (len(memo._advance), len(memo._condition))   # nothing new on the second pass
+    for r in (first, again):
+        assert (r.cost_s, r.p_hit) == (plain.cost_s, plain.p_hit)
+        assert len(r.samples) == len(plain.samples)
+        for a, b in zip(r.samples, plain.samples):
+            assert a.t_s == b.t_s and a.ebar.tobytes() == b.ebar.tobytes() and a.Sigma.tobytes() == b.Sigma.tobytes()
+    assert plain.cost_s == res.cost_s
+    e, S, _ = next(iter(memo._advance.values()))
+    with pytest.raises(ValueError):
+        e[0] = 1.0
+    with pytest.raises(ValueError):
+        S[0, 0] = 1.0
