@@ -20,7 +20,8 @@ from typing import Any
 from logs_tools.logfile import LogError, LogFile
 from logs_tools.progress import Progress
 from logs_tools.stats import ZStats, wilson
-from logs_tools.summary import ERR_KEYS, summarise_with
+from logs_tools.summary import summarise_with
+from logs_tools.summary_cycles import ERR_KEYS
 
 P_HIT_BINS = (0.0, 0.001, 0.01, 0.05, 0.1, 0.2, 0.5, 1.0)
 
@@ -63,12 +64,12 @@ def calibrate(files: list[Path], world: Any = None, progress: bool = False, scen
         prog.update(i, f.name)
         with LogFile(f) as log:
             s, acc = summarise_with(log, world=world, scenario=scenario)
-        for k, z in zip(ERR_KEYS, acc.z):
+        for k, z in zip(ERR_KEYS, acc.cycles.z):
             axes[k].merge(z)
         safety = s["safety"]
         runs.append({"file": str(f), "p_hit": _run_p_hit(s["plans"]["list"]),
                      "collided": (safety["collisions"] > 0) if safety["clearance_computed"] else None,
-                     "min_clearance_m": safety.get("min_clearance_m"), "cycles_on_plan": acc.z[3].n,
+                     "min_clearance_m": safety.get("min_clearance_m"), "cycles_on_plan": acc.cycles.z[3].n,
                      "world_source": s["world_source"], "missing_note": s["missing_note"]})
     prog.done()
     if not any(z.n for z in axes.values()):
