@@ -30,6 +30,8 @@ from logs_tools.summary_events import (
     LINK_FIELDS,
     RECORDER_FIELDS,
     PlanRequests,
+    ThrusterStatuses,
+    Timeline,
     estimator_section,
     links_section,
     rounded,
@@ -43,13 +45,6 @@ CYCLE_TOPIC, PLAN_TOPIC, MODE_TOPIC, FAILSAFE_TOPIC, MISSION_TOPIC, ESTIMATOR_TO
 _r = rounded
 
 
-def _running_max(old: float | None, v: float | None) -> float | None:
-    """The larger of a running maximum (None: none yet) and a record's value (None or not finite: left out)."""
-    if v is None or not math.isfinite(v):
-        return old
-    return v if old is None else max(old, v)
-
-
 class Summariser:
     """Feeds on decoded messages (`cycle`, `plan`, `mode`, `failsafe`, `other`); `result()` at the end."""
 
@@ -61,23 +56,12 @@ class Summariser:
         self.t0: int | None = None
         self.cycles = CycleStats(self._rel, world, period_ns, budget_ns, near_miss_m, max_events, self.fields)
         self.plans = PlanRequests(max_events, self.fields)
-        self.mode_changes: list[dict[str, Any]] = []
-        self.failsafe_events: list[dict[str, Any]] = []
-        self.mission_events: list[dict[str, Any]] = []
-        self.n_mode_changes = self.n_failsafe_events = self.n_mission_events = 0
-        self.refusals: list[dict[str, Any]] = []
-        self.n_refusals = 0
-        self.goal_reached_reason = False
+        self.timeline = Timeline(self._rel, max_events, self.fields)
+        self.thruster = ThrusterStatuses(self._rel, max_events, self.fields)
         self.links: dict[str, dict[str, Any]] = {}
         self.health: dict[str, Any] | None = None
         self.recorder: dict[str, Any] | None = None
         self.estimator: dict[str, Any] | None = None     # the last EstimatorStats (its counters run from the start)
-        self.status_reports = 0                         # /riskpilot/thruster_status messages
-        self.max_temperature_c: float | None = None
-        self.max_abs_rpm: float | None = None
-        self.fault_episodes: list[dict[str, Any]] = []   # runs of one fault code other than OK, in order
-        self.n_fault_episodes = 0
-        self._fault: str = "OK"
 
     def _rel(self, t_ns: int) -> float:
         return (t_ns - (self.t0 or 0)) * 1e-9
@@ -99,48 +83,18 @@ class Summariser:
         self.plans.add(d, self._rel(self.fields.need(PLAN_TOPIC, d, "t_ns")))
 
     def mode(self, d: dict[str, Any]) -> None:
-        f, T = self.fields, MODE_TOPIC
-        self.n_mode_changes += 1
-        t_ns, reason = f.need(T, d, "t_ns"), f.get(T, d, "reason", "")
-        if "goal reached" in reason:
-            self.goal_reached_reason = True
-        if len(self.mode_changes) < self.max_events:
-            self.mode_changes.append({"t_s": _r(self._rel(t_ns)), "old": f.get(T, d, "old"), "new": f.get(T, d, "new"),
-                                      "armed": f.get(T, d, "armed"), "reason": reason})
+        self.timeline.mode(d)
 
     def refusal(self, d: dict[str, Any]) -> None:
         """A refused arming or mode request (autopilot.records.ModeRefusalRecord)."""
-        self.n_refusals += 1
-        if len(self.refusals) < self.max_events:
-            t_ns = self.fields.need(TOPIC_MODE_REFUSAL, d, "t_ns")
-            f, T = self.fields, TOPIC_MODE_REFUSAL
-            self.refusals.append({"t_s": _r(self._rel(t_ns)), "requested": f.get(T, d, "requested", ""),
-                                  "because": f.get(T, d, "refused_because", ""), "mode": f.get(T, d, "mode", ""),
-                                  "source": f.get(T, d, "source", "")})
+        self.timeline.refusal(d)
 
     def mission(self, d: dict[str, Any]) -> None:
         """A step of an uploaded mission (autopilot.records.MissionEvent)."""
-        f, T = self.fields, MISSION_TOPIC
-        self.n_mission_events += 1
-        if len(self.mission_events) < self.max_events:
-            ev: dict[str, Any] = {"t_s": _r(self._rel(f.need(T, d, "t_ns"))), "event": f.need(T, d, "event"),
-                                  "seq": f.get(T, d, "seq", -1)}
-            for k in ("x_m", "y_m", "radius_m", "hold_s"):
-                if d.get(k) is not None:
-                    ev[k] = d[k]
-            if ev["event"] == "loaded":
-                ev["items"] = d.get("items", 0)
-            self.mission_events.append(ev)
+        self.timeline.mission(d)
 
     def failsafe(self, d: dict[str, Any]) -> None:
-        f, T = self.fields, FAILSAFE_TOPIC
-        self.n_failsafe_events += 1
-        if len(self.failsafe_events) < self.max_events:
-            self.failsafe_events.append({"t_s": _r(self._rel(f.need(T, d, "t_ns"))),
-                                         "active": list(f.get(T, d, "active", ())),
-                                         "raised": list(f.get(T, d, "raised", ())),
-                                         "cleared": list(f.get(T, d, "cleared", ())),
-                                         "action": f.get(T, d, "action"), "reasons": f.get(T, d, "reasons", "")})
+        self.timeline.failsafe(d)
 
     def link(self, topic: str, d: dict[str, Any]) -> None:
         """The LinkStats of a link topic (the last one stands): its counters run from the start."""
@@ -161,25 +115,8 @@ class Summariser:
         self.recorder = rec
 
     def thruster_status(self, d: dict[str, Any]) -> None:
-        """A thruster status report (autopilot.records.ThrusterStatusRecord): counts, the hottest motor temperature,
-        and each run of one fault code from its first report to the first report without it."""
-        f, T = self.fields, TOPIC_THRUSTER_STATUS
-        self.status_reports += 1
-        t_s = _r(self._rel(f.need(T, d, "t_ns")))
-        self.max_temperature_c = _running_max(self.max_temperature_c, f.get(T, d, "temperature_c"))
-        rpm = f.get(T, d, "rpm")
-        self.max_abs_rpm = _running_max(self.max_abs_rpm, None if rpm is None else abs(rpm))
-        fault = str(f.get(T, d, "fault", "OK"))
-        if fault == self._fault:
-            return
-        if self._fault != "OK" and self.fault_episodes and self.fault_episodes[-1]["end_t_s"] is None:
-            self.fault_episodes[-1]["end_t_s"] = t_s
-        self._fault = fault
-        if fault != "OK":
-            self.n_fault_episodes += 1
-            if len(self.fault_episodes) < self.max_events:
-                self.fault_episodes.append({"t_s": t_s, "end_t_s": None, "fault": fault,
-                                            "code": f.get(T, d, "fault_code")})
+        """A thruster status report (autopilot.records.ThrusterStatusRecord)."""
+        self.thruster.add(d)
 
     # --- result ------------------------------------------------------------------------------
     def result(self) -> dict[str, Any]:
@@ -192,15 +129,10 @@ class Summariser:
             "plans": self.plans.section(),
             "tracking": c.tracking(),
             "bands": c.bands(),
-            "modes": {"cycles_by_mode": dict(c.modes), "changes": self.mode_changes,
-                      "changes_total": self.n_mode_changes, "refusals": self.refusals,
-                      "refusals_total": self.n_refusals},
-            "failsafes": {"events": self.failsafe_events, "events_total": self.n_failsafe_events},
+            "modes": self.timeline.modes_section(dict(c.modes)),
+            "failsafes": self.timeline.failsafes_section(),
             "loop": c.loop(span, self.health),
-            "thruster": {**c.thruster(),
-                         "status_reports": self.status_reports, "max_temperature_c": _r(self.max_temperature_c),
-                         "max_abs_rpm": _r(self.max_abs_rpm), "faults": self.fault_episodes,
-                         "faults_total": self.n_fault_episodes},
+            "thruster": {**c.thruster(), **self.thruster.section()},
             "links": links_section(self.links),
             "estimator": estimator_section(self.estimator),
             "recorder": self.recorder,
@@ -209,7 +141,7 @@ class Summariser:
 
     def _mission(self, span: float) -> dict[str, Any]:
         # without a single position (state.x_m, state.y_m all null) distance and final position are unknown, not 0
-        c = self.cycles
+        c, tl = self.cycles, self.timeline
         out: dict[str, Any] = {"cycles": c.n, "positions": c.positions,
                                "distance_m": _r(c.distance, 4) if c.positions else None,
                                "duration_s": _r(span), "final_x_m": _r(c.last_xy[0]), "final_y_m": _r(c.last_xy[1])}
@@ -220,13 +152,13 @@ class Summariser:
             dist = math.hypot(c.last_xy[0] - g[0], c.last_xy[1] - g[1])
             out["goal"] = {"x_m": g[0], "y_m": g[1], "radius_m": g[2], "final_distance_m": _r(dist, 4)}
             out["goal_reached"] = bool(dist <= g[2]) if math.isfinite(dist) else \
-                (True if self.goal_reached_reason else None)
+                (True if tl.goal_reached_reason else None)
         else:
             out["goal"] = None
-            out["goal_reached"] = True if self.goal_reached_reason else None
-        out["goal_reached_mode_change"] = self.goal_reached_reason
-        out["mission_events"] = self.mission_events        # an uploaded mission's steps (/riskpilot/mission)
-        out["mission_events_total"] = self.n_mission_events
+            out["goal_reached"] = True if tl.goal_reached_reason else None
+        out["goal_reached_mode_change"] = tl.goal_reached_reason
+        out["mission_events"] = tl.mission_events          # an uploaded mission's steps (/riskpilot/mission)
+        out["mission_events_total"] = tl.n_mission_events
         return out
 
 

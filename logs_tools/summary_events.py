@@ -1,19 +1,28 @@
 """Parts of `riskpilot log summary` (logs_tools.summary) fed by events and status messages, not by cycles.
 
 `PlanRequests` follows each plan request of /riskpilot/plan (requested, result, adopted / refused /
-dropped) in fixed memory; `links_section` and `estimator_section` turn the last LinkStats of each link
-topic and the last EstimatorStats into their summary sections (the counters run from when the link or
-the loop started, so the last message holds the whole run).
+dropped) in fixed memory; `Timeline` keeps the mode changes, refusals, failsafe events and mission
+steps, `ThrusterStatuses` the thruster status reports and their fault episodes; `links_section` and
+`estimator_section` turn the last LinkStats of each link topic and the last EstimatorStats into their
+summary sections (the counters run from when the link or the loop started, so the last message holds
+the whole run).
 """
 
 from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
-from autopilot.records import TOPIC_PLAN
+from autopilot.records import (
+    TOPIC_FAILSAFE,
+    TOPIC_MISSION,
+    TOPIC_MODE,
+    TOPIC_MODE_REFUSAL,
+    TOPIC_PLAN,
+    TOPIC_THRUSTER_STATUS,
+)
 from logs_tools.stats import finite_or_none
 from logs_tools.typed import RecordFields
 from logs_tools.world_meta import plan_goal
@@ -31,6 +40,8 @@ __all__ = [
     "RECORDER_FIELDS",
     "SECURITY_REJECTS",
     "PlanRequests",
+    "ThrusterStatuses",
+    "Timeline",
     "as_float",
     "estimator_section",
     "links_section",
@@ -139,3 +150,124 @@ def links_section(links: dict[str, dict[str, Any]]) -> dict[str, Any]:
         sec += sum(v for k, v in rj.items() if k in SECURITY_REJECTS)
         bus += int(be or 0)
     return {"topics": topics, "rejected_total": rej, "security_rejects": sec, "bus_errors": bus}
+
+
+def _running_max(old: float | None, v: float | None) -> float | None:
+    """The larger of a running maximum (None: none yet) and a record's value (None or not finite: left out)."""
+    if v is None or not math.isfinite(v):
+        return old
+    return v if old is None else max(old, v)
+
+
+class Timeline:
+    """The mode changes, refused requests, failsafe events and mission steps of a log, up to `max_events` of each
+    kept in full and all of them counted; `rel` turns a time into seconds from the start of the log."""
+
+    def __init__(self, rel: Callable[[int], float], max_events: int = 200, fields: RecordFields | None = None) -> None:
+        self._rel = rel
+        self.fields = fields or RecordFields()
+        self.max_events = max_events
+        self.mode_changes: list[dict[str, Any]] = []
+        self.failsafe_events: list[dict[str, Any]] = []
+        self.mission_events: list[dict[str, Any]] = []
+        self.n_mode_changes = self.n_failsafe_events = self.n_mission_events = 0
+        self.refusals: list[dict[str, Any]] = []
+        self.n_refusals = 0
+        self.goal_reached_reason = False
+
+    def mode(self, d: dict[str, Any]) -> None:
+        f, T = self.fields, TOPIC_MODE
+        self.n_mode_changes += 1
+        t_ns, reason = f.need(T, d, "t_ns"), f.get(T, d, "reason", "")
+        if "goal reached" in reason:
+            self.goal_reached_reason = True
+        if len(self.mode_changes) < self.max_events:
+            self.mode_changes.append({"t_s": rounded(self._rel(t_ns)), "old": f.get(T, d, "old"),
+                                      "new": f.get(T, d, "new"), "armed": f.get(T, d, "armed"), "reason": reason})
+
+    def refusal(self, d: dict[str, Any]) -> None:
+        """A refused arming or mode request (autopilot.records.ModeRefusalRecord)."""
+        self.n_refusals += 1
+        if len(self.refusals) < self.max_events:
+            t_ns = self.fields.need(TOPIC_MODE_REFUSAL, d, "t_ns")
+            f, T = self.fields, TOPIC_MODE_REFUSAL
+            self.refusals.append({"t_s": rounded(self._rel(t_ns)), "requested": f.get(T, d, "requested", ""),
+                                  "because": f.get(T, d, "refused_because", ""), "mode": f.get(T, d, "mode", ""),
+                                  "source": f.get(T, d, "source", "")})
+
+    def mission(self, d: dict[str, Any]) -> None:
+        """A step of an uploaded mission (autopilot.records.MissionEvent)."""
+        f, T = self.fields, TOPIC_MISSION
+        self.n_mission_events += 1
+        if len(self.mission_events) < self.max_events:
+            ev: dict[str, Any] = {"t_s": rounded(self._rel(f.need(T, d, "t_ns"))), "event": f.need(T, d, "event"),
+                                  "seq": f.get(T, d, "seq", -1)}
+            for k in ("x_m", "y_m", "radius_m", "hold_s"):
+                if d.get(k) is not None:
+                    ev[k] = d[k]
+            if ev["event"] == "loaded":
+                ev["items"] = d.get("items", 0)
+            self.mission_events.append(ev)
+
+    def failsafe(self, d: dict[str, Any]) -> None:
+        f, T = self.fields, TOPIC_FAILSAFE
+        self.n_failsafe_events += 1
+        if len(self.failsafe_events) < self.max_events:
+            self.failsafe_events.append({"t_s": rounded(self._rel(f.need(T, d, "t_ns"))),
+                                         "active": list(f.get(T, d, "active", ())),
+                                         "raised": list(f.get(T, d, "raised", ())),
+                                         "cleared": list(f.get(T, d, "cleared", ())),
+                                         "action": f.get(T, d, "action"), "reasons": f.get(T, d, "reasons", "")})
+
+    def modes_section(self, cycles_by_mode: dict[str, int]) -> dict[str, Any]:
+        """The summary's `modes` section; `cycles_by_mode` counts the cycles flown in each mode."""
+        return {"cycles_by_mode": cycles_by_mode, "changes": self.mode_changes,
+                "changes_total": self.n_mode_changes, "refusals": self.refusals,
+                "refusals_total": self.n_refusals}
+
+    def failsafes_section(self) -> dict[str, Any]:
+        """The summary's `failsafes` section."""
+        return {"events": self.failsafe_events, "events_total": self.n_failsafe_events}
+
+
+class ThrusterStatuses:
+    """The thruster status reports of a log (autopilot.records.ThrusterStatusRecord): counts, the hottest motor
+    temperature, the largest |rpm|, and each run of one fault code from its first report to the first report
+    without it (up to `max_events` runs kept, all counted); `rel` as for `Timeline`."""
+
+    def __init__(self, rel: Callable[[int], float], max_events: int = 200, fields: RecordFields | None = None) -> None:
+        self._rel = rel
+        self.fields = fields or RecordFields()
+        self.max_events = max_events
+        self.status_reports = 0                         # /riskpilot/thruster_status messages
+        self.max_temperature_c: float | None = None
+        self.max_abs_rpm: float | None = None
+        self.fault_episodes: list[dict[str, Any]] = []   # runs of one fault code other than OK, in order
+        self.n_fault_episodes = 0
+        self._fault: str = "OK"
+
+    def add(self, d: dict[str, Any]) -> None:
+        """One thruster status report (decoded JSON)."""
+        f, T = self.fields, TOPIC_THRUSTER_STATUS
+        self.status_reports += 1
+        t_s = rounded(self._rel(f.need(T, d, "t_ns")))
+        self.max_temperature_c = _running_max(self.max_temperature_c, f.get(T, d, "temperature_c"))
+        rpm = f.get(T, d, "rpm")
+        self.max_abs_rpm = _running_max(self.max_abs_rpm, None if rpm is None else abs(rpm))
+        fault = str(f.get(T, d, "fault", "OK"))
+        if fault == self._fault:
+            return
+        if self._fault != "OK" and self.fault_episodes and self.fault_episodes[-1]["end_t_s"] is None:
+            self.fault_episodes[-1]["end_t_s"] = t_s
+        self._fault = fault
+        if fault != "OK":
+            self.n_fault_episodes += 1
+            if len(self.fault_episodes) < self.max_events:
+                self.fault_episodes.append({"t_s": t_s, "end_t_s": None, "fault": fault,
+                                            "code": f.get(T, d, "fault_code")})
+
+    def section(self) -> dict[str, Any]:
+        """The reported half of the summary's `thruster` section (the commanded half: summary_cycles.CycleStats)."""
+        return {"status_reports": self.status_reports, "max_temperature_c": rounded(self.max_temperature_c),
+                "max_abs_rpm": rounded(self.max_abs_rpm), "faults": self.fault_episodes,
+                "faults_total": self.n_fault_episodes}
