@@ -6,18 +6,17 @@ import subprocess
 from collections.abc import Iterator
 
 import pytest
-from _drv_helpers import (
+from _drv_common import free_tcp_port
+from _drv_proc import start_can_remote
+from _drv_thruster import (
     ThrusterRig,
-    VehicleRig,
     can_remote_rig,
     can_virtual_rig,
-    free_tcp_port,
     mavlink_2proc_rig,
     mavlink_thruster_rig,
-    start_can_remote,
     stop_children,
-    vehicle_rig,
 )
+from _drv_vehicle import VehicleRig, vehicle_rig
 
 
 @pytest.fixture(scope="session")

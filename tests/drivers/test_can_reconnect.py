@@ -14,7 +14,9 @@ import uuid
 
 import can
 import pytest
-from _drv_helpers import LIMITS, TIMEOUT_NS, EchoThread, free_tcp_port, start_can_remote, wait_until
+from _drv_common import LIMITS, TIMEOUT_NS, free_tcp_port, wait_until
+from _drv_proc import start_can_remote
+from _drv_thruster import EchoThread
 
 from autopilot.clock import MonotonicClock
 from drivers import can_bus

@@ -8,7 +8,8 @@ import uuid
 
 import can
 import pytest
-from _drv_helpers import LIMITS, TIMEOUT_NS, free_tcp_port, start_can_remote, wait_until
+from _drv_common import LIMITS, TIMEOUT_NS, free_tcp_port, wait_until
+from _drv_proc import start_can_remote
 
 from autopilot.clock import SimClock
 from autopilot.messages import ThrusterFault, ThrusterLimits
@@ -120,7 +121,7 @@ def test_the_status_frame_carries_this_vessels_thruster_with_margin() -> None:
     import tomllib
     from pathlib import Path
 
-    from _drv_helpers import REPO
+    from _drv_common import REPO
 
     from autopilot.config import builtin_text
     from hil_sim.vessel_io import ThermalParams

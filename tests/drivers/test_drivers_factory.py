@@ -6,7 +6,8 @@ import socket
 import threading
 
 import pytest
-from _drv_helpers import LIMITS, LoopStandIn, free_tcp_port, free_udp_port, wait_until
+from _drv_common import LIMITS, free_tcp_port, free_udp_port, wait_until
+from _drv_loop import LoopStandIn
 
 from autopilot.clock import MonotonicClock
 from autopilot.ports import GroundStationLink, StateSource, ThrusterLink
@@ -66,7 +67,7 @@ def test_a_can_bus_not_reachable_yet_is_opened_down_not_failed() -> None:
 
 
 def test_signed_gcs_link_and_nav_link_from_the_config(tmp_path) -> None:
-    from _drv_helpers import KEY
+    from _drv_common import KEY
     from pymavlink.dialects.v20 import common as mavlink2
 
     from drivers.mavlink_link import open_gcs_link, open_gcs_peer, open_state_source

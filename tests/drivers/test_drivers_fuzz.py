@@ -8,7 +8,7 @@ import uuid
 
 import can
 import pytest
-from _drv_helpers import KEY, LIMITS, ORIGIN, TIMEOUT_NS
+from _drv_common import KEY, LIMITS, ORIGIN, TIMEOUT_NS
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2

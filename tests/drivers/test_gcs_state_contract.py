@@ -6,7 +6,9 @@ from __future__ import annotations
 import math
 
 import pytest
-from _drv_helpers import ORIGIN, ModeDecisions, VehicleRig, wait_until
+from _drv_common import ORIGIN, wait_until
+from _drv_loop import ModeDecisions
+from _drv_vehicle import VehicleRig
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.messages import (

@@ -14,7 +14,9 @@ from collections.abc import Callable
 from typing import Any
 
 import pytest
-from _drv_helpers import MavutilGcs, bridge_to_loop, queued, udpin_vehicle_and_gcs
+from _drv_loop import bridge_to_loop, queued
+from _drv_mavutil import MavutilGcs
+from _drv_vehicle import udpin_vehicle_and_gcs
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.messages import ThrusterFault, VehicleMode

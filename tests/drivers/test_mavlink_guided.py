@@ -10,16 +10,10 @@ import math
 from collections.abc import Iterator
 
 import pytest
-from _drv_helpers import (
-    ORIGIN,
-    VESSEL_SPEED,
-    LoopDecisions,
-    LoopStandIn,
-    MavutilGcs,
-    ModeDecisions,
-    udpin_vehicle,
-    wait_until,
-)
+from _drv_common import ORIGIN, VESSEL_SPEED, wait_until
+from _drv_loop import LoopDecisions, LoopStandIn, ModeDecisions
+from _drv_mavutil import MavutilGcs
+from _drv_vehicle import udpin_vehicle
 from pymavlink.dialects.v20 import common as mavlink2
 
 import drivers.mavlink_guided as guided_mod

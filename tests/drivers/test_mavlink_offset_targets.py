@@ -10,7 +10,9 @@ from __future__ import annotations
 import math
 
 import pytest
-from _drv_helpers import MavutilGcs, bridge_to_loop, queued, udpin_vehicle
+from _drv_loop import bridge_to_loop, queued
+from _drv_mavutil import MavutilGcs
+from _drv_vehicle import udpin_vehicle
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.messages import ArmCommand, GoalCommand, SetModeCommand, VehicleMode

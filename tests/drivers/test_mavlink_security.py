@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from _drv_helpers import KEY, REPO, wait_until
+from _drv_common import KEY, REPO, wait_until
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.clock import MonotonicClock

@@ -1,5 +1,5 @@
 """Long STATUSTEXT over real MAVLink/UDP on 127.0.0.1, read by a plain pymavlink (mavutil) ground station that joins
-the chunks as the MAVLink 2 spec says (_drv_helpers.MavutilGcs.status_text): a text longer than the 50-byte field
+the chunks as the MAVLink 2 spec says (_drv_mavutil.MavutilGcs.status_text): a text longer than the 50-byte field
 goes out as chunks with one non-zero id and chunk_seq 0, 1, ..., every field but the last full, the last ended by a
 NUL, an empty one when the text fills its fields exactly (as ArduPilot's GCS::send_textv).  A text of exactly 100
 bytes ended on a full field: a ground station could not tell it was complete."""
@@ -10,7 +10,8 @@ import threading
 from collections.abc import Iterator
 
 import pytest
-from _drv_helpers import MavutilGcs, udpin_vehicle_and_gcs
+from _drv_mavutil import MavutilGcs
+from _drv_vehicle import udpin_vehicle_and_gcs
 
 from autopilot.messages import Severity
 from drivers.mavlink_vehicle import STATUSTEXT_MAX_CHUNKS, MavlinkVehicleLink

@@ -13,7 +13,9 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
-from _drv_helpers import ORIGIN, MavutilGcs, udpin_vehicle, wait_until
+from _drv_common import ORIGIN, wait_until
+from _drv_mavutil import MavutilGcs
+from _drv_vehicle import udpin_vehicle
 from pymavlink.dialects.v20 import common as mavlink2
 
 import drivers.mavlink_mission as mission_mod

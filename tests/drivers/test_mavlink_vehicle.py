@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from _drv_helpers import ORIGIN, free_udp_port, wait_until
+from _drv_common import ORIGIN, free_udp_port, wait_until
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.clock import MonotonicClock, SimClock

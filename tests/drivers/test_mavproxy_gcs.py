@@ -17,7 +17,8 @@ import time
 from pathlib import Path
 
 import pytest
-from _drv_helpers import ORIGIN, LoopStandIn, ModeDecisions, free_udp_port
+from _drv_common import ORIGIN, free_udp_port
+from _drv_loop import LoopStandIn, ModeDecisions
 
 from autopilot.clock import MonotonicClock
 from autopilot.messages import ArmCommand, GoalCommand, MissionCommand, SetModeCommand, Telemetry, VehicleMode

@@ -6,7 +6,8 @@ import math
 import time
 
 import pytest
-from _drv_helpers import LIMITS, TIMEOUT_NS, ThrusterRig, wait_until
+from _drv_common import LIMITS, TIMEOUT_NS, wait_until
+from _drv_thruster import ThrusterRig
 
 from autopilot.messages import ThrusterFault
 from autopilot.ports import ThrusterLink
