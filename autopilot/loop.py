@@ -19,7 +19,7 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -27,13 +27,7 @@ from autopilot.allocation import Allocator, produced_force
 from autopilot.clock import Clock
 from autopilot.estimator import StateEstimator
 from autopilot.executor import PlanExecutor, Tracking
-from autopilot.failsafe import (
-    Action,
-    FailsafeConfig,
-    FailsafeDecision,
-    FailsafeMonitor,
-    text_severity,
-)
+from autopilot.failsafe import Action, FailsafeConfig, FailsafeDecision, FailsafeMonitor
 from autopilot.failsafe_conditions import AzimuthFollow, MissWindow, link_conditions
 from autopilot.gcs_commands import GcsCommands
 from autopilot.loop_config import LoopConfig
@@ -42,7 +36,6 @@ from autopilot.messages import (
     HeadingMeasurement,
     LinkStats,
     NavState,
-    Severity,
     Telemetry,
     ThrusterFault,
     ThrusterStatus,
@@ -77,6 +70,7 @@ from autopilot.replan_manager import ReplanManager, ReplanSettings
 from autopilot.scheduler import LoopHealth, Scheduler, Task
 from autopilot.slow_flight import SlowFlight
 from autopilot.station_keeping import StationKeeper
+from autopilot.status_texts import StatusTexts
 from autopilot.watchdog import Watchdog
 from planner.trims import TrimLibrary
 from planner.vessel import VesselConfig
@@ -166,7 +160,7 @@ class Autopilot:
         self.plans_adopted = 0
         self.plan_codes: list[str] = []
         self.raised: set[str] = set()
-        self._fs_cleared = ""   # "failsafe cleared: ..." once the last active failsafes cleared, until one is raised
+        self.status_texts = StatusTexts()   # the failsafe status transitions the next telemetry carries
         if recorder is not None:
             for topic, cls in TOPICS.items():
                 recorder.register(topic, cls)  # type: ignore[attr-defined]
@@ -325,10 +319,7 @@ class Autopilot:
         self._record_failsafe(t_ns, d)
         self.raised |= d.newly_raised
         self.decision = d
-        if d.active:
-            self._fs_cleared = ""
-        elif d.newly_cleared:
-            self._fs_cleared = "failsafe cleared: " + ", ".join(sorted(d.newly_cleared))
+        self.status_texts.update(d, self.modes.armed)     # (armed before the failsafe's own action)
         self._apply(t_ns, d)
         auto = self.modes.armed and self.modes.mode in _FLYING
         ready = self.manager.handle(t_ns, self.executor, self.replanner.poll())
@@ -427,36 +418,25 @@ class Autopilot:
             obs(cyc, tr)
 
     # --- other tasks ---------------------------------------------------------------------------
-    def _status(self) -> tuple[str, Severity]:
-        """The failsafe status text and its severity: while a failsafe is active its reasons (CRITICAL or WARNING by
-        the action taken, failsafe.text_severity; WARNING at most while disarmed: nothing under way is stopped, and
-        ArduPilot keeps its EKF failsafe quiet when disarmed), once they have all cleared "failsafe cleared: CAUSES"
-        (INFO, as Rover's "... Failsafe Cleared"), else none.  The link sends each distinct text once."""
-        d = self.decision
-        if d is not None and d.active:
-            sev = text_severity(d.action)
-            return d.reason, sev if self.modes.armed else max(sev, Severity.WARNING)
-        return self._fs_cleared, Severity.INFO
-
     def telemetry(self, t_ns: int) -> None:
-        """Report state, mode and plan to the ground station."""
+        """Report state, mode and plan to the ground station, with the failsafe status transitions since the last
+        report (autopilot.status_texts)."""
         c = self.last
         if c is None:
             return
         s = c.state
-        text, severity = self._status()
         self.gcs.send_telemetry(Telemetry(
             t_ns=t_ns, x_m=s.x_m, y_m=s.y_m, heading_rad=s.heading_rad, u_mps=s.u_mps, v_mps=s.v_mps,
             r_radps=s.r_radps, mode=self.modes.mode, armed=self.modes.armed, p_hit=self.manager.last_p_hit,
             plan=self.manager.last_code, thrust_n=self._cmd_thrust, azimuth_rad=self._cmd_az,
             mission_seq=self.mission.current_seq, reached_seq=self.mission.reached_seq,
             home_x_m=self.commands.home[0], home_y_m=self.commands.home[1],
-            status_text=text, status_severity=severity))
+            status_texts=self.status_texts.take(), status_texts_dropped=self.status_texts.dropped))
 
     def health(self, t_ns: int) -> None:
         """Publish the scheduler's loop health and evaluate the loop_overrun condition from it."""
         if self.scheduler is not None:
-            h = self.scheduler.health()
+            h = replace(self.scheduler.health(), status_texts_dropped=self.status_texts.dropped)
             self._overrun = self.misses.update(t_ns, h.misses)
             self._write(TOPIC_HEALTH, h)
         self._record_links()

@@ -254,12 +254,22 @@ class Severity(enum.IntEnum):
 
 
 @dataclass(frozen=True)
+class StatusText:
+    """One status text for the ground station (a part of Telemetry, not stamped)."""
+
+    text: str
+    severity: Severity = Severity.INFO
+
+
+@dataclass(frozen=True)
 class Telemetry:
     """What the loop reports to the ground station each telemetry cycle.
 
-    `status_text` is sent (once per distinct value) with `status_severity`; `plan` is the plan
-    code string such as "c(cw)c(aw)", sent when it changes. `mission_seq` is the active mission
-    item (-1: none); `reached_seq` the last item reached (-1: none).
+    `status_texts` are the failsafe status transitions since the previous telemetry, oldest
+    first, each to be said once (autopilot.status_texts: at most the newest 16;
+    `status_texts_dropped` counts the older ones dropped since start); `plan` is the plan code
+    string such as "c(cw)c(aw)", sent when it changes. `mission_seq` is the active mission item
+    (-1: none); `reached_seq` the last item reached (-1: none).
     """
 
     t_ns: int
@@ -274,8 +284,8 @@ class Telemetry:
     p_hit: float = float("nan")
     plan_duration_s: float = float("nan")
     plan: str = ""
-    status_text: str = ""
-    status_severity: Severity = Severity.INFO
+    status_texts: tuple[StatusText, ...] = ()
+    status_texts_dropped: int = field(default=0, metadata={"unit": "1"})
     mission_seq: int = -1
     reached_seq: int = -1
     thrust_n: float = 0.0

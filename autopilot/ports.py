@@ -71,7 +71,8 @@ class GroundStationLink(Protocol):
         ...
 
     def send_telemetry(self, telemetry: Telemetry) -> None:
-        """Publish the vessel's state; also sets the mode/armed state the link reports."""
+        """Publish the vessel's state; also sets the mode/armed state the link reports, and says each of its
+        `status_texts` once, in order (MAVLink: a STATUSTEXT each)."""
         ...
 
     def command_result(self, command: GcsCommand, refused: str | None) -> None:

@@ -104,6 +104,8 @@ class LoopHealth:
     jitter_max_ns: int = 0
     tasks: tuple[TaskHealth, ...] = ()
     errors: int = _count("task runs that raised, all tasks")
+    # (the loop's, not the scheduler's: filled in by autopilot.loop before it is recorded)
+    status_texts_dropped: int = _count("failsafe status texts dropped before a telemetry message carried them")
 
     def task(self, name: str) -> TaskHealth:
         for t in self.tasks:

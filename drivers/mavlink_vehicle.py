@@ -218,8 +218,7 @@ class MavlinkVehicleLink(GuidedTargets):
         ):
             if math.isfinite(value):
                 ep.send(mav.named_value_float_encode(boot_ms, name.encode(), float(value)))
-        if tel.status_text and (last is None or last.status_text != tel.status_text):
-            self.send_status_text(tel.status_text, tel.status_severity)
+        self._send_status_texts(tel, last)
         if tel.plan and (last is None or last.plan != tel.plan):
             self.send_status_text(f"PLAN {tel.plan}", Severity.INFO)
         if tel.mission_seq >= 0 and (last is None or last.mission_seq != tel.mission_seq):
@@ -230,6 +229,17 @@ class MavlinkVehicleLink(GuidedTargets):
             self.mode, self.armed = tel.mode, tel.armed
         if last is None or (last.home_x_m, last.home_y_m) != (tel.home_x_m, tel.home_y_m):
             self.send_home()
+
+    def _send_status_texts(self, tel: Telemetry, last: Telemetry | None) -> None:
+        """The loop's failsafe status transitions since its last telemetry, in order, each a STATUSTEXT at its
+        severity; before them, when the loop dropped older ones since its last telemetry (more waited than one
+        telemetry carries; the loop records the count in its LoopHealth), a WARNING saying how many."""
+        dropped = tel.status_texts_dropped - (last.status_texts_dropped if last is not None else 0)
+        if dropped > 0:
+            self.send_status_text(f"{dropped} older failsafe text{'s' if dropped > 1 else ''} not sent (too many)",
+                                  Severity.WARNING)
+        for st in tel.status_texts:
+            self.send_status_text(st.text, st.severity)
 
     def send_home(self) -> bool:
         """HOME_POSITION (RTL's goal) from the latest telemetry; False when home is not known or not representable."""

@@ -268,12 +268,13 @@ def test_well_formed_messages_with_wild_values_never_break_a_handler(mav_stack: 
 @FUZZ
 def test_telemetry_with_any_values_never_raises_into_the_loop(mav_stack: MavEndpoint, f, text: str,
                                                               seq: int) -> None:
-    from autopilot.messages import Telemetry
+    from autopilot.messages import Severity, StatusText, Telemetry
 
     (veh,) = [h.__self__ for h in mav_stack._handlers if isinstance(getattr(h, "__self__", None),
                                                                      MavlinkVehicleLink)]
     veh.send_telemetry(Telemetry(1, *f[:6], p_hit=f[6], plan_duration_s=f[7], thrust_n=f[8], plan=text,
-                                 status_text=text, mission_seq=seq, reached_seq=seq, battery_v=f[0]))
+                                 status_texts=(StatusText(text, Severity.WARNING),), status_texts_dropped=seq,
+                                 mission_seq=seq, reached_seq=seq, battery_v=f[0]))
     veh._next_heartbeat_ns = 0
     veh._tick(2)
 

@@ -19,6 +19,7 @@ from autopilot.messages import (
     MissionCommand,
     MissionSetCurrent,
     SetModeCommand,
+    StatusText,
     Telemetry,
     VehicleMode,
     YawRateMeasurement,
@@ -160,7 +161,7 @@ def test_telemetry_reaches_the_gcs_in_standard_messages(vehicle: VehicleRig) -> 
     since = vehicle.peer.mark()
     tel = Telemetry(vehicle.clock.now_ns(), x_m=10.0, y_m=-5.0, heading_rad=math.radians(90.0), u_mps=0.2,
                     mode=VehicleMode.AUTO, armed=True, p_hit=0.0125, plan_duration_s=42.5, plan="c(cw)c(aw)",
-                    status_text="replanned", mission_seq=1, reached_seq=0)
+                    status_texts=(StatusText("replanned"),), mission_seq=1, reached_seq=0)
     vehicle.vehicle.send_telemetry(tel)
     peer = vehicle.peer
     gpi = peer.wait("GLOBAL_POSITION_INT", 2.0, since)

@@ -5,10 +5,12 @@ drivers/thruster.dbc's VAL_ table does (it said only 'thruster_fault -> zero_thr
 is ArduPilot's (autopilot.failsafe.text_severity): CRITICAL for a failsafe that stops the vessel (zero_thrust, as Rover's
 "EKF failsafe!"), WARNING for one that holds it (gcs_lost -> hold, as Rover's "GCS Failsafe"), INFO once it cleared
 ("GCS Failsafe Cleared"); an arming refusal CRITICAL (ArduPilot's "PreArm: ..."), a mode refusal WARNING ("Flight mode
-change failed").  All were INFO; nothing said a failsafe had cleared."""
+change failed").  All were INFO; nothing said a failsafe had cleared.  A failsafe raised and cleared between two
+telemetry messages is said too, both texts in order (autopilot.status_texts; only its clearing was said)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any
@@ -19,7 +21,9 @@ from _drv_mavutil import MavutilGcs
 from _drv_vehicle import udpin_vehicle_and_gcs
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.messages import ThrusterFault, VehicleMode
+from autopilot.loop import AutopilotConfig
+from autopilot.loop_config import LoopConfig
+from autopilot.messages import Severity, StatusText, ThrusterFault, VehicleMode
 from hil_sim.lockstep import Mission, run_mission, waves_config
 
 T_FAULT = 6.0
@@ -62,6 +66,37 @@ def test_a_thruster_fault_is_said_critical_naming_the_fault_and_its_clearing_inf
                     injections=[(0.0, bridge_to_loop(vehicle)), (T_FAULT, overtemp), (T_FAULT + 2.0, repaired),
                                 *_drains(gcs, end)])
     assert "thruster_fault" in r.failsafes
+    assert _texts(gcs) == [("thruster_fault OVERTEMP (code 1) -> zero_thrust", CRITICAL),
+                           ("failsafe cleared: thruster_fault", INFO)]
+
+
+def test_a_failsafe_raised_and_cleared_between_two_telemetry_messages_is_said_and_its_clearing_after_it(rig) -> None:
+    """Telemetry every 4 s (at 0, 4, 8 s): the thruster fault at 5 s is raised 0.2 s later, repaired at 5.5 s and
+    cleared 1 s after that, all before the telemetry at 8 s, which carries both transitions; the ground station gets
+    the fault, then its clearing."""
+    vehicle, gcs = rig
+    seen: list[Mission] = []
+
+    def keep(m: Mission) -> None:
+        m.gcs.keep_telemetry = 1000
+        seen.append(m)
+
+    def overtemp(m: Mission) -> None:
+        m.sim.set_faults(thruster_failed=True, thruster_fault_code=ThrusterFault.OVERTEMP)
+
+    def repaired(m: Mission) -> None:
+        m.sim.set_faults(thruster_failed=False)
+
+    end = 9.0
+    config = AutopilotConfig(loop=dataclasses.replace(LoopConfig(), telemetry_hz=0.25))
+    r = run_mission("two-islands", waves_config("none", 3), 3, max_time_s=end, stop_at_goal=False, config=config,
+                    injections=[(0.0, bridge_to_loop(vehicle)), (0.0, keep), (5.0, overtemp), (5.5, repaired),
+                                *_drains(gcs, end)])
+    assert "thruster_fault" in r.failsafes
+    said = [(t.t_ns, t.status_texts) for t in seen[0].gcs.telemetry if t.status_texts]
+    assert len(said) == 1 and said[0][0] >= 8_000_000_000, said      # one telemetry message carried both
+    assert said[0][1] == (StatusText("thruster_fault OVERTEMP (code 1) -> zero_thrust", Severity.CRITICAL),
+                          StatusText("failsafe cleared: thruster_fault", Severity.INFO))
     assert _texts(gcs) == [("thruster_fault OVERTEMP (code 1) -> zero_thrust", CRITICAL),
                            ("failsafe cleared: thruster_fault", INFO)]
 

@@ -9,7 +9,16 @@ from _drv_common import ORIGIN, free_udp_port, wait_until
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.clock import MonotonicClock, SimClock
-from autopilot.messages import GoalCommand, MissionCommand, SetHomeCommand, SetModeCommand, Telemetry, VehicleMode
+from autopilot.messages import (
+    GoalCommand,
+    MissionCommand,
+    SetHomeCommand,
+    SetModeCommand,
+    Severity,
+    StatusText,
+    Telemetry,
+    VehicleMode,
+)
 from drivers.mavlink_core import MavEndpoint, SafeMAVLink, UdpTransport
 from drivers.mavlink_nav import GeoOrigin, odometry_to_nav, quaternion_from_yaw
 from drivers.mavlink_vehicle import MavlinkVehicleLink, VehicleOptions
@@ -334,6 +343,28 @@ def test_long_status_text_is_chunked(h: Harness) -> None:
     h.veh.send_status_text("y" * 100)           # fills two fields: an empty third ends it (ArduPilot's send_textv)
     chunks = h.out("STATUSTEXT")
     assert [(c.chunk_seq, c.text) for c in chunks] == [(0, "y" * 50), (1, "y" * 50), (2, "")]
+
+
+def test_each_status_transition_of_a_telemetry_is_said_in_order_and_dropped_ones_are_counted(h: Harness) -> None:
+    """Every (text, severity) a telemetry message carries is one STATUSTEXT, in order (a long one chunked); none is
+    repeated by the next telemetry; when the loop dropped older transitions since its last telemetry, a WARNING says
+    how many before them."""
+    long = "thruster_fault OVERTEMP (code 1) -> zero_thrust; gcs_lost -> hold; hold impossible"
+    h.veh.send_telemetry(Telemetry(h.clock.now_ns(), 0, 0, 0, status_texts=(
+        StatusText("gcs_lost -> hold", Severity.WARNING), StatusText(long, Severity.CRITICAL),
+        StatusText("failsafe cleared: gcs_lost"))))
+    msgs = h.out("STATUSTEXT")
+    assert [(m.severity, m.chunk_seq) for m in msgs] == [(4, 0), (2, 0), (2, 1), (6, 0)]
+    assert msgs[0].text == "gcs_lost -> hold" and msgs[1].text + msgs[2].text == long
+    assert msgs[3].text == "failsafe cleared: gcs_lost"
+    h.veh.send_telemetry(Telemetry(h.clock.now_ns(), 0, 0, 0))
+    assert h.out("STATUSTEXT") == []
+    h.veh.send_telemetry(Telemetry(h.clock.now_ns(), 0, 0, 0, status_texts_dropped=3,
+                                   status_texts=(StatusText("gcs_lost -> hold", Severity.WARNING),)))
+    assert [(m.severity, m.text) for m in h.out("STATUSTEXT")] == [
+        (4, "3 older failsafe texts not sent (too many)"), (4, "gcs_lost -> hold")]
+    h.veh.send_telemetry(Telemetry(h.clock.now_ns(), 0, 0, 0, status_texts_dropped=3))    # none dropped since
+    assert h.out("STATUSTEXT") == []
 
 
 def test_heartbeat_and_sys_status_on_the_configured_period(h: Harness) -> None:

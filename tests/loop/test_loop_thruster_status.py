@@ -5,13 +5,17 @@ lockstep simulator."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import pytest
 from _water import open_water
 from mcap.reader import make_reader
 
-from autopilot.messages import ThrusterFault
+from autopilot.loop import TOPIC_HEALTH, AutopilotConfig
+from autopilot.loop_config import LoopConfig
+from autopilot.messages import Severity, StatusText, ThrusterFault
 from autopilot.records import TOPIC_CYCLE, TOPIC_FAILSAFE, TOPIC_THRUSTER_STATUS
+from autopilot.status_texts import StatusTexts
 from hil_sim.lockstep import Mission, run_mission, waves_config
 from planner.search import Planner
 from planner.trims import TrimLibrary
@@ -97,8 +101,35 @@ def test_the_thruster_fault_is_named_in_the_mode_change_and_the_status_text(wate
     assert "thruster_fault" in r.failsafes
     said = "thruster_fault STALL (code 3) -> zero_thrust"
     assert any(s.startswith("AUTO->HOLD") and "failsafe: " + said in s for s in r.modes), r.modes
-    texts = [t.status_text for t in seen[0].gcs.telemetry if t.status_text]
+    texts = [st.text for t in seen[0].gcs.telemetry for st in t.status_texts]
     assert texts and texts[0] == said
+
+
+def test_status_texts_telemetry_could_not_carry_are_counted_in_the_telemetry_and_the_recorded_health(water,
+                                                                                                       tmp_path) -> None:
+    """With room for one transition per telemetry message (16 onboard), a fault raised and cleared between two
+    messages leaves its clearing in the telemetry and one dropped text counted there and in /riskpilot/health."""
+    sc, trims, planner = water
+    seen = []
+
+    def keep(m: Mission) -> None:
+        m.gcs.keep_telemetry = 100_000
+        m.autopilot.status_texts = StatusTexts(capacity=1)
+        seen.append(m)
+
+    def stall(m: Mission) -> None:
+        m.sim.set_faults(thruster_failed=True, thruster_fault_code=ThrusterFault.STALL)
+
+    def repaired(m: Mission) -> None:
+        m.sim.set_faults(thruster_failed=False)
+
+    r = run_mission(sc, waves_config("none", 3), 3, max_time_s=T_INJECT + 3.0, trims=trims, planner=planner,
+                    record_path=tmp_path / "run.mcap", config=AutopilotConfig(loop=replace(LoopConfig(), telemetry_hz=0.2)),
+                    injections=[(0.0, keep), (T_INJECT - 2.5, stall), (T_INJECT - 2.0, repaired)])
+    said = [(t.status_texts, t.status_texts_dropped) for t in seen[0].gcs.telemetry if t.status_texts]
+    assert said == [((StatusText("failsafe cleared: thruster_fault", Severity.INFO),), 1)]
+    health = _read(r.log_files[0])[TOPIC_HEALTH]
+    assert health[0]["status_texts_dropped"] == 0 and health[-1]["status_texts_dropped"] == 1
 
 
 def test_describe_names_every_code_of_the_dbc_table() -> None:
