@@ -29,7 +29,6 @@ from collections.abc import Callable
 
 from autopilot.executor import PlanExecutor
 from autopilot.messages import (
-    GUIDED_ONLY,
     ArmCommand,
     GcsCommand,
     GoalCommand,
@@ -37,6 +36,8 @@ from autopilot.messages import (
     MissionCommand,
     MissionItem,
     MissionSetCurrent,
+    Refusal,
+    RefusalKind,
     SetHomeCommand,
     SetModeCommand,
     VehicleMode,
@@ -46,10 +47,14 @@ from autopilot.modes import ModeManager
 from autopilot.records import TOPIC_MISSION, MissionEvent, MissionEventKind
 from autopilot.replan_manager import ReplanManager
 
-__all__ = ["GUIDED_ONLY", "GcsCommands"]
+__all__ = ["GUIDED_ONLY", "GcsCommands", "Refusal", "RefusalKind"]
 
-# (GUIDED_ONLY, why a guided-only goal is refused outside GUIDED, lives in autopilot.messages beside GoalCommand: the
-# MAVLink link tells that refusal from others by it)
+# (Refusal and RefusalKind, what `command` returns, live in autopilot.messages beside the commands: the ports and the
+# links take them from there, and answer by the kind, never by the text)
+
+# why a guided-only goal is refused outside GUIDED, without the mode: the ground station's sentence is "DO_REPOSITION
+# refused: needs GUIDED mode", the log summary's "DO_REPOSITION refused in HOLD: needs GUIDED mode"
+GUIDED_ONLY = "needs GUIDED mode"
 
 
 class GcsCommands:
@@ -76,17 +81,17 @@ class GcsCommands:
         return None if item or goal else "no mission item or goal to fly (upload a mission or send a fly-to first)"
 
     def command(self, cmd: GcsCommand, t_ns: int, checks: dict[str, bool],
-                position: tuple[float, float] | None = None, heading_rad: float = math.nan) -> str | None:
+                position: tuple[float, float] | None = None, heading_rad: float = math.nan) -> Refusal | None:
         """Apply one command received at t_ns; `checks` are the arming checks (ModeManager.arm), `position` the
         vessel's estimated position (x_m, y_m; None: unknown), which becomes home when it arms, and `heading_rad`
         its estimated heading (NaN: unknown); a goal given as an offset from the vessel (GoalCommand.frame) is
         measured from them (_goal_position).  Returns why an arming, mode, set-home or goal request was refused
-        (one sentence for the ground station), or None."""
+        (its kind, and one sentence for the ground station), or None."""
         if isinstance(cmd, ArmCommand):
             if cmd.arm:
                 was = self.modes.armed
                 if not self.modes.arm("ground station", t_ns, checks, force=cmd.force, source="gcs"):
-                    return self.modes.last_refusal
+                    return Refusal(RefusalKind.ARMING, self.modes.last_refusal)
                 if self.modes.armed and not was:
                     self.executor.hold_here()        # hold where it is now, not where it was disarmed
                     if position is not None:
@@ -100,7 +105,7 @@ class GcsCommands:
             in_guided = self.modes.mode is VehicleMode.GUIDED
             if cmd.guided_only and not cmd.enter_guided and not in_guided:    # (Rover's guided targets)
                 self.modes.refuse(t_ns, cmd.request, "ground station", GUIDED_ONLY, source="gcs")
-                return self.modes.last_refusal
+                return Refusal(RefusalKind.GUIDED_ONLY, self.modes.last_refusal)
             goal = _goal_position(cmd, position, heading_rad)
             if goal is None:                # an offset from a pose not known yet (before any mode change)
                 return _no_pose(cmd)
@@ -132,7 +137,7 @@ class GcsCommands:
         elif isinstance(cmd, SetHomeCommand):
             home = position if cmd.current else (cmd.x_m, cmd.y_m)
             if home is None or not (math.isfinite(home[0]) and math.isfinite(home[1])):
-                return "SET_HOME refused: the vessel's position is not known yet"
+                return Refusal(RefusalKind.NO_POSE, "SET_HOME refused: the vessel's position is not known yet")
             self.home = home
             if self.modes.mode is VehicleMode.RTL:     # on to the new home
                 self._goal_home()
@@ -152,12 +157,12 @@ class GcsCommands:
         if self.modes.mode is not VehicleMode.RTL:
             self._new_goal()
 
-    def _set_mode(self, mode: VehicleMode, reason: str, t_ns: int) -> str | None:
+    def _set_mode(self, mode: VehicleMode, reason: str, t_ns: int) -> Refusal | None:
         """A mode request (returns why it was refused, or None); entering RTL sets home as the goal, leaving it
         restores what RTL interrupted.  Asking to fly is also the operator's retry after a planner failure."""
         before = self.modes.mode
         if not self.modes.request(mode, reason, t_ns, source="gcs"):
-            return self.modes.last_refusal
+            return Refusal(RefusalKind.MODE, self.modes.last_refusal)
         if mode is not VehicleMode.HOLD:
             self.manager.retry()
         if self.modes.mode is before:
@@ -256,7 +261,8 @@ def _goal_position(cmd: GoalCommand, position: tuple[float, float] | None,
     return position[0] + c * cmd.x_m - s * cmd.y_m, position[1] + s * cmd.x_m + c * cmd.y_m
 
 
-def _no_pose(cmd: GoalCommand) -> str:
+def _no_pose(cmd: GoalCommand) -> Refusal:
     """Why a goal given as an offset from the vessel is refused when its pose is not known."""
     what = "position is" if cmd.frame is GoalFrame.LOCAL_OFFSET else "position and heading are"
-    return f"{cmd.request} refused: the vessel's {what} not known yet (the goal is an offset from it)"
+    return Refusal(RefusalKind.NO_POSE, f"{cmd.request} refused: the vessel's {what} not known yet (the goal is an "
+                   "offset from it)")

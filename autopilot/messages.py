@@ -174,9 +174,24 @@ class GoalFrame(enum.StrEnum):
                                     # (MAV_FRAME_BODY_NED and MAV_FRAME_BODY_OFFSET_NED, which Rover takes alike)
 
 
-# why a guided-only goal is refused outside GUIDED, without the mode: the ground station's sentence is "DO_REPOSITION
-# refused: needs GUIDED mode", the log summary's "DO_REPOSITION refused in HOLD: needs GUIDED mode"
-GUIDED_ONLY = "needs GUIDED mode"
+class RefusalKind(enum.StrEnum):
+    """What kind of refusal the loop made of a ground-station request (Refusal): the link answers by it."""
+
+    ARMING = "arming"               # an arming request: a pre-arm check failed, or not in HOLD (ModeManager.arm)
+    MODE = "mode"                   # a mode could not be entered (also a goal that enters GUIDED: DO_REPOSITION)
+    GUIDED_ONLY = "guided_only"     # a guided-only goal outside GUIDED (GoalCommand.guided_only)
+    NO_POSE = "no_pose"             # the vessel's position (or heading) is needed and not known yet: an offset goal
+                                    # (GoalCommand.frame), set-home "here"
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """Why the loop refused a ground-station request (autopilot.gcs_commands; ports.GroundStationLink.command_result):
+    its kind, which the link answers by (MAVLink: the COMMAND_ACK result, a SET_POSITION_TARGET_*'s counter), and one
+    sentence for the ground station ("AUTO refused: AUTO needs the vessel armed")."""
+
+    kind: RefusalKind
+    text: str
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ from autopilot.messages import (
     GcsCommand,
     LinkStats,
     NavState,
+    Refusal,
     SensorReading,
     Telemetry,
     ThrusterCommand,
@@ -75,10 +76,10 @@ class GroundStationLink(Protocol):
         `status_texts` once, in order (MAVLink: a STATUSTEXT each)."""
         ...
 
-    def command_result(self, command: GcsCommand, refused: str | None) -> None:
-        """What the loop did with `command` (one of poll's): None = carried out, else why it was refused (one
-        sentence).  The link answers the request with it (MAVLink: the COMMAND_ACK of an arming or mode request,
-        and a refusal's STATUSTEXT)."""
+    def command_result(self, command: GcsCommand, refused: Refusal | None) -> None:
+        """What the loop did with `command` (one of poll's): None = carried out, else why it was refused (its kind and
+        one sentence).  The link answers the request with it (MAVLink: the COMMAND_ACK of an arming or mode request,
+        its result by the refusal's kind, and the refusal's text as STATUSTEXT)."""
         ...
 
     def stats(self) -> LinkStats: ...

@@ -65,8 +65,7 @@ class GuidedTargets:
     def _ack(self, m: Any, result: int) -> None:
         raise NotImplementedError
 
-    def _queue_for_decision(self, m: Any, command: GcsCommand, mav_cmd: int | None = None,
-                            refused: int = mavlink2.MAV_RESULT_FAILED, echo: bool = False) -> None:
+    def _queue_for_decision(self, m: Any, command: GcsCommand, mav_cmd: int | None = None, echo: bool = False) -> None:
         raise NotImplementedError
 
     def send_status_text(self, text: str, severity: Severity = Severity.INFO) -> None:
@@ -92,8 +91,7 @@ class GuidedTargets:
         change_mode = bool(param_int(m.param2, 0) & mavlink2.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE)
         goal = GoalCommand(t_ns, x, y, yaw, guided_only=not change_mode, enter_guided=change_mode,
                            request="DO_REPOSITION")
-        self._queue_for_decision(m, goal, refused=mavlink2.MAV_RESULT_FAILED if change_mode
-                                 else mavlink2.MAV_RESULT_DENIED)
+        self._queue_for_decision(m, goal)     # (refused: FAILED, or DENIED when guided-only, by the refusal's kind)
 
     def _target_unsupported(self, m: Any, t_ns: int, frames: tuple[int, ...], frames_said: str) -> bool:
         """A SET_POSITION_TARGET_* that is no position goal (a frame other than `frames`, or a type_mask that leaves

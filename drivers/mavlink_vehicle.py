@@ -31,18 +31,18 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.clock import Clock
 from autopilot.messages import (
-    GUIDED_ONLY,
     ArmCommand,
     GcsCommand,
     GoalCommand,
     LinkStats,
+    Refusal,
     SetHomeCommand,
     SetModeCommand,
     Severity,
     Telemetry,
     VehicleMode,
 )
-from drivers.mavlink_acks import PendingAcks
+from drivers.mavlink_acks import REFUSAL_RESULTS, TARGET_REFUSALS, PendingAcks, refusal_severity
 from drivers.mavlink_core import MavEndpoint, param_int
 from drivers.mavlink_guided import REPOSITION_FRAMES, GuidedTargets
 from drivers.mavlink_mission import GLOBAL_FRAMES, MissionServer
@@ -164,9 +164,9 @@ class MavlinkVehicleLink(GuidedTargets):
             out.append(self._commands.popleft())
         return out
 
-    def command_result(self, command: GcsCommand, refused: str | None) -> None:
-        """The loop's decision on `command`: the deferred COMMAND_ACK (a guided-mode go-to's MISSION_ACK; module doc), and
-        a refusal as STATUSTEXT."""
+    def command_result(self, command: GcsCommand, refused: Refusal | None) -> None:
+        """The loop's decision on `command`: the deferred COMMAND_ACK (a guided-mode go-to's MISSION_ACK; module doc), its
+        result by the refusal's kind (REFUSAL_RESULTS), and a refusal's text as STATUSTEXT."""
         w = self._acks.take(command)
         if w is not None and w.mission:       # a guided-mode go-to (MISSION_ITEM current = 2): ArduPilot's answer
             result = mavlink2.MAV_MISSION_ACCEPTED if refused is None else mavlink2.MAV_MISSION_ERROR
@@ -175,21 +175,18 @@ class MavlinkVehicleLink(GuidedTargets):
         elif w is not None and w.echo is not None:      # SET_POSITION_TARGET_*: no ack exists
             if refused is None:
                 self._echo_position_target(w.echo, command.t_ns)
-            elif refused.endswith(GUIDED_ONLY):
-                self.ep.counters.reject("position_target_not_guided")
-            else:       # an offset from a pose the loop does not know yet (GoalFrame)
-                self.ep.counters.reject("position_target_no_position")
+            else:
+                self.ep.counters.reject(TARGET_REFUSALS.get(refused.kind, "position_target_refused"))
         elif w is not None:
-            result = mavlink2.MAV_RESULT_ACCEPTED if refused is None else w.refused
+            result = mavlink2.MAV_RESULT_ACCEPTED if refused is None else REFUSAL_RESULTS[refused.kind]
             self.ep.send(self.ep.mav.command_ack_encode(w.command_id, result, 255, 0, w.system, w.component))
         if refused is not None:
-            self.send_status_text(refused, refusal_severity(command))
+            self.send_status_text(refused.text, refusal_severity(refused))
 
-    def _queue_for_decision(self, m: Any, command: GcsCommand, mav_cmd: int | None = None,
-                            refused: int = mavlink2.MAV_RESULT_FAILED, echo: bool = False) -> None:
-        """Queue `command` for the loop, its COMMAND_ACK (for `mav_cmd`, default m.command; `refused`: the result
-        if the loop refuses it), or with `echo` the echo of `m`, sent by command_result."""
-        self._acks.expect(m, command, mav_cmd, refused=refused, echo=echo)
+    def _queue_for_decision(self, m: Any, command: GcsCommand, mav_cmd: int | None = None, echo: bool = False) -> None:
+        """Queue `command` for the loop, its COMMAND_ACK (for `mav_cmd`, default m.command), or with `echo` the echo
+        of `m`, sent by command_result."""
+        self._acks.expect(m, command, mav_cmd, echo=echo)
         self._commands.append(command)
 
     def _guided_request(self, m: Any, goal: GoalCommand) -> None:
@@ -443,12 +440,6 @@ class MavlinkVehicleLink(GuidedTargets):
             self._reposition(m, t_ns, m.x * 1e-7, m.y * 1e-7)
         else:
             self._ack(m, mavlink2.MAV_RESULT_UNSUPPORTED)
-
-def refusal_severity(command: GcsCommand) -> Severity:
-    """The STATUSTEXT severity of the loop's refusal of `command`, as ArduPilot's: an arming refusal CRITICAL (AP_Arming's
-    "PreArm: ..." / "Arm: ..."), any other (a mode, a goal, set-home) WARNING (Rover's "Flight mode change failed")."""
-    return Severity.CRITICAL if isinstance(command, ArmCommand) and command.arm else Severity.WARNING
-
 
 def _cm(v_mps: float) -> int:
     """m/s as the int16 cm/s of GLOBAL_POSITION_INT (saturated)."""

@@ -19,6 +19,7 @@ from autopilot.messages import (
     HeadingMeasurement,
     LinkStats,
     NavState,
+    Refusal,
     SensorReading,
     Telemetry,
     ThrusterCommand,
@@ -147,7 +148,7 @@ class ScriptedGcs:
     lost_from_s: float = math.inf
     telemetry: list[Telemetry] = field(default_factory=list)
     keep_telemetry: int = 0
-    refusals: list[tuple[GcsCommand, str]] = field(default_factory=list)   # what the loop refused, and why
+    refusals: list[tuple[GcsCommand, Refusal]] = field(default_factory=list)   # what the loop refused, and why
     _i: int = 0
     _rx: int = 0
     _tx: int = 0
@@ -175,7 +176,7 @@ class ScriptedGcs:
             self.telemetry.append(telemetry)
             del self.telemetry[:-self.keep_telemetry]
 
-    def command_result(self, command: GcsCommand, refused: str | None) -> None:
+    def command_result(self, command: GcsCommand, refused: Refusal | None) -> None:
         """Kept in `refusals` (command, why) when the loop refused a scripted command."""
         if refused is not None:
             self.refusals.append((command, refused))

@@ -13,7 +13,7 @@ from typing import Any
 from _drv_common import wait_until
 
 from autopilot.gcs_commands import GcsCommands
-from autopilot.messages import GoalCommand, SetModeCommand, VehicleMode
+from autopilot.messages import GoalCommand, Refusal, RefusalKind, SetModeCommand, VehicleMode
 from autopilot.modes import ModeManager
 from drivers.mavlink_vehicle import MavlinkVehicleLink
 
@@ -21,9 +21,9 @@ from drivers.mavlink_vehicle import MavlinkVehicleLink
 class LoopStandIn:
     """What the onboard loop does with a GroundStationLink's commands, for driver tests without a loop: a thread
     polls the link every 5 ms, keeps each command in `commands` and answers it with command_result (`refuse(cmd)`:
-    why it is refused, or None to carry it out).  Arming and mode requests are acknowledged only then."""
+    why it is refused, a Refusal, or None to carry it out).  Arming and mode requests are acknowledged only then."""
 
-    def __init__(self, link: Any, refuse: Callable[[Any], str | None] | None = None) -> None:
+    def __init__(self, link: Any, refuse: Callable[[Any], Refusal | None] | None = None) -> None:
         self.link = link
         self.refuse = refuse or (lambda cmd: None)
         self.commands: list[Any] = []
@@ -57,11 +57,11 @@ class ModeDecisions:
     def __init__(self, mode: VehicleMode = VehicleMode.HOLD) -> None:
         self.mode = mode
 
-    def __call__(self, cmd: Any) -> str | None:
+    def __call__(self, cmd: Any) -> Refusal | None:
         if isinstance(cmd, SetModeCommand):
             self.mode = cmd.mode
         elif isinstance(cmd, GoalCommand) and cmd.guided_only and self.mode is not VehicleMode.GUIDED:
-            return f"{cmd.request} refused: needs GUIDED mode"
+            return Refusal(RefusalKind.GUIDED_ONLY, f"{cmd.request} refused: needs GUIDED mode")
         return None
 
 
@@ -96,7 +96,7 @@ class LoopDecisions:
         self.commands = GcsCommands(self.modes, self.manager, executor, lambda topic, record: None,  # type: ignore[arg-type]
                                     item_radius_m=1.0)
 
-    def __call__(self, cmd: Any) -> str | None:
+    def __call__(self, cmd: Any) -> Refusal | None:
         return self.commands.command(cmd, time.monotonic_ns(), {"state_fresh": True}, self.position, self.heading_rad)
 
 
@@ -113,7 +113,7 @@ def bridge_to_loop(vehicle: MavlinkVehicleLink) -> Callable[[Any], None]:
         def both_poll() -> list[Any]:
             return [*poll(), *vehicle.poll()]
 
-        def both_result(cmd: Any, refused: str | None) -> None:
+        def both_result(cmd: Any, refused: Refusal | None) -> None:
             result(cmd, refused)
             vehicle.command_result(cmd, refused)
 

@@ -15,6 +15,7 @@ from _drv_loop import LoopStandIn
 from _drv_mavutil import MavutilGcs
 
 from autopilot.clock import MonotonicClock
+from autopilot.messages import Refusal
 from drivers.mavlink_core import FdTransport, MavEndpoint, Signing, UdpTransport, open_serial
 from drivers.mavlink_gcs import MavlinkPeer
 from drivers.mavlink_vehicle import MavlinkStateSource, MavlinkVehicleLink, VehicleOptions
@@ -32,7 +33,7 @@ class VehicleRig:
     teardown: list[Callable[[], None]] = field(default_factory=list)
     loop: LoopStandIn | None = None
 
-    def decide(self, refuse: Callable[[Any], str | None] | None = None) -> LoopStandIn:
+    def decide(self, refuse: Callable[[Any], Refusal | None] | None = None) -> LoopStandIn:
         """Answer the vehicle's commands as the loop would (LoopStandIn), until close."""
         self.loop = LoopStandIn(self.vehicle, refuse)
         self.teardown.append(self.loop.stop)      # (close runs it first)

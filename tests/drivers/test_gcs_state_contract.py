@@ -18,6 +18,8 @@ from autopilot.messages import (
     HeadingMeasurement,
     MissionCommand,
     MissionSetCurrent,
+    Refusal,
+    RefusalKind,
     SetModeCommand,
     StatusText,
     Telemetry,
@@ -77,7 +79,7 @@ def test_mode_change_is_acknowledged_and_bad_modes_denied(vehicle: VehicleRig) -
 def test_a_request_the_loop_refuses_is_failed_with_its_reason_as_status_text(vehicle: VehicleRig) -> None:
     """ACCEPTED on receipt told a ground station that a refused AUTO or ARM had been carried out (MAVLink: ACCEPTED
     means executed; ArduPilot answers FAILED with "PreArm: ..." text); nothing said why."""
-    vehicle.decide(lambda cmd: "AUTO refused: AUTO needs the vessel armed"
+    vehicle.decide(lambda cmd: Refusal(RefusalKind.MODE, "AUTO refused: AUTO needs the vessel armed")
                    if isinstance(cmd, SetModeCommand) and cmd.mode is VehicleMode.AUTO else None)
     assert vehicle.peer.set_mode(VehicleMode.AUTO) == mavlink2.MAV_RESULT_FAILED
     texts = wait_until(lambda: [m.text for m in vehicle.peer.received("STATUSTEXT") if "AUTO refused" in m.text])

@@ -12,6 +12,8 @@ from autopilot.clock import MonotonicClock, SimClock
 from autopilot.messages import (
     GoalCommand,
     MissionCommand,
+    Refusal,
+    RefusalKind,
     SetHomeCommand,
     SetModeCommand,
     Severity,
@@ -110,7 +112,7 @@ def test_set_mode_message_and_reposition_command(h: Harness) -> None:
     h.send(h.gcs.command_int_encode(1, 1, mavlink2.MAV_FRAME_GLOBAL_INT, mavlink2.MAV_CMD_DO_REPOSITION, 0, 0,
                                     -1, 0, 0, 90.0, lat, lon, 0))
     assert h.out("COMMAND_ACK") == []                  # not before the loop has decided
-    mode, goal = h.decide(refuse=lambda c: "DO_REPOSITION refused: needs GUIDED mode"
+    mode, goal = h.decide(refuse=lambda c: Refusal(RefusalKind.GUIDED_ONLY, "DO_REPOSITION refused: needs GUIDED mode")
                           if isinstance(c, GoalCommand) else None)
     assert mode == SetModeCommand(mode.t_ns, VehicleMode.MANUAL)
     assert isinstance(goal, GoalCommand) and (goal.x_m, goal.y_m) == pytest.approx((30.0, 40.0), abs=0.02)
@@ -122,7 +124,7 @@ def test_set_mode_message_and_reposition_command(h: Harness) -> None:
     change = mavlink2.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
     h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_DO_REPOSITION, 0, -1, change, 0, 0,
                                      ORIGIN.lat_deg, ORIGIN.lon_deg, 0))
-    (goal,) = h.decide(refuse=lambda c: "GUIDED refused: GUIDED needs the vessel armed")
+    (goal,) = h.decide(refuse=lambda c: Refusal(RefusalKind.MODE, "GUIDED refused: GUIDED needs the vessel armed"))
     assert (goal.guided_only, goal.enter_guided) == (False, True)
     assert (goal.x_m, goal.y_m) == pytest.approx((0.0, 0.0), abs=0.05)
     assert [a.result for a in h.out("COMMAND_ACK")] == [mavlink2.MAV_RESULT_FAILED]
@@ -132,6 +134,40 @@ def test_set_mode_message_and_reposition_command(h: Harness) -> None:
     assert goal.enter_guided and [a.result for a in h.out("COMMAND_ACK")] == [mavlink2.MAV_RESULT_ACCEPTED]
     h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_DO_REPOSITION, 0, -1, change, 0, 0, 91.0, 0, 0))
     assert [a.result for a in h.out("COMMAND_ACK")] == [mavlink2.MAV_RESULT_DENIED] and h.veh.poll() == []
+
+
+def test_the_answer_to_a_refusal_follows_its_kind_not_its_text(h: Harness) -> None:
+    """The link answers by Refusal.kind (it told a guided-only refusal from a no-pose one by the end of the text):
+    DENIED for a guided-only DO_REPOSITION, FAILED for the others; a refused SET_POSITION_TARGET_* counted by kind; an
+    arming refusal said CRITICAL, any other WARNING; the text said as the loop wrote it."""
+    lat, lon = ORIGIN.to_e7(30.0, 40.0)
+    answers = [Refusal(RefusalKind.GUIDED_ONLY, "first"), Refusal(RefusalKind.MODE, "second: needs GUIDED mode"),
+               Refusal(RefusalKind.NO_POSE, "third")]
+    for refusal in answers:
+        h.send(h.gcs.command_int_encode(1, 1, mavlink2.MAV_FRAME_GLOBAL_INT, mavlink2.MAV_CMD_DO_REPOSITION, 0, 0,
+                                        -1, 0, 0, 0, lat, lon, 0))
+        h.decide(refuse=lambda c, refusal=refusal: refusal)
+    out = h.out()
+    assert [m.result for m in out if m.get_type() == "COMMAND_ACK"] == [
+        mavlink2.MAV_RESULT_DENIED, mavlink2.MAV_RESULT_FAILED, mavlink2.MAV_RESULT_FAILED]
+    assert [(m.severity, m.text) for m in out if m.get_type() == "STATUSTEXT"] == [
+        (4, "first"), (4, "second: needs GUIDED mode"), (4, "third")]
+    position_only = 0xDF8       # velocity, acceleration, yaw and yaw rate ignored
+    for refusal in (Refusal(RefusalKind.NO_POSE, "a refused: needs GUIDED mode"), Refusal(RefusalKind.GUIDED_ONLY, "b"),
+                    Refusal(RefusalKind.MODE, "c")):
+        h.send(h.gcs.set_position_target_local_ned_encode(0, 1, 1, mavlink2.MAV_FRAME_LOCAL_NED, position_only,
+                                                          1.0, 2.0, 0, 0, 0, 0, 0, 0, 0, 0, 0))
+        h.decide(refuse=lambda c, refusal=refusal: refusal)
+    rejected = h.veh.stats().rejected
+    assert (rejected["position_target_no_position"], rejected["position_target_not_guided"],
+            rejected["position_target_refused"]) == (1, 1, 1)
+    assert h.out("POSITION_TARGET_LOCAL_NED") == []
+    h.send(h.gcs.command_long_encode(1, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+    h.decide(refuse=lambda c: Refusal(RefusalKind.ARMING, "ARM refused: pre-arm checks failed: position_fresh"))
+    out = h.out()
+    assert [m.result for m in out if m.get_type() == "COMMAND_ACK"] == [mavlink2.MAV_RESULT_FAILED]
+    assert [(m.severity, m.text) for m in out if m.get_type() == "STATUSTEXT"] == [
+        (2, "ARM refused: pre-arm checks failed: position_fresh")]
 
 
 def test_return_to_launch_command_is_the_rtl_mode(h: Harness) -> None:
@@ -288,7 +324,7 @@ def test_a_guided_mode_item_is_a_goal_the_loop_decides_on_answered_with_a_missio
     h.send(h.gcs.mission_item_int_encode(1, 0, 0, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                                          mavlink2.MAV_CMD_NAV_WAYPOINT, 2, 0, 0, 0, 0, 0, lat, lon, 0, 0))
     assert h.out("MISSION_ACK") == []                  # not before the loop has decided
-    (goal,) = h.decide(refuse=lambda c: "guided go-to refused: needs GUIDED mode")
+    (goal,) = h.decide(refuse=lambda c: Refusal(RefusalKind.GUIDED_ONLY, "guided go-to refused: needs GUIDED mode"))
     assert isinstance(goal, GoalCommand) and goal.guided_only and math.isnan(goal.heading_rad)
     assert (goal.x_m, goal.y_m) == pytest.approx((30.0, -40.0), abs=0.02)
     out = h.out()

@@ -10,7 +10,7 @@ from autopilot import messages as M
 from autopilot.schemas import encode, json_schema
 
 MESSAGES = [c for c in vars(M).values() if isinstance(c, type) and dataclasses.is_dataclass(c)]
-PARTS = {M.MissionItem, M.ThrusterLimits, M.StatusText}  # parts of messages / configuration, not stamped
+PARTS = {M.MissionItem, M.ThrusterLimits, M.StatusText, M.Refusal}  # parts of messages / configuration, answers: not stamped
 
 
 @pytest.mark.parametrize("cls", MESSAGES, ids=lambda c: c.__name__)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from autopilot.messages import ArmCommand, GcsCommand, GoalCommand, SetModeCommand
+from autopilot.messages import ArmCommand, GcsCommand, GoalCommand, Refusal, RefusalKind, SetModeCommand
 from autopilot.messages import VehicleMode as M
 from hil_sim.lockstep import ARM_S, GOAL_S, Mission, MissionResult, run_mission
 
@@ -50,7 +50,8 @@ def test_refused_requests_are_answered_with_their_reason_and_recorded() -> None:
     res = _fly([(1.0, SetModeCommand(0, M.GUIDED)),          # disarmed
                 (GOAL_S, SetModeCommand(0, M.AUTO)),          # armed, but nothing to fly
                 (GOAL_S, SetModeCommand(0, M.MANUAL))], 6.0, got, stop_at_goal=False)
-    why = [w for _c, w in got["m"].gcs.refusals]
+    assert {w.kind for _c, w in got["m"].gcs.refusals} == {RefusalKind.MODE}
+    why = [w.text for _c, w in got["m"].gcs.refusals]
     assert why == ["GUIDED refused: GUIDED needs the vessel armed",
                    "AUTO refused: no mission item or goal to fly (upload a mission or send a fly-to first)",
                    "MANUAL refused: MANUAL is not supported (no manual control link)"], why
@@ -79,8 +80,8 @@ def test_auto_after_an_rtl_that_interrupted_nothing_is_refused() -> None:
                stop_at_goal=False)
     assert "HOLD->RTL: ground station" in res.modes and not any(m.startswith("RTL->AUTO") for m in res.modes), \
         res.modes
-    assert [w for _c, w in got["m"].gcs.refusals] == [
-        "AUTO refused: no mission item or goal to fly (upload a mission or send a fly-to first)"]
+    assert [w for _c, w in got["m"].gcs.refusals] == [Refusal(
+        RefusalKind.MODE, "AUTO refused: no mission item or goal to fly (upload a mission or send a fly-to first)")]
 
 
 def test_arming_needs_a_position_and_names_the_active_failsafes() -> None:
@@ -95,7 +96,8 @@ def test_arming_needs_a_position_and_names_the_active_failsafes() -> None:
     run_mission("two-islands", seed=1, script=[(0.05, ArmCommand(0, True)), (4.0, ArmCommand(0, True))],
                 max_time_s=5.0, stop_at_goal=False,
                 injections=[(0.0, lambda m: got.setdefault("m", m)), (2.0, cut_thruster)])
-    why = [w for _c, w in got["m"].gcs.refusals]
+    assert {w.kind for _c, w in got["m"].gcs.refusals} == {RefusalKind.ARMING}
+    why = [w.text for _c, w in got["m"].gcs.refusals]
     assert len(why) == 2, why
     assert why[0] == "ARM refused: pre-arm checks failed: position_fresh", why
     assert "no_failsafe (thruster_fault)" in why[1], why

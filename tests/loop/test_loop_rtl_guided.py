@@ -13,6 +13,8 @@ from autopilot.messages import (
     GoalCommand,
     MissionCommand,
     MissionItem,
+    Refusal,
+    RefusalKind,
     SetHomeCommand,
     SetModeCommand,
 )
@@ -114,7 +116,7 @@ def test_a_guided_only_go_to_is_refused_outside_guided_and_flown_in_it(tmp_path:
                 (GOAL_S + 1.0, SetModeCommand(0, M.GUIDED)), (GOAL_S + 1.0, GoalCommand(0, *late, guided_only=True))],
                120.0, got=got, record_path=tmp_path / "m.mcap")
     why = [w for _c, w in got["m"].gcs.refusals]
-    assert why == ["guided go-to refused: needs GUIDED mode"] * 2, why
+    assert why == [Refusal(RefusalKind.GUIDED_ONLY, "guided go-to refused: needs GUIDED mode")] * 2, why
     refusals = got["m"].autopilot.modes.refusals          # recorded as mode refusals (/riskpilot/mode_refusal)
     assert [(r.requested, r.refused_because, r.source) for r in refusals] == [
         ("guided go-to", "needs GUIDED mode", "gcs")] * 2
@@ -141,7 +143,7 @@ def test_a_goal_that_enters_guided_switches_to_guided_and_is_flown() -> None:
                 (GOAL_S, GoalCommand(0, *late, enter_guided=True, request="DO_REPOSITION"))],  # armed, HOLD
                120.0, got=got)
     why = [w for _c, w in got["m"].gcs.refusals]
-    assert why == ["GUIDED refused: GUIDED needs the vessel armed"], why
+    assert why == [Refusal(RefusalKind.MODE, "GUIDED refused: GUIDED needs the vessel armed")], why
     assert [r.requested for r in got["m"].autopilot.modes.refusals] == ["GUIDED"]
     assert "HOLD->GUIDED: ground station: DO_REPOSITION" in res.modes, res.modes
     assert res.reached_goal and not res.collided
