@@ -21,6 +21,7 @@ from autopilot.messages import (
     Telemetry,
     VehicleMode,
 )
+from drivers.mavlink_acks import REFUSAL_RESULTS
 from drivers.mavlink_core import MavEndpoint, SafeMAVLink, UdpTransport
 from drivers.mavlink_nav import GeoOrigin, odometry_to_nav, quaternion_from_yaw
 from drivers.mavlink_vehicle import MavlinkVehicleLink, VehicleOptions
@@ -140,6 +141,7 @@ def test_the_answer_to_a_refusal_follows_its_kind_not_its_text(h: Harness) -> No
     """The link answers by Refusal.kind (it told a guided-only refusal from a no-pose one by the end of the text):
     DENIED for a guided-only DO_REPOSITION, FAILED for the others; a refused SET_POSITION_TARGET_* counted by kind; an
     arming refusal said CRITICAL, any other WARNING; the text said as the loop wrote it."""
+    assert set(REFUSAL_RESULTS) == set(RefusalKind)          # every kind has its COMMAND_ACK result
     lat, lon = ORIGIN.to_e7(30.0, 40.0)
     answers = [Refusal(RefusalKind.GUIDED_ONLY, "first"), Refusal(RefusalKind.MODE, "second: needs GUIDED mode"),
                Refusal(RefusalKind.NO_POSE, "third")]
