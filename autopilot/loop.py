@@ -368,8 +368,10 @@ class Autopilot:
             self.recorder.write(topic, msg)  # type: ignore[attr-defined]
 
     def _record_failsafe(self, t_ns: int, d: FailsafeDecision) -> None:
+        """A failsafe event when the active set, the action or (while active) the reason changed: a new fault code
+        of an active thruster_fault is recorded as it is said to the ground station (autopilot.status_texts)."""
         prev = self.decision
-        if d.changed or (prev is not None and prev.action != d.action):
+        if d.changed or (prev is not None and (prev.action != d.action or (d.active and prev.reason != d.reason))):
             self._write(TOPIC_FAILSAFE, FailsafeEvent(t_ns, tuple(sorted(d.active)), tuple(sorted(d.newly_raised)),
                                                       tuple(sorted(d.newly_cleared)), d.action.value, d.reason))
 

@@ -244,7 +244,7 @@ class ModeRefusalRecord:
 
 @dataclass(frozen=True)
 class FailsafeEvent:
-    """The active failsafe causes or the action changed."""
+    """The active failsafe causes, the action or (while active) the reasons changed."""
 
     t_ns: int
     active: tuple[str, ...]

@@ -132,6 +132,33 @@ def test_status_texts_telemetry_could_not_carry_are_counted_in_the_telemetry_and
     assert health[0]["status_texts_dropped"] == 0 and health[-1]["status_texts_dropped"] == 1
 
 
+def test_a_new_fault_code_of_an_active_fault_is_recorded_and_said(water, tmp_path) -> None:
+    """OVERTEMP, then STALL while thruster_fault stays active: the failsafe log has an event for each reason (the
+    second raises and clears nothing), and the ground station is told both, in that order."""
+    sc, trims, planner = water
+    seen = []
+
+    def keep(m: Mission) -> None:
+        m.gcs.keep_telemetry = 100_000
+        seen.append(m)
+
+    def hot(m: Mission) -> None:
+        m.sim.set_faults(thruster_failed=True, thruster_fault_code=ThrusterFault.OVERTEMP)
+
+    def stall(m: Mission) -> None:
+        m.sim.set_faults(thruster_failed=True, thruster_fault_code=ThrusterFault.STALL)
+
+    r = run_mission(sc, waves_config("none", 3), 3, max_time_s=T_INJECT + 2.0, trims=trims, planner=planner,
+                    record_path=tmp_path / "run.mcap", injections=[(0.0, keep), (T_INJECT, hot), (T_INJECT + 1.0, stall)])
+    events = [e for e in _read(r.log_files[0])[TOPIC_FAILSAFE] if "thruster_fault" in e["active"]]
+    reasons = [e["reasons"].split(";")[0] for e in events]
+    assert reasons[:2] == ["thruster_fault OVERTEMP (code 1) -> zero_thrust", "thruster_fault STALL (code 3) -> zero_thrust"]
+    assert events[0]["raised"] == ["thruster_fault"] and events[1]["raised"] == [] and events[1]["cleared"] == []
+    assert events[1]["t_ns"] - int((T_INJECT + 1.0) * 1e9) <= 2 * PERIOD_NS
+    texts = [st.text for t in seen[0].gcs.telemetry for st in t.status_texts if "thruster_fault" in st.text]
+    assert texts[:2] == reasons[:2]
+
+
 def test_describe_names_every_code_of_the_dbc_table() -> None:
     assert ThrusterFault.OVERTEMP.describe() == "OVERTEMP (code 1)"
     assert [f.describe() for f in ThrusterFault][-1] == "UNDERVOLTAGE (code 7)"
