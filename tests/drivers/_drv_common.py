@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import time
 from collections.abc import Callable
 from typing import Any
 
 from autopilot.messages import ThrusterLimits
 from drivers.mavlink_nav import GeoOrigin
+from riskpilot.rig import free_tcp_port, free_udp_port  # noqa: F401  (re-exported: the tests' free loopback ports)
 
 LIMITS = ThrusterLimits(max_thrust_n=8.0, azimuth_limit_rad=math.radians(150.0), reverse_thrust=True)
 TIMEOUT_NS = 300_000_000
@@ -19,18 +19,6 @@ KEY = bytes(range(32))
 ORIGIN = GeoOrigin(42.3601, -71.0942, 5.0)
 VESSEL_SPEED = 0.5      # m/s: the vehicle links' one ground speed (VehicleOptions.speed_mps)
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def wait_until(pred: Callable[[], Any], timeout_s: float = 2.0, step_s: float = 0.005) -> Any:

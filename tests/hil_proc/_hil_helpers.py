@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -12,21 +11,10 @@ from pathlib import Path
 from typing import Any
 
 from riskpilot import rig
+from riskpilot.rig import free_tcp_port, free_udp_port  # noqa: F401  (re-exported: the tests' free loopback ports)
 
 REPO = Path(__file__).resolve().parent.parent.parent
 HIL_EXAMPLE = REPO / "deploy" / "hil.toml"
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def wait_until(pred: Callable[[], Any], timeout_s: float = 3.0, step_s: float = 0.01) -> Any:
