@@ -26,13 +26,13 @@ from logs_tools.progress import Progress
 from logs_tools.summary_cycles import CycleStats
 from logs_tools.summary_events import (
     ESTIMATOR_COUNTS,
-    HEALTH_FIELDS,
     LINK_FIELDS,
     RECORDER_FIELDS,
     PlanRequests,
     ThrusterStatuses,
     Timeline,
     estimator_section,
+    health_record,
     links_section,
     rounded,
 )
@@ -105,8 +105,8 @@ class Summariser:
         self.estimator = {c: self.fields.get(ESTIMATOR_TOPIC, d, c) for c in ESTIMATOR_COUNTS}
 
     def loop_health(self, topic: str, d: dict[str, Any]) -> None:
-        """A LoopHealth record (the last one stands)."""
-        self.health = {k: self.fields.get(topic, d, k) for k in HEALTH_FIELDS}
+        """A LoopHealth record (the last one stands: its counts run from the start)."""
+        self.health = health_record(self.fields, topic, d)
 
     def recorder_status(self, topic: str, d: dict[str, Any]) -> None:
         """A RecorderStatus record (the last one stands): all its fields, the counted ones read through the fields."""

@@ -31,11 +31,15 @@ SECURITY_REJECTS = ("unsigned", "bad_signature", "replay", "stale_stream")
 ESTIMATOR_COUNTS = ("accepted", "rejected", "forced", "too_old")   # of EstimatorStats, per sensor
 LINK_FIELDS = ("tx", "rx", "rejected", "bus_errors")                # of LinkStats
 HEALTH_FIELDS = ("cycles", "misses", "overruns", "skipped")          # of LoopHealth
+# of LoopHealth, newer than most logs: absent means the log's software did not count it, an expected absence that
+# is n/a (None) where it is shown but not named in missing_note (see health_record)
+HEALTH_NEWER_FIELDS = ("status_texts_dropped",)
 RECORDER_FIELDS = ("written_count", "dropped_full_count", "encode_error_count")  # of RecorderStatus
 
 __all__ = [
     "ESTIMATOR_COUNTS",
     "HEALTH_FIELDS",
+    "HEALTH_NEWER_FIELDS",
     "LINK_FIELDS",
     "RECORDER_FIELDS",
     "SECURITY_REJECTS",
@@ -44,6 +48,7 @@ __all__ = [
     "Timeline",
     "as_float",
     "estimator_section",
+    "health_record",
     "links_section",
     "rounded",
 ]
@@ -133,6 +138,17 @@ def estimator_section(d: dict[str, Any] | None) -> dict[str, Any]:
     names = sorted({k for c in ESTIMATOR_COUNTS for k in counts[c]})
     return {"sensors": {n: {c: counts[c].get(n, 0) for c in ESTIMATOR_COUNTS} for n in names},
             "rejected_total": sum(counts["rejected"].values())}
+
+
+def health_record(fields: RecordFields, topic: str, d: Any) -> dict[str, Any]:
+    """The counts of a LoopHealth record the summary shows: HEALTH_FIELDS read through `fields` (one the record lacks
+    is None and named in missing_note), then HEALTH_NEWER_FIELDS, None when the record lacks them but not counted as
+    missing: every log from before the loop counted them lacks them (status_texts_dropped: before the failsafe
+    status texts were queued), so naming them would put a note on every such log and bury the notes that flag a
+    real gap; the text says n/a with the reason in place instead."""
+    out = {k: fields.get(topic, d, k) for k in HEALTH_FIELDS}
+    out.update({k: d.get(k) if isinstance(d, Mapping) else None for k in HEALTH_NEWER_FIELDS})
+    return out
 
 
 def links_section(links: dict[str, dict[str, Any]]) -> dict[str, Any]:

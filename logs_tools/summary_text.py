@@ -135,8 +135,21 @@ def _loop(lp: dict[str, Any], max_list: int) -> list[str]:
         out.append(f"    after cycle {g['after_cycle']} (t {_n(g['t_s'], '{:.2f}')} s): {g['missing']} missing")
     if "scheduler" in lp:
         sc = lp["scheduler"]
-        out.append(f"  scheduler: {_s(sc['misses'])} misses, {_s(sc['overruns'])} overruns, {_s(sc['skipped'])} skipped")
+        out.append(f"  scheduler: {_s(sc['misses'])} misses, {_s(sc['overruns'])} overruns, {_s(sc['skipped'])} skipped; "
+                   + _texts_dropped(sc.get("status_texts_dropped")))
+        n = sc.get("status_texts_dropped")
+        if n:           # its own line: failsafe changes the operator was never told of
+            out.append(f"  {n} failsafe {'text' if n == 1 else 'texts'} not said (the ground station missed "
+                       f"{'it' if n == 1 else 'them'}; see /riskpilot/failsafe)")
     return out
+
+
+def _texts_dropped(n: Any) -> str:
+    """The loop's count of failsafe status texts dropped before a telemetry message carried them (None: the log's
+    LoopHealth has no such count, as every log from before it was recorded)."""
+    if n is None:
+        return "failsafe texts dropped n/a (not counted by the software that wrote this log)"
+    return f"{n} failsafe texts dropped"
 
 
 def _thruster_status(th: dict[str, Any]) -> list[str]:

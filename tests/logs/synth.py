@@ -225,9 +225,11 @@ def write_mission(path: Path) -> Truth:
     return truth
 
 
-def write_run(path: Path, p_hit: float, collide: bool, n: int = 40, world: bool = True) -> None:
+def write_run(path: Path, p_hit: float, collide: bool, n: int = 40, world: bool = True,
+              texts_dropped: tuple[int, ...] = ()) -> None:
     """A short straight run (one adopted plan with `p_hit`) clear of the island or through it;
-    `world=False` leaves the world (and so the goal and obstacles) out of the log."""
+    `world=False` leaves the world (and so the goal and obstacles) out of the log; one LoopHealth per
+    `texts_dropped` entry, its running status_texts_dropped count, the last at the last cycle."""
     clock = SimClock(T0_NS)
     rec = _recorder(path, clock, small_world() if world else None)
     rec.start()
@@ -240,6 +242,9 @@ def write_run(path: Path, p_hit: float, collide: bool, n: int = 40, world: bool 
         e = (0.0, 0.0, 0.0, 0.05 * Z[k % 10], 0.04 * Z[k % 10], 0.0)
         rec.write("/riskpilot/cycle", _cycle(k, "AUTO", True, (x, y, 0.0), plan_id=1, idx=0, plan_t=k * 0.05,
                                              ref=(x, y, 0.0), e=e), _t(k))
+    for i, dropped in enumerate(texts_dropped):
+        t = _t(n - len(texts_dropped) + i)
+        rec.write("/riskpilot/health", LoopHealth(t, cycles=n, status_texts_dropped=dropped), t)
     rec.close()
 
 

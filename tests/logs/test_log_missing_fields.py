@@ -38,6 +38,8 @@ def edited(mission: synth.Truth, tmp_path_factory: pytest.TempPathFactory) -> di
              "no_state": synth.without("/riskpilot/cycle", "state"),
              "no_request_id": synth.without("/riskpilot/plan", "request_id"),
              "no_position": no_position,
+             "no_texts_dropped": synth.without("/riskpilot/health", "status_texts_dropped"),
+             "no_texts_dropped_nor_misses": synth.without("/riskpilot/health", "status_texts_dropped", "misses"),
              "no_link_counts": lambda t, d: synth.without("/riskpilot/health", "misses")(
                  t, synth.without("/riskpilot/link/thruster", "tx", "bus_errors", "rejected")(t, d))}
     out = {}
@@ -162,8 +164,30 @@ def test_link_and_health_records_without_counts_show_n_a_and_are_counted(edited:
     thr, gcs = s["links"]["topics"]["/riskpilot/link/thruster"], s["links"]["topics"]["/riskpilot/link/gcs"]
     assert thr["tx"] is None and thr["bus_errors"] is None and thr["rejected"] == {} and thr["rx"] > 0
     assert s["links"]["bus_errors"] == gcs["bus_errors"] and s["links"]["rejected_total"] == gcs["rejected_total"]
-    assert s["loop"]["scheduler"] == {"cycles": 400, "misses": None, "overruns": 2, "skipped": 0}
+    assert s["loop"]["scheduler"] == {"cycles": 400, "misses": None, "overruns": 2, "skipped": 0,
+                                      "status_texts_dropped": 0}
     rc, out, _ = _run(["summary", log], capsys)
     assert f"  /riskpilot/link/thruster: rx {thr['rx']}, tx n/a, none rejected, bus errors n/a" in out
     assert "  scheduler: n/a misses, 2 overruns, 0 skipped" in out
     assert "/riskpilot/health 'misses' missing in 1 messages (of 1 on the topic)" in out
+
+
+def test_health_without_status_texts_dropped_is_n_a_in_place_not_in_the_note(edited: dict[str, Path],
+                                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """A LoopHealth from before the loop counted dropped failsafe texts (every log before that version): the count
+    is n/a (null), never 0, and the line says why; it is not named in the note, which every such log would
+    otherwise carry, so the note still appears only for a real gap ('misses' here) and names only that."""
+    rc, out, _ = _run(["summary", str(edited["no_texts_dropped"]), "--json"], capsys)
+    s = json.loads(out)
+    assert rc == 0 and s["loop"]["scheduler"] == {"cycles": 400, "misses": 1, "overruns": 2, "skipped": 0,
+                                                  "status_texts_dropped": None}
+    assert s["missing_fields"] == {} and s["missing_note"] is None
+    rc, out, _ = _run(["summary", str(edited["no_texts_dropped"])], capsys)
+    assert "  scheduler: 1 misses, 2 overruns, 0 skipped; failsafe texts dropped n/a (not counted by the " \
+           "software that wrote this log)\n" in out
+    assert "note:" not in out and "not said" not in out and "0 failsafe texts" not in out
+    rc, out, _ = _run(["summary", str(edited["no_texts_dropped_nor_misses"]), "--json"], capsys)
+    s = json.loads(out)
+    assert s["loop"]["scheduler"]["misses"] is None and s["loop"]["scheduler"]["status_texts_dropped"] is None
+    assert s["missing_fields"] == {"/riskpilot/health": {"misses": 1}}
+    assert s["missing_note"].endswith("/riskpilot/health 'misses' missing in 1 messages (of 1 on the topic)")

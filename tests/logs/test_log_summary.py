@@ -71,7 +71,32 @@ def test_loop_health(summary: dict) -> None:
     assert (lp["overruns"], lp["budget_ms"]) == (2, 25.0)
     assert (lp["counter_gaps"], lp["missing_cycles"], lp["time_gaps"]) == (1, 5, 1)
     assert lp["gaps"] == [{"after_cycle": 359, "next_cycle": 365, "missing": 5, "t_s": 18.25}]
-    assert lp["scheduler"] == {"cycles": 400, "misses": 1, "overruns": 2, "skipped": 0}
+    assert lp["scheduler"] == {"cycles": 400, "misses": 1, "overruns": 2, "skipped": 0, "status_texts_dropped": 0}
+    text = format_summary(summary)
+    assert "  scheduler: 1 misses, 2 overruns, 0 skipped; 0 failsafe texts dropped\n" in text
+    assert "not said" not in text
+
+
+def test_failsafe_texts_dropped_are_the_last_count_and_stand_out(tmp_path, capsys) -> None:
+    """LoopHealth.status_texts_dropped (failsafe status texts dropped before a telemetry message carried them) is
+    a running count: the last record's 5, not the sum 7; the text says it on a line of its own."""
+    from logs_tools.cli import main
+
+    path = tmp_path / "dropped.mcap"
+    synth.write_run(path, 0.001, False, texts_dropped=(0, 2, 5))
+    assert main(["summary", str(path), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["loop"]["scheduler"] == {"cycles": 40, "misses": 0, "overruns": 0, "skipped": 0,
+                                      "status_texts_dropped": 5}
+    assert s["missing_fields"] == {} and s["missing_note"] is None
+    assert main(["summary", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "  scheduler: 0 misses, 0 overruns, 0 skipped; 5 failsafe texts dropped\n" \
+           "  5 failsafe texts not said (the ground station missed them; see /riskpilot/failsafe)\n" in out
+    synth.write_run(path, 0.001, False, texts_dropped=(1,))
+    assert main(["summary", str(path)]) == 0
+    assert "  1 failsafe text not said (the ground station missed it; see /riskpilot/failsafe)\n" in \
+        capsys.readouterr().out
 
 
 def test_mode_failsafe_and_plan_timeline(summary: dict, mission: synth.Truth) -> None:
