@@ -11,7 +11,8 @@ process onboard, in-line in lockstep), never on this thread.
 `Autopilot` is built from injected ports, clock, recorder and replanner, so the same object runs
 on the vessel (MonotonicClock, drivers) and in lockstep (SimClock, hil_sim.lockstep).
 `tasks()` is the declarative task table; `run()` drives it with autopilot.scheduler.  Ground-station
-commands and the uploaded mission's steps are autopilot.gcs_commands.GcsCommands.
+commands and the uploaded mission's steps are autopilot.gcs_commands.GcsCommands; what each cycle records is
+autopilot.loop_records.CycleRecorder.
 """
 
 from __future__ import annotations
@@ -31,10 +32,10 @@ from autopilot.failsafe import Action, FailsafeConfig, FailsafeDecision, Failsaf
 from autopilot.failsafe_conditions import AzimuthFollow, MissWindow, link_conditions
 from autopilot.gcs_commands import GcsCommands
 from autopilot.loop_config import LoopConfig
+from autopilot.loop_records import TOPIC_HEALTH, CycleRecorder, register_topics
 from autopilot.messages import (
     GnssFix,
     HeadingMeasurement,
-    LinkStats,
     NavState,
     Telemetry,
     ThrusterFault,
@@ -45,29 +46,10 @@ from autopilot.messages import (
 from autopilot.mission import MissionSequencer
 from autopilot.modes import ModeManager
 from autopilot.ports import GroundStationLink, StateSource, ThrusterLink
-from autopilot.records import (
-    TOPIC_CYCLE,
-    TOPIC_ESTIMATOR,
-    TOPIC_FAILSAFE,
-    TOPIC_LINKS,
-    TOPIC_MODE,
-    TOPIC_MODE_REFUSAL,
-    TOPIC_PLAN,
-    TOPIC_THRUSTER_STATUS,
-    TOPICS,
-    ControlCycle,
-    ErrorVector,
-    EstimatedState,
-    EstimatorStats,
-    FailsafeEvent,
-    ModeChange,
-    ModeRefusalRecord,
-    ReferenceState,
-    ThrusterStatusRecord,
-)
+from autopilot.records import TOPIC_CYCLE, ControlCycle
 from autopilot.replan import Replanner
 from autopilot.replan_manager import ReplanManager, ReplanSettings
-from autopilot.scheduler import LoopHealth, Scheduler, Task
+from autopilot.scheduler import Scheduler, Task
 from autopilot.slow_flight import SlowFlight
 from autopilot.station_keeping import StationKeeper
 from autopilot.status_texts import StatusTexts
@@ -76,8 +58,7 @@ from planner.trims import TrimLibrary
 from planner.vessel import VesselConfig
 from planner.world import World
 
-TOPIC_HEALTH = "/riskpilot/health"
-_UPPER = np.triu_indices(6)
+__all__ = ["TOPIC_HEALTH", "Autopilot", "AutopilotConfig"]
 _ZERO_ACTIONS = (Action.ZERO_THRUST, Action.DISARM)
 _FLYING = (VehicleMode.AUTO, VehicleMode.GUIDED, VehicleMode.RTL)   # the modes that fly plans (gcs_commands)
 
@@ -145,14 +126,11 @@ class Autopilot:
         self.decision: FailsafeDecision | None = None
         self.last: ControlCycle | None = None
         self._force = (0.0, 0.0)
-        self._modes_seen = len(self.modes.history)
-        self._refusals_seen = len(self.modes.refusals)
         self._last_nav_t: int | None = None
         self._period_ns = self.cfg.loop.period_ns
         self._expected_ns: int | None = None
         self._cmd_thrust = self._cmd_az = 0.0
         self._az_on_wire = math.nan     # the azimuth of the last command the link put on the wire (NaN: none yet)
-        self._status_t: int | None = None   # the t_ns of the last thruster status recorded
         self.commands = GcsCommands(self.modes, self.manager, self.executor, self._write, world.goal.radius_m,
                                     (world.start.x_m, world.start.y_m))
         self._overrun = False
@@ -161,13 +139,11 @@ class Autopilot:
         self.plan_codes: list[str] = []
         self.raised: set[str] = set()
         self.status_texts = StatusTexts()   # the failsafe status transitions the next telemetry carries
+        # (through self._write looked up per record, so that a tap put on it later sees every record)
+        self.records = CycleRecorder(lambda topic, msg: self._write(topic, msg), clock, self.modes, self.manager,
+                                     self.executor, self.estimator, lp.band_k_sigma, links=recorder is not None)
         if recorder is not None:
-            for topic, cls in TOPICS.items():
-                recorder.register(topic, cls)  # type: ignore[attr-defined]
-            recorder.register(TOPIC_HEALTH, LoopHealth)  # type: ignore[attr-defined]
-            for topic in TOPIC_LINKS.values():
-                recorder.register(topic, LinkStats)  # type: ignore[attr-defined]
-            recorder.register(TOPIC_ESTIMATOR, EstimatorStats)  # type: ignore[attr-defined]
+            register_topics(recorder)
 
     # --- task table ----------------------------------------------------------------------------
     def tasks(self) -> list[Task]:
@@ -239,12 +215,7 @@ class Autopilot:
         """This cycle's thruster status; a new report (a t_ns not seen before) is recorded on
         /riskpilot/thruster_status, with the azimuth commanded before it."""
         status = self.thruster.status()
-        if status is not None and status.t_ns != self._status_t:
-            self._status_t = status.t_ns
-            fault = ThrusterFault(status.fault)
-            self._write(TOPIC_THRUSTER_STATUS, ThrusterStatusRecord(
-                t_ns, status.t_ns, status.thrust_n, status.rpm, status.azimuth_rad, status.temperature_c, fault.name,
-                int(fault), bool(status.enabled), self._az_on_wire))
+        self.records.thruster_status(t_ns, status, self._az_on_wire)
         return status
 
     def _conditions(self, t_ns: int, nav: NavState | None, gcs_alive_ns: int | None,
@@ -316,7 +287,7 @@ class Autopilot:
         details: dict[str, str] = {}
         conds = self._conditions(t_ns, nav, gcs_alive_ns, self._thruster_status(t_ns), details)
         d = self.monitor.update(t_ns, conds, details)
-        self._record_failsafe(t_ns, d)
+        self.records.failsafe(t_ns, self.decision, d)
         self.raised |= d.newly_raised
         self.decision = d
         self.status_texts.update(d, self.modes.armed)     # (armed before the failsafe's own action)
@@ -338,7 +309,12 @@ class Autopilot:
         if sent.sent:
             self._az_on_wire = sent.azimuth_rad
         self.cycle += 1
-        self._record(t_ns, nav, tr, fx, fy, sent, d, lateness, self.clock.now_ns() - t_start, gcs_alive_ns)
+        cyc = self.records.cycle(t_ns, self.cycle, nav, tr, fx, fy, self._force, sent, d, lateness,
+                                 self.clock.now_ns() - t_start, gcs_alive_ns)
+        self.last = cyc
+        self._write(TOPIC_CYCLE, cyc)
+        for obs in self.observers:
+            obs(cyc, tr)
 
     def _track(self, t_ns: int, nav: NavState | None, auto: bool, slow: bool = False) -> Tracking:
         ex = self.executor
@@ -367,58 +343,6 @@ class Autopilot:
         if self.recorder is not None:
             self.recorder.write(topic, msg)  # type: ignore[attr-defined]
 
-    def _record_failsafe(self, t_ns: int, d: FailsafeDecision) -> None:
-        """A failsafe event when the active set, the action or (while active) the reason changed: a new fault code
-        of an active thruster_fault is recorded as it is said to the ground station (autopilot.status_texts)."""
-        prev = self.decision
-        if d.changed or (prev is not None and (prev.action != d.action or (d.active and prev.reason != d.reason))):
-            self._write(TOPIC_FAILSAFE, FailsafeEvent(t_ns, tuple(sorted(d.active)), tuple(sorted(d.newly_raised)),
-                                                      tuple(sorted(d.newly_cleared)), d.action.value, d.reason))
-
-    def _record(self, t_ns: int, nav: NavState | None, tr: Tracking, fx: float, fy: float, sent: object,
-                d: FailsafeDecision, lateness: int, compute: int, gcs_rx: int | None) -> None:
-        for ev in self.manager.events:
-            self._write(TOPIC_PLAN, ev)
-        self.manager.events.clear()
-        hist = self.modes.history
-        for mc in hist[self._modes_seen:]:
-            self._write(TOPIC_MODE, ModeChange(mc.t_ns, mc.old.name, mc.new.name, mc.reason, mc.new_armed))
-        self._modes_seen = len(hist)
-        refusals = self.modes.refusals
-        for mr in refusals[self._refusals_seen:]:
-            self._write(TOPIC_MODE_REFUSAL, ModeRefusalRecord(mr.t_ns, mr.requested, mr.refused_because, mr.reason,
-                                                              self.modes.mode.name, self.modes.armed, mr.source))
-        self._refusals_seen = len(refusals)
-        if nav is not None:
-            cov = () if nav.covariance is None else tuple(float(v) for v in np.asarray(nav.covariance)[_UPPER])
-            state = EstimatedState(nav.x_m, nav.y_m, nav.heading_rad, nav.u_mps, nav.v_mps, nav.r_radps, cov)
-        else:
-            state = EstimatedState(*(math.nan,) * 6)
-        last_in = self.estimator.last_input_ns
-        band = self.executor.band()
-        m = tr.maneuver
-        off = band is not None and self.executor.off_band(tr.e, self.cfg.loop.band_k_sigma)
-        cyc = ControlCycle(
-            t_ns=t_ns, cycle=self.cycle, mode=self.modes.mode.name, armed=self.modes.armed, state=state,
-            state_age_ns=-1 if last_in is None else t_ns - last_in, gcs_age_ns=-1 if gcs_rx is None else t_ns - gcs_rx,
-            plan_id=tr.plan_id, plan_t_s=tr.plan_t_s, maneuver_index=tr.index,
-            maneuver_letter="" if m is None else m.letter, maneuver_kind="hold" if m is None else m.kind,
-            maneuver_t_s=tr.local_s,
-            reference=ReferenceState(float(tr.ref[0]), float(tr.ref[1]), float(tr.ref[2]), float(tr.nu_r[0]),
-                                     float(tr.nu_r[1]), float(tr.nu_r[2])),
-            error=ErrorVector.of(tr.e),
-            predicted_mean=ErrorVector.of(band.mean) if band is not None else ErrorVector(*(math.nan,) * 6),
-            predicted_sd=ErrorVector.of(band.sd) if band is not None else ErrorVector(*(math.nan,) * 6),
-            off_band=off, force_x_n=fx, force_y_n=fy, achieved_x_n=self._force[0], achieved_y_n=self._force[1],
-            cmd_thrust_n=sent.thrust_n, cmd_azimuth_rad=sent.azimuth_rad,  # type: ignore[attr-defined]
-            cmd_enable=sent.enable, cmd_limited=sent.limited, cmd_sent=sent.sent,  # type: ignore[attr-defined]
-            failsafes=",".join(sorted(d.active)), failsafe_action=d.action.value, speed_scale=tr.speed_scale,
-            lateness_ns=lateness, compute_ns=compute)
-        self.last = cyc
-        self._write(TOPIC_CYCLE, cyc)
-        for obs in self.observers:
-            obs(cyc, tr)
-
     # --- other tasks ---------------------------------------------------------------------------
     def telemetry(self, t_ns: int) -> None:
         """Report state, mode and plan to the ground station, with the failsafe status transitions since the last
@@ -444,15 +368,8 @@ class Autopilot:
         self._record_links()
 
     def _record_links(self) -> None:
-        """Each port's LinkStats (tx, rx, rejections by reason, bus errors) on its /riskpilot/link/* topic, and
-        the estimator's measurement counters on /riskpilot/estimator."""
-        if self.recorder is None:
-            return
-        for name, port in (("gcs", self.gcs), ("thruster", self.thruster), ("state", self.state_source)):
-            self._write(TOPIC_LINKS[name], port.stats())
-        e = self.estimator
-        self._write(TOPIC_ESTIMATOR, EstimatorStats(self.clock.now_ns(), dict(e.accepted), dict(e.rejected),
-                                                    dict(e.forced), dict(e.too_old)))
+        """The ports' and the estimator's counters (CycleRecorder.links; the ports as they are now)."""
+        self.records.links({"gcs": self.gcs, "thruster": self.thruster, "state": self.state_source})
 
     @property
     def mission(self) -> MissionSequencer:
