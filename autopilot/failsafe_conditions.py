@@ -1,15 +1,19 @@
 """The conditions of the failsafe causes (autopilot.failsafe) from what the loop observes, with the [failsafe]
 thresholds: input ages (stale_state, position_lost, gcs_lost, thruster_lost), the plan's P(hit) (risk_over_budget),
-the thruster's azimuth reports against the commands (azimuth_stuck) and the loop's deadline misses (loop_overrun).
-Pure: times are given.
+the thruster's azimuth reports against the commands (azimuth_stuck) and the loop's deadline misses (loop_overrun);
+`cycle_conditions` gathers one control cycle's.  Pure: times are given.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping
+
+import numpy as np
 
 from autopilot.failsafe import FailsafeConfig
+from autopilot.messages import NavState, ThrusterFault, ThrusterStatus
 from planner.geometry import wrap_pi
 
 
@@ -93,3 +97,38 @@ class MissWindow:
         while len(self._samples) > 1 and t_ns - self._samples[1][0] >= self.window_ns:
             self._samples.popleft()
         return total_misses - self._samples[0][1] >= self.limit
+
+
+def _inside(poly: np.ndarray, x: float, y: float) -> bool:
+    """Point in polygon (even-odd rule)."""
+    inside = False
+    n = len(poly)
+    for i in range(n):
+        x1, y1 = poly[i]
+        x2, y2 = poly[(i + 1) % n]
+        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
+            inside = not inside
+    return inside
+
+
+def cycle_conditions(cfg: FailsafeConfig, t_ns: int, *, nav: NavState | None, state_ns: int | None,
+                     position_ns: int | None, gcs_ns: int | None, status: ThrusterStatus | None,
+                     azimuth: AzimuthFollow, az_on_wire: float, planner: Mapping[str, bool], bounds: np.ndarray | None,
+                     overrun: bool, details: dict[str, str]) -> dict[str, bool]:
+    """One control cycle's failsafe conditions: the link timeouts (`link_conditions`), thruster_fault from the status,
+    azimuth_stuck (`azimuth` fed the status and the azimuth last put on the wire), the planner's conditions, out_of_bounds
+    of the estimate and loop_overrun (as the health task last found it).  `details` gets what names a cause's
+    condition (the thruster's fault)."""
+    conds = link_conditions(cfg, t_ns, state_ns, gcs_ns, None if status is None else status.t_ns, position_ns)
+    fault = ThrusterFault.OK if status is None else ThrusterFault(status.fault)
+    conds["thruster_fault"] = fault is not ThrusterFault.OK
+    if fault is not ThrusterFault.OK:
+        details["thruster_fault"] = fault.describe()
+    # a new report is judged against the azimuth commanded before it; no news keeps the last judgement
+    stuck = False if status is None else azimuth.update(status.t_ns, status.azimuth_rad, az_on_wire)
+    if stuck is not None:
+        conds["azimuth_stuck"] = stuck
+    conds.update(planner)
+    conds["out_of_bounds"] = bool(nav is not None and bounds is not None and not _inside(bounds, nav.x_m, nav.y_m))
+    conds["loop_overrun"] = overrun
+    return conds

@@ -29,7 +29,7 @@ from autopilot.clock import Clock
 from autopilot.estimator import StateEstimator
 from autopilot.executor import PlanExecutor, Tracking
 from autopilot.failsafe import Action, FailsafeConfig, FailsafeDecision, FailsafeMonitor
-from autopilot.failsafe_conditions import AzimuthFollow, MissWindow, link_conditions
+from autopilot.failsafe_conditions import AzimuthFollow, MissWindow, cycle_conditions
 from autopilot.gcs_commands import GcsCommands
 from autopilot.loop_config import LoopConfig
 from autopilot.loop_records import TOPIC_HEALTH, CycleRecorder, register_topics
@@ -38,7 +38,6 @@ from autopilot.messages import (
     HeadingMeasurement,
     NavState,
     Telemetry,
-    ThrusterFault,
     ThrusterStatus,
     VehicleMode,
     YawRateMeasurement,
@@ -79,18 +78,6 @@ class AutopilotConfig:
             period_ns=lp.replan_period_ns, band_k_sigma=lp.band_k_sigma,
             band_debounce_ns=round(lp.band_debounce_s * 1e9), risk_budget=self.failsafe.risk_budget,
             replan_at_boundaries=self.replan_at_boundaries)
-
-
-def _inside(poly: np.ndarray, x: float, y: float) -> bool:
-    """Point in polygon (even-odd rule)."""
-    inside = False
-    n = len(poly)
-    for i in range(n):
-        x1, y1 = poly[i]
-        x2, y2 = poly[(i + 1) % n]
-        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
-            inside = not inside
-    return inside
 
 
 class Autopilot:
@@ -220,23 +207,14 @@ class Autopilot:
 
     def _conditions(self, t_ns: int, nav: NavState | None, gcs_alive_ns: int | None,
                     status: ThrusterStatus | None, details: dict[str, str]) -> dict[str, bool]:
-        """This cycle's failsafe conditions; `details` gets what names a cause's condition (the thruster's fault)."""
-        fs = self.cfg.failsafe
-        conds = link_conditions(fs, t_ns, self.estimator.last_input_ns, gcs_alive_ns,
-                                None if status is None else status.t_ns, self.estimator.last_position_ns)
-        fault = ThrusterFault.OK if status is None else ThrusterFault(status.fault)
-        conds["thruster_fault"] = fault is not ThrusterFault.OK
-        if fault is not ThrusterFault.OK:
-            details["thruster_fault"] = fault.describe()
-        # a new report is judged against the azimuth commanded before it; no news keeps the last judgement
-        stuck = False if status is None else self.azimuth.update(status.t_ns, status.azimuth_rad, self._az_on_wire)
-        if stuck is not None:
-            conds["azimuth_stuck"] = stuck
-        conds.update(self.manager.conditions)
-        bounds = self.manager.world.bounds
-        conds["out_of_bounds"] = bool(nav is not None and bounds is not None and not _inside(bounds, nav.x_m, nav.y_m))
-        conds["loop_overrun"] = self._overrun       # evaluated by the health task (a percentile sort per call)
-        return conds
+        """This cycle's failsafe conditions (autopilot.failsafe_conditions.cycle_conditions)."""
+        est = self.estimator
+        return cycle_conditions(self.cfg.failsafe, t_ns, nav=nav, state_ns=est.last_input_ns,
+                                position_ns=est.last_position_ns, gcs_ns=gcs_alive_ns, status=status,
+                                azimuth=self.azimuth, az_on_wire=self._az_on_wire, planner=self.manager.conditions,
+                                bounds=self.manager.world.bounds,
+                                overrun=self._overrun,  # evaluated by the health task (a percentile sort per call)
+                                details=details)
 
     def _apply(self, t_ns: int, d: FailsafeDecision) -> None:
         auto = self.modes.mode != VehicleMode.HOLD
