@@ -14,7 +14,7 @@ import numpy as np
 
 from autopilot.failsafe import FailsafeConfig
 from autopilot.messages import NavState, ThrusterFault, ThrusterStatus
-from planner.geometry import wrap_pi
+from planner.geometry import point_in_polygon, wrap_pi
 
 
 def _ns(seconds: float) -> int:
@@ -99,18 +99,6 @@ class MissWindow:
         return total_misses - self._samples[0][1] >= self.limit
 
 
-def _inside(poly: np.ndarray, x: float, y: float) -> bool:
-    """Point in polygon (even-odd rule)."""
-    inside = False
-    n = len(poly)
-    for i in range(n):
-        x1, y1 = poly[i]
-        x2, y2 = poly[(i + 1) % n]
-        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
-            inside = not inside
-    return inside
-
-
 def cycle_conditions(cfg: FailsafeConfig, t_ns: int, *, nav: NavState | None, state_ns: int | None,
                      position_ns: int | None, gcs_ns: int | None, status: ThrusterStatus | None,
                      azimuth: AzimuthFollow, az_on_wire: float, planner: Mapping[str, bool], bounds: np.ndarray | None,
@@ -129,6 +117,7 @@ def cycle_conditions(cfg: FailsafeConfig, t_ns: int, *, nav: NavState | None, st
     if stuck is not None:
         conds["azimuth_stuck"] = stuck
     conds.update(planner)
-    conds["out_of_bounds"] = bool(nav is not None and bounds is not None and not _inside(bounds, nav.x_m, nav.y_m))
+    conds["out_of_bounds"] = bool(nav is not None and bounds is not None
+                                  and not point_in_polygon(np.array([nav.x_m, nav.y_m]), bounds))
     conds["loop_overrun"] = overrun
     return conds

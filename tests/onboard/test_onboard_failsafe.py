@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import tomllib
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -21,7 +22,8 @@ from autopilot.failsafe import (
     default_policy,
     failsafe_config_from_dict,
 )
-from autopilot.failsafe_conditions import AzimuthFollow, MissWindow, link_conditions, risk_condition
+from autopilot.failsafe_conditions import AzimuthFollow, MissWindow, cycle_conditions, link_conditions, risk_condition
+from autopilot.messages import NavState
 from planner.errors import ConfigError
 
 MS = 1_000_000
@@ -294,3 +296,20 @@ def test_azimuth_stuck_config_defaults_rule_and_errors() -> None:
         with pytest.raises(ConfigError, match=match) as exc:
             failsafe_config_from_dict(section, "boat.toml")
         assert "\n" not in str(exc.value) and str(exc.value).count(". ") == 0, str(exc.value)
+
+
+def test_cycle_conditions_out_of_bounds_is_the_estimate_outside_the_bounds_polygon() -> None:
+    """out_of_bounds from the estimate and the mission bounds (a non-convex L, even-odd rule): inside and on
+    the notch's near side False, in the notch and beyond True, no estimate or no bounds False."""
+    ell = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 4.0], [4.0, 4.0], [4.0, 10.0], [0.0, 10.0]])
+
+    def oob(x: float | None, y: float = 0.0, bounds: np.ndarray | None = ell) -> bool:
+        nav = None if x is None else NavState(0, x, y, 0.0, 0.0, 0.0, 0.0)
+        conds = cycle_conditions(FailsafeConfig(), 0, nav=nav, state_ns=0, position_ns=0, gcs_ns=0, status=None,
+                                 azimuth=AzimuthFollow(15.0, 90.0, 180.0), az_on_wire=0.0, planner={},
+                                 bounds=bounds, overrun=False, details={})
+        return conds["out_of_bounds"]
+
+    assert [oob(2.0, 2.0), oob(8.0, 2.0), oob(2.0, 8.0), oob(3.9, 9.9)] == [False] * 4
+    assert [oob(8.0, 8.0), oob(11.0, 2.0), oob(-0.1, 5.0), oob(2.0, 10.5)] == [True] * 4
+    assert not oob(None) and not oob(50.0, 50.0, bounds=None)
