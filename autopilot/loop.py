@@ -223,6 +223,18 @@ class Autopilot:
         elif d.action in (Action.HOLD, Action.ZERO_THRUST) and auto:
             self.modes.request(VehicleMode.HOLD, "failsafe: " + d.reason, t_ns, source="failsafe")
 
+    def _prearm_checks(self, t_ns: int) -> dict[str, bool]:
+        """The arming checks at t_ns (ModeManager.arm): a fresh state estimate and position, no failsafe active (as
+        of the last decision)."""
+        est, fs = self.estimator, self.cfg.failsafe
+        fresh = est.last_input_ns is not None and t_ns - est.last_input_ns <= round(fs.stale_state_s * 1e9)
+        pos_ns = est.last_position_ns
+        active = self.decision.active if self.decision else frozenset()
+        # (the refusal names the failing checks: the active failsafes are named in the check's own name)
+        return {"state_fresh": fresh,
+                "position_fresh": pos_ns is not None and t_ns - pos_ns <= round(fs.position_lost_s * 1e9),
+                ("no_failsafe (" + ", ".join(sorted(active)) + ")" if active else "no_failsafe"): not active}
+
     # --- the control cycle ---------------------------------------------------------------------
     def control(self, t_ns: int) -> None:
         """One control cycle at time t_ns (see the module docstring).  If it raises, zero thrust (disabled)
@@ -240,14 +252,7 @@ class Autopilot:
         expected = t_ns if self._expected_ns is None else self._expected_ns
         lateness = t_ns - expected
         self._expected_ns = (expected if lateness < self._period_ns else t_ns) + self._period_ns
-        est = self.estimator
-        fresh = est.last_input_ns is not None and t_ns - est.last_input_ns <= round(self.cfg.failsafe.stale_state_s * 1e9)
-        pos_ns = est.last_position_ns
-        active = self.decision.active if self.decision else frozenset()
-        # (the refusal names the failing checks: the active failsafes are named in the check's own name)
-        checks = {"state_fresh": fresh,
-                  "position_fresh": pos_ns is not None and t_ns - pos_ns <= round(self.cfg.failsafe.position_lost_s * 1e9),
-                  ("no_failsafe (" + ", ".join(sorted(active)) + ")" if active else "no_failsafe"): not active}
+        checks = self._prearm_checks(t_ns)
         cmds = self.gcs.poll()
         if cmds:
             # "here" for a command (home on arming, an offset goal) is the last cycle's estimate, the one telemetry
@@ -324,18 +329,23 @@ class Autopilot:
     # --- other tasks ---------------------------------------------------------------------------
     def telemetry(self, t_ns: int) -> None:
         """Report state, mode and plan to the ground station, with the failsafe status transitions since the last
-        report (autopilot.status_texts)."""
+        report (autopilot.status_texts) and the health now: the active failsafes and their action (the last
+        decision), whether the pre-arm checks pass, whether there are operating bounds."""
         c = self.last
         if c is None:
             return
-        s = c.state
+        s, d = c.state, self.decision
         self.gcs.send_telemetry(Telemetry(
             t_ns=t_ns, x_m=s.x_m, y_m=s.y_m, heading_rad=s.heading_rad, u_mps=s.u_mps, v_mps=s.v_mps,
             r_radps=s.r_radps, mode=self.modes.mode, armed=self.modes.armed, p_hit=self.manager.last_p_hit,
             plan=self.manager.last_code, thrust_n=self._cmd_thrust, azimuth_rad=self._cmd_az,
             mission_seq=self.mission.current_seq, reached_seq=self.mission.reached_seq,
             home_x_m=self.commands.home[0], home_y_m=self.commands.home[1],
-            status_texts=self.status_texts.take(), status_texts_dropped=self.status_texts.dropped))
+            status_texts=self.status_texts.take(), status_texts_dropped=self.status_texts.dropped,
+            failsafes=tuple(sorted(d.active)) if d is not None else (),
+            failsafe_action=d.action.value if d is not None else Action.NONE.value,
+            prearm_ok=not self.modes.prearm_failures(self._prearm_checks(t_ns)),
+            bounds=self.manager.world.bounds is not None))
 
     def health(self, t_ns: int) -> None:
         """Publish the scheduler's loop health and evaluate the loop_overrun condition from it."""

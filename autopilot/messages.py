@@ -285,6 +285,12 @@ class Telemetry:
     `status_texts_dropped` counts the older ones dropped since start); `plan` is the plan code
     string such as "c(cw)c(aw)", sent when it changes. `mission_seq` is the active mission item
     (-1: none); `reached_seq` the last item reached (-1: none).
+
+    Health, for a ground station that connects after a failsafe was said (drivers/mavlink_health.py):
+    `failsafes` are the failsafe causes active now, sorted (autopilot.failsafe.CAUSES), and
+    `failsafe_action` the action they take after the fallback chain (an autopilot.failsafe.Action
+    value, "none" when none is active); `prearm_ok` whether the pre-arm checks pass now (None: not
+    known); `bounds` whether the scenario has operating bounds (the out_of_bounds geofence).
     """
 
     t_ns: int
@@ -308,6 +314,10 @@ class Telemetry:
     battery_v: float = float("nan")
     home_x_m: float = float("nan")      # RTL's goal, where the vessel armed (NaN: not known)
     home_y_m: float = float("nan")
+    failsafes: tuple[str, ...] = ()
+    failsafe_action: str = "none"
+    prearm_ok: bool | None = None
+    bounds: bool = False
 
 
 # --------------------------------------------------------------------------------------------
