@@ -2,7 +2,8 @@
 
 Heartbeat: MAV_TYPE_SURFACE_BOAT + MAV_AUTOPILOT_GENERIC, custom_mode = VehicleMode (ArduPilot
 Rover numbers), SAFETY_ARMED in base_mode; with SYS_STATUS at the same rate, sent from the
-endpoint's rx thread so a GCS sees the link even before the loop runs.
+endpoint's rx thread so a GCS sees the link even before the loop runs.  Both carry the health of the
+loop's latest telemetry (sensor bits, CRITICAL in a failsafe that stops or holds: drivers.mavlink_health).
 
 Acknowledgements: a request the loop may refuse (arm/disarm, DO_SET_MODE, NAV_RETURN_TO_LAUNCH,
 DO_SET_HOME, and the SET_MODE message, whose ack carries its message id 11 as ArduPilot's does) is
@@ -45,6 +46,7 @@ from autopilot.messages import (
 from drivers.mavlink_acks import REFUSAL_RESULTS, TARGET_REFUSALS, PendingAcks, refusal_severity
 from drivers.mavlink_core import MavEndpoint, param_int
 from drivers.mavlink_guided import REPOSITION_FRAMES, GuidedTargets
+from drivers.mavlink_health import sensor_flags, system_status
 from drivers.mavlink_mission import GLOBAL_FRAMES, MissionServer
 from drivers.mavlink_nav import GeoOrigin, valid_latlon
 from drivers.mavlink_params import ParamServer
@@ -305,9 +307,11 @@ class MavlinkVehicleLink(GuidedTargets):
         last = self._last
         mv = last.battery_v * 1000 if last is not None else math.nan
         volt = round(mv) if math.isfinite(mv) and 0 <= mv < 65535 else 65535
+        fl = sensor_flags(last)
         self.ep.send(
             self.ep.mav.sys_status_encode(
-                0, 0, 0, 0, min(volt, 65535), -1, -1, drop, min(st.rejected_total, 65535), 0, 0, 0, 0
+                fl.present, fl.enabled, fl.health, 0, min(volt, 65535), -1, -1, drop, min(st.rejected_total, 65535),
+                0, 0, 0, 0
             )
         )
         if last is not None and last.mission_seq >= 0:
@@ -330,7 +334,8 @@ class MavlinkVehicleLink(GuidedTargets):
         self.send_status_text(text, Severity.WARNING)
 
     def send_heartbeat(self, critical: bool = False) -> None:
-        """HEARTBEAT now; `critical` (MAV_STATE_CRITICAL) says the loop stopped reporting."""
+        """HEARTBEAT now; `critical` (MAV_STATE_CRITICAL) says the loop stopped reporting, else the state is the
+        latest telemetry's (drivers.mavlink_health.system_status: CRITICAL in a failsafe that stops or holds)."""
         base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.armed:
             base |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
@@ -338,9 +343,7 @@ class MavlinkVehicleLink(GuidedTargets):
             base |= mavlink2.MAV_MODE_FLAG_AUTO_ENABLED
         if self.mode == VehicleMode.GUIDED:
             base |= mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
-        state = mavlink2.MAV_STATE_ACTIVE if self.armed else mavlink2.MAV_STATE_STANDBY
-        if critical:
-            state = mavlink2.MAV_STATE_CRITICAL
+        state = system_status(self._last, self.armed, critical)
         self.ep.send(
             self.ep.mav.heartbeat_encode(
                 mavlink2.MAV_TYPE_SURFACE_BOAT, mavlink2.MAV_AUTOPILOT_GENERIC, base, int(self.mode), state
