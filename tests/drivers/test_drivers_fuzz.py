@@ -264,17 +264,20 @@ def test_well_formed_messages_with_wild_values_never_break_a_handler(mav_stack: 
 
 
 @given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=9, max_size=9), st.text(max_size=120),
-       st.integers(-5, 2**20))
+       st.integers(-5, 2**20), st.lists(st.text(max_size=20), max_size=4), st.text(max_size=12),
+       st.one_of(st.none(), st.booleans()), st.booleans())
 @FUZZ
-def test_telemetry_with_any_values_never_raises_into_the_loop(mav_stack: MavEndpoint, f, text: str,
-                                                              seq: int) -> None:
+def test_telemetry_with_any_values_never_raises_into_the_loop(mav_stack: MavEndpoint, f, text: str, seq: int,
+                                                              failsafes: list[str], action: str, prearm: bool | None,
+                                                              flag: bool) -> None:
     from autopilot.messages import Severity, StatusText, Telemetry
 
     (veh,) = [h.__self__ for h in mav_stack._handlers if isinstance(getattr(h, "__self__", None),
                                                                      MavlinkVehicleLink)]
     veh.send_telemetry(Telemetry(1, *f[:6], p_hit=f[6], plan_duration_s=f[7], thrust_n=f[8], plan=text,
                                  status_texts=(StatusText(text, Severity.WARNING),), status_texts_dropped=seq,
-                                 mission_seq=seq, reached_seq=seq, battery_v=f[0]))
+                                 mission_seq=seq, reached_seq=seq, battery_v=f[0], failsafes=tuple(failsafes),
+                                 failsafe_action=action, prearm_ok=prearm, bounds=flag, armed=flag))
     veh._next_heartbeat_ns = 0
     veh._tick(2)
 

@@ -58,6 +58,19 @@ def test_heartbeat_is_a_surface_boat_carrying_mode_and_armed(vehicle: VehicleRig
     assert vehicle.peer.wait("SYS_STATUS", 2.0) is not None
 
 
+def test_a_failsafe_that_stops_the_vessel_is_critical_with_its_sensor_bit_unhealthy(vehicle: VehicleRig) -> None:
+    """drivers/mavlink_health.py over every transport: SYS_STATUS health and HEARTBEAT state from the telemetry."""
+    motors = mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    vehicle.vehicle.send_telemetry(Telemetry(vehicle.clock.now_ns(), 0.0, 0.0, 0.0, armed=True,
+                                             failsafes=("thruster_fault",), failsafe_action="zero_thrust",
+                                             prearm_ok=False))
+    hb = vehicle.peer.wait("HEARTBEAT", 2.0, pred=lambda m: m.system_status == mavlink2.MAV_STATE_CRITICAL)
+    assert hb is not None and hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+    ss = vehicle.peer.wait("SYS_STATUS", 2.0)
+    assert ss is not None and ss.onboard_control_sensors_present & motors
+    assert ss.onboard_control_sensors_health == ss.onboard_control_sensors_present & ~motors
+
+
 def test_arm_disarm_are_acknowledged_and_queued(vehicle: VehicleRig) -> None:
     vehicle.decide()
     assert vehicle.peer.arm(True) == ACCEPTED
