@@ -32,7 +32,7 @@ from autopilot.failsafe import Action, FailsafeConfig, FailsafeDecision, Failsaf
 from autopilot.failsafe_conditions import AzimuthFollow, MissWindow, cycle_conditions
 from autopilot.gcs_commands import GcsCommands
 from autopilot.loop_config import LoopConfig
-from autopilot.loop_records import TOPIC_HEALTH, CycleRecorder, register_topics
+from autopilot.loop_records import TOPIC_HEALTH, CycleRecorder, LoggingHealth, register_topics
 from autopilot.messages import (
     GnssFix,
     HeadingMeasurement,
@@ -125,6 +125,7 @@ class Autopilot:
         self.plans_adopted = 0
         self.plan_codes: list[str] = []
         self.raised: set[str] = set()
+        self.logging = LoggingHealth(recorder)    # the log's health for the ground station (telemetry)
         self.status_texts = StatusTexts()   # the failsafe status transitions the next telemetry carries
         # (through self._write looked up per record, so that a tap put on it later sees every record)
         self.records = CycleRecorder(lambda topic, msg: self._write(topic, msg), clock, self.modes, self.manager,
@@ -345,7 +346,7 @@ class Autopilot:
             failsafes=tuple(sorted(d.active)) if d is not None else (),
             failsafe_action=d.action.value if d is not None else Action.NONE.value,
             prearm_ok=not self.modes.prearm_failures(self._prearm_checks(t_ns)),
-            bounds=self.manager.world.bounds is not None))
+            bounds=self.manager.world.bounds is not None, logging_ok=self.logging.ok(t_ns)))
 
     def health(self, t_ns: int) -> None:
         """Publish the scheduler's loop health and evaluate the loop_overrun condition from it."""

@@ -17,6 +17,7 @@ from autopilot.failsafe import FailsafeDecision
 from autopilot.messages import LinkStats, NavState, ThrusterCommand, ThrusterFault, ThrusterStatus
 from autopilot.modes import ModeManager
 from autopilot.ports import GroundStationLink, StateSource, ThrusterLink
+from autopilot.recorder_status import RecorderState
 from autopilot.records import (
     TOPIC_ESTIMATOR,
     TOPIC_FAILSAFE,
@@ -138,3 +139,29 @@ class CycleRecorder:
         e = self.estimator
         self._write(TOPIC_ESTIMATOR, EstimatorStats(self.clock.now_ns(), dict(e.accepted), dict(e.rejected),
                                                     dict(e.forced), dict(e.too_old)))
+
+
+LOGGING_BAD_S = 5.0     # s: the log reads unhealthy this long after its last refused or failed message
+
+
+class LoggingHealth:
+    """Whether the log is being written, for the ground station (Telemetry.logging_ok; SYS_STATUS's LOGGING bit): None
+    without a recorder (or one that cannot say), False while it has failed or stopped, and for LOGGING_BAD_S after a
+    message was refused (queue full, logging stopped), could not be encoded or met a write error; True otherwise.
+    `recorder.health()` is a lock-free snapshot (autopilot.recorder.Recorder.health)."""
+
+    def __init__(self, recorder: object | None) -> None:
+        self._health = getattr(recorder, "health", None)
+        self._losses = 0
+        self._bad_until_ns: int | None = None
+
+    def ok(self, t_ns: int) -> bool | None:
+        if self._health is None:
+            return None
+        h = self._health()
+        losses = h.dropped + h.encode_errors + h.write_errors
+        if losses > self._losses:
+            self._losses = losses
+            self._bad_until_ns = t_ns + round(LOGGING_BAD_S * 1e9)
+        recent = self._bad_until_ns is not None and t_ns < self._bad_until_ns
+        return h.state in (RecorderState.IDLE, RecorderState.RECORDING) and not recent

@@ -290,7 +290,8 @@ class Telemetry:
     `failsafes` are the failsafe causes active now, sorted (autopilot.failsafe.CAUSES), and
     `failsafe_action` the action they take after the fallback chain (an autopilot.failsafe.Action
     value, "none" when none is active); `prearm_ok` whether the pre-arm checks pass now (None: not
-    known); `bounds` whether the scenario has operating bounds (the out_of_bounds geofence).
+    known); `bounds` whether the scenario has operating bounds (the out_of_bounds geofence);
+    `logging_ok` whether the log is being written (None: no recorder; autopilot.loop_records.LoggingHealth).
     """
 
     t_ns: int
@@ -318,6 +319,7 @@ class Telemetry:
     failsafe_action: str = "none"
     prearm_ok: bool | None = None
     bounds: bool = False
+    logging_ok: bool | None = None
 
 
 # --------------------------------------------------------------------------------------------

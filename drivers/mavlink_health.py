@@ -20,6 +20,7 @@ AHRS = mavlink2.MAV_SYS_STATUS_AHRS
 MOTOR_OUTPUTS = mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
 GEOFENCE = mavlink2.MAV_SYS_STATUS_GEOFENCE
 PREARM_CHECK = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+LOGGING = mavlink2.MAV_SYS_STATUS_LOGGING
 
 # each bit and the failsafe causes (autopilot.failsafe.CAUSES) that make it unhealthy while active
 UNHEALTHY_WHEN: dict[int, frozenset[str]] = {
@@ -48,6 +49,7 @@ def sensor_flags(tel: Telemetry | None) -> SensorFlags:
     GPS, AHRS, MOTOR_OUTPUTS: always present and enabled (no safety switch: ArduPilot enables the motor outputs unless
     one is set to disarmed).  GEOFENCE: present and enabled when the scenario has bounds (or out_of_bounds is active).
     PREARM_CHECK: present and enabled when the loop says whether its checks pass; healthy when armed or they pass.
+    LOGGING: present and enabled when the loop has a recorder (`logging_ok` not None); healthy while it writes.
     A bit is healthy when none of its UNHEALTHY_WHEN causes is active."""
     if tel is None:
         return SensorFlags()
@@ -63,6 +65,10 @@ def sensor_flags(tel: Telemetry | None) -> SensorFlags:
         present |= PREARM_CHECK
         if tel.armed or tel.prearm_ok:
             health |= PREARM_CHECK
+    if tel.logging_ok is not None:
+        present |= LOGGING
+        if tel.logging_ok:
+            health |= LOGGING
     return SensorFlags(present, present, health)
 
 

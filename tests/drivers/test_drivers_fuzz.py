@@ -277,7 +277,8 @@ def test_telemetry_with_any_values_never_raises_into_the_loop(mav_stack: MavEndp
     veh.send_telemetry(Telemetry(1, *f[:6], p_hit=f[6], plan_duration_s=f[7], thrust_n=f[8], plan=text,
                                  status_texts=(StatusText(text, Severity.WARNING),), status_texts_dropped=seq,
                                  mission_seq=seq, reached_seq=seq, battery_v=f[0], failsafes=tuple(failsafes),
-                                 failsafe_action=action, prearm_ok=prearm, bounds=flag, armed=flag))
+                                 failsafe_action=action, prearm_ok=prearm, bounds=flag, armed=flag,
+                                 logging_ok=None if prearm is None else not prearm))
     veh._next_heartbeat_ns = 0
     veh._tick(2)
 

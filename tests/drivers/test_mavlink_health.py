@@ -22,7 +22,7 @@ from hil_sim.lockstep import Mission, run_mission, waves_config
 
 GPS, AHRS = mavlink2.MAV_SYS_STATUS_SENSOR_GPS, mavlink2.MAV_SYS_STATUS_AHRS
 MOTORS, FENCE = mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS, mavlink2.MAV_SYS_STATUS_GEOFENCE
-PREARM = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+PREARM, LOGGING = mavlink2.MAV_SYS_STATUS_PREARM_CHECK, mavlink2.MAV_SYS_STATUS_LOGGING
 CRITICAL, ACTIVE, STANDBY = mavlink2.MAV_STATE_CRITICAL, mavlink2.MAV_STATE_ACTIVE, mavlink2.MAV_STATE_STANDBY
 
 
@@ -164,6 +164,18 @@ def test_the_loop_in_lockstep_a_late_ground_station_reads_the_fault_then_all_cle
     assert hb.system_status == ACTIVE
 
 
+def test_the_logging_bit_is_present_with_a_recorder_and_unhealthy_while_the_log_is_not_written(vehicle) -> None:
+    veh, port = vehicle
+    seen = []
+    for system_id, logging_ok in ((250, None), (251, True), (252, False)):
+        veh.send_telemetry(_tel(veh, armed=True, prearm_ok=True, logging_ok=logging_ok))
+        ss, hb, _ = _late_gcs(port, system_id)
+        seen.append((bool(ss.onboard_control_sensors_present & LOGGING), bool(ss.onboard_control_sensors_health & LOGGING),
+                     ss.onboard_control_sensors_health & ~LOGGING, hb.system_status))
+    others = GPS | AHRS | MOTORS | PREARM            # the other bits stay healthy, and a log failure is no failsafe
+    assert seen == [(False, False, others, ACTIVE), (True, True, others, ACTIVE), (True, False, others, ACTIVE)]
+
+
 def test_the_documented_mapping_is_the_one_sent() -> None:
     """docs/drivers.md's table names, for each bit, exactly the causes drivers.mavlink_health makes it unhealthy on."""
     from drivers.mavlink_health import UNHEALTHY_WHEN
@@ -172,7 +184,7 @@ def test_the_documented_mapping_is_the_one_sent() -> None:
     rows = {m.group(1): m.group(2) for m in re.finditer(r"^\| `(MAV_SYS_STATUS_\w+)` \([0-9a-fx]+\) \|[^|]*\|([^|]*)\|",
                                                            text, re.M)}
     assert set(rows) == {"MAV_SYS_STATUS_SENSOR_GPS", "MAV_SYS_STATUS_AHRS", "MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS",
-                         "MAV_SYS_STATUS_GEOFENCE", "MAV_SYS_STATUS_PREARM_CHECK"}
+                         "MAV_SYS_STATUS_GEOFENCE", "MAV_SYS_STATUS_PREARM_CHECK", "MAV_SYS_STATUS_LOGGING"}
     for name, bit in ((n, getattr(mavlink2, n)) for n in rows):
         assert f"({hex(bit)})" in text
         if bit in UNHEALTHY_WHEN:
