@@ -335,18 +335,22 @@ class MavlinkVehicleLink(GuidedTargets):
 
     def send_heartbeat(self, critical: bool = False) -> None:
         """HEARTBEAT now; `critical` (MAV_STATE_CRITICAL) says the loop stopped reporting, else the state is the
-        latest telemetry's (drivers.mavlink_health.system_status: CRITICAL in a failsafe that stops or holds)."""
+        latest telemetry's (drivers.mavlink_health.system_status: CRITICAL in a failsafe that stops or holds).
+        Mode, armed state and telemetry are read once, together (the rx thread's heartbeat races the loop thread's
+        send_telemetry: read field by field, one heartbeat could carry two modes or two armed states)."""
+        with self._lock:
+            mode, armed, last = self.mode, self.armed, self._last
         base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if self.armed:
+        if armed:
             base |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
-        if self.mode in (VehicleMode.AUTO, VehicleMode.RTL):
+        if mode in (VehicleMode.AUTO, VehicleMode.RTL):
             base |= mavlink2.MAV_MODE_FLAG_AUTO_ENABLED
-        if self.mode == VehicleMode.GUIDED:
+        if mode == VehicleMode.GUIDED:
             base |= mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
-        state = system_status(self._last, self.armed, critical)
+        state = system_status(last, armed, critical)
         self.ep.send(
             self.ep.mav.heartbeat_encode(
-                mavlink2.MAV_TYPE_SURFACE_BOAT, mavlink2.MAV_AUTOPILOT_GENERIC, base, int(self.mode), state
+                mavlink2.MAV_TYPE_SURFACE_BOAT, mavlink2.MAV_AUTOPILOT_GENERIC, base, int(mode), state
             )
         )
 

@@ -424,6 +424,38 @@ def test_heartbeat_and_sys_status_on_the_configured_period(h: Harness) -> None:
     assert ss.voltage_battery == 12600
 
 
+def test_a_heartbeat_built_while_the_loop_reports_carries_one_mode_and_one_armed_state(
+        h: Harness, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The rx thread's heartbeat races the loop thread's send_telemetry: here the loop's report (armed, AUTO) lands
+    while the heartbeat is being built (inside its system_status).  It read self.mode and self.armed field by field,
+    so one HEARTBEAT said custom_mode AUTO with neither AUTO_ENABLED nor SAFETY_ARMED in base_mode; it is now the
+    state before the report, whole."""
+    import drivers.mavlink_vehicle as vehicle_mod
+
+    real = vehicle_mod.system_status
+    reported: list[bool] = []
+
+    def loop_reports_meanwhile(tel, armed, stalled):
+        if not reported:
+            reported.append(True)
+            h.veh.send_telemetry(Telemetry(h.clock.now_ns(), 0, 0, 0, mode=VehicleMode.AUTO, armed=True))
+        return real(tel, armed, stalled)
+
+    h.veh.send_telemetry(Telemetry(h.clock.now_ns(), 0, 0, 0, mode=VehicleMode.HOLD, armed=False))
+    h.out()
+    monkeypatch.setattr(vehicle_mod, "system_status", loop_reports_meanwhile)
+    h.veh.send_heartbeat()
+    (hb,) = h.out("HEARTBEAT")
+    assert reported
+    assert (hb.custom_mode, hb.base_mode & mavlink2.MAV_MODE_FLAG_AUTO_ENABLED,
+            hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED, hb.system_status) == (
+        VehicleMode.HOLD, 0, 0, mavlink2.MAV_STATE_STANDBY)
+    h.veh.send_heartbeat()                  # the next one: the report, whole
+    (hb,) = h.out("HEARTBEAT")
+    assert hb.custom_mode == VehicleMode.AUTO and hb.base_mode & mavlink2.MAV_MODE_FLAG_AUTO_ENABLED
+    assert hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED and hb.system_status == mavlink2.MAV_STATE_ACTIVE
+
+
 def test_odometry_with_world_frame_velocity_is_rotated_into_the_body(h: Harness) -> None:
     psi = math.radians(90.0)
     m = h.gcs.odometry_encode(1, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_NED, 0, 0, 0,
