@@ -11,6 +11,7 @@ import bisect
 import functools
 import math
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +22,8 @@ from planner.trims import TrimDesign, TrimLibrary, point_velocity_rows
 from planner.world import World
 
 FloatArray = NDArray[np.float64]
+# a RiskMemo table's value: _advance_keyed's (mean, covariance, settled cell) or condition_on_obstacles' (..., survival)
+_Hit = TypeVar("_Hit", tuple[FloatArray, FloatArray, tuple[int, ...] | None], tuple[FloatArray, FloatArray, float])
 
 __all__ = ["ALPHA_SKIP", "SIGMA_EPS", "bvn_cdf", "condition_on_obstacles", "truncate_gaussian",  # re-exported
            "StatState", "Sample", "PlanRisk", "RiskMemo", "propagate_maneuver", "terminate", "initial_state",
@@ -84,11 +87,7 @@ class RiskMemo:
         key = (trim.letter, trim.piece_clears, h, settled, ebar.tobytes(), Sigma.tobytes())
         hit = self._advance.get(key)
         if hit is None:
-            hit = _advance_keyed(trims, trim, ebar, Sigma, h, settled)
-            _freeze(hit[0], hit[1])
-            if len(self._advance) >= self.MAX_ENTRIES:
-                self._advance.clear()
-            self._advance[key] = hit
+            hit = self._keep(self._advance, key, _advance_keyed(trims, trim, ebar, Sigma, h, settled))
         return hit
 
     def condition(self, world: World, t_abs: float, ref: tuple[float, float, float], ebar: FloatArray,
@@ -97,17 +96,18 @@ class RiskMemo:
         key = (t_abs, ref, ebar.tobytes(), Sigma.tobytes())
         hit = self._condition.get(key)
         if hit is None:
-            hit = condition_on_obstacles(world, t_abs, ref, ebar, Sigma)
-            _freeze(hit[0], hit[1])
-            if len(self._condition) >= self.MAX_ENTRIES:
-                self._condition.clear()
-            self._condition[key] = hit
+            hit = self._keep(self._condition, key, condition_on_obstacles(world, t_abs, ref, ebar, Sigma))
         return hit
 
-
-def _freeze(*arrays: FloatArray) -> None:
-    for a in arrays:
-        a.flags.writeable = False
+    def _keep(self, table: dict[tuple[object, ...], _Hit], key: tuple[object, ...], hit: _Hit) -> _Hit:
+        """Store a new result under `key`: its mean and covariance made read-only (every later caller shares them),
+        the table started over when full (MAX_ENTRIES)."""
+        hit[0].flags.writeable = False
+        hit[1].flags.writeable = False
+        if len(table) >= self.MAX_ENTRIES:
+            table.clear()
+        table[key] = hit
+        return hit
 
 
 def propagate_maneuver(

@@ -296,3 +296,25 @@ def test_risk_memo_gives_the_unmemoised_evaluation_bit_for_bit(which: str, reque
         e[0] = 1.0
     with pytest.raises(ValueError):
         S[0, 0] = 1.0
+
+
+def test_a_full_risk_memo_starts_over_and_still_gives_the_unmemoised_evaluation(two_islands: Scenario) -> None:
+    """RiskMemo's bound (MAX_ENTRIES, one rule for both tables): never more entries than it, and a memo that started
+    over many times still evaluates the plan bit for bit as without one, its kept arrays read-only."""
+    from planner.risk import RiskMemo, evaluate_plan
+
+    trims = TrimLibrary(two_islands.vessel)
+    res = Planner(trims).plan(two_islands.world, initial_state(two_islands.start_nu))
+    assert res.plan is not None
+    ms, dt, st0 = list(res.plan.maneuvers), trims.cfg.planner.dt_obs_s, initial_state(two_islands.start_nu)
+    plain = evaluate_plan(trims, two_islands.world, ms, dt, start=st0)
+    memo = RiskMemo()
+    memo.MAX_ENTRIES = 3
+    for _ in range(2):
+        r = evaluate_plan(trims, two_islands.world, ms, dt, start=st0, memo=memo)
+        assert 0 < len(memo._advance) <= 3 and 0 < len(memo._condition) <= 3
+        assert (r.cost_s, r.p_hit) == (plain.cost_s, plain.p_hit)
+        assert [(s.ebar.tobytes(), s.Sigma.tobytes()) for s in r.samples] == \
+            [(s.ebar.tobytes(), s.Sigma.tobytes()) for s in plain.samples]
+    for table in (memo._advance, memo._condition):
+        assert all(not e.flags.writeable and not S.flags.writeable for e, S, _ in table.values())
