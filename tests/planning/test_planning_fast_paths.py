@@ -268,9 +268,10 @@ def test_heuristic_one_shot_visibility_is_the_batched_search(two_islands: Scenar
 
 @pytest.mark.parametrize("which", ["two_islands", "harbour"])
 def test_risk_memo_gives_the_unmemoised_evaluation_bit_for_bit(which: str, request: pytest.FixtureRequest) -> None:
-    """RiskMemo (one request's propagation steps and obstacle tests): the plan found evaluated through a memo
-    that has seen the whole search equals a memo-free evaluation in every sample's bits, its second pass is
-    all hits, and the arrays it shares are read-only (a caller writing into one would corrupt the others)."""
+    """RiskMemo (one request's propagation steps and obstacle tests): the plan found evaluated through the memo
+    that has seen the whole search (the result's risk), and through a fresh one, equals a memo-free evaluation in
+    every sample's bits, a second pass is all hits, and the arrays it shares are read-only (a caller writing into one
+    would corrupt the others)."""
     from planner.risk import RiskMemo, evaluate_plan
 
     sc: Scenario = request.getfixturevalue(which)
@@ -285,7 +286,8 @@ def test_risk_memo_gives_the_unmemoised_evaluation_bit_for_bit(which: str, reque
     sizes = (len(memo._advance), len(memo._condition))
     again = evaluate_plan(trims, sc.world, ms, dt, start=st0, memo=memo)
     assert sizes[0] > 0 and sizes == (len(memo._advance), len(memo._condition))   # nothing new on the second pass
-    for r in (first, again):
+    assert res.risk is not None
+    for r in (res.risk, first, again):
         assert (r.cost_s, r.p_hit) == (plain.cost_s, plain.p_hit)
         assert len(r.samples) == len(plain.samples)
         for a, b in zip(r.samples, plain.samples):
