@@ -5,6 +5,7 @@ lockstep simulator."""
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import replace
 
 import pytest
@@ -39,6 +40,21 @@ def _read(path: str) -> dict[str, list[dict]]:
     return out
 
 
+def _fault(code: ThrusterFault) -> Callable[[Mission], None]:
+    """An injection: the simulator's thruster reports `code`."""
+    def inject(m: Mission) -> None:
+        m.sim.set_faults(thruster_failed=True, thruster_fault_code=code)
+    return inject
+
+
+def _keeping(seen: list[Mission]) -> Callable[[Mission], None]:
+    """An injection: the ground station keeps its telemetry, and the mission is kept in `seen`."""
+    def keep(m: Mission) -> None:
+        m.gcs.keep_telemetry = 100_000
+        seen.append(m)
+    return keep
+
+
 def test_every_new_status_is_recorded_once_with_its_own_time_and_the_command_before_it(water, tmp_path) -> None:
     """Lockstep reads a new status every cycle; while the thruster link is cut (0.3 s, below thruster_lost_s) the
     link keeps returning its last report, which is not recorded again.  The OVERTEMP the simulator's thruster
@@ -51,12 +67,9 @@ def test_every_new_status_is_recorded_once_with_its_own_time_and_the_command_bef
     def restore(m: Mission) -> None:
         m.thruster.link_up = True
 
-    def hot(m: Mission) -> None:
-        m.sim.set_faults(thruster_failed=True, thruster_fault_code=ThrusterFault.OVERTEMP)
-
     r = run_mission(sc, waves_config("none", 3), 3, max_time_s=T_INJECT + 1.0, trims=trims, planner=planner,
                     record_path=tmp_path / "run.mcap",
-                    injections=[(5.0, cut), (5.3, restore), (T_INJECT, hot)])
+                    injections=[(5.0, cut), (5.3, restore), (T_INJECT, _fault(ThrusterFault.OVERTEMP))])
     assert r.log_error == "" and len(r.log_files) == 1
     topics = _read(r.log_files[0])
     cycles, status = topics[TOPIC_CYCLE], topics[TOPIC_THRUSTER_STATUS]
@@ -87,17 +100,9 @@ def test_every_new_status_is_recorded_once_with_its_own_time_and_the_command_bef
 
 def test_the_thruster_fault_is_named_in_the_mode_change_and_the_status_text(water) -> None:
     sc, trims, planner = water
-    seen = []
-
-    def keep(m: Mission) -> None:
-        m.gcs.keep_telemetry = 100_000
-        seen.append(m)
-
-    def stall(m: Mission) -> None:
-        m.sim.set_faults(thruster_failed=True, thruster_fault_code=ThrusterFault.STALL)
-
+    seen: list[Mission] = []
     r = run_mission(sc, waves_config("none", 3), 3, max_time_s=T_INJECT + 1.0, trims=trims, planner=planner,
-                    injections=[(0.0, keep), (T_INJECT, stall)])
+                    injections=[(0.0, _keeping(seen)), (T_INJECT, _fault(ThrusterFault.STALL))])
     assert "thruster_fault" in r.failsafes
     said = "thruster_fault STALL (code 3) -> zero_thrust"
     assert any(s.startswith("AUTO->HOLD") and "failsafe: " + said in s for s in r.modes), r.modes
@@ -117,15 +122,12 @@ def test_status_texts_telemetry_could_not_carry_are_counted_in_the_telemetry_and
         m.autopilot.status_texts = StatusTexts(capacity=1)
         seen.append(m)
 
-    def stall(m: Mission) -> None:
-        m.sim.set_faults(thruster_failed=True, thruster_fault_code=ThrusterFault.STALL)
-
     def repaired(m: Mission) -> None:
         m.sim.set_faults(thruster_failed=False)
 
     r = run_mission(sc, waves_config("none", 3), 3, max_time_s=T_INJECT + 3.0, trims=trims, planner=planner,
                     record_path=tmp_path / "run.mcap", config=AutopilotConfig(loop=replace(LoopConfig(), telemetry_hz=0.2)),
-                    injections=[(0.0, keep), (T_INJECT - 2.5, stall), (T_INJECT - 2.0, repaired)])
+                    injections=[(0.0, keep), (T_INJECT - 2.5, _fault(ThrusterFault.STALL)), (T_INJECT - 2.0, repaired)])
     said = [(t.status_texts, t.status_texts_dropped) for t in seen[0].gcs.telemetry if t.status_texts]
     assert said == [((StatusText("failsafe cleared: thruster_fault", Severity.INFO),), 1)]
     health = _read(r.log_files[0])[TOPIC_HEALTH]
@@ -136,20 +138,11 @@ def test_a_new_fault_code_of_an_active_fault_is_recorded_and_said(water, tmp_pat
     """OVERTEMP, then STALL while thruster_fault stays active: the failsafe log has an event for each reason (the
     second raises and clears nothing), and the ground station is told both, in that order."""
     sc, trims, planner = water
-    seen = []
-
-    def keep(m: Mission) -> None:
-        m.gcs.keep_telemetry = 100_000
-        seen.append(m)
-
-    def hot(m: Mission) -> None:
-        m.sim.set_faults(thruster_failed=True, thruster_fault_code=ThrusterFault.OVERTEMP)
-
-    def stall(m: Mission) -> None:
-        m.sim.set_faults(thruster_failed=True, thruster_fault_code=ThrusterFault.STALL)
-
+    seen: list[Mission] = []
     r = run_mission(sc, waves_config("none", 3), 3, max_time_s=T_INJECT + 2.0, trims=trims, planner=planner,
-                    record_path=tmp_path / "run.mcap", injections=[(0.0, keep), (T_INJECT, hot), (T_INJECT + 1.0, stall)])
+                    record_path=tmp_path / "run.mcap",
+                    injections=[(0.0, _keeping(seen)), (T_INJECT, _fault(ThrusterFault.OVERTEMP)),
+                                (T_INJECT + 1.0, _fault(ThrusterFault.STALL))])
     events = [e for e in _read(r.log_files[0])[TOPIC_FAILSAFE] if "thruster_fault" in e["active"]]
     reasons = [e["reasons"].split(";")[0] for e in events]
     assert reasons[:2] == ["thruster_fault OVERTEMP (code 1) -> zero_thrust", "thruster_fault STALL (code 3) -> zero_thrust"]
