@@ -43,14 +43,15 @@ class SensorFlags:
     health: int = 0
 
 
-def sensor_flags(tel: Telemetry | None) -> SensorFlags:
+def sensor_flags(tel: Telemetry | None, stalled: bool = False) -> SensorFlags:
     """The SYS_STATUS bits of the loop's latest telemetry (None: the loop has not reported, nothing is known: 0s).
 
     GPS, AHRS, MOTOR_OUTPUTS: always present and enabled (no safety switch: ArduPilot enables the motor outputs unless
     one is set to disarmed).  GEOFENCE: present and enabled when the scenario has bounds (or out_of_bounds is active).
     PREARM_CHECK: present and enabled when the loop says whether its checks pass; healthy when armed or they pass.
     LOGGING: present and enabled when the loop has a recorder (`logging_ok` not None); healthy while it writes.
-    A bit is healthy when none of its UNHEALTHY_WHEN causes is active."""
+    A bit is healthy when none of its UNHEALTHY_WHEN causes is active.  While the loop has stopped reporting
+    (`stalled`, as the heartbeat's CRITICAL) no bit is healthy: its last telemetry no longer says how the vessel is."""
     if tel is None:
         return SensorFlags()
     active = frozenset(tel.failsafes)
@@ -69,7 +70,7 @@ def sensor_flags(tel: Telemetry | None) -> SensorFlags:
         present |= LOGGING
         if tel.logging_ok:
             health |= LOGGING
-    return SensorFlags(present, present, health)
+    return SensorFlags(present, present, 0 if stalled else health)
 
 
 def system_status(tel: Telemetry | None, armed: bool, stalled: bool) -> int:

@@ -307,7 +307,7 @@ class MavlinkVehicleLink(GuidedTargets):
         last = self._last
         mv = last.battery_v * 1000 if last is not None else math.nan
         volt = round(mv) if math.isfinite(mv) and 0 <= mv < 65535 else 65535
-        fl = sensor_flags(last)
+        fl = sensor_flags(last, stalled)
         self.ep.send(
             self.ep.mav.sys_status_encode(
                 fl.present, fl.enabled, fl.health, 0, min(volt, 65535), -1, -1, drop, min(st.rejected_total, 65535),

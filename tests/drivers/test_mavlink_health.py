@@ -176,6 +176,45 @@ def test_the_logging_bit_is_present_with_a_recorder_and_unhealthy_while_the_log_
     assert seen == [(False, False, others, ACTIVE), (True, True, others, ACTIVE), (True, False, others, ACTIVE)]
 
 
+def test_while_the_loop_has_stopped_reporting_no_bit_is_healthy_and_it_recovers_with_its_next_report(vehicle) -> None:
+    """The loop reports every 50 ms, stops for longer than stall_ns (0.3 s), then reports again: a ground station
+    connecting meanwhile reads the bits present but none healthy, and CRITICAL; one connecting after, all healthy."""
+    import dataclasses
+    import threading
+    import time
+
+    veh, port = vehicle
+    veh.options = dataclasses.replace(veh.options, stall_ns=300_000_000)
+    reporting = threading.Event()
+    done = threading.Event()
+
+    def loop() -> None:                                 # the loop's telemetry task, while `reporting`
+        while not done.wait(0.05):
+            if reporting.is_set():
+                veh.send_telemetry(_tel(veh, armed=True, prearm_ok=True))
+
+    th = threading.Thread(target=loop, name="telemetry")
+    reporting.set()
+    veh.send_telemetry(_tel(veh, armed=True, prearm_ok=True))     # (reported before the first ground station)
+    th.start()
+    try:
+        seen = []
+        for system_id in (250, 251, 252):
+            if system_id == 251:
+                reporting.clear()
+                time.sleep(0.5)                         # no report for longer than stall_ns
+            elif system_id == 252:
+                reporting.set()
+                time.sleep(0.2)
+            ss, hb, _ = _late_gcs(port, system_id)
+            seen.append((ss.onboard_control_sensors_present, ss.onboard_control_sensors_health, hb.system_status))
+    finally:
+        done.set()
+        th.join()
+    every = GPS | AHRS | MOTORS | PREARM
+    assert seen == [(every, every, ACTIVE), (every, 0, CRITICAL), (every, every, ACTIVE)]
+
+
 def test_the_documented_mapping_is_the_one_sent() -> None:
     """docs/drivers.md's table names, for each bit, exactly the causes drivers.mavlink_health makes it unhealthy on."""
     from drivers.mavlink_health import UNHEALTHY_WHEN
