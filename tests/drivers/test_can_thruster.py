@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import struct
 import uuid
+from contextlib import contextmanager
 
 import can
 import pytest
@@ -27,13 +28,20 @@ from drivers.errors import BusOpenError, BusUnreachableError
 from planner.errors import RiskpilotError
 
 
+@contextmanager
 def _pair(clock=None, limits: ThrusterLimits = LIMITS):
+    """A link and a device on one virtual bus, and a third node that injects frames; all closed afterwards."""
     clock = clock or SimClock(1_000_000_000)
     ch = f"c-{uuid.uuid4().hex[:8]}"
     link = CanThrusterLink(can.Bus(interface="virtual", channel=ch), clock, limits)
     dev = CanThrusterDevice(can.Bus(interface="virtual", channel=ch), clock, TIMEOUT_NS)
     raw = can.Bus(interface="virtual", channel=ch)  # a third node: injects frames
-    return clock, link, dev, raw
+    try:
+        yield clock, link, dev, raw
+    finally:
+        link.close()
+        dev.close()
+        raw.shutdown()
 
 
 def _frame(fid: int, data: bytes, **kw) -> can.Message:
@@ -137,19 +145,13 @@ def test_the_status_frame_carries_this_vessels_thruster_with_margin() -> None:
 
 
 def test_reverse_is_refused_without_reverse_thrust() -> None:
-    _, link, dev, raw = _pair(limits=ThrusterLimits(8.0, math.pi, reverse_thrust=False))
-    try:
+    with _pair(limits=ThrusterLimits(8.0, math.pi, reverse_thrust=False)) as (_, link, dev, raw):
         c = link.command(-3.0, 0.0, True)
         assert c.thrust_n == 0.0 and c.limited
-    finally:
-        link.close()
-        dev.close()
-        raw.shutdown()
 
 
 def test_device_stops_exactly_after_the_timeout_on_a_sim_clock() -> None:
-    clock, link, dev, raw = _pair()
-    try:
+    with _pair() as (clock, link, dev, raw):
         link.command(4.0, 0.3, True)
         assert wait_until(lambda: dev.stats().rx == 1)
         assert dev.setpoint().thrust_n == pytest.approx(4.0)
@@ -165,33 +167,23 @@ def test_device_stops_exactly_after_the_timeout_on_a_sim_clock() -> None:
         link.command(1.0, 0.0, True)  # commands resume: obeyed again
         assert wait_until(lambda: dev.setpoint().thrust_n == pytest.approx(1.0))
         assert dev.timeouts == 1
-    finally:
-        link.close()
-        dev.close()
-        raw.shutdown()
 
 
 def test_repeated_counter_is_stale_and_a_gap_is_counted() -> None:
-    _, link, dev, raw = _pair()
-    codec = ThrusterCodec()
-    try:
+    with _pair() as (_, link, dev, raw):
+        codec = ThrusterCodec()
         raw.send(_frame(0x100, codec.encode_command(1.0, 0.0, True, 5)))
         raw.send(_frame(0x100, codec.encode_command(2.0, 0.0, True, 5)))  # same counter: stale
         raw.send(_frame(0x100, codec.encode_command(3.0, 0.0, True, 9)))  # 3 frames lost
         st = wait_until(lambda: (s := dev.stats()).rx + s.rejected_total >= 3 and s)
         assert st.rx == 2 and st.rejected == {"counter_stale": 1}
         assert dev.counter_gaps == 1 and dev.setpoint().thrust_n == pytest.approx(3.0)
-    finally:
-        link.close()
-        dev.close()
-        raw.shutdown()
 
 
 def test_malformed_and_foreign_frames_are_counted_by_reason() -> None:
-    _, link, dev, raw = _pair()
-    codec = ThrusterCodec()
-    good = codec.encode_command(1.0, 0.0, True, 1)
-    try:
+    with _pair() as (_, link, dev, raw):
+        codec = ThrusterCodec()
+        good = codec.encode_command(1.0, 0.0, True, 1)
         raw.send(_frame(0x100, good[:7] + bytes([good[7] ^ 0xFF])))
         raw.send(_frame(0x100, good[:6]))
         raw.send(_frame(0x1FF, good))
@@ -208,34 +200,25 @@ def test_malformed_and_foreign_frames_are_counted_by_reason() -> None:
         lst = wait_until(lambda: (s := link.stats()).rejected_total >= 9 and s)
         assert lst.rejected == {"length": 1, "fault_code": 1, "checksum": 1, "foreign": 6} and link.status() is None
         assert lst.bus_errors == 1
-    finally:
-        link.close()
-        dev.close()
-        raw.shutdown()
 
 
 def test_a_listener_exception_is_counted_and_reception_goes_on(monkeypatch: pytest.MonkeyPatch) -> None:
-    _, link, dev, raw = _pair()
-    calls = {"n": 0}
-    real = link.codec.decode_status
+    with _pair() as (_, link, dev, raw):
+        calls = {"n": 0}
+        real = link.codec.decode_status
 
-    def flaky(data, t_ns):
-        calls["n"] += 1
-        if calls["n"] == 1:
-            raise RuntimeError("bug in a handler")
-        return real(data, t_ns)
+        def flaky(data, t_ns):
+            calls["n"] += 1
+            if calls["n"] == 1:
+                raise RuntimeError("bug in a handler")
+            return real(data, t_ns)
 
-    monkeypatch.setattr(link.codec, "decode_status", flaky)
-    try:
+        monkeypatch.setattr(link.codec, "decode_status", flaky)
         dev.send_status(1.0, 10.0, 0.0, 20.0)
         dev.send_status(2.0, 20.0, 0.0, 20.0)
         st = wait_until(link.status)
         assert st is not None and st.thrust_n == 2.0
         assert link.stats().rejected == {"decode": 1}
-    finally:
-        link.close()
-        dev.close()
-        raw.shutdown()
 
 
 class FlakyBus(can.BusABC):
@@ -305,16 +288,11 @@ def test_python_can_notifier_dies_without_on_error() -> None:
 
 
 def test_send_on_a_dead_bus_is_counted_not_raised() -> None:
-    _, link, dev, raw = _pair()
-    try:
+    with _pair() as (_, link, dev, raw):
         link.bus.shutdown()
         c = link.command(1.0, 0.0, True)
         assert not c.sent and c.thrust_n == 1.0
         assert link.stats().bus_errors == 1 and link.stats().tx == 0
-    finally:
-        link.close()
-        dev.close()
-        raw.shutdown()
 
 
 def test_a_bus_that_cannot_be_opened_is_one_clear_error() -> None:
@@ -348,8 +326,7 @@ def test_losing_the_remote_bus_server_is_counted_and_close_still_works() -> None
 
 
 def test_a_good_status_stream_is_taken_frame_by_frame() -> None:
-    clock, link, dev, raw = _pair()
-    try:
+    with _pair() as (clock, link, dev, raw):
         for i in range(40):  # the counter wraps twice
             assert dev.send_status(0.1 * i, 10.0 * i, 0.0, 20.0)
             assert wait_until(lambda i=i: link.stats().rx == i + 1), i
@@ -357,16 +334,11 @@ def test_a_good_status_stream_is_taken_frame_by_frame() -> None:
             assert st is not None and st.thrust_n == pytest.approx(0.1 * i) and st.rpm == pytest.approx(10.0 * i)
         s = link.stats()
         assert (s.rx, s.rejected, link.counter_gaps) == (40, {}, 0)
-    finally:
-        link.close()
-        dev.close()
-        raw.shutdown()
 
 
 def test_a_status_with_a_bad_checksum_is_rejected_and_counted() -> None:
     codec = ThrusterCodec()
-    clock, link, dev, raw = _pair()
-    try:
+    with _pair() as (clock, link, dev, raw):
         good = codec.encode_status(2.0, 800.0, 0.2, 30.0, ThrusterFault.OK, True, 3)
         for i in range(3):
             bad = bytearray(good)
@@ -378,10 +350,6 @@ def test_a_status_with_a_bad_checksum_is_rejected_and_counted() -> None:
         raw.send(_frame(0x101, good))
         st = wait_until(link.status)
         assert st is not None and st.thrust_n == pytest.approx(2.0) and link.stats().rx == 1
-    finally:
-        link.close()
-        dev.close()
-        raw.shutdown()
 
 
 def test_a_frozen_status_stream_is_stale_and_the_status_ages_into_thruster_lost() -> None:
@@ -391,9 +359,8 @@ def test_a_frozen_status_stream_is_stale_and_the_status_ages_into_thruster_lost(
     from autopilot.failsafe_conditions import link_conditions
 
     codec = ThrusterCodec()
-    clock, link, dev, raw = _pair()
-    fs = FailsafeConfig()
-    try:
+    with _pair() as (clock, link, dev, raw):
+        fs = FailsafeConfig()
         assert dev.send_status(1.0, 600.0, 0.0, 25.0)  # counter 0 (the device's first)
         first = wait_until(link.status)
         assert first is not None
@@ -419,18 +386,13 @@ def test_a_frozen_status_stream_is_stale_and_the_status_ages_into_thruster_lost(
         assert wait_until(lambda: link.stats().rx == 3)
         assert link.status().t_ns == clock.now_ns() and link.status().thrust_n == pytest.approx(1.5)
         assert not link_conditions(fs, clock.now_ns(), None, None, link.status().t_ns, None)["thruster_lost"]
-    finally:
-        link.close()
-        dev.close()
-        raw.shutdown()
 
 
 def test_a_rogue_ok_frame_does_not_overwrite_a_fault() -> None:
     """The thruster reports OVERTEMP, disabled; another node sends 'Fault=0, Enabled=1' frames: the old layout, a
     wrong checksum, and a well-formed one repeating the thruster's counter. None of them clears the fault."""
     codec = ThrusterCodec()
-    clock, link, dev, raw = _pair()
-    try:
+    with _pair() as (clock, link, dev, raw):
         assert dev.send_status(0.0, 0.0, 0.1, 90.0, fault=ThrusterFault.OVERTEMP, enabled=False)  # counter 0
         st = wait_until(link.status)
         assert st is not None and st.fault == ThrusterFault.OVERTEMP and not st.enabled
@@ -448,21 +410,12 @@ def test_a_rogue_ok_frame_does_not_overwrite_a_fault() -> None:
         assert dev.send_status(0.0, 0.0, 0.1, 80.0, fault=ThrusterFault.OVERTEMP, enabled=False)  # counter 1: taken
         assert wait_until(lambda: link.stats().rx == 2)
         assert link.status().temperature_c == 80 and link.status().fault == ThrusterFault.OVERTEMP
-    finally:
-        link.close()
-        dev.close()
-        raw.shutdown()
 
 
 def test_a_status_counter_jump_is_taken_and_counted_as_lost_frames() -> None:
     codec = ThrusterCodec()
-    clock, link, dev, raw = _pair()
-    try:
+    with _pair() as (clock, link, dev, raw):
         for c in (4, 5, 9, 10, 4):  # 3 lost, then 9 lost (10 -> 4 wraps)
             raw.send(_frame(0x101, codec.encode_status(float(c), 0.0, 0.0, 20.0, ThrusterFault.OK, True, c)))
         assert wait_until(lambda: link.stats().rx == 5)
         assert link.counter_gaps == 2 and link.stats().rejected == {} and link.status().thrust_n == 4.0
-    finally:
-        link.close()
-        dev.close()
-        raw.shutdown()
