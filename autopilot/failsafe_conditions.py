@@ -12,13 +12,15 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from autopilot.failsafe import FailsafeConfig
+from autopilot.failsafe import FailsafeConfig, _ns
 from autopilot.messages import NavState, ThrusterFault, ThrusterStatus
 from planner.geometry import point_in_polygon, wrap_pi
 
 
-def _ns(seconds: float) -> int:
-    return round(seconds * 1e9)
+def input_stale(t_ns: int, last_ns: int | None, limit_s: float) -> bool:
+    """No input accepted (None) or the last one more than limit_s before t_ns: the failsafes' timeouts and the
+    pre-arm freshness checks (autopilot.loop) alike."""
+    return last_ns is None or t_ns - last_ns > _ns(limit_s)
 
 
 def link_conditions(cfg: FailsafeConfig, t_ns: int, state_ns: int | None, gcs_ns: int | None,
@@ -26,13 +28,10 @@ def link_conditions(cfg: FailsafeConfig, t_ns: int, state_ns: int | None, gcs_ns
     """stale_state / position_lost / gcs_lost / thruster_lost from the time of the last accepted input of each
     (None: never).  position_lost is the loss of a position once had: before the first one the pre-arm check
     `position_fresh` refuses arming instead (a boat waiting for its first fix is not in a failsafe)."""
-
-    def old(last: int | None, limit_s: float) -> bool:
-        return last is None or t_ns - last > _ns(limit_s)
-
-    lost = position_ns is not None and old(position_ns, cfg.position_lost_s)
-    return {"stale_state": old(state_ns, cfg.stale_state_s), "position_lost": lost,
-            "gcs_lost": old(gcs_ns, cfg.gcs_lost_s), "thruster_lost": old(thruster_ns, cfg.thruster_lost_s)}
+    lost = position_ns is not None and input_stale(t_ns, position_ns, cfg.position_lost_s)
+    return {"stale_state": input_stale(t_ns, state_ns, cfg.stale_state_s), "position_lost": lost,
+            "gcs_lost": input_stale(t_ns, gcs_ns, cfg.gcs_lost_s),
+            "thruster_lost": input_stale(t_ns, thruster_ns, cfg.thruster_lost_s)}
 
 
 def risk_condition(cfg: FailsafeConfig, p_hit: float) -> bool:

@@ -29,7 +29,7 @@ from autopilot.clock import Clock
 from autopilot.estimator import StateEstimator
 from autopilot.executor import PlanExecutor, Tracking
 from autopilot.failsafe import Action, FailsafeConfig, FailsafeDecision, FailsafeMonitor
-from autopilot.failsafe_conditions import AzimuthFollow, MissWindow, cycle_conditions
+from autopilot.failsafe_conditions import AzimuthFollow, MissWindow, cycle_conditions, input_stale
 from autopilot.gcs_commands import GcsCommands
 from autopilot.loop_config import LoopConfig
 from autopilot.loop_records import TOPIC_HEALTH, CycleRecorder, LoggingHealth, register_topics
@@ -228,12 +228,10 @@ class Autopilot:
         """The arming checks at t_ns (ModeManager.arm): a fresh state estimate and position, no failsafe active (as
         of the last decision)."""
         est, fs = self.estimator, self.cfg.failsafe
-        fresh = est.last_input_ns is not None and t_ns - est.last_input_ns <= round(fs.stale_state_s * 1e9)
-        pos_ns = est.last_position_ns
         active = self.decision.active if self.decision else frozenset()
         # (the refusal names the failing checks: the active failsafes are named in the check's own name)
-        return {"state_fresh": fresh,
-                "position_fresh": pos_ns is not None and t_ns - pos_ns <= round(fs.position_lost_s * 1e9),
+        return {"state_fresh": not input_stale(t_ns, est.last_input_ns, fs.stale_state_s),
+                "position_fresh": not input_stale(t_ns, est.last_position_ns, fs.position_lost_s),
                 ("no_failsafe (" + ", ".join(sorted(active)) + ")" if active else "no_failsafe"): not active}
 
     # --- the control cycle ---------------------------------------------------------------------
